@@ -1,0 +1,250 @@
+"""Transition curves: the 2D Hermite transition function and offset curves (thesis 6.1).
+
+A transition function maps normalised time ``t`` in [0, 1] to normalised progress ``p``
+through the parametric cubic Hermite curve ``(t, p) = (H_t(u), H_p(u))`` (eqs 6.1-6.3) with
+``P0 = 0`` and ``P1 = 1`` (eq 6.2). Given ``t`` we find ``u`` from ``t = H_t(u)`` (eq 6.4)
+by the analytic root of the cubic (quadratic and linear when the cubic degenerates), then
+return ``p = H_p(u)``. Everything is vectorised: tangents may differ per sample, which is how
+the BRep evaluates every element of every track in one call.
+
+Tangent order follows the thesis's script syntax ``2DHermite tR0 pR0 tR1 pR1``.
+
+Deviation (documented in docs/thesis-deviations.md): Figure 6.7's tangents read
+"1.5, -2, 5, -2" in the OCR; with ``tR1 = 5`` the time curve folds back (``H_t`` falls from
+0.136 to 0.061), which 6.1.2 itself forbids, so the preset uses ``tR1 = 0.5`` (a lost
+decimal point, as elsewhere in the OCR).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from aer_robot.errors import CurveError
+
+FloatArray = NDArray[np.float64]
+
+_EPS_DEGENERATE: Final = 1e-9
+_EPS_FOLD: Final = 1e-9
+
+
+@dataclass(frozen=True)
+class Hermite2D:
+    """The four tangents of a 2D Hermite transition function (6.1.2).
+
+    ``t_r0``/``t_r1`` shape the time curve, ``p_r0``/``p_r1`` the position curve. A set whose
+    time curve folds back (``dH_t/du < 0`` somewhere in [0, 1]) raises :class:`CurveError`.
+    """
+
+    t_r0: float
+    p_r0: float
+    t_r1: float
+    p_r1: float
+
+    def __post_init__(self) -> None:
+        for name in ("t_r0", "p_r0", "t_r1", "p_r1"):
+            v = getattr(self, name)
+            if not np.isfinite(v):
+                raise CurveError(f"tangent {name} must be finite, got {v!r}")
+        check_no_foldback(self.t_r0, self.t_r1)
+
+    def as_tuple(self) -> tuple[float, float, float, float]:
+        return (self.t_r0, self.p_r0, self.t_r1, self.p_r1)
+
+    def progress(self, t_norm: ArrayLike) -> FloatArray:
+        """Normalised progress p for normalised times t (clipped to [0, 1])."""
+        t = np.asarray(t_norm, dtype=np.float64)
+        tan = np.broadcast_to(np.asarray(self.as_tuple()), (*t.shape, 4))
+        return hermite_progress(t, tan)
+
+    @staticmethod
+    def average(curves: list[Hermite2D]) -> Hermite2D:
+        """Tangent-wise average (SetTransitionFunction AVG, 6.1.3).
+
+        ``dH_t/du`` is linear in the tangents, so an average of curves that do not fold back
+        does not fold back either.
+        """
+        arr = np.mean([c.as_tuple() for c in curves], axis=0)
+        return Hermite2D(*(float(x) for x in arr))
+
+
+def _time_coeffs(t_r0: ArrayLike, t_r1: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Coefficients (a, b, c) of H_t(u) = a u^3 + b u^2 + c u (eq 6.2 with tangents)."""
+    r0 = np.asarray(t_r0, dtype=np.float64)
+    r1 = np.asarray(t_r1, dtype=np.float64)
+    return -2.0 + r0 + r1, 3.0 - 2.0 * r0 - r1, r0
+
+
+def check_no_foldback(t_r0: float, t_r1: float) -> None:
+    """Raise CurveError when the time curve t = H_t(u) is not monotone on [0, 1]."""
+    a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
+    # dH_t/du = 3a u^2 + 2b u + c; its minimum on [0, 1] is at an end or at the vertex.
+    candidates = [0.0, 1.0]
+    if abs(a) > _EPS_DEGENERATE:
+        vertex = -b / (3.0 * a)
+        if 0.0 < vertex < 1.0:
+            candidates.append(vertex)
+    worst_u = min(candidates, key=lambda u: 3 * a * u * u + 2 * b * u + c)
+    worst = 3 * a * worst_u * worst_u + 2 * b * worst_u + c
+    if worst < -_EPS_FOLD:
+        raise CurveError(
+            f"transition tangents tR0={t_r0:g}, tR1={t_r1:g} make the time curve fold back "
+            f"(dt/du = {worst:.3g} at u = {worst_u:.3g}); 6.1.2 requires t = H_t(u) to be a "
+            "function: use time tangents whose curve rises monotonically, e.g. in [0, 3]"
+        )
+
+
+def solve_u(t_norm: ArrayLike, t_r0: ArrayLike, t_r1: ArrayLike) -> FloatArray:
+    """Solve t = H_t(u) for u in [0, 1], vectorised (eq 6.4).
+
+    Uses the analytic root of the cubic (Cardano / trigonometric form), the quadratic formula
+    or the line's root when the leading coefficients vanish, then two Newton polish steps so
+    that nearly degenerate cubics keep full precision.
+    """
+    t = np.clip(np.asarray(t_norm, dtype=np.float64), 0.0, 1.0)
+    a, b, c = _time_coeffs(t_r0, t_r1)
+    a, b, c, t = np.broadcast_arrays(a, b, c, t)
+    u = np.empty_like(t)
+
+    cubic = np.abs(a) > _EPS_DEGENERATE
+    quad = ~cubic & (np.abs(b) > _EPS_DEGENERATE)
+    lin = ~cubic & ~quad
+
+    if np.any(lin):
+        cl = c[lin]
+        u[lin] = np.where(np.abs(cl) > _EPS_DEGENERATE, t[lin] / np.where(cl == 0, 1, cl), t[lin])
+
+    if np.any(quad):
+        bq, cq, tq = b[quad], c[quad], t[quad]
+        disc = np.maximum(cq * cq + 4.0 * bq * tq, 0.0)
+        sq = np.sqrt(disc)
+        # numerically stable pair of roots of b u^2 + c u - t = 0
+        qv = -0.5 * (cq + np.copysign(sq, cq + (cq == 0)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1 = np.where(qv != 0, qv / bq, 0.0)
+            r2 = np.where(qv != 0, -tq / qv, 0.0)
+        u[quad] = _pick_in_unit(np.stack([r1, r2]))
+
+    if np.any(cubic):
+        ac, bc, cc, tc = a[cubic], b[cubic], c[cubic], t[cubic]
+        bn, cn, dn = bc / ac, cc / ac, -tc / ac
+        p = cn - bn * bn / 3.0
+        q = 2.0 * bn**3 / 27.0 - bn * cn / 3.0 + dn
+        disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
+        shift = -bn / 3.0
+        roots = np.full((3, ac.size), np.nan)
+        one = disc > 0
+        if np.any(one):
+            sd = np.sqrt(disc[one])
+            roots[0, one] = np.cbrt(-q[one] / 2.0 + sd) + np.cbrt(-q[one] / 2.0 - sd) + shift[one]
+        three = ~one
+        if np.any(three):
+            p3 = np.minimum(p[three], -1e-300)
+            m = 2.0 * np.sqrt(-p3 / 3.0)
+            arg = np.clip(3.0 * q[three] / (p3 * m), -1.0, 1.0)
+            theta = np.arccos(arg) / 3.0
+            for k in range(3):
+                roots[k, three] = m * np.cos(theta - 2.0 * np.pi * k / 3.0) + shift[three]
+        u[cubic] = _pick_in_unit(roots)
+
+    # Newton polish: H_t is monotone on [0, 1], so this converges from the analytic guess.
+    for _ in range(2):
+        f = ((a * u + b) * u + c) * u - t
+        df = (3.0 * a * u + 2.0 * b) * u + c
+        step = np.where(np.abs(df) > 1e-12, f / np.where(df == 0, 1, df), 0.0)
+        u = np.clip(u - step, 0.0, 1.0)
+    return u
+
+
+def _pick_in_unit(roots: FloatArray) -> FloatArray:
+    """Of candidate roots (k, n), the one per column that lies in (or nearest to) [0, 1]."""
+    r = np.where(np.isfinite(roots), roots, np.inf)
+    dist = np.maximum(-r, 0.0) + np.maximum(r - 1.0, 0.0)
+    idx = np.argmin(dist, axis=0)
+    chosen = np.take_along_axis(r, idx[None, :], axis=0)[0]
+    return np.clip(np.where(np.isfinite(chosen), chosen, 0.0), 0.0, 1.0)
+
+
+def hermite_position(u: ArrayLike, p_r0: ArrayLike, p_r1: ArrayLike) -> FloatArray:
+    """H_p(u) of eq 6.2: normalised position along the curve at parameter u."""
+    uu = np.asarray(u, dtype=np.float64)
+    u2 = uu * uu
+    u3 = u2 * uu
+    return (-2.0 * u3 + 3.0 * u2) + (u3 - 2.0 * u2 + uu) * np.asarray(p_r0) + (u3 - u2) * np.asarray(
+        p_r1
+    )
+
+
+def hermite_progress(t_norm: ArrayLike, tangents: ArrayLike) -> FloatArray:
+    """Progress p for normalised times, with tangents of shape (..., 4) = (tR0, pR0, tR1, pR1)."""
+    tan = np.asarray(tangents, dtype=np.float64)
+    u = solve_u(t_norm, tan[..., 0], tan[..., 2])
+    return hermite_position(u, tan[..., 1], tan[..., 3])
+
+
+#: The affordances of Figures 6.1-6.7 with the thesis's tangents (tR0, pR0, tR1, pR1).
+PRESETS: Final[dict[str, Hermite2D]] = {
+    "ease_in_out": Hermite2D(1, 0, 1, 0),  # Fig 6.1
+    "linear": Hermite2D(0, 0, 0, 0),  # Fig 6.2a
+    "semi_linear": Hermite2D(0.4, 0, 0.4, 0),  # Fig 6.2b
+    "fast_start": Hermite2D(0.1, 2, 1, 0),  # Fig 6.3a
+    "fast_start_soft": Hermite2D(0.5, 2, 0.5, 0.5),  # Fig 6.3b
+    "fast_end": Hermite2D(2, 0, 0, 0.5),  # Fig 6.4a
+    "fast_end_soft": Hermite2D(2, 0, 0.5, 0.5),  # Fig 6.4b
+    "anticipation": Hermite2D(1, -2.5, 0.5, 0),  # Fig 6.5a
+    "anticipation_late": Hermite2D(0, -2.5, 1, 0),  # Fig 6.5b
+    "overshoot": Hermite2D(0.5, 0, 1, -1.5),  # Fig 6.6a
+    "overshoot_late": Hermite2D(1, 0, 0.3, -2),  # Fig 6.6b
+    "anticipation_overshoot": Hermite2D(1.5, -2, 0.5, -2),  # Fig 6.7 (see module doc)
+}
+
+DEFAULT_CURVE: Final = PRESETS["ease_in_out"]
+
+
+def preset(name: str) -> Hermite2D:
+    """A named affordance; raises CurveError listing the names when unknown."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise CurveError(
+            f"unknown transition preset {name!r}; known: {', '.join(sorted(PRESETS))}"
+        ) from None
+
+
+OFFSET_KINDS: Final = ("sine",)
+
+
+@dataclass(frozen=True)
+class OffsetCurve:
+    """An offset added to a transition (6.1.4), e.g. the old man's shake.
+
+    ``value(t) = amplitude * sin(2 pi f (t - t0) + phase) * envelope`` over the element's
+    transition and hold. The envelope ``sin(pi tau)`` (tau the element-normalised time) fades
+    the offset in and out so it never makes the DOF jump at an element boundary; the thesis
+    does not say how its sinusoid met the boundaries, so this is our choice.
+    """
+
+    amplitude: float
+    frequency_hz: float
+    phase_rad: float = 0.0
+    kind: str = "sine"
+    envelope: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in OFFSET_KINDS:
+            raise CurveError(f"unknown offset curve kind {self.kind!r}; known: {OFFSET_KINDS}")
+        if not (np.isfinite(self.amplitude) and np.isfinite(self.frequency_hz)):
+            raise CurveError("offset curve amplitude and frequency must be finite")
+        if self.frequency_hz < 0:
+            raise CurveError(f"offset curve frequency must be >= 0 Hz, got {self.frequency_hz}")
+
+    def evaluate(self, elapsed_s: ArrayLike, span_s: float) -> FloatArray:
+        """Offset at times ``elapsed_s`` after the element start, the element lasting span_s."""
+        e = np.asarray(elapsed_s, dtype=np.float64)
+        wave = self.amplitude * np.sin(2.0 * np.pi * self.frequency_hz * e + self.phase_rad)
+        if self.envelope and span_s > 0:
+            wave = wave * np.sin(np.pi * np.clip(e / span_s, 0.0, 1.0))
+        return np.asarray(wave, dtype=np.float64)

@@ -1,0 +1,408 @@
+"""The model of the character: DOFs, limits, set points, hierarchy, zones, signals (1.6.2, 7.2).
+
+A :class:`Skeleton` is read from a robot configuration (``configs/robots/NAME.toml``) so the
+same scripts run on robots with different joints. Each DOF carries its joint limits and the
+antagonistic set points ``theta_low``/``theta_high`` placed just past them (7.2), its
+articulation segment (DOFs of one segment share a level of the joint hierarchy, which
+successions walk, 8.2.1), its body zone and the thesis skeleton's DOF indices it stands for
+(so the thesis's own sketches, which address DOFs by index, still apply; docs/formats.md has
+the table). Signal-parameter tracks (centre-of-mass offsets, pelvic twist, knee bends, ...)
+are declared per robot too, since only a robot with legs can honour balance signals.
+
+The file's other sections (servo IDs, models, bus settings, MJCF) belong to ``hardware`` and
+``sim``; this module validates the keys it owns and ignores the rest.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.errors import InputError, SkeletonError, SourceLocation, did_you_mean
+
+ZONES: Final = ("lower_body", "torso", "arms", "head")
+SIDES: Final = ("left", "right", "")
+THESIS_AXES: Final = ("x", "y", "z")
+DEFAULT_ROBOT: Final = "aer_humanoid"
+
+
+@dataclass(frozen=True)
+class DofSpec:
+    """One actuated degree of freedom (a hinge joint of the robot)."""
+
+    name: str
+    segment: str
+    zone: str
+    lower_rad: float
+    upper_rad: float
+    theta_low_rad: float
+    theta_high_rad: float
+    rest_rad: float = 0.0
+    thesis_axis: str = ""
+    side: str = ""
+    thesis_dofs: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.lower_rad < self.upper_rad:
+            raise SkeletonError(f"DOF {self.name}: lower limit must be below upper limit")
+        if not self.theta_low_rad < self.lower_rad or not self.theta_high_rad > self.upper_rad:
+            raise SkeletonError(
+                f"DOF {self.name}: set points thL/thH must lie just past the joint limits (7.2)"
+            )
+        if not self.lower_rad <= self.rest_rad <= self.upper_rad:
+            raise SkeletonError(f"DOF {self.name}: rest angle outside its limits")
+        if self.zone not in ZONES:
+            raise SkeletonError(f"DOF {self.name}: zone {self.zone!r} not one of {ZONES}")
+
+
+@dataclass(frozen=True)
+class SignalSpec:
+    """A signal-parameter track (7.2): a continuous higher-level attribute, not a joint."""
+
+    name: str
+    unit: str
+    default: float
+    lower: float
+    upper: float
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """DOFs and signals of one robot, with its joint hierarchy.
+
+    ``segment_parent`` maps each articulation segment to its parent segment ("" at the
+    root). Track indices: DOFs first in file order, then signals (as the thesis's B = (T_1..T_m)
+    puts signal tracks after the DOF tracks).
+    """
+
+    robot: str
+    dofs: tuple[DofSpec, ...]
+    signals: tuple[SignalSpec, ...]
+    segment_parent: Mapping[str, str]
+    named_poses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        names = [d.name for d in self.dofs] + [s.name for s in self.signals]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise SkeletonError(f"{self.source}: duplicate track names {sorted(dup)}")
+        for d in self.dofs:
+            if d.segment not in self.segment_parent:
+                raise SkeletonError(f"{self.source}: DOF {d.name} has undeclared segment")
+        for seg in self.segment_parent:
+            self._depth_of(seg, set())
+        for pose_name, pose in self.named_poses.items():
+            for joint in pose:
+                if joint not in self.dof_index_map:
+                    raise SkeletonError(
+                        f"{self.source}: pose {pose_name!r} names unknown joint {joint!r}"
+                    )
+
+    # ----- lookups -------------------------------------------------------------------
+    @cached_property
+    def dof_names(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.dofs)
+
+    @cached_property
+    def signal_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.signals)
+
+    @cached_property
+    def track_names(self) -> tuple[str, ...]:
+        return self.dof_names + self.signal_names
+
+    @cached_property
+    def dof_index_map(self) -> dict[str, int]:
+        return {n: i for i, n in enumerate(self.dof_names)}
+
+    @cached_property
+    def track_index_map(self) -> dict[str, int]:
+        return {n: i for i, n in enumerate(self.track_names)}
+
+    def is_signal(self, track: str) -> bool:
+        return track in self.signal_names
+
+    def dof(self, name: str) -> DofSpec:
+        try:
+            return self.dofs[self.dof_index_map[name]]
+        except KeyError:
+            raise SkeletonError(self.unknown_track_message(name)) from None
+
+    def signal(self, name: str) -> SignalSpec:
+        for s in self.signals:
+            if s.name == name:
+                return s
+        raise SkeletonError(self.unknown_track_message(name))
+
+    def unknown_track_message(self, name: str) -> str:
+        hint = did_you_mean(name, self.track_names)
+        msg = f"robot {self.robot} has no DOF or signal {name!r}"
+        return msg + (f" (did you mean {hint!r}?)" if hint else "")
+
+    def rest_value(self, track: str) -> float:
+        """Value of a track before any element acts on it."""
+        if track in self.dof_index_map:
+            return self.dof(track).rest_rad
+        return self.signal(track).default
+
+    def limits(self, track: str) -> tuple[float, float]:
+        if track in self.dof_index_map:
+            d = self.dof(track)
+            return d.lower_rad, d.upper_rad
+        s = self.signal(track)
+        return s.lower, s.upper
+
+    @cached_property
+    def lower_rad(self) -> NDArray[np.float64]:
+        return np.array([d.lower_rad for d in self.dofs])
+
+    @cached_property
+    def upper_rad(self) -> NDArray[np.float64]:
+        return np.array([d.upper_rad for d in self.dofs])
+
+    @cached_property
+    def theta_low_rad(self) -> NDArray[np.float64]:
+        return np.array([d.theta_low_rad for d in self.dofs])
+
+    @cached_property
+    def theta_high_rad(self) -> NDArray[np.float64]:
+        return np.array([d.theta_high_rad for d in self.dofs])
+
+    # ----- hierarchy -----------------------------------------------------------------
+    def _depth_of(self, segment: str, seen: set[str]) -> int:
+        if segment in seen:
+            raise SkeletonError(f"{self.source}: segment hierarchy has a cycle at {segment!r}")
+        parent = self.segment_parent.get(segment, "")
+        if parent == "":
+            return 0
+        if parent not in self.segment_parent:
+            raise SkeletonError(
+                f"{self.source}: segment {segment!r} has unknown parent {parent!r}"
+            )
+        return 1 + self._depth_of(parent, seen | {segment})
+
+    @cached_property
+    def segment_depth(self) -> dict[str, int]:
+        """Joint steps from the root of the hierarchy (the pelvis, base of the spine)."""
+        return {seg: self._depth_of(seg, set()) for seg in self.segment_parent}
+
+    def dof_depth(self, dof: str) -> int:
+        return self.segment_depth[self.dof(dof).segment]
+
+    def zone_dofs(self, zone: str) -> tuple[str, ...]:
+        if zone not in ZONES:
+            raise SkeletonError(f"unknown zone {zone!r}; zones are {ZONES}")
+        return tuple(d.name for d in self.dofs if d.zone == zone)
+
+    # ----- thesis index compatibility ------------------------------------------------
+    @cached_property
+    def thesis_index_map(self) -> dict[int, tuple[str, ...]]:
+        """Thesis skeleton DOF index -> this robot's DOFs standing for it."""
+        out: dict[int, list[str]] = {}
+        for d in self.dofs:
+            for idx in d.thesis_dofs:
+                out.setdefault(idx, []).append(d.name)
+        return {k: tuple(v) for k, v in sorted(out.items())}
+
+    def pose(self, name: str) -> dict[str, float]:
+        """A named pose of the robot config (``rest``, ``arms_down``, ...), full vector."""
+        base = {d.name: d.rest_rad for d in self.dofs}
+        if name == "rest":
+            base.update(self.named_poses.get("rest", {}))
+            return base
+        if name not in self.named_poses:
+            raise SkeletonError(
+                f"robot {self.robot} has no pose {name!r}; it has {sorted(self.named_poses)}"
+            )
+        base.update(self.named_poses[name])
+        return base
+
+    def missing_dofs(self, wanted: Iterable[str]) -> list[str]:
+        """The names in ``wanted`` that this robot lacks (reported, never silently dropped)."""
+        return [w for w in wanted if w not in self.track_index_map]
+
+
+# ---------------------------------------------------------------------------------------
+# Loading
+# ---------------------------------------------------------------------------------------
+
+_TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
+
+
+def load_toml(path: Path) -> tuple[dict[str, Any], str]:
+    """Read a TOML file, turning decode errors into InputError with line and column."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InputError(SourceLocation(str(path)), f"unreadable file ({exc.strerror})",
+                         "a readable TOML file") from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        m = _TOML_POS.search(str(exc))
+        line, col = (int(m.group(1)), int(m.group(2))) if m else (0, 0)
+        msg = _TOML_POS.sub("", str(exc)).strip()
+        raise InputError(SourceLocation(str(path), line, col), msg, "valid TOML") from None
+
+
+def locate(text: str, needle: str, start_line: int = 1) -> tuple[int, int]:
+    """1-based (line, column) of the first occurrence of needle at or after start_line."""
+    for i, line in enumerate(text.splitlines()[start_line - 1 :], start=start_line):
+        col = line.find(needle)
+        if col >= 0:
+            return i, col + 1
+    return 0, 0
+
+
+def robots_dir() -> Path:
+    return Path(str(resources.files("aer_robot.configs"))) / "robots"
+
+
+def find_robot_config(name_or_path: str) -> Path:
+    """A robot name shipped in configs/robots, or a path to a robot TOML."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise InputError(SourceLocation(str(p)), "no such file", "a robot config TOML")
+        return p
+    candidate = robots_dir() / f"{name_or_path}.toml"
+    if candidate.is_file():
+        return candidate
+    known = sorted(x.stem for x in robots_dir().glob("*.toml"))
+    raise InputError(
+        SourceLocation("--robot"), f"robot {name_or_path!r}",
+        f"a robot config path or one of {known}", suggestion=did_you_mean(name_or_path, known),
+    )
+
+
+_JOINT_KEYS: Final = {
+    "name", "segment", "parent", "zone", "lower_rad", "upper_rad", "rest_rad", "thesis_axis",
+    "side", "thesis_dofs",
+}
+
+
+def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
+    """Read the skeleton of a robot config (name of a shipped robot or a path)."""
+    path = find_robot_config(name_or_path)
+    data, text = load_toml(path)
+    src = str(path)
+
+    def fail(needle: str, found: str, expected: str, start: int = 1, hint: str | None = None
+             ) -> InputError:
+        line, col = locate(text, needle, start)
+        return InputError(SourceLocation(src, line, col), found, expected, suggestion=hint)
+
+    robot = data.get("robot")
+    if not isinstance(robot, dict) or not isinstance(robot.get("name"), str):
+        raise fail("[robot]", "no [robot] table with a name", "[robot] name = \"...\"")
+    margin = robot.get("setpoint_margin_rad", 0.1)
+    if not isinstance(margin, (int, float)) or margin <= 0:
+        raise fail("setpoint_margin_rad", repr(margin), "a positive number of radians")
+
+    segments_raw = data.get("segments", {})
+    if not isinstance(segments_raw, dict):
+        raise fail("[segments]", "segments that are not a table", "[segments] child = \"parent\"")
+    segment_parent: dict[str, str] = {}
+    for seg, parent in segments_raw.items():
+        if not isinstance(parent, str):
+            raise fail(seg, repr(parent), "a parent segment name (\"\" for the root)")
+        segment_parent[seg] = parent
+
+    joints = data.get("joint", [])
+    if not isinstance(joints, list) or not joints:
+        raise fail("[[joint]]", "no [[joint]] entries", "at least one [[joint]] table")
+    dofs: list[DofSpec] = []
+    for j in joints:
+        name = j.get("name")
+        if not isinstance(name, str):
+            raise fail("[[joint]]", "a joint without a name", "name = \"joint_name\"")
+        anchor, _ = locate(text, f'"{name}"')
+        for key in ("segment", "zone", "lower_rad", "upper_rad"):
+            if key not in j:
+                raise fail(f'"{name}"', f"joint {name!r} without {key}", f"a {key} key")
+        if j["zone"] not in ZONES:
+            raise fail("zone", repr(j["zone"]), f"one of {ZONES}", anchor,
+                       did_you_mean(str(j["zone"]), ZONES))
+        side = j.get("side", "")
+        if side not in SIDES:
+            raise fail("side", repr(side), f"one of {SIDES}", anchor)
+        seg = j["segment"]
+        if seg not in segment_parent:
+            raise fail("segment", f"segment {seg!r} not declared in [segments]",
+                       "a segment named in [segments]", anchor,
+                       did_you_mean(seg, segment_parent))
+        lo, hi = float(j["lower_rad"]), float(j["upper_rad"])
+        if not lo < hi:
+            raise fail("lower_rad", f"limits {lo}..{hi}", "lower_rad < upper_rad", anchor)
+        rest = float(j.get("rest_rad", 0.0 if lo <= 0.0 <= hi else lo))
+        if not lo <= rest <= hi:
+            raise fail("rest_rad", f"rest {rest} outside {lo}..{hi}", "a rest inside the limits",
+                       anchor)
+        thesis = j.get("thesis_dofs", [])
+        if not isinstance(thesis, list) or not all(isinstance(x, int) for x in thesis):
+            raise fail("thesis_dofs", repr(thesis), "a list of thesis DOF indices", anchor)
+        dofs.append(
+            DofSpec(
+                name=name, segment=seg, zone=j["zone"], lower_rad=lo, upper_rad=hi,
+                theta_low_rad=lo - float(margin), theta_high_rad=hi + float(margin),
+                rest_rad=rest, thesis_axis=str(j.get("thesis_axis", "")), side=side,
+                thesis_dofs=tuple(thesis),
+            )
+        )
+
+    signals: list[SignalSpec] = []
+    for s in data.get("signal", []):
+        sname = s.get("name")
+        if not isinstance(sname, str):
+            raise fail("[[signal]]", "a signal without a name", "name = \"signal_name\"")
+        try:
+            signals.append(
+                SignalSpec(
+                    name=sname, unit=str(s.get("unit", "")), default=float(s.get("default", 0)),
+                    lower=float(s.get("lower", -np.inf)), upper=float(s.get("upper", np.inf)),
+                    description=str(s.get("description", "")),
+                )
+            )
+        except (TypeError, ValueError):
+            raise fail(f'"{sname}"', "a non-numeric signal bound", "numbers") from None
+
+    poses_raw = data.get("pose", {})
+    names = {d.name for d in dofs}
+    poses: dict[str, dict[str, float]] = {}
+    for pname, pose in poses_raw.items():
+        if not isinstance(pose, dict):
+            raise fail(f"[pose.{pname}]", repr(pose), "a table of joint = angle_rad")
+        for joint, val in pose.items():
+            if joint not in names:
+                raise fail(joint, f"unknown joint {joint!r} in pose {pname!r}", "a joint name",
+                           hint=did_you_mean(joint, names))
+            if not isinstance(val, (int, float)):
+                raise fail(joint, repr(val), "an angle in radians")
+        poses[pname] = {k: float(v) for k, v in pose.items()}
+
+    try:
+        return Skeleton(
+            robot=robot["name"], dofs=tuple(dofs), signals=tuple(signals),
+            segment_parent=segment_parent, named_poses=poses, source=src,
+        )
+    except SkeletonError as exc:
+        raise InputError(SourceLocation(src), str(exc), "a consistent robot config") from None
+
+
+__all__ = [
+    "DEFAULT_ROBOT", "ZONES", "DofSpec", "SignalSpec", "Skeleton", "find_robot_config",
+    "load_skeleton", "load_toml", "locate", "robots_dir",
+]
+
+_ = _JOINT_KEYS
