@@ -91,6 +91,12 @@ class Skeleton:
     segment_parent: Mapping[str, str]
     named_poses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     source: str = "<memory>"
+    #: tension T = kL + kH used where no property sets one (N.m/rad)
+    default_tension_nm_per_rad: float = 4.0
+    #: robot N.m/rad per thesis tension unit: the thesis's gains are for a human-sized body
+    thesis_tension_unit_nm_per_rad: float = 0.03
+    #: damping as a fraction of tension where none is set (6.3.6: about a tenth)
+    default_damping_ratio: float = 0.1
 
     def __post_init__(self) -> None:
         names = [d.name for d in self.dofs] + [s.name for s in self.signals]
@@ -286,12 +292,6 @@ def find_robot_config(name_or_path: str) -> Path:
     )
 
 
-_JOINT_KEYS: Final = {
-    "name", "segment", "parent", "zone", "lower_rad", "upper_rad", "rest_rad", "thesis_axis",
-    "side", "thesis_dofs",
-}
-
-
 def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
     """Read the skeleton of a robot config (name of a shipped robot or a path)."""
     path = find_robot_config(name_or_path)
@@ -391,10 +391,19 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
                 raise fail(joint, repr(val), "an angle in radians")
         poses[pname] = {k: float(v) for k, v in pose.items()}
 
+    tension = data.get("tension", {})
+    tension_kw: dict[str, float] = {}
+    for key in ("default_tension_nm_per_rad", "thesis_tension_unit_nm_per_rad",
+                "default_damping_ratio"):
+        if key in tension:
+            val = tension[key]
+            if not isinstance(val, (int, float)) or val <= 0:
+                raise fail(key, repr(val), "a positive number")
+            tension_kw[key] = float(val)
     try:
         return Skeleton(
             robot=robot["name"], dofs=tuple(dofs), signals=tuple(signals),
-            segment_parent=segment_parent, named_poses=poses, source=src,
+            segment_parent=segment_parent, named_poses=poses, source=src, **tension_kw,
         )
     except SkeletonError as exc:
         raise InputError(SourceLocation(src), str(exc), "a consistent robot config") from None
@@ -404,5 +413,3 @@ __all__ = [
     "DEFAULT_ROBOT", "ZONES", "DofSpec", "SignalSpec", "Skeleton", "find_robot_config",
     "load_skeleton", "load_toml", "locate", "robots_dir",
 ]
-
-_ = _JOINT_KEYS

@@ -1,0 +1,602 @@
+"""The base representation, BRep (thesis 7.2): the plan every simulator and the streamer run.
+
+A BRep holds one time-ordered track per DOF and per signal parameter of the robot's
+:class:`~aer_robot.skeleton.Skeleton`, each a list of :class:`TransitionElement`, plus a
+spacer track (8.1.4) and per-step :class:`ControlParam` overrides written by reactive
+controllers (7.5). It implements the structural, attribute and meta-data commands of
+Tables 7.2-7.4 and the queries of Table 7.5, vectorised sampling of the whole plan at any
+array of times (the hot path of simulation and streaming), and a lossless, deterministic
+JSON form (``aer-brep/1``, documented in docs/plan-format.md).
+
+Values in a track: an element moves its track from the value at its start (the previous
+element's end value, or the track's rest value) to its own ``value`` over ``duration_s``
+along its transition curve, then holds it for ``hold_s``. Tension and damping move from
+their start to their end values with the same progress, clipped to [0, 1] so overshooting
+and anticipating curves move the set point, never the gains, past their ends.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from aer_robot.curves import DEFAULT_CURVE, CurveBank, Hermite2D, OffsetCurve
+from aer_robot.errors import AerError, PlanError, SkeletonError
+from aer_robot.labels import Label, LabelPattern
+from aer_robot.skeleton import DofSpec, SignalSpec, Skeleton
+
+FORMAT: Final = "aer-brep/1"
+SPACER_TRACK: Final = "__spacer__"
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Who set an attribute: property, channel (action/sketch:NAME/edits:NAME/planner),
+    the label pattern or level it was attached at, and its parameters as written."""
+
+    property: str
+    channel: str
+    level: str
+    params: str
+
+    def to_json(self) -> list[str]:
+        return [self.property, self.channel, self.level, self.params]
+
+    @staticmethod
+    def from_json(v: Sequence[str]) -> Provenance:
+        return Provenance(*v)
+
+
+@dataclass(frozen=True)
+class ControlParam:
+    """(v, kL, kH, kd; thL, thH) valid for one time step (7.2)."""
+
+    value: float
+    k_low: float
+    k_high: float
+    k_damping: float
+    theta_low: float
+    theta_high: float
+
+    def __post_init__(self) -> None:
+        if min(self.k_low, self.k_high, self.k_damping) < 0:
+            raise AerError("control params: gains must be >= 0 (7.2)")
+        if not self.theta_low < self.value < self.theta_high:
+            raise AerError("control params: value must lie between thL and thH (7.2)")
+
+
+@dataclass(slots=True)
+class TransitionElement:
+    """([t0, t1], d, h, f_v, f_kL, f_kH, f_kd, tags; L) of 7.2.
+
+    The value curve is ``curve`` from the start value to ``value`` (None: stay where the
+    track is). Gains are given as tension T = kL + kH (N.m/rad) at start and end, and damping
+    (N.m.s/rad); None means the robot's default (damping: ``default_damping_ratio`` x T).
+    ``base_duration_s``/``base_hold_s`` are the values before timing edits (the time planner
+    derives the local scale from them, 8.2.1). ``action_id`` numbers the script's action
+    instances; the label names the action level.
+    """
+
+    track: str
+    label: Label
+    action_id: int
+    start_s: float
+    duration_s: float = 1.0
+    hold_s: float = 0.0
+    value: float | None = None
+    curve: Hermite2D = DEFAULT_CURVE
+    start_tension: float | None = None
+    end_tension: float | None = None
+    start_damping: float | None = None
+    end_damping: float | None = None
+    offsets: tuple[OffsetCurve, ...] = ()
+    tags: dict[str, Any] = field(default_factory=dict)
+    provenance: dict[str, list[Provenance]] = field(default_factory=dict)
+    base_duration_s: float | None = None
+    base_hold_s: float | None = None
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration_s + self.hold_s
+
+    @property
+    def span_s(self) -> float:
+        return self.duration_s + self.hold_s
+
+    def note(self, attribute: str, source: Provenance) -> None:
+        self.provenance.setdefault(attribute, []).append(source)
+
+    def validate(self) -> None:
+        if not (np.isfinite(self.start_s) and self.duration_s >= 0 and self.hold_s >= 0):
+            raise PlanError(f"{self.label}: duration and hold must be >= 0 (7.2), got "
+                            f"d={self.duration_s}, h={self.hold_s}")
+        for name in ("start_tension", "end_tension", "start_damping", "end_damping"):
+            v = getattr(self, name)
+            if v is not None and not v >= 0:
+                raise PlanError(f"{self.label}: {name} must be >= 0, got {v}")
+
+    # ----- JSON ----------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "label": self.label.to_json(),
+            "action_id": self.action_id,
+            "start_s": self.start_s,
+            "duration_s": self.duration_s,
+            "hold_s": self.hold_s,
+            "end_s": self.end_s,
+            "value": self.value,
+            "curve": list(self.curve.as_tuple()),
+            "tension": [self.start_tension, self.end_tension],
+            "damping": [self.start_damping, self.end_damping],
+            "offsets": [
+                {"kind": o.kind, "amplitude": o.amplitude, "frequency_hz": o.frequency_hz,
+                 "phase_rad": o.phase_rad, "envelope": o.envelope}
+                for o in self.offsets
+            ],
+            "tags": self.tags,
+            "base": [self.base_duration_s, self.base_hold_s],
+            "provenance": {k: [p.to_json() for p in v] for k, v in sorted(self.provenance.items())},
+        }
+
+    @staticmethod
+    def from_json(track: str, d: dict[str, Any]) -> TransitionElement:
+        return TransitionElement(
+            track=track,
+            label=Label.from_json(d["label"]),
+            action_id=int(d["action_id"]),
+            start_s=float(d["start_s"]),
+            duration_s=float(d["duration_s"]),
+            hold_s=float(d["hold_s"]),
+            value=None if d["value"] is None else float(d["value"]),
+            curve=Hermite2D(*d["curve"]),
+            start_tension=d["tension"][0],
+            end_tension=d["tension"][1],
+            start_damping=d["damping"][0],
+            end_damping=d["damping"][1],
+            offsets=tuple(OffsetCurve(**o) for o in d["offsets"]),
+            tags=dict(d["tags"]),
+            base_duration_s=d["base"][0],
+            base_hold_s=d["base"][1],
+            provenance={k: [Provenance.from_json(p) for p in v]
+                        for k, v in d["provenance"].items()},
+        )
+
+
+@dataclass(frozen=True)
+class Samples:
+    """The plan at an array of times. Arrays are (n_times, n_tracks) for values and
+    (n_times, n_dofs) for gains; DOF columns come first in ``tracks``."""
+
+    times_s: FloatArray
+    tracks: tuple[str, ...]
+    n_dofs: int
+    value: FloatArray
+    tension: FloatArray
+    damping: FloatArray
+    k_low: FloatArray
+    k_high: FloatArray
+
+    def column(self, track: str) -> FloatArray:
+        return self.value[:, self.tracks.index(track)]
+
+
+class BRep:
+    """Tracks of transition elements for one robot (7.2)."""
+
+    def __init__(self, skeleton: Skeleton) -> None:
+        self.skeleton = skeleton
+        self.tracks: dict[str, list[TransitionElement]] = {n: [] for n in skeleton.track_names}
+        self.spacers: list[TransitionElement] = []
+        self.control_params: dict[tuple[str, int], ControlParam] = {}
+        self.warnings: list[str] = []
+        self.meta: dict[str, Any] = {}
+        self._compiled: _Compiled | None = None
+
+    # ----- structural commands (Table 7.2) -------------------------------------------
+    def _track(self, name: str) -> list[TransitionElement]:
+        if name == SPACER_TRACK:
+            return self.spacers
+        try:
+            return self.tracks[name]
+        except KeyError:
+            raise SkeletonError(self.skeleton.unknown_track_message(name)) from None
+
+    def add_transition_element(self, element: TransitionElement) -> TransitionElement:
+        """AddTransitionElement: add to its track, keeping the track time-ordered."""
+        track = self._track(element.track)
+        track.append(element)
+        track.sort(key=_order_key)
+        self._compiled = None
+        return element
+
+    def insert_pose(self, elements: Iterable[TransitionElement], at_s: float) -> None:
+        """InsertPose: put elements into the midst of the timeline at ``at_s``; elements of
+        their tracks (and every later element) that start at or after ``at_s`` are pushed back
+        by the inserted span so the new pose happens there and nothing overlaps."""
+        new = list(elements)
+        if not new:
+            return
+        span = max(e.end_s for e in new) - at_s
+        if span > 0:
+            self.shift_from(at_s, span)
+        for e in new:
+            self.add_transition_element(e)
+
+    def remove_transition_element(self, element: TransitionElement) -> None:
+        """RemoveTransitionElement."""
+        track = self._track(element.track)
+        for i, e in enumerate(track):
+            if e is element:
+                del track[i]
+                self._compiled = None
+                return
+        raise PlanError(f"{element.label} is not in track {element.track}")
+
+    def set_control_params(self, track: str, step: int, params: ControlParam) -> None:
+        """SetControlParams: override the plan on one track for one simulation step."""
+        self._track(track)
+        self.control_params[(track, step)] = params
+
+    # ----- attribute commands (Table 7.3) --------------------------------------------
+    # Elements are plain mutable records; these helpers exist so properties write through
+    # one place that keeps the compiled sampling cache honest.
+    def touched(self) -> None:
+        """Call after changing elements in place."""
+        self._compiled = None
+
+    def set_start_time(self, e: TransitionElement, t_s: float) -> None:
+        e.start_s = t_s
+        self._track(e.track).sort(key=_order_key)
+        self._compiled = None
+
+    def set_stop_time(self, e: TransitionElement, t_s: float) -> None:
+        e.hold_s = max(0.0, t_s - e.start_s - e.duration_s)
+        self._compiled = None
+
+    def shift_times(self, e: TransitionElement, delta_s: float) -> None:
+        self.set_start_time(e, e.start_s + delta_s)
+
+    def shift_from(self, t_s: float, delta_s: float) -> None:
+        """Shift every element (and spacer) starting at or after ``t_s`` by ``delta_s``."""
+        for e in self.all_elements(include_spacers=True):
+            if e.start_s >= t_s - 1e-12:
+                e.start_s += delta_s
+        self._resort()
+
+    def _resort(self) -> None:
+        for tr in self.tracks.values():
+            tr.sort(key=_order_key)
+        self.spacers.sort(key=_order_key)
+        self._compiled = None
+
+    # ----- meta-data commands (Table 7.4) --------------------------------------------
+    @staticmethod
+    def set_tag(e: TransitionElement, name: str, value: Any, *, blend: bool = False) -> None:
+        """SetTag: override a tag, or blend (average numeric values) with an existing one."""
+        if blend and name in e.tags and isinstance(e.tags[name], (int, float)):
+            e.tags[name] = (e.tags[name] + value) / 2.0
+        else:
+            e.tags[name] = value
+
+    @staticmethod
+    def set_action_label(e: TransitionElement, label: Label) -> None:
+        e.label = label
+
+    # ----- queries (Table 7.5) -------------------------------------------------------
+    def all_elements(self, *, include_spacers: bool = False) -> Iterator[TransitionElement]:
+        for tr in self.tracks.values():
+            yield from tr
+        if include_spacers:
+            yield from self.spacers
+
+    def get_elements_with_name(self, pattern: LabelPattern | Label) -> list[TransitionElement]:
+        """GetTElementsWithName: elements whose label matches a pattern or equals a label."""
+        if isinstance(pattern, Label):
+            return [e for e in self.all_elements() if e.label == pattern]
+        return [e for e in self.all_elements() if pattern.matches(e.label)]
+
+    def elements_of_action(self, action_id: int) -> list[TransitionElement]:
+        return [e for e in self.all_elements(include_spacers=True) if e.action_id == action_id]
+
+    @staticmethod
+    def get_dof_value(e: TransitionElement) -> float | None:
+        return e.value
+
+    @staticmethod
+    def get_start_time(e: TransitionElement) -> float:
+        return e.start_s
+
+    @staticmethod
+    def get_stop_time(e: TransitionElement) -> float:
+        return e.end_s
+
+    @staticmethod
+    def get_duration(e: TransitionElement) -> float:
+        return e.duration_s
+
+    @staticmethod
+    def get_tag(e: TransitionElement, name: str, default: Any = None) -> Any:
+        return e.tags.get(name, default)
+
+    def start_value(self, e: TransitionElement) -> float:
+        """The track's value when ``e`` begins (previous element's end value or rest)."""
+        track = self._track(e.track)
+        value = self.skeleton.rest_value(e.track)
+        for x in track:
+            if x is e:
+                return value
+            if x.value is not None:
+                value = x.value
+        raise PlanError(f"{e.label} is not in track {e.track}")
+
+    @property
+    def duration_s(self) -> float:
+        ends = [e.end_s for e in self.all_elements(include_spacers=True)]
+        return max(ends, default=0.0)
+
+    def validate(self) -> None:
+        """Elements valid and disjoint within each track (7.2)."""
+        for name, tr in self.tracks.items():
+            prev: TransitionElement | None = None
+            for e in tr:
+                e.validate()
+                if prev is not None and e.start_s < prev.end_s - 1e-9:
+                    raise PlanError(
+                        f"track {name}: {prev.label} [{prev.start_s:.3f}, {prev.end_s:.3f}] "
+                        f"overlaps {e.label} starting {e.start_s:.3f}"
+                    )
+                prev = e
+
+    # ----- sampling ------------------------------------------------------------------
+    def sample(self, times_s: ArrayLike) -> Samples:
+        """Evaluate every track at the given times (any order), vectorised."""
+        t = np.asarray(times_s, dtype=np.float64).ravel()
+        if self._compiled is None:
+            self._compiled = _Compiled.build(self)
+        order = None
+        if t.size > 1 and np.any(np.diff(t) < 0):
+            order = np.argsort(t, kind="stable")
+            t = t[order]
+        s = self._compiled.evaluate(t)
+        if order is not None:
+            inv = np.empty_like(order)
+            inv[order] = np.arange(order.size)
+            s = Samples(
+                times_s=s.times_s[inv], tracks=s.tracks, n_dofs=s.n_dofs, value=s.value[inv],
+                tension=s.tension[inv], damping=s.damping[inv], k_low=s.k_low[inv],
+                k_high=s.k_high[inv],
+            )
+        return s
+
+    def sample_rate(self, rate_hz: float, *, end_s: float | None = None) -> Samples:
+        if rate_hz <= 0:
+            raise AerError(f"sampling rate must be > 0 Hz, got {rate_hz}")
+        end = self.duration_s if end_s is None else end_s
+        n = int(np.floor(end * rate_hz + 1e-9)) + 1
+        return self.sample(np.arange(n) / rate_hz)
+
+    # ----- JSON ----------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        sk = self.skeleton
+        return {
+            "format": FORMAT,
+            "robot": sk.robot,
+            "duration_s": self.duration_s,
+            "dofs": [_dof_json(d) for d in sk.dofs],
+            "signals": [_signal_json(s) for s in sk.signals],
+            "defaults": {
+                "tension_nm_per_rad": sk.default_tension_nm_per_rad,
+                "damping_ratio": sk.default_damping_ratio,
+            },
+            "tracks": {n: [e.to_json() for e in tr] for n, tr in self.tracks.items()},
+            "spacers": [e.to_json() for e in self.spacers],
+            "warnings": list(self.warnings),
+            "meta": self.meta,
+        }
+
+    def dumps(self) -> str:
+        """Canonical JSON text: byte-identical for identical plans."""
+        return json.dumps(self.to_json(), sort_keys=True, indent=1, allow_nan=False) + "\n"
+
+    def plan_hash(self) -> str:
+        return hashlib.sha256(self.dumps().encode()).hexdigest()
+
+    @staticmethod
+    def from_json(data: dict[str, Any], skeleton: Skeleton) -> BRep:
+        if data.get("format") != FORMAT:
+            raise AerError(f"not an {FORMAT} plan (format = {data.get('format')!r})")
+        if data.get("robot") != skeleton.robot:
+            raise AerError(f"plan is for robot {data.get('robot')!r}, not {skeleton.robot!r}")
+        b = BRep(skeleton)
+        for name, elements in data["tracks"].items():
+            b._track(name).extend(TransitionElement.from_json(name, e) for e in elements)
+        b.spacers.extend(TransitionElement.from_json(SPACER_TRACK, e) for e in data["spacers"])
+        b.warnings = list(data.get("warnings", []))
+        b.meta = dict(data.get("meta", {}))
+        b._resort()
+        return b
+
+
+def _same(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
+    """Elementwise equality treating NaN == NaN (unset damping)."""
+    return (a == b) | (np.isnan(a) & np.isnan(b))
+
+
+def _order_key(e: TransitionElement) -> tuple[float, float]:
+    return (e.start_s, e.end_s)
+
+
+def _dof_json(d: DofSpec) -> dict[str, Any]:
+    return {"name": d.name, "zone": d.zone, "lower_rad": d.lower_rad, "upper_rad": d.upper_rad,
+            "theta_low_rad": d.theta_low_rad, "theta_high_rad": d.theta_high_rad,
+            "rest_rad": d.rest_rad}
+
+
+def _signal_json(s: SignalSpec) -> dict[str, Any]:
+    return {"name": s.name, "unit": s.unit, "default": s.default,
+            "lower": s.lower if np.isfinite(s.lower) else None,
+            "upper": s.upper if np.isfinite(s.upper) else None}
+
+
+def antagonistic_gains(
+    value: ArrayLike, tension: ArrayLike, theta_low: ArrayLike, theta_high: ArrayLike,
+    external_torque: ArrayLike = 0.0,
+) -> tuple[FloatArray, FloatArray]:
+    """Spring gains (kL, kH) with kL + kH = T whose equilibrium is ``value`` (eqs 6.8-6.11).
+
+    At equilibrium kL (thL - v) + kH (thH - v) + tau_ext = 0; with kL = T - kH this gives
+    kH = (T (v - thL) - tau_ext) / (thH - thL). Gains are clipped at zero (a spring cannot
+    push): requests outside the reachable range saturate.
+    """
+    v = np.asarray(value, dtype=np.float64)
+    big_t = np.asarray(tension, dtype=np.float64)
+    lo = np.asarray(theta_low, dtype=np.float64)
+    hi = np.asarray(theta_high, dtype=np.float64)
+    k_high = np.clip((big_t * (v - lo) - np.asarray(external_torque)) / (hi - lo), 0.0, big_t)
+    return big_t - k_high, k_high
+
+
+@dataclass
+class _Compiled:
+    """Flat arrays of all elements, built once per plan change, for vectorised sampling."""
+
+    skeleton: Skeleton
+    names: tuple[str, ...]
+    n_dofs: int
+    track_of: NDArray[np.int64]  # per element, grouped by track then time
+    start: FloatArray
+    dur: FloatArray
+    end: FloatArray
+    v0: FloatArray
+    v1: FloatArray
+    curve_id: NDArray[np.int64]
+    t0: FloatArray
+    t1: FloatArray
+    d0: FloatArray
+    d1: FloatArray
+    offsets: list[tuple[int, tuple[OffsetCurve, ...]]]
+    bounds: NDArray[np.int64]  # track k's elements are [bounds[k], bounds[k+1])
+    rest: FloatArray
+    bank: CurveBank
+
+    @staticmethod
+    def build(b: BRep) -> _Compiled:
+        sk = b.skeleton
+        names = sk.track_names
+        tdef = sk.default_tension_nm_per_rad
+        rows: list[tuple[float, ...]] = []
+        offsets: list[tuple[int, tuple[OffsetCurve, ...]]] = []
+        curves: dict[tuple[float, float, float, float], int] = {}
+        bounds = [0]
+        rest = np.array([sk.rest_value(n) for n in names])
+        for k, name in enumerate(names):
+            value, tension = float(rest[k]), tdef
+            damping = np.nan
+            for e in b.tracks[name]:
+                t_start = tension if e.start_tension is None else e.start_tension
+                t_end = t_start if e.end_tension is None else e.end_tension
+                d_start = damping if e.start_damping is None else e.start_damping
+                d_end = d_start if e.end_damping is None else e.end_damping
+                end_val = value if e.value is None else e.value
+                cid = curves.setdefault(e.curve.as_tuple(), len(curves))
+                rows.append((k, e.start_s, e.duration_s, e.end_s, value, end_val, cid,
+                             t_start, t_end, d_start, d_end))
+                if e.offsets:
+                    offsets.append((len(rows) - 1, e.offsets))
+                value, tension, damping = end_val, t_end, d_end
+            bounds.append(len(rows))
+        arr = np.array(rows, dtype=np.float64).reshape(-1, 11)
+        return _Compiled(
+            skeleton=sk, names=names, n_dofs=len(sk.dofs), track_of=arr[:, 0].astype(np.int64),
+            start=arr[:, 1], dur=arr[:, 2], end=arr[:, 3], v0=arr[:, 4], v1=arr[:, 5],
+            curve_id=arr[:, 6].astype(np.int64), t0=arr[:, 7], t1=arr[:, 8], d0=arr[:, 9],
+            d1=arr[:, 10], offsets=offsets, bounds=np.array(bounds, dtype=np.int64), rest=rest,
+            bank=CurveBank(list(curves)),
+        )
+
+    def _step_fill(self, i_start: NDArray[np.int64], n_t: int, n_tracks: int,
+                   first: FloatArray, after: FloatArray) -> FloatArray:
+        """(n_tracks, n_t): per track, ``first[k]`` until its first element starts, then each
+        element's ``after`` value from its start until the next element of the track starts."""
+        lengths = np.empty(i_start.size + n_tracks, dtype=np.int64)
+        values = np.empty(i_start.size + n_tracks)
+        pos = 0
+        for k in range(n_tracks):
+            lo, hi = int(self.bounds[k]), int(self.bounds[k + 1])
+            m = hi - lo
+            edges = np.concatenate(([0], i_start[lo:hi], [n_t]))
+            lengths[pos : pos + m + 1] = np.diff(edges)
+            values[pos] = first[k]
+            values[pos + 1 : pos + m + 1] = after[lo:hi]
+            pos += m + 1
+        return np.repeat(values[:pos], lengths[:pos]).reshape(n_tracks, n_t)
+
+    def evaluate(self, t: FloatArray) -> Samples:
+        n_t, n_tr, n_d = t.size, len(self.names), self.n_dofs
+        sk = self.skeleton
+        i_start = np.searchsorted(t, self.start, side="left")
+        i_move_end = np.searchsorted(t, self.start + self.dur, side="left")
+        # Held and idle samples: the state after the latest element that has started.
+        value = self._step_fill(i_start, n_t, n_tr, self.rest, self.v1)
+        dof_el = int(self.bounds[n_d])
+        tdef = np.full(n_d, sk.default_tension_nm_per_rad)
+        tension = self._step_fill(i_start[:dof_el], n_t, n_d, tdef, self.t1[:dof_el])
+        damping = self._step_fill(i_start[:dof_el], n_t, n_d, np.full(n_d, np.nan),
+                                  self.d1[:dof_el])
+        # Moving samples, grouped by curve so each group is one contiguous slice.
+        counts = i_move_end - i_start
+        moving = np.nonzero(counts > 0)[0]
+        if moving.size:
+            moving = moving[np.argsort(self.curve_id[moving], kind="stable")]
+            cnt = counts[moving]
+            el = np.repeat(moving, cnt)
+            csum = np.cumsum(cnt)
+            si = np.repeat(i_start[moving], cnt) + (np.arange(el.size) - np.repeat(csum - cnt, cnt))
+            dur = self.dur[el]
+            tn = (t[si] - self.start[el]) / dur  # moving samples have dur > 0
+            p = np.empty_like(tn)
+            cids = self.curve_id[moving]
+            group_edges = np.flatnonzero(np.diff(cids)) + 1
+            starts = np.concatenate(([0], csum[group_edges - 1])) if group_edges.size else [0]
+            ends = np.concatenate((csum[group_edges - 1], [el.size])) if group_edges.size else [
+                el.size]
+            gids = np.concatenate(([cids[0]], cids[group_edges]))
+            for g, a, z in zip(gids, starts, ends, strict=True):
+                p[a:z] = self.bank.progress(int(g), tn[a:z])
+            trk = self.track_of[el]
+            flat = trk * n_t + si
+            value.ravel()[flat] = self.v0[el] + (self.v1[el] - self.v0[el]) * p
+            # Gains change only where an element's start and end gains differ; elsewhere the
+            # step fill already holds them.
+            ramp = (trk < n_d) & ((self.t0 != self.t1) | ~_same(self.d0, self.d1))[el]
+            if np.any(ramp):
+                el, flat = el[ramp], flat[ramp]
+                pc = np.clip(p[ramp], 0.0, 1.0)
+                tension.ravel()[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
+                damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
+        # Offset curves over each element's transition and hold.
+        for j, curves in self.offsets:
+            a = int(i_start[j])
+            z = int(np.searchsorted(t, self.end[j], side="right"))
+            if z > a:
+                k = int(self.track_of[j])
+                elapsed = t[a:z] - self.start[j]
+                span = float(self.end[j] - self.start[j])
+                for c in curves:
+                    value[k, a:z] += c.evaluate(elapsed, span)
+        nan = np.isnan(damping)
+        if nan.any():
+            damping[nan] = sk.default_damping_ratio * tension[nan]
+        value_t, tension_t = value.T, tension.T
+        k_low, k_high = antagonistic_gains(
+            value_t[:, :n_d], tension_t, sk.theta_low_rad, sk.theta_high_rad
+        )
+        return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value_t,
+                       tension=tension_t, damping=damping.T, k_low=k_low, k_high=k_high)
