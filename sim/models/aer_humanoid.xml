@@ -309,7 +309,13 @@
   </worldbody>
 
   <contact>
-    <!-- EXCLUDES_PLACEHOLDER -->
+    <!-- Links around a short intermediate link touch at the combined limits by design: the
+         chest's lower edge meets the pelvis when abdomen and chest pitch together (6.5 cm
+         abdomen), and the head's chin meets the chest top in a full neck + head nod (4 cm neck).
+         Parent-child pairs are filtered by MuJoCo already; every other pair collides (arms
+         against the torso, legs against each other are real self-collisions). -->
+    <exclude name="pelvis_chest" body1="pelvis" body2="chest"/>
+    <exclude name="chest_head" body1="chest" body2="head"/>
   </contact>
 
   <actuator>

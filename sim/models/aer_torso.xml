@@ -250,14 +250,46 @@
   </worldbody>
 
   <contact>
-    <!-- EXCLUDES_PLACEHOLDER -->
+    <!-- Links around a short intermediate link touch at the combined limits by design: the
+         chest's lower edge meets the pelvis when abdomen and chest pitch together (6.5 cm
+         abdomen), and the head's chin meets the chest top in a full neck + head nod (4 cm neck).
+         Parent-child pairs are filtered by MuJoCo already; every other pair collides (arms
+         against the torso or the head are real self-collisions). -->
+    <exclude name="pelvis_chest" body1="pelvis" body2="chest"/>
+    <exclude name="chest_head" body1="chest" body2="head"/>
   </contact>
 
   <actuator>
-    <!-- MOTORS_PLACEHOLDER -->
+    <motor name="abdomen_pitch" joint="abdomen_pitch" class="XM430-W350"/>
+    <motor name="abdomen_roll" joint="abdomen_roll" class="XM430-W350"/>
+    <motor name="abdomen_yaw" joint="abdomen_yaw" class="XM430-W350"/>
+    <motor name="chest_pitch" joint="chest_pitch" class="XM430-W350"/>
+    <motor name="chest_roll" joint="chest_roll" class="XM430-W350"/>
+    <motor name="neck_yaw" joint="neck_yaw" class="XL430-W250"/>
+    <motor name="neck_pitch" joint="neck_pitch" class="XL430-W250"/>
+    <motor name="head_pitch" joint="head_pitch" class="XL330-M288"/>
+    <motor name="head_roll" joint="head_roll" class="XL330-M288"/>
+    <motor name="l_collar_yaw" joint="l_collar_yaw" class="XL430-W250"/>
+    <motor name="l_collar_roll" joint="l_collar_roll" class="XL430-W250"/>
+    <motor name="l_shoulder_pitch" joint="l_shoulder_pitch" class="XM430-W350"/>
+    <motor name="l_shoulder_roll" joint="l_shoulder_roll" class="XM430-W350"/>
+    <motor name="l_shoulder_yaw" joint="l_shoulder_yaw" class="XL430-W250"/>
+    <motor name="l_elbow_pitch" joint="l_elbow_pitch" class="XL430-W250"/>
+    <motor name="l_forearm_yaw" joint="l_forearm_yaw" class="XL330-M288"/>
+    <motor name="l_wrist_pitch" joint="l_wrist_pitch" class="XL330-M288"/>
+    <motor name="l_wrist_roll" joint="l_wrist_roll" class="XL330-M288"/>
+    <motor name="r_collar_yaw" joint="r_collar_yaw" class="XL430-W250"/>
+    <motor name="r_collar_roll" joint="r_collar_roll" class="XL430-W250"/>
+    <motor name="r_shoulder_pitch" joint="r_shoulder_pitch" class="XM430-W350"/>
+    <motor name="r_shoulder_roll" joint="r_shoulder_roll" class="XM430-W350"/>
+    <motor name="r_shoulder_yaw" joint="r_shoulder_yaw" class="XL430-W250"/>
+    <motor name="r_elbow_pitch" joint="r_elbow_pitch" class="XL430-W250"/>
+    <motor name="r_forearm_yaw" joint="r_forearm_yaw" class="XL330-M288"/>
+    <motor name="r_wrist_pitch" joint="r_wrist_pitch" class="XL330-M288"/>
+    <motor name="r_wrist_roll" joint="r_wrist_roll" class="XL330-M288"/>
   </actuator>
 
   <keyframe>
-    <!-- KEY_PLACEHOLDER -->
+    <key name="stand" qpos="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0"/>
   </keyframe>
 </mujoco>

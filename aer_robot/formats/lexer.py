@@ -1,0 +1,181 @@
+"""The one tokeniser behind every text format of the project (thesis 7.3 script files).
+
+The thesis writes its action descriptions, animator edits and character sketches as small
+line-oriented text files (7.3.2, 7.3.4, 7.3.5, Tables 9.1-9.6). All of them share these
+lexical rules, so they live here once:
+
+- the text is split into lines at ``\\n`` (a trailing ``\\r`` is dropped, so CRLF files
+  work); a leading byte-order mark is ignored;
+- tokens are separated by whitespace;
+- ``#`` starts a comment wherever it begins a token (at the start of a line, after
+  whitespace or right after a closing ``}``); inside a word (``a#b``) or a brace pattern it
+  is an ordinary character;
+- with ``braces=True`` (property lines and action files) ``{...}`` is one token whose text
+  includes the braces and may contain spaces and commas (a label pattern, 7.3.4); an
+  unclosed ``{``, a ``{`` inside a pattern and a stray ``}`` are errors;
+- blank and comment-only lines produce no :class:`Line`.
+
+Columns are 1-based and count code points (a tab is one column). Numbers follow the
+thesis's habits: ``.9``, ``-.3``, ``1.``, ``4`` and exponents are accepted; ``nan``,
+``inf``, digit separators (``1_000``) and non-ASCII digits are not.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+from aer_robot.errors import InputError, SourceLocation
+from aer_robot.formats.ast import Token
+
+NUMBER_RE: Final = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
+INTEGER_RE: Final = re.compile(r"[0-9]+\Z")
+IDENT_RE: Final = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+# Names that label patterns can address (action names, aliases, tracks, objects): no glob
+# characters, no spaces, no braces.
+NAME_RE: Final = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*\Z")
+NAME_RULE: Final = "a name of letters, digits, _ . - (not starting with . or -)"
+
+_MAX_QUOTE: Final = 40
+
+
+def quote(text: str) -> str:
+    """``text`` quoted for an error message, shortened when long."""
+    if len(text) > _MAX_QUOTE:
+        text = text[: _MAX_QUOTE - 3] + "..."
+    return repr(text)
+
+
+@dataclass(frozen=True)
+class Line:
+    """One non-blank line: its tokens, its text without the comment, where it ends."""
+
+    number: int
+    tokens: tuple[Token, ...]
+    text: str
+    indent: int
+    end: SourceLocation
+
+    @property
+    def loc(self) -> SourceLocation:
+        return self.tokens[0].loc
+
+
+@dataclass(frozen=True)
+class Lexed:
+    """The lines of a file and the place just past its last token (for end-of-file errors)."""
+
+    lines: tuple[Line, ...]
+    eof: SourceLocation
+
+
+def _lex_line(raw: str, number: int, path: str, braces: bool) -> Line | None:
+    tokens: list[Token] = []
+    n = len(raw)
+    stop = n
+    i = 0
+    while i < n:
+        c = raw[i]
+        if c.isspace():
+            i += 1
+            continue
+        if c == "#":
+            stop = i
+            break
+        loc = SourceLocation(path, number, i + 1)
+        if braces and c == "{":
+            close = raw.find("}", i + 1)
+            inner_open = raw.find("{", i + 1)
+            if inner_open >= 0 and (close < 0 or inner_open < close):
+                raise InputError(
+                    SourceLocation(path, number, inner_open + 1),
+                    f"a '{{' inside the label pattern opened at column {i + 1}",
+                    "'}' closing the first pattern (patterns do not nest)",
+                )
+            if close < 0:
+                raise InputError(
+                    loc,
+                    f"an unclosed label pattern {quote(raw[i:].rstrip())}",
+                    "'}' closing the label pattern on the same line",
+                )
+            tokens.append(Token(raw[i : close + 1], loc))
+            i = close + 1
+            continue
+        if braces and c == "}":
+            raise InputError(loc, "a stray '}'", "a '{' opening a label pattern before it")
+        j = i
+        while j < n and not raw[j].isspace() and not (braces and raw[j] in "{}"):
+            j += 1
+        tokens.append(Token(raw[i:j], loc))
+        i = j
+    if not tokens:
+        return None
+    body = raw[:stop].rstrip()
+    indent = len(body) - len(body.lstrip())
+    return Line(
+        number=number,
+        tokens=tuple(tokens),
+        text=body.strip(),
+        indent=indent,
+        end=SourceLocation(path, number, len(body) + 1),
+    )
+
+
+def lex(text: str, path: str, *, braces: bool = True) -> Lexed:
+    """Split ``text`` into non-blank :class:`Line` s of tokens (see the module docstring)."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    lines: list[Line] = []
+    for index, raw in enumerate(text.split("\n")):
+        line = _lex_line(raw.removesuffix("\r"), index + 1, path, braces)
+        if line is not None:
+            lines.append(line)
+    eof = lines[-1].end if lines else SourceLocation(path, 1, 1)
+    return Lexed(tuple(lines), eof)
+
+
+def is_pattern(token: Token) -> bool:
+    """Whether ``token`` is a brace label pattern (only the lexer makes tokens with '{')."""
+    return token.text.startswith("{")
+
+
+def parse_number(token: Token, what: str) -> float:
+    """The finite number ``token`` spells, in the thesis's notation, or an InputError."""
+    if NUMBER_RE.match(token.text):
+        value = float(token.text)
+        if math.isfinite(value):
+            return value
+        raise InputError(token.loc, f"{quote(token.text)} (too large) as the {what}",
+                         f"a finite number for the {what}")
+    raise InputError(token.loc, f"{quote(token.text)} as the {what}", f"a number for the {what}")
+
+
+def after(line: Line, index: int) -> SourceLocation:
+    """Where token ``index`` of ``line`` is, or the end of the line when it is missing."""
+    return line.tokens[index].loc if index < len(line.tokens) else line.end
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """The UTF-8 text of ``path``; unreadable or undecodable files raise InputError there."""
+    name = os.fspath(path)
+    try:
+        data = Path(name).read_bytes()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(SourceLocation(name), f"a file that cannot be read ({reason})",
+                         "a readable text file") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line_start = data.rfind(b"\n", 0, exc.start) + 1
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = len(data[line_start : exc.start].decode("utf-8", "replace")) + 1
+        raise InputError(
+            SourceLocation(name, line, column),
+            f"byte 0x{data[exc.start]:02x} that is not UTF-8",
+            "UTF-8 text",
+        ) from None

@@ -1,0 +1,430 @@
+"""The Movement Property Integrator (7.4): from script, sketches and edits to a BRep.
+
+Operators run in the thesis's order:
+
+1. **Q** generators add actions to the script (7.4.1).
+2. **alpha** attaches character-sketch and animator-edit properties to the action levels
+   their label patterns address; composites expand into their low-level properties and
+   applicators attach properties to the actions they coordinate.
+3. Push-down: each property moves to the lowest level at which it acts (7.4.2).
+4. **M1** signal parameters, **M2** shape solver (a plug-in: :class:`ShapeSolver`), then
+   the base layout creates one transition element per DOF entry (AddTransitionElement),
+   **M3** other shape, **M4** timing, **M5** transition, **M6** post-burn-in properties,
+   each a merge (sort by channel, level, order; ABS/REL/AVG/ADD or the property's own rule)
+   followed by apply.
+5. **F** BRep filters: the time planner (ch 8), then the joint-limit filter.
+
+The base layout places each action at its script time with poses in sequence, timed by the
+action description's own properties; timing edits then change durations and the time
+planner re-times starts (8.2). Everything is deterministic: same inputs, same plan JSON.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from aer_robot.actions import Node, Script, ScriptEntry, add_dof_node, instantiate
+from aer_robot.brep import SPACER_TRACK, BRep, Provenance, TransitionElement
+from aer_robot.errors import InputError, PlanError
+from aer_robot.labels import Label, LabelPattern
+from aer_robot.properties.base import Category, Channel, Level, Property, Registry
+from aer_robot.skeleton import Skeleton
+from aer_robot.timeplanner import ActionInstance, SyncLink, TimeReport, TimeSync, plan_time
+from aer_robot.timeplanner import spacers_for_gaps
+
+DEFAULT_DURATION_S = 1.0
+DEFAULT_HOLD_S = 0.0
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """A sketch or edit line: a property and the label pattern it is attached with."""
+
+    prop: Property
+    pattern: LabelPattern
+
+
+@dataclass(frozen=True)
+class ShapeRequest:
+    """What the shape solver gets for one pose (M2, 7.4.2): its merged shape-solver
+    properties (the data store D), the pose's signal values, the previous pose's DOF values
+    and the world's named objects."""
+
+    skeleton: Skeleton
+    label: Label
+    properties: tuple[Property, ...]
+    signals: dict[str, float]
+    previous: dict[str, float]
+    world: dict[str, tuple[float, float, float]]
+
+
+class ShapeSolver(Protocol):
+    """Solves a pose from shape-solver properties; returns DOF values (radians) to attach
+    to the pose as SetDOFValue properties of the SOLVER channel."""
+
+    def solve_pose(self, request: ShapeRequest) -> dict[str, float]: ...
+
+
+@dataclass
+class PlanInputs:
+    """Everything the planner needs, already parsed and bound."""
+
+    skeleton: Skeleton
+    script: Script
+    sketches: list[tuple[str, list[Attachment]]] = field(default_factory=list)
+    edits: list[tuple[str, list[Attachment]]] = field(default_factory=list)
+    world: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+
+@dataclass
+class PlanContext:
+    """State shared by properties while a plan is built."""
+
+    skeleton: Skeleton
+    brep: BRep
+    script: Script
+    registry: Registry
+    world: dict[str, tuple[float, float, float]]
+    roots: list[Node] = field(default_factory=list)
+    instances: list[ActionInstance] = field(default_factory=list)
+    elements: dict[Node, TransitionElement] = field(default_factory=dict)
+    links: list[SyncLink] = field(default_factory=list)
+    syncs: list[TimeSync] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    solver: ShapeSolver | None = None
+    time_report: TimeReport | None = None
+
+    def warn(self, msg: str) -> None:
+        if msg not in self.warnings:
+            self.warnings.append(msg)
+
+    def element(self, node: Node) -> TransitionElement | None:
+        return self.elements.get(node)
+
+    def roots_named(self, pattern: str) -> list[Node]:
+        lp = LabelPattern(name=pattern)
+        return [r for r in self.roots if lp.matches_action(r.label.action)]
+
+    def pose_elements(self, pose: Node) -> list[TransitionElement]:
+        out = []
+        for c in pose.children:
+            e = self.elements.get(c)
+            if e is not None:
+                out.append(e)
+        return out
+
+
+class Planner:
+    """Runs the MPI. Pass a shape solver to enable M2 (the body shape solver, ch 5)."""
+
+    def __init__(self, registry: Registry | None = None, solver: ShapeSolver | None = None
+                 ) -> None:
+        from aer_robot.properties import default_registry
+
+        self.registry = registry or default_registry()
+        self.solver = solver
+
+    def plan(self, inputs: PlanInputs) -> BRep:
+        sk = inputs.skeleton
+        script = inputs.script.copy()
+        ctx = PlanContext(sk, BRep(sk), script, self.registry, dict(inputs.world),
+                          solver=self.solver, warnings=list(inputs.warnings))
+        channels = [*inputs.sketches, *inputs.edits]
+
+        # Q: generators.
+        for _, atts in channels:
+            for att in atts:
+                if att.prop.category is Category.GENERATOR:
+                    gen = getattr(att.prop, "generate", None)
+                    if gen is None:
+                        raise PlanError(f"generator {att.prop.name} has no generate()")
+                    gen(ctx, att.pattern)
+
+        # Instantiate the script's actions.
+        for i, entry in enumerate(script.entries()):
+            self._report_missing(ctx, entry)
+            root = instantiate(entry, i)
+            _drop_missing_dofs(ctx, root)
+            ctx.roots.append(root)
+            ctx.instances.append(ActionInstance(i, entry.name, entry.track, entry.start_s))
+
+        # alpha: attach sketch and edit properties (composites expand, applicators attach).
+        for _, atts in channels:
+            for att in atts:
+                self._attach(ctx, att)
+
+        # Push down to each property's minimum level.
+        for root in ctx.roots:
+            _push_down(root)
+
+        # M1 merges (signals) happen with element creation; M2 first needs the signals.
+        if any(_has_category(r, Category.SHAPE_SOLVER) for r in ctx.roots):
+            self._shape_solver(ctx)
+
+        self._layout(ctx)
+        is_sig = ctx.skeleton.is_signal
+        # M1: signal properties, and DOF values written to signal tracks
+        self._apply_phase(ctx, lambda n, p: p.category is Category.SIGNAL or (
+            p.category is Category.SHAPE and n.level == Level.DOF and is_sig(n.track)))
+        # M3: other shape properties on the joints
+        self._apply_phase(ctx, lambda n, p: p.category is Category.SHAPE and not (
+            n.level == Level.DOF and is_sig(n.track)))
+        for cat in (Category.TIMING, Category.TRANSITION, Category.POST_BURN_IN):  # M4-M6
+            self._apply_phase(ctx, lambda n, p, c=cat: p.category is c)
+
+        # F: time planner, then the joint-limit filter.
+        ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
+        _limit_filter(ctx)
+        ctx.brep.validate()
+        ctx.brep.warnings = list(ctx.warnings)
+        ctx.brep.meta = dict(inputs.meta)
+        ctx.brep.meta["time_planner"] = list(ctx.time_report.steps)
+        ctx.brep.meta["actions"] = [
+            {"action_id": a.action_id, "name": a.name, "track": a.script_track,
+             "script_start_s": a.script_start_s} for a in ctx.instances
+        ]
+        return ctx.brep
+
+    # ----- alpha ---------------------------------------------------------------------
+    def _attach(self, ctx: PlanContext, att: Attachment) -> None:
+        prop, pattern = att.prop, att.pattern
+        if prop.category is Category.GENERATOR:
+            return
+        for miss in pattern.missing:
+            ctx.warn(f"{prop.origin.loc}: {pattern} names {miss}, which robot "
+                     f"{ctx.skeleton.robot} lacks: not applied there")
+        if prop.category is Category.APPLICATOR:
+            applier = getattr(prop, "attach_to", None)
+            if applier is None:
+                raise PlanError(f"applicator {prop.name} has no attach_to()")
+            applier(ctx, [r for r in ctx.roots if pattern.matches_action(r.label.action)])
+            return
+        for root in ctx.roots:
+            if not pattern.matches_action(root.label.action):
+                continue
+            for node in _nodes_at(root, pattern):
+                if prop.category is Category.COMPOSITE:
+                    expand = getattr(prop, "expand")
+                    node.attached.extend(expand())
+                else:
+                    node.attached.append(prop)
+
+    @staticmethod
+    def _report_missing(ctx: PlanContext, entry: ScriptEntry) -> None:
+        missing = ctx.skeleton.missing_dofs(entry.action.tracks())
+        if missing:
+            ctx.warn(f"{entry.action.loc}: action {entry.action.name} controls "
+                     f"{', '.join(missing)}, which robot {ctx.skeleton.robot} lacks: "
+                     "those DOF entries are not performed")
+
+    # ----- M2 ------------------------------------------------------------------------
+    def _shape_solver(self, ctx: PlanContext) -> None:
+        previous: dict[str, float] = {}
+        for root in ctx.roots:
+            for pose in root.at_level(Level.POSE):
+                ancestors = [a for a in (pose.parent, pose.parent.parent if pose.parent else None)
+                             if a is not None]
+                props = [p for a in ancestors for p in a.attached
+                         if p.category is Category.SHAPE_SOLVER]
+                props += [p for p in (*pose.attached, *pose.calc)
+                          if p.category is Category.SHAPE_SOLVER]
+                for n in pose.children:
+                    props.extend(p for p in n.attached if p.category is Category.SHAPE_SOLVER)
+                if not props:
+                    continue
+                merged = tuple(_merge_by_type(props))
+                if ctx.solver is None:
+                    names = sorted({p.name for p in merged})
+                    ctx.warn(f"no body shape solver is plugged in: {', '.join(names)} on "
+                             f"{pose.label} not applied")
+                    continue
+                signals = _merged_signal_values(pose, ctx.skeleton)
+                req = ShapeRequest(ctx.skeleton, pose.label, merged, signals, dict(previous),
+                                   ctx.world)
+                solved = ctx.solver.solve_pose(req)
+                set_value = ctx.registry.get("SetDOFValue")
+                if set_value is None:
+                    raise PlanError("the registry has no SetDOFValue property")
+                for track, value in solved.items():
+                    node = add_dof_node(pose, track)
+                    origin = merged[0].origin
+                    from aer_robot.properties.base import Combine, Origin
+
+                    node.attached.append(set_value(
+                        combine=Combine.ABS, values={"value": float(value)},
+                        origin=Origin(Channel.SOLVER, "solver", Level.POSE, 0,
+                                      str(pose.label), origin.loc)))
+                    # pose-level timing and transition properties reach the new entry too
+                    for p in pose.parent.attached if pose.parent else []:
+                        if p.min_level == Level.DOF and p not in node.attached:
+                            node.attached.append(p)
+                previous.update(solved)
+
+    # ----- base layout (AddTransitionElement for every DOF entry) ---------------------
+    def _layout(self, ctx: PlanContext) -> None:
+        spans: list[tuple[float, float]] = []
+        brep = ctx.brep
+        dur_cls = ctx.registry.get("SetDuration")
+        hold_cls = ctx.registry.get("SetHoldTime")
+        for root, inst in zip(ctx.roots, ctx.instances, strict=True):
+            cursor = inst.script_start_s
+            for cycle in root.children:
+                for pose in cycle.children:
+                    pose_end = cursor
+                    for node in pose.children:
+                        d = _base_value(node.attached, dur_cls, DEFAULT_DURATION_S)
+                        h = _base_value(node.attached, hold_cls, DEFAULT_HOLD_S)
+                        e = TransitionElement(
+                            track=node.track, label=node.label, action_id=root.action_id,
+                            start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
+                            base_hold_s=h, tags={"base_start_s": cursor},
+                        )
+                        e.note("start_s", Provenance(
+                            "layout", "planner", str(pose.label),
+                            f"pose starts at {cursor:.3f} s in the base layout"))
+                        brep.add_transition_element(e)
+                        ctx.elements[node] = e
+                        pose_end = max(pose_end, e.end_s)
+                    if not pose.children:
+                        d = _base_value(pose.attached, dur_cls, DEFAULT_DURATION_S)
+                        h = _base_value(pose.attached, hold_cls, DEFAULT_HOLD_S)
+                        sp = TransitionElement(
+                            track=SPACER_TRACK, label=pose.label, action_id=root.action_id,
+                            start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
+                            base_hold_s=h, tags={"base_start_s": cursor, "empty_pose": True})
+                        brep.add_transition_element(sp)
+                        pose_end = sp.end_s
+                    cursor = pose_end
+            spans.append((inst.script_start_s, cursor))
+        for sp in spacers_for_gaps(spans):
+            brep.add_transition_element(sp)
+
+    # ----- M1, M3-M6 -----------------------------------------------------------------
+    @staticmethod
+    def _apply_phase(ctx: PlanContext, select: Callable[[Node, Property], bool]) -> None:
+        """Merge then apply, node by node, the properties ``select`` picks for this phase."""
+        for root in ctx.roots:
+            for node in root.walk():
+                props = [p for p in node.attached if select(node, p)]
+                for merged in _merge_by_type(props):
+                    merged.apply(ctx, node)
+        ctx.brep.touched()
+
+
+# ---------------------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------------------
+
+
+def _nodes_at(root: Node, pattern: LabelPattern) -> Iterable[Node]:
+    level = Level(pattern.depth - 1)
+    for n in root.at_level(level):
+        lb = n.label
+        if level >= Level.CYCLE and (lb.cycle not in pattern.cycle or lb.rep not in pattern.rep):
+            continue
+        if level >= Level.POSE and lb.pose not in pattern.pose:
+            continue
+        if level == Level.DOF and not pattern.matches_dof(n.track):
+            continue
+        yield n
+
+
+def _push_down(node: Node) -> None:
+    keep: list[Property] = []
+    for p in node.attached:
+        if node.level < p.min_level and node.children:
+            for c in node.children:
+                c.attached.append(p)
+        elif node.level > p.min_level and node.parent is not None:
+            # attached below where it acts: it acts at the ancestor of its level
+            anc = node.ancestor(p.min_level)
+            if p not in anc.attached:
+                anc.attached.append(p)
+        else:
+            keep.append(p)
+    node.attached = keep
+    for c in node.children:
+        _push_down(c)
+
+
+def _has_category(node: Node, cat: Category) -> bool:
+    return any(p.category is cat for n in node.walk() for p in (*n.attached, *n.calc))
+
+
+def _merge_by_type(props: Sequence[Property]) -> list[Property]:
+    """One merged property per type (7.4.2), in first-appearance order; non-combinable
+    properties come back one by one, sorted by priority."""
+    groups: dict[type[Property], list[Property]] = defaultdict(list)
+    for p in props:
+        groups[type(p)].append(p)
+    out: list[Property] = []
+    for cls, group in groups.items():
+        group.sort(key=lambda p: p.origin.sort_key())
+        if cls.combinable:
+            out.append(cls.combine_all(group))
+        else:
+            out.extend(group)
+    return out
+
+
+def _base_value(props: Sequence[Property], cls: type[Property] | None, default: float
+                ) -> float:
+    """Value from properties of the action description only (the base layout)."""
+    if cls is None:
+        return default
+    mine = [p for p in props if isinstance(p, cls) and p.origin.channel <= Channel.ACTION]
+    if not mine:
+        return default
+    merged = cls.combine_all(sorted(mine, key=lambda p: p.origin.sort_key()))
+    return max(0.0, merged.effect("value", default))
+
+
+def _merged_signal_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for n in pose.children:
+        if skeleton.is_signal(n.track):
+            vals = [p for p in n.attached if p.name == "SetDOFValue"]
+            if vals:
+                merged = type(vals[0]).combine_all(sorted(vals, key=lambda p: p.origin.sort_key()))
+                out[n.track] = merged.effect("value", skeleton.rest_value(n.track))
+    return out
+
+
+def _drop_missing_dofs(ctx: PlanContext, root: Node) -> None:
+    names = set(ctx.skeleton.track_names)
+    for pose in root.at_level(Level.POSE):
+        pose.children = [c for c in pose.children if c.track in names]
+
+
+def _limit_filter(ctx: PlanContext) -> None:
+    """F: no planned value may lie outside its DOF's or signal's limits (clamped, warned)."""
+    sk = ctx.skeleton
+    for track, elements in ctx.brep.tracks.items():
+        lo, hi = sk.limits(track)
+        for e in elements:
+            if e.value is not None and not lo <= e.value <= hi:
+                clamped = min(max(e.value, lo), hi)
+                ctx.warn(f"{e.label}: value {e.value:.4f} outside {track}'s limits "
+                         f"[{lo:.3f}, {hi:.3f}], clamped to {clamped:.4f}")
+                e.note("value", Provenance("LimitFilter", "planner", str(e.label),
+                                           f"clamped {e.value:.4f} -> {clamped:.4f}"))
+                e.value = clamped
+    ctx.brep.touched()
+
+
+def check_attachments(atts: Iterable[Attachment], validator: Callable[[Attachment], None]
+                      ) -> None:
+    """Run a validator over every attachment before planning (nothing half-applied)."""
+    for a in atts:
+        validator(a)
+
+
+__all__ = [
+    "Attachment", "InputError", "PlanContext", "PlanInputs", "Planner", "ShapeRequest",
+    "ShapeSolver",
+]

@@ -1,0 +1,245 @@
+"""Loading a scene: files to bound planner inputs (7.1 step 1, 7.3).
+
+Resolves the scene's robot, action files, character sketches (7.3.5), animator edits
+(7.3.4), composites and world objects; binds every property line to its property class.
+Everything is checked before planning starts, so a malformed sketch never half-applies:
+one :class:`~aer_robot.errors.InputError` names the file, line and column.
+
+Name lookup: ``--sketch NAME`` finds ``configs/sketches/NAME.sketch``; a sketch's
+``SetCharShapeParam ... load FILE`` finds FILE beside the sketch or in ``configs/postures``;
+a scene's actions come from its ``actions`` paths, then from the shipped library
+``configs/actions``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from pathlib import Path
+
+from aer_robot.actions import ActionDesc, CycleDesc, DofEntryDesc, PoseDesc, Script, ScriptEntry
+from aer_robot.errors import InputError, SourceLocation, did_you_mean
+from aer_robot.formats.actions import read_actions
+from aer_robot.formats.ast import ActionNode, PropertyCall, SceneNode
+from aer_robot.formats.properties import read_property_lines
+from aer_robot.formats.scene import read_scene
+from aer_robot.labels import LabelPattern, parse_pattern
+from aer_robot.mpi import Attachment, PlanInputs
+from aer_robot.properties import core as _core  # noqa: F401  (registers properties)
+from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
+from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, robots_dir
+
+
+def configs_dir() -> Path:
+    return Path(str(resources.files("aer_robot.configs")))
+
+
+@cache
+def known_track_names() -> frozenset[str]:
+    """Every DOF and signal name of every shipped robot: a name in this set that a robot
+    lacks is 'missing on this robot' (reported), any other name is a typo (an error)."""
+    names: set[str] = set()
+    for p in sorted(robots_dir().glob("*.toml")):
+        try:
+            names.update(load_skeleton(str(p)).track_names)
+        except InputError:
+            continue
+    return frozenset(names)
+
+
+def find_named(kind: str, name_or_path: str, suffixes: Sequence[str],
+               extra_dirs: Sequence[Path] = ()) -> Path:
+    """A file given by path, or by name in extra_dirs then configs/<kind>."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    dirs = [*extra_dirs, configs_dir() / kind]
+    for d in dirs:
+        for suf in ("", *suffixes):
+            cand = d / f"{name_or_path}{suf}"
+            if cand.is_file():
+                return cand
+    known = sorted({f.stem for d in dirs if d.is_dir() for f in d.iterdir()
+                    if f.suffix in suffixes})
+    raise InputError(SourceLocation(name_or_path), f"no {kind[:-1]} {name_or_path!r}",
+                     f"a path or one of {known}", suggestion=did_you_mean(name_or_path, known))
+
+
+# ---------------------------------------------------------------------------------------
+# Actions
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class ActionLibrary:
+    actions: dict[str, ActionDesc] = field(default_factory=dict)
+
+    def get(self, name: str, loc: SourceLocation) -> ActionDesc:
+        try:
+            return self.actions[name]
+        except KeyError:
+            raise InputError(loc, f"action {name!r}", "an action defined in the scene's "
+                             "action files or the shipped library",
+                             suggestion=did_you_mean(name, self.actions)) from None
+
+
+def bind_action(node: ActionNode, skeleton: Skeleton, registry: Registry = REGISTRY
+                ) -> ActionDesc:
+    """Bind an action's property lines; DOF names are checked (typos are errors, DOFs
+    another robot has but this one lacks are kept and reported by the planner)."""
+    src = f"action:{Path(node.loc.path).name}"
+    order = iter(range(1_000_000))
+    known = known_track_names() | set(skeleton.track_names)
+
+    def props(calls: Iterable[PropertyCall], level: Level, where: str) -> tuple[Property, ...]:
+        out = []
+        for c in calls:
+            if c.pattern is not None:
+                raise InputError(c.pattern.loc, f"label pattern {c.pattern.text}",
+                                 "no pattern inside an action description (the block it "
+                                 "stands in says where it applies)")
+            out.append(bind(c, Origin(Channel.ACTION, src, level, next(order), where, c.loc),
+                            registry))
+        return tuple(out)
+
+    cycles = []
+    for ci, cyc in enumerate(node.cycles):
+        poses = []
+        for pi, pose in enumerate(cyc.poses):
+            dofs = []
+            for d in pose.dofs:
+                if d.dof.text not in known:
+                    raise InputError(d.dof.loc, f"DOF {d.dof.text!r}",
+                                     f"a DOF or signal of robot {skeleton.robot}",
+                                     suggestion=did_you_mean(d.dof.text, skeleton.track_names))
+                dofs.append(DofEntryDesc(d.dof.text, props(
+                    d.properties, Level.DOF, f"{{{node.name} {ci} {pi} {d.dof.text}}}"), d.loc))
+            calc = props(pose.calc.properties, Level.POSE, f"{{{node.name} {ci} {pi}}}"
+                         ) if pose.calc else ()
+            poses.append(PoseDesc(props(pose.properties, Level.POSE,
+                                        f"{{{node.name} {ci} {pi}}}"), tuple(dofs), calc,
+                                  pose.loc))
+        cycles.append(CycleDesc(cyc.repetitions, props(cyc.properties, Level.CYCLE,
+                                                       f"{{{node.name} {ci}}}"),
+                                tuple(poses), cyc.loc))
+    return ActionDesc(node.name, props(node.properties, Level.ACTION, f"{{{node.name}}}"),
+                      tuple(cycles), node.loc)
+
+
+def load_action_library(paths: Sequence[Path], skeleton: Skeleton,
+                        registry: Registry = REGISTRY) -> ActionLibrary:
+    """Actions from files/directories in ``paths`` (earlier wins), then the shipped ones."""
+    lib = ActionLibrary()
+    files: list[Path] = []
+    for p in [*paths, configs_dir() / "actions"]:
+        if p.is_dir():
+            files.extend(sorted(p.glob("*.act")))
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise InputError(SourceLocation(str(p)), "no such file or directory",
+                             "an action file or a directory of .act files")
+    for f in files:
+        for node in read_actions(f):
+            if node.name not in lib.actions:
+                lib.actions[node.name] = bind_action(node, skeleton, registry)
+    return lib
+
+
+# ---------------------------------------------------------------------------------------
+# Sketches and edits
+# ---------------------------------------------------------------------------------------
+
+
+def bind_lines(path: Path, channel: Channel, channel_name: str, skeleton: Skeleton,
+               registry: Registry = REGISTRY) -> list[Attachment]:
+    """Bind a sketch or edit file: every line must bind or nothing does."""
+    out = []
+    for i, call in enumerate(read_property_lines(path)):
+        ptxt = call.pattern.text if call.pattern else "{*}"
+        ploc = call.pattern.loc if call.pattern else call.loc
+        pattern: LabelPattern = parse_pattern(ptxt, skeleton, ploc)
+        if channel is Channel.SKETCH and pattern.name != "*":
+            raise InputError(ploc, f"pattern {ptxt} addressing action {pattern.name!r}",
+                             "a global pattern: a character sketch's edits apply to every "
+                             "action ({*}, {* * * DOF}, ...; 7.3.5)")
+        level = Level(pattern.depth - 1)
+        prop = bind(call, Origin(channel, channel_name, level, i, ptxt, call.loc), registry)
+        out.append(Attachment(prop, pattern))
+    return out
+
+
+def load_sketch(name_or_path: str, skeleton: Skeleton, registry: Registry = REGISTRY
+                ) -> tuple[str, list[Attachment]]:
+    path = find_named("sketches", name_or_path, (".sketch",))
+    label = f"sketch:{path.stem}"
+    return label, bind_lines(path, Channel.SKETCH, label, skeleton, registry)
+
+
+def load_edits(name_or_path: str, skeleton: Skeleton, registry: Registry = REGISTRY,
+               extra_dirs: Sequence[Path] = ()) -> tuple[str, list[Attachment]]:
+    path = find_named("edits", name_or_path, (".edits",), extra_dirs)
+    label = f"edits:{path.name}"
+    return label, bind_lines(path, Channel.EDIT, label, skeleton, registry)
+
+
+# ---------------------------------------------------------------------------------------
+# Scenes
+# ---------------------------------------------------------------------------------------
+
+
+def find_scene(name_or_path: str) -> Path:
+    return find_named("scenes", name_or_path, (".scene",))
+
+
+def load_scene(
+    scene: str | Path,
+    *,
+    sketches: Sequence[str] = (),
+    edits: Sequence[str] = (),
+    robot: str | None = None,
+    registry: Registry = REGISTRY,
+) -> PlanInputs:
+    """A scene file (path or shipped name) with extra sketches/edits from the command line."""
+    path = find_scene(str(scene))
+    node: SceneNode = read_scene(path)
+    base = path.parent
+    robot_name = robot or (node.robot.text if node.robot else DEFAULT_ROBOT)
+    skeleton = load_skeleton(robot_name)
+    lib = load_action_library([base / t.text for t in node.action_paths], skeleton, registry)
+
+    script = Script()
+    for tr in node.tracks:
+        for ent in tr.entries:
+            desc = lib.get(ent.action.text, ent.action.loc)
+            script.add_action(ScriptEntry(desc, ent.start_s, ent.alias or ent.action.text,
+                                          tr.name, ent.loc))
+    _check_track_order(script)
+
+    sk_atts = [load_sketch(t.text, skeleton, registry) for t in node.sketches]
+    sk_atts += [load_sketch(s, skeleton, registry) for s in sketches]
+    ed_atts = [load_edits(t.text, skeleton, registry, (base,)) for t in node.edits]
+    ed_atts += [load_edits(e, skeleton, registry, (Path.cwd(),)) for e in edits]
+    world = {o.name: o.position_m for o in node.objects}
+    meta = {
+        "scene": path.name,
+        "sketches": [n for n, _ in sk_atts],
+        "edits": [n for n, _ in ed_atts],
+        "world": {k: list(v) for k, v in world.items()},
+        "shoves": [
+            {"body": s.body, "force_n": list(s.force_n), "start_s": s.start_s,
+             "duration_s": s.duration_s} for s in node.shoves
+        ],
+    }
+    return PlanInputs(skeleton=skeleton, script=script, sketches=sk_atts, edits=ed_atts,
+                      world=world, meta=meta)
+
+
+def _check_track_order(script: Script) -> None:
+    for entries in script.tracks.values():
+        for a, b in zip(entries, entries[1:], strict=False):
+            if b.start_s < a.start_s:
+                raise InputError(b.loc, f"{b.name} at {b.start_s:g} s before {a.name}",
+                                 "time-ordered actions within a track (7.3.1)")

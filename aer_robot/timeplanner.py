@@ -1,0 +1,726 @@
+"""The time planner (thesis 8.1.3, 8.1.4, 8.2.1 and 8.2.2; Tables 8.1 and 8.2).
+
+After the Movement Property Integrator has applied every time property (durations and holds,
+8.1.1) and the successions (8.1.2, 8.2.1), :func:`plan_time` enforces what the properties
+only requested, working directly on the BRep as a post-process (8.2.2, Table 8.1):
+
+1. **ScaleLocal** (Table 8.2) for each action in script order: shift element starts so the
+   action is locally (linearly) scaled about its origin, the start of its first element
+   (8.2.1), then satisfy action-to-action synchronisation links (:class:`SyncLink`, 8.1.3)
+   and recurse on the link targets.
+2. **StretchTimeline** (8.1.4): remove every overlap by holding the earlier element and
+   moving the later element's pose and everything after it forward by the overlap.
+3. **ContractTimeline** (8.1.4): close every stretch of time that no element and no spacer
+   covers.
+4. **SynchWithTimeline** (8.1.3): place actions at time points (:class:`TimeSync`) with the
+   three scaling options of 8.1.3.
+
+:func:`spacers_for_gaps` makes the spacers that keep the initial script's gaps (8.1.4).
+docs/timing.md states the semantics exactly, including where this goes beyond the thesis
+(the exact piecewise local scale, spacers that push, sync segment warps, atomic failure).
+Every start, duration or hold the planner changes gets a ``Provenance`` record with
+property ``TimePlanner``, channel ``planner`` and the step's name as level. On
+:class:`~aer_robot.errors.PlanError` the BRep is left exactly as it was passed in.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Final, Literal
+
+from aer_robot.brep import SPACER_TRACK, BRep, Provenance, TransitionElement
+from aer_robot.errors import PlanError
+from aer_robot.labels import Label
+
+EPS: Final = 1e-9  # overlaps and gaps shorter than this are ignored (float noise)
+_TINY: Final = 1e-12  # a start that moves by less than this is not recorded as moved
+_SYNC_TOL: Final = 1e-6  # how closely an earlier TimeSync must still hold
+_POSE_RULE_PASSES: Final = 12  # StretchTimeline passes with the pose rule before the plain pass
+_MAX_REASONS: Final = 3  # reasons kept in one provenance record
+PROPERTY: Final = "TimePlanner"
+CHANNEL: Final = "planner"
+
+SyncKind = Literal["start", "end", "relative"]
+SyncOption = Literal[1, 2, 3]
+SyncEdge = Literal["start", "end"]
+_PoseKey = tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class ActionInstance:
+    """One action of the script: its BRep ``action_id``, name, script track and start."""
+
+    action_id: int
+    name: str
+    script_track: str
+    script_start_s: float
+
+
+@dataclass(frozen=True)
+class SyncLink:
+    """Action-to-action synchronisation (8.1.3, 8.2.1).
+
+    ``start``: the target's first element starts ``offset_s`` after the base's first start.
+    ``end``: the target's last element ends ``offset_s`` after the base's last end.
+    ``relative``: the target keeps its original offset from the base's start, scaled by the
+    base's average scale, plus ``offset_s``.
+    """
+
+    kind: SyncKind
+    base: int
+    target: int
+    offset_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class TimeSync:
+    """Fix an action's ``edge`` to ``time_s`` with scaling option 1, 2 or 3 of 8.1.3:
+    1 do not scale (leave gaps, PlanError on overlap), 2 scale only to avoid overlap,
+    3 scale to avoid overlap or fill gaps."""
+
+    action_id: int
+    time_s: float
+    option: SyncOption
+    edge: SyncEdge = "start"
+
+
+@dataclass(frozen=True)
+class TimeReport:
+    """What the planner did: human-readable steps in order, the total time the stretch
+    inserted and the total time the contraction removed (seconds)."""
+
+    steps: tuple[str, ...] = ()
+    stretch_s: float = 0.0
+    contraction_s: float = 0.0
+
+    def lines(self) -> list[str]:
+        head = (f"time planner: {len(self.steps)} step(s), stretched +{self.stretch_s:.3f} s, "
+                f"contracted -{self.contraction_s:.3f} s")
+        return [head, *(f"  {s}" for s in self.steps)]
+
+    def __str__(self) -> str:
+        return "\n".join(self.lines())
+
+
+# ----- helpers --------------------------------------------------------------------------
+def _order_key(e: TransitionElement) -> tuple[float, float]:
+    return (e.start_s, e.end_s)  # the BRep's own track order
+
+
+def _base_start(e: TransitionElement) -> float:
+    v = e.tags.get("base_start_s")
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+        return float(v)
+    return e.start_s
+
+
+def _base_span(e: TransitionElement) -> float:
+    d = e.duration_s if e.base_duration_s is None else e.base_duration_s
+    h = e.hold_s if e.base_hold_s is None else e.base_hold_s
+    return d + h
+
+
+def _ratio(e: TransitionElement) -> float:
+    """How much timing edits scaled the element: span / base span (1 for a zero base)."""
+    b = _base_span(e)
+    return e.span_s / b if b > _TINY else 1.0
+
+
+def _pose_key(e: TransitionElement) -> _PoseKey:
+    return (e.action_id, e.label.cycle, e.label.rep, e.label.pose)
+
+
+def _interp(xs: Sequence[float], ys: Sequence[float], x: float) -> float:
+    """The piecewise-linear function through (xs, ys) at x (xs strictly increasing)."""
+    i = bisect.bisect_right(xs, x)
+    if i == 0:
+        return ys[0] + (x - xs[0])
+    if i >= len(xs):
+        return ys[-1] + (x - xs[-1])
+    x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
+    return y0 + (x - x0) * (y1 - y0) / (x1 - x0)
+
+
+def _mean(v: Sequence[float]) -> float:
+    return sum(v) / len(v) if v else 1.0
+
+
+def spacers_for_gaps(intervals: Sequence[tuple[float, float]]) -> list[TransitionElement]:
+    """Spacers (8.1.4) covering every gap in the union of ``intervals``, from t = 0.
+
+    The MPI passes the initial script's action spans, so the gaps the script wrote are kept
+    by the elastic timeline. Spacers live on :data:`~aer_robot.brep.SPACER_TRACK` with
+    ``action_id`` -1 and label ``{spacer}``; their base duration and ``base_start_s`` tag are
+    set so time edits can scale them like any element.
+    """
+    spans = sorted((float(a), float(b)) for a, b in intervals)
+    for a, b in spans:
+        if not (math.isfinite(a) and math.isfinite(b)) or b < a:
+            raise PlanError(f"spacers: interval [{a}, {b}] is not a finite, ordered span")
+    out: list[TransitionElement] = []
+    covered = 0.0
+    for a, b in spans:
+        if a > covered + EPS:
+            gap = a - covered
+            out.append(TransitionElement(
+                track=SPACER_TRACK, label=Label("spacer"), action_id=-1, start_s=covered,
+                duration_s=gap, hold_s=0.0, base_duration_s=gap, base_hold_s=0.0,
+                tags={"base_start_s": covered},
+            ))
+        covered = max(covered, b)
+    return out
+
+
+@dataclass
+class _Pose:
+    b0: float
+    b1: float
+    elements: list[TransitionElement] = field(default_factory=list)
+    ratios: list[float] = field(default_factory=list)
+
+
+@dataclass
+class _Moved:
+    element: TransitionElement
+    total: float = 0.0
+    reasons: list[str] = field(default_factory=list)
+    more: int = 0
+
+    def add(self, amount: float, reason: str) -> None:
+        self.total += amount
+        if len(self.reasons) < _MAX_REASONS:
+            if reason not in self.reasons:
+                self.reasons.append(reason)
+        else:
+            self.more += 1
+
+    def params(self) -> str:
+        text = f"{self.total:+.3f} s: " + "; ".join(self.reasons)
+        return text + (f" (+{self.more} more)" if self.more else "")
+
+
+@dataclass
+class _Snapshot:
+    """Enough of every element to undo a failed plan (nothing is half-applied)."""
+
+    rows: list[tuple[TransitionElement, float, float, float, dict[str, int]]]
+    n_warnings: int
+
+    @staticmethod
+    def take(brep: BRep) -> _Snapshot:
+        rows = [(e, e.start_s, e.duration_s, e.hold_s,
+                 {k: len(v) for k, v in e.provenance.items()})
+                for e in brep.all_elements(include_spacers=True)]
+        return _Snapshot(rows, len(brep.warnings))
+
+    def restore(self, brep: BRep) -> None:
+        for e, s, d, h, prov in self.rows:
+            e.start_s, e.duration_s, e.hold_s = s, d, h
+            for k in list(e.provenance):
+                if k in prov:
+                    del e.provenance[k][prov[k]:]
+                else:
+                    del e.provenance[k]
+        del brep.warnings[self.n_warnings:]
+        _sort_tracks(brep)
+
+
+def _sort_tracks(brep: BRep) -> None:
+    for tr in brep.tracks.values():
+        tr.sort(key=_order_key)
+    brep.spacers.sort(key=_order_key)
+    brep.touched()
+
+
+# ----- the planner ----------------------------------------------------------------------
+class _Planner:
+    def __init__(self, brep: BRep, instances: Sequence[ActionInstance],
+                 spacers_push: bool) -> None:
+        self.brep = brep
+        self.spacers_push = spacers_push
+        self.steps: list[str] = []
+        self.stretch_s = 0.0
+        self.contraction_s = 0.0
+        self.by_action: dict[int, list[TransitionElement]] = {}
+        for tr in brep.tracks.values():
+            for e in tr:
+                self.by_action.setdefault(e.action_id, []).append(e)
+        self.names: dict[int, str] = {}
+        seen: set[int] = set()
+        for inst in instances:
+            if inst.action_id in seen:
+                raise PlanError(f"time planner: action id {inst.action_id} ({inst.name}) is "
+                                "listed twice in the script's action instances")
+            seen.add(inst.action_id)
+            self.names[inst.action_id] = inst.name
+        scripted = sorted(instances, key=lambda a: (a.script_start_s, a.action_id))
+        order = [a.action_id for a in scripted]
+        extras = sorted((aid for aid in self.by_action if aid not in seen and aid >= 0),
+                        key=lambda aid: (min(_base_start(e) for e in self.by_action[aid]), aid))
+        for aid in extras:
+            self.names[aid] = self.by_action[aid][0].label.action
+        self.order = order + extras
+        self.rank = {aid: i for i, aid in enumerate(self.order)}
+        self.base_of: dict[int, SyncLink] = {}
+        self.first_start0 = {aid: min(e.start_s for e in els)
+                             for aid, els in self.by_action.items()}
+
+    # ----- naming ------------------------------------------------------------------
+    def aname(self, aid: int) -> str:
+        if aid < 0:
+            return "spacer"
+        return f"{self.names.get(aid, '?')} (action {aid})"
+
+    def note(self, e: TransitionElement, attr: str, level: str, params: str) -> None:
+        e.note(attr, Provenance(property=PROPERTY, channel=CHANNEL, level=level, params=params))
+
+    def elements(self, aid: int) -> list[TransitionElement]:
+        return self.by_action.get(aid, [])
+
+    def first_start(self, aid: int) -> float:
+        return min(e.start_s for e in self.elements(aid))
+
+    def last_end(self, aid: int) -> float:
+        return max(e.end_s for e in self.elements(aid))
+
+    def warn(self, text: str) -> None:
+        self.steps.append(text)
+        self.brep.warnings.append(text)
+
+    # ----- validation --------------------------------------------------------------
+    def check_known(self, aid: int, what: str) -> None:
+        if aid not in self.names:
+            known = ", ".join(self.aname(a) for a in self.order) or "none"
+            raise PlanError(f"time planner: {what} names unknown action {aid} (known: {known})")
+
+    def link_graph(self, links: Sequence[SyncLink]) -> dict[int, list[SyncLink]]:
+        targets_of: dict[int, list[SyncLink]] = {}
+        self.base_of = {}
+        for ln in links:
+            if ln.kind not in ("start", "end", "relative"):
+                raise PlanError(f"sync link {ln}: kind must be start, end or relative")
+            self.check_known(ln.base, f"sync link {ln.kind}")
+            self.check_known(ln.target, f"sync link {ln.kind}")
+            if not math.isfinite(ln.offset_s):
+                raise PlanError(f"sync link {ln}: offset must be finite")
+            if ln.target in self.base_of:
+                other = self.base_of[ln.target]
+                raise PlanError(
+                    f"sync links: {self.aname(ln.target)} is the target of two links "
+                    f"({other.kind} from {self.aname(other.base)} and {ln.kind} from "
+                    f"{self.aname(ln.base)}); an action can follow only one base"
+                )
+            self.base_of[ln.target] = ln
+            targets_of.setdefault(ln.base, []).append(ln)
+        # Each target has one base, so a cycle is a base chain that comes back to itself.
+        cleared: set[int] = set()
+        for start in self.base_of:
+            chain: list[int] = []
+            on_chain: set[int] = set()
+            aid = start
+            while aid in self.base_of and aid not in cleared:
+                if aid in on_chain:
+                    cyc = [*chain[chain.index(aid):], aid]
+                    names = " -> ".join(self.aname(a) for a in reversed(cyc))
+                    raise PlanError(f"sync links form a cycle: {names}; "
+                                    "a chain of links must start at an unlinked action")
+                chain.append(aid)
+                on_chain.add(aid)
+                aid = self.base_of[aid].base
+            cleared.update(chain)
+        return targets_of
+
+    def check_syncs(self, syncs: Sequence[TimeSync]) -> None:
+        seen: dict[int, TimeSync] = {}
+        for sy in syncs:
+            self.check_known(sy.action_id, "time sync")
+            if sy.option not in (1, 2, 3):
+                raise PlanError(f"time sync of {self.aname(sy.action_id)}: option must be 1, 2 "
+                                f"or 3 (8.1.3), got {sy.option!r}")
+            if sy.edge not in ("start", "end"):
+                raise PlanError(f"time sync of {self.aname(sy.action_id)}: edge must be start "
+                                f"or end, got {sy.edge!r}")
+            if not (math.isfinite(sy.time_s) and sy.time_s >= 0):
+                raise PlanError(f"time sync of {self.aname(sy.action_id)}: time must be a "
+                                f"finite time >= 0 s, got {sy.time_s}")
+            if not self.elements(sy.action_id):
+                raise PlanError(f"time sync: {self.aname(sy.action_id)} has no elements on "
+                                f"robot {self.brep.skeleton.robot}")
+            if sy.action_id in seen:
+                raise PlanError(f"time sync: {self.aname(sy.action_id)} is synchronised twice "
+                                f"({seen[sy.action_id].time_s:.3f} s and {sy.time_s:.3f} s)")
+            seen[sy.action_id] = sy
+
+    # ----- ScaleLocal (Table 8.2) --------------------------------------------------
+    def scale_local_all(self, links: Sequence[SyncLink]) -> None:
+        targets_of = self.link_graph(links)
+        for root in self.order:
+            if root in self.base_of:
+                continue  # reached through its link
+            stack: list[tuple[int, SyncLink | None]] = [(root, None)]
+            while stack:
+                aid, via = stack.pop()
+                self.scale_action(aid)
+                if via is not None:
+                    self.apply_link(via)
+                stack.extend((ln.target, ln) for ln in reversed(targets_of.get(aid, [])))
+
+    def scale_action(self, aid: int) -> None:
+        els = self.elements(aid)
+        if not els:
+            return
+        poses: dict[tuple[int, int, int], _Pose] = {}
+        for e in els:
+            bs = _base_start(e)
+            be = bs + _base_span(e)
+            key = (e.label.cycle, e.label.rep, e.label.pose)
+            p = poses.get(key)
+            if p is None:
+                p = poses[key] = _Pose(bs, be)
+            else:
+                p.b0, p.b1 = min(p.b0, bs), max(p.b1, be)
+            p.elements.append(e)
+            p.ratios.append(_ratio(e))
+        origin_b = min(p.b0 for p in poses.values())
+        origin = min(e.start_s for e in els)
+        common = origin - origin_b  # a whole-action shift (zero under the MPI contract)
+        xs, ys, slope = [origin_b], [origin_b], 1.0
+        moved = 0
+        scales: list[float] = []
+        for (cycle, rep, pose), p in sorted(poses.items(), key=lambda kv: (kv[1].b0, kv[1].b1,
+                                                                             kv[0])):
+            s_k = _mean(p.ratios)
+            scales.append(s_k)
+            if p.b0 > xs[-1]:  # a gap between base poses: the previous pose's scale
+                ys.append(ys[-1] + (p.b0 - xs[-1]) * slope)
+                xs.append(p.b0)
+            w0 = _interp(xs, ys, p.b0)
+            slope = s_k
+            if p.b1 > xs[-1]:
+                ys.append(ys[-1] + (p.b1 - xs[-1]) * s_k)
+                xs.append(p.b1)
+            for e in p.elements:
+                if e.tags.get("local_scale", True) is False:
+                    continue
+                new = common + w0 + (e.start_s - common - p.b0) * s_k
+                if abs(new - e.start_s) > _TINY:
+                    self.note(e, "start_s", "ScaleLocal",
+                              f"{new - e.start_s:+.3f} s: local scale x{s_k:.3f} of pose "
+                              f"(cycle {cycle}, rep {rep}, pose {pose}) about the action "
+                              f"origin {origin:.3f} s")
+                    e.start_s = new
+                    moved += 1
+        if moved:
+            self.steps.append(
+                f"ScaleLocal {self.aname(aid)}: {len(poses)} pose occurrence(s), scale "
+                f"x{min(scales):.3f}..x{max(scales):.3f} about {origin:.3f} s, "
+                f"moved {moved} start(s)"
+            )
+
+    def apply_link(self, ln: SyncLink) -> None:
+        base, tgt = self.elements(ln.base), self.elements(ln.target)
+        if not base or not tgt:
+            empty = ln.base if not base else ln.target
+            self.warn(f"ScaleLocal: {ln.kind} link {self.aname(ln.base)} -> "
+                      f"{self.aname(ln.target)} skipped: {self.aname(empty)} has no elements "
+                      f"on robot {self.brep.skeleton.robot}")
+            return
+        if ln.kind == "start":
+            desired = self.first_start(ln.base) + ln.offset_s
+            current = self.first_start(ln.target)
+            what = "starts"
+        elif ln.kind == "end":
+            desired = self.last_end(ln.base) + ln.offset_s
+            current = self.last_end(ln.target)
+            what = "ends"
+        else:
+            scale = _mean([_ratio(e) for e in base])
+            original = self.first_start0[ln.target] - self.first_start0[ln.base]
+            desired = self.first_start(ln.base) + original * scale + ln.offset_s
+            current = self.first_start(ln.target)
+            what = f"keeps its offset {original:.3f} s x{scale:.3f} from the start of"
+        delta = desired - current
+        text = (f"{ln.kind} link: {self.aname(ln.target)} {what} {self.aname(ln.base)} "
+                f"{ln.offset_s:+.3f} s")
+        if abs(delta) > _TINY:
+            for e in tgt:
+                e.start_s += delta
+                self.note(e, "start_s", "ScaleLocal", f"{delta:+.3f} s: {text}")
+        self.steps.append(f"ScaleLocal {text}: moved {delta:+.3f} s")
+
+    # ----- StretchTimeline (8.1.4, 8.2.2) ------------------------------------------
+    def stretch(self) -> None:
+        elements = list(self.brep.all_elements(include_spacers=True))
+        moved: dict[int, _Moved] = {}
+        for _ in range(_POSE_RULE_PASSES):
+            if not self.stretch_pass(elements, moved, pose_rule=True):
+                break
+        else:
+            self.stretch_pass(elements, moved, pose_rule=False)  # always completes
+        for m in moved.values():
+            self.note(m.element, "start_s", "StretchTimeline", m.params())
+
+    def stretch_pass(self, elements: list[TransitionElement], moved: dict[int, _Moved], *,
+                     pose_rule: bool) -> bool:
+        """One forward scan; returns whether it moved already-scanned elements (the pose
+        rule), in which case another scan must check their new neighbourhoods."""
+        big = len(self.order) + 1
+        rank = self.rank
+
+        def key(e: TransitionElement) -> tuple[float, int, int, int, int, float, str]:
+            r = -1 if e.action_id < 0 else rank.get(e.action_id, big)
+            lb = e.label
+            return (e.start_s, r, lb.cycle, lb.rep, lb.pose, e.end_s, e.track)
+
+        def record(e: TransitionElement, amount: float, reason: str) -> None:
+            m = moved.get(id(e))
+            if m is None:
+                m = moved[id(e)] = _Moved(e)
+            m.add(amount, reason)
+
+        delta = 0.0
+        last_reason = ""
+        n_events = 0
+        retro = False
+        widest: dict[str, TransitionElement] = {}  # per track: scanned element ending last
+        real_last: TransitionElement | None = None
+        spacer_last: TransitionElement | None = None
+        scanned_pose: dict[_PoseKey, list[TransitionElement]] = {}
+        for e in sorted(elements, key=key):
+            if delta:
+                e.start_s += delta
+                record(e, delta, f"after {n_events} earlier overlap(s), last {last_reason}")
+            is_spacer = e.track == SPACER_TRACK
+            blocker = widest.get(e.track)
+            if self.spacers_push:
+                other = real_last if is_spacer else spacer_last
+                if other is not None and (blocker is None or other.end_s > blocker.end_s):
+                    blocker = other
+            if blocker is not None:
+                ov = blocker.end_s - e.start_s
+                if ov > EPS:
+                    where = blocker.track if blocker.track == e.track else "the timeline"
+                    reason = f"overlap with {blocker.label} on {where}"
+                    self.steps.append(
+                        f"StretchTimeline: {ov:.3f} s overlap on {where}: "
+                        f"{blocker.label} of {self.aname(blocker.action_id)} ends "
+                        f"{blocker.end_s:.3f} s, {e.label} of {self.aname(e.action_id)} starts "
+                        f"{e.start_s:.3f} s; moved its pose and everything after +{ov:.3f} s"
+                    )
+                    e.start_s += ov
+                    delta += ov
+                    self.stretch_s += ov
+                    n_events += 1
+                    last_reason = reason
+                    record(e, ov, reason)
+                    if pose_rule and not is_spacer:
+                        for p in scanned_pose.get(_pose_key(e), ()):
+                            p.start_s += ov
+                            record(p, ov, f"pose moves with {e.label}: {reason}")
+                            retro = True
+                            if p.end_s > widest[p.track].end_s:
+                                widest[p.track] = p
+                            if real_last is None or p.end_s > real_last.end_s:
+                                real_last = p
+            w = widest.get(e.track)
+            if w is None or e.end_s > w.end_s:
+                widest[e.track] = e
+            if is_spacer:
+                if spacer_last is None or e.end_s > spacer_last.end_s:
+                    spacer_last = e
+            else:
+                if real_last is None or e.end_s > real_last.end_s:
+                    real_last = e
+                scanned_pose.setdefault(_pose_key(e), []).append(e)
+        return retro
+
+    # ----- ContractTimeline (8.1.4, 8.2.2) -----------------------------------------
+    def contract(self) -> None:
+        elements = sorted(self.brep.all_elements(include_spacers=True), key=_order_key)
+        covered = 0.0
+        removed = 0.0
+        n_gaps = 0
+        last_gap = ""
+        for e in elements:
+            s, end = e.start_s, e.end_s
+            if s > covered + EPS:
+                gap = s - covered
+                removed += gap
+                n_gaps += 1
+                last_gap = f"[{covered:.3f}, {s:.3f}]"
+                self.steps.append(f"ContractTimeline: closed the uncovered gap {last_gap} s "
+                                  f"({gap:.3f} s) before {e.label} of {self.aname(e.action_id)}")
+            covered = max(covered, end)
+            if removed:
+                e.start_s = s - removed
+                self.note(e, "start_s", "ContractTimeline",
+                          f"{-removed:+.3f} s: closed {n_gaps} gap(s) before, last {last_gap}")
+        self.contraction_s += removed
+
+    # ----- SynchWithTimeline (8.1.3, 8.2.2) ----------------------------------------
+    def edge_time(self, sy: TimeSync) -> float:
+        return (self.first_start(sy.action_id) if sy.edge == "start"
+                else self.last_end(sy.action_id))
+
+    def shift_clash(self, cs: float, delta: float
+                    ) -> tuple[str, TransitionElement, TransitionElement] | None:
+        """The first overlap shifting every element starting at/after ``cs`` by ``delta``
+        (< 0) would make on a DOF/signal track: (track, held element, moved element)."""
+        for name, tr in self.brep.tracks.items():
+            held: TransitionElement | None = None
+            first: TransitionElement | None = None
+            for e in tr:
+                if e.start_s >= cs - _TINY:
+                    if first is None or e.start_s < first.start_s:
+                        first = e
+                elif held is None or e.end_s > held.end_s:
+                    held = e
+            if held is not None and first is not None and first.start_s + delta < held.end_s - EPS:
+                return name, held, first
+        return None
+
+    def synch_all(self, syncs: Sequence[TimeSync]) -> None:
+        _sort_tracks(self.brep)
+        anchor = 0.0
+        done: list[TimeSync] = []
+        for sy in sorted(syncs, key=lambda s: s.time_s):
+            name = self.aname(sy.action_id)
+            cs = self.first_start(sy.action_id)
+            current = self.edge_time(sy)
+            delta = sy.time_s - current
+            ds = cs + delta
+            what = f"{name} {sy.edge} -> {sy.time_s:.3f} s (option {sy.option})"
+            head = f"SynchWithTimeline: {what}"
+            if abs(delta) <= EPS:
+                self.steps.append(f"{head}: already there")
+            else:
+                warp = sy.option == 3
+                if delta < 0 and sy.option != 3:
+                    clash = self.shift_clash(cs, delta)
+                    if clash is not None:
+                        if sy.option == 1:
+                            track, held, mv = clash
+                            raise PlanError(
+                                f"time sync option 1 (do not scale): moving {name} {sy.edge} "
+                                f"from {current:.3f} s to {sy.time_s:.3f} s would make {mv.label}"
+                                f" of {self.aname(mv.action_id)} start at "
+                                f"{mv.start_s + delta:.3f} s on {track}, inside {held.label} of "
+                                f"{self.aname(held.action_id)} [{held.start_s:.3f}, "
+                                f"{held.end_s:.3f}] s; use option 2 or 3 to scale instead"
+                            )
+                        warp = True
+                if warp and (cs - anchor <= EPS or ds < anchor - EPS):
+                    if delta < 0:
+                        raise PlanError(
+                            f"time sync option {sy.option}: {name} would have to start at "
+                            f"{ds:.3f} s to {sy.edge} at {sy.time_s:.3f} s, but the timeline "
+                            f"before it from {anchor:.3f} s (the previous synchronisation point)"
+                            f" to {cs:.3f} s cannot be scaled to fit"
+                        )
+                    warp = False
+                    self.steps.append(f"{head}: nothing between {anchor:.3f} s and "
+                                      f"{cs:.3f} s to scale, a gap is left")
+                if warp:
+                    self.warp(anchor, cs, delta, what)
+                else:
+                    self.shift(cs, delta, what)
+            for prev in done:
+                t = self.edge_time(prev)
+                if abs(t - prev.time_s) > _SYNC_TOL:
+                    raise PlanError(
+                        f"time syncs conflict: placing {name} {sy.edge} at {sy.time_s:.3f} s "
+                        f"moves {self.aname(prev.action_id)} {prev.edge} from its "
+                        f"synchronisation point {prev.time_s:.3f} s to {t:.3f} s (it lies at or "
+                        f"after the start of {name}); synchronise them in time order or link them"
+                    )
+            done.append(sy)
+            anchor = sy.time_s
+
+    def shift(self, cs: float, delta: float, what: str) -> None:
+        n = 0
+        for e in self.brep.all_elements(include_spacers=True):
+            if e.start_s >= cs - _TINY:
+                e.start_s += delta
+                self.note(e, "start_s", "SynchWithTimeline", f"{delta:+.3f} s: {what}")
+                n += 1
+        gap = " (leaves a gap)" if delta > 0 else ""
+        self.steps.append(f"SynchWithTimeline: {what}: shifted {n} element(s) from "
+                          f"{cs:.3f} s by {delta:+.3f} s{gap}")
+
+    def warp(self, anchor: float, cs: float, delta: float, what: str) -> None:
+        f = (cs + delta - anchor) / (cs - anchor)
+
+        def t_map(t: float) -> float:
+            if t <= anchor:
+                return t
+            if t < cs:
+                return anchor + (t - anchor) * f
+            return t + delta
+
+        why = f"{what}: segment [{anchor:.3f}, {cs:.3f}) s scaled x{f:.3f}"
+        n = 0
+        for e in self.brep.all_elements(include_spacers=True):
+            s0, d0, h0 = e.start_s, e.duration_s, e.hold_s
+            if e.end_s <= anchor:
+                continue
+            if s0 >= cs - _TINY:
+                e.start_s = s0 + delta
+            elif s0 >= anchor and e.end_s <= cs:
+                e.start_s, e.duration_s, e.hold_s = t_map(s0), d0 * f, h0 * f
+            else:  # straddles a segment edge: map its start, transition end and end
+                ns, nm, ne = t_map(s0), t_map(s0 + d0), t_map(e.end_s)
+                e.start_s, e.duration_s, e.hold_s = ns, max(0.0, nm - ns), max(0.0, ne - nm)
+            n += 1
+            if abs(e.start_s - s0) > _TINY:
+                self.note(e, "start_s", "SynchWithTimeline", f"{e.start_s - s0:+.3f} s: {why}")
+            if abs(e.duration_s - d0) > _TINY:
+                self.note(e, "duration_s", "SynchWithTimeline",
+                          f"x{e.duration_s / d0 if d0 else 0.0:.3f}: {why}")
+            if abs(e.hold_s - h0) > _TINY:
+                self.note(e, "hold_s", "SynchWithTimeline",
+                          f"x{e.hold_s / h0 if h0 else 0.0:.3f}: {why}")
+        self.steps.append(f"SynchWithTimeline: {what}: scaled [{anchor:.3f}, {cs:.3f}) s "
+                          f"x{f:.3f} and shifted what follows {delta:+.3f} s ({n} element(s))")
+
+
+def plan_time(
+    brep: BRep,
+    instances: Iterable[ActionInstance],
+    links: Sequence[SyncLink] = (),
+    syncs: Sequence[TimeSync] = (),
+    *,
+    stretch: bool = True,
+    contract: bool = True,
+    spacers_push: bool = True,
+) -> TimeReport:
+    """Run the time planner of Table 8.1 on ``brep`` in place.
+
+    ScaleLocal for each action in script order (recursing on link targets), then
+    StretchTimeline, ContractTimeline (each can be switched off) and SynchWithTimeline.
+    ``spacers_push``: a spacer conflicts with elements of every track, so a lengthened
+    spacer pushes what follows and a lengthened action pushes past a kept gap (see
+    docs/timing.md); False restricts overlaps to elements of the same track.
+
+    Raises PlanError (leaving the BRep untouched) for unknown actions, link cycles, an
+    action targeted by two links, conflicting syncs, or an option-1 sync that overlaps.
+    """
+    snap = _Snapshot.take(brep)
+    try:
+        planner = _Planner(brep, list(instances), spacers_push)
+        planner.check_syncs(syncs)
+        planner.scale_local_all(links)
+        if stretch:
+            planner.stretch()
+        if contract:
+            planner.contract()
+        if syncs:
+            planner.synch_all(syncs)
+    except PlanError:
+        snap.restore(brep)
+        raise
+    _sort_tracks(brep)
+    return TimeReport(steps=tuple(planner.steps), stretch_s=planner.stretch_s,
+                      contraction_s=planner.contraction_s)

@@ -1,0 +1,285 @@
+"""A robot's MuJoCo model joined to its robot config (the rehearsal body of thesis 7.5, 7.7).
+
+The thesis previews motion on a simulated character before it is performed: kinematically
+(7.5) and dynamically under the antagonistic controller (7.7). For that the simulator needs
+the robot's MJCF model and, for every DOF of the :class:`~aer_robot.skeleton.Skeleton`, where
+that DOF lives in MuJoCo's state vectors.
+
+:func:`load_robot_model` reads a robot config (``configs/robots/NAME.toml``), compiles the MJCF
+it names (``mjcf = "NAME.xml"``, found in this package's ``models`` directory), checks that the
+two describe the same joints, and returns a :class:`RobotModel` whose index arrays map the
+TOML's joint order to ``qpos`` / ``qvel`` addresses and to the per-joint motors.
+
+Joint limits have one source of truth, the TOML: the MJCF joints carry no ``range`` (a model
+that has one is rejected), and :func:`apply_joint_limits` writes the TOML limits into the
+compiled model (``m.jnt_range``, ``m.jnt_limited``). Code that recompiles a model (for
+instance after adding actuators through ``mujoco.MjSpec``) calls it again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+from typing import Any, Final
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from aer_robot.errors import InputError, SkeletonError, SourceLocation, did_you_mean
+from aer_robot.skeleton import Skeleton, find_robot_config, load_skeleton, load_toml, locate
+
+IndexArray = NDArray[np.intp]
+
+_JOINT_KIND: Final[Mapping[int, str]] = {
+    int(mujoco.mjtJoint.mjJNT_FREE): "free",
+    int(mujoco.mjtJoint.mjJNT_BALL): "ball",
+    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
+    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
+}
+
+
+def _frozen(values: ArrayLike) -> IndexArray:
+    arr = np.array(values, dtype=np.intp)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """A compiled MuJoCo model of one robot with the TOML's joint order mapped into it.
+
+    All index arrays have shape ``(n_joints,)`` and are in TOML (= Skeleton DOF) order:
+    ``joint_ids[i]`` is the MuJoCo joint id of DOF ``i``, ``qpos_adr[i]`` its address in
+    ``MjData.qpos`` (rad), ``dof_adr[i]`` its address in the dof vectors ``qvel`` (rad/s),
+    ``qacc`` and ``qfrc_applied`` (N.m). ``actuator_ids[i]`` is the motor named after the joint
+    (``MjData.ctrl`` index, N.m), or ``actuator_ids`` is None when the MJCF has no such motors.
+    ``root_joint_id`` is the free joint of a floating base, -1 for a fixed base. The TOML
+    limits are already applied to ``model``.
+    """
+
+    name: str
+    model: Any  # mujoco.MjModel (the bindings ship no type stubs)
+    skeleton: Skeleton
+    joint_names: tuple[str, ...]
+    joint_ids: IndexArray
+    qpos_adr: IndexArray
+    dof_adr: IndexArray
+    actuator_ids: IndexArray | None
+    root_joint_id: int
+    config_path: Path
+    mjcf_path: Path
+
+    def __post_init__(self) -> None:
+        n = len(self.joint_names)
+        arrays = {"joint_ids": self.joint_ids, "qpos_adr": self.qpos_adr,
+                  "dof_adr": self.dof_adr}
+        if self.actuator_ids is not None:
+            arrays["actuator_ids"] = self.actuator_ids
+        for key, arr in arrays.items():
+            if arr.shape != (n,):
+                raise SkeletonError(
+                    f"RobotModel {self.name}: {key} has shape {arr.shape}, expected ({n},)"
+                )
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def floating_base(self) -> bool:
+        return self.root_joint_id >= 0
+
+    def joint_positions(self, data: Any) -> NDArray[np.float64]:
+        """Joint angles (rad), shape (n_joints,), TOML order, copied out of ``data.qpos``."""
+        return np.asarray(data.qpos[self.qpos_adr], dtype=np.float64)
+
+    def joint_velocities(self, data: Any) -> NDArray[np.float64]:
+        """Joint velocities (rad/s), shape (n_joints,), TOML order, from ``data.qvel``."""
+        return np.asarray(data.qvel[self.dof_adr], dtype=np.float64)
+
+    def set_joint_positions(self, data: Any, angles_rad: ArrayLike) -> None:
+        """Write joint angles (rad, shape (n_joints,), TOML order) into ``data.qpos``."""
+        values = np.asarray(angles_rad, dtype=np.float64)
+        if values.shape != (self.n_joints,):
+            raise SkeletonError(
+                f"robot {self.name}: angles_rad has shape {values.shape}, "
+                f"expected ({self.n_joints},)"
+            )
+        data.qpos[self.qpos_adr] = values
+
+
+def models_dir() -> Traversable:
+    """The directory of the MJCF models shipped in this package (``sim/models``)."""
+    return resources.files("sim") / "models"
+
+
+def apply_joint_limits(
+    model: Any, joint_ids: ArrayLike, lower_rad: ArrayLike, upper_rad: ArrayLike
+) -> None:
+    """Write joint limits into a compiled model: ``jnt_range`` rows and ``jnt_limited`` = 1.
+
+    Args:
+        model: a ``mujoco.MjModel``; edited in place.
+        joint_ids: MuJoCo joint ids, shape (n,).
+        lower_rad, upper_rad: limits in rad, shape (n,) each, lower < upper.
+    """
+    ids = np.asarray(joint_ids, dtype=np.intp)
+    lo = np.asarray(lower_rad, dtype=np.float64)
+    hi = np.asarray(upper_rad, dtype=np.float64)
+    if not ids.shape == lo.shape == hi.shape or ids.ndim != 1:
+        raise SkeletonError(
+            f"apply_joint_limits: joint_ids {ids.shape}, lower_rad {lo.shape} and "
+            f"upper_rad {hi.shape} must be equal 1-D shapes"
+        )
+    if not np.all(lo < hi):
+        bad = [int(j) for j, a, b in zip(ids, lo, hi, strict=True) if not a < b]
+        raise SkeletonError(f"apply_joint_limits: lower_rad not below upper_rad for joints {bad}")
+    model.jnt_range[ids, 0] = lo
+    model.jnt_range[ids, 1] = hi
+    model.jnt_limited[ids] = 1
+
+
+def load_robot_model(robot: str | Path, *, mjcf_dir: Path | None = None) -> RobotModel:
+    """Compile a robot's MJCF and bind it to its robot config.
+
+    Args:
+        robot: a shipped robot name (``"aer_humanoid"``) or a path to a robot TOML.
+        mjcf_dir: where to look for the TOML's ``mjcf`` file; default this package's
+            ``models`` directory (tests point it elsewhere).
+
+    Raises:
+        InputError: the TOML lacks ``[robot] mjcf``, the MJCF file is missing or does not
+            compile, or a TOML joint is missing from the MJCF (located at the TOML line).
+        SkeletonError: the MJCF has hinges the TOML lacks, joints that are not hinges, a
+            free joint that disagrees with ``floating_base``, a joint range of its own, or
+            motors that do not match the joints.
+    """
+    config_path = find_robot_config(str(robot))
+    data, text = load_toml(config_path)
+    skeleton = load_skeleton(str(config_path))
+    robot_table = data["robot"]  # load_skeleton has checked it is a table with a name
+    src = str(config_path)
+
+    mjcf = robot_table.get("mjcf")
+    if not isinstance(mjcf, str) or not mjcf or Path(mjcf).name != mjcf:
+        line, col = locate(text, "mjcf" if "mjcf" in robot_table else "[robot]")
+        raise InputError(SourceLocation(src, line, col), f"mjcf = {mjcf!r}",
+                         'a model file name in sim/models, e.g. mjcf = "aer_humanoid.xml"')
+    floating = robot_table.get("floating_base", False)
+    if not isinstance(floating, bool):
+        line, col = locate(text, "floating_base")
+        raise InputError(SourceLocation(src, line, col), f"floating_base = {floating!r}",
+                         "true or false")
+
+    directory: Traversable = models_dir() if mjcf_dir is None else mjcf_dir
+    ref = directory / mjcf
+    if not ref.is_file():
+        known = sorted(p.name for p in directory.iterdir() if p.name.endswith(".xml"))
+        line, col = locate(text, "mjcf")
+        raise InputError(SourceLocation(src, line, col), f"model file {mjcf!r}",
+                         f"one of the models in {directory}: {known}",
+                         suggestion=did_you_mean(mjcf, known))
+    with resources.as_file(ref) as mjcf_path:
+        try:
+            model = mujoco.MjModel.from_xml_path(str(mjcf_path))
+        except ValueError as exc:
+            raise InputError(SourceLocation(str(mjcf_path)), f"a model MuJoCo rejects ({exc})",
+                             "an MJCF model that compiles") from None
+        path = Path(mjcf_path)
+    return _bind(model, skeleton, text=text, config_path=config_path, mjcf_path=path,
+                 floating_base=floating)
+
+
+def _bind(model: Any, skeleton: Skeleton, *, text: str, config_path: Path, mjcf_path: Path,
+          floating_base: bool) -> RobotModel:
+    mj = mjcf_path.name
+    hinges: dict[str, int] = {}
+    free: list[int] = []
+    for jid in range(model.njnt):
+        name = model.joint(jid).name
+        kind = _JOINT_KIND.get(int(model.jnt_type[jid]), "unknown")
+        if kind == "free":
+            free.append(jid)
+        elif kind == "hinge":
+            hinges[name] = jid
+        else:
+            raise SkeletonError(
+                f"{mjcf_path}: joint {name!r} is a {kind} joint; a robot joint is a hinge "
+                "driven by one servo"
+            )
+    if floating_base and len(free) != 1:
+        raise SkeletonError(
+            f"{config_path} says floating_base = true, but {mj} has {len(free)} free joints "
+            "(expected one, on the root body)"
+        )
+    if not floating_base and free:
+        raise SkeletonError(
+            f"{config_path} says floating_base = false, but {mj} has a free joint "
+            f"{model.joint(free[0]).name!r}"
+        )
+
+    missing = [n for n in skeleton.dof_names if n not in hinges]
+    if missing:
+        line, col = locate(text, f'name = "{missing[0]}"')
+        raise InputError(
+            SourceLocation(str(config_path), line, col),
+            f"joint(s) {missing} that the model {mj} lacks",
+            f"hinge joints of {mj} (it has {len(hinges)})",
+            suggestion=did_you_mean(missing[0], hinges),
+        )
+    extra = [n for n in hinges if n not in skeleton.dof_index_map]
+    if extra:
+        raise SkeletonError(
+            f"{mjcf_path}: hinge joint(s) {extra} have no [[joint]] entry in {config_path}; "
+            "every model joint needs one (its limits and servo are declared there)"
+        )
+
+    names = skeleton.dof_names
+    joint_ids = _frozen([hinges[n] for n in names])
+    preset = [n for n, j in zip(names, joint_ids, strict=True) if model.jnt_limited[j]]
+    if preset:
+        raise SkeletonError(
+            f"{mjcf_path}: joint(s) {preset} carry a range in the MJCF; joint limits live only "
+            f"in the robot TOML ({config_path}), remove the MJCF range"
+        )
+    apply_joint_limits(model, joint_ids, skeleton.lower_rad, skeleton.upper_rad)
+
+    return RobotModel(
+        name=skeleton.robot,
+        model=model,
+        skeleton=skeleton,
+        joint_names=names,
+        joint_ids=joint_ids,
+        qpos_adr=_frozen(model.jnt_qposadr[joint_ids]),
+        dof_adr=_frozen(model.jnt_dofadr[joint_ids]),
+        actuator_ids=_joint_motors(model, names, joint_ids, mjcf_path),
+        root_joint_id=free[0] if free else -1,
+        config_path=config_path,
+        mjcf_path=mjcf_path,
+    )
+
+
+def _joint_motors(model: Any, names: tuple[str, ...], joint_ids: IndexArray,
+                  mjcf_path: Path) -> IndexArray | None:
+    """Ids of the actuators named after the joints (TOML order), None when there are none."""
+    ids = [int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n)) for n in names]
+    if all(i < 0 for i in ids):
+        return None
+    lacking = [n for n, i in zip(names, ids, strict=True) if i < 0]
+    if lacking:
+        raise SkeletonError(
+            f"{mjcf_path}: joints {lacking} have no actuator named after them, while others "
+            "do; give every joint its motor or none"
+        )
+    for n, a, j in zip(names, ids, joint_ids, strict=True):
+        if (int(model.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT)
+                or int(model.actuator_trnid[a, 0]) != int(j)):
+            raise SkeletonError(f"{mjcf_path}: actuator {n!r} does not drive joint {n!r}")
+    return _frozen(ids)
+
+
+__all__ = ["RobotModel", "apply_joint_limits", "load_robot_model", "models_dir"]
