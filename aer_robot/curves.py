@@ -136,13 +136,15 @@ def solve_u(t_norm: ArrayLike, t_r0: ArrayLike, t_r1: ArrayLike) -> FloatArray:
         disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
         shift = -bn / 3.0
         roots = np.full((3, ac.size), np.nan)
-        one = disc > 0
+        flat = np.abs(p) < 1e-12  # x^3 + q = 0: a (near) triple root
+        roots[0, flat] = np.cbrt(-q[flat]) + shift[flat]
+        one = ~flat & (disc > 0)
         if np.any(one):
             sd = np.sqrt(disc[one])
             roots[0, one] = np.cbrt(-q[one] / 2.0 + sd) + np.cbrt(-q[one] / 2.0 - sd) + shift[one]
-        three = ~one
+        three = ~flat & ~one
         if np.any(three):
-            p3 = np.minimum(p[three], -1e-300)
+            p3 = p[three]
             m = 2.0 * np.sqrt(-p3 / 3.0)
             arg = np.clip(3.0 * q[three] / (p3 * m), -1.0, 1.0)
             theta = np.arccos(arg) / 3.0
@@ -156,7 +158,8 @@ def solve_u(t_norm: ArrayLike, t_r0: ArrayLike, t_r1: ArrayLike) -> FloatArray:
         df = (3.0 * a * u + 2.0 * b) * u + c
         step = np.where(np.abs(df) > 1e-12, f / np.where(df == 0, 1, df), 0.0)
         u = np.clip(u - step, 0.0, 1.0)
-    return u
+    # the ends are exact whatever the conditioning of the cubic there
+    return np.where(t >= 1.0, 1.0, np.where(t <= 0.0, 0.0, u))
 
 
 def _pick_in_unit(roots: FloatArray) -> FloatArray:

@@ -158,6 +158,10 @@ class Planner:
             for att in atts:
                 self._attach(ctx, att)
 
+        # Composites expand into their low-level properties first (7.4.2).
+        for root in ctx.roots:
+            for node in root.walk():
+                _expand_composites(node)
         # Push down to each property's minimum level.
         for root in ctx.roots:
             _push_down(root)
@@ -208,11 +212,7 @@ class Planner:
             if not pattern.matches_action(root.label.action):
                 continue
             for node in _nodes_at(root, pattern):
-                if prop.category is Category.COMPOSITE:
-                    expand = getattr(prop, "expand")
-                    node.attached.extend(expand())
-                else:
-                    node.attached.append(prop)
+                node.attached.append(prop)
 
     @staticmethod
     def _report_missing(ctx: PlanContext, entry: ScriptEntry) -> None:
@@ -225,6 +225,7 @@ class Planner:
     # ----- M2 ------------------------------------------------------------------------
     def _shape_solver(self, ctx: PlanContext) -> None:
         previous: dict[str, float] = {}
+        unsolved: dict[str, int] = {}
         for root in ctx.roots:
             for pose in root.at_level(Level.POSE):
                 ancestors = [a for a in (pose.parent, pose.parent.parent if pose.parent else None)
@@ -239,9 +240,10 @@ class Planner:
                     continue
                 merged = tuple(_merge_by_type(props))
                 if ctx.solver is None:
-                    names = sorted({p.name for p in merged})
-                    ctx.warn(f"no body shape solver is plugged in: {', '.join(names)} on "
-                             f"{pose.label} not applied")
+                    for p in merged:
+                        for src in p.sources or [p]:
+                            key = f"{src.name} ({src.origin.channel_name})"
+                            unsolved[key] = unsolved.get(key, 0) + 1
                     continue
                 signals = _merged_signal_values(pose, ctx.skeleton)
                 req = ShapeRequest(ctx.skeleton, pose.label, merged, signals, dict(previous),
@@ -264,6 +266,9 @@ class Planner:
                         if p.min_level == Level.DOF and p not in node.attached:
                             node.attached.append(p)
                 previous.update(solved)
+        for key, count in unsolved.items():
+            ctx.warn(f"no body shape solver is plugged in: {key} not applied to {count} "
+                     "pose(s)")
 
     # ----- base layout (AddTransitionElement for every DOF entry) ---------------------
     def _layout(self, ctx: PlanContext) -> None:
@@ -350,6 +355,16 @@ def _push_down(node: Node) -> None:
     node.attached = keep
     for c in node.children:
         _push_down(c)
+
+
+def _expand_composites(node: Node) -> None:
+    out: list[Property] = []
+    for p in node.attached:
+        if p.category is Category.COMPOSITE:
+            out.extend(getattr(p, "expand")())
+        else:
+            out.append(p)
+    node.attached = out
 
 
 def _has_category(node: Node, cat: Category) -> bool:

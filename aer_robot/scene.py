@@ -27,7 +27,9 @@ from aer_robot.formats.properties import read_property_lines
 from aer_robot.formats.scene import read_scene
 from aer_robot.labels import LabelPattern, parse_pattern
 from aer_robot.mpi import Attachment, PlanInputs
+from aer_robot.properties.composite import load_composites
 from aer_robot.properties import core as _core  # noqa: F401  (registers properties)
+from aer_robot.properties import default_registry
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
 from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, robots_dir
 
@@ -200,12 +202,22 @@ def load_scene(
     sketches: Sequence[str] = (),
     edits: Sequence[str] = (),
     robot: str | None = None,
-    registry: Registry = REGISTRY,
+    registry: Registry | None = None,
 ) -> PlanInputs:
-    """A scene file (path or shipped name) with extra sketches/edits from the command line."""
+    """A scene file (path or shipped name) with extra sketches/edits from the command line.
+
+    Composites come from ``configs/properties/*.props`` and the scene's ``set properties
+    FILE`` settings."""
     path = find_scene(str(scene))
     node: SceneNode = read_scene(path)
     base = path.parent
+    if registry is None:
+        registry = default_registry()
+        for f in sorted((configs_dir() / "properties").glob("*.props")):
+            load_composites(f, registry)
+    if "properties" in node.settings:
+        tok = node.settings["properties"]
+        load_composites(_relative(base, tok.text, tok.loc), registry)
     robot_name = robot or (node.robot.text if node.robot else DEFAULT_ROBOT)
     skeleton = load_skeleton(robot_name)
     lib = load_action_library([base / t.text for t in node.action_paths], skeleton, registry)
@@ -235,6 +247,13 @@ def load_scene(
     }
     return PlanInputs(skeleton=skeleton, script=script, sketches=sk_atts, edits=ed_atts,
                       world=world, meta=meta)
+
+
+def _relative(base: Path, name: str, loc: SourceLocation) -> Path:
+    p = base / name
+    if not p.is_file():
+        raise InputError(loc, f"no file {name!r}", "a file relative to the scene")
+    return p
 
 
 def _check_track_order(script: Script) -> None:

@@ -129,6 +129,18 @@ def _ratio(e: TransitionElement) -> float:
     return e.span_s / b if b > _TINY else 1.0
 
 
+def _timing(e: TransitionElement) -> tuple[float, float, float]:
+    """(base start, base end, scale) of an element, in one go (the ScaleLocal hot path)."""
+    v = e.tags.get("base_start_s")
+    bs = float(v) if (v.__class__ is float or v.__class__ is int) and math.isfinite(v) \
+        else e.start_s
+    d, h = e.duration_s, e.hold_s
+    bd = d if e.base_duration_s is None else e.base_duration_s
+    bh = h if e.base_hold_s is None else e.base_hold_s
+    b = bd + bh
+    return bs, bs + b, (d + h) / b if b > _TINY else 1.0
+
+
 def _pose_key(e: TransitionElement) -> _PoseKey:
     return (e.action_id, e.label.cycle, e.label.rep, e.label.pose)
 
@@ -183,23 +195,24 @@ class _Pose:
 
 
 @dataclass
-class _Moved:
-    element: TransitionElement
-    total: float = 0.0
-    reasons: list[str] = field(default_factory=list)
-    more: int = 0
+class _Scan:
+    """Flat state of StretchTimeline: elements in tie order with their starts and spans."""
 
-    def add(self, amount: float, reason: str) -> None:
-        self.total += amount
-        if len(self.reasons) < _MAX_REASONS:
-            if reason not in self.reasons:
-                self.reasons.append(reason)
-        else:
-            self.more += 1
+    els: list[TransitionElement]
+    start: list[float]
+    span: list[float]
+    track: list[int]
+    pose: list[int]  # pose occurrence index, -1 for spacers
+    spacer_track: int
+    n_tracks: int
+    n_poses: int
+    total: list[float] = field(default_factory=list)  # accumulated shift per element
+    via: list[str] = field(default_factory=list)  # latest "moved with the timeline" reason
+    own: dict[int, list[str]] = field(default_factory=dict)  # overlap / pose-mate reasons
 
-    def params(self) -> str:
-        text = f"{self.total:+.3f} s: " + "; ".join(self.reasons)
-        return text + (f" (+{self.more} more)" if self.more else "")
+    def __post_init__(self) -> None:
+        self.total = [0.0] * len(self.els)
+        self.via = [""] * len(self.els)
 
 
 @dataclass
@@ -372,18 +385,23 @@ class _Planner:
         els = self.elements(aid)
         if not els:
             return
+        rows = [_timing(e) for e in els]
+        if all(abs(r - 1.0) <= _TINY for _, _, r in rows):
+            return  # unscaled: the local scale is the identity
         poses: dict[tuple[int, int, int], _Pose] = {}
-        for e in els:
-            bs = _base_start(e)
-            be = bs + _base_span(e)
-            key = (e.label.cycle, e.label.rep, e.label.pose)
+        for e, (bs, be, r) in zip(els, rows, strict=True):
+            lb = e.label
+            key = (lb.cycle, lb.rep, lb.pose)
             p = poses.get(key)
             if p is None:
                 p = poses[key] = _Pose(bs, be)
             else:
-                p.b0, p.b1 = min(p.b0, bs), max(p.b1, be)
+                if bs < p.b0:
+                    p.b0 = bs
+                if be > p.b1:
+                    p.b1 = be
             p.elements.append(e)
-            p.ratios.append(_ratio(e))
+            p.ratios.append(r)
         origin_b = min(p.b0 for p in poses.values())
         origin = min(e.start_s for e in els)
         common = origin - origin_b  # a whole-action shift (zero under the MPI contract)
@@ -402,15 +420,17 @@ class _Planner:
             if p.b1 > xs[-1]:
                 ys.append(ys[-1] + (p.b1 - xs[-1]) * s_k)
                 xs.append(p.b1)
+            why = ""
             for e in p.elements:
                 if e.tags.get("local_scale", True) is False:
                     continue
                 new = common + w0 + (e.start_s - common - p.b0) * s_k
                 if abs(new - e.start_s) > _TINY:
-                    self.note(e, "start_s", "ScaleLocal",
-                              f"{new - e.start_s:+.3f} s: local scale x{s_k:.3f} of pose "
-                              f"(cycle {cycle}, rep {rep}, pose {pose}) about the action "
-                              f"origin {origin:.3f} s")
+                    if not why:
+                        why = (f" s: local scale x{s_k:.3f} of pose (cycle {cycle}, rep {rep}, "
+                               f"pose {pose}) about the action origin {origin:.3f} s")
+                    e.note("start_s", Provenance(PROPERTY, CHANNEL, "ScaleLocal",
+                                                 f"{new - e.start_s:+.3f}{why}"))
                     e.start_s = new
                     moved += 1
         if moved:
@@ -453,88 +473,150 @@ class _Planner:
 
     # ----- StretchTimeline (8.1.4, 8.2.2) ------------------------------------------
     def stretch(self) -> None:
-        elements = list(self.brep.all_elements(include_spacers=True))
-        moved: dict[int, _Moved] = {}
-        for _ in range(_POSE_RULE_PASSES):
-            if not self.stretch_pass(elements, moved, pose_rule=True):
-                break
-        else:
-            self.stretch_pass(elements, moved, pose_rule=False)  # always completes
-        for m in moved.values():
-            self.note(m.element, "start_s", "StretchTimeline", m.params())
+        """Hold the earlier element of each overlap and move the later element's pose
+        occurrence and everything scanned after it forward by the overlap (8.1.4).
 
-    def stretch_pass(self, elements: list[TransitionElement], moved: dict[int, _Moved], *,
-                     pose_rule: bool) -> bool:
-        """One forward scan; returns whether it moved already-scanned elements (the pose
-        rule), in which case another scan must check their new neighbourhoods."""
+        Works on flat arrays: a scan sorts once and carries the accumulated shift lazily
+        (O(n log n) per scan). Moving the scanned part of a pose can create overlaps behind
+        the scan, so scans repeat while that happens; after ``_POSE_RULE_PASSES`` a final scan
+        without the pose rule (which always completes in one scan) guarantees termination.
+        """
         big = len(self.order) + 1
         rank = self.rank
 
-        def key(e: TransitionElement) -> tuple[float, int, int, int, int, float, str]:
-            r = -1 if e.action_id < 0 else rank.get(e.action_id, big)
+        def tie(e: TransitionElement) -> tuple[int, int, int, int, str]:
             lb = e.label
-            return (e.start_s, r, lb.cycle, lb.rep, lb.pose, e.end_s, e.track)
+            r = -1 if e.action_id < 0 else rank.get(e.action_id, big)
+            return (r, lb.cycle, lb.rep, lb.pose, e.track)
 
-        def record(e: TransitionElement, amount: float, reason: str) -> None:
-            m = moved.get(id(e))
-            if m is None:
-                m = moved[id(e)] = _Moved(e)
-            m.add(amount, reason)
+        els = sorted(self.brep.all_elements(include_spacers=True), key=tie)
+        if not els:
+            return
+        track_ids: dict[str, int] = {}
+        pose_ids: dict[_PoseKey, int] = {}
+        st = _Scan(
+            els=els,
+            start=[e.start_s for e in els],
+            span=[e.duration_s + e.hold_s for e in els],
+            track=[track_ids.setdefault(e.track, len(track_ids)) for e in els],
+            pose=[-1 if e.track == SPACER_TRACK else pose_ids.setdefault(_pose_key(e),
+                                                                         len(pose_ids))
+                  for e in els],
+            spacer_track=track_ids.get(SPACER_TRACK, -1),
+            n_tracks=len(track_ids), n_poses=len(pose_ids),
+        )
+        for _ in range(_POSE_RULE_PASSES):
+            if not self.stretch_pass(st, pose_rule=True):
+                break
+        else:
+            self.stretch_pass(st, pose_rule=False)  # always completes
+        for i, e in enumerate(els):
+            total = st.total[i]
+            if abs(total) <= _TINY:
+                continue
+            e.start_s = st.start[i]
+            reasons = list(st.own.get(i, ()))
+            via = st.via[i]
+            if via:
+                reasons.append(via)
+            more = len(reasons) - _MAX_REASONS
+            text = f"{total:+.3f} s: " + "; ".join(reasons[:_MAX_REASONS])
+            self.note(e, "start_s", "StretchTimeline",
+                      text + (f" (+{more} more)" if more > 0 else ""))
 
+    def stretch_pass(self, st: _Scan, *, pose_rule: bool) -> bool:
+        """One forward scan; returns whether it moved already-scanned elements (the pose
+        rule), in which case another scan must check their new neighbourhoods."""
+        start, span, trk, pose, els = st.start, st.span, st.track, st.pose, st.els
+        total, via, own = st.total, st.via, st.own
+        sp_track = st.spacer_track
+        push = self.spacers_push
+        inf = -math.inf
+        widest_end = [inf] * st.n_tracks  # per track: the latest end scanned and whose
+        widest_who = [-1] * st.n_tracks
+        real_end, real_who, sp_end, sp_who = inf, -1, inf, -1
+        scanned: list[list[int]] = [[] for _ in range(st.n_poses)]
+        # To tell whether moving an already-scanned pose mate can overlap something scanned
+        # after it: per track the final starts in scan order, and the same for spacers.
+        track_starts: list[list[float]] = [[] for _ in range(st.n_tracks)]
+        pos_in_track = [0] * len(els)
+        seq_of = [0] * len(els)
+        sp_seq: list[int] = []
+        sp_starts: list[float] = []
         delta = 0.0
-        last_reason = ""
+        ev_reason = ""
         n_events = 0
         retro = False
-        widest: dict[str, TransitionElement] = {}  # per track: scanned element ending last
-        real_last: TransitionElement | None = None
-        spacer_last: TransitionElement | None = None
-        scanned_pose: dict[_PoseKey, list[TransitionElement]] = {}
-        for e in sorted(elements, key=key):
+        # range(n) is in tie order and sorted() is stable: scan order is (start, tie).
+        for seq, i in enumerate(sorted(range(len(els)), key=start.__getitem__)):
             if delta:
-                e.start_s += delta
-                record(e, delta, f"after {n_events} earlier overlap(s), last {last_reason}")
-            is_spacer = e.track == SPACER_TRACK
-            blocker = widest.get(e.track)
-            if self.spacers_push:
-                other = real_last if is_spacer else spacer_last
-                if other is not None and (blocker is None or other.end_s > blocker.end_s):
-                    blocker = other
-            if blocker is not None:
-                ov = blocker.end_s - e.start_s
-                if ov > EPS:
-                    where = blocker.track if blocker.track == e.track else "the timeline"
-                    reason = f"overlap with {blocker.label} on {where}"
-                    self.steps.append(
-                        f"StretchTimeline: {ov:.3f} s overlap on {where}: "
-                        f"{blocker.label} of {self.aname(blocker.action_id)} ends "
-                        f"{blocker.end_s:.3f} s, {e.label} of {self.aname(e.action_id)} starts "
-                        f"{e.start_s:.3f} s; moved its pose and everything after +{ov:.3f} s"
-                    )
-                    e.start_s += ov
-                    delta += ov
-                    self.stretch_s += ov
-                    n_events += 1
-                    last_reason = reason
-                    record(e, ov, reason)
-                    if pose_rule and not is_spacer:
-                        for p in scanned_pose.get(_pose_key(e), ()):
-                            p.start_s += ov
-                            record(p, ov, f"pose moves with {e.label}: {reason}")
+                start[i] += delta
+                total[i] += delta
+                via[i] = ev_reason
+            t = trk[i]
+            s = start[i]
+            be, bw = widest_end[t], widest_who[t]
+            if push:
+                if t == sp_track:
+                    if real_end > be:
+                        be, bw = real_end, real_who
+                elif sp_end > be:
+                    be, bw = sp_end, sp_who
+            ov = be - s
+            if ov > EPS:
+                held, e = els[bw], els[i]
+                where = held.track if trk[bw] == t else "the timeline"
+                reason = f"overlap with {held.label} on {where}"
+                self.steps.append(
+                    f"StretchTimeline: {ov:.3f} s overlap on {where}: {held.label} of "
+                    f"{self.aname(held.action_id)} ends {be:.3f} s, {e.label} of "
+                    f"{self.aname(e.action_id)} starts {s:.3f} s; moved its pose and "
+                    f"everything after +{ov:.3f} s"
+                )
+                start[i] = s = s + ov
+                total[i] += ov
+                own.setdefault(i, []).append(reason)
+                delta += ov
+                self.stretch_s += ov
+                n_events += 1
+                ev_reason = f"after {n_events} earlier overlap(s), last {reason}"
+                pid = pose[i]
+                if pose_rule and pid >= 0 and scanned[pid]:
+                    mate_reason = f"pose moves with {e.label}: {reason}"
+                    for p in scanned[pid]:
+                        start[p] += ov
+                        total[p] += ov
+                        own.setdefault(p, []).append(mate_reason)
+                        pe = start[p] + span[p]
+                        tp = trk[p]
+                        if pe > widest_end[tp]:
+                            widest_end[tp], widest_who[tp] = pe, p
+                        if pe > real_end:
+                            real_end, real_who = pe, p
+                        later = track_starts[tp]
+                        k = pos_in_track[p] + 1
+                        if k < len(later) and pe > later[k] + EPS:
                             retro = True
-                            if p.end_s > widest[p.track].end_s:
-                                widest[p.track] = p
-                            if real_last is None or p.end_s > real_last.end_s:
-                                real_last = p
-            w = widest.get(e.track)
-            if w is None or e.end_s > w.end_s:
-                widest[e.track] = e
-            if is_spacer:
-                if spacer_last is None or e.end_s > spacer_last.end_s:
-                    spacer_last = e
+                        if push:
+                            j = bisect.bisect_right(sp_seq, seq_of[p])
+                            if j < len(sp_seq) and pe > sp_starts[j] + EPS:
+                                retro = True
+            end = s + span[i]
+            if end > widest_end[t]:
+                widest_end[t], widest_who[t] = end, i
+            pos_in_track[i] = len(track_starts[t])
+            track_starts[t].append(s)
+            seq_of[i] = seq
+            if t == sp_track:
+                if end > sp_end:
+                    sp_end, sp_who = end, i
+                sp_seq.append(seq)
+                sp_starts.append(s)
             else:
-                if real_last is None or e.end_s > real_last.end_s:
-                    real_last = e
-                scanned_pose.setdefault(_pose_key(e), []).append(e)
+                if end > real_end:
+                    real_end, real_who = end, i
+                if pose[i] >= 0:
+                    scanned[pose[i]].append(i)
         return retro
 
     # ----- ContractTimeline (8.1.4, 8.2.2) -----------------------------------------
@@ -544,6 +626,7 @@ class _Planner:
         removed = 0.0
         n_gaps = 0
         last_gap = ""
+        source = Provenance(PROPERTY, CHANNEL, "ContractTimeline", "")
         for e in elements:
             s, end = e.start_s, e.end_s
             if s > covered + EPS:
@@ -553,11 +636,14 @@ class _Planner:
                 last_gap = f"[{covered:.3f}, {s:.3f}]"
                 self.steps.append(f"ContractTimeline: closed the uncovered gap {last_gap} s "
                                   f"({gap:.3f} s) before {e.label} of {self.aname(e.action_id)}")
-            covered = max(covered, end)
+                source = Provenance(PROPERTY, CHANNEL, "ContractTimeline",
+                                    f"{-removed:+.3f} s: closed {n_gaps} gap(s) before, "
+                                    f"last {last_gap}")
+            if end > covered:
+                covered = end
             if removed:
                 e.start_s = s - removed
-                self.note(e, "start_s", "ContractTimeline",
-                          f"{-removed:+.3f} s: closed {n_gaps} gap(s) before, last {last_gap}")
+                e.note("start_s", source)
         self.contraction_s += removed
 
     # ----- SynchWithTimeline (8.1.3, 8.2.2) ----------------------------------------

@@ -490,6 +490,14 @@ DOF l_elbow ABS .2
         assert pose.calc is not None and pose.calc.properties == ()
         assert two.cycles[0].repetitions == 10 and two.loc.line == 13
 
+    def test_cycle_counts(self) -> None:
+        text = "<Action> a\n<Cycle> 0002\n<Pose>\n</Pose>\n</Cycle>\n</Action>"
+        assert parse_actions(text, "a")[0].cycles[0].repetitions == 2
+        text = text.replace("0002", "1000000")
+        assert parse_actions(text, "a")[0].cycles[0].repetitions == 1_000_000
+        err = error(parse_actions, text.replace("1000000", "1000001"))
+        assert "from 1 to 1000000" in err.expected
+
     def test_empty_file(self) -> None:
         assert parse_actions("", "a") == []
         assert parse_actions("# nothing\n\n", "a") == []
@@ -549,7 +557,9 @@ DOF l_elbow ABS .2
          "at least one <Pose>"),
         ("<Action> a\n<Cycle> 2.5\n", 2, 9, "cycle count '2.5'", "whole number"),
         ("<Action> a\n<Cycle> two\n", 2, 9, "cycle count 'two'", "whole number"),
-        ("<Action> a\n<Cycle> 0\n", 2, 9, "cycle count 0", "from 1 to"),
+        ("<Action> a\n<Cycle> 0\n", 2, 9, "cycle count '0'", "from 1 to"),
+        ("<Action> a\n<Cycle> 0002\n<Pose>\n</Pose>\n</Cycle>\n\n", 5, 9,
+         "end of the file inside the <Action>", "'</Action>'"),
         ("<Action> a\n<Cycle> -1\n", 2, 9, "cycle count '-1'", "whole number"),
         ("<Action> a\n<Cycle> 99999999999999999999\n", 2, 9, "cycle count", "whole number"),
         ("<Action> a\n<Cycle> 2 3\n", 2, 11, "'3' after", "end of the line"),
@@ -656,7 +666,8 @@ class TestScene:
          "at most one"),
         ("robot\n", 1, 6, "with 0 of the 1 words after 'robot'", "'robot NAME'"),
         ("actions\n", 1, 8, "end of the line", "'actions PATH"),
-        ("object cup 0.3 -0.2\n", 1, 20, "with 3 of the 4 words after 'object'", "'object NAME X Y Z'"),
+        ("object cup 0.3 -0.2\n", 1, 20, "with 3 of the 4 words after 'object'",
+         "'object NAME X Y Z'"),
         ("object cup 0.3 -0.2 0.9 1\n", 1, 25, "extra '1'", "'object NAME X Y Z'"),
         ("object cup 0.3 x 0.9\n", 1, 16, "'x' as the coordinate", "a number"),
         ("object cup 0 0 0\nobject cup 1 1 1\n", 2, 8, "a second object 'cup'", "unique"),

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import random
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -36,16 +38,18 @@ from aer_robot.formats import (
 from aer_robot.formats.ast import Token
 
 
-def _golden_texts() -> list[str]:
+def _golden_texts() -> dict[str, list[str]]:
     """The valid golden files of test_formats.py (loaded by path: tests/ is no package)."""
     spec = importlib.util.spec_from_file_location(
         "_formats_golden", Path(__file__).with_name("test_formats.py"))
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    names = ("TABLE_9_1", "TABLE_9_2", "TABLE_9_3", "TABLE_9_4", "TABLE_9_5", "TABLE_9_6",
-             "BRIEF_ACTION", "REACH_FOR_OBJECT", "BRIEF_SCENE")
-    return [str(getattr(module, n)) for n in names]
+    names = {"properties": ("TABLE_9_1", "TABLE_9_3", "TABLE_9_5"),
+             "posture": ("TABLE_9_2", "TABLE_9_4", "TABLE_9_6"),
+             "actions": ("BRIEF_ACTION", "REACH_FOR_OBJECT"),
+             "scene": ("BRIEF_SCENE",)}
+    return {kind: [str(getattr(module, n)) for n in ns] for kind, ns in names.items()}
 
 
 FUZZ = settings(max_examples=200, deadline=None,
@@ -77,37 +81,88 @@ FORMATTERS: dict[str, Callable[[Any], str]] = {
     "posture": format_posture,
 }
 
-VALID = _golden_texts()
+VALID_BY_KIND = _golden_texts()
+VALID = [text for texts in VALID_BY_KIND.values() for text in texts]
 
-grammarish = st.lists(st.sampled_from(FRAGMENTS) | st.text(max_size=3), max_size=60).map(
-    "".join
-)
+fragment = st.sampled_from(FRAGMENTS) | st.text(max_size=3)
+# Characters glued at random, and lines of a few space-separated words: the second reaches
+# wrong word counts and misplaced keywords that the first rarely spells.
+grammarish = st.lists(fragment, max_size=60).map("".join) | st.lists(
+    st.lists(fragment, max_size=5).map(" ".join), max_size=12).map("\n".join)
+
+
+_OPS = ("delete", "insert", "replace_char", "truncate", "dup_line", "drop_line", "swap_lines",
+        "drop_word", "swap_words", "dup_word")
+
+
+def _mutate(text: str, rnd: random.Random) -> str:
+    """One random edit of ``text``: characters, whole lines or single words."""
+    op = rnd.choice(_OPS)
+    lines = text.split("\n")
+    k, m = rnd.randrange(len(lines)), rnd.randrange(len(lines))
+    if op in ("delete", "insert", "replace_char", "truncate"):
+        i = rnd.randrange(len(text) + 1)
+        j = min(len(text), i + rnd.randint(1, 8))
+        piece = rnd.choice(FRAGMENTS)
+        return {"delete": text[:i] + text[j:], "insert": text[:i] + piece + text[i:],
+                "replace_char": text[:i] + piece + text[i + 1:], "truncate": text[:i]}[op]
+    if op == "dup_line":
+        lines.insert(k, lines[k])
+    elif op == "drop_line":
+        del lines[k]
+    elif op == "swap_lines":
+        lines[k], lines[m] = lines[m], lines[k]
+    else:
+        words = lines[k].split()
+        if words:
+            a, b = rnd.randrange(len(words)), rnd.randrange(len(words))
+            if op == "drop_word":
+                del words[a]
+            elif op == "swap_words":
+                words[a], words[b] = words[b], words[a]
+            else:
+                words.insert(a, words[b])
+            lines[k] = lines[k][: len(lines[k]) - len(lines[k].lstrip())] + " ".join(words)
+    return "\n".join(lines)
+
+
+HEADS = {
+    "properties": ["SetDuration", "SetShake", "2DHermite", "VaryExtent", "{*}", "}", "#"],
+    "actions": ["<Action>", "</Action>", "<Cycle>", "</Cycle>", "<Pose>", "</Pose>", "<dof>",
+                "<dof2>", "</dof>", "<CalcPose>", "</CalcPose>", "dof", "SetDOFValue", "Time"],
+    "scene": ["robot", "actions", "sketch", "edits", "object", "shove", "set", "track", "0",
+              "  1.5", "  .5", "  -1", "trak", " x"],
+    "posture": ["SagClass", "RArmLen", "ArmsVertical", ".9", "#"],
+}
+WORDS = ["wave", "nod", "x", "0", ".5", "-.3", "1.", "3", "2.5", "ABS", "REL", "as", "at",
+         "for", "{*}", "{* * * 16}", "#", "true", "a.b", "nan", "1e999"]
 
 
 @st.composite
-def mutated(draw: st.DrawFn) -> str:
-    text = draw(st.sampled_from(VALID))
-    for _ in range(draw(st.integers(1, 4))):
-        lines = text.split("\n")
-        op = draw(st.sampled_from(["delete", "insert", "dup_line", "drop_line", "swap",
-                                   "truncate", "replace_char"]))
-        if op in ("delete", "insert", "replace_char", "truncate") and text:
-            i = draw(st.integers(0, len(text) - 1))
-            j = draw(st.integers(i, min(len(text), i + 8)))
-            piece = draw(st.sampled_from(FRAGMENTS) | st.text(max_size=2))
-            text = {"delete": text[:i] + text[j:], "insert": text[:i] + piece + text[i:],
-                    "replace_char": text[:i] + piece + text[i + 1:],
-                    "truncate": text[:i]}[op]
-        elif op in ("dup_line", "drop_line", "swap") and lines:
-            k = draw(st.integers(0, len(lines) - 1))
-            m = draw(st.integers(0, len(lines) - 1))
-            if op == "dup_line":
-                lines.insert(k, lines[k])
-            elif op == "drop_line":
-                del lines[k]
-            else:
-                lines[k], lines[m] = lines[m], lines[k]
-            text = "\n".join(lines)
+def line_soup(draw: st.DrawFn, kind: str) -> str:
+    """Lines of a kind's leading words and a few plausible words after them."""
+    rnd = draw(st.randoms(use_true_random=False))
+    lines = []
+    for _ in range(rnd.randint(0, 10)):
+        head = rnd.choice(HEADS[kind] + FRAGMENTS[:20])
+        words = [rnd.choice(WORDS + FRAGMENTS) for _ in range(rnd.randint(0, 5))]
+        lines.append(" ".join([head, *words]))
+    return "\n".join(lines)
+
+
+@st.composite
+def mutated(draw: st.DrawFn, kind: str | None = None) -> str:
+    """A valid golden file (of ``kind``, or any) after one to four random edits.
+
+    The edits use a seeded uniform generator: hypothesis's own choices favour small indices,
+    which would keep hitting the first line of each file.
+    """
+    text = draw(st.sampled_from(VALID_BY_KIND[kind] if kind else VALID))
+    rnd = draw(st.randoms(use_true_random=False))
+    if rnd.random() < 0.5:  # comments soak up word edits
+        text = re.sub(r"(^|\s)#.*", "", text, flags=re.MULTILINE)
+    for _ in range(rnd.randint(1, 3)):
+        text = _mutate(text, rnd)
     return text
 
 
@@ -166,8 +221,20 @@ def test_posture_random_text(text: str) -> None:
 
 
 @FUZZ
+@given(st.data(), st.sampled_from(sorted(PARSERS)))
+def test_line_soup(data: st.DataObject, kind: str) -> None:
+    check(kind, data.draw(line_soup(kind)))
+
+
+@FUZZ
+@given(st.data(), st.sampled_from(sorted(PARSERS)))
+def test_mutated_valid_files(data: st.DataObject, kind: str) -> None:
+    check(kind, data.draw(mutated(kind)))
+
+
+@FUZZ
 @given(mutated(), st.sampled_from(sorted(PARSERS)))
-def test_mutated_valid_files(text: str, kind: str) -> None:
+def test_valid_files_of_other_formats(text: str, kind: str) -> None:
     check(kind, text)
 
 
@@ -252,3 +319,30 @@ def test_readers_on_random_bytes(data: bytes, kind: str) -> None:
         READERS[kind](path)
     except InputError as err:
         assert err.location.path == str(path)
+
+
+def _single_edits(text: str) -> list[str]:
+    """Every one-step edit of ``text`` at line and word level, and truncations."""
+    out = [text[:i] for i in range(0, len(text), 3)]
+    lines = text.split("\n")
+    for k, line in enumerate(lines):
+        out.append("\n".join(lines[:k] + lines[k + 1:]))
+        out.append("\n".join(lines[: k + 1] + lines[k:]))
+        words = line.split()
+        indent = line[: len(line) - len(line.lstrip())]
+        for a in range(len(words)):
+            variants = [words[:a] + words[a + 1:], words[: a + 1] + words[a:]]
+            variants += [[*words[:a], w, *words[a + 1:]]
+                         for w in ("x", "{*}", "<Pose>", "</dof>", "#", "1.5", "-1", "ABS")]
+            out += ["\n".join([*lines[:k], indent + " ".join(v), *lines[k + 1:]])
+                    for v in variants]
+    return out
+
+
+def test_every_single_edit_of_the_golden_files() -> None:
+    """Systematic complement of the random mutations: no edit of a valid file slips by."""
+    for kind, golden in VALID_BY_KIND.items():
+        for text in golden:
+            bare = re.sub(r"(^|\s)#.*", "", text, flags=re.MULTILINE)
+            for edited in _single_edits(text) + _single_edits(bare):
+                check(kind, edited)

@@ -202,22 +202,25 @@ class _Parser:
         elif kind == "cycle":
             if args:
                 count = args[0]
-                if not INTEGER_RE.match(count.text) or len(count.text) > 7:
+                if not INTEGER_RE.match(count.text):
                     raise InputError(count.loc, f"cycle count {quote(count.text)}",
                                      "a whole number of repetitions >= 1")
-                block.repetitions = int(count.text)
-                if not 1 <= block.repetitions <= MAX_REPETITIONS:
-                    raise InputError(count.loc, f"cycle count {count.text}",
+                # bounded before int(): Python refuses to convert very long digit strings
+                digits = count.text.lstrip("0")
+                if len(digits) > len(str(MAX_REPETITIONS)) or not 1 <= int(digits or "0") <= (
+                        MAX_REPETITIONS):
+                    raise InputError(count.loc, f"cycle count {quote(count.text)}",
                                      f"a whole number of repetitions from 1 to {MAX_REPETITIONS}")
+                block.repetitions = int(digits)
             _end(line, 2, f"{quote(tag.text)} [COUNT]")
             self.stack[-1].flush_bare_poses()
         else:
             _end(line, 1, quote(tag.text))
-            pose = self.stack[-1]
-            if kind == "calcpose" and pose.calc is not None:
+            parent = self.stack[-1]
+            if kind == "calcpose" and parent.calc is not None:
                 raise InputError(tag.loc,
-                                 f"a second {quote(tag.text)} in the {pose.opened} (the first "
-                                 f"is at line {pose.calc.loc.line})",
+                                 f"a second {quote(tag.text)} in the {parent.opened} (the first "
+                                 f"is at line {parent.calc.loc.line})",
                                  "at most one <CalcPose> per pose")
         self.stack.append(block)
 

@@ -154,11 +154,6 @@ def parse_number(token: Token, what: str) -> float:
     raise InputError(token.loc, f"{quote(token.text)} as the {what}", f"a number for the {what}")
 
 
-def after(line: Line, index: int) -> SourceLocation:
-    """Where token ``index`` of ``line`` is, or the end of the line when it is missing."""
-    return line.tokens[index].loc if index < len(line.tokens) else line.end
-
-
 def read_text(path: str | os.PathLike[str]) -> str:
     """The UTF-8 text of ``path``; unreadable or undecodable files raise InputError there."""
     name = os.fspath(path)

@@ -1,0 +1,276 @@
+"""The ``aer`` command line: the one place that wires planning, simulation and hardware.
+
+The planning core never imports ``sim`` or ``hardware``; this module does, lazily, inside
+the commands that need them (the layering test exempts only this file).
+
+Exit codes: 0 success; 1 a check failed (e.g. a rehearsal did not validate); 2 bad input
+(file, line and column are printed); 3 the planner could not honour a request; 4 another
+project error; 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aer_robot.brep import BRep, TransitionElement
+from aer_robot.errors import AerError, InputError, PlanError, SourceLocation
+
+EXIT_OK, EXIT_CHECK, EXIT_INPUT, EXIT_PLAN, EXIT_ERROR = 0, 1, 2, 3, 4
+
+EPILOG = """examples:
+  aer plan greeting -o plan.json                 plan a shipped demo scene
+  aer plan my.scene --sketch old_man --edits refine.edits -o plan.json
+  aer sample plan.json --rate 100 -o traj.csv    joint angles (rad) at 100 Hz
+  aer explain plan.json --dof r_elbow_pitch --at 2.5
+  aer properties                                 every property with its parameters
+"""
+
+
+def _add_plan_inputs(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", help="scene file, or the name of a shipped scene (e.g. greeting)")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH",
+                   help="character sketch to layer (repeatable): old_man, energetic, "
+                        "dejected or a .sketch file")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH",
+                   help="animator edits file to layer last (repeatable)")
+    p.add_argument("--robot", default=None,
+                   help="robot name or config TOML (default: the scene's, else aer_humanoid)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="aer", description="Expressive, character-driven movement for servo robots "
+        "(Neff's AER system): plan, rehearse and perform.",
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("plan", help="plan a scene into a BRep (aer-brep/1 JSON)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  aer plan greeting --sketch old_man -o plan.json")
+    _add_plan_inputs(p)
+    p.add_argument("-o", "--output", type=Path, required=True, help="plan JSON to write")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+
+    p = sub.add_parser("sample", help="sample a plan into a CSV trajectory",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  aer sample plan.json --rate 100 -o traj.csv")
+    p.add_argument("plan", type=Path)
+    p.add_argument("--rate", type=float, required=True, metavar="HZ")
+    p.add_argument("-o", "--output", type=Path, required=True, help="CSV: t, then one column "
+                   "per DOF in radians")
+    p.add_argument("--signals", action="store_true", help="also write the signal tracks")
+
+    p = sub.add_parser("explain", help="why a joint does what it does at a time",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  aer explain plan.json --dof l_elbow_pitch --at 3.2")
+    p.add_argument("plan", type=Path)
+    p.add_argument("--dof", required=True, help="DOF or signal name")
+    p.add_argument("--at", type=float, default=None, metavar="SECONDS",
+                   help="time to explain (default: every element of the track)")
+    p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser("properties", help="list the property registry")
+    p.add_argument("--markdown", action="store_true", help="the reference page in Markdown")
+    return ap
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def load_plan(path: Path) -> BRep:
+    from aer_robot.skeleton import load_skeleton
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(SourceLocation(str(path)), f"unreadable plan ({exc.strerror})",
+                         "a plan JSON written by 'aer plan'") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(SourceLocation(str(path), exc.lineno, exc.colno), exc.msg,
+                         "valid JSON") from None
+    if not isinstance(data, dict) or "robot" not in data:
+        raise InputError(SourceLocation(str(path)), "a JSON without a robot",
+                         "an aer-brep/1 plan")
+    robot = data.get("meta", {}).get("robot_config") or data["robot"]
+    return BRep.from_json(data, load_skeleton(str(robot)))
+
+
+def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
+               robot: str | None) -> BRep:
+    from aer_robot.mpi import Planner
+    from aer_robot.scene import load_scene
+
+    inputs = load_scene(scene, sketches=sketches, edits=edits, robot=robot)
+    if robot and (robot.endswith(".toml") or Path(robot).exists()):
+        inputs.meta["robot_config"] = str(Path(robot).resolve())
+    return Planner().plan(inputs)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    brep = plan_scene(args.scene, args.sketch, args.edits, args.robot)
+    args.output.write_text(brep.dumps(), encoding="utf-8")
+    n = sum(len(t) for t in brep.tracks.values())
+    summary = {"plan": str(args.output), "robot": brep.skeleton.robot,
+               "duration_s": brep.duration_s, "elements": n, "plan_hash": brep.plan_hash(),
+               "warnings": brep.warnings}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(f"planned {args.scene} on {brep.skeleton.robot}: {brep.duration_s:.2f} s, "
+              f"{n} transition elements -> {args.output}")
+        for w in brep.warnings:
+            print(f"warning: {w}")
+    return EXIT_OK
+
+
+def cmd_sample(args: argparse.Namespace) -> int:
+    brep = load_plan(args.plan)
+    s = brep.sample_rate(args.rate)
+    n = len(brep.skeleton.track_names) if args.signals else s.n_dofs
+    cols = ["t", *s.tracks[:n]]
+    data = np.column_stack([s.times_s, s.value[:, :n]])
+    with args.output.open("w", encoding="utf-8") as f:
+        f.write(",".join(cols) + "\n")
+        np.savetxt(f, data, delimiter=",", fmt="%.9g")
+    print(f"{len(s.times_s)} samples x {n} tracks at {args.rate:g} Hz -> {args.output}")
+    return EXIT_OK
+
+
+def _explain_element(brep: BRep, e: TransitionElement) -> dict[str, Any]:
+    return {
+        "label": str(e.label), "start_s": e.start_s, "duration_s": e.duration_s,
+        "hold_s": e.hold_s, "end_s": e.end_s, "start_value": brep.start_value(e),
+        "value": e.value, "curve": list(e.curve.as_tuple()),
+        "tension": [e.start_tension, e.end_tension], "damping": [e.start_damping,
+                                                                   e.end_damping],
+        "base": {"start_s": e.tags.get("base_start_s"), "duration_s": e.base_duration_s,
+                 "hold_s": e.base_hold_s},
+        "provenance": {k: [p.to_json() for p in v] for k, v in e.provenance.items()},
+    }
+
+
+def cmd_explain(args: argparse.Namespace) -> int:
+    brep = load_plan(args.plan)
+    if args.dof not in brep.tracks:
+        raise InputError(SourceLocation("--dof"), f"track {args.dof!r}",
+                         f"a DOF or signal of {brep.skeleton.robot}",
+                         suggestion=_suggest(args.dof, brep.tracks))
+    track = brep.tracks[args.dof]
+    if args.at is None:
+        chosen = list(track)
+    else:
+        active = [e for e in track if e.start_s <= args.at < e.end_s]
+        before = [e for e in track if e.end_s <= args.at]
+        chosen = active or before[-1:]
+    out = [_explain_element(brep, e) for e in chosen]
+    if args.json:
+        print(json.dumps(out, indent=1))
+        return EXIT_OK
+    if not out:
+        print(f"{args.dof}: no element acts at {args.at} s; it rests at "
+              f"{brep.skeleton.rest_value(args.dof):.3f}")
+        return EXIT_OK
+    for d in out:
+        at = args.at
+        phase = ""
+        if at is not None:
+            if at < d["start_s"] + d["duration_s"]:
+                phase = " (moving)"
+            elif at < d["end_s"]:
+                phase = " (holding)"
+            else:
+                phase = " (finished; the track holds its value)"
+        print(f"{args.dof} {d['label']}{phase}")
+        print(f"  moves {d['start_value']:.3f} -> "
+              f"{'stays' if d['value'] is None else format(d['value'], '.3f')} from "
+              f"{d['start_s']:.3f} s for {d['duration_s']:.3f} s, holds {d['hold_s']:.3f} s")
+        b = d["base"]
+        if b["start_s"] is not None:
+            print(f"  base layout: start {b['start_s']:.3f} s, duration {b['duration_s']:.3f} s,"
+                  f" hold {b['hold_s']:.3f} s")
+        for attr, provs in sorted(d["provenance"].items()):
+            print(f"  {attr}:")
+            for prop, channel, level, params in provs:
+                print(f"    {prop:<22} {channel:<24} {level:<22} {params}")
+    return EXIT_OK
+
+
+def _suggest(word: str, choices: Any) -> str | None:
+    from aer_robot.errors import did_you_mean
+
+    return did_you_mean(word, list(choices))
+
+
+def cmd_properties(args: argparse.Namespace) -> int:
+    from aer_robot.properties import default_registry
+
+    reg = default_registry()
+    if args.markdown:
+        print(properties_markdown())
+        return EXIT_OK
+    for cls in reg.classes():
+        params = " ".join(p.name if not p.optional else f"[{p.name}]" for p in cls.params)
+        merges = "/".join(c.value for c in cls.combine_types)
+        print(f"{cls.name:<24} {cls.category.value:<14} {merges:<12} {params}")
+    return EXIT_OK
+
+
+def properties_markdown() -> str:
+    """The property reference, generated from the registry so it cannot drift."""
+    from aer_robot.properties import default_registry
+
+    lines = ["# Property reference", "",
+             "Generated by `aer properties --markdown` from the property registry.", ""]
+    for cls in default_registry().classes():
+        lines.append(f"## {cls.name}")
+        lines.append("")
+        if cls.aliases:
+            lines.append(f"Aliases: {', '.join(cls.aliases)}.  ")
+        lines.append(f"Category: {cls.category.value} · acts at: {cls.min_level.name.lower()} "
+                     f"· merges: {', '.join(c.value for c in cls.combine_types)}"
+                     f"{'' if cls.combinable else ' (not combined: each applies)'}")
+        lines.append("")
+        lines.append(cls.doc or "(no description)")
+        lines.append("")
+        if cls.params:
+            lines.append("| parameter | kind | default | meaning |")
+            lines.append("|---|---|---|---|")
+            for p in cls.params:
+                kind = p.kind + (f": {', '.join(p.choices)}" if p.choices else "")
+                default = "" if not p.optional else repr(p.default)
+                lines.append(f"| {p.name} | {kind} | {default} | {p.doc} |")
+            lines.append("")
+    return "\n".join(lines)
+
+
+COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
+            "properties": cmd_properties}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except PlanError as exc:
+        print(f"error: cannot plan: {exc}", file=sys.stderr)
+        return EXIT_PLAN
+    except AerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
