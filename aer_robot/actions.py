@@ -126,9 +126,12 @@ class Node:
     loc: SourceLocation | None = None
 
     def walk(self) -> Iterator[Node]:
-        yield self
-        for c in self.children:
-            yield from c.walk()
+        """This node and its descendants, depth first, in order."""
+        stack = [self]
+        while stack:
+            n = stack.pop()
+            yield n
+            stack.extend(reversed(n.children))
 
     def at_level(self, level: Level) -> Iterator[Node]:
         return (n for n in self.walk() if n.level == level)

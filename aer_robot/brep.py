@@ -211,8 +211,11 @@ class BRep:
     def add_transition_element(self, element: TransitionElement) -> TransitionElement:
         """AddTransitionElement: add to its track, keeping the track time-ordered."""
         track = self._track(element.track)
-        track.append(element)
-        track.sort(key=_order_key)
+        if track and _order_key(track[-1]) > _order_key(element):
+            track.append(element)
+            track.sort(key=_order_key)
+        else:
+            track.append(element)
         self._compiled = None
         return element
 
@@ -424,11 +427,6 @@ class BRep:
         return b
 
 
-def _same(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
-    """Elementwise equality treating NaN == NaN (unset damping)."""
-    return (a == b) | (np.isnan(a) & np.isnan(b))
-
-
 def _order_key(e: TransitionElement) -> tuple[float, float]:
     return (e.start_s, e.end_s)
 
@@ -496,21 +494,26 @@ class _Compiled:
         curves: dict[tuple[float, float, float, float], int] = {}
         bounds = [0]
         rest = np.array([sk.rest_value(n) for n in names])
+        ratio = sk.default_damping_ratio
         for k, name in enumerate(names):
             value, tension = float(rest[k]), tdef
-            damping = np.nan
+            damping: float | None = None  # None: ratio x tension (6.3.6)
             for e in b.tracks[name]:
                 t_start = tension if e.start_tension is None else e.start_tension
                 t_end = t_start if e.end_tension is None else e.end_tension
-                d_start = damping if e.start_damping is None else e.start_damping
-                d_end = d_start if e.end_damping is None else e.end_damping
+                if e.start_damping is not None:
+                    damping = e.start_damping
+                d_start = ratio * t_start if damping is None else damping
+                if e.end_damping is not None:
+                    damping = e.end_damping
+                d_end = ratio * t_end if damping is None else damping
                 end_val = value if e.value is None else e.value
                 cid = curves.setdefault(e.curve.as_tuple(), len(curves))
                 rows.append((k, e.start_s, e.duration_s, e.end_s, value, end_val, cid,
                              t_start, t_end, d_start, d_end))
                 if e.offsets:
                     offsets.append((len(rows) - 1, e.offsets))
-                value, tension, damping = end_val, t_end, d_end
+                value, tension = end_val, t_end
             bounds.append(len(rows))
         arr = np.array(rows, dtype=np.float64).reshape(-1, 11)
         return _Compiled(
@@ -548,7 +551,7 @@ class _Compiled:
         dof_el = int(self.bounds[n_d])
         tdef = np.full(n_d, sk.default_tension_nm_per_rad)
         tension = self._step_fill(i_start[:dof_el], n_t, n_d, tdef, self.t1[:dof_el])
-        damping = self._step_fill(i_start[:dof_el], n_t, n_d, np.full(n_d, np.nan),
+        damping = self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
                                   self.d1[:dof_el])
         # Moving samples, grouped by curve so each group is one contiguous slice.
         counts = i_move_end - i_start
@@ -575,7 +578,7 @@ class _Compiled:
             value.ravel()[flat] = self.v0[el] + (self.v1[el] - self.v0[el]) * p
             # Gains change only where an element's start and end gains differ; elsewhere the
             # step fill already holds them.
-            ramp = (trk < n_d) & ((self.t0 != self.t1) | ~_same(self.d0, self.d1))[el]
+            ramp = (trk < n_d) & ((self.t0 != self.t1) | (self.d0 != self.d1))[el]
             if np.any(ramp):
                 el, flat = el[ramp], flat[ramp]
                 pc = np.clip(p[ramp], 0.0, 1.0)
@@ -591,12 +594,15 @@ class _Compiled:
                 span = float(self.end[j] - self.start[j])
                 for c in curves:
                     value[k, a:z] += c.evaluate(elapsed, span)
-        nan = np.isnan(damping)
-        if nan.any():
-            damping[nan] = sk.default_damping_ratio * tension[nan]
-        value_t, tension_t = value.T, tension.T
-        k_low, k_high = antagonistic_gains(
-            value_t[:, :n_d], tension_t, sk.theta_low_rad, sk.theta_high_rad
-        )
-        return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value_t,
-                       tension=tension_t, damping=damping.T, k_low=k_low, k_high=k_high)
+        # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
+        # computed row-wise in place: the same formula as antagonistic_gains.
+        lo = sk.theta_low_rad[:, None]
+        span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
+        k_high = value[:n_d] - lo
+        k_high *= tension
+        k_high /= span
+        np.maximum(k_high, 0.0, out=k_high)
+        np.minimum(k_high, tension, out=k_high)
+        k_low = tension - k_high
+        return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value.T,
+                       tension=tension.T, damping=damping.T, k_low=k_low.T, k_high=k_high.T)

@@ -256,48 +256,58 @@ class OffsetCurve:
 class CurveBank:
     """Fast evaluation of many samples on a few distinct curves: the sampling hot path.
 
-    For each distinct tangent set, ``t = H_t(u)`` is tabulated on a uniform grid of u;
-    a query's u starts from the linearly interpolated inverse (within one grid step of the
-    root) and is refined by Newton steps on the same cubic that :func:`solve_u` solves
-    analytically. Results agree with the
-    analytic root to better than 1e-7 in p everywhere (to ~1e-12 away from points where
-    dH_t/du = 0) at about a tenth of its cost; tests check the agreement. Curves with
-    H_t(u) = u (ease-in-out and every set with tR0 = tR1 = 1) skip the solve.
+    For each distinct tangent set, ``t = H_t(u)`` is tabulated on a uniform grid of u
+    (``GRID`` + 1 points) and a query's u is the linearly interpolated inverse. Where the
+    time curve is nearly flat (``dH_t/du < FLAT_SLOPE``, typically at an end whose time
+    tangent is 0) interpolation is poor, so those samples take the analytic root of
+    :func:`solve_u`; a curve that flattens in its interior takes one Newton step everywhere.
+    The result agrees with the analytic root to better than 2e-7 in p (tested over the
+    presets and random tangents), a 1/7000th of a Dynamixel encoder step for a 1 rad move,
+    at a fraction of the analytic root's cost. Curves with H_t(u) = u (ease-in-out and
+    every set with tR0 = tR1 = 1) need no solve at all.
     """
 
-    GRID: Final = 4096
-    NEWTON_STEPS: Final = 2
+    GRID: Final = 16384
     FLAT_SLOPE: Final = 0.05
 
     def __init__(self, curves: list[tuple[float, float, float, float]]) -> None:
         self.curves = curves
         self._u = np.linspace(0.0, 1.0, self.GRID + 1)
-        self._tables: list[FloatArray | None] = []
+        self._tables: list[tuple[FloatArray, float, float, bool] | None] = []
         for t_r0, _, t_r1, _ in curves:
             a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
             if abs(a) < _EPS_DEGENERATE and abs(b) < _EPS_DEGENERATE:
                 self._tables.append(None)
-            else:
-                u = self._u
-                self._tables.append(((a * u + b) * u + c) * u)
+                continue
+            u = self._u
+            table = ((a * u + b) * u + c) * u
+            flat = ((3.0 * a * u + 2.0 * b) * u + c) < self.FLAT_SLOPE
+            n = flat.size
+            head = int(np.argmin(flat)) if not flat.all() else n  # flat prefix length
+            tail = int(np.argmin(flat[::-1])) if not flat.all() else n  # flat suffix length
+            interior = bool(flat[head : n - tail].any()) or head + tail >= n
+            t_lo = float(table[min(head, n - 1)])
+            t_hi = float(table[max(n - 1 - tail, 0)])
+            self._tables.append((table, t_lo, t_hi, interior))
 
     def progress(self, curve_id: int, t_norm: FloatArray) -> FloatArray:
         t_r0, p_r0, t_r1, p_r1 = self.curves[curve_id]
-        a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
-        table = self._tables[curve_id]
+        entry = self._tables[curve_id]
         t = np.clip(t_norm, 0.0, 1.0)
-        if table is None:
+        if entry is None:
+            a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
             u = t / c if abs(c) > _EPS_DEGENERATE else t
+            return hermite_position(u, p_r0, p_r1)
+        table, t_lo, t_hi, interior = entry
+        u = np.interp(t, table, self._u)
+        if interior:
+            a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
+            f = ((a * u + b) * u + c) * u - t
+            df = (3.0 * a * u + 2.0 * b) * u + c
+            u = np.clip(u - f / np.maximum(df, 1e-12), 0.0, 1.0)
+            edge = np.nonzero(df < self.FLAT_SLOPE)[0]
         else:
-            u = np.interp(t, table, self._u)
-            for _ in range(self.NEWTON_STEPS):
-                f = ((a * u + b) * u + c) * u - t
-                df = (3.0 * a * u + 2.0 * b) * u + c
-                u -= f / np.maximum(df, 1e-12)
-                np.clip(u, 0.0, 1.0, out=u)
-            # Near a point where dH_t/du vanishes Newton converges only linearly: the few
-            # samples there take the analytic root.
-            flat = np.nonzero(df < self.FLAT_SLOPE)[0]
-            if flat.size:
-                u[flat] = solve_u(t[flat], t_r0, t_r1)
+            edge = np.nonzero((t < t_lo) | (t > t_hi))[0]
+        if edge.size:
+            u[edge] = solve_u(t[edge], t_r0, t_r1)
         return hermite_position(u, p_r0, p_r1)

@@ -21,8 +21,9 @@ planner re-times starts (8.2). Everything is deterministic: same inputs, same pl
 
 from __future__ import annotations
 
+import gc
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence  # noqa: F401
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -98,6 +99,9 @@ class PlanContext:
     warnings: list[str] = field(default_factory=list)
     solver: ShapeSolver | None = None
     time_report: TimeReport | None = None
+    #: merged property per group of identical instances (pushed-down properties are shared
+    #: by many DOF entries, so most merges repeat)
+    merge_cache: dict[tuple[int, ...], Any] = field(default_factory=dict)
 
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
@@ -130,6 +134,18 @@ class Planner:
         self.solver = solver
 
     def plan(self, inputs: PlanInputs) -> BRep:
+        """Run every operator and return the converged BRep (deterministic)."""
+        # Planning allocates many small linked objects; the cyclic collector would rescan
+        # them repeatedly (and everything else alive) for no gain, so pause it meanwhile.
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return self._plan(inputs)
+        finally:
+            if was_enabled:
+                gc.enable()
+
+    def _plan(self, inputs: PlanInputs) -> BRep:
         sk = inputs.skeleton
         script = inputs.script.copy()
         ctx = PlanContext(sk, BRep(sk), script, self.registry, dict(inputs.world),
@@ -171,15 +187,14 @@ class Planner:
             self._shape_solver(ctx)
 
         self._layout(ctx)
-        is_sig = ctx.skeleton.is_signal
-        # M1: signal properties, and DOF values written to signal tracks
-        self._apply_phase(ctx, lambda n, p: p.category is Category.SIGNAL or (
-            p.category is Category.SHAPE and n.level == Level.DOF and is_sig(n.track)))
-        # M3: other shape properties on the joints
-        self._apply_phase(ctx, lambda n, p: p.category is Category.SHAPE and not (
-            n.level == Level.DOF and is_sig(n.track)))
-        for cat in (Category.TIMING, Category.TRANSITION, Category.POST_BURN_IN):  # M4-M6
-            self._apply_phase(ctx, lambda n, p, c=cat: p.category is c)
+        # M1 signals, M3 shape, M4 timing, M5 transition, M6 post-burn-in: each a merge
+        # then apply over every action level, in that order (7.4.2).
+        phases = self._bucket(ctx)
+        for phase in (1, 3, 4, 5, 6):
+            for node, props in phases[phase]:
+                for merged in _merge_by_type(props, ctx.merge_cache):
+                    merged.apply(ctx, node)
+            ctx.brep.touched()
 
         # F: time planner, then the joint-limit filter.
         ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
@@ -282,8 +297,10 @@ class Planner:
                 for pose in cycle.children:
                     pose_end = cursor
                     for node in pose.children:
-                        d = _base_value(node.attached, dur_cls, DEFAULT_DURATION_S)
-                        h = _base_value(node.attached, hold_cls, DEFAULT_HOLD_S)
+                        d = _base_value(node.attached, dur_cls, DEFAULT_DURATION_S,
+                                        ctx.merge_cache)
+                        h = _base_value(node.attached, hold_cls, DEFAULT_HOLD_S,
+                                        ctx.merge_cache)
                         e = TransitionElement(
                             track=node.track, label=node.label, action_id=root.action_id,
                             start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
@@ -311,14 +328,28 @@ class Planner:
 
     # ----- M1, M3-M6 -----------------------------------------------------------------
     @staticmethod
-    def _apply_phase(ctx: PlanContext, select: Callable[[Node, Property], bool]) -> None:
-        """Merge then apply, node by node, the properties ``select`` picks for this phase."""
+    def _bucket(ctx: PlanContext) -> dict[int, list[tuple[Node, list[Property]]]]:
+        """Per MPI operator, the nodes with properties it applies (M1: signal properties
+        and values written to signal tracks; M3: other shape properties; M4-M6 by category).
+        """
+        by_cat = {Category.TIMING: 4, Category.TRANSITION: 5, Category.POST_BURN_IN: 6,
+                  Category.SIGNAL: 1}
+        phases: dict[int, list[tuple[Node, list[Property]]]] = {k: [] for k in (1, 3, 4, 5, 6)}
+        is_sig = ctx.skeleton.is_signal
         for root in ctx.roots:
             for node in root.walk():
-                props = [p for p in node.attached if select(node, p)]
-                for merged in _merge_by_type(props):
-                    merged.apply(ctx, node)
-        ctx.brep.touched()
+                signal_entry = node.level == Level.DOF and is_sig(node.track)
+                local: dict[int, list[Property]] = {}
+                for p in node.attached:
+                    if p.category is Category.SHAPE:
+                        k = 1 if signal_entry else 3
+                    else:
+                        k = by_cat.get(p.category, 0)
+                    if k:
+                        local.setdefault(k, []).append(p)
+                for k, props in local.items():
+                    phases[k].append((node, props))
+        return phases
 
 
 # ---------------------------------------------------------------------------------------
@@ -371,31 +402,53 @@ def _has_category(node: Node, cat: Category) -> bool:
     return any(p.category is cat for n in node.walk() for p in (*n.attached, *n.calc))
 
 
-def _merge_by_type(props: Sequence[Property]) -> list[Property]:
+def _merge_by_type(props: Sequence[Property],
+                   cache: dict[tuple[int, ...], Any] | None = None) -> list[Property]:
     """One merged property per type (7.4.2), in first-appearance order; non-combinable
-    properties come back one by one, sorted by priority."""
+    properties come back one by one, sorted by priority.
+
+    With a cache, a list of the same instances (pushed-down properties are shared by every
+    DOF entry of a pose) is merged once per plan."""
+    if cache is not None:
+        whole = (-1, *map(id, props))
+        hit = cache.get(whole)
+        if hit is None:
+            hit = cache[whole] = _merge_groups(props, cache)
+        return list(hit)
+    return _merge_groups(props, None)
+
+
+def _merge_groups(props: Sequence[Property], cache: dict[tuple[int, ...], Any] | None
+                  ) -> list[Property]:
     groups: dict[type[Property], list[Property]] = defaultdict(list)
     for p in props:
         groups[type(p)].append(p)
     out: list[Property] = []
     for cls, group in groups.items():
         group.sort(key=lambda p: p.origin.sort_key())
-        if cls.combinable:
-            out.append(cls.combine_all(group))
-        else:
+        if not cls.combinable:
             out.extend(group)
+            continue
+        if cache is None:
+            out.append(cls.combine_all(group))
+            continue
+        key = tuple(id(p) for p in group)
+        merged = cache.get(key)
+        if merged is None:
+            merged = cache[key] = cls.combine_all(group)
+        out.append(merged)
     return out
 
 
-def _base_value(props: Sequence[Property], cls: type[Property] | None, default: float
-                ) -> float:
+def _base_value(props: Sequence[Property], cls: type[Property] | None, default: float,
+                cache: dict[tuple[int, ...], Any] | None = None) -> float:
     """Value from properties of the action description only (the base layout)."""
     if cls is None:
         return default
     mine = [p for p in props if isinstance(p, cls) and p.origin.channel <= Channel.ACTION]
     if not mine:
         return default
-    merged = cls.combine_all(sorted(mine, key=lambda p: p.origin.sort_key()))
+    (merged,) = _merge_by_type(mine, cache)
     return max(0.0, merged.effect("value", default))
 
 

@@ -26,10 +26,14 @@ property ``TimePlanner``, channel ``planner`` and the step's name as level. On
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Final, Literal
+
+import numpy as np
+from numpy.typing import NDArray
 
 from aer_robot.brep import SPACER_TRACK, BRep, Provenance, TransitionElement
 from aer_robot.errors import PlanError
@@ -38,7 +42,7 @@ from aer_robot.labels import Label
 EPS: Final = 1e-9  # overlaps and gaps shorter than this are ignored (float noise)
 _TINY: Final = 1e-12  # a start that moves by less than this is not recorded as moved
 _SYNC_TOL: Final = 1e-6  # how closely an earlier TimeSync must still hold
-_POSE_RULE_PASSES: Final = 12  # StretchTimeline passes with the pose rule before the plain pass
+_POSE_RULE_PASSES: Final = 12  # StretchTimeline scans with the pose rule before a plain scan
 _MAX_REASONS: Final = 3  # reasons kept in one provenance record
 PROPERTY: Final = "TimePlanner"
 CHANNEL: Final = "planner"
@@ -141,6 +145,34 @@ def _timing(e: TransitionElement) -> tuple[float, float, float]:
     return bs, bs + b, (d + h) / b if b > _TINY else 1.0
 
 
+def _overlapping(start: Sequence[float], span: Sequence[float], track: Sequence[int],
+                 spacer_track: int, push: bool) -> bool:
+    """Whether any two elements of one track overlap by more than EPS, or (``push``) a
+    spacer and any element do: vectorised, so the common no-overlap case costs no scan."""
+    s = np.asarray(start, dtype=np.float64)
+    e = s + np.asarray(span, dtype=np.float64)
+    t = np.asarray(track, dtype=np.int64)
+    order = np.lexsort((s, t))
+    s, e, t = s[order], e[order], t[order]
+    # running max of ends within each track: lift each track above the previous ones
+    lift = (t - t.min()).astype(np.float64) * (2.0 * (np.abs(e).max() + np.abs(s).max()) + 1.0)
+    run = np.maximum.accumulate(e + lift) - lift
+    same = t[1:] == t[:-1]
+    if np.any(same & (run[:-1] - s[1:] > EPS)):
+        return True
+    if not push or spacer_track < 0:
+        return False
+    is_sp = t == spacer_track
+    if not is_sp.any() or is_sp.all():
+        return False
+    order = np.lexsort((~is_sp, s))  # by start; spacers first at equal starts (tie order)
+    s, e, is_sp = s[order], e[order], is_sp[order]
+    neg = np.full(s.shape, -np.inf)
+    real_before = np.maximum.accumulate(np.concatenate(([-np.inf], np.where(is_sp, neg, e)[:-1])))
+    sp_before = np.maximum.accumulate(np.concatenate(([-np.inf], np.where(is_sp, e, neg)[:-1])))
+    return bool(np.any(np.where(is_sp, real_before, sp_before) - s > EPS))
+
+
 def _pose_key(e: TransitionElement) -> _PoseKey:
     return (e.action_id, e.label.cycle, e.label.rep, e.label.pose)
 
@@ -196,13 +228,14 @@ class _Pose:
 
 @dataclass
 class _Scan:
-    """Flat state of StretchTimeline: elements in tie order with their starts and spans."""
+    """Flat state of StretchTimeline: elements with their starts, spans, tracks, poses."""
 
     els: list[TransitionElement]
     start: list[float]
     span: list[float]
     track: list[int]
     pose: list[int]  # pose occurrence index, -1 for spacers
+    tie: NDArray[np.int64]  # rank of each element in the tie order at equal starts
     spacer_track: int
     n_tracks: int
     n_poses: int
@@ -215,19 +248,24 @@ class _Scan:
         self.via = [""] * len(self.els)
 
 
+_NO_PROV: Final[dict[str, int]] = {}
+
+
 @dataclass
 class _Snapshot:
     """Enough of every element to undo a failed plan (nothing is half-applied)."""
 
     rows: list[tuple[TransitionElement, float, float, float, dict[str, int]]]
+    orders: list[tuple[list[TransitionElement], list[TransitionElement]]]
     n_warnings: int
 
     @staticmethod
     def take(brep: BRep) -> _Snapshot:
         rows = [(e, e.start_s, e.duration_s, e.hold_s,
-                 {k: len(v) for k, v in e.provenance.items()})
+                 {k: len(v) for k, v in e.provenance.items()} if e.provenance else _NO_PROV)
                 for e in brep.all_elements(include_spacers=True)]
-        return _Snapshot(rows, len(brep.warnings))
+        orders = [(tr, list(tr)) for tr in [*brep.tracks.values(), brep.spacers]]
+        return _Snapshot(rows, orders, len(brep.warnings))
 
     def restore(self, brep: BRep) -> None:
         for e, s, d, h, prov in self.rows:
@@ -238,13 +276,47 @@ class _Snapshot:
                 else:
                     del e.provenance[k]
         del brep.warnings[self.n_warnings:]
-        _sort_tracks(brep)
+        for tr, saved in self.orders:
+            tr[:] = saved
+        brep.touched()
 
 
 def _sort_tracks(brep: BRep) -> None:
     for tr in brep.tracks.values():
         tr.sort(key=_order_key)
     brep.spacers.sort(key=_order_key)
+    brep.touched()
+
+
+def _settle(brep: BRep) -> None:
+    """Remove float noise the planner's arithmetic leaves at coincident starts.
+
+    Starts on one track that agree within EPS are made equal (the latest of them), so the
+    track order (start, end) puts an instantaneous element before one that starts with it;
+    otherwise 1e-17 of rounding could sort a zero-length element into the middle of its
+    neighbour. Moves are below EPS and are not recorded as provenance.
+    """
+    for tr in [*brep.tracks.values(), brep.spacers]:
+        tr.sort(key=_order_key)
+        starts = [e.start_s for e in tr]
+        if not any(0.0 < b - a <= EPS for a, b in itertools.pairwise(starts)):
+            continue  # no near-coincident starts: nothing to settle
+        i, n = 0, len(tr)
+        changed = False
+        while i < n:
+            j = i + 1
+            first = tr[i].start_s
+            while j < n and tr[j].start_s - first <= EPS:
+                j += 1
+            if j - i > 1:
+                latest = tr[j - 1].start_s
+                for e in tr[i:j - 1]:
+                    if e.start_s != latest:
+                        e.start_s = latest
+                        changed = True
+            i = j
+        if changed:
+            tr.sort(key=_order_key)
     brep.touched()
 
 
@@ -476,57 +548,63 @@ class _Planner:
         """Hold the earlier element of each overlap and move the later element's pose
         occurrence and everything scanned after it forward by the overlap (8.1.4).
 
-        Works on flat arrays: a scan sorts once and carries the accumulated shift lazily
-        (O(n log n) per scan). Moving the scanned part of a pose can create overlaps behind
-        the scan, so scans repeat while that happens; after ``_POSE_RULE_PASSES`` a final scan
+        A vectorised check finds whether anything overlaps at all; if so, a forward scan
+        over flat lists carries the accumulated shift lazily (O(n log n) per scan). Moving
+        the already-scanned part of a pose can create overlaps behind the scan, so scans
+        repeat while the check finds overlaps; after ``_POSE_RULE_PASSES`` scans a final scan
         without the pose rule (which always completes in one scan) guarantees termination.
         """
-        big = len(self.order) + 1
-        rank = self.rank
-
-        def tie(e: TransitionElement) -> tuple[int, int, int, int, str]:
-            lb = e.label
-            r = -1 if e.action_id < 0 else rank.get(e.action_id, big)
-            return (r, lb.cycle, lb.rep, lb.pose, e.track)
-
-        els = sorted(self.brep.all_elements(include_spacers=True), key=tie)
-        if not els:
+        all_els = list(self.brep.all_elements(include_spacers=True))
+        if not all_els:
             return
         track_ids: dict[str, int] = {}
+        trk0 = [track_ids.setdefault(e.track, len(track_ids)) for e in all_els]
+        sp_track = track_ids.get(SPACER_TRACK, -1)
+        start0 = [e.start_s for e in all_els]
+        span0 = [e.duration_s + e.hold_s for e in all_els]
+        if not _overlapping(start0, span0, trk0, sp_track, self.spacers_push):
+            return
+        big = len(self.order) + 1
+        rank = self.rank
+        aids = [e.action_id for e in all_els]
+        labels = [e.label for e in all_els]
+        ranks = [-1 if a < 0 else rank.get(a, big) for a in aids]
+        cycles = [lb.cycle for lb in labels]
+        reps = [lb.rep for lb in labels]
+        pose_nos = [lb.pose for lb in labels]
         pose_ids: dict[_PoseKey, int] = {}
-        st = _Scan(
-            els=els,
-            start=[e.start_s for e in els],
-            span=[e.duration_s + e.hold_s for e in els],
-            track=[track_ids.setdefault(e.track, len(track_ids)) for e in els],
-            pose=[-1 if e.track == SPACER_TRACK else pose_ids.setdefault(_pose_key(e),
-                                                                         len(pose_ids))
-                  for e in els],
-            spacer_track=track_ids.get(SPACER_TRACK, -1),
-            n_tracks=len(track_ids), n_poses=len(pose_ids),
-        )
-        for _ in range(_POSE_RULE_PASSES):
-            if not self.stretch_pass(st, pose_rule=True):
+        poses = [-1 if t == sp_track else pose_ids.setdefault(k, len(pose_ids))
+                 for t, k in zip(trk0, zip(aids, cycles, reps, pose_nos, strict=True),
+                                 strict=True)]
+        # Tie order at equal starts: script order of the action, then cycle, repetition,
+        # pose, track (spacers first); as a rank so each scan is one lexsort.
+        tie = np.empty(len(all_els), dtype=np.int64)
+        tie[np.lexsort((trk0, pose_nos, reps, cycles, ranks))] = np.arange(len(all_els))
+        st = _Scan(els=all_els, start=start0, span=span0, track=trk0, pose=poses, tie=tie,
+                   spacer_track=sp_track, n_tracks=len(track_ids), n_poses=len(pose_ids))
+        for k in range(_POSE_RULE_PASSES + 1):
+            if k and not _overlapping(st.start, st.span, st.track, sp_track, self.spacers_push):
                 break
-        else:
-            self.stretch_pass(st, pose_rule=False)  # always completes
-        for i, e in enumerate(els):
-            total = st.total[i]
-            if abs(total) <= _TINY:
+            self.stretch_pass(st, pose_rule=k < _POSE_RULE_PASSES)  # a plain scan completes
+        own, via = st.own, st.via
+        for i, total in enumerate(st.total):
+            if -_TINY <= total <= _TINY:
                 continue
+            e = all_els[i]
             e.start_s = st.start[i]
-            reasons = list(st.own.get(i, ()))
-            via = st.via[i]
-            if via:
-                reasons.append(via)
-            more = len(reasons) - _MAX_REASONS
-            text = f"{total:+.3f} s: " + "; ".join(reasons[:_MAX_REASONS])
-            self.note(e, "start_s", "StretchTimeline",
-                      text + (f" (+{more} more)" if more > 0 else ""))
+            mine = own.get(i)
+            if mine is None:
+                text = f"{total:+.3f} s: {via[i]}"
+            else:
+                reasons = [*mine, via[i]] if via[i] else mine
+                more = len(reasons) - _MAX_REASONS
+                text = f"{total:+.3f} s: " + "; ".join(reasons[:_MAX_REASONS])
+                if more > 0:
+                    text += f" (+{more} more)"
+            e.note("start_s", Provenance(PROPERTY, CHANNEL, "StretchTimeline", text))
 
-    def stretch_pass(self, st: _Scan, *, pose_rule: bool) -> bool:
-        """One forward scan; returns whether it moved already-scanned elements (the pose
-        rule), in which case another scan must check their new neighbourhoods."""
+    def stretch_pass(self, st: _Scan, *, pose_rule: bool) -> None:
+        """One forward scan in (start, tie) order with a lazily carried shift."""
         start, span, trk, pose, els = st.start, st.span, st.track, st.pose, st.els
         total, via, own = st.total, st.via, st.own
         sp_track = st.spacer_track
@@ -536,19 +614,11 @@ class _Planner:
         widest_who = [-1] * st.n_tracks
         real_end, real_who, sp_end, sp_who = inf, -1, inf, -1
         scanned: list[list[int]] = [[] for _ in range(st.n_poses)]
-        # To tell whether moving an already-scanned pose mate can overlap something scanned
-        # after it: per track the final starts in scan order, and the same for spacers.
-        track_starts: list[list[float]] = [[] for _ in range(st.n_tracks)]
-        pos_in_track = [0] * len(els)
-        seq_of = [0] * len(els)
-        sp_seq: list[int] = []
-        sp_starts: list[float] = []
         delta = 0.0
         ev_reason = ""
         n_events = 0
-        retro = False
-        # range(n) is in tie order and sorted() is stable: scan order is (start, tie).
-        for seq, i in enumerate(sorted(range(len(els)), key=start.__getitem__)):
+        order: list[int] = np.lexsort((st.tie, np.asarray(start))).tolist()
+        for i in order:  # scan order: (start, tie)
             if delta:
                 start[i] += delta
                 total[i] += delta
@@ -566,10 +636,11 @@ class _Planner:
             if ov > EPS:
                 held, e = els[bw], els[i]
                 where = held.track if trk[bw] == t else "the timeline"
-                reason = f"overlap with {held.label} on {where}"
+                held_label, e_label = str(held.label), str(e.label)
+                reason = f"overlap with {held_label} on {where}"
                 self.steps.append(
-                    f"StretchTimeline: {ov:.3f} s overlap on {where}: {held.label} of "
-                    f"{self.aname(held.action_id)} ends {be:.3f} s, {e.label} of "
+                    f"StretchTimeline: {ov:.3f} s overlap on {where}: {held_label} of "
+                    f"{self.aname(held.action_id)} ends {be:.3f} s, {e_label} of "
                     f"{self.aname(e.action_id)} starts {s:.3f} s; moved its pose and "
                     f"everything after +{ov:.3f} s"
                 )
@@ -582,7 +653,7 @@ class _Planner:
                 ev_reason = f"after {n_events} earlier overlap(s), last {reason}"
                 pid = pose[i]
                 if pose_rule and pid >= 0 and scanned[pid]:
-                    mate_reason = f"pose moves with {e.label}: {reason}"
+                    mate_reason = f"pose moves with {e_label}: {reason}"
                     for p in scanned[pid]:
                         start[p] += ov
                         total[p] += ov
@@ -593,58 +664,58 @@ class _Planner:
                             widest_end[tp], widest_who[tp] = pe, p
                         if pe > real_end:
                             real_end, real_who = pe, p
-                        later = track_starts[tp]
-                        k = pos_in_track[p] + 1
-                        if k < len(later) and pe > later[k] + EPS:
-                            retro = True
-                        if push:
-                            j = bisect.bisect_right(sp_seq, seq_of[p])
-                            if j < len(sp_seq) and pe > sp_starts[j] + EPS:
-                                retro = True
             end = s + span[i]
             if end > widest_end[t]:
                 widest_end[t], widest_who[t] = end, i
-            pos_in_track[i] = len(track_starts[t])
-            track_starts[t].append(s)
-            seq_of[i] = seq
             if t == sp_track:
                 if end > sp_end:
                     sp_end, sp_who = end, i
-                sp_seq.append(seq)
-                sp_starts.append(s)
             else:
                 if end > real_end:
                     real_end, real_who = end, i
                 if pose[i] >= 0:
                     scanned[pose[i]].append(i)
-        return retro
 
     # ----- ContractTimeline (8.1.4, 8.2.2) -----------------------------------------
     def contract(self) -> None:
-        elements = sorted(self.brep.all_elements(include_spacers=True), key=_order_key)
-        covered = 0.0
-        removed = 0.0
-        n_gaps = 0
-        last_gap = ""
+        """Close every stretch of time from t = 0 that no element and no spacer covers."""
+        els = list(self.brep.all_elements(include_spacers=True))
+        if not els:
+            return
+        start = np.array([e.start_s for e in els])
+        end = start + np.array([e.duration_s + e.hold_s for e in els])
+        order = np.argsort(start, kind="stable")
+        s, e_ = start[order], end[order]
+        covered = np.maximum.accumulate(np.concatenate(([0.0], e_[:-1])))
+        covered = np.maximum(covered, 0.0)
+        gap = s - covered
+        gap_at = np.nonzero(gap > EPS)[0]
+        if gap_at.size == 0:
+            return
+        removed = np.zeros(len(els))
+        removed[gap_at] = gap[gap_at]
+        removed = np.cumsum(removed)
         source = Provenance(PROPERTY, CHANNEL, "ContractTimeline", "")
-        for e in elements:
-            s, end = e.start_s, e.end_s
-            if s > covered + EPS:
-                gap = s - covered
-                removed += gap
+        gaps: set[int] = set(gap_at.tolist())
+        n_gaps = 0
+        first = int(gap_at[0])
+        new_start: list[float] = (s - removed).tolist()
+        idx: list[int] = order.tolist()
+        for k in range(first, len(els)):
+            el = els[idx[k]]
+            if k in gaps:
+                g0, g1 = float(covered[k]), float(s[k])
                 n_gaps += 1
-                last_gap = f"[{covered:.3f}, {s:.3f}]"
-                self.steps.append(f"ContractTimeline: closed the uncovered gap {last_gap} s "
-                                  f"({gap:.3f} s) before {e.label} of {self.aname(e.action_id)}")
+                last = f"[{g0:.3f}, {g1:.3f}]"
+                self.steps.append(f"ContractTimeline: closed the uncovered gap {last} s "
+                                  f"({g1 - g0:.3f} s) before {el.label} of "
+                                  f"{self.aname(el.action_id)}")
                 source = Provenance(PROPERTY, CHANNEL, "ContractTimeline",
-                                    f"{-removed:+.3f} s: closed {n_gaps} gap(s) before, "
-                                    f"last {last_gap}")
-            if end > covered:
-                covered = end
-            if removed:
-                e.start_s = s - removed
-                e.note("start_s", source)
-        self.contraction_s += removed
+                                    f"{-float(removed[k]):+.3f} s: closed {n_gaps} gap(s) "
+                                    f"before, last {last}")
+            el.start_s = new_start[k]
+            el.note("start_s", source)
+        self.contraction_s += float(removed[-1])
 
     # ----- SynchWithTimeline (8.1.3, 8.2.2) ----------------------------------------
     def edge_time(self, sy: TimeSync) -> float:
@@ -807,6 +878,6 @@ def plan_time(
     except PlanError:
         snap.restore(brep)
         raise
-    _sort_tracks(brep)
+    _settle(brep)
     return TimeReport(steps=tuple(planner.steps), stretch_s=planner.stretch_s,
                       contraction_s=planner.contraction_s)

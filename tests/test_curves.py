@@ -96,7 +96,7 @@ def test_any_valid_tangents_solve_monotonically(a: float, b: float, c: float, d:
     assert np.all(np.diff(u) >= -1e-9)  # a function of t: u increases with t
     assert np.max(_residual(T, curve)) < 1e-11
     bank = CurveBank([curve.as_tuple()])
-    assert np.max(np.abs(bank.progress(0, T) - curve.progress(T))) < 1e-7
+    assert np.max(np.abs(bank.progress(0, T) - curve.progress(T))) < 2e-7
 
 
 def test_average_of_valid_curves_is_valid() -> None:

@@ -299,7 +299,7 @@ def test_stretch_resolves_chains_of_overlaps_on_many_tracks() -> None:
     rng = random.Random(3)
     n = 0
     for k in range(30):
-        tracks = rng.sample(ARM + ("neck_yaw", "head_pitch"), 2)
+        tracks = rng.sample((*ARM, "neck_yaw", "head_pitch"), 2)
         action(b, f"a{k}", k, k * 0.5, tracks, [(0.5, 0.1)], dscale=rng.uniform(0.5, 3.0),
                succession=0.1)
         n += 1
@@ -352,7 +352,7 @@ def test_lengthened_spacer_and_action_push_past_a_kept_gap() -> None:
     # universal scaling x1.5 / x2: the action pushes the spacer, the spacer pushes nod.
     assert (sp.start_s, sp.end_s) == pytest.approx((3.0, 5.0))
     assert y[0][0].start_s == pytest.approx(5.0)
-    b2, y2, sp2 = build()
+    b2, y2, _sp2 = build()
     plan_time(b2, [inst(0, "wave", 0.0), inst(1, "nod", 3.0)], spacers_push=False)
     assert y2[0][0].start_s == pytest.approx(3.0)
 
@@ -472,28 +472,49 @@ def test_provenance_and_report() -> None:
 
 
 def test_sixty_second_performance_plans_in_milliseconds() -> None:
+    # Six script tracks of sequential actions (3-6 DOFs, 2-4 poses, time edits x0.7-1.4,
+    # some successions, some scripted pauses) over 60 s: ~3000 elements, hundreds of
+    # overlaps to stretch away. The bound is loose for busy CI machines; typically tens of ms.
     b = BRep(SK)
     rng = random.Random(7)
-    tracks = SK.track_names[:40]
-    instances = []
-    t = 0.0
+    names = SK.track_names
+    groups = [names[0:5], names[5:9], names[9:18], names[18:27], names[27:33], names[33:39]]
+    instances, spans = [], []
     aid = 0
-    while t < 60.0:
-        trs = rng.sample(tracks, 20)
-        poses = [(rng.uniform(0.2, 0.6), rng.uniform(0.0, 0.3)) for _ in range(3)]
-        action(b, f"a{aid}", aid, t, trs, poses, dscale=rng.uniform(0.8, 1.4), succession=0.02)
-        instances.append(inst(aid, f"a{aid}", t))
-        t += sum(d + h for d, h in poses) * rng.uniform(0.3, 1.0)
-        aid += 1
-    n = sum(1 for _ in b.all_elements())
-    assert n > 3000
+    for g in groups:
+        t = rng.uniform(0.0, 0.5)
+        while t < 60.0:
+            trs = rng.sample(g, min(len(g), rng.randint(3, 6)))
+            poses = [(rng.uniform(0.2, 0.6), rng.uniform(0.0, 0.3))
+                     for _ in range(rng.randint(2, 4))]
+            action(b, f"a{aid}", aid, t, trs, poses, dscale=rng.uniform(0.7, 1.4),
+                   hscale=rng.uniform(0.7, 1.4), succession=rng.choice([0.0, 0.05]))
+            length = sum(d + h for d, h in poses)
+            instances.append(inst(aid, f"a{aid}", t))
+            spans.append((t, t + length))
+            t += length + rng.choice([0.0, 0.0, 0.3])
+            aid += 1
+    add_spacers(b, spans)
+    n = sum(1 for _ in b.all_elements(include_spacers=True))
+    assert n > 2500
     t0 = time.perf_counter()
-    plan_time(b, instances)
+    report = plan_time(b, instances)
     elapsed = time.perf_counter() - t0
     b.validate()
     assert uncovered_gaps(b) == []
-    print(f"planned {n} elements in {elapsed * 1e3:.1f} ms")
-    assert elapsed < 1.0, f"planning {n} elements took {elapsed:.3f} s"
+    assert report.stretch_s > 0
+    assert elapsed < 0.5, f"planning {n} elements took {elapsed:.3f} s"
+
+
+def test_float_noise_does_not_sort_an_instant_into_its_neighbour() -> None:
+    # Found by hypothesis: a zero-length last pose and the next action meet at 0.2 s after
+    # contraction (1.0 - 0.8 = 0.19999999999999996); a sync then moves both.
+    b = BRep(SK)
+    action(b, "a0", 0, 0.0, ("l_elbow_pitch",), [(1.0, 0.0), (0.0, 0.0)], dscale=[0.2, 1.0])
+    c = action(b, "a1", 1, 1.0, ("l_elbow_pitch",), [(1.0, 0.0)])
+    plan_time(b, [inst(0, "a0", 0.0), inst(1, "a1", 1.0)], syncs=[TimeSync(1, 0.0, 2)])
+    b.validate()
+    assert c[0][0].start_s == pytest.approx(0.0)
 
 
 # ----- invariants ----------------------------------------------------------------------
@@ -512,7 +533,7 @@ layouts = st.lists(
 )
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(layouts, st.booleans())
 def test_random_layouts_end_disjoint_sorted_and_dense(
     spec: list[tuple[float, list[str], list[tuple[float, float, float, float]], float, bool]],
@@ -535,7 +556,7 @@ def test_random_layouts_end_disjoint_sorted_and_dense(
     assert uncovered_gaps(b) == []  # every gap left is held by a spacer
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(layouts, st.floats(0.0, 10.0), st.sampled_from([2, 3]))
 def test_random_scaling_syncs_land_and_never_overlap(
     spec: list[tuple[float, list[str], list[tuple[float, float, float, float]], float, bool]],

@@ -35,7 +35,7 @@ import os
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Final
+from typing import Final, NoReturn
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
 from aer_robot.formats.ast import (
@@ -303,7 +303,7 @@ class _Parser:
         return self.actions
 
 
-def _unknown_tag(tok: Token) -> None:
+def _unknown_tag(tok: Token) -> NoReturn:
     m = re.match(r"</?([A-Za-z0-9]*)", tok.text)
     word = m.group(1) if m else ""
     guess = did_you_mean(word, _TAG_NAMES.values()) if word else None

@@ -143,15 +143,18 @@ def is_pattern(token: Token) -> bool:
     return token.text.startswith("{")
 
 
-def parse_number(token: Token, what: str) -> float:
-    """The finite number ``token`` spells, in the thesis's notation, or an InputError."""
+def parse_number(token: Token, expected: str = "a number") -> float:
+    """The finite number ``token`` spells in the thesis's notation, else an InputError.
+
+    ``expected`` is the message's "expected" phrase, e.g. ``"a number for the start time"``.
+    """
     if NUMBER_RE.match(token.text):
         value = float(token.text)
         if math.isfinite(value):
             return value
-        raise InputError(token.loc, f"{quote(token.text)} (too large) as the {what}",
-                         f"a finite number for the {what}")
-    raise InputError(token.loc, f"{quote(token.text)} as the {what}", f"a number for the {what}")
+        raise InputError(token.loc, f"{quote(token.text)}, which is too large",
+                         f"{expected} (a finite one)")
+    raise InputError(token.loc, quote(token.text), expected)
 
 
 def read_text(path: str | os.PathLike[str]) -> str:

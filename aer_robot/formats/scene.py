@@ -130,7 +130,7 @@ def _directive(scene: _Scene, line: Line, seen: dict[str, dict[str, SourceLocati
         name, *coords = _count(line, 4, 4, "'object NAME X Y Z' (metres)")
         _name(name, "object name")
         _unique(seen["object"], name, "object")
-        x, y, z = (parse_number(t, "coordinate (m)") for t in coords)
+        x, y, z = (parse_number(t, "a number for the coordinate (m)") for t in coords)
         scene.objects.append(WorldObject(name.text, (x, y, z), word.loc))
     elif kind == "shove":
         body, fx, fy, fz, at, start, for_, duration = _count(line, 8, 8, _SHOVE_FORM)
@@ -138,9 +138,9 @@ def _directive(scene: _Scene, line: Line, seen: dict[str, dict[str, SourceLocati
         for tok, keyword in ((at, "at"), (for_, "for")):
             if tok.text != keyword:
                 raise InputError(tok.loc, quote(tok.text), f"{keyword!r} in {_SHOVE_FORM}")
-        force = tuple(parse_number(t, "force (N)") for t in (fx, fy, fz))
-        start_s = parse_number(start, "start time (s)")
-        duration_s = parse_number(duration, "duration (s)")
+        force = tuple(parse_number(t, "a number for the force (N)") for t in (fx, fy, fz))
+        start_s = parse_number(start, "a number for the start time (s)")
+        duration_s = parse_number(duration, "a number for the duration (s)")
         if start_s < 0:
             raise InputError(start.loc, f"negative start time {start.text}",
                              "a start time >= 0 s")
@@ -175,7 +175,7 @@ def _entry(scene: _Scene, line: Line) -> None:
     if not rest:
         raise InputError(line.end, f"the end of the line after start {quote(start.text)}",
                          f"an action name: {_ENTRY_FORM}")
-    start_s = parse_number(start, "start time (s)") + 0.0
+    start_s = parse_number(start, "a number for the start time (s)") + 0.0
     if start_s < 0:
         raise InputError(start.loc, f"negative start time {start.text}", "a start time >= 0 s")
     if track.entries and start_s < track.entries[-1].start_s:

@@ -218,6 +218,8 @@ class Property:
     merged: dict[str, Affine] = field(default_factory=dict)
     #: every instance that went into this merged one (for provenance)
     sources: list[Property] = field(default_factory=list)
+    #: memo for derived data (e.g. provenance records) of this immutable-once-merged value
+    memo: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def parse_args(cls, args: Sequence[Token], loc: SourceLocation) -> dict[str, Any]:

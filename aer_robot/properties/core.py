@@ -39,13 +39,16 @@ if TYPE_CHECKING:
 
 
 def _prov(p: Property) -> list[Provenance]:
-    return [Provenance(s.name, s.origin.channel_name, s.origin.pattern, s.param_string())
-            for s in (p.sources or [p])]
+    cached: list[Provenance] | None = p.memo.get("provenance")
+    if cached is None:
+        cached = [Provenance(s.name, s.origin.channel_name, s.origin.pattern, s.param_string())
+                  for s in (p.sources or [p])]
+        p.memo["provenance"] = cached
+    return cached
 
 
 def _note(e: TransitionElement, attr: str, p: Property) -> None:
-    for pv in _prov(p):
-        e.note(attr, pv)
+    e.provenance.setdefault(attr, []).extend(_prov(p))
 
 
 def _tension_unit(p: Property, ctx: PlanContext) -> float:
@@ -309,13 +312,17 @@ class SetTransitionFunction(Property):
         e = ctx.element(node)
         if e is None:
             return
-        base = DEFAULT_CURVE.as_tuple()
-        t = [self.effect(k, b) for k, b in zip(("tR0", "pR0", "tR1", "pR1"), base, strict=True)]
-        try:
-            e.curve = Hermite2D(*t)
-        except CurveError as exc:
-            raise InputError(self.origin.loc, str(exc), "merged tangents that do not fold back"
-                             ) from None
+        curve = self.memo.get("curve")
+        if curve is None:
+            base = DEFAULT_CURVE.as_tuple()
+            t = [self.effect(k, b) for k, b in zip(("tR0", "pR0", "tR1", "pR1"), base,
+                                                   strict=True)]
+            try:
+                curve = self.memo["curve"] = Hermite2D(*t)
+            except CurveError as exc:
+                raise InputError(self.origin.loc, str(exc),
+                                 "merged tangents that do not fold back") from None
+        e.curve = curve
         _note(e, "curve", self)
 
 

@@ -1,0 +1,352 @@
+"""The antagonistic actuator and equilibrium-point control (thesis 6.2.2-6.2.7, 6.3.6).
+
+Every DOF is driven by two angular springs with fixed set points ``thL``/``thH`` just past
+the joint limits and a damper (eq 6.8)::
+
+    tau = kL (thL - q) + kH (thH - q) - kd qdot
+
+which is a PD controller with stiffness ``K = kL + kH`` (the tension T, eq 6.26) and set
+point ``(kL thL + kH thH) / K`` (eq 6.28). The animator gives the angle and the tension; the
+system finds the gains whose equilibrium *with the external torque* is that angle: the
+isoangle line, eqs 6.10/6.11, computed in one place,
+:func:`aer_robot.brep.antagonistic_gains` (re-exported here as :func:`isoangle_gains`).
+
+How the external torque is estimated (6.2.7) is a per-DOF :class:`Compensation`:
+
+- ``PREDICTIVE`` (upper body by default): gravity at the *planned* configuration by inverse
+  dynamics (``mj_rne`` at qdot = 0, :func:`external_torque_rne`); during a transition the
+  gains move on a straight line in gain space from the isoangle point of the start to that of
+  the end (:func:`transition_gains`): slope -1 when the tension is constant, from the start to
+  the end tension otherwise, which warps the motion envelope (6.3.1).
+- ``ISOANGLE``: the same planned gravity, but gains re-solved at every control step from the
+  planned angle and tension (the "tension change without warping" of 6.3.1).
+- ``SAMPLING`` (stance legs by default): the external torque is re-estimated from the
+  *simulated* state at a set frequency (:func:`external_torque_inverse`, ``mj_inverse`` on
+  the current contact state with qdot = qacc = 0, which includes ground reactions) and the
+  gains re-solved for the planned angle.
+- ``PASSIVE``: no compensation (loose, passive joints of 6.3.3): gravity and momentum act.
+
+:class:`GainSpace` chooses where transitions interpolate: in antagonistic (kL, kH) space
+(the thesis) or in PD (K, set point) space; the two agree unless the tension changes (6.2.5).
+
+Low gains can leave a DOF with several equilibria under gravity (6.2.6).
+:func:`low_gain_scan` checks, at the planned angle, that the net torque falls with the angle
+(dtau/dq < 0, i.e. the tension exceeds the gravity stiffness of the joint's subtree) and
+counts the zeros of the net torque over the joint range.
+
+The quaternion progress scaling of eq 6.38 applies to ball joints; our robots have only
+hinges (one servo per axis), so it has no counterpart here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from aer_robot.brep import antagonistic_gains
+
+FloatArray = NDArray[np.float64]
+
+#: the one isoangle formula (eqs 6.10/6.11), owned by the planning core
+isoangle_gains = antagonistic_gains
+
+
+class Compensation(StrEnum):
+    """How a DOF's external torque is estimated when its gains are set (6.2.7, 6.3.3)."""
+
+    PREDICTIVE = "predictive"
+    ISOANGLE = "isoangle"
+    SAMPLING = "sampling"
+    PASSIVE = "passive"
+
+
+class GainSpace(StrEnum):
+    """The space transitions interpolate in (6.2.5): antagonistic (kL, kH) or PD (K, set point)."""
+
+    ANTAGONISTIC = "antagonistic"
+    PD = "pd"
+
+
+# ---------------------------------------------------------------------------------------
+# The control law and its PD equivalent (6.2.3, 6.2.4)
+# ---------------------------------------------------------------------------------------
+
+
+def antagonistic_torque(
+    q_rad: ArrayLike, qdot_rad_s: ArrayLike, k_low: ArrayLike, k_high: ArrayLike,
+    k_damping: ArrayLike, theta_low_rad: ArrayLike, theta_high_rad: ArrayLike,
+) -> FloatArray:
+    """Eq 6.8: tau = kL (thL - q) + kH (thH - q) - kd qdot (N.m); arrays broadcast."""
+    q = np.asarray(q_rad, dtype=np.float64)
+    return np.asarray(
+        np.asarray(k_low) * (np.asarray(theta_low_rad) - q)
+        + np.asarray(k_high) * (np.asarray(theta_high_rad) - q)
+        - np.asarray(k_damping) * np.asarray(qdot_rad_s),
+        dtype=np.float64,
+    )
+
+
+def pd_torque(q_rad: ArrayLike, qdot_rad_s: ArrayLike, stiffness: ArrayLike,
+              setpoint_rad: ArrayLike, k_damping: ArrayLike) -> FloatArray:
+    """Eq 6.5: tau = ks (theta_desired - q) - kd qdot (N.m); arrays broadcast."""
+    return np.asarray(
+        np.asarray(stiffness) * (np.asarray(setpoint_rad) - np.asarray(q_rad))
+        - np.asarray(k_damping) * np.asarray(qdot_rad_s),
+        dtype=np.float64,
+    )
+
+
+def pd_equivalent(k_low: ArrayLike, k_high: ArrayLike, theta_low_rad: ArrayLike,
+                  theta_high_rad: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Eqs 6.26/6.28: the PD stiffness K = kL + kH (N.m/rad) and set point
+    (kL thL + kH thH) / K (rad) of an antagonistic pair. K = 0 gives a NaN set point."""
+    kl = np.asarray(k_low, dtype=np.float64)
+    kh = np.asarray(k_high, dtype=np.float64)
+    k = kl + kh
+    with np.errstate(invalid="ignore", divide="ignore"):
+        setpoint = (kl * np.asarray(theta_low_rad) + kh * np.asarray(theta_high_rad)) / k
+    return k, np.asarray(setpoint, dtype=np.float64)
+
+
+def antagonistic_from_pd(stiffness: ArrayLike, setpoint_rad: ArrayLike, theta_low_rad: ArrayLike,
+                         theta_high_rad: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """The inverse of :func:`pd_equivalent`: kH = K (set point - thL) / (thH - thL),
+    kL = K - kH, clipped so both springs only pull (a set point beyond thL/thH saturates)."""
+    k = np.asarray(stiffness, dtype=np.float64)
+    lo = np.asarray(theta_low_rad, dtype=np.float64)
+    hi = np.asarray(theta_high_rad, dtype=np.float64)
+    k_high = np.clip(k * (np.asarray(setpoint_rad) - lo) / (hi - lo), 0.0, k)
+    return k - k_high, np.asarray(k_high, dtype=np.float64)
+
+
+def equilibrium_angle_pd(stiffness: float, setpoint_rad: float, external_torque_nm: float) -> float:
+    """Eq 6.29 with a constant external torque: theta = set point + F / K (rad)."""
+    return setpoint_rad + external_torque_nm / stiffness
+
+
+# ---------------------------------------------------------------------------------------
+# Gain paths (6.2.5, 6.2.7, 6.3.1)
+# ---------------------------------------------------------------------------------------
+
+
+def transition_gains(
+    progress: ArrayLike, tension_now: ArrayLike, value_start_rad: ArrayLike,
+    value_end_rad: ArrayLike, tension_start: ArrayLike, tension_end: ArrayLike,
+    torque_start_nm: ArrayLike, torque_end_nm: ArrayLike, theta_low_rad: ArrayLike,
+    theta_high_rad: ArrayLike, *, space: GainSpace = GainSpace.ANTAGONISTIC,
+    offset_rad: ArrayLike = 0.0,
+) -> tuple[FloatArray, FloatArray]:
+    """The predictive gain path of one transition at progress ``p`` (6.2.7, Fig 6.15).
+
+    The start gains are the isoangle point of (start angle, start tension, external torque
+    at the start); the end gains that of the end. The gains move on the straight line
+    between them, ``g = g0 + (g1 - g0) p`` in (kL, kH) space (``space=ANTAGONISTIC``) or in
+    (K, set point) space (``space=PD``). With constant tension the antagonistic line has
+    slope -1 (eq 6.37); with a tension change it runs from the start to the end tension and
+    warps the envelope (6.3.1, Fig 6.17). Inside [0, 1] the line's tension equals the plan's;
+    outside (overshooting or anticipating curves) the set point keeps moving along the line
+    while the tension is the plan's ``tension_now`` (the BRep clips tension progress to
+    [0, 1]). An offset curve on the value (``offset_rad``) shifts the set point by the same
+    angle. Returns (kL, kH) in N.m/rad, kL + kH = ``tension_now``, both >= 0.
+    """
+    p = np.asarray(progress, dtype=np.float64)
+    t_now = np.asarray(tension_now, dtype=np.float64)
+    lo = np.asarray(theta_low_rad, dtype=np.float64)
+    hi = np.asarray(theta_high_rad, dtype=np.float64)
+    span = hi - lo
+    kl0, kh0 = isoangle_gains(value_start_rad, tension_start, lo, hi, torque_start_nm)
+    kl1, kh1 = isoangle_gains(value_end_rad, tension_end, lo, hi, torque_end_nm)
+    if space == GainSpace.ANTAGONISTIC:
+        kh_line = kh0 + (kh1 - kh0) * p
+        t_line = (kl0 + kh0) + ((kl1 + kh1) - (kl0 + kh0)) * p
+        with np.errstate(invalid="ignore", divide="ignore"):
+            fraction = np.where(t_line > 0, kh_line / t_line, 0.0)
+        setpoint = lo + fraction * span
+    else:
+        k0, sp0 = pd_equivalent(kl0, kh0, lo, hi)
+        k1, sp1 = pd_equivalent(kl1, kh1, lo, hi)
+        sp0 = np.where(np.isfinite(sp0), sp0, np.asarray(value_start_rad))
+        sp1 = np.where(np.isfinite(sp1), sp1, np.asarray(value_end_rad))
+        setpoint = sp0 + (sp1 - sp0) * p
+    setpoint = setpoint + np.asarray(offset_rad)
+    return antagonistic_from_pd(t_now, setpoint, lo, hi)
+
+
+# ---------------------------------------------------------------------------------------
+# External torque estimates (6.2.2, 6.2.7)
+# ---------------------------------------------------------------------------------------
+
+
+def external_torque_rne(model: Any, data: Any, qpos: ArrayLike) -> FloatArray:
+    """Gravity on every dof at configuration ``qpos`` and qdot = 0 (N.m, shape (nv,)).
+
+    ``mj_rne`` with zero velocity and acceleration gives the generalised force that holds
+    the configuration static, ``qfrc_bias``; the external torque of eq 6.10 is its negative.
+    It is the right figure for joints whose subtree is free (fixed base, upper body); for
+    stance legs on a floating base use :func:`external_torque_inverse`. ``data`` is a scratch
+    ``MjData`` whose qpos/qvel are overwritten.
+    """
+    data.qpos[:] = qpos
+    data.qvel[:] = 0.0
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    out = np.empty(model.nv)
+    mujoco.mj_rne(model, data, 0, out)
+    return -out
+
+
+def external_torque_inverse(model: Any, state: Any, scratch: Any) -> FloatArray:
+    """The quasi-static external torque on every dof of the simulated state (N.m, (nv,)).
+
+    Copies ``state``'s configuration and active equality constraints into ``scratch``, sets
+    qdot = qacc = 0 and runs ``mj_inverse``: ``qfrc_inverse`` is then the generalised force
+    the actuators must supply to hold the pose against gravity *and* the contact and weld
+    forces implied by the current penetrations (reference/mujoco.md: on a contact-settled
+    state this is the stance-leg load that ``mj_rne`` misses). The external torque of
+    eq 6.10 is its negative.
+    """
+    scratch.qpos[:] = state.qpos
+    scratch.qvel[:] = 0.0
+    scratch.qacc[:] = 0.0
+    scratch.eq_active[:] = state.eq_active
+    scratch.time = state.time
+    mujoco.mj_inverse(model, scratch)
+    return -np.array(scratch.qfrc_inverse)
+
+
+# ---------------------------------------------------------------------------------------
+# Instability at low gains (6.2.6)
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GravityLever:
+    """Per hinge at one configuration: ``torque_nm`` = A = a . (r x m g), the gravity torque
+    of the joint's subtree about its axis, and ``stiffness_nm_per_rad`` = B = dA/dq about the
+    joint's own angle, a . ((a x r) x m g) (positive B pushes away from the planned angle).
+    Shapes (..., n_joints)."""
+
+    torque_nm: FloatArray
+    stiffness_nm_per_rad: FloatArray
+
+
+def gravity_lever(model: Any, data: Any, joint_ids: ArrayLike) -> GravityLever:
+    """Subtree gravity torque and its derivative for hinges, from ``data`` after
+    ``mj_kinematics`` and ``mj_comPos`` (rotating the subtree about the joint axis: the
+    torque varies as A cos(phi) + B sin(phi) with phi the angle change, exact for one joint
+    with the others held)."""
+    jid = np.asarray(joint_ids, dtype=np.intp)
+    body = model.jnt_bodyid[jid]
+    axis = np.asarray(data.xaxis[jid])
+    r = np.asarray(data.subtree_com[body]) - np.asarray(data.xanchor[jid])
+    force = model.body_subtreemass[body][:, None] * np.asarray(model.opt.gravity)[None, :]
+    return _lever(axis, r, force)
+
+
+def _lever(axis: FloatArray, r: FloatArray, force: FloatArray) -> GravityLever:
+    a_cross_r = np.cross(axis, r)
+    torque = np.einsum("...i,...i->...", axis, np.cross(r, force))
+    stiff = np.einsum("...i,...i->...", axis, np.cross(a_cross_r, force))
+    return GravityLever(np.asarray(torque), np.asarray(stiff))
+
+
+@dataclass(frozen=True)
+class LowGainWarning:
+    """A DOF at a time where low gains under gravity make the planned angle unsafe (6.2.6).
+
+    ``kind`` is ``"unstable"`` (the net torque rises with the angle: the tension is below the
+    gravity stiffness, so the joint falls away from the planned equilibrium) or
+    ``"several_equilibria"`` (stable, but the net torque has other zeros within the joint
+    range: a disturbance can tip it into another equilibrium).
+    """
+
+    dof: str
+    time_s: float
+    kind: str
+    tension_nm_per_rad: float
+    gravity_stiffness_nm_per_rad: float
+    n_equilibria: int
+
+    def message(self) -> str:
+        if self.kind == "unstable":
+            return (f"{self.dof} at {self.time_s:.2f} s: tension {self.tension_nm_per_rad:.3g} "
+                    f"N.m/rad is below its gravity stiffness "
+                    f"{self.gravity_stiffness_nm_per_rad:.3g} N.m/rad: the planned angle is an "
+                    "unstable equilibrium (6.2.6); raise the tension")
+        return (f"{self.dof} at {self.time_s:.2f} s: {self.n_equilibria} equilibria within the "
+                f"joint range at tension {self.tension_nm_per_rad:.3g} N.m/rad (6.2.6); a push "
+                "can tip it into another one")
+
+
+def count_equilibria(
+    angle_rad: FloatArray, k_low: FloatArray, k_high: FloatArray, theta_low_rad: FloatArray,
+    theta_high_rad: FloatArray, external_torque_nm: FloatArray, lever: GravityLever,
+    lower_rad: FloatArray, upper_rad: FloatArray, *, n_grid: int = 121,
+) -> tuple[NDArray[np.int64], FloatArray]:
+    """Zeros of the net torque over each joint's range, the others held (Fig 6.13).
+
+    Net torque along the joint's own angle theta (phi = theta - planned angle)::
+
+        f(theta) = kL (thL - theta) + kH (thH - theta) + tau_ext + A (cos phi - 1) + B sin phi
+
+    with tau_ext the external torque at the planned angle and A, B from
+    :func:`gravity_lever`. All arguments broadcast to (..., n_joints); limits are (n_joints,).
+    Returns (number of sign changes over the range, df/dtheta at the planned angle).
+    """
+    grid = np.linspace(0.0, 1.0, n_grid)
+    theta = lower_rad[..., None] + (upper_rad - lower_rad)[..., None] * grid
+    theta = np.broadcast_to(theta, (*angle_rad.shape, n_grid))
+    phi = theta - angle_rad[..., None]
+    a = lever.torque_nm[..., None]
+    b = lever.stiffness_nm_per_rad[..., None]
+    f = (k_low[..., None] * (theta_low_rad[..., None] - theta)
+         + k_high[..., None] * (theta_high_rad[..., None] - theta)
+         + external_torque_nm[..., None] + a * (np.cos(phi) - 1.0) + b * np.sin(phi))
+    sign = np.sign(f)
+    changes = np.count_nonzero(sign[..., 1:] * sign[..., :-1] < 0, axis=-1)
+    exact = np.count_nonzero(f[..., 1:-1] == 0.0, axis=-1)
+    slope = -(k_low + k_high) + lever.stiffness_nm_per_rad
+    return np.asarray(changes + exact, dtype=np.int64), np.asarray(slope)
+
+
+def low_gain_scan(
+    dof_names: tuple[str, ...], times_s: FloatArray, angle_rad: FloatArray, k_low: FloatArray,
+    k_high: FloatArray, theta_low_rad: FloatArray, theta_high_rad: FloatArray,
+    external_torque_nm: FloatArray, lever: GravityLever, lower_rad: FloatArray,
+    upper_rad: FloatArray, *, checked: NDArray[np.bool_] | None = None,
+) -> list[LowGainWarning]:
+    """Low-gain warnings over a set of check times (arrays (n_times, n_dofs); limits and
+    ``checked``, the DOFs to check, (n_dofs,)). One warning per DOF and kind: the first time
+    it occurs, with the worst figures over the plan."""
+    n_eq, slope = count_equilibria(angle_rad, k_low, k_high, theta_low_rad, theta_high_rad,
+                                   external_torque_nm, lever, lower_rad, upper_rad)
+    mask = np.ones(len(dof_names), dtype=bool) if checked is None else checked
+    unstable = (slope >= 0.0) & mask
+    several = (n_eq >= 2) & ~unstable & mask
+    out: list[LowGainWarning] = []
+    tension = k_low + k_high
+    for kind, flags in (("unstable", unstable), ("several_equilibria", several)):
+        for j in np.flatnonzero(flags.any(axis=0)):
+            rows = np.flatnonzero(flags[:, j])
+            i = int(rows[0])
+            worst = int(rows[np.argmax(lever.stiffness_nm_per_rad[rows, j] - tension[rows, j])])
+            out.append(LowGainWarning(
+                dof=dof_names[j], time_s=float(times_s[i]), kind=kind,
+                tension_nm_per_rad=float(tension[worst, j]),
+                gravity_stiffness_nm_per_rad=float(lever.stiffness_nm_per_rad[worst, j]),
+                n_equilibria=int(n_eq[worst, j]),
+            ))
+    return out
+
+
+__all__ = [
+    "Compensation", "GainSpace", "GravityLever", "LowGainWarning", "antagonistic_from_pd",
+    "antagonistic_torque", "count_equilibria", "equilibrium_angle_pd", "external_torque_inverse",
+    "external_torque_rne", "gravity_lever", "isoangle_gains", "low_gain_scan", "pd_equivalent",
+    "pd_torque", "transition_gains",
+]
