@@ -597,10 +597,10 @@ class _Compiled:
         # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
         # computed row-wise in place: the same formula as antagonistic_gains.
         lo = sk.theta_low_rad[:, None]
-        span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
+        set_span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
         k_high = value[:n_d] - lo
         k_high *= tension
-        k_high /= span
+        k_high /= set_span
         np.maximum(k_high, 0.0, out=k_high)
         np.minimum(k_high, tension, out=k_high)
         k_low = tension - k_high

@@ -176,9 +176,9 @@ def hermite_position(u: ArrayLike, p_r0: ArrayLike, p_r1: ArrayLike) -> FloatArr
     uu = np.asarray(u, dtype=np.float64)
     u2 = uu * uu
     u3 = u2 * uu
-    return (-2.0 * u3 + 3.0 * u2) + (u3 - 2.0 * u2 + uu) * np.asarray(p_r0) + (u3 - u2) * np.asarray(
-        p_r1
-    )
+    r0, r1 = np.asarray(p_r0), np.asarray(p_r1)
+    return np.asarray((-2.0 * u3 + 3.0 * u2) + (u3 - 2.0 * u2 + uu) * r0 + (u3 - u2) * r1,
+                      dtype=np.float64)
 
 
 def hermite_progress(t_norm: ArrayLike, tangents: ArrayLike) -> FloatArray:

@@ -77,7 +77,8 @@ def _parse_intset(text: str, loc: SourceLocation, what: str) -> IntSet:
     for part in text.split(","):
         m = _RANGE.match(part.strip())
         if not m:
-            raise InputError(loc, repr(part), f"a {what}: '*', a number, a range like 1-3 or a list")
+            raise InputError(loc, repr(part),
+                             f"a {what}: '*', a number, a range like 1-3 or a list")
         lo = int(m.group(1))
         hi = int(m.group(2)) if m.group(2) else lo
         if hi < lo:

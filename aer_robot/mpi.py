@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import gc
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence  # noqa: F401
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -32,9 +32,16 @@ from aer_robot.brep import SPACER_TRACK, BRep, Provenance, TransitionElement
 from aer_robot.errors import InputError, PlanError
 from aer_robot.labels import Label, LabelPattern
 from aer_robot.properties.base import Category, Channel, Level, Property, Registry
+from aer_robot.properties.composite import CompositeProperty
 from aer_robot.skeleton import Skeleton
-from aer_robot.timeplanner import ActionInstance, SyncLink, TimeReport, TimeSync, plan_time
-from aer_robot.timeplanner import spacers_for_gaps
+from aer_robot.timeplanner import (
+    ActionInstance,
+    SyncLink,
+    TimeReport,
+    TimeSync,
+    plan_time,
+    spacers_for_gaps,
+)
 
 DEFAULT_DURATION_S = 1.0
 DEFAULT_HOLD_S = 0.0
@@ -391,8 +398,8 @@ def _push_down(node: Node) -> None:
 def _expand_composites(node: Node) -> None:
     out: list[Property] = []
     for p in node.attached:
-        if p.category is Category.COMPOSITE:
-            out.extend(getattr(p, "expand")())
+        if isinstance(p, CompositeProperty):
+            out.extend(p.expand())
         else:
             out.append(p)
     node.attached = out

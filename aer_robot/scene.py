@@ -13,6 +13,7 @@ a scene's actions come from its ``actions`` paths, then from the shipped library
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -27,10 +28,10 @@ from aer_robot.formats.properties import read_property_lines
 from aer_robot.formats.scene import read_scene
 from aer_robot.labels import LabelPattern, parse_pattern
 from aer_robot.mpi import Attachment, PlanInputs
-from aer_robot.properties.composite import load_composites
 from aer_robot.properties import core as _core  # noqa: F401  (registers properties)
 from aer_robot.properties import default_registry
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
+from aer_robot.properties.composite import load_composites
 from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, robots_dir
 
 
@@ -192,6 +193,14 @@ def load_edits(name_or_path: str, skeleton: Skeleton, registry: Registry = REGIS
 # ---------------------------------------------------------------------------------------
 
 
+def shipped_registry() -> Registry:
+    """Every shipped property class plus the composites of ``configs/properties``."""
+    registry = default_registry()
+    for f in sorted((configs_dir() / "properties").glob("*.props")):
+        load_composites(f, registry)
+    return registry
+
+
 def find_scene(name_or_path: str) -> Path:
     return find_named("scenes", name_or_path, (".scene",))
 
@@ -212,9 +221,7 @@ def load_scene(
     node: SceneNode = read_scene(path)
     base = path.parent
     if registry is None:
-        registry = default_registry()
-        for f in sorted((configs_dir() / "properties").glob("*.props")):
-            load_composites(f, registry)
+        registry = shipped_registry()
     if "properties" in node.settings:
         tok = node.settings["properties"]
         load_composites(_relative(base, tok.text, tok.loc), registry)
@@ -258,7 +265,7 @@ def _relative(base: Path, name: str, loc: SourceLocation) -> Path:
 
 def _check_track_order(script: Script) -> None:
     for entries in script.tracks.values():
-        for a, b in zip(entries, entries[1:], strict=False):
+        for a, b in itertools.pairwise(entries):
             if b.start_s < a.start_s:
                 raise InputError(b.loc, f"{b.name} at {b.start_s:g} s before {a.name}",
                                  "time-ordered actions within a track (7.3.1)")

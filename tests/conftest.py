@@ -9,7 +9,7 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from aer_robot.skeleton import Skeleton, load_skeleton  # noqa: E402
+from aer_robot.skeleton import Skeleton, load_skeleton
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -205,9 +205,10 @@ def test_bad_dof_and_bad_values_name_their_place(tmp_path: Path) -> None:
         load_scene(tmp_path / "s.scene")
     assert ei.value.location.line == 3 and ei.value.suggestion == "r_elbow_pitch"
     scene = write_scene(tmp_path, "track a\n  0 reach\n", "SetDuration {*} REL fast\n")
-    with pytest.raises(InputError, match="my.edits:1:21"):
+    with pytest.raises(InputError, match=r"my\.edits:1:21"):
         load_scene(scene)
-    scene = write_scene(tmp_path, "track a\n  0 reach\n", "SetTransitionFunction {*} ABS 1.5 -2 5 -2\n")
+    scene = write_scene(tmp_path, "track a\n  0 reach\n",
+                        "SetTransitionFunction {*} ABS 1.5 -2 5 -2\n")
     with pytest.raises(InputError, match="fold back"):
         load_scene(scene)
     scene = write_scene(tmp_path, "track a\n  0 reach\n", "SetDuration {*} AVG 2\n")

@@ -240,7 +240,7 @@ class SetRhythm(Property):
         return out
 
     def attach_to(self, ctx: PlanContext, roots: Sequence[Node]) -> None:
-        from aer_robot.properties.base import Channel, Origin
+        from aer_robot.properties.base import Origin
 
         bpm = float(self.values["tempo_bpm"])
         if bpm <= 0:
@@ -254,10 +254,8 @@ class SetRhythm(Property):
         for root in roots:
             inst = ctx.instances[root.action_id]
             beat = round(inst.script_start_s / beat_s) if start_beat < 0 else start_beat
-            k = 0
-            for pose in root.at_level(Level.POSE):
+            for k, pose in enumerate(root.at_level(Level.POSE)):
                 span = pattern[k % len(pattern)] * beat_s
-                k += 1
                 o = Origin(self.origin.channel, self.origin.channel_name, Level.POSE,
                            self.origin.order, f"{self.origin.pattern} (rhythm)", self.origin.loc)
                 pose.attached.append(SetDuration(Combine.ABS, {"value": span * (1 - hold_frac),
@@ -292,6 +290,7 @@ class SetTransitionFunction(Property):
         values = parse_params(cls, args, loc)
         first = values["tR0"]
         rest = [values.get(k) for k in ("pR0", "tR1", "pR1")]
+        t: tuple[float, ...]
         if all(v is None for v in rest):
             if first not in PRESETS:
                 raise InputError(loc, f"transition {first!r}",
@@ -300,7 +299,7 @@ class SetTransitionFunction(Property):
         else:
             if any(v is None for v in rest):
                 raise InputError(loc, "fewer than four tangents", "tR0 pR0 tR1 pR1")
-            t = (parse_number(Token(first, loc), "a tangent"), *(float(v) for v in rest))
+            t = (parse_number(Token(first, loc), "a tangent"), *(float(v or 0) for v in rest))
         try:
             Hermite2D(*t)
         except CurveError as exc:
@@ -329,7 +328,7 @@ class SetTransitionFunction(Property):
 class _TensionBase(Property):
     category = Category.TRANSITION
     min_level = Level.DOF
-    combine_types = (Combine.ABS, Combine.REL, Combine.ADD)
+    combine_types: ClassVar[tuple[Combine, ...]] = (Combine.ABS, Combine.REL, Combine.ADD)
 
     def _set(self, ctx: PlanContext, node: Node, start_key: str, end_key: str,
              attrs: tuple[str, str], default_of: str) -> None:

@@ -1,0 +1,63 @@
+"""The aer command: plan, sample, explain, properties, and its error reporting."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from aer_robot.cli import main, properties_markdown
+
+
+def test_plan_sample_explain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plan = tmp_path / "plan.json"
+    assert main(["plan", "greeting", "--sketch", "energetic", "-o", str(plan), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    data = json.loads(plan.read_text())
+    assert data["format"] == "aer-brep/1" and summary["plan_hash"]
+    assert data["meta"]["sketches"] == ["sketch:energetic"]
+
+    traj = tmp_path / "t.csv"
+    assert main(["sample", str(plan), "--rate", "50", "-o", str(traj)]) == 0
+    rows = list(csv.reader(traj.open()))
+    assert rows[0][0] == "t" and rows[0][1] == data["dofs"][0]["name"]
+    assert len(rows[0]) == 1 + len(data["dofs"])
+    assert len(rows) - 1 == int(data["duration_s"] * 50 + 1e-9) + 1
+    capsys.readouterr()
+
+    assert main(["explain", str(plan), "--dof", "r_shoulder_roll", "--at", "0.3"]) == 0
+    out = capsys.readouterr().out
+    assert "{wave 0 0 r_shoulder_roll 0} (moving)" in out
+    assert "sketch:energetic" in out and "SetDuration" in out
+    assert main(["explain", str(plan), "--dof", "r_shoulder_roll", "--json"]) == 0
+    elements = json.loads(capsys.readouterr().out)
+    assert len(elements) == len(data["tracks"]["r_shoulder_roll"])
+
+
+def test_errors_name_the_place_and_exit_2(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.sketch"
+    bad.write_text("SetDuration {*} REL 1.8\nVaryExtnt {*} 0.8\n")
+    rc = main(["plan", "greeting", "--sketch", str(bad), "-o", str(tmp_path / "p.json")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert f"{bad}:2:1" in err and "VaryExtent" in err
+    assert not (tmp_path / "p.json").exists()  # nothing half-done
+    assert main(["plan", "greting", "-o", str(tmp_path / "p.json")]) == 2
+    assert "greeting" in capsys.readouterr().err
+    (tmp_path / "x.json").write_text("{not json")
+    assert main(["sample", str(tmp_path / "x.json"), "--rate", "10", "-o", "o.csv"]) == 2
+
+
+def test_properties_reference_is_generated_and_current(repo: Path,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    assert main(["properties"]) == 0
+    listing = capsys.readouterr().out
+    for name in ("SetDuration", "VarySuccession", "SetTensionValues", "VaryAmplitude"):
+        assert name in listing
+    doc = (repo / "docs" / "properties.md").read_text()
+    assert doc.strip() == properties_markdown().strip(), (
+        "docs/properties.md is stale: regenerate with `aer properties --markdown`")
