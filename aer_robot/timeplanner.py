@@ -146,31 +146,36 @@ def _timing(e: TransitionElement) -> tuple[float, float, float]:
 
 
 def _overlapping(start: Sequence[float], span: Sequence[float], track: Sequence[int],
-                 spacer_track: int, push: bool) -> bool:
-    """Whether any two elements of one track overlap by more than EPS, or (``push``) a
-    spacer and any element do: vectorised, so the common no-overlap case costs no scan."""
+                 gap_track: int, empty_track: int, push: bool) -> bool:
+    """Whether two elements of one track overlap by more than EPS, or (``push``) a gap
+    spacer and any other element do; empty-pose placeholders (``empty_track``) conflict
+    with gap spacers only. Vectorised, so the common no-overlap case costs no scan."""
     s = np.asarray(start, dtype=np.float64)
     e = s + np.asarray(span, dtype=np.float64)
     t = np.asarray(track, dtype=np.int64)
-    order = np.lexsort((s, t))
-    s, e, t = s[order], e[order], t[order]
-    # running max of ends within each track: lift each track above the previous ones
-    lift = (t - t.min()).astype(np.float64) * (2.0 * (np.abs(e).max() + np.abs(s).max()) + 1.0)
-    run = np.maximum.accumulate(e + lift) - lift
-    same = t[1:] == t[:-1]
-    if np.any(same & (run[:-1] - s[1:] > EPS)):
-        return True
-    if not push or spacer_track < 0:
+    keep = t != empty_track
+    s1, e1, t1 = s[keep], e[keep], t[keep]
+    if s1.size > 1:
+        order = np.lexsort((s1, t1))
+        s1, e1, t1 = s1[order], e1[order], t1[order]
+        # running max of ends within each track: lift each track above the previous ones
+        lift = (t1 - t1.min()).astype(np.float64) * (
+            2.0 * (np.abs(e1).max() + np.abs(s1).max()) + 1.0)
+        run = np.maximum.accumulate(e1 + lift) - lift
+        if np.any((t1[1:] == t1[:-1]) & (run[:-1] - s1[1:] > EPS)):
+            return True
+    if not push or gap_track < 0:
         return False
-    is_sp = t == spacer_track
-    if not is_sp.any() or is_sp.all():
+    is_gap = t == gap_track
+    if not is_gap.any() or is_gap.all():
         return False
-    order = np.lexsort((~is_sp, s))  # by start; spacers first at equal starts (tie order)
-    s, e, is_sp = s[order], e[order], is_sp[order]
+    order = np.lexsort((~is_gap, s))  # by start; spacers first at equal starts (tie order)
+    s, e, is_gap = s[order], e[order], is_gap[order]
     neg = np.full(s.shape, -np.inf)
-    real_before = np.maximum.accumulate(np.concatenate(([-np.inf], np.where(is_sp, neg, e)[:-1])))
-    sp_before = np.maximum.accumulate(np.concatenate(([-np.inf], np.where(is_sp, e, neg)[:-1])))
-    return bool(np.any(np.where(is_sp, real_before, sp_before) - s > EPS))
+    other_before = np.maximum.accumulate(
+        np.concatenate(([-np.inf], np.where(is_gap, neg, e)[:-1])))
+    gap_before = np.maximum.accumulate(np.concatenate(([-np.inf], np.where(is_gap, e, neg)[:-1])))
+    return bool(np.any(np.where(is_gap, other_before, gap_before) - s > EPS))
 
 
 def _pose_key(e: TransitionElement) -> _PoseKey:
@@ -233,10 +238,9 @@ class _Scan:
     els: list[TransitionElement]
     start: list[float]
     span: list[float]
-    track: list[int]
-    pose: list[int]  # pose occurrence index, -1 for spacers
+    track: list[int]  # 0: gap spacers, 1: empty-pose placeholders, then DOF/signal tracks
+    pose: list[int]  # pose occurrence index, -1 for gap spacers
     tie: NDArray[np.int64]  # rank of each element in the tie order at equal starts
-    spacer_track: int
     n_tracks: int
     n_poses: int
     total: list[float] = field(default_factory=list)  # accumulated shift per element
@@ -329,9 +333,11 @@ class _Planner:
         self.steps: list[str] = []
         self.stretch_s = 0.0
         self.contraction_s = 0.0
+        # An action's elements: its DOF/signal elements and the spacer-track placeholders
+        # of its empty poses (pauses inside the action); gap spacers (id -1) are no action.
         self.by_action: dict[int, list[TransitionElement]] = {}
-        for tr in brep.tracks.values():
-            for e in tr:
+        for e in brep.all_elements(include_spacers=True):
+            if e.track != SPACER_TRACK or e.action_id >= 0:
                 self.by_action.setdefault(e.action_id, []).append(e)
         self.names: dict[int, str] = {}
         seen: set[int] = set()
@@ -557,12 +563,17 @@ class _Planner:
         all_els = list(self.brep.all_elements(include_spacers=True))
         if not all_els:
             return
-        track_ids: dict[str, int] = {}
-        trk0 = [track_ids.setdefault(e.track, len(track_ids)) for e in all_els]
-        sp_track = track_ids.get(SPACER_TRACK, -1)
+        # Track ids: one per DOF/signal track, one for gap spacers, one for the
+        # placeholders of empty poses (spacer-track elements of an action), which conflict
+        # with nothing but gap spacers.
+        track_ids: dict[str, int] = {SPACER_TRACK: 0, "": 1}
+        gap_track, empty_track = 0, 1
+        trk0 = [(empty_track if e.action_id >= 0 else gap_track) if e.track == SPACER_TRACK
+                else track_ids.setdefault(e.track, len(track_ids)) for e in all_els]
         start0 = [e.start_s for e in all_els]
         span0 = [e.duration_s + e.hold_s for e in all_els]
-        if not _overlapping(start0, span0, trk0, sp_track, self.spacers_push):
+        push = self.spacers_push
+        if not _overlapping(start0, span0, trk0, gap_track, empty_track, push):
             return
         big = len(self.order) + 1
         rank = self.rank
@@ -573,7 +584,7 @@ class _Planner:
         reps = [lb.rep for lb in labels]
         pose_nos = [lb.pose for lb in labels]
         pose_ids: dict[_PoseKey, int] = {}
-        poses = [-1 if t == sp_track else pose_ids.setdefault(k, len(pose_ids))
+        poses = [-1 if t == gap_track else pose_ids.setdefault(k, len(pose_ids))
                  for t, k in zip(trk0, zip(aids, cycles, reps, pose_nos, strict=True),
                                  strict=True)]
         # Tie order at equal starts: script order of the action, then cycle, repetition,
@@ -581,9 +592,10 @@ class _Planner:
         tie = np.empty(len(all_els), dtype=np.int64)
         tie[np.lexsort((trk0, pose_nos, reps, cycles, ranks))] = np.arange(len(all_els))
         st = _Scan(els=all_els, start=start0, span=span0, track=trk0, pose=poses, tie=tie,
-                   spacer_track=sp_track, n_tracks=len(track_ids), n_poses=len(pose_ids))
+                   n_tracks=len(track_ids), n_poses=len(pose_ids))
         for k in range(_POSE_RULE_PASSES + 1):
-            if k and not _overlapping(st.start, st.span, st.track, sp_track, self.spacers_push):
+            if k and not _overlapping(st.start, st.span, st.track, gap_track, empty_track,
+                                      push):
                 break
             self.stretch_pass(st, pose_rule=k < _POSE_RULE_PASSES)  # a plain scan completes
         own, via = st.own, st.via
@@ -607,12 +619,11 @@ class _Planner:
         """One forward scan in (start, tie) order with a lazily carried shift."""
         start, span, trk, pose, els = st.start, st.span, st.track, st.pose, st.els
         total, via, own = st.total, st.via, st.own
-        sp_track = st.spacer_track
         push = self.spacers_push
         inf = -math.inf
         widest_end = [inf] * st.n_tracks  # per track: the latest end scanned and whose
         widest_who = [-1] * st.n_tracks
-        real_end, real_who, sp_end, sp_who = inf, -1, inf, -1
+        other_end, other_who = inf, -1  # the latest end of anything but a gap spacer
         scanned: list[list[int]] = [[] for _ in range(st.n_poses)]
         delta = 0.0
         ev_reason = ""
@@ -625,13 +636,16 @@ class _Planner:
                 via[i] = ev_reason
             t = trk[i]
             s = start[i]
-            be, bw = widest_end[t], widest_who[t]
-            if push:
-                if t == sp_track:
-                    if real_end > be:
-                        be, bw = real_end, real_who
-                elif sp_end > be:
-                    be, bw = sp_end, sp_who
+            if t == 1:  # an empty pose: only a gap spacer can hold it
+                be, bw = (widest_end[0], widest_who[0]) if push else (inf, -1)
+            else:
+                be, bw = widest_end[t], widest_who[t]
+                if push:
+                    if t == 0:
+                        if other_end > be:
+                            be, bw = other_end, other_who
+                    elif widest_end[0] > be:
+                        be, bw = widest_end[0], widest_who[0]
             ov = be - s
             if ov > EPS:
                 held, e = els[bw], els[i]
@@ -662,19 +676,15 @@ class _Planner:
                         tp = trk[p]
                         if pe > widest_end[tp]:
                             widest_end[tp], widest_who[tp] = pe, p
-                        if pe > real_end:
-                            real_end, real_who = pe, p
+                        if pe > other_end:
+                            other_end, other_who = pe, p
             end = s + span[i]
             if end > widest_end[t]:
                 widest_end[t], widest_who[t] = end, i
-            if t == sp_track:
-                if end > sp_end:
-                    sp_end, sp_who = end, i
-            else:
-                if end > real_end:
-                    real_end, real_who = end, i
-                if pose[i] >= 0:
-                    scanned[pose[i]].append(i)
+            if t != 0:
+                if end > other_end:
+                    other_end, other_who = end, i
+                scanned[pose[i]].append(i)
 
     # ----- ContractTimeline (8.1.4, 8.2.2) -----------------------------------------
     def contract(self) -> None:
@@ -722,21 +732,34 @@ class _Planner:
         return (self.first_start(sy.action_id) if sy.edge == "start"
                 else self.last_end(sy.action_id))
 
-    def shift_clash(self, cs: float, delta: float
+    def moved_from(self, cs: float) -> list[TransitionElement]:
+        """What a sync shift moves: every action that starts at or after ``cs`` (whole:
+        a layered action that started earlier is not cut apart) and the gap spacers that
+        start at or after ``cs``."""
+        out: list[TransitionElement] = []
+        for aid, els in self.by_action.items():
+            if aid >= 0 and min(e.start_s for e in els) >= cs - _TINY:
+                out.extend(els)
+        out.extend(sp for sp in self.brep.spacers if sp.action_id < 0 and sp.start_s >= cs - _TINY)
+        return out
+
+    def shift_clash(self, moved: list[TransitionElement], delta: float
                     ) -> tuple[str, TransitionElement, TransitionElement] | None:
-        """The first overlap shifting every element starting at/after ``cs`` by ``delta``
-        (< 0) would make on a DOF/signal track: (track, held element, moved element)."""
+        """The first overlap on a DOF/signal track that shifting ``moved`` by ``delta``
+        would make between a moved and a held element: (track, held, moved)."""
+        ids = {id(e) for e in moved}
         for name, tr in self.brep.tracks.items():
-            held: TransitionElement | None = None
-            first: TransitionElement | None = None
-            for e in tr:
-                if e.start_s >= cs - _TINY:
-                    if first is None or e.start_s < first.start_s:
-                        first = e
-                elif held is None or e.end_s > held.end_s:
-                    held = e
-            if held is not None and first is not None and first.start_s + delta < held.end_s - EPS:
-                return name, held, first
+            if not any(id(e) in ids for e in tr):
+                continue
+            rows = sorted(((e.start_s + delta, e.end_s + delta, True, e) if id(e) in ids
+                           else (e.start_s, e.end_s, False, e) for e in tr),
+                          key=lambda r: (r[0], r[1]))
+            run_end, run_moved, run_e = -math.inf, False, tr[0]
+            for s0, e0, mv, e in rows:
+                if run_end - s0 > EPS and mv != run_moved:
+                    return (name, run_e, e) if mv else (name, e, run_e)
+                if e0 > run_end:
+                    run_end, run_moved, run_e = e0, mv, e
         return None
 
     def synch_all(self, syncs: Sequence[TimeSync]) -> None:
@@ -755,18 +778,20 @@ class _Planner:
                 self.steps.append(f"{head}: already there")
             else:
                 warp = sy.option == 3
-                if delta < 0 and sy.option != 3:
-                    clash = self.shift_clash(cs, delta)
+                moved = [] if warp else self.moved_from(cs)
+                if delta < 0 and not warp:
+                    clash = self.shift_clash(moved, delta)
                     if clash is not None:
                         if sy.option == 1:
                             track, held, mv = clash
                             raise PlanError(
                                 f"time sync option 1 (do not scale): moving {name} {sy.edge} "
-                                f"from {current:.3f} s to {sy.time_s:.3f} s would make {mv.label}"
-                                f" of {self.aname(mv.action_id)} start at "
-                                f"{mv.start_s + delta:.3f} s on {track}, inside {held.label} of "
-                                f"{self.aname(held.action_id)} [{held.start_s:.3f}, "
-                                f"{held.end_s:.3f}] s; use option 2 or 3 to scale instead"
+                                f"from {current:.3f} s to {sy.time_s:.3f} s would make "
+                                f"{mv.label} of {self.aname(mv.action_id)} "
+                                f"[{mv.start_s + delta:.3f}, {mv.end_s + delta:.3f}] s overlap "
+                                f"{held.label} of {self.aname(held.action_id)} "
+                                f"[{held.start_s:.3f}, {held.end_s:.3f}] s on {track}; use "
+                                "option 2 or 3 to scale instead"
                             )
                         warp = True
                 if warp and (cs - anchor <= EPS or ds < anchor - EPS):
@@ -778,34 +803,33 @@ class _Planner:
                             f" to {cs:.3f} s cannot be scaled to fit"
                         )
                     warp = False
+                    moved = self.moved_from(cs)
                     self.steps.append(f"{head}: nothing between {anchor:.3f} s and "
                                       f"{cs:.3f} s to scale, a gap is left")
                 if warp:
                     self.warp(anchor, cs, delta, what)
                 else:
-                    self.shift(cs, delta, what)
+                    self.shift(moved, cs, delta, what)
             for prev in done:
                 t = self.edge_time(prev)
                 if abs(t - prev.time_s) > _SYNC_TOL:
                     raise PlanError(
                         f"time syncs conflict: placing {name} {sy.edge} at {sy.time_s:.3f} s "
                         f"moves {self.aname(prev.action_id)} {prev.edge} from its "
-                        f"synchronisation point {prev.time_s:.3f} s to {t:.3f} s (it lies at or "
-                        f"after the start of {name}); synchronise them in time order or link them"
+                        f"synchronisation point {prev.time_s:.3f} s to {t:.3f} s (it starts at "
+                        f"or after {name}); synchronise them in time order or link them"
                     )
             done.append(sy)
             anchor = sy.time_s
 
-    def shift(self, cs: float, delta: float, what: str) -> None:
-        n = 0
-        for e in self.brep.all_elements(include_spacers=True):
-            if e.start_s >= cs - _TINY:
-                e.start_s += delta
-                self.note(e, "start_s", "SynchWithTimeline", f"{delta:+.3f} s: {what}")
-                n += 1
+    def shift(self, moved: list[TransitionElement], cs: float, delta: float, what: str
+              ) -> None:
+        for e in moved:
+            e.start_s += delta
+            self.note(e, "start_s", "SynchWithTimeline", f"{delta:+.3f} s: {what}")
         gap = " (leaves a gap)" if delta > 0 else ""
-        self.steps.append(f"SynchWithTimeline: {what}: shifted {n} element(s) from "
-                          f"{cs:.3f} s by {delta:+.3f} s{gap}")
+        self.steps.append(f"SynchWithTimeline: {what}: shifted the actions from {cs:.3f} s "
+                          f"({len(moved)} element(s)) by {delta:+.3f} s{gap}")
 
     def warp(self, anchor: float, cs: float, delta: float, what: str) -> None:
         f = (cs + delta - anchor) / (cs - anchor)

@@ -245,10 +245,12 @@ def gravity_lever(model: Any, data: Any, joint_ids: ArrayLike) -> GravityLever:
     axis = np.asarray(data.xaxis[jid])
     r = np.asarray(data.subtree_com[body]) - np.asarray(data.xanchor[jid])
     force = model.body_subtreemass[body][:, None] * np.asarray(model.opt.gravity)[None, :]
-    return _lever(axis, r, force)
+    return gravity_lever_from(axis, r, force)
 
 
-def _lever(axis: FloatArray, r: FloatArray, force: FloatArray) -> GravityLever:
+def gravity_lever_from(axis: FloatArray, r: FloatArray, force: FloatArray) -> GravityLever:
+    """A :class:`GravityLever` from joint axes (..., 3), lever arms r = subtree COM - joint
+    anchor (..., 3) and subtree weights m g (..., 3), all world frame."""
     a_cross_r = np.cross(axis, r)
     torque = np.einsum("...i,...i->...", axis, np.cross(r, force))
     stiff = np.einsum("...i,...i->...", axis, np.cross(a_cross_r, force))
@@ -347,6 +349,6 @@ def low_gain_scan(
 __all__ = [
     "Compensation", "GainSpace", "GravityLever", "LowGainWarning", "antagonistic_from_pd",
     "antagonistic_torque", "count_equilibria", "equilibrium_angle_pd", "external_torque_inverse",
-    "external_torque_rne", "gravity_lever", "isoangle_gains", "low_gain_scan", "pd_equivalent",
+    "external_torque_rne", "gravity_lever", "gravity_lever_from", "isoangle_gains", "low_gain_scan", "pd_equivalent",
     "pd_torque", "transition_gains",
 ]

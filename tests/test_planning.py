@@ -358,3 +358,51 @@ def test_local_duration_keeps_later_starts(tmp_path: Path) -> None:
     # local: pose 1 keeps its start, the gap is then closed by the elastic timeline only
     # if nothing else holds it (here nothing does)
     assert elements(local, "Wave", 0)[0].tags.get("local_scale") is False
+
+
+def test_thesis_postures_load_verbatim() -> None:
+    from aer_robot.posture import load_posture
+    from aer_robot.scene import configs_dir
+
+    old = load_posture(configs_dir() / "postures" / "oldMan.shp").values
+    assert old == {"RArmLen": 0.9, "LArmLen": 0.9, "SagClass": "SmallC", "SagCentre": 1.6,
+                   "ColYCentre": 1.0, "ColZCentre": -2.6, "ArmsVertical": True,
+                   "rKnee": 0.5, "lKnee": 0.5}
+    en = load_posture(configs_dir() / "postures" / "energetic.shp").values
+    assert en["LArmAngle"] == 6.5 and en["SagClass"] == "SmallS"  # the later line wins
+    de = load_posture(configs_dir() / "postures" / "dejected.shp").values
+    assert de["CorClass"] == "LargeC" and de["LArmAngle"] == -3.0
+
+
+def test_bad_posture_reference_and_key(tmp_path: Path) -> None:
+    (tmp_path / "a.sketch").write_text("SetCharShapeParam {*} 1 load nothere.shp\n")
+    scene = write_scene(tmp_path, "track a\n  0 reach\n")
+    with pytest.raises(InputError) as ei:
+        load_scene(scene, sketches=[str(tmp_path / "a.sketch")])
+    assert ei.value.location.line == 1 and ei.value.location.column == 30
+    (tmp_path / "b.shp").write_text("SagClass SmallC\nSagCenter 1.6\n")
+    (tmp_path / "b.sketch").write_text("SetCharShapeParam {*} 1 load b.shp\n")
+    with pytest.raises(InputError) as ei:
+        load_scene(scene, sketches=[str(tmp_path / "b.sketch")])
+    assert ei.value.location.line == 2 and ei.value.suggestion == "SagCentre"
+
+
+def test_energetic_and_dejected_table_effects() -> None:
+    base = Planner().plan(load_scene("greeting"))
+    b = {(e.label, e.track): e for e in base.all_elements()}
+    en = Planner().plan(load_scene("greeting", sketches=["energetic"]))
+    for e in en.all_elements():
+        assert e.curve.as_tuple() == (0.5, 0.0, 2.0, 0.0)  # AVG 0 0 3 0 with 1 0 1 0
+        ref = b[(e.label, e.track)]
+        if e.track.endswith("shoulder_roll") and ref.value:
+            assert e.value == pytest.approx(1.3 * ref.value)  # VaryExtent 1.3
+    de = Planner().plan(load_scene("greeting", sketches=["dejected"]))
+    for e in de.all_elements():
+        ref = b[(e.label, e.track)]
+        assert e.curve.as_tuple() == ref.curve.as_tuple()  # warped by tension, not curves
+        if e.track.endswith("shoulder_roll") and ref.value:
+            assert e.value == pytest.approx(0.9 * ref.value)  # VaryExtent 0.9
+    # forward succession of 0.1 s per joint step: the wave's forearm lags its shoulder
+    wave = {e.track: e for e in de.all_elements() if str(e.label).startswith("{wave 0 0")}
+    assert wave["r_forearm_yaw"].start_s - wave["r_shoulder_roll"].start_s == pytest.approx(
+        0.2 * 1.0, rel=0.35)

@@ -11,7 +11,7 @@ from aer_robot.properties.base import REGISTRY, Registry
 
 def default_registry() -> Registry:
     """A copy of the registry holding every shipped property."""
-    from aer_robot.properties import core  # noqa: F401  (importing registers the classes)
+    from aer_robot.properties import core, shape  # noqa: F401  (importing registers them)
 
     return REGISTRY.copy()
 

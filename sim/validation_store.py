@@ -1,0 +1,121 @@
+"""Where rehearsal verdicts are kept for the streamer (thesis 7.5: rehearse before performing).
+
+A plan is rehearsed in simulation before a real robot performs it; the streamer looks the
+verdict up by the plan's hash and the robot's configuration hash, so editing either the
+plan or the robot (its TOML or MJCF) invalidates it.
+
+- :func:`robot_config_hash`: sha256 of the robot TOML's bytes followed by the MJCF's bytes.
+- :func:`record_verdict` writes ``<dir>/<sha256(plan_hash:robot_hash)>.json`` atomically.
+  A record keeps the latest report of each rehearsal mode; its top-level ``validated`` is
+  the *dynamic* report's verdict, because only a dynamic rehearsal checks torques, balance
+  and slip (a kinematic rehearsal alone never validates a plan for a robot).
+- :func:`find_verdict` returns the record, or None when the plan was never rehearsed on that
+  robot configuration.
+
+The directory is ``$AER_VALIDATION_DIR`` or ``~/.cache/aer-robot/validations/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Final
+
+from sim.errors import SimError
+
+ENV_DIR: Final = "AER_VALIDATION_DIR"
+FORMAT: Final = "aer-verdict/1"
+
+
+def validation_dir() -> Path:
+    """``$AER_VALIDATION_DIR`` or ``~/.cache/aer-robot/validations``."""
+    env = os.environ.get(ENV_DIR)
+    return Path(env) if env else Path.home() / ".cache" / "aer-robot" / "validations"
+
+
+def robot_config_hash(config_path: Path, mjcf_path: Path) -> str:
+    """sha256 (hex) of the robot TOML bytes followed by the MJCF bytes."""
+    h = hashlib.sha256()
+    h.update(Path(config_path).read_bytes())
+    h.update(Path(mjcf_path).read_bytes())
+    return h.hexdigest()
+
+
+def _check_hash(name: str, value: str) -> None:
+    if len(value) != 64 or any(c not in "0123456789abcdef" for c in value):
+        raise SimError(f"{name} = {value!r}: expected a 64-digit lowercase hex sha256")
+
+
+def verdict_path(plan_hash: str, robot_hash: str, directory: Path | None = None) -> Path:
+    """The record file of one (plan, robot configuration) pair."""
+    _check_hash("plan_hash", plan_hash)
+    _check_hash("robot_hash", robot_hash)
+    key = hashlib.sha256(f"{plan_hash}:{robot_hash}".encode()).hexdigest()
+    return (validation_dir() if directory is None else directory) / f"{key}.json"
+
+
+def record_verdict(plan_hash: str, robot_hash: str, report: Mapping[str, Any], *,
+                   directory: Path | None = None) -> Path:
+    """Store a validation report (``ValidationReport.to_json()``) for (plan, robot).
+
+    The report's ``mode`` says which slot it fills; an earlier report of the same mode is
+    replaced, other modes are kept. Returns the record's path.
+    """
+    mode = str(report.get("mode", ""))
+    if not mode:
+        raise SimError("record_verdict: the report has no 'mode'")
+    path = verdict_path(plan_hash, robot_hash, directory)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    record = _read(path) or {"format": FORMAT, "plan_hash": plan_hash,
+                             "robot_hash": robot_hash, "reports": {}}
+    record["reports"][mode] = dict(report)
+    dyn = record["reports"].get("dynamic")
+    record["validated"] = bool(dyn and dyn.get("validated"))
+    record["recorded_at"] = datetime.now(UTC).isoformat(timespec="seconds")
+    text = json.dumps(record, sort_keys=True, indent=1, allow_nan=False)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".verdict-", suffix=".json")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _read(path: Path) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SimError(f"{path}: unreadable verdict record ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise SimError(f"{path}: not an {FORMAT} record")
+    return data
+
+
+def find_verdict(plan_hash: str, robot_hash: str, *, directory: Path | None = None
+                 ) -> dict[str, Any] | None:
+    """The stored record for (plan, robot configuration), or None if there is none.
+
+    Keys: ``plan_hash``, ``robot_hash``, ``validated`` (the dynamic verdict),
+    ``recorded_at``, ``reports`` (mode -> report JSON).
+    """
+    path = verdict_path(plan_hash, robot_hash, directory)
+    data = _read(path)
+    if data is None:
+        return None
+    if data.get("plan_hash") != plan_hash or data.get("robot_hash") != robot_hash:
+        raise SimError(f"{path}: record is for another plan or robot")
+    return data
+
+
+__all__ = ["ENV_DIR", "find_verdict", "record_verdict", "robot_config_hash", "validation_dir",
+           "verdict_path"]
