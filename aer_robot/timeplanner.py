@@ -133,8 +133,9 @@ def _ratio(e: TransitionElement) -> float:
     return e.span_s / b if b > _TINY else 1.0
 
 
-def _timing(e: TransitionElement) -> tuple[float, float, float]:
-    """(base start, base end, scale) of an element, in one go (the ScaleLocal hot path)."""
+def _timing(e: TransitionElement) -> tuple[float, float, float, float]:
+    """(base start, base end, span scale, transition scale) of an element in one go (the
+    ScaleLocal hot path); the transition scale is -1 when the base duration is 0."""
     v = e.tags.get("base_start_s")
     bs = float(v) if (v.__class__ is float or v.__class__ is int) and math.isfinite(v) \
         else e.start_s
@@ -142,7 +143,7 @@ def _timing(e: TransitionElement) -> tuple[float, float, float]:
     bd = d if e.base_duration_s is None else e.base_duration_s
     bh = h if e.base_hold_s is None else e.base_hold_s
     b = bd + bh
-    return bs, bs + b, (d + h) / b if b > _TINY else 1.0
+    return (bs, bs + b, (d + h) / b if b > _TINY else 1.0, d / bd if bd > _TINY else -1.0)
 
 
 def _overlapping(start: Sequence[float], span: Sequence[float], track: Sequence[int],
@@ -151,12 +152,14 @@ def _overlapping(start: Sequence[float], span: Sequence[float], track: Sequence[
     spacer and any other element do; empty-pose placeholders (``empty_track``) conflict
     with gap spacers only. Vectorised, so the common no-overlap case costs no scan."""
     s = np.asarray(start, dtype=np.float64)
-    e = s + np.asarray(span, dtype=np.float64)
+    d = np.asarray(span, dtype=np.float64)
+    e = s + d
     t = np.asarray(track, dtype=np.int64)
+    lasting = d > EPS  # instants sort first among equal starts, as in the scan
     keep = t != empty_track
     s1, e1, t1 = s[keep], e[keep], t[keep]
     if s1.size > 1:
-        order = np.lexsort((s1, t1))
+        order = np.lexsort((lasting[keep], s1, t1))
         s1, e1, t1 = s1[order], e1[order], t1[order]
         # running max of ends within each track: lift each track above the previous ones
         lift = (t1 - t1.min()).astype(np.float64) * (
@@ -169,7 +172,7 @@ def _overlapping(start: Sequence[float], span: Sequence[float], track: Sequence[
     is_gap = t == gap_track
     if not is_gap.any() or is_gap.all():
         return False
-    order = np.lexsort((~is_gap, s))  # by start; spacers first at equal starts (tie order)
+    order = np.lexsort((~is_gap, lasting, s))  # the scan's order: start, instants, spacers
     s, e, is_gap = s[order], e[order], is_gap[order]
     neg = np.full(s.shape, -np.inf)
     other_before = np.maximum.accumulate(
@@ -228,7 +231,8 @@ class _Pose:
     b0: float
     b1: float
     elements: list[TransitionElement] = field(default_factory=list)
-    ratios: list[float] = field(default_factory=list)
+    ratios: list[float] = field(default_factory=list)  # span scales
+    transition: list[float] = field(default_factory=list)  # duration scales
 
 
 @dataclass
@@ -464,10 +468,11 @@ class _Planner:
         if not els:
             return
         rows = [_timing(e) for e in els]
-        if all(abs(r - 1.0) <= _TINY for _, _, r in rows):
+        if all(abs(r - 1.0) <= _TINY and (a < 0 or abs(a - 1.0) <= _TINY)
+               for _, _, r, a in rows):
             return  # unscaled: the local scale is the identity
         poses: dict[tuple[int, int, int], _Pose] = {}
-        for e, (bs, be, r) in zip(els, rows, strict=True):
+        for e, (bs, be, r, a) in zip(els, rows, strict=True):
             lb = e.label
             key = (lb.cycle, lb.rep, lb.pose)
             p = poses.get(key)
@@ -480,6 +485,8 @@ class _Planner:
                     p.b1 = be
             p.elements.append(e)
             p.ratios.append(r)
+            if a >= 0:
+                p.transition.append(a)
         origin_b = min(p.b0 for p in poses.values())
         origin = min(e.start_s for e in els)
         common = origin - origin_b  # a whole-action shift (zero under the MPI contract)
@@ -489,6 +496,7 @@ class _Planner:
         for (cycle, rep, pose), p in sorted(poses.items(), key=lambda kv: (kv[1].b0, kv[1].b1,
                                                                              kv[0])):
             s_k = _mean(p.ratios)
+            a_k = _mean(p.transition) if p.transition else s_k
             scales.append(s_k)
             if p.b0 > xs[-1]:  # a gap between base poses: the previous pose's scale
                 ys.append(ys[-1] + (p.b0 - xs[-1]) * slope)
@@ -502,11 +510,12 @@ class _Planner:
             for e in p.elements:
                 if e.tags.get("local_scale", True) is False:
                     continue
-                new = common + w0 + (e.start_s - common - p.b0) * s_k
+                new = common + w0 + (e.start_s - common - p.b0) * a_k
                 if abs(new - e.start_s) > _TINY:
                     if not why:
-                        why = (f" s: local scale x{s_k:.3f} of pose (cycle {cycle}, rep {rep}, "
-                               f"pose {pose}) about the action origin {origin:.3f} s")
+                        lag = "" if a_k == s_k else f", lags x{a_k:.3f}"
+                        why = (f" s: local scale x{s_k:.3f}{lag} of pose (cycle {cycle}, "
+                               f"rep {rep}, pose {pose}) about the action origin {origin:.3f} s")
                     e.note("start_s", Provenance(PROPERTY, CHANNEL, "ScaleLocal",
                                                  f"{new - e.start_s:+.3f}{why}"))
                     e.start_s = new
@@ -587,10 +596,12 @@ class _Planner:
         poses = [-1 if t == gap_track else pose_ids.setdefault(k, len(pose_ids))
                  for t, k in zip(trk0, zip(aids, cycles, reps, pose_nos, strict=True),
                                  strict=True)]
-        # Tie order at equal starts: script order of the action, then cycle, repetition,
-        # pose, track (spacers first); as a rank so each scan is one lexsort.
+        # Tie order at equal starts: instants (zero span) first, as in the BRep's own
+        # (start, end) order, then the action's script order (gap spacers first), cycle,
+        # repetition, pose, track; as a rank so each scan is one lexsort.
+        lasting = [1 if sp > EPS else 0 for sp in span0]
         tie = np.empty(len(all_els), dtype=np.int64)
-        tie[np.lexsort((trk0, pose_nos, reps, cycles, ranks))] = np.arange(len(all_els))
+        tie[np.lexsort((trk0, pose_nos, reps, cycles, ranks, lasting))] = np.arange(len(all_els))
         st = _Scan(els=all_els, start=start0, span=span0, track=trk0, pose=poses, tie=tie,
                    n_tracks=len(track_ids), n_poses=len(pose_ids))
         for k in range(_POSE_RULE_PASSES + 1):
@@ -732,15 +743,19 @@ class _Planner:
         return (self.first_start(sy.action_id) if sy.edge == "start"
                 else self.last_end(sy.action_id))
 
-    def moved_from(self, cs: float) -> list[TransitionElement]:
-        """What a sync shift moves: every action that starts at or after ``cs`` (whole:
-        a layered action that started earlier is not cut apart) and the gap spacers that
-        start at or after ``cs``."""
+    def moved_from(self, cs: float, *, whole: bool) -> list[TransitionElement]:
+        """What a sync shift moves. ``whole``: every action that starts at or after ``cs``
+        (a layered action that started earlier is not cut apart) and the gap spacers that
+        start at or after ``cs``. Otherwise every element and spacer starting at or after
+        ``cs`` (the literal rule, which inserts or removes time at ``cs``)."""
+        lo = cs - _TINY
+        if not whole:
+            return [e for e in self.brep.all_elements(include_spacers=True) if e.start_s >= lo]
         out: list[TransitionElement] = []
         for aid, els in self.by_action.items():
-            if aid >= 0 and min(e.start_s for e in els) >= cs - _TINY:
+            if aid >= 0 and min(e.start_s for e in els) >= lo:
                 out.extend(els)
-        out.extend(sp for sp in self.brep.spacers if sp.action_id < 0 and sp.start_s >= cs - _TINY)
+        out.extend(sp for sp in self.brep.spacers if sp.action_id < 0 and sp.start_s >= lo)
         return out
 
     def shift_clash(self, moved: list[TransitionElement], delta: float
@@ -778,9 +793,13 @@ class _Planner:
                 self.steps.append(f"{head}: already there")
             else:
                 warp = sy.option == 3
-                moved = [] if warp else self.moved_from(cs)
-                if delta < 0 and not warp:
+                moved: list[TransitionElement] = []
+                if not warp:
+                    moved = self.moved_from(cs, whole=True)
                     clash = self.shift_clash(moved, delta)
+                    if clash is not None:
+                        moved = self.moved_from(cs, whole=False)
+                        clash = self.shift_clash(moved, delta) if delta < 0 else None
                     if clash is not None:
                         if sy.option == 1:
                             track, held, mv = clash
@@ -803,7 +822,7 @@ class _Planner:
                             f" to {cs:.3f} s cannot be scaled to fit"
                         )
                     warp = False
-                    moved = self.moved_from(cs)
+                    moved = self.moved_from(cs, whole=False)
                     self.steps.append(f"{head}: nothing between {anchor:.3f} s and "
                                       f"{cs:.3f} s to scale, a gap is left")
                 if warp:
@@ -828,8 +847,8 @@ class _Planner:
             e.start_s += delta
             self.note(e, "start_s", "SynchWithTimeline", f"{delta:+.3f} s: {what}")
         gap = " (leaves a gap)" if delta > 0 else ""
-        self.steps.append(f"SynchWithTimeline: {what}: shifted the actions from {cs:.3f} s "
-                          f"({len(moved)} element(s)) by {delta:+.3f} s{gap}")
+        self.steps.append(f"SynchWithTimeline: {what}: shifted {len(moved)} element(s) from "
+                          f"{cs:.3f} s by {delta:+.3f} s{gap}")
 
     def warp(self, anchor: float, cs: float, delta: float, what: str) -> None:
         f = (cs + delta - anchor) / (cs - anchor)

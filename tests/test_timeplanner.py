@@ -172,6 +172,39 @@ def test_succession_offsets_are_scaled_with_their_pose_and_kept_without_scale() 
     assert report.steps == ()
 
 
+def test_succession_lags_follow_the_transition_scale_not_the_holds() -> None:
+    # durations x2, holds x5: the pose spans 2.0 + 1.0 = 3.0 s (x2.5) but the 0.1 s lags
+    # between joints are part of the transition and become 0.2 s.
+    b = BRep(SK)
+    rows = action(b, "bow", 0, 0.0, ARM, [(1.0, 0.2), (1.0, 0.2)], dscale=2.0, hscale=5.0,
+                  succession=0.1)
+    plan_time(b, [inst(0, "bow", 0.0)], contract=False)
+    assert starts(rows[0]) == pytest.approx([0.0, 0.2, 0.4])
+    assert starts(rows[1]) == pytest.approx([3.0, 3.2, 3.4])
+    for a, c in zip(rows[0], rows[1], strict=True):
+        assert c.start_s == pytest.approx(a.end_s)
+    assert "lags x2.000" in rows[1][0].provenance["start_s"][0].params
+
+
+def test_empty_pose_placeholders_belong_to_their_action() -> None:
+    # An empty pose (a pause inside an action) is a spacer-track element of the action:
+    # scaled with it, it moves the poses after it; it does not block layered actions.
+    b = BRep(SK)
+    rows = action(b, "wave", 0, 0.0, ("l_elbow_pitch",), [(1.0, 0.0)])
+    pause = el(SPACER_TRACK, "wave", 0, 1, 1.0, 2.0, 0.0, bd=1.0)  # pause x2
+    b.add_transition_element(pause)
+    last = el("l_elbow_pitch", "wave", 0, 2, 2.0, 1.0, 0.0)
+    b.add_transition_element(last)
+    nod = action(b, "nod", 1, 1.2, ("neck_yaw",), [(0.5, 0.0)])  # layered, inside the pause
+    report = plan_time(b, [inst(0, "wave", 0.0), inst(1, "nod", 1.2)])
+    assert rows[0][0].start_s == 0.0
+    assert pause.start_s == 1.0
+    assert last.start_s == pytest.approx(3.0)
+    assert nod[0][0].start_s == pytest.approx(1.2)
+    assert report.stretch_s == 0.0
+    b.validate()
+
+
 def test_local_scale_false_element_keeps_its_start() -> None:
     b = BRep(SK)
     rows = action(b, "wave", 0, 0.0, ARM[:2], [(1.0, 0.0), (1.0, 0.0)], dscale=[1.5, 1.0])
