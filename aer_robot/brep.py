@@ -553,34 +553,42 @@ class _Compiled:
         tension = self._step_fill(i_start[:dof_el], n_t, n_d, tdef, self.t1[:dof_el])
         damping = self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
                                   self.d1[:dof_el])
-        # Moving samples, grouped by curve so each group is one contiguous slice.
+        # Moving samples, grouped by curve so each group is one contiguous slice. Per-element
+        # quantities are expanded with np.repeat (sequential) rather than gathered per sample.
         counts = i_move_end - i_start
         moving = np.nonzero(counts > 0)[0]
         if moving.size:
             moving = moving[np.argsort(self.curve_id[moving], kind="stable")]
             cnt = counts[moving]
-            el = np.repeat(moving, cnt)
+            total = int(cnt.sum())
             csum = np.cumsum(cnt)
-            si = np.repeat(i_start[moving], cnt) + (np.arange(el.size) - np.repeat(csum - cnt, cnt))
-            dur = self.dur[el]
-            tn = (t[si] - self.start[el]) / dur  # moving samples have dur > 0
+            first = csum - cnt  # where each element's run starts in the flat arrays
+            run = np.arange(total) - np.repeat(first, cnt)  # index within the element's run
+            si = np.repeat(i_start[moving], cnt) + run
+            tn = t[si]
+            tn -= np.repeat(self.start[moving], cnt)
+            tn *= np.repeat(1.0 / self.dur[moving], cnt)  # moving elements have dur > 0
             p = np.empty_like(tn)
             cids = self.curve_id[moving]
-            group_edges = np.flatnonzero(np.diff(cids)) + 1
-            starts = np.concatenate(([0], csum[group_edges - 1])) if group_edges.size else [0]
-            ends = np.concatenate((csum[group_edges - 1], [el.size])) if group_edges.size else [
-                el.size]
-            gids = np.concatenate(([cids[0]], cids[group_edges]))
-            for g, a, z in zip(gids, starts, ends, strict=True):
-                p[a:z] = self.bank.progress(int(g), tn[a:z])
-            trk = self.track_of[el]
-            flat = trk * n_t + si
-            value.ravel()[flat] = self.v0[el] + (self.v1[el] - self.v0[el]) * p
+            edges = np.flatnonzero(np.diff(cids)) + 1
+            bounds = [0, *first[edges].tolist(), total]
+            gids = [int(cids[0]), *cids[edges].tolist()]
+            for g, lo_i, hi_i in zip(gids, bounds[:-1], bounds[1:], strict=True):
+                p[lo_i:hi_i] = self.bank.progress(g, tn[lo_i:hi_i])
+            trk_m = self.track_of[moving]
+            flat = si
+            flat += np.repeat(trk_m * n_t, cnt)
+            v0 = self.v0[moving]
+            moved = p * np.repeat(self.v1[moving] - v0, cnt)
+            moved += np.repeat(v0, cnt)
+            value.ravel()[flat] = moved
             # Gains change only where an element's start and end gains differ; elsewhere the
             # step fill already holds them.
-            ramp = (trk < n_d) & ((self.t0 != self.t1) | (self.d0 != self.d1))[el]
-            if np.any(ramp):
-                el, flat = el[ramp], flat[ramp]
+            ramp_el = (trk_m < n_d) & ((self.t0 != self.t1) | (self.d0 != self.d1))[moving]
+            if np.any(ramp_el):
+                ramp = np.repeat(ramp_el, cnt)
+                el = np.repeat(moving, cnt)[ramp]
+                flat = flat[ramp]
                 pc = np.clip(p[ramp], 0.0, 1.0)
                 tension.ravel()[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
                 damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc

@@ -291,23 +291,35 @@ class CurveBank:
             self._tables.append((table, t_lo, t_hi, interior))
 
     def progress(self, curve_id: int, t_norm: FloatArray) -> FloatArray:
+        """p at normalised times in [0, 1] (the sampler's moving samples)."""
         t_r0, p_r0, t_r1, p_r1 = self.curves[curve_id]
         entry = self._tables[curve_id]
-        t = np.clip(t_norm, 0.0, 1.0)
         if entry is None:
             a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
-            u = t / c if abs(c) > _EPS_DEGENERATE else t
-            return hermite_position(u, p_r0, p_r1)
+            u = t_norm / c if abs(c) > _EPS_DEGENERATE else np.array(t_norm, dtype=np.float64)
+            return _horner_p(u, p_r0, p_r1)
         table, t_lo, t_hi, interior = entry
-        u = np.interp(t, table, self._u)
+        u = np.interp(t_norm, table, self._u)
         if interior:
             a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
-            f = ((a * u + b) * u + c) * u - t
+            f = ((a * u + b) * u + c) * u - t_norm
             df = (3.0 * a * u + 2.0 * b) * u + c
             u = np.clip(u - f / np.maximum(df, 1e-12), 0.0, 1.0)
             edge = np.nonzero(df < self.FLAT_SLOPE)[0]
+        elif t_lo > 0.0 or t_hi < 1.0:
+            edge = np.nonzero((t_norm < t_lo) | (t_norm > t_hi))[0]
         else:
-            edge = np.nonzero((t < t_lo) | (t > t_hi))[0]
+            edge = np.empty(0, dtype=np.int64)
         if edge.size:
-            u[edge] = solve_u(t[edge], t_r0, t_r1)
-        return hermite_position(u, p_r0, p_r1)
+            u[edge] = solve_u(t_norm[edge], t_r0, t_r1)
+        return _horner_p(u, p_r0, p_r1)
+
+
+def _horner_p(u: FloatArray, p_r0: float, p_r1: float) -> FloatArray:
+    """H_p(u) of eq 6.2 in Horner form (scalar tangents): ((A u + B) u + C) u, in place."""
+    out = u * (-2.0 + p_r0 + p_r1)
+    out += 3.0 - 2.0 * p_r0 - p_r1
+    out *= u
+    out += p_r0
+    out *= u
+    return out

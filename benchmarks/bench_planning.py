@@ -92,23 +92,28 @@ def main() -> None:
     n_el = sum(len(t) for t in brep.tracks.values())
     perf_s = brep.duration_s
     sample_wall = []
+    sample_cpu = []
     for _ in range(args.repeat):
         brep.touched()  # include building the sampling arrays
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         s = brep.sample_rate(1000.0)
         sample_wall.append(time.perf_counter() - t0)
+        sample_cpu.append(time.process_time() - c0)
     plan_med = statistics.median(plan_cpu)
     per_60 = plan_med / perf_s * 60.0
-    samp = statistics.median(sample_wall)
+    samp = statistics.median(sample_cpu)
+    samp_wall = statistics.median(sample_wall)
     print(f"scene: {len(inputs.script.entries())} actions on {len(inputs.script.tracks)} tracks, "
           f"{n_el} transition elements, performance {perf_s:.1f} s (energetic sketch + edits)")
     print(f"parse+bind scene files: {load_cpu * 1e3:.1f} ms CPU")
     print(f"plan: {plan_med * 1e3:.1f} ms CPU median of {args.repeat} = "
           f"{per_60 * 1e3:.1f} ms per 60 s of performance "
           f"({per_60 / 0.1:.2f} x the 0.1 s floor)")
-    print(f"sample at 1 kHz: {s.value.shape[0]} x {s.value.shape[1]} values in "
-          f"{samp * 1e3:.1f} ms median ({samp / (0.05 * perf_s / 60.0):.2f} x the floor of "
-          f"50 ms per 60 s; {s.value.size / samp / 1e6:.1f} M values/s)")
+    floor = 0.05 * perf_s / 60.0
+    print(f"sample at 1 kHz: {s.value.shape[0]} x {s.value.shape[1]} values (+ tension, "
+          f"damping, kL, kH per DOF) in {samp * 1e3:.1f} ms CPU median, {samp_wall * 1e3:.1f}"
+          f" ms wall ({samp / floor:.2f} x the floor of 50 ms per 60 s; "
+          f"{s.value.size / samp / 1e6:.1f} M values/s)")
 
 
 if __name__ == "__main__":
