@@ -30,6 +30,8 @@ EPILOG = """examples:
   aer sample plan.json --rate 100 -o traj.csv    joint angles (rad) at 100 Hz
   aer explain plan.json --dof r_elbow_pitch --at 2.5
   aer properties                                 every property with its parameters
+  aer rehearse greeting --report out/            simulate, validate, plots and video
+  aer demo                                       the built-in demo, end to end
 """
 
 
@@ -42,6 +44,15 @@ def _add_plan_inputs(p: argparse.ArgumentParser) -> None:
                    help="animator edits file to layer last (repeatable)")
     p.add_argument("--robot", default=None,
                    help="robot name or config TOML (default: the scene's, else aer_humanoid)")
+
+
+def _add_rehearsal_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic",
+                   help="physics with antagonistic actuators (default) or kinematic playback")
+    p.add_argument("--ground", choices=("sticky", "floor"), default="sticky",
+                   help="sticky ground holds the feet where they stand (7.7); floor is plain")
+    p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,6 +86,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--at", type=float, default=None, metavar="SECONDS",
                    help="time to explain (default: every element of the track)")
     p.add_argument("--json", action="store_true")
+
+    p = sub.add_parser(
+        "rehearse", help="rehearse a scene or plan in MuJoCo and validate it",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  aer rehearse greeting --sketch dejected --report out/\n"
+               "  aer rehearse plan.json --mode kinematic --render out.mp4")
+    p.add_argument("scene", help="scene file or shipped scene name, or a plan JSON")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH")
+    p.add_argument("--robot", default=None)
+    _add_rehearsal_options(p)
+    p.add_argument("--render", type=Path, default=None, metavar="OUT.mp4",
+                   help="write a video of the rehearsal (offscreen, MUJOCO_GL=egl)")
+    p.add_argument("--report", type=Path, default=None, metavar="DIR",
+                   help="write report.json, summary.txt, plots, contact sheet (and video)")
+    p.add_argument("--json", action="store_true", help="print report.json instead of a summary")
+
+    p = sub.add_parser(
+        "demo", help="rehearse a shipped demo scene and write video, plots and report",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n  aer demo                   the greeting on aer_humanoid\n"
+               "  aer demo greeting --sketch old_man --out demo-old-man")
+    p.add_argument("name", nargs="?", default="greeting", help="shipped scene (default greeting)")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default ./aer-demo/NAME)")
+    _add_rehearsal_options(p)
+    p.add_argument("--no-video", action="store_true", help="skip the MP4")
 
     p = sub.add_parser("properties", help="list the property registry")
     p.add_argument("--markdown", action="store_true", help="the reference page in Markdown")
@@ -128,6 +167,64 @@ def cmd_plan(args: argparse.Namespace) -> int:
         for w in brep.warnings:
             print(f"warning: {w}")
     return EXIT_OK
+
+
+def _plan_or_load(scene: str, sketches: Sequence[str], edits: Sequence[str],
+                  robot: str | None) -> BRep:
+    if scene.endswith(".json"):
+        if sketches or edits:
+            raise InputError(SourceLocation(scene), "--sketch/--edits with a plan JSON",
+                             "a scene (sketches and edits apply when planning)")
+        return load_plan(Path(scene))
+    return plan_scene(scene, sketches, edits, robot)
+
+
+def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | None,
+                         video: Path | bool) -> tuple[Any, dict[str, Path]]:
+    from sim.render import write_report_dir, write_video
+    from sim.simulate import rehearse
+    from sim.validate import validate
+    from sim.validation_store import record_verdict
+
+    robot = brep.meta.get("robot_config") or brep.skeleton.robot
+    rehearsal = rehearse(brep, robot, args.mode, ground=args.ground, actuator=args.actuator,
+                         progress=not args.no_progress and sys.stderr.isatty())
+    report = validate(rehearsal)
+    record_verdict(report.plan_hash, report.robot_hash, report.to_json())
+    paths: dict[str, Path] = {}
+    if out_dir is not None:
+        paths = write_report_dir(rehearsal, report, out_dir, video=video is True)
+    if isinstance(video, Path):
+        paths["video"] = write_video(rehearsal, video)
+    return report, paths
+
+
+def cmd_rehearse(args: argparse.Namespace) -> int:
+    brep = _plan_or_load(args.scene, args.sketch, args.edits, args.robot)
+    report, paths = _rehearse_and_report(brep, args, args.report,
+                                         args.render if args.render else False)
+    if args.json:
+        print(json.dumps(report.to_json(), indent=1, sort_keys=True))
+    else:
+        print(report.summary(), end="")
+        for name, path in paths.items():
+            print(f"{name}: {path}")
+    return EXIT_OK if report.validated else EXIT_CHECK
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = args.out or Path.cwd() / "aer-demo" / args.name
+    brep = plan_scene(args.name, args.sketch, [], None)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "plan.json").write_text(brep.dumps(), encoding="utf-8")
+    print(f"planned {args.name} on {brep.skeleton.robot}: {brep.duration_s:.1f} s; "
+          f"rehearsing ({args.mode}) ...", flush=True)
+    report, paths = _rehearse_and_report(brep, args, out, not args.no_video)
+    print(report.summary(), end="")
+    print(f"plan: {out / 'plan.json'}")
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    return EXIT_OK if report.validated else EXIT_CHECK
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
@@ -251,7 +348,7 @@ def properties_markdown() -> str:
 
 
 COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
-            "properties": cmd_properties}
+            "properties": cmd_properties, "rehearse": cmd_rehearse, "demo": cmd_demo}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -168,8 +168,8 @@ def transition_gains(
             fraction = np.where(t_line > 0, kh_line / t_line, 0.0)
         setpoint = lo + fraction * span
     else:
-        k0, sp0 = pd_equivalent(kl0, kh0, lo, hi)
-        k1, sp1 = pd_equivalent(kl1, kh1, lo, hi)
+        _, sp0 = pd_equivalent(kl0, kh0, lo, hi)
+        _, sp1 = pd_equivalent(kl1, kh1, lo, hi)
         sp0 = np.where(np.isfinite(sp0), sp0, np.asarray(value_start_rad))
         sp1 = np.where(np.isfinite(sp1), sp1, np.asarray(value_end_rad))
         setpoint = sp0 + (sp1 - sp0) * p
@@ -200,7 +200,8 @@ def external_torque_rne(model: Any, data: Any, qpos: ArrayLike) -> FloatArray:
     return -out
 
 
-def external_torque_inverse(model: Any, state: Any, scratch: Any) -> FloatArray:
+def external_torque_inverse(model: Any, state: Any, scratch: Any, *,
+                            ignore_equality: Any = None) -> FloatArray:
     """The quasi-static external torque on every dof of the simulated state (N.m, (nv,)).
 
     Copies ``state``'s configuration and active equality constraints into ``scratch``, sets
@@ -208,12 +209,17 @@ def external_torque_inverse(model: Any, state: Any, scratch: Any) -> FloatArray:
     the actuators must supply to hold the pose against gravity *and* the contact and weld
     forces implied by the current penetrations (reference/mujoco.md: on a contact-settled
     state this is the stance-leg load that ``mj_rne`` misses). The external torque of
-    eq 6.10 is its negative.
+    eq 6.10 is its negative. ``ignore_equality`` (equality ids) are switched off in the
+    estimate: the sticky-ground welds are a rehearsal shortcut whose reaction to the
+    actuators' own torques would otherwise be fed back as "external" (an integrator that
+    folds the stance, measured); the ground reaction is what the contacts carry.
     """
     scratch.qpos[:] = state.qpos
     scratch.qvel[:] = 0.0
     scratch.qacc[:] = 0.0
     scratch.eq_active[:] = state.eq_active
+    if ignore_equality is not None:
+        scratch.eq_active[ignore_equality] = 0
     scratch.time = state.time
     mujoco.mj_inverse(model, scratch)
     return -np.array(scratch.qfrc_inverse)
@@ -297,23 +303,36 @@ def count_equilibria(
         f(theta) = kL (thL - theta) + kH (thH - theta) + tau_ext + A (cos phi - 1) + B sin phi
 
     with tau_ext the external torque at the planned angle and A, B from
-    :func:`gravity_lever`. All arguments broadcast to (..., n_joints); limits are (n_joints,).
-    Returns (number of sign changes over the range, df/dtheta at the planned angle).
+    :func:`gravity_lever`. Its slope is -T - A sin phi + B cos phi <= -T + sqrt(A^2 + B^2),
+    so where the tension T exceeds the gravity amplitude sqrt(A^2 + B^2) there is at most one
+    zero (counted as 1 without sampling); elsewhere f is sampled at ``n_grid`` angles over
+    [lower, upper] and its sign changes counted. Arrays broadcast to (..., n_joints); limits
+    are (n_joints,). Returns (number of equilibria, df/dtheta at the planned angle).
     """
-    grid = np.linspace(0.0, 1.0, n_grid)
-    theta = lower_rad[..., None] + (upper_rad - lower_rad)[..., None] * grid
-    theta = np.broadcast_to(theta, (*angle_rad.shape, n_grid))
-    phi = theta - angle_rad[..., None]
-    a = lever.torque_nm[..., None]
-    b = lever.stiffness_nm_per_rad[..., None]
-    f = (k_low[..., None] * (theta_low_rad[..., None] - theta)
-         + k_high[..., None] * (theta_high_rad[..., None] - theta)
-         + external_torque_nm[..., None] + a * (np.cos(phi) - 1.0) + b * np.sin(phi))
-    sign = np.sign(f)
-    changes = np.count_nonzero(sign[..., 1:] * sign[..., :-1] < 0, axis=-1)
-    exact = np.count_nonzero(f[..., 1:-1] == 0.0, axis=-1)
-    slope = -(k_low + k_high) + lever.stiffness_nm_per_rad
-    return np.asarray(changes + exact, dtype=np.int64), np.asarray(slope)
+    shape = np.broadcast_shapes(np.shape(angle_rad), np.shape(k_low), np.shape(k_high),
+                                np.shape(lever.torque_nm))
+    def flat(x: ArrayLike) -> FloatArray:
+        return np.broadcast_to(np.asarray(x, dtype=np.float64), shape).reshape(-1)
+
+    kl, kh = flat(k_low), flat(k_high)
+    a, b = flat(lever.torque_nm), flat(lever.stiffness_nm_per_rad)
+    slope = -(kl + kh) + b
+    count = np.ones(kl.size, dtype=np.int64)
+    idx = np.flatnonzero(kl + kh <= np.hypot(a, b))
+    if idx.size:
+        grid = np.linspace(0.0, 1.0, n_grid)
+        lo_r, hi_r = flat(lower_rad)[idx], flat(upper_rad)[idx]
+        theta = lo_r[:, None] + (hi_r - lo_r)[:, None] * grid
+        phi = theta - flat(angle_rad)[idx, None]
+        f = (kl[idx, None] * (flat(theta_low_rad)[idx, None] - theta)
+             + kh[idx, None] * (flat(theta_high_rad)[idx, None] - theta)
+             + flat(external_torque_nm)[idx, None] + a[idx, None] * (np.cos(phi) - 1.0)
+             + b[idx, None] * np.sin(phi))
+        sign = np.sign(f)
+        changes = np.count_nonzero(sign[:, 1:] * sign[:, :-1] < 0, axis=-1)
+        exact = np.count_nonzero(f[:, 1:-1] == 0.0, axis=-1)
+        count[idx] = changes + exact
+    return count.reshape(shape), slope.reshape(shape)
 
 
 def low_gain_scan(
@@ -349,6 +368,6 @@ def low_gain_scan(
 __all__ = [
     "Compensation", "GainSpace", "GravityLever", "LowGainWarning", "antagonistic_from_pd",
     "antagonistic_torque", "count_equilibria", "equilibrium_angle_pd", "external_torque_inverse",
-    "external_torque_rne", "gravity_lever", "gravity_lever_from", "isoangle_gains", "low_gain_scan", "pd_equivalent",
-    "pd_torque", "transition_gains",
+    "external_torque_rne", "gravity_lever", "gravity_lever_from", "isoangle_gains",
+    "low_gain_scan", "pd_equivalent", "pd_torque", "transition_gains",
 ]

@@ -92,7 +92,8 @@ def plan_schedule(brep: BRep, times_s: FloatArray) -> PlanSchedule:
     """Sample ``brep`` at ``times_s`` (sorted, s) and tabulate its transitions (see module)."""
     t = np.asarray(times_s, dtype=np.float64)
     if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) <= 0):
-        raise bad_argument("times_s", f"array of shape {t.shape}", "a non-empty increasing 1-D array")
+        raise bad_argument("times_s", f"array of shape {t.shape}",
+                           "a non-empty increasing 1-D array")
     sk = brep.skeleton
     n_d = len(sk.dofs)
     samples = brep.sample(t)

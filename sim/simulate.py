@@ -25,20 +25,21 @@ overrides, 7.5) when any are given.
 
 Lower body: there is no balance controller yet (5.3 / 7.5.1 is another module's work).
 Until it exists the legs of a floating-base robot hold their planned angles with the same
-antagonistic control, the stance joints' tension raised to at least the whole body's
-gravity stiffness ``M g h_com`` (:func:`stance_tension_floor`, so the stance cannot fold
-under the low-gain instability of 6.2.6), and the ground is sticky by default. The balance
+antagonistic control (the sampling method, 6.2.7), the stance joints' tension raised to at
+least the whole body's gravity stiffness ``M g h_com`` (:func:`stance_tension_floor`: a
+margin against the low-gain instability of 6.2.6 that does not rely on the sampled
+estimate), and the ground is sticky by default. The balance
 controller plugs in as a reactive controller that writes ControlParams for the lower-body
 DOFs each step, with ``lower_body="plan"`` to switch the placeholder off.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Final, Protocol
 
@@ -47,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep, ControlParam
+from aer_robot.skeleton import find_robot_config
 from sim.actuators import (
     Compensation,
     GainSpace,
@@ -57,7 +59,13 @@ from sim.actuators import (
     isoangle_gains,
     low_gain_scan,
 )
-from sim.control import Commands, PlanSchedule, generate_commands, plan_schedule, resolve_compensation
+from sim.control import (
+    Commands,
+    PlanSchedule,
+    generate_commands,
+    plan_schedule,
+    resolve_compensation,
+)
 from sim.errors import SimError, bad_argument
 from sim.models import RobotModel, apply_joint_limits, load_robot_model
 from sim.servos import joint_servo_models, servo_spec
@@ -93,7 +101,8 @@ class SimModel:
     gain ``qdot`` and control ``-kd`` (force ``-kd qdot``): tau = u0 - K q - kd qdot, eq 6.8
     in its PD form (6.23-6.28). The velocity term is integrated implicitly by
     ``implicitfast``. The joints' ``actuatorfrcrange`` (the servo stall torque) clamps the sum.
-    For each foot site (``l_foot``, ``r_foot``) a weld to a world site, inactive until the
+    For each foot site (``l_foot``, ``r_foot``) a weld to a site on a mocap body (its pose is
+    run-time state), inactive until the
     sticky ground switches it on. ``servo_mode="current"`` removes the back-EMF share from the
     joint damping (docs/robots.md: the model's damping is for position/PWM mode).
     """
@@ -109,6 +118,7 @@ class SimModel:
     sticky_eq: IntArray
     sticky_sites: IntArray
     floor_geoms: IntArray
+    geom_is_floor: NDArray[np.bool_]
     root_body: int
     stall_torque_nm: FloatArray
     servo_models: tuple[str | None, ...]
@@ -132,32 +142,32 @@ class SimModel:
 
 
 def _copy_model(model: Any) -> Any:
-    import copy
-
     return copy.copy(model)
 
 
-def _key(robot: str | Path) -> tuple[str, float, float]:
-    rm = load_robot_model(robot)
-    return (str(rm.config_path.resolve()), rm.config_path.stat().st_mtime,
-            rm.mjcf_path.stat().st_mtime)
-
-
-@lru_cache(maxsize=16)
-def _build_cached(config_key: tuple[str, float, float], servo_mode: str) -> SimModel:
-    return _build(load_robot_model(config_key[0]), servo_mode)
+_CACHE: dict[tuple[str, str], tuple[tuple[float, float], SimModel]] = {}
 
 
 def build_sim_model(robot: str | Path | RobotModel, *, servo_mode: str = "position") -> SimModel:
     """The rehearsal model of a robot (a shipped name, a TOML path or a loaded RobotModel).
 
-    Named robots are compiled once per process and copied per call.
+    Named robots are compiled once per process (rebuilt when the TOML or MJCF changes) and
+    copied per call.
     """
     if servo_mode not in SERVO_MODES:
         raise bad_argument("servo_mode", servo_mode, f"one of {SERVO_MODES}")
     if isinstance(robot, RobotModel):
         return _build(robot, servo_mode)
-    return _build_cached(_key(robot), servo_mode).copy()
+    config = find_robot_config(str(robot)).resolve()
+    key = (str(config), servo_mode)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        stamps, sim = hit
+        if stamps == (config.stat().st_mtime, sim.robot.mjcf_path.stat().st_mtime):
+            return sim.copy()
+    sim = _build(load_robot_model(config), servo_mode)
+    _CACHE[key] = ((config.stat().st_mtime, sim.robot.mjcf_path.stat().st_mtime), sim)
+    return sim.copy()
 
 
 def _build(rm: RobotModel, servo_mode: str) -> SimModel:
@@ -178,7 +188,9 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
                               forcelimited=off)
     present_feet = [f for f in FOOT_SITES if any(s.name == f for s in spec.sites)]
     for foot in present_feet:
-        spec.worldbody.add_site(name=f"sticky:{foot}", group=5)
+        # the anchor is a mocap body: its pose is state (d.mocap_pos/quat), set at run time
+        anchor = spec.worldbody.add_body(name=f"sticky:{foot}", mocap=True)
+        anchor.add_site(name=f"sticky:{foot}", group=5)
         spec.add_equality(name=f"sticky:{foot}", type=mujoco.mjtEq.mjEQ_WELD,
                           objtype=mujoco.mjtObj.mjOBJ_SITE, name1=foot, name2=f"sticky:{foot}",
                           active=False)
@@ -190,7 +202,7 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
     if not np.array_equal(ids, rm.joint_ids):
         raise SimError(f"{rm.mjcf_path}: joint ids changed when the actuators were replaced")
     apply_joint_limits(model, ids, rm.skeleton.lower_rad, rm.skeleton.upper_rad)
-    n = len(names)
+    n_joints = len(names)
     servo_models = joint_servo_models(rm.config_path, names)
     dof_adr = np.asarray(rm.dof_adr)
     if servo_mode == "current":
@@ -206,14 +218,16 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
     root = int(model.jnt_bodyid[rm.root_joint_id]) if rm.floating_base else -1
     return SimModel(
         robot=rm, model=model, servo_mode=servo_mode,
-        act_bias=np.arange(n, dtype=np.intp), act_stiffness=np.arange(n, 2 * n, dtype=np.intp),
-        act_damping=np.arange(2 * n, 3 * n, dtype=np.intp), foot_sites=foot_sites,
+        act_bias=np.arange(n_joints, dtype=np.intp),
+        act_stiffness=np.arange(n_joints, 2 * n_joints, dtype=np.intp),
+        act_damping=np.arange(2 * n_joints, 3 * n_joints, dtype=np.intp), foot_sites=foot_sites,
         foot_bodies=np.asarray(model.site_bodyid[foot_sites], dtype=np.intp),
         sticky_eq=np.array([model.equality(f"sticky:{f}").id for f in present_feet],
                            dtype=np.intp),
         sticky_sites=np.array([model.site(f"sticky:{f}").id for f in present_feet],
                               dtype=np.intp),
-        floor_geoms=np.array(floor, dtype=np.intp), root_body=root,
+        floor_geoms=np.array(floor, dtype=np.intp),
+        geom_is_floor=np.isin(np.arange(model.ngeom), floor), root_body=root,
         stall_torque_nm=np.asarray(stall, dtype=np.float64), servo_models=servo_models,
         robot_hash=robot_config_hash(rm.config_path, rm.mjcf_path),
     )
@@ -246,15 +260,25 @@ def _anchor(pos: FloatArray, mats: FloatArray) -> tuple[FloatArray, FloatArray]:
     return pos.mean(axis=0), _quat2mat(q)
 
 
-def plant_feet(sim: SimModel, joint_q_rad: FloatArray, data: Any | None = None
-               ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """Full ``qpos`` rows for joint angles (n, n_dofs) with the stance feet planted.
+@dataclass(frozen=True)
+class Placement:
+    """Full ``qpos`` rows (n, nq) for joint angles with the stance feet planted, which feet
+    are in stance (n, n_feet) and the world positions of the foot sites (n, n_feet, 3)."""
+
+    qpos: FloatArray
+    stance: NDArray[np.bool_]
+    foot_pos_m: FloatArray
+
+
+def plant_feet(sim: SimModel, joint_q_rad: FloatArray, data: Any | None = None) -> Placement:
+    """Place the robot for joint angles (n, n_dofs) so the stance feet stay where they stood.
 
     Fixed base: the joints written into ``qpos0``. Floating base with feet: at the first
     row the base is placed so that the mean frame of the feet is flat on the floor (z = 0);
     after that the base moves so that the stance feet keep their world pose. A foot is lifted
     when its sole is more than 5 mm above the lowest foot; when the stance set changes the
-    new stance frame is taken where it is (no jump). Returns (qpos (n, nq), stance (n, n_feet)).
+    new stance frame is taken where it is (no jump). Kinematics run only at rows where a
+    joint between the base and a foot changed.
     """
     m = sim.model
     rm = sim.robot
@@ -264,44 +288,53 @@ def plant_feet(sim: SimModel, joint_q_rad: FloatArray, data: Any | None = None
     qpos[:, rm.qpos_adr] = q
     n_feet = int(sim.foot_sites.size)
     stance = np.ones((n, n_feet), dtype=bool)
-    if not rm.floating_base or n_feet == 0:
-        return qpos, stance
+    feet_world = np.zeros((n, n_feet, 3))
+    if n_feet == 0:
+        return Placement(qpos, stance, feet_world)
     d = mujoco.MjData(m) if data is None else data
+    if not rm.floating_base:
+        d.qpos[:] = qpos[0]
+        mujoco.mj_kinematics(m, d)
+        feet_world[:] = np.asarray(d.site_xpos[sim.foot_sites])
+        return Placement(qpos, stance, feet_world)
     adr = int(m.jnt_qposadr[rm.root_joint_id])
-    chain = _chain_dofs(sim)
+    legs = q[:, _chain_dofs(sim)]
+    changed = np.ones(n, dtype=bool)
+    if n > 1:
+        changed[1:] = np.any(legs[1:] != legs[:-1], axis=1)
+    rows = np.flatnonzero(changed)
     world_anchor: tuple[FloatArray, FloatArray] | None = None
     r_wb = np.eye(3)
     p_wb = np.zeros(3)
     prev_set: tuple[bool, ...] = ()
-    prev_legs: FloatArray | None = None
-    feet_pos = np.zeros((n_feet, 3))
-    feet_mat = np.zeros((n_feet, 3, 3))
-    for i in range(n):
-        legs = q[i, chain]
-        if prev_legs is None or not np.array_equal(legs, prev_legs):
-            d.qpos[:] = qpos[i]
-            d.qpos[adr:adr + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-            mujoco.mj_kinematics(m, d)
-            feet_pos = np.array(d.site_xpos[sim.foot_sites])
-            feet_mat = np.array(d.site_xmat[sim.foot_sites]).reshape(n_feet, 3, 3)
-            heights = (feet_pos @ r_wb.T)[:, 2]
-            on = heights <= heights.min() + LIFT_HEIGHT_M
-            cur_set = tuple(bool(x) for x in on)
-            p_ba, r_ba = _anchor(feet_pos[on], feet_mat[on])
-            if world_anchor is None:
-                world_anchor = (np.array([p_ba[0], p_ba[1], 0.0]), np.eye(3))
-                r_wb = r_ba.T
-                p_wb = world_anchor[0] - r_wb @ p_ba
-            elif cur_set != prev_set:
-                world_anchor = (p_wb + r_wb @ p_ba, r_wb @ r_ba)
-            p_wa, r_wa = world_anchor
-            r_wb = r_wa @ r_ba.T
-            p_wb = p_wa - r_wb @ p_ba
-            prev_set, prev_legs = cur_set, legs
-        qpos[i, adr:adr + 3] = p_wb
-        qpos[i, adr + 3:adr + 7] = _mat2quat(r_wb)
-        stance[i] = prev_set
-    return qpos, stance
+    base_rows = np.empty((rows.size, 7))
+    stance_rows = np.empty((rows.size, n_feet), dtype=bool)
+    feet_rows = np.empty((rows.size, n_feet, 3))
+    for k, i in enumerate(rows):
+        d.qpos[:] = qpos[i]
+        d.qpos[adr:adr + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_kinematics(m, d)
+        feet_pos = np.array(d.site_xpos[sim.foot_sites])
+        feet_mat = np.array(d.site_xmat[sim.foot_sites]).reshape(n_feet, 3, 3)
+        heights = (feet_pos @ r_wb.T)[:, 2]
+        on = heights <= heights.min() + LIFT_HEIGHT_M
+        cur_set = tuple(bool(x) for x in on)
+        p_ba, r_ba = _anchor(feet_pos[on], feet_mat[on])
+        if world_anchor is None:
+            world_anchor = (np.array([p_ba[0], p_ba[1], 0.0]), np.eye(3))
+        elif cur_set != prev_set:
+            world_anchor = (p_wb + r_wb @ p_ba, r_wb @ r_ba)
+        p_wa, r_wa = world_anchor
+        r_wb = r_wa @ r_ba.T
+        p_wb = p_wa - r_wb @ p_ba
+        prev_set = cur_set
+        base_rows[k, :3] = p_wb
+        base_rows[k, 3:] = _mat2quat(r_wb)
+        stance_rows[k] = on
+        feet_rows[k] = feet_pos @ r_wb.T + p_wb
+    which = np.cumsum(changed) - 1
+    qpos[:, adr:adr + 7] = base_rows[which]
+    return Placement(qpos, stance_rows[which], feet_rows[which])
 
 
 def _chain_dofs(sim: SimModel) -> IntArray:
@@ -374,33 +407,49 @@ class ContactLog:
                             for f in ContactLog.__dataclass_fields__))
 
 
-def _contacts(m: Any, d: Any, frame: int, floor: IntArray, *, forces: bool) -> ContactLog | None:
+
+_RawContacts = tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+def _raw_contacts(m: Any, d: Any, frame: int, *, forces: bool) -> _RawContacts | None:
+    """(frame, geom pairs, dist, pos, normal force) of the contacts in ``d``, copied."""
     ncon = int(d.ncon)
     if ncon == 0:
         return None
     c = d.contact
-    geom = np.array(c.geom[:ncon], dtype=np.intp).reshape(ncon, 2)
-    body = np.asarray(m.geom_bodyid[geom], dtype=np.intp)
+    geom = np.array(c.geom[:ncon])
     dist = np.array(c.dist[:ncon])
-    if forces:
-        adr = np.array(c.efc_address[:ncon])
-        if int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC):
-            normal = np.where(adr >= 0, np.asarray(d.efc_force)[np.maximum(adr, 0)], 0.0)
-        else:
-            normal = np.zeros(ncon)
-            f6 = np.zeros(6)
-            for i in range(ncon):
-                mujoco.mj_contactForce(m, d, i, f6)
-                normal[i] = f6[0]
-    else:
+    pos = np.array(c.pos[:ncon])
+    if not forces:
         normal = np.full(ncon, np.nan)
-    on_floor = np.isin(geom, floor)
+    elif int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC):
+        # elliptic cones: a contact's first constraint row is its normal force
+        adr = np.array(c.efc_address[:ncon])
+        normal = np.where(adr >= 0, np.asarray(d.efc_force)[np.maximum(adr, 0)], 0.0)
+    else:
+        normal = np.zeros(ncon)
+        f6 = np.zeros(6)
+        for i in range(ncon):
+            mujoco.mj_contactForce(m, d, i, f6)
+            normal[i] = f6[0]
+    return frame, geom, dist, pos, normal
+
+
+def _contact_log(m: Any, is_floor: NDArray[np.bool_], raw: Sequence[_RawContacts]
+                 ) -> ContactLog:
+    if not raw:
+        return ContactLog.empty()
+    frame = np.concatenate([np.full(r[2].size, r[0], dtype=np.intp) for r in raw])
+    geom = np.concatenate([r[1] for r in raw]).astype(np.intp).reshape(-1, 2)
+    dist = np.concatenate([r[2] for r in raw])
+    pos = np.concatenate([r[3] for r in raw]).reshape(-1, 3)
+    normal = np.concatenate([r[4] for r in raw])
+    body = np.asarray(m.geom_bodyid[geom], dtype=np.intp)
     robot = body != 0
     return ContactLog(
-        frame=np.full(ncon, frame, dtype=np.intp), geom=geom, body=body,
-        pos_m=np.array(c.pos[:ncon]).reshape(ncon, 3), dist_m=dist, normal_force_n=normal,
-        self_contact=robot.all(axis=1), support=(on_floor.any(axis=1) & robot.any(axis=1)
-                                                 & (dist <= CONTACT_DIST_M)),
+        frame=frame, geom=geom, body=body, pos_m=pos, dist_m=dist, normal_force_n=normal,
+        self_contact=robot.all(axis=1),
+        support=is_floor[geom].any(axis=1) & robot.any(axis=1) & (dist <= CONTACT_DIST_M),
     )
 
 
@@ -493,7 +542,7 @@ class Rehearsal:
 
     @property
     def duration_s(self) -> float:
-        return float(self.t_s[-1] - self.t_s[0]) + 1.0 / self._rate
+        return float(self.t_s[-1] - self.t_s[0])
 
     @property
     def _rate(self) -> float:
@@ -522,9 +571,15 @@ def stance_tension_floor(sim: SimModel, qpos: FloatArray) -> float:
     """The whole body's gravity stiffness about its feet, M g h_com (N.m/rad) at ``qpos``.
 
     A stance joint with less tension than this cannot hold the body's tilt alone; two legs
-    share it, so below half of it the stance folds (measured on aer_humanoid: tension 4
-    collapses, 8 stands, M g h = 13). The placeholder stance hold raises the lower-body
-    tension to this value.
+    share it, and below half of it the low-gain check warns. The placeholder stance hold
+    raises the lower-body tension to this value (13.3 N.m/rad on aer_humanoid). Measured on
+    the greeting with the stance estimated *predictively* (``mj_rne``, legs' own weight
+    only): tensions 4-10 fall within 3-7 s, 13.3 stands on sticky ground (falls at 11.6 s
+    on the plain floor), 20 stands on both. With the default *sampling* estimate even 4
+    stands: in the closed stance chain the sampled "external" torque contains the ground's
+    reaction to the actuators, so re-solving the gains on it integrates the angle error
+    (docs/rehearsal.md). A real robot has that only with foot-force or current sensing,
+    hence the floor.
     """
     m = sim.model
     d = mujoco.MjData(m)
@@ -549,7 +604,7 @@ def rehearse(
     frame_rate_hz: float = 50.0,
     compensation: Mapping[str, Compensation | str] | None = None,
     sampling_rate_hz: float = 50.0,
-    compensation_rate_hz: float = 100.0,
+    compensation_rate_hz: float = 50.0,
     servo_mode: str = "position",
     lower_body: str = "hold",
     stance_tension_nm_per_rad: float | None = None,
@@ -614,7 +669,8 @@ def rehearse(
         raise bad_argument("end_s", end_s, "a positive end time (or a plan with a duration)")
     if mode == "kinematic":
         return _rehearse_kinematic(brep, sim, duration, frame_rate_hz, wall0,
-                                   analyse=bool(analyse_gains))
+                                   analyse=bool(analyse_gains), control_rate_hz=control_rate_hz,
+                                   controllers=tuple(controllers))
     return _Dynamic(
         brep, sim, duration, ground=ground, space=GainSpace(actuator), timestep_s=timestep_s,
         control_rate_hz=control_rate_hz, frame_rate_hz=frame_rate_hz,
@@ -632,7 +688,7 @@ def rehearse(
 
 
 def _n_samples(duration_s: float, rate_hz: float) -> int:
-    return int(math.floor(duration_s * rate_hz + 1e-9)) + 1
+    return math.floor(duration_s * rate_hz + 1e-9) + 1
 
 
 def _foot_support_geoms(sim: SimModel) -> tuple[IntArray, IntArray]:
@@ -652,33 +708,92 @@ _CORNERS: Final = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for
                            dtype=np.float64)
 
 
+def _quat_up(quat: FloatArray) -> FloatArray:
+    """World z axis of frames given as quaternions (n, 4) (w, x, y, z)."""
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+    return np.stack((2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)), axis=1)
+
+
+class _HullCache:
+    """Convex hulls of support points, reused while the (rounded) points do not change."""
+
+    def __init__(self, resolution_m: float = 5e-4) -> None:
+        self.res = resolution_m
+        self.key: bytes | None = None
+        self.hull = np.zeros((0, 2))
+
+    def __call__(self, points_xy: FloatArray) -> FloatArray:
+        if len(points_xy) == 0:
+            return np.zeros((0, 2))
+        rounded = np.round(points_xy / self.res).astype(np.int64)
+        key = rounded.tobytes()
+        if key != self.key:
+            self.key = key
+            self.hull = convex_hull_2d(np.asarray(rounded * self.res, dtype=np.float64))
+        return self.hull
+
+
+def _kinematic_overrides(brep: BRep, sim: SimModel, t: FloatArray, q: FloatArray,
+                         control_rate_hz: float,
+                         controllers: tuple[ReactiveController, ...]) -> FloatArray:
+    """The DOF values the kinematic simulator receives (7.5): the plan's, replaced by the
+    ``value`` of ControlParams (keyed by control step = round(t x control rate)) and of
+    reactive controllers, which are called once per frame with the planned state."""
+    if not brep.control_params and not controllers:
+        return q
+    out = q.copy()
+    steps = np.round(t * control_rate_hz).astype(np.int64)
+    frame_of = {int(k): i for i, k in enumerate(steps)}
+    index = brep.skeleton.dof_index_map
+    for (track, step), cp in brep.control_params.items():
+        i = frame_of.get(step)
+        if i is not None and track in index:
+            out[i, index[track]] = cp.value
+    if controllers:
+        m = sim.model
+        d = mujoco.MjData(m)
+        qdot = np.gradient(q, t, axis=0) if t.size > 1 else np.zeros_like(q)
+        placed = plant_feet(sim, out, d).qpos
+        for i in range(t.size):
+            d.qpos[:] = placed[i]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            state = SimState(t_s=float(t[i]), step=int(steps[i]), q_rad=out[i].copy(),
+                             qdot_rad_s=qdot[i], qpos=placed[i].copy(),
+                             qvel=np.zeros(m.nv), data=d)
+            for c in controllers:
+                for name, cp in (c.before_step(state.t_s, state) or {}).items():
+                    if name not in index:
+                        raise SimError(brep.skeleton.unknown_track_message(name))
+                    out[i, index[name]] = cp.value
+    return out
+
+
 def _rehearse_kinematic(brep: BRep, sim: SimModel, duration: float, rate_hz: float,
-                        wall0: float, *, analyse: bool) -> Rehearsal:
+                        wall0: float, *, analyse: bool, control_rate_hz: float,
+                        controllers: tuple[ReactiveController, ...]) -> Rehearsal:
     m = sim.model
     rm = sim.robot
     n = _n_samples(duration, rate_hz)
     t = np.arange(n) / rate_hz
     samples = brep.sample(t)
     n_d = sim.n_dofs
-    q = np.ascontiguousarray(samples.value[:, :n_d])
+    q_plan = np.ascontiguousarray(samples.value[:, :n_d])
+    q = _kinematic_overrides(brep, sim, t, q_plan, control_rate_hz, controllers)
     d = mujoco.MjData(m)
-    qpos, stance = plant_feet(sim, q, d)
+    placed = plant_feet(sim, q, d)
+    qpos, stance = placed.qpos, placed.stance
     # self-contacts only: the floor is switched off (the support comes from the planted soles)
     saved = (m.geom_contype[sim.floor_geoms].copy(), m.geom_conaffinity[sim.floor_geoms].copy())
     m.geom_contype[sim.floor_geoms] = 0
     m.geom_conaffinity[sim.floor_geoms] = 0
-    sole, owner = _foot_support_geoms(sim)
     com = np.empty((n, 3))
-    sole_pos = np.empty((n, sole.size, 3))
-    sole_mat = np.empty((n, sole.size, 9))
-    base_pos = np.empty((n, 3))
-    base_mat = np.empty((n, 9))
-    root = max(sim.root_body, 0)
-    logs: list[ContactLog] = []
-    levers_t: list[FloatArray] = []
-    levers_a: list[FloatArray] = []
-    levers_r: list[FloatArray] = []
+    logs: list[_RawContacts] = []
     joint_body = np.asarray(m.jnt_bodyid[rm.joint_ids])
+    jid = rm.joint_ids
+    axes = np.empty((n if analyse else 0, n_d, 3))
+    anchors = np.empty_like(axes)
+    sub_com = np.empty_like(axes)
     try:
         for i in range(n):
             d.qpos[:] = qpos[i]
@@ -686,86 +801,88 @@ def _rehearse_kinematic(brep: BRep, sim: SimModel, duration: float, rate_hz: flo
             mujoco.mj_comPos(m, d)
             mujoco.mj_collision(m, d)
             com[i] = d.subtree_com[0]
-            sole_pos[i] = d.geom_xpos[sole]
-            sole_mat[i] = d.geom_xmat[sole]
-            base_pos[i] = d.xpos[root]
-            base_mat[i] = d.xmat[root]
             if d.ncon:
-                log = _contacts(m, d, i, sim.floor_geoms, forces=False)
-                if log is not None:
-                    logs.append(log)
+                raw = _raw_contacts(m, d, i, forces=False)
+                if raw is not None:
+                    logs.append(raw)
             if analyse:
-                levers_a.append(np.array(d.xaxis[rm.joint_ids]))
-                levers_t.append(np.array(d.xanchor[rm.joint_ids]))
-                levers_r.append(np.array(d.subtree_com[joint_body]))
+                axes[i] = d.xaxis[jid]
+                anchors[i] = d.xanchor[jid]
+                sub_com[i] = d.subtree_com[joint_body]
     finally:
         m.geom_contype[sim.floor_geoms] = saved[0]
         m.geom_conaffinity[sim.floor_geoms] = saved[1]
-    # support: bottom corners of the stance soles
-    polys: list[FloatArray] = []
-    prev_key: bytes | None = None
-    hull = np.zeros((0, 2))
-    if sole.size:
-        half = m.geom_size[sole][:, None, :] * _CORNERS[None, :, :]  # (g, 8, 3)
-        corners = (np.einsum("ngij,gcj->ngci", sole_mat.reshape(n, sole.size, 3, 3), half)
-                   + sole_pos[:, :, None, :])
-    for i in range(n):
-        if sole.size:
-            on = stance[i][owner]
-            pts = corners[i][on].reshape(-1, 3)
-            pts = pts[pts[:, 2] <= pts[:, 2].min() + CONTACT_DIST_M] if len(pts) else pts
-            key = pts.tobytes()
-            if key != prev_key:
-                hull = convex_hull_2d(pts[:, :2]) if len(pts) else np.zeros((0, 2))
-                prev_key = key
-        polys.append(hull)
-    foot_pos = np.zeros((n, sim.foot_sites.size, 3))
-    if sim.has_feet:
-        # the planted feet: sole sites from the placement (kinematics again only where needed)
-        foot_pos = _site_positions(sim, qpos, sim.foot_sites, d)
+    polys = _planted_support(sim, qpos, stance, d)
+    if rm.floating_base:
+        adr = int(m.jnt_qposadr[rm.root_joint_id])
+        base_pos = qpos[:, adr:adr + 3].copy()
+        base_up = _quat_up(qpos[:, adr + 3:adr + 7])
+    else:
+        base_pos = np.zeros((n, 3))
+        base_up = np.tile([0.0, 0.0, 1.0], (n, 1))
     qdot = np.gradient(q, t, axis=0) if n > 1 else np.zeros_like(q)
     nan = np.full_like(q, np.nan)
     tension = np.ascontiguousarray(samples.tension)
     low: list[LowGainWarning] = []
     if analyse:
-        force = (m.body_subtreemass[joint_body][:, None] * np.asarray(m.opt.gravity)[None, :])
-        r = np.array(levers_r) - np.array(levers_t)
-        lever = gravity_lever_from(np.array(levers_a), r, np.broadcast_to(force, r.shape))
+        force = m.body_subtreemass[joint_body][:, None] * np.asarray(m.opt.gravity)[None, :]
+        r = sub_com - anchors
+        lever = gravity_lever_from(axes, r, np.broadcast_to(force, r.shape))
         tau = lever.torque_nm
         kl, kh = isoangle_gains(q, tension, rm.skeleton.theta_low_rad,
                                 rm.skeleton.theta_high_rad, tau)
         low = _scan(sim, t, q, kl, kh, tau, lever, brep)
-    k_low, k_high = samples.k_low, samples.k_high
     wall = time.perf_counter() - wall0
     return Rehearsal(
         robot=rm.name, mode="kinematic", ground="planted", actuator="none",
         servo_mode=sim.servo_mode, dof_names=rm.joint_names, timestep_s=1.0 / rate_hz,
-        control_rate_hz=rate_hz, frame_rate_hz=rate_hz, t_s=t, q_plan_rad=q, q_rad=q.copy(),
-        qdot_rad_s=qdot, torque_nm=nan, torque_applied_nm=nan.copy(), k_low=k_low,
-        k_high=k_high, k_damping=np.ascontiguousarray(samples.damping),
-        compensation=tuple(Compensation.PREDICTIVE for _ in range(n_d)),
-        frame_index=np.arange(n, dtype=np.intp), frame_t_s=t, frame_qpos=qpos, com_m=com,
-        support_polygons=tuple(polys), contacts=ContactLog.concat(logs), foot_pos_m=foot_pos,
-        foot_in_contact=stance, base_pos_m=base_pos, base_up=base_mat[:, [2, 5, 8]],
-        low_gain=tuple(low), warnings=tuple(w.message() for w in low), sim=sim,
-        plan_hash=brep.plan_hash(), wall_time_s=wall,
+        control_rate_hz=rate_hz, frame_rate_hz=rate_hz, t_s=t, q_plan_rad=q_plan, q_rad=q,
+        qdot_rad_s=qdot, torque_nm=nan, torque_applied_nm=nan.copy(), k_low=samples.k_low,
+        k_high=samples.k_high, k_damping=np.ascontiguousarray(samples.damping),
+        compensation=(), frame_index=np.arange(n, dtype=np.intp), frame_t_s=t,
+        frame_qpos=qpos, com_m=com,
+        support_polygons=polys, contacts=_contact_log(m, sim.geom_is_floor, logs),
+        foot_pos_m=placed.foot_pos_m, foot_in_contact=stance, base_pos_m=base_pos,
+        base_up=base_up, low_gain=tuple(low), warnings=tuple(w.message() for w in low),
+        sim=sim, plan_hash=brep.plan_hash(), wall_time_s=wall,
         meta={"stance_hold": False, "planned_contacts": True},
     )
 
 
-def _site_positions(sim: SimModel, qpos: FloatArray, sites: IntArray, d: Any) -> FloatArray:
-    """World positions of sites along qpos rows, recomputing kinematics only on change."""
+def _planted_support(sim: SimModel, qpos: FloatArray, stance: NDArray[np.bool_], d: Any
+                     ) -> tuple[FloatArray, ...]:
+    """Support polygons of planted feet: the bottom corners of the stance soles (box geoms of
+    the foot bodies), recomputed only where the placement changes."""
     m = sim.model
-    out = np.empty((qpos.shape[0], sites.size, 3))
-    prev: FloatArray | None = None
-    for i in range(qpos.shape[0]):
-        if prev is None or not np.array_equal(qpos[i], prev):
+    n = qpos.shape[0]
+    sole, owner = _foot_support_geoms(sim)
+    if sole.size == 0:
+        return tuple(np.zeros((0, 2)) for _ in range(n))
+    half = m.geom_size[sole][:, None, :] * _CORNERS[None, :, :]
+    adr = np.asarray(sim.robot.qpos_adr)[_chain_dofs(sim)]
+    if sim.robot.floating_base:
+        root = int(m.jnt_qposadr[sim.robot.root_joint_id])
+        adr = np.concatenate((np.arange(root, root + 7), adr))
+    feet_q = qpos[:, adr]
+    changed = np.ones(n, dtype=bool)
+    if n > 1:
+        changed[1:] = (np.any(feet_q[1:] != feet_q[:-1], axis=1)
+                       | np.any(stance[1:] != stance[:-1], axis=1))
+    hulls = _HullCache()
+    out: list[FloatArray] = []
+    hull = np.zeros((0, 2))
+    for i in range(n):
+        if changed[i]:
             d.qpos[:] = qpos[i]
             mujoco.mj_kinematics(m, d)
-            cur = np.array(d.site_xpos[sites])
-            prev = qpos[i]
-        out[i] = cur
-    return out
+            mats = np.asarray(d.geom_xmat[sole]).reshape(-1, 3, 3)
+            corners = np.einsum("gij,gcj->gci", mats, half) + np.asarray(d.geom_xpos[sole])[:, None]
+            pts = corners[stance[i][owner]].reshape(-1, 3)
+            if len(pts):
+                pts = pts[pts[:, 2] <= pts[:, 2].min() + CONTACT_DIST_M]
+            hull = hulls(pts[:, :2])
+        out.append(hull)
+    return tuple(out)
 
 
 def _scan(sim: SimModel, times: FloatArray, q: FloatArray, k_low: FloatArray,
@@ -812,18 +929,18 @@ class _Dynamic:
         if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
             raise bad_argument("control_rate_hz", control_rate_hz,
                                f"a rate whose period is a whole number of {timestep_s} s steps")
-        self.n_sub = int(round(sub))
+        self.n_sub = round(sub)
         self.rate = control_rate_hz
         self.n = _n_samples(duration, control_rate_hz)
         self.t = np.arange(self.n) / control_rate_hz
-        self.frame_every = max(1, int(round(control_rate_hz / frame_rate_hz)))
-        self.sample_every = max(1, int(round(control_rate_hz / sampling_rate_hz)))
-        self.grid_every = max(1, int(round(control_rate_hz / compensation_rate_hz)))
+        self.frame_every = max(1, round(control_rate_hz / frame_rate_hz))
+        self.sample_every = max(1, round(control_rate_hz / sampling_rate_hz))
+        self.grid_every = max(1, round(control_rate_hz / compensation_rate_hz))
         self.compensation = compensation
         self.lower_body = lower_body
         self.stance_tension = stance_tension
         self.controllers = controllers
-        self.settle_steps = int(round(settle_s * control_rate_hz))
+        self.settle_steps = round(settle_s * control_rate_hz)
         self.analyse = analyse
         self.progress = progress
         self.wall0 = wall0
@@ -839,7 +956,8 @@ class _Dynamic:
                                        floating_base=sim.floating_base and sim.has_feet)
         self.methods = methods
         grid_idx = np.unique(np.append(np.arange(0, self.n, self.grid_every), self.n - 1))
-        qpos_grid, stance_grid = plant_feet(sim, sched.value_rad[grid_idx])
+        placed = plant_feet(sim, sched.value_rad[grid_idx])
+        qpos_grid, stance_grid = placed.qpos, placed.stance
         scratch = mujoco.MjData(m)
         n_g, n_d = grid_idx.size, sim.n_dofs
         tau_grid = np.empty((n_g, n_d))
@@ -922,8 +1040,8 @@ class _Dynamic:
                                    f"{self.sim.robot.name}; bodies {bodies}, sites {sites}")
                 body = int(m.site_bodyid[site])
             force = np.asarray(s["force_n"], dtype=np.float64).reshape(3)
-            a = int(math.floor(float(s["start_s"]) * self.rate + 0.5))
-            z = int(math.floor((float(s["start_s"]) + float(s["duration_s"])) * self.rate + 0.5))
+            a = math.floor(float(s["start_s"]) * self.rate + 0.5)
+            z = math.floor((float(s["start_s"]) + float(s["duration_s"])) * self.rate + 0.5)
             out.append(_Shove(body, site, force, a, max(z, a + 1)))
         return out
 
@@ -942,32 +1060,44 @@ class _Dynamic:
         sampled = np.array([c == Compensation.SAMPLING for c in self.methods])
         s_idx = np.flatnonzero(sampled)
         s_dof = np.asarray(rm.dof_adr)[s_idx]
-        tension_cmd = stiff[:, s_idx].copy()
-        value_s = sched.value_rad[:, s_idx]
+        cols: slice | IntArray = s_idx
+        cols_k: slice | IntArray = n_d + s_idx
+        if s_idx.size and np.array_equal(s_idx, np.arange(s_idx[0], s_idx[-1] + 1)):
+            cols = slice(int(s_idx[0]), int(s_idx[-1]) + 1)
+            cols_k = slice(n_d + int(s_idx[0]), n_d + int(s_idx[-1]) + 1)
+        tension_cmd = stiff[:, cols].copy()
+        value_s = np.ascontiguousarray(sched.value_rad[:, cols])
+        thl_s = np.ascontiguousarray(cmd.theta_low_rad[:, cols])
+        thh_s = np.ascontiguousarray(cmd.theta_high_rad[:, cols])
         lo_s = rm.skeleton.theta_low_rad[s_idx]
         hi_s = rm.skeleton.theta_high_rad[s_idx]
+        overrides = bool(cmd.overridden[:, cols].any())
         d = mujoco.MjData(m)
         scratch = mujoco.MjData(m)
         d.qpos[:] = qpos0
         mujoco.mj_forward(m, d)
+        every = self.sample_every
 
         def resample(k: int, row_ctrl: FloatArray | None = None) -> None:
+            """The sampling method (6.2.7): external torque from the simulated state, gains
+            re-solved for the planned angle until the next sample."""
             if not s_idx.size:
                 return
-            tau = external_torque_inverse(m, d, scratch)[s_dof]
-            a, z = k, min(k + self.sample_every, n)
+            tau = external_torque_inverse(m, d, scratch, ignore_equality=sim.sticky_eq)[s_dof]
+            a, z = k, min(k + every, n)
             kl, kh = isoangle_gains(value_s[a:z], tension_cmd[a:z], lo_s, hi_s, tau)
-            keep = cmd.overridden[a:z][:, s_idx]
-            kl = np.where(keep, cmd.k_low[a:z][:, s_idx], kl)
-            kh = np.where(keep, cmd.k_high[a:z][:, s_idx], kh)
-            cmd.k_low[a:z, s_idx] = kl
-            cmd.k_high[a:z, s_idx] = kh
-            u0 = kl * cmd.theta_low_rad[a:z][:, s_idx] + kh * cmd.theta_high_rad[a:z][:, s_idx]
-            ctrl[a:z, s_idx] = u0
-            ctrl[a:z, n_d + s_idx] = -(kl + kh)
+            if overrides:
+                keep = cmd.overridden[a:z, cols]
+                kl = np.where(keep, cmd.k_low[a:z, cols], kl)
+                kh = np.where(keep, cmd.k_high[a:z, cols], kh)
+            cmd.k_low[a:z, cols] = kl
+            cmd.k_high[a:z, cols] = kh
+            u0 = kl * thl_s[a:z] + kh * thh_s[a:z]
+            ctrl[a:z, cols] = u0
+            ctrl[a:z, cols_k] = -(kl + kh)
             if row_ctrl is not None:
-                row_ctrl[s_idx] = u0[0]
-                row_ctrl[n_d + s_idx] = -(kl[0] + kh[0])
+                row_ctrl[cols] = u0[0]
+                row_ctrl[cols_k] = -(kl[0] + kh[0])
 
         # settle at the initial pose (floor only), then weld the stance feet where they are
         row0 = ctrl[0].copy()
@@ -976,15 +1106,15 @@ class _Dynamic:
                 resample(0, row0)
             d.ctrl[:] = row0
             mujoco.mj_step(m, d, self.n_sub)
-        self._check_warnings(d, -settle_time(self.settle_steps, self.rate))
+        self._check_warnings(d, -self.settle_steps / self.rate)
         d.time = 0.0
         welds_on = np.zeros(sim.foot_sites.size, dtype=bool)
         weld_events: dict[int, NDArray[np.bool_]] = {}
         if self.ground == "sticky" and sim.has_feet:
             weld_events[0] = stance_steps[0]
             changes = np.flatnonzero(np.any(stance_steps[1:] != stance_steps[:-1], axis=1)) + 1
-            for k in changes:
-                weld_events[int(k)] = stance_steps[k]
+            for step in changes:
+                weld_events[int(step)] = stance_steps[step]
         shoves = self._shoves()
         shove_start: dict[int, list[_Shove]] = {}
         shove_stop: dict[int, list[_Shove]] = {}
@@ -1014,15 +1144,19 @@ class _Dynamic:
         base_pos = np.empty((n_f, 3))
         base_up = np.empty((n_f, 3))
         root = max(sim.root_body, 0)
-        logs: list[ContactLog] = []
+        logs: list[_RawContacts] = []
         bar = _progress_bar(n, self.progress)
         qadr, vadr = np.asarray(rm.qpos_adr), np.asarray(rm.dof_adr)
         f = 0
+        # the hot loop: views bound once (MjData arrays are views of its C buffers)
+        step, qpos_v, qvel_v, ctrl_v = mujoco.mj_step, d.qpos, d.qvel, d.ctrl
+        subtree_com, site_xpos, xpos, xmat = d.subtree_com, d.site_xpos, d.xpos, d.xmat
+        feet, n_sub, sample_every = sim.foot_sites, self.n_sub, self.sample_every
         for k in range(n):
             if event[k]:
                 if k in weld_events:
                     welds_on = self._set_welds(d, weld_events[k], welds_on)
-                if k % self.sample_every == 0:
+                if k % sample_every == 0:
                     resample(k)
                 for s in shove_stop.get(k, ()):
                     active.remove(s)
@@ -1030,28 +1164,31 @@ class _Dynamic:
                 active.extend(shove_start.get(k, ()))
                 if self.controllers:
                     self._react(k, d, cmd, ctrl, qadr, vadr)
-            qpos_rec[k] = d.qpos
-            qvel_rec[k] = d.qvel
-            d.ctrl[:] = ctrl[k]
+            qpos_rec[k] = qpos_v
+            qvel_rec[k] = qvel_v
+            ctrl_v[:] = ctrl[k]
             for s in active:
                 self._push(d, s)
-            mujoco.mj_step(m, d, self.n_sub)
+            step(m, d, n_sub)
             if frame[k]:
-                com[f] = d.subtree_com[0]
-                foot_pos[f] = d.site_xpos[sim.foot_sites]
-                base_pos[f] = d.xpos[root]
-                base_up[f] = d.xmat[root][[2, 5, 8]]
-                log = _contacts(m, d, f, sim.floor_geoms, forces=True)
-                if log is not None:
-                    logs.append(log)
+                com[f] = subtree_com[0]
+                foot_pos[f] = site_xpos[feet]
+                base_pos[f] = xpos[root]
+                base_up[f] = xmat[root, [2, 5, 8]]
+                raw = _raw_contacts(m, d, f, forces=True)
+                if raw is not None:
+                    logs.append(raw)
                 f += 1
                 if bar is not None:
-                    bar.update(self.frame_every)
-                self._check_warnings(d, float(self.t[k]))
+                    bar.update(k + 1 - bar.n)
+                if f % 25 == 0:
+                    self._check_warnings(d, float(self.t[k]))
+        self._check_warnings(d, float(self.t[-1]))
         if bar is not None:
+            bar.update(n - bar.n)
             bar.close()
         return self._assemble(sched, cmd, qpos_rec, qvel_rec, com, foot_pos, base_pos,
-                              base_up, ContactLog.concat(logs), low)
+                              base_up, _contact_log(m, sim.geom_is_floor, logs), low)
 
     def _set_welds(self, d: Any, want: NDArray[np.bool_], on: NDArray[np.bool_]
                    ) -> NDArray[np.bool_]:
@@ -1059,8 +1196,9 @@ class _Dynamic:
         for i in range(sim.foot_sites.size):
             if want[i] and not on[i]:
                 site = sim.foot_sites[i]
-                m.site_pos[sim.sticky_sites[i]] = d.site_xpos[site]
-                m.site_quat[sim.sticky_sites[i]] = _mat2quat(np.array(d.site_xmat[site]))
+                mocap = int(m.body_mocapid[m.site_bodyid[sim.sticky_sites[i]]])
+                d.mocap_pos[mocap] = d.site_xpos[site]
+                d.mocap_quat[mocap] = _mat2quat(np.array(d.site_xmat[site]))
             d.eq_active[sim.sticky_eq[i]] = bool(want[i])
         return want.copy()
 
@@ -1110,14 +1248,17 @@ class _Dynamic:
         n_f = frames.size
         polys: list[FloatArray] = [np.zeros((0, 2))] * n_f
         in_contact = np.zeros((n_f, sim.foot_sites.size), dtype=bool)
-        if contacts.frame.size:
-            sup = contacts.support
-            for f in np.unique(contacts.frame[sup]):
-                rows = sup & (contacts.frame == f)
-                polys[int(f)] = convex_hull_2d(contacts.pos_m[rows, :2])
-                bodies = contacts.body[rows]
-                for i, b in enumerate(sim.foot_bodies):
-                    in_contact[int(f), i] = bool(np.any(bodies == b))
+        sup = np.flatnonzero(contacts.support)
+        if sup.size:
+            hulls = _HullCache()
+            frames_sup = contacts.frame[sup]
+            edges = np.flatnonzero(np.diff(frames_sup)) + 1
+            for rows in np.split(sup, edges):
+                f = int(contacts.frame[rows[0]])
+                polys[f] = hulls(contacts.pos_m[rows, :2])
+            for i, b in enumerate(sim.foot_bodies):
+                hit = sup[(contacts.body[sup] == b).any(axis=1)]
+                in_contact[contacts.frame[hit], i] = True
         wall = time.perf_counter() - self.wall0
         return Rehearsal(
             robot=rm.name, mode="dynamic", ground=self.ground, actuator=str(self.space),
@@ -1139,10 +1280,6 @@ class _Dynamic:
                   "compensation_rate_hz": self.rate / self.grid_every,
                   "shoves": list(self.brep.meta.get("shoves", []) or [])},
         )
-
-
-def settle_time(steps: int, rate_hz: float) -> float:
-    return steps / rate_hz
 
 
 def _interp_rows(xp: FloatArray, fp: FloatArray, x: FloatArray) -> FloatArray:

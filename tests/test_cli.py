@@ -61,3 +61,31 @@ def test_properties_reference_is_generated_and_current(repo: Path,
     doc = (repo / "docs" / "properties.md").read_text()
     assert doc.strip() == properties_markdown().strip(), (
         "docs/properties.md is stale: regenerate with `aer properties --markdown`")
+
+
+def test_rehearse_kinematic_writes_report(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "rep"
+    rc = main(["rehearse", "greeting", "--mode", "kinematic", "--report", str(out), "--json",
+               "--no-progress"])
+    report = json.loads(capsys.readouterr().out)
+    assert rc == (0 if report["validated"] else 1)
+    assert report["mode"] == "kinematic" and report["metrics"]["realtime_factor"] > 1
+    assert {c["name"] for c in report["checks"]} >= {"joint_limits", "self_collision",
+                                                      "tracking"}
+    saved = json.loads((out / "report.json").read_text())
+    assert saved["plan_hash"] == report["plan_hash"]
+    assert (out / "contact_sheet.png").stat().st_size > 10_000
+
+
+def test_demo_runs_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "verdicts"))
+    out = tmp_path / "demo"
+    rc = main(["demo", "--out", str(out), "--no-video", "--no-progress"])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "VALIDATED" in text and str(out / "report.json") in text
+    assert json.loads((out / "report.json").read_text())["validated"] is True
+    assert list((tmp_path / "verdicts").glob("*.json"))  # the streamer's record exists
+    assert (out / "plots" / "tracking.png").is_file()

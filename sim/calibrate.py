@@ -1,0 +1,348 @@
+"""Calibration charts and a normalised tension scale per joint (thesis 6.3.5, chapter 10).
+
+The thesis gives the animator intuition for gain values with calibration charts: the whole
+torso skeleton is made very stiff except one DOF, the character is pushed at an end
+effector appropriate for that DOF with a firm 45 N push, and the maximum deflection of the
+DOF is plotted against its gain (Fig 6.21: hyperbolic curves). Its future work asks for a
+normalised scale (very loose ... very tense) per joint. :func:`calibration_chart` measures
+the charts on a robot's MuJoCo model and :func:`tension_scale` reads such a scale off them.
+
+Choices (docs/rehearsal.md):
+
+- Force: 45 N is about 6.5 % of the weight of a 70 kg adult; 6.5 % of the 3.7 kg
+  humanoid's weight is 2.4 N, so the default push is 2.5 N (aer_torso uses the humanoid's
+  joints and gets the same push). The push lasts 0.3 s, like a shove.
+- End effector: among the head (gaze site) and the hands beyond the joint (arm and collar
+  joints: the hand of their side), the one with the longest lever about the joint axis: the
+  head for the torso's pitch and roll (the thesis pushes the head for the abdomen chart),
+  a hand for the torso's yaw. Twist joints whose best lever is under 3 cm (forearm yaw) are
+  pushed on a 5 cm handle off their axis, as if twisting the hand.
+  Lower-body joints are not calibrated (a stance leg cannot be pushed at its foot).
+- Direction: perpendicular to the joint axis and to the lever arm from the joint to the end
+  effector (the direction of largest torque), signed to move the joint towards the middle
+  of its range.
+- Servo mode: current (back-EMF compensated). In position mode an XM430 joint's back-EMF
+  damping (0.86 N.m.s/rad) at 0.5 N.m/rad has a 1.7 s time constant, so a 0.3 s push would
+  measure the damping, not the tension.
+- Pose: the rest pose with the elbows bent to -1.2 rad, so the twist joints of the arm
+  (shoulder and forearm yaw) have a lever arm. Every other joint holds at 30 N.m/rad
+  (damping a tenth of that, 6.3.6), all with gravity compensation (equilibrium-point
+  control, 6.2.2); the calibrated joint gets each test tension in turn.
+- Levels: the tension at which the push deflects the joint by 0.40, 0.20, 0.10, 0.05 and
+  0.025 rad (about 23, 11, 6, 3 and 1.4 degrees) is very loose, loose, medium, tense and
+  very tense; read off the measured curve in log-log space and extended beyond it as a
+  hyperbola (deflection x tension constant), which is the shape the thesis reports.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.actuators import external_torque_rne, gravity_lever, isoangle_gains
+from sim.errors import SimError, bad_argument
+from sim.simulate import SimModel, build_sim_model
+
+FloatArray = NDArray[np.float64]
+
+DEFAULT_FORCE_N: Final = 2.5
+DEFAULT_TENSIONS: Final = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+STIFF_TENSION: Final = 30.0
+LEVELS: Final[Mapping[str, float]] = {
+    "very_loose": 0.40, "loose": 0.20, "medium": 0.10, "tense": 0.05, "very_tense": 0.025,
+}
+CALIBRATION_POSE: Final[Mapping[str, float]] = {"l_elbow_pitch": -1.2, "r_elbow_pitch": -1.2}
+
+
+@dataclass(frozen=True)
+class CalibrationChart:
+    """Deflection (rad) of each joint under the push at each tension (N.m/rad).
+
+    Arrays (n_joints, n_tensions): ``deflection_rad`` is the largest change of the joint's
+    angle during the push and the 0.4 s after it; ``unstable`` marks tensions below the
+    joint's gravity stiffness at the pose (6.2.6), ``saturated`` those where the servo's
+    stall torque clamped the joint.
+    """
+
+    robot: str
+    joints: tuple[str, ...]
+    tensions: FloatArray
+    deflection_rad: FloatArray
+    unstable: NDArray[np.bool_]
+    saturated: NDArray[np.bool_]
+    end_effector: tuple[str, ...]
+    lever_m: FloatArray
+    force_n: float
+    push_s: float
+
+
+#: sites a push may be applied at, and the handle length for twist joints (m)
+PUSH_SITES: Final = ("head_gaze", "l_hand", "r_hand")
+HANDLE_M: Final = 0.05
+MIN_LEVER_M: Final = 0.03
+
+
+@dataclass(frozen=True)
+class _Push:
+    site: str
+    body: int
+    point_local: FloatArray  # on the body, body frame
+    lever_m: float
+
+
+def _push_point(sim: SimModel, d: Any, joint: str) -> _Push:
+    """The end effector with the longest lever about the joint axis among the sites in the
+    joint's subtree (arm joints: the hand of their side); a twist joint whose best lever is
+    under 3 cm is pushed on a 5 cm handle off its axis (as if twisting the hand)."""
+    m = sim.model
+    rm = sim.robot
+    j = rm.skeleton.dof_index_map[joint]
+    jid = int(rm.joint_ids[j])
+    jbody = int(m.jnt_bodyid[jid])
+    axis = np.array(d.xaxis[jid])
+    anchor = np.array(d.xanchor[jid])
+    dof = rm.skeleton.dofs[j]
+    names = [s for s in PUSH_SITES if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, s) >= 0]
+    if dof.zone == "arms":
+        side = "l_" if joint.startswith("l_") or dof.side == "left" else "r_"
+        names = [s for s in names if s.startswith(side)]
+    best: _Push | None = None
+    for name in names:
+        site = m.site(name).id
+        body = int(m.site_bodyid[site])
+        b = body
+        while b > 0 and b != jbody:
+            b = int(m.body_parentid[b])
+        if b != jbody:
+            continue
+        p = np.array(d.site_xpos[site])
+        lever = float(np.linalg.norm(np.cross(axis, p - anchor)))
+        if best is None or lever > best.lever_m:
+            rot = np.array(d.xmat[body]).reshape(3, 3)
+            best = _Push(name, body, rot.T @ (p - np.array(d.xpos[body])), lever)
+    if best is None:
+        raise SimError(f"robot {rm.name} has no site among {PUSH_SITES} beyond {joint}")
+    if best.lever_m < MIN_LEVER_M:
+        rot = np.array(d.xmat[best.body]).reshape(3, 3)
+        p = np.array(d.xpos[best.body]) + rot @ best.point_local
+        radial = p - anchor - axis * float(np.dot(p - anchor, axis))
+        helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = radial if np.linalg.norm(radial) > 1e-6 else np.cross(axis, helper)
+        u = u / np.linalg.norm(u)
+        p = p + HANDLE_M * u
+        best = _Push(best.site + "+handle", best.body, rot.T @ (p - np.array(d.xpos[best.body])),
+                     float(np.linalg.norm(np.cross(axis, p - anchor))))
+    return best
+
+
+def calibration_chart(
+    robot: str | Path | SimModel = "aer_torso", *, joints: Sequence[str] | None = None,
+    tensions: Sequence[float] = DEFAULT_TENSIONS, force_n: float = DEFAULT_FORCE_N,
+    push_s: float = 0.3, settle_s: float = 0.3, after_s: float = 0.4,
+    stiff_tension: float = STIFF_TENSION, timestep_s: float = 0.002,
+    servo_mode: str = "current",
+) -> CalibrationChart:
+    """Measure the calibration chart of each joint (default: every joint not in the lower
+    body) at each tension; see the module docstring for the protocol."""
+    sim = robot.copy() if isinstance(robot, SimModel) else build_sim_model(
+        robot, servo_mode=servo_mode)
+    rm = sim.robot
+    if rm.floating_base:
+        raise SimError(f"calibration needs a fixed-base robot (the thesis uses its torso "
+                       f"skeleton); {rm.name} has a floating base: use aer_torso")
+    sk = rm.skeleton
+    chosen = [d.name for d in sk.dofs if d.zone != "lower_body"] if joints is None else list(
+        joints)
+    for joint in chosen:
+        sk.dof(joint)
+    if not chosen:
+        raise bad_argument("joints", joints, "at least one joint to calibrate")
+    tens = np.asarray(tensions, dtype=np.float64)
+    if tens.ndim != 1 or tens.size == 0 or np.any(tens <= 0):
+        raise bad_argument("tensions", tensions, "positive tensions in N.m/rad")
+    m = sim.model
+    m.opt.timestep = timestep_s
+    n_d = sim.n_dofs
+    pose = np.array([d.rest_rad for d in sk.dofs])
+    for name, val in CALIBRATION_POSE.items():
+        if name in sk.dof_index_map:
+            pose[sk.dof_index_map[name]] = val
+    d = mujoco.MjData(m)
+    qpos0 = np.array(m.qpos0)
+    qpos0[rm.qpos_adr] = pose
+    tau = external_torque_rne(m, d, qpos0)[rm.dof_adr]
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    lever_g = gravity_lever(m, d, rm.joint_ids)
+    lo, hi = sk.theta_low_rad, sk.theta_high_rad
+    deflection = np.full((len(chosen), tens.size), np.nan)
+    unstable = np.zeros((len(chosen), tens.size), dtype=bool)
+    saturated = np.zeros_like(unstable)
+    effectors: list[str] = []
+    levers = np.zeros(len(chosen))
+    n_settle = round(settle_s / timestep_s)
+    n_push = round(push_s / timestep_s)
+    n_after = round(after_s / timestep_s)
+    stall = sim.stall_torque_nm
+    for a, name in enumerate(chosen):
+        j = sk.dof_index_map[name]
+        d.qpos[:] = qpos0
+        mujoco.mj_kinematics(m, d)
+        push = _push_point(sim, d, name)
+        body = push.body
+        axis = np.array(d.xaxis[rm.joint_ids[j]])
+        rot = np.array(d.xmat[body]).reshape(3, 3)
+        point = np.array(d.xpos[body]) + rot @ push.point_local
+        perp = np.cross(axis, point - np.array(d.xanchor[rm.joint_ids[j]]))
+        centre = 0.5 * (sk.dofs[j].lower_rad + sk.dofs[j].upper_rad)
+        sign = 1.0 if pose[j] <= centre else -1.0
+        force = sign * force_n * perp / float(np.linalg.norm(perp))
+        effectors.append(push.site)
+        levers[a] = push.lever_m
+        for b, t_j in enumerate(tens):
+            tension = np.full(n_d, stiff_tension)
+            tension[j] = t_j
+            kl, kh = isoangle_gains(pose, tension, lo, hi, tau)
+            ctrl = np.concatenate((kl * lo + kh * hi, -tension, -0.1 * tension))
+            unstable[a, b] = bool(lever_g.stiffness_nm_per_rad[j] >= t_j)
+            mujoco.mj_resetData(m, d)
+            d.qpos[:] = qpos0
+            d.ctrl[:] = ctrl
+            mujoco.mj_step(m, d, n_settle)
+            q_start = float(d.qpos[rm.qpos_adr[j]])
+            worst = 0.0
+            peak_torque = 0.0
+            for phase, steps in ((True, n_push), (False, n_after)):
+                for _ in range(steps):
+                    if phase:
+                        here = (np.asarray(d.xpos[body])
+                                + np.asarray(d.xmat[body]).reshape(3, 3) @ push.point_local)
+                        d.xfrc_applied[body, :3] = force
+                        d.xfrc_applied[body, 3:] = np.cross(here - np.asarray(d.xipos[body]),
+                                                            force)
+                    else:
+                        d.xfrc_applied[body] = 0.0
+                    mujoco.mj_step(m, d)
+                    worst = max(worst, abs(float(d.qpos[rm.qpos_adr[j]]) - q_start))
+                    peak_torque = max(peak_torque, abs(float(
+                        d.actuator_force[sim.act_bias[j]] + d.actuator_force[sim.act_stiffness[j]]
+                        + d.actuator_force[sim.act_damping[j]])))
+            d.xfrc_applied[body] = 0.0
+            deflection[a, b] = worst
+            saturated[a, b] = peak_torque > stall[j]
+    return CalibrationChart(robot=rm.name, joints=tuple(chosen), tensions=tens,
+                            deflection_rad=deflection, unstable=unstable, saturated=saturated,
+                            end_effector=tuple(effectors), lever_m=levers, force_n=force_n,
+                            push_s=push_s)
+
+
+def _tension_for(tensions: FloatArray, deflection: FloatArray, target: float
+                 ) -> tuple[float, bool]:
+    """Tension giving ``target`` deflection: log-log interpolation of the measured curve,
+    a hyperbola (deflection x tension constant) beyond it. Returns (tension, extrapolated)."""
+    ok = np.isfinite(deflection) & (deflection > 0)
+    t, dfl = tensions[ok], deflection[ok]
+    if t.size == 0:
+        return math.nan, True
+    order = np.argsort(dfl)
+    lt, ld = np.log(t[order]), np.log(dfl[order])
+    if dfl.min() <= target <= dfl.max() and t.size >= 2:
+        return float(np.exp(np.interp(math.log(target), ld, lt))), False
+    # beyond the measured range: from the nearest measured point along deflection = c / T
+    k = int(np.argmin(np.abs(ld - math.log(target))))
+    return float(np.exp(lt[k]) * np.exp(ld[k]) / target), True
+
+
+def tension_scale(chart: CalibrationChart, levels: Mapping[str, float] = LEVELS
+                  ) -> dict[str, dict[str, float]]:
+    """Per joint, the tension (N.m/rad) of each named level (see :data:`LEVELS`)."""
+    out: dict[str, dict[str, float]] = {}
+    for a, joint in enumerate(chart.joints):
+        use = ~chart.unstable[a]
+        dfl = np.where(use, chart.deflection_rad[a], np.nan)
+        out[joint] = {name: _tension_for(chart.tensions, dfl, target)[0]
+                      for name, target in levels.items()}
+    return out
+
+
+def write_tension_scale(chart: CalibrationChart, path: Path, *,
+                        levels: Mapping[str, float] = LEVELS) -> Path:
+    """Write the normalised tension scale as TOML (the planner can read it later)."""
+    scale = tension_scale(chart, levels)
+    lines = [
+        "# Normalised tension scale (thesis 6.3.5 calibration charts, chapter 10 future work):",
+        "# per joint, the tension T = kL + kH in N.m/rad at which a firm push deflects it by",
+        "# the level's angle. Written by sim.calibrate; see docs/rehearsal.md.",
+        "",
+        "[calibration]",
+        f'robot = "{chart.robot}"',
+        f"force_n = {chart.force_n!r}",
+        f"push_s = {chart.push_s!r}",
+        "tensions_nm_per_rad = [" + ", ".join(repr(float(t)) for t in chart.tensions) + "]",
+        "",
+        "[levels]   # deflection (rad) under the push that defines each level",
+        *[f"{k} = {v!r}" for k, v in levels.items()],
+        "",
+    ]
+    for a, joint in enumerate(chart.joints):
+        lines.append(f"[joint.{joint}]   # pushed at {chart.end_effector[a]}, lever "
+                     f"{chart.lever_m[a]:.3f} m")
+        for name, val in scale[joint].items():
+            _, extrapolated = _tension_for(
+                chart.tensions, np.where(~chart.unstable[a], chart.deflection_rad[a], np.nan),
+                levels[name])
+            note = "   # beyond the measured tensions (hyperbola)" if extrapolated else ""
+            lines.append(f"{name} = {round(val, 4)!r}{note}")
+        lines.append("")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def plot_calibration(chart: CalibrationChart, path: Path, *, columns: int = 4) -> Path:
+    """One chart per joint: deflection (deg) against tension, log-log (Fig 6.21)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(chart.joints)
+    rows = math.ceil(n / columns)
+    fig, axes = plt.subplots(rows, min(columns, n), figsize=(3.6 * min(columns, n), 2.8 * rows),
+                             squeeze=False)
+    for ax in axes.ravel():
+        ax.set_visible(False)
+    for a, ax in enumerate(axes.ravel()[:n]):
+        ax.set_visible(True)
+        deg = np.degrees(chart.deflection_rad[a])
+        ax.loglog(chart.tensions, deg, "o-", color="C0", ms=3)
+        bad = chart.unstable[a] | chart.saturated[a]
+        if bad.any():
+            ax.loglog(chart.tensions[bad], deg[bad], "x", color="C3", ms=6,
+                      label="unstable / saturated")
+            ax.legend(fontsize=6)
+        ax.set_title(f"{chart.joints[a]} (push at {chart.end_effector[a]})", fontsize=8)
+        ax.set_xlabel("tension (N.m/rad)", fontsize=7)
+        ax.set_ylabel("max deflection (deg)", fontsize=7)
+        ax.tick_params(labelsize=6)
+    fig.suptitle(f"calibration charts, {chart.force_n:g} N push for {chart.push_s:g} s "
+                 f"({chart.robot})", fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+__all__ = ["CALIBRATION_POSE", "DEFAULT_FORCE_N", "DEFAULT_TENSIONS", "LEVELS",
+           "CalibrationChart", "calibration_chart", "plot_calibration", "tension_scale",
+           "write_tension_scale"]

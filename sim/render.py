@@ -1,0 +1,255 @@
+"""Offscreen rendering, plots and the report directory of a rehearsal (thesis 6.4, 7.5).
+
+The thesis judges motion by watching it ("a much stronger effect in the animation than in
+the still frames", 6.3.3); a rehearsal therefore ends in a video, a contact sheet of stills
+with time stamps, and plots of what the validation measures:
+
+- :func:`write_video`: MP4 (H.264 through imageio-ffmpeg's own ffmpeg binary) rendered
+  offscreen with ``mujoco.Renderer`` under ``MUJOCO_GL=egl`` (set by ``sim/__init__`` unless
+  the environment says otherwise); shadows and reflections are off for speed (about 4x).
+  The default camera, ``"auto"``, is a free camera that frames the robot and follows its
+  centre of mass; any camera of the model can be named instead.
+- :func:`write_contact_sheet`: a grid of frames with their times (numpy tiling, matplotlib
+  for the labels).
+- :func:`plot_tracking` (planned vs simulated angle of every DOF that moves),
+  :func:`plot_gains` (tension and kL/kH over time), :func:`plot_balance` (COM against the
+  support polygon, and the margin over time).
+- :func:`write_report_dir`: report.json, summary.txt, plots/*.png, contact_sheet.png and
+  rehearsal.mp4 in one directory.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from sim.errors import SimError
+from sim.simulate import Rehearsal
+from sim.validate import ValidationReport, support_margin
+
+Image = NDArray[np.uint8]
+AUTO_CAMERA: Final = "auto"
+
+
+def _frame_stride(rehearsal: Rehearsal, fps: float) -> int:
+    return max(1, round(rehearsal.frame_rate_hz / fps))
+
+
+def _camera(rehearsal: Rehearsal, camera: str) -> Any:
+    """A model camera by name, or for ``"auto"`` a free camera 20 degrees off the robot's
+    front that frames its whole height and follows its centre of mass."""
+    m = rehearsal.model
+    if camera != AUTO_CAMERA:
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            names = [m.camera(i).name for i in range(m.ncam)]
+            raise SimError(f"robot {rehearsal.robot} has no camera {camera!r}; it has "
+                           f"{names} (or use {AUTO_CAMERA!r})")
+        return camera
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    height = float(np.max(rehearsal.com_m[:, 2])) * 2.0 if rehearsal.com_m.size else 0.7
+    cam.distance = max(0.5, 1.5 * height)
+    cam.azimuth = 160.0
+    cam.elevation = -12.0
+    return cam
+
+
+def render_frames(rehearsal: Rehearsal, *, width: int = 640, height: int = 480,
+                  camera: str = AUTO_CAMERA, frames: Sequence[int] | None = None
+                  ) -> Iterator[Image]:
+    """RGB images (height, width, 3) of the rehearsal's frames (all, or the given indices)."""
+    m = rehearsal.model
+    cam = _camera(rehearsal, camera)
+    d = mujoco.MjData(m)
+    try:
+        renderer = mujoco.Renderer(m, height=height, width=width)
+    except Exception as exc:  # the GL backend reports failures as assorted exception types
+        raise SimError(f"cannot open an offscreen GL context ({exc}); set MUJOCO_GL=egl") from None
+    try:
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        idx = range(rehearsal.frame_t_s.size) if frames is None else frames
+        for f in idx:
+            d.qpos[:] = rehearsal.frame_qpos[f]
+            mujoco.mj_forward(m, d)
+            if not isinstance(cam, str):
+                com = rehearsal.com_m[f]
+                cam.lookat[:] = (com[0], com[1], max(float(com[2]), 0.05))
+            renderer.update_scene(d, camera=cam)
+            yield np.array(renderer.render())
+    finally:
+        renderer.close()
+
+
+def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: int = 640,
+                height: int = 480, camera: str = AUTO_CAMERA) -> Path:
+    """Render the rehearsal to an MP4 at about ``fps`` frames per second (real time)."""
+    try:
+        import imageio.v2 as imageio
+    except ImportError:
+        raise SimError("writing video needs imageio and imageio-ffmpeg: pip install "
+                       "'aer-robot[video]'") from None
+    stride = _frame_stride(rehearsal, fps)
+    actual = rehearsal.frame_rate_hz / stride
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = imageio.get_writer(str(path), fps=actual, codec="libx264", quality=7,
+                                macro_block_size=8)
+    try:
+        frames = range(0, rehearsal.frame_t_s.size, stride)
+        for img in render_frames(rehearsal, width=width, height=height, camera=camera,
+                                 frames=frames):
+            writer.append_data(img)
+    finally:
+        writer.close()
+    return path
+
+
+def write_contact_sheet(rehearsal: Rehearsal, path: Path, *, n_frames: int = 12,
+                        columns: int = 4, width: int = 320, height: int = 240,
+                        camera: str = AUTO_CAMERA) -> Path:
+    """A grid of ``n_frames`` evenly spaced frames, each labelled with its time."""
+    n_all = rehearsal.frame_t_s.size
+    picks = np.unique(np.linspace(0, n_all - 1, min(n_frames, n_all)).round().astype(int))
+    images = list(render_frames(rehearsal, width=width, height=height, camera=camera,
+                                frames=[int(i) for i in picks]))
+    rows = math.ceil(len(images) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(columns * width / 100, rows * height / 100),
+                             dpi=100, squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, img, f in zip(axes.ravel(), images, picks, strict=False):
+        ax.imshow(img)
+        ax.set_title(f"t = {rehearsal.frame_t_s[f]:.2f} s", fontsize=8)
+    fig.suptitle(f"{rehearsal.robot} - {rehearsal.mode} rehearsal", fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def moving_dofs(rehearsal: Rehearsal, *, plan_range_rad: float = 1e-3,
+                sim_range_rad: float = 0.02) -> list[int]:
+    """DOFs the plan moves (range above ``plan_range_rad``) or that the simulation moves
+    noticeably (above ``sim_range_rad``: force transference, sway)."""
+    moved = ((np.ptp(rehearsal.q_plan_rad, axis=0) > plan_range_rad)
+             | (np.ptp(rehearsal.q_rad, axis=0) > sim_range_rad))
+    return [int(j) for j in np.flatnonzero(moved)]
+
+
+def plot_tracking(rehearsal: Rehearsal, path: Path, *, columns: int = 4) -> Path:
+    """Planned (dashed) vs simulated (solid) angle of every DOF that moves."""
+    r = rehearsal
+    dofs = moving_dofs(r) or [0]
+    rows = math.ceil(len(dofs) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.2 * rows), sharex=True,
+                             squeeze=False)
+    for ax in axes.ravel():
+        ax.set_visible(False)
+    for ax, j in zip(axes.ravel(), dofs, strict=False):
+        ax.set_visible(True)
+        ax.plot(r.t_s, r.q_plan_rad[:, j], "--", color="0.4", lw=1, label="planned")
+        ax.plot(r.t_s, r.q_rad[:, j], color="C0", lw=1, label="simulated")
+        ax.set_title(r.dof_names[j], fontsize=9)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)", fontsize=8)
+    fig.suptitle("joint angles (rad): planned vs simulated", fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
+    return _save(fig, path)
+
+
+def plot_gains(rehearsal: Rehearsal, path: Path, *, columns: int = 4) -> Path:
+    """Tension T = kL + kH and the two spring gains over time for the moving DOFs."""
+    r = rehearsal
+    dofs = moving_dofs(r) or [0]
+    rows = math.ceil(len(dofs) / columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.2 * rows), sharex=True,
+                             squeeze=False)
+    for ax in axes.ravel():
+        ax.set_visible(False)
+    for ax, j in zip(axes.ravel(), dofs, strict=False):
+        ax.set_visible(True)
+        ax.plot(r.t_s, r.tension[:, j], color="k", lw=1, label="T = kL + kH")
+        ax.plot(r.t_s, r.k_low[:, j], color="C1", lw=0.8, label="kL")
+        ax.plot(r.t_s, r.k_high[:, j], color="C2", lw=0.8, label="kH")
+        ax.set_title(r.dof_names[j], fontsize=9)
+        ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("gains (N.m/rad) over time", fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
+    return _save(fig, path)
+
+
+def plot_balance(rehearsal: Rehearsal, path: Path) -> Path:
+    """COM ground projection over the support polygons (left) and the margin over time."""
+    r = rehearsal
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    seen: set[bytes] = set()
+    for poly in r.support_polygons:
+        key = poly.tobytes()
+        if len(poly) < 2 or key in seen:
+            continue
+        seen.add(key)
+        closed = np.vstack((poly, poly[:1]))
+        ax.plot(closed[:, 0], closed[:, 1], color="C7", lw=0.6, alpha=0.6)
+    sc = ax.scatter(r.com_m[:, 0], r.com_m[:, 1], c=r.frame_t_s, s=4, cmap="viridis")
+    fig.colorbar(sc, ax=ax, label="t (s)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("COM projection and support polygons")
+    margin = np.array([support_margin(r.com_m[f, :2], r.support_polygons[f])
+                       for f in range(r.frame_t_s.size)])
+    ax2.plot(r.frame_t_s, np.where(np.isfinite(margin), margin * 1000, np.nan), color="C0")
+    ax2.axhline(0.0, color="C3", lw=0.8)
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("margin (mm, > 0 inside)")
+    ax2.set_title(f"balance margin ({r.ground} ground)")
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
+    return _save(fig, path)
+
+
+def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Path, *,
+                     video: bool = True, camera: str = AUTO_CAMERA) -> dict[str, Path]:
+    """Write report.json, summary.txt, plots/*.png, contact_sheet.png and (with ``video``)
+    rehearsal.mp4 into ``out_dir``; returns the paths by name."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    paths["report"] = out / "report.json"
+    paths["report"].write_text(report.dumps(), encoding="utf-8")
+    paths["summary"] = out / "summary.txt"
+    paths["summary"].write_text(report.summary(), encoding="utf-8")
+    plots = out / "plots"
+    paths["tracking"] = plot_tracking(rehearsal, plots / "tracking.png")
+    paths["gains"] = plot_gains(rehearsal, plots / "gains.png")
+    if rehearsal.sim.floating_base and rehearsal.sim.has_feet:
+        paths["balance"] = plot_balance(rehearsal, plots / "balance.png")
+    paths["contact_sheet"] = write_contact_sheet(rehearsal, out / "contact_sheet.png",
+                                                 camera=camera)
+    if video:
+        paths["video"] = write_video(rehearsal, out / "rehearsal.mp4", camera=camera)
+    return paths
+
+
+__all__ = ["moving_dofs", "plot_balance", "plot_gains", "plot_tracking", "render_frames",
+           "write_contact_sheet", "write_report_dir", "write_video"]
