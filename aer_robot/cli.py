@@ -102,6 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", type=Path, default=None, metavar="DIR",
                    help="write report.json, summary.txt, plots, contact sheet (and video)")
     p.add_argument("--json", action="store_true", help="print report.json instead of a summary")
+    p.add_argument("--view", action="store_true",
+                   help="replay the rehearsal in the MuJoCo viewer (needs a display)")
 
     p = sub.add_parser(
         "demo", help="rehearse a shipped demo scene and write video, plots and report",
@@ -114,6 +116,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default ./aer-demo/NAME)")
     _add_rehearsal_options(p)
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
+
+    p = sub.add_parser(
+        "tension-scale", help="calibration charts and a normalised tension scale (6.3.5)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  aer tension-scale --robot aer_torso -o aer_torso.tension.toml "
+               "--plot chart.png\n\nPoint a robot config's [tension] scale_file at the "
+               "result to use\nlevels (very_loose ... very_tense) in SetTension lines.")
+    p.add_argument("--robot", default="aer_torso",
+                   help="a fixed-base robot (the thesis calibrates its torso skeleton)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="tension scale TOML")
+    p.add_argument("--plot", type=Path, default=None, help="calibration chart PNG")
+    p.add_argument("--joints", nargs="*", default=None, help="joints (default: upper body)")
 
     p = sub.add_parser("properties", help="list the property registry")
     p.add_argument("--markdown", action="store_true", help="the reference page in Markdown")
@@ -180,7 +194,7 @@ def _plan_or_load(scene: str, sketches: Sequence[str], edits: Sequence[str],
 
 
 def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | None,
-                         video: Path | bool) -> tuple[Any, dict[str, Path]]:
+                         video: Path | bool) -> tuple[Any, Any, dict[str, Path]]:
     from sim.render import write_report_dir, write_video
     from sim.simulate import rehearse
     from sim.validate import validate
@@ -196,20 +210,46 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
         paths = write_report_dir(rehearsal, report, out_dir, video=video is True)
     if isinstance(video, Path):
         paths["video"] = write_video(rehearsal, video)
-    return report, paths
+    return rehearsal, report, paths
 
 
 def cmd_rehearse(args: argparse.Namespace) -> int:
     brep = _plan_or_load(args.scene, args.sketch, args.edits, args.robot)
-    report, paths = _rehearse_and_report(brep, args, args.report,
-                                         args.render if args.render else False)
+    rehearsal, report, paths = _rehearse_and_report(brep, args, args.report,
+                                                    args.render if args.render else False)
     if args.json:
         print(json.dumps(report.to_json(), indent=1, sort_keys=True))
     else:
         print(report.summary(), end="")
         for name, path in paths.items():
             print(f"{name}: {path}")
+    if args.view:
+        _view(rehearsal)
     return EXIT_OK if report.validated else EXIT_CHECK
+
+
+def _view(rehearsal: Any) -> None:
+    """Replay the last rehearsal in real time in the interactive MuJoCo viewer."""
+    import os
+    import time
+
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise InputError(SourceLocation("--view"), "no display (DISPLAY is not set)",
+                         "a desktop session; use --render OUT.mp4 or --report DIR here")
+    import mujoco
+    import mujoco.viewer
+
+    model = rehearsal.model
+    data = mujoco.MjData(model)
+    with mujoco.viewer.launch_passive(model, data) as viewer:
+        start = time.monotonic()
+        for k, t in enumerate(rehearsal.frame_t_s):
+            if not viewer.is_running():
+                break
+            data.qpos[:] = rehearsal.frame_qpos[k]
+            mujoco.mj_forward(model, data)
+            viewer.sync()
+            time.sleep(max(0.0, float(t - rehearsal.frame_t_s[0]) - (time.monotonic() - start)))
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -219,12 +259,23 @@ def cmd_demo(args: argparse.Namespace) -> int:
     (out / "plan.json").write_text(brep.dumps(), encoding="utf-8")
     print(f"planned {args.name} on {brep.skeleton.robot}: {brep.duration_s:.1f} s; "
           f"rehearsing ({args.mode}) ...", flush=True)
-    report, paths = _rehearse_and_report(brep, args, out, not args.no_video)
+    _, report, paths = _rehearse_and_report(brep, args, out, not args.no_video)
     print(report.summary(), end="")
     print(f"plan: {out / 'plan.json'}")
     for name, path in paths.items():
         print(f"{name}: {path}")
     return EXIT_OK if report.validated else EXIT_CHECK
+
+
+def cmd_tension_scale(args: argparse.Namespace) -> int:
+    from sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
+
+    chart = calibration_chart(args.robot, joints=args.joints)
+    path = write_tension_scale(chart, args.output)
+    print(f"tension scale for {len(chart.joints)} joints of {chart.robot} -> {path}")
+    if args.plot:
+        print(f"calibration chart -> {plot_calibration(chart, args.plot)}")
+    return EXIT_OK
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
@@ -348,7 +399,8 @@ def properties_markdown() -> str:
 
 
 COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
-            "properties": cmd_properties, "rehearse": cmd_rehearse, "demo": cmd_demo}
+            "properties": cmd_properties, "rehearse": cmd_rehearse, "demo": cmd_demo,
+            "tension-scale": cmd_tension_scale}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

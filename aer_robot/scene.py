@@ -33,7 +33,7 @@ from aer_robot.properties import default_registry
 from aer_robot.properties import shape as _shape  # noqa: F401
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
 from aer_robot.properties.composite import load_composites
-from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, robots_dir
+from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, shipped_robots
 
 
 def configs_dir() -> Path:
@@ -45,7 +45,7 @@ def known_track_names() -> frozenset[str]:
     """Every DOF and signal name of every shipped robot: a name in this set that a robot
     lacks is 'missing on this robot' (reported), any other name is a typo (an error)."""
     names: set[str] = set()
-    for p in sorted(robots_dir().glob("*.toml")):
+    for p in shipped_robots():
         try:
             names.update(load_skeleton(str(p)).track_names)
         except InputError:

@@ -30,6 +30,11 @@ from numpy.typing import NDArray
 from aer_robot.errors import InputError, SkeletonError, SourceLocation, did_you_mean
 
 ZONES: Final = ("lower_body", "torso", "arms", "head")
+#: normalised tension levels (6.3.5, 10.2) and, for joints without a calibrated scale, their
+#: tension as a multiple of the robot's default tension
+TENSION_LEVELS: Final[dict[str, float]] = {
+    "very_loose": 0.25, "loose": 0.5, "medium": 1.0, "tense": 2.0, "very_tense": 4.0,
+}
 SIDES: Final = ("left", "right", "")
 THESIS_AXES: Final = ("x", "y", "z")
 DEFAULT_ROBOT: Final = "aer_humanoid"
@@ -97,6 +102,8 @@ class Skeleton:
     thesis_tension_unit_nm_per_rad: float = 0.03
     #: damping as a fraction of tension where none is set (6.3.6: about a tenth)
     default_damping_ratio: float = 0.1
+    #: calibrated normalised tension scale: joint -> level -> N.m/rad (6.3.5)
+    tension_scale: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         names = [d.name for d in self.dofs] + [s.name for s in self.signals]
@@ -234,6 +241,17 @@ class Skeleton:
         base.update(self.named_poses[name])
         return base
 
+    def tension_level(self, dof: str, level: str) -> float:
+        """T (N.m/rad) of a named level for a joint: its calibrated scale where there is
+        one, else the level's multiple of the default tension."""
+        if level not in TENSION_LEVELS:
+            raise SkeletonError(f"unknown tension level {level!r}; levels: "
+                                f"{', '.join(TENSION_LEVELS)}")
+        scale = self.tension_scale.get(dof)
+        if scale and level in scale:
+            return float(scale[level])
+        return self.default_tension_nm_per_rad * TENSION_LEVELS[level]
+
     def missing_dofs(self, wanted: Iterable[str]) -> list[str]:
         """The names in ``wanted`` that this robot lacks (reported, never silently dropped)."""
         return [w for w in wanted if w not in self.track_index_map]
@@ -275,6 +293,11 @@ def robots_dir() -> Path:
     return Path(str(resources.files("aer_robot.configs"))) / "robots"
 
 
+def shipped_robots() -> list[Path]:
+    """The shipped robot configs (``NAME.toml``; ``NAME.tension.toml`` are their scales)."""
+    return sorted(p for p in robots_dir().glob("*.toml") if "." not in p.stem)
+
+
 def find_robot_config(name_or_path: str) -> Path:
     """A robot name shipped in configs/robots, or a path to a robot TOML."""
     p = Path(name_or_path)
@@ -285,7 +308,7 @@ def find_robot_config(name_or_path: str) -> Path:
     candidate = robots_dir() / f"{name_or_path}.toml"
     if candidate.is_file():
         return candidate
-    known = sorted(x.stem for x in robots_dir().glob("*.toml"))
+    known = [x.stem for x in shipped_robots()]
     raise InputError(
         SourceLocation("--robot"), f"robot {name_or_path!r}",
         f"a robot config path or one of {known}", suggestion=did_you_mean(name_or_path, known),
@@ -400,13 +423,37 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
             if not isinstance(val, (int, float)) or val <= 0:
                 raise fail(key, repr(val), "a positive number")
             tension_kw[key] = float(val)
+    scale: dict[str, dict[str, float]] = {}
+    if "scale_file" in tension:
+        scale = _load_tension_scale(path.parent / str(tension["scale_file"]),
+                                    {d.name for d in dofs})
     try:
         return Skeleton(
             robot=robot["name"], dofs=tuple(dofs), signals=tuple(signals),
-            segment_parent=segment_parent, named_poses=poses, source=src, **tension_kw,
+            segment_parent=segment_parent, named_poses=poses, source=src,
+            tension_scale=scale, **tension_kw,
         )
     except SkeletonError as exc:
         raise InputError(SourceLocation(src), str(exc), "a consistent robot config") from None
+
+
+def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, float]]:
+    """A normalised tension scale written by ``aer tension-scale`` (sim.calibrate)."""
+    data, text = load_toml(path)
+    out: dict[str, dict[str, float]] = {}
+    for joint, levels in data.get("joint", {}).items():
+        line, col = locate(text, f"[joint.{joint}]")
+        if joint not in joints:
+            raise InputError(SourceLocation(str(path), line, col), f"joint {joint!r}",
+                             "a joint of the robot", suggestion=did_you_mean(joint, joints))
+        vals: dict[str, float] = {}
+        for level, v in levels.items():
+            if level not in TENSION_LEVELS or not isinstance(v, (int, float)) or not v > 0:
+                raise InputError(SourceLocation(str(path), line, col), f"{level} = {v!r}",
+                                 f"levels {', '.join(TENSION_LEVELS)} with positive N.m/rad")
+            vals[level] = float(v)
+        out[joint] = vals
+    return out
 
 
 __all__ = [

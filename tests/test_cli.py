@@ -89,3 +89,19 @@ def test_demo_runs_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert json.loads((out / "report.json").read_text())["validated"] is True
     assert list((tmp_path / "verdicts").glob("*.json"))  # the streamer's record exists
     assert (out / "plots" / "tracking.png").is_file()
+
+
+def test_tension_scale_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import tomllib
+
+    out = tmp_path / "scale.toml"
+    assert main(["tension-scale", "--robot", "aer_torso", "--joints", "r_elbow_pitch",
+                 "neck_yaw", "-o", str(out), "--plot", str(tmp_path / "c.png")]) == 0
+    data = tomllib.loads(out.read_text())
+    for joint in ("r_elbow_pitch", "neck_yaw"):
+        levels = data["joint"][joint]
+        values = [levels[k] for k in ("very_loose", "loose", "medium", "tense", "very_tense")]
+        assert values == sorted(values) and values[0] > 0  # tenser levels need more tension
+    assert (tmp_path / "c.png").stat().st_size > 5000
+    assert main(["tension-scale", "--robot", "aer_humanoid", "-o", str(out)]) == 4
+    assert "fixed-base" in capsys.readouterr().err

@@ -406,3 +406,26 @@ def test_energetic_and_dejected_table_effects() -> None:
     wave = {e.track: e for e in de.all_elements() if str(e.label).startswith("{wave 0 0")}
     assert wave["r_forearm_yaw"].start_s - wave["r_shoulder_roll"].start_s == pytest.approx(
         0.2 * 1.0, rel=0.35)
+
+
+def test_tension_levels_use_the_calibrated_scale(tmp_path: Path, skeleton) -> None:
+    edits = ("SetTensionValues {* * * r_shoulder_pitch} ABS very_tense loose\n"
+             "SetTension {* * * r_elbow_pitch} ABS medium\n"
+             "SetTension {* * * r_wrist_pitch} ABS 200\n")
+    b = plan(write_scene(tmp_path, "track a\n  0 reach\n", edits))
+    sh = b.tracks["r_shoulder_pitch"][0]
+    assert sh.start_tension == pytest.approx(skeleton.tension_scale["r_shoulder_pitch"]
+                                             ["very_tense"])
+    assert sh.end_tension == pytest.approx(skeleton.tension_scale["r_shoulder_pitch"]["loose"])
+    assert sh.start_tension > sh.end_tension
+    el = b.tracks["r_elbow_pitch"][0]
+    assert el.start_tension == el.end_tension == pytest.approx(
+        skeleton.tension_level("r_elbow_pitch", "medium"))
+    wr = b.tracks["r_wrist_pitch"][0]
+    assert wr.start_tension == pytest.approx(200 * skeleton.thesis_tension_unit_nm_per_rad)
+    # a joint without a calibrated scale (the legs) gets the level's multiple of the default
+    assert skeleton.tension_level("l_knee_pitch", "tense") == pytest.approx(
+        2 * skeleton.default_tension_nm_per_rad)
+    bad = write_scene(tmp_path, "track a\n  0 reach\n", "SetTension {*} REL tense\n")
+    with pytest.raises(InputError, match="ABS with a tension level"):
+        plan(bad)

@@ -137,6 +137,13 @@ class Param:
             if low not in ("true", "false", "1", "0", "yes", "no"):
                 raise InputError(tok.loc, repr(tok.text), f"true or false for {self.name}")
             return low in ("true", "1", "yes")
+        if self.kind == "tension":
+            from aer_robot.skeleton import TENSION_LEVELS
+
+            if tok.text in TENSION_LEVELS:
+                return tok.text
+            return parse_number(tok, f"a tension for {self.name} (a number or one of "
+                                     f"{', '.join(TENSION_LEVELS)})")
         if self.kind == "choice":
             if tok.text not in self.choices:
                 raise InputError(tok.loc, repr(tok.text), f"{self.name}: one of {self.choices}",
@@ -246,7 +253,7 @@ class Property:
         for p in props:
             for name in cls.numeric:
                 v = p.values.get(name)
-                if v is None:
+                if v is None or isinstance(v, str):  # e.g. a tension level, resolved later
                     continue
                 merged[name] = merged.get(name, Affine()).then(p.combine, float(v))
             for k, v in p.values.items():

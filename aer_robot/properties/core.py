@@ -347,6 +347,12 @@ class _TensionBase(Property):
                 v = src.values.get(key)
                 if v is None:
                     continue
+                if isinstance(v, str):  # a normalised level: absolute, per joint (6.3.5)
+                    if src.combine is not Combine.ABS:
+                        raise InputError(src.origin.loc, f"{src.combine.value} {v}",
+                                         "ABS with a tension level (levels are absolute)")
+                    m = m.then(Combine.ABS, sk.tension_level(node.track, v))
+                    continue
                 scale = 1.0 if src.combine is Combine.REL else _tension_unit(src, ctx)
                 m = m.then(src.combine, float(v) * scale)
             setattr(e, attr, max(0.0, m(float(current))))
@@ -356,7 +362,9 @@ class _TensionBase(Property):
 @register
 class SetTension(_TensionBase):
     name = "SetTension"
-    params = (Param("tension", doc="T = kL + kH for the whole transition"), _UNIT)
+    params = (Param("tension", "tension", doc="T = kL + kH for the whole transition, or a "
+                    "level: very_loose, loose, medium, tense, very_tense (per joint, 6.3.5)"),
+              _UNIT)
     numeric = ("tension",)
     writes = ("start_tension", "end_tension")
     doc = "Joint tension T = kL + kH during the motion (6.2.3, 6.3)."
@@ -368,7 +376,8 @@ class SetTension(_TensionBase):
 @register
 class SetTensionValues(_TensionBase):
     name = "SetTensionValues"
-    params = (Param("start"), Param("end"), _UNIT)
+    params = (Param("start", "tension", doc="tension at the start (number or level)"),
+              Param("end", "tension", doc="tension at the end (number or level)"), _UNIT)
     numeric = ("start", "end")
     writes = ("start_tension", "end_tension")
     doc = ("Tension at the start and end of each transition (6.3.1: a decrease starts slow "
