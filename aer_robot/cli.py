@@ -13,7 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print report.json instead of a summary")
     p.add_argument("--view", action="store_true",
                    help="replay the rehearsal in the MuJoCo viewer (needs a display)")
+    p.add_argument("--watch", action="store_true",
+                   help="re-plan and re-rehearse whenever the scene, an action file, a "
+                        "sketch or an edit file changes (Ctrl-C stops; use --mode kinematic "
+                        "for sub-second turnaround)")
 
     p = sub.add_parser(
         "demo", help="rehearse a shipped demo scene and write video, plots and report",
@@ -116,6 +121,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default ./aer-demo/NAME)")
     _add_rehearsal_options(p)
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
+
+    p = sub.add_parser(
+        "compare", help="one scene under several sketches or edit sets, side by side",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  aer compare greeting --sketch old_man --sketch energetic "
+               "--out cmp/\n\nEach --sketch and each --edits is one variant; the plain "
+               "scene is the first\nunless --no-base.")
+    p.add_argument("scene")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH")
+    p.add_argument("--no-base", action="store_true", help="leave out the plain scene")
+    p.add_argument("--mode", choices=("dynamic", "kinematic"), default="kinematic")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--json", action="store_true")
 
     p = sub.add_parser(
         "tension-scale", help="calibration charts and a normalised tension scale (6.3.5)",
@@ -213,7 +233,71 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
     return rehearsal, report, paths
 
 
+@dataclass
+class WatchEvent:
+    """One turn of the perform-review-update loop (7.1) under ``--watch``."""
+
+    run: int
+    ok: bool
+    latency_s: float  # from noticing the change to the report
+    text: str
+    report: Any = None
+
+
+def watch(args: argparse.Namespace, *, on_event: Callable[[WatchEvent], None],
+          should_stop: Callable[[], bool] = lambda: False, poll_s: float = 0.05) -> int:
+    """Re-plan and re-rehearse on every change of an input file until ``should_stop``."""
+    import time
+
+    from aer_robot.mpi import Planner
+    from aer_robot.scene import load_scene
+
+    files: list[Path] = [Path(args.scene)] if Path(args.scene).exists() else []
+    run = 0
+    changed_at = time.monotonic()
+    while not should_stop():
+        run += 1
+        try:
+            inputs = load_scene(args.scene, sketches=args.sketch, edits=args.edits,
+                                robot=args.robot)
+            files = inputs.files
+            brep = Planner().plan(inputs)
+            _, report, _ = _rehearse_and_report(brep, args, args.report, False)
+            latency = time.monotonic() - changed_at
+            on_event(WatchEvent(run, True, latency, report.summary(), report))
+        except AerError as exc:
+            on_event(WatchEvent(run, False, time.monotonic() - changed_at, f"error: {exc}"))
+        stamps = _mtimes(files)
+        while not should_stop():
+            time.sleep(poll_s)
+            if _mtimes(files) != stamps:
+                changed_at = time.monotonic()
+                break
+    return EXIT_OK
+
+
+def _mtimes(files: Sequence[Path]) -> list[int]:
+    out: list[int] = []
+    for f in files:
+        try:
+            out.append(f.stat().st_mtime_ns)
+        except OSError:
+            out.append(-1)
+    return out
+
+
+def _print_event(ev: WatchEvent) -> None:
+    print(f"--- run {ev.run} ({'ok' if ev.ok else 'input error'}, {ev.latency_s * 1e3:.0f} ms "
+          "after the change) ---")
+    print(ev.text, end="" if ev.text.endswith("\n") else "\n", flush=True)
+
+
 def cmd_rehearse(args: argparse.Namespace) -> int:
+    if args.watch:
+        try:
+            return watch(args, on_event=_print_event)
+        except KeyboardInterrupt:
+            return EXIT_OK
     brep = _plan_or_load(args.scene, args.sketch, args.edits, args.robot)
     rehearsal, report, paths = _rehearse_and_report(brep, args, args.report,
                                                     args.render if args.render else False)
@@ -265,6 +349,26 @@ def cmd_demo(args: argparse.Namespace) -> int:
     for name, path in paths.items():
         print(f"{name}: {path}")
     return EXIT_OK if report.validated else EXIT_CHECK
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from sim.compare import Variant, compare
+
+    specs: list[tuple[str, list[str], list[str]]] = []
+    if not args.no_base:
+        specs.append(("base", [], []))
+    specs += [(f"sketch {Path(s).stem}", [s], []) for s in args.sketch]
+    specs += [(f"edits {Path(e).name}", [], [e]) for e in args.edits]
+    variants = [Variant(label, plan_scene(args.scene, sk, ed, None)) for label, sk, ed in specs]
+    result = compare(variants, args.out, mode=args.mode, video=not args.no_video)
+    if args.json:
+        print(json.dumps({"variants": [m.__dict__ for m in result["table"]],
+                          "paths": {k: str(v) for k, v in result["paths"].items()}}, indent=1))
+    else:
+        print(result["markdown"])
+        for name, path in result["paths"].items():
+            print(f"{name}: {path}")
+    return EXIT_OK
 
 
 def cmd_tension_scale(args: argparse.Namespace) -> int:
@@ -400,7 +504,7 @@ def properties_markdown() -> str:
 
 COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
             "properties": cmd_properties, "rehearse": cmd_rehearse, "demo": cmd_demo,
-            "tension-scale": cmd_tension_scale}
+            "tension-scale": cmd_tension_scale, "compare": cmd_compare}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,6 +25,7 @@ import gc
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 from aer_robot.actions import Node, Script, ScriptEntry, add_dof_node, instantiate
@@ -87,6 +88,8 @@ class PlanInputs:
     world: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    #: every file the inputs were read from (for ``aer rehearse --watch``)
+    files: list[Path] = field(default_factory=list)
 
 
 @dataclass

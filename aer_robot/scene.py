@@ -79,6 +79,7 @@ def find_named(kind: str, name_or_path: str, suffixes: Sequence[str],
 @dataclass
 class ActionLibrary:
     actions: dict[str, ActionDesc] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
 
     def get(self, name: str, loc: SourceLocation) -> ActionDesc:
         try:
@@ -145,6 +146,7 @@ def load_action_library(paths: Sequence[Path], skeleton: Skeleton,
         else:
             raise InputError(SourceLocation(str(p)), "no such file or directory",
                              "an action file or a directory of .act files")
+    lib.files = files
     for f in files:
         for node in read_actions(f):
             if node.name not in lib.actions:
@@ -253,8 +255,22 @@ def load_scene(
              "duration_s": s.duration_s} for s in node.shoves
         ],
     }
+    files = [path, *lib.files, *_attachment_files([*sk_atts, *ed_atts])]
+    if "properties" in node.settings:
+        files.append(base / node.settings["properties"].text)
     return PlanInputs(skeleton=skeleton, script=script, sketches=sk_atts, edits=ed_atts,
-                      world=world, meta=meta)
+                      world=world, meta=meta, files=list(dict.fromkeys(files)))
+
+
+def _attachment_files(channels: Sequence[tuple[str, list[Attachment]]]) -> list[Path]:
+    out: list[Path] = []
+    for _, atts in channels:
+        for a in atts:
+            out.append(Path(a.prop.origin.loc.path))
+            posture = a.prop.values.get("posture")
+            if posture is not None:
+                out.append(Path(posture.source))
+    return out
 
 
 def _relative(base: Path, name: str, loc: SourceLocation) -> Path:

@@ -105,3 +105,56 @@ def test_tension_scale_command(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert (tmp_path / "c.png").stat().st_size > 5000
     assert main(["tension-scale", "--robot", "aer_humanoid", "-o", str(out)]) == 4
     assert "fixed-base" in capsys.readouterr().err
+
+
+def test_watch_replans_on_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import threading
+    import time
+
+    from aer_robot.cli import WatchEvent, build_parser, watch
+
+    monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "verdicts"))
+    edits = tmp_path / "live.edits"
+    edits.write_text("SetDuration {*} REL 1.0\n")
+    args = build_parser().parse_args(["rehearse", "greeting", "--mode", "kinematic",
+                                      "--edits", str(edits), "--no-progress"])
+    events: list[WatchEvent] = []
+    stop = threading.Event()
+    th = threading.Thread(target=watch, args=(args,),
+                          kwargs={"on_event": events.append, "should_stop": stop.is_set})
+    th.start()
+    try:
+        deadline = time.monotonic() + 60
+        while not events and time.monotonic() < deadline:
+            time.sleep(0.02)
+        first = events[0]
+        time.sleep(0.05)
+        edits.write_text("SetDuration {*} REL 2.0\n")  # slower: a longer performance
+        while len(events) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        edits.write_text("SetDuraton {*} REL 2.0\n")  # a typo is reported, watching goes on
+        while len(events) < 3 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        stop.set()
+        th.join(timeout=30)
+    assert first.ok and events[1].ok
+    d1 = first.report.metrics["sim_duration_s"]
+    d2 = events[1].report.metrics["sim_duration_s"]
+    assert d2 > 1.5 * d1
+    assert not events[2].ok and "did you mean 'SetDuration'" in events[2].text
+
+
+def test_compare_tabulates_sketch_differences(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["compare", "greeting", "--sketch", "old_man", "--sketch", "energetic",
+               "--no-base", "--no-video", "--out", str(tmp_path), "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    old, energetic = out["variants"]
+    assert old["label"] == "sketch old_man" and energetic["label"] == "sketch energetic"
+    assert old["duration_s"] > 2 * energetic["duration_s"]  # x1.8 vs x0.8 (and holds)
+    assert old["range_rad"] < energetic["range_rad"]  # extent 0.8 vs 1.3
+    assert old["peak_speed_rad_s"] < energetic["peak_speed_rad_s"]
+    assert (tmp_path / "compare_sheet.png").stat().st_size > 20_000
+    assert "| sketch old_man |" in (tmp_path / "compare.md").read_text()
