@@ -225,11 +225,15 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
                          progress=not args.no_progress and sys.stderr.isatty())
     report = validate(rehearsal)
     record_verdict(report.plan_hash, report.robot_hash, report.to_json())
+    from sim.report_html import write_report_html
+
     paths: dict[str, Path] = {}
     if out_dir is not None:
         paths = write_report_dir(rehearsal, report, out_dir, video=video is True)
     if isinstance(video, Path):
         paths["video"] = write_video(rehearsal, video)
+    if out_dir is not None:
+        paths["page"] = write_report_html(out_dir, report.to_json(), brep, paths)
     return rehearsal, report, paths
 
 
