@@ -23,16 +23,24 @@ from __future__ import annotations
 
 import gc
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 from aer_robot.actions import Node, Script, ScriptEntry, add_dof_node, instantiate
 from aer_robot.brep import SPACER_TRACK, BRep, Provenance, TransitionElement
-from aer_robot.errors import InputError, PlanError
+from aer_robot.errors import PlanError
 from aer_robot.labels import Label, LabelPattern
-from aer_robot.properties.base import Category, Channel, Level, Property, Registry
+from aer_robot.properties.base import (
+    Category,
+    Channel,
+    Combine,
+    Level,
+    Origin,
+    Property,
+    Registry,
+)
 from aer_robot.properties.composite import CompositeProperty
 from aer_robot.skeleton import Skeleton
 from aer_robot.timeplanner import (
@@ -188,13 +196,14 @@ class Planner:
         for root in ctx.roots:
             for node in root.walk():
                 _expand_composites(node)
+        # M2: the shape solver writes SetDOFValue properties into the poses (adding DOF
+        # entries for the joints it sets) before push-down, so everything attached above a
+        # pose reaches the new entries too. It reads the poses' signal values (M1's data).
+        if any(_has_category(r, Category.SHAPE_SOLVER) for r in ctx.roots):
+            self._shape_solver(ctx)
         # Push down to each property's minimum level.
         for root in ctx.roots:
             _push_down(root)
-
-        # M1 merges (signals) happen with element creation; M2 first needs the signals.
-        if any(_has_category(r, Category.SHAPE_SOLVER) for r in ctx.roots):
-            self._shape_solver(ctx)
 
         self._layout(ctx)
         # M1 signals, M3 shape, M4 timing, M5 transition, M6 post-burn-in: each a merge
@@ -280,8 +289,6 @@ class Planner:
                 for track, value in solved.items():
                     node = add_dof_node(pose, track)
                     origin = merged[0].origin
-                    from aer_robot.properties.base import Combine, Origin
-
                     node.attached.append(set_value(
                         combine=Combine.ABS, values={"value": float(value)},
                         origin=Origin(Channel.SOLVER, "solver", Level.POSE, 0,
@@ -495,14 +502,7 @@ def _limit_filter(ctx: PlanContext) -> None:
     ctx.brep.touched()
 
 
-def check_attachments(atts: Iterable[Attachment], validator: Callable[[Attachment], None]
-                      ) -> None:
-    """Run a validator over every attachment before planning (nothing half-applied)."""
-    for a in atts:
-        validator(a)
-
-
 __all__ = [
-    "Attachment", "InputError", "PlanContext", "PlanInputs", "Planner", "ShapeRequest",
+    "Attachment", "PlanContext", "PlanInputs", "Planner", "ShapeRequest",
     "ShapeSolver",
 ]
