@@ -69,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_inputs(p)
     p.add_argument("-o", "--output", type=Path, required=True, help="plan JSON to write")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--no-shape-solver", action="store_true",
+                   help="plan without the body shape solver (postures and reach not solved)")
 
     p = sub.add_parser("sample", help="sample a plan into a CSV trajectory",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -149,6 +151,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", type=Path, default=None, help="calibration chart PNG")
     p.add_argument("--joints", nargs="*", default=None, help="joints (default: upper body)")
 
+    p = sub.add_parser(
+        "shape", help="solve a shape set and print its low-level parameters (5.5.1, 9.1)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="example:\n  aer shape keen_reach --intensity 0.7 --target 0.3 -0.2 0.9 "
+               "> keen.shp\n\nThe output is a posture file: copy it into a sketch's "
+               "default posture or a\nSetPosture and fine-tune the low-level values.")
+    p.add_argument("shape_set", help="shape set name (configs/shapesets) or file")
+    p.add_argument("--intensity", type=float, required=True)
+    p.add_argument("--target", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"))
+    p.add_argument("--frame", choices=("robot", "thesis"), default="robot",
+                   help="target in the robot's world frame (m) or the thesis's frame")
+    p.add_argument("--robot", default="aer_humanoid")
+
     p = sub.add_parser("properties", help="list the property registry")
     p.add_argument("--markdown", action="store_true", help="the reference page in Markdown")
     return ap
@@ -176,18 +191,25 @@ def load_plan(path: Path) -> BRep:
 
 
 def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
-               robot: str | None) -> BRep:
+               robot: str | None, *, shape_solver: bool = True) -> BRep:
+    """Plan a scene with the body shape solver (MuJoCo kinematics) plugged into M2."""
     from aer_robot.mpi import Planner
     from aer_robot.scene import load_scene
 
     inputs = load_scene(scene, sketches=sketches, edits=edits, robot=robot)
     if robot and (robot.endswith(".toml") or Path(robot).exists()):
         inputs.meta["robot_config"] = str(Path(robot).resolve())
-    return Planner().plan(inputs)
+    solver = None
+    if shape_solver:
+        from sim.shape.solver import BodyShapeSolver
+
+        solver = BodyShapeSolver(robot or inputs.skeleton.robot, script=inputs.script)
+    return Planner(solver=solver).plan(inputs)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    brep = plan_scene(args.scene, args.sketch, args.edits, args.robot)
+    brep = plan_scene(args.scene, args.sketch, args.edits, args.robot,
+                      shape_solver=not args.no_shape_solver)
     args.output.write_text(brep.dumps(), encoding="utf-8")
     n = sum(len(t) for t in brep.tracks.values())
     summary = {"plan": str(args.output), "robot": brep.skeleton.robot,
@@ -375,6 +397,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_shape(args: argparse.Namespace) -> int:
+    from sim.shape.refine import posture_text
+
+    print(posture_text(args.shape_set, args.intensity, args.target, robot=args.robot,
+                       frame=args.frame), end="")
+    return EXIT_OK
+
+
 def cmd_tension_scale(args: argparse.Namespace) -> int:
     from sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
 
@@ -508,7 +538,8 @@ def properties_markdown() -> str:
 
 COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
             "properties": cmd_properties, "rehearse": cmd_rehearse, "demo": cmd_demo,
-            "tension-scale": cmd_tension_scale, "compare": cmd_compare}
+            "tension-scale": cmd_tension_scale, "compare": cmd_compare,
+            "shape": cmd_shape}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

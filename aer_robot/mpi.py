@@ -76,13 +76,20 @@ class ShapeRequest:
     signals: dict[str, float]
     previous: dict[str, float]
     world: dict[str, tuple[float, float, float]]
+    #: every track the pose's action controls (the solver writes only their body zones)
+    action_tracks: tuple[str, ...] = ()
+    #: the pose's own merged joint values (held by the solver, counted by the balance)
+    dof_values: dict[str, float] = field(default_factory=dict)
 
 
 class ShapeSolver(Protocol):
-    """Solves a pose from shape-solver properties; returns DOF values (radians) to attach
-    to the pose as SetDOFValue properties of the SOLVER channel."""
+    """Solves a pose from shape-solver properties; returns DOF values (radians) and signal
+    values to attach to the pose as SetDOFValue properties of the SOLVER channel, and hands
+    over what it could not honour with ``take_warnings``."""
 
     def solve_pose(self, request: ShapeRequest) -> dict[str, float]: ...
+
+    def take_warnings(self) -> list[str]: ...
 
 
 @dataclass
@@ -280,9 +287,14 @@ class Planner:
                             unsolved[key] = unsolved.get(key, 0) + 1
                     continue
                 signals = _merged_signal_values(pose, ctx.skeleton)
+                root = pose.ancestor(Level.ACTION)
+                tracks = tuple(dict.fromkeys(n.track for n in root.at_level(Level.DOF)))
+                own = _merged_dof_values(pose, ctx.skeleton)
                 req = ShapeRequest(ctx.skeleton, pose.label, merged, signals, dict(previous),
-                                   ctx.world)
+                                   ctx.world, action_tracks=tracks, dof_values=own)
                 solved = ctx.solver.solve_pose(req)
+                for w in ctx.solver.take_warnings():
+                    ctx.warn(w)
                 set_value = ctx.registry.get("SetDOFValue")
                 if set_value is None:
                     raise PlanError("the registry has no SetDOFValue property")
@@ -406,13 +418,20 @@ def _push_down(node: Node) -> None:
 
 
 def _expand_composites(node: Node) -> None:
-    out: list[Property] = []
-    for p in node.attached:
-        if isinstance(p, CompositeProperty):
-            out.extend(p.expand())
-        else:
-            out.append(p)
-    node.attached = out
+    """Replace composites by their low-level properties. One inside a <CalcPose> block
+    leaves its shape-solver parts there and attaches the rest (timing, tension) to the pose."""
+    for attr in ("attached", "calc"):
+        out: list[Property] = []
+        for p in getattr(node, attr):
+            if not isinstance(p, CompositeProperty):
+                out.append(p)
+                continue
+            for q in p.expand():
+                if attr == "calc" and q.category is not Category.SHAPE_SOLVER:
+                    node.attached.append(q)
+                else:
+                    out.append(q)
+        setattr(node, attr, out)
 
 
 def _has_category(node: Node, cat: Category) -> bool:
@@ -467,6 +486,21 @@ def _base_value(props: Sequence[Property], cls: type[Property] | None, default: 
         return default
     (merged,) = _merge_by_type(mine, cache)
     return max(0.0, merged.effect("value", default))
+
+
+def _merged_dof_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:
+    """The pose's own absolute joint values (what its DOF entries say before solving)."""
+    out: dict[str, float] = {}
+    for n in pose.children:
+        if skeleton.is_signal(n.track):
+            continue
+        vals = [p for p in n.attached if p.name == "SetDOFValue"]
+        if vals:
+            merged = type(vals[0]).combine_all(sorted(vals, key=lambda p: p.origin.sort_key()))
+            m = merged.merged.get("value")
+            if m is not None and m.absolute:
+                out[n.track] = m.offset
+    return out
 
 
 def _merged_signal_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:

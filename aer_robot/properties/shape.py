@@ -140,6 +140,8 @@ SHAPE_KEYS: Final[tuple[ShapeKey, ...]] = (
              "change of the distance between the feet"),
     ShapeKey("DominantFoot", "number", 0.0, "", "default",
              "-1 right, 0 both, +1 left foot carries the weight"),
+    ShapeKey("LiftFoot", "number", 0.0, "m", "default",
+             "with one dominant foot: lift the other this high off the floor"),
 )
 SHAPE_KEY_BY_NAME: Final = {k.name: k for k in SHAPE_KEYS}
 #: spellings of the thesis's tables and the posture files folded onto the canonical keys
@@ -333,9 +335,9 @@ def parse_shape_set_call(args: Sequence[Token], loc: SourceLocation, *, prop: st
     vary = parse_number(kw["vary"], "a perturbation size >= 0") if "vary" in kw else 0.0
     antic = parse_number(kw["anticipate"], "an anticipation factor >= 0"
                          ) if "anticipate" in kw else 0.0
-    for word, v in (("vary", vary), ("anticipate", antic)):
-        if v < 0:
-            raise InputError(kw[word].loc, f"{word}={v:g}", f"{word} >= 0")
+    for word, amount in (("vary", vary), ("anticipate", antic)):
+        if amount < 0:
+            raise InputError(kw[word].loc, f"{word}={amount:g}", f"{word} >= 0")
     seed = 0
     if "seed" in kw:
         if not kw["seed"].text.lstrip("-").isdigit():
@@ -348,7 +350,7 @@ class _ShapeSolverProperty(Property):
     category = Category.SHAPE_SOLVER
     min_level = Level.POSE
     combinable = False
-    combine_types = (Combine.ABS,)
+    combine_types: ClassVar[tuple[Combine, ...]] = (Combine.ABS,)
     params: ClassVar[tuple[Param, ...]] = ()
 
     def param_string(self) -> str:
@@ -370,8 +372,9 @@ class SetReach(_ShapeSolverProperty):
               Param("intensity", doc="i of the shape set's formulas (0 neutral, 1 full; "
                                      "extrapolates)"),
               Param("options", "word", optional=True, default="",
-                    doc="frame=thesis|robot, arm=left|right (default: the set's arm), vary=S "
-                        "(perturbation, 5.5), seed=N, anticipate=K (negated, K-scaled vector)"))
+                    doc="frame=thesis or frame=robot, arm=left or arm=right (default: the "
+                        "set's arm), vary=S (perturbation, 5.5), seed=N, anticipate=K (the "
+                        "negated vector scaled by K: a wind-up)"))
     doc = ("Reach a world point with a shape set (5.5, 9.2 CalcPose; Table 7.8's SetReachShape: "
            "a point to touch, a stance and an intensity): the point is a wrist target of the "
            "set's arm, the set shapes the body around the reach. 9.2's "
@@ -388,8 +391,9 @@ class SetReach(_ShapeSolverProperty):
 class SetPosture(_ShapeSolverProperty):
     name = "SetPosture"
     params = (Param("what", "word", doc="a posture shape set, 'load', or a low-level key"),
-              Param("values", "word", doc="SET [X Y Z | OBJECT] INTENSITY [options] | load "
-                                          "FILE.shp | KEY VALUE [KEY VALUE ...]"),)
+              Param("values", "word", doc="after a set: [X Y Z or OBJECT] INTENSITY "
+                                          "[options as SetReach]; after load: FILE.shp; "
+                                          "after a key: its VALUE [KEY VALUE ...]"),)
     doc = ("The pose's posture (5.4-5.5, 5.7): a posture shape set at an intensity, optionally "
            "reacting to a point (e.g. `SetPosture alberts -0.6`, `SetPosture strong_recoil "
            "spider 0.8`); a posture file (`SetPosture load energetic.shp`); or low-level "
@@ -430,6 +434,13 @@ class SetPosture(_ShapeSolverProperty):
             for k, v in zip(args[0::2], args[1::2], strict=True):
                 params.update(_parse_key_value(k, v))
             return {"params": params, "args": texts}
+        names = sorted(p.stem for p in shapesets_dir().glob("*.toml"))
+        if not args[0].text.endswith(".toml") and _squash(args[0].text) not in {
+                _squash(n) for n in names}:
+            raise InputError(args[0].loc, f"{args[0].text!r}",
+                             "a posture shape set, 'load' or a shape parameter",
+                             suggestion=did_you_mean(args[0].text,
+                                                     [*names, *SHAPE_KEY_BY_NAME]))
         call = parse_shape_set_call(args, loc, prop=cls.name, need_target=False)
         return {"call": call, "args": texts}
 
