@@ -53,6 +53,11 @@ def _add_rehearsal_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ground", choices=("sticky", "floor"), default="sticky",
                    help="sticky ground holds the feet where they stand (7.7); floor is plain")
     p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic")
+    p.add_argument("--servo-mode", choices=("position", "current"), default="position",
+                   help="servo model: position mode (back-EMF damping, the default) or "
+                        "current mode (back-EMF compensated: loose joints sway)")
+    p.add_argument("--no-balance", action="store_true",
+                   help="dynamic mode: no kinematic balance controller on the legs (5.3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -164,6 +169,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="target in the robot's world frame (m) or the thesis's frame")
     p.add_argument("--robot", default="aer_humanoid")
 
+    from aer_robot.live.session import DESCRIPTION as LIVE_DESCRIPTION
+    from aer_robot.live.session import add_live_arguments
+
+    p = sub.add_parser("live", help="puppeteer live: keys/MIDI/OSC trigger actions and play "
+                       "tension, tempo, gaze (OSC on 127.0.0.1 only unless --allow-remote "
+                       "--token)", description=LIVE_DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_live_arguments(p)
+
     p = sub.add_parser("properties", help="list the property registry")
     p.add_argument("--markdown", action="store_true", help="the reference page in Markdown")
     return ap
@@ -237,13 +251,16 @@ def _plan_or_load(scene: str, sketches: Sequence[str], edits: Sequence[str],
 
 def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | None,
                          video: Path | bool) -> tuple[Any, Any, dict[str, Path]]:
+    from sim.balance_control import balance_controllers
     from sim.render import write_report_dir, write_video
     from sim.simulate import rehearse
     from sim.validate import validate
     from sim.validation_store import record_verdict
 
     robot = brep.meta.get("robot_config") or brep.skeleton.robot
+    controllers = [] if args.no_balance else balance_controllers(brep, robot, args.mode)
     rehearsal = rehearse(brep, robot, args.mode, ground=args.ground, actuator=args.actuator,
+                         servo_mode=args.servo_mode, controllers=controllers,
                          progress=not args.no_progress and sys.stderr.isatty())
     report = validate(rehearsal)
     record_verdict(report.plan_hash, report.robot_hash, report.to_json())
@@ -405,6 +422,44 @@ def cmd_shape(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_live(args: argparse.Namespace) -> int:
+    from aer_robot.live.inputs import KeyboardInput, MidiInput, OscInput, gate_for
+    from aer_robot.live.mapping import load_mapping
+    from aer_robot.live.session import build_planner, run_live
+
+    setup = build_planner(args.scene, robot=args.robot, sketches=args.sketch,
+                          edits=args.edits, mapping=args.mapping)
+    mapping = load_mapping(args.mapping)
+    actions = setup.planner.library
+    inputs: list[Any] = []
+    if not args.no_keyboard:
+        inputs.append(KeyboardInput(gate_for(mapping, actions), mapping))
+    if args.midi or args.midi_virtual:
+        inputs.append(MidiInput(gate_for(mapping, actions), mapping,
+                                port=args.midi or args.midi_virtual,
+                                virtual=bool(args.midi_virtual)))
+    if args.osc is not None:
+        osc = OscInput(gate_for(mapping, actions), host=args.osc_host, port=args.osc,
+                       prefix=mapping.osc_prefix, allow_remote=args.allow_remote,
+                       token=args.token)
+        print(f"OSC listening on {osc.host}:{osc.port}")
+        inputs.append(osc)
+    rate = args.rate or setup.rate_hz
+    if args.port:
+        raise AerError("aer live --port: streaming a live session to the servo bus is not "
+                       "wired yet; use --sim (the MuJoCo robot) for now")
+    from sim.live_output import SimOutput
+
+    output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,
+                       lockstep=False)
+    s = run_live(args.scene, output, robot=args.robot, sketches=args.sketch, edits=args.edits,
+                 mapping=args.mapping, inputs=inputs, rate_hz=rate, duration_s=args.duration,
+                 record=args.record, on_log=print)
+    print(f"{s.stats.steps} steps, {s.stats.events} events, {s.stats.rejected} rejected, "
+          f"{len(s.stats.errors)} errors; take in {args.record}")
+    return EXIT_OK
+
+
 def cmd_tension_scale(args: argparse.Namespace) -> int:
     from sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
 
@@ -539,7 +594,7 @@ def properties_markdown() -> str:
 COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
             "properties": cmd_properties, "rehearse": cmd_rehearse, "demo": cmd_demo,
             "tension-scale": cmd_tension_scale, "compare": cmd_compare,
-            "shape": cmd_shape}
+            "shape": cmd_shape, "live": cmd_live}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

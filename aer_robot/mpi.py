@@ -171,6 +171,11 @@ class Planner:
                 gc.enable()
 
     def _plan(self, inputs: PlanInputs) -> BRep:
+        if inputs.meta.get("settings", {}).get("timeline") == "take":
+            # a recorded live take keeps its performed timing (aer_robot.live)
+            from aer_robot.live.timeline import plan_take
+
+            return plan_take(inputs, self)
         sk = inputs.skeleton
         script = inputs.script.copy()
         ctx = PlanContext(sk, BRep(sk), script, self.registry, dict(inputs.world),

@@ -247,6 +247,7 @@ def load_scene(
     world = {o.name: o.position_m for o in node.objects}
     meta = {
         "scene": path.name,
+        "settings": {k: t.text for k, t in sorted(node.settings.items())},
         "sketches": [n for n, _ in sk_atts],
         "edits": [n for n, _ in ed_atts],
         "world": {k: list(v) for k, v in world.items()},

@@ -363,6 +363,54 @@ class _Planner:
         self.first_start0 = {aid: min(e.start_s for e in els)
                              for aid, els in self.by_action.items()}
 
+    # ----- script tracks -------------------------------------------------------------
+    def keep_script_order(self, instances: Sequence[ActionInstance]) -> None:
+        """A script track's actions follow one another (7.3.1: StopTime(a_i) <=
+        StartTime(a_i+1)): when a timing edit lengthens an action into the next one on its
+        script track, the next action and everything that starts with or after it (except
+        the earlier action's own elements) move back by the overlap, so the two are never
+        interleaved pose by pose."""
+        tracks: dict[str, list[ActionInstance]] = {}
+        for inst in instances:
+            if self.elements(inst.action_id):
+                tracks.setdefault(inst.script_track, []).append(inst)
+        for name in sorted(tracks):
+            seq = sorted(tracks[name], key=lambda a: (a.script_start_s, a.action_id))
+            for a, b in itertools.pairwise(seq):
+                overlap = self._track_overlap(a.action_id, b.action_id)
+                if overlap <= 1e-9:
+                    continue
+                start_b = self.first_start(b.action_id)
+                mine = {id(e) for e in self.elements(a.action_id)}
+                moved = 0
+                for e in self.brep.all_elements(include_spacers=True):
+                    if id(e) in mine or (e.start_s < start_b - 1e-12
+                                         and e.action_id != b.action_id):
+                        continue
+                    e.start_s += overlap
+                    self.note(e, "start_s", "ScriptTrack",
+                              f"{overlap:+.3f} s: {self.aname(b.action_id)} follows "
+                              f"{self.aname(a.action_id)} on script track {name}")
+                    moved += 1
+                self.stretch_s += overlap
+                self.steps.append(f"ScriptTrack {name}: {self.aname(b.action_id)} moved "
+                                  f"{overlap:+.3f} s after {self.aname(a.action_id)} "
+                                  f"({moved} element(s))")
+        self.brep._resort()
+
+    def _track_overlap(self, a: int, b: int) -> float:
+        """How far action ``a`` runs into action ``b`` on the DOF tracks they share (a
+        succession that lets ``b`` begin while ``a``'s outer joints finish is no overlap)."""
+        end_a: dict[str, float] = {}
+        for e in self.elements(a):
+            if e.track != SPACER_TRACK:
+                end_a[e.track] = max(end_a.get(e.track, -math.inf), e.end_s)
+        worst = 0.0
+        for e in self.elements(b):
+            if e.track in end_a:
+                worst = max(worst, end_a[e.track] - e.start_s)
+        return worst
+
     # ----- naming ------------------------------------------------------------------
     def aname(self, aid: int) -> str:
         if aid < 0:
@@ -913,6 +961,7 @@ def plan_time(
         planner.check_syncs(syncs)
         planner.scale_local_all(links)
         if stretch:
+            planner.keep_script_order(list(instances))
             planner.stretch()
         if contract:
             planner.contract()

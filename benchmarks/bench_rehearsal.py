@@ -65,6 +65,14 @@ def main(argv: list[str] | None = None) -> int:
               f"(min {min(walls) * 1e3:.1f}, max {max(walls) * 1e3:.1f}) over {args.repeat} runs, "
               f"{steps} steps -> {rtf:.0f}x real time (floor {FLOORS[mode]:.0f}x) "
               f"{'ok' if ok else 'BELOW FLOOR'}; validated={report.validated}")
+    # what `aer rehearse`/`aer demo` run by default: dynamic with the balance controller
+    from sim.balance_control import balance_controllers
+
+    runs = [rehearse(plan, args.robot, "dynamic",
+                     controllers=balance_controllers(plan, args.robot)) for _ in range(3)]
+    wall = statistics.median(r.wall_time_s for r in runs)
+    print(f"dynamic + kinematic balance controller (50 Hz): {runs[0].duration_s / wall:.0f}x "
+          "real time (the CLI's default; no floor)")
     return 1 if failed and not args.no_check else 0
 
 

@@ -474,6 +474,9 @@ class SimState:
     qpos: FloatArray
     qvel: FloatArray
     data: Any
+    #: dynamic mode: this step's planned actuator controls per DOF, (u0, -K, -kd) blocks of
+    #: n_dofs each (u0 = kL thL + kH thH including gravity compensation); None kinematic
+    planned_ctrl: FloatArray | None = None
 
 
 class ReactiveController(Protocol):
@@ -1214,7 +1217,7 @@ class _Dynamic:
         n_d = self.sim.n_dofs
         state = SimState(t_s=float(self.t[k]), step=k, q_rad=np.array(d.qpos[qadr]),
                          qdot_rad_s=np.array(d.qvel[vadr]), qpos=np.array(d.qpos),
-                         qvel=np.array(d.qvel), data=d)
+                         qvel=np.array(d.qvel), data=d, planned_ctrl=np.array(ctrl[k]))
         index = self.brep.skeleton.dof_index_map
         for c in self.controllers:
             overrides = c.before_step(state.t_s, state)

@@ -63,8 +63,10 @@ def action(brep: BRep, name: str, aid: int, t0: float, tracks: Sequence[str],
     return out
 
 
-def inst(aid: int, name: str, start: float, track: str = "main") -> ActionInstance:
-    return ActionInstance(action_id=aid, name=name, script_track=track, script_start_s=start)
+def inst(aid: int, name: str, start: float, track: str | None = None) -> ActionInstance:
+    """An action instance; by default on a script track of its own (layered actions)."""
+    return ActionInstance(action_id=aid, name=name, script_track=track or f"track{aid}",
+                          script_start_s=start)
 
 
 def add_spacers(brep: BRep, spans: Sequence[tuple[float, float]]) -> list[TransitionElement]:

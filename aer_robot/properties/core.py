@@ -577,6 +577,8 @@ class GenerateWeightShifts(Property):
         period = float(self.values["period_s"])
         amp = float(self.values["amplitude_m"])
         loc = self.origin.loc
+        if int(self.values.get("seed") or 0) < 0:
+            raise InputError(loc, f"seed {self.values['seed']}", "a seed >= 0")
         if period <= 0.2:
             raise InputError(loc, f"period {period:g} s", "a period above 0.2 s")
         sig = "balance_y_m"

@@ -238,7 +238,8 @@ class KinematicBalanceController:
         if root != self._root:  # the dominant foot changed: the integral belongs to it
             self.integral_rad = np.zeros(2)
             self._root = root
-        com = (np.asarray(m.body_mass) @ np.asarray(data.xipos)) / b.total_mass_kg
+        # the rehearsal model may append bodies (sticky-ground anchors) after the robot's
+        com = (np.asarray(m.body_mass) @ np.asarray(data.xipos)[: m.nbody]) / b.total_mass_kg
         target = balance_point(b, feet, stance, float(signals.get("balance_x_m", 0.0)),
                                float(signals.get("balance_y_m", 0.0)))
         err_w = target - com[:2]

@@ -1,0 +1,491 @@
+"""The live session: inputs -> incremental planner -> output, one control step at a time.
+
+Figure 7.3's time step, live (thesis 7.5, 10.2.6): every control cycle the session drains
+its inputs (keyboard, MIDI, OSC: :mod:`aer_robot.live.events`), hands the events to the
+:class:`~aer_robot.live.planner.LivePlanner` at the first time not yet streamed, lets it
+splice what is due, samples the BRep for the new steps (``lookahead`` steps ahead of the
+clock: the commit horizon) and pushes the commands to an :class:`Output` (the MuJoCo plant
+of ``sim.live_output``, or the servo streamer). Errors while handling an event are counted
+and logged, never fatal: the stream goes on with the plan it has. ``stop`` is always
+honoured: a soft hold, then ``Output.stop``.
+
+The clock is injected: :class:`LockstepClock` (tests, benchmarks: time advances one control
+period per step, as fast as the machine runs) or :class:`WallClock` (real time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
+from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
+
+FloatArray = NDArray[np.float64]
+
+
+# ---------------------------------------------------------------------------------------
+# The output protocol (implemented by sim.live_output.SimOutput; the streamer later)
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CommandBlock:
+    """Commands for consecutive control steps: per step and DOF (n, n_dofs) the set point
+    (rad), tension T = kL + kH (N.m/rad) and damping (N.m.s/rad); signals (n, n_signals)
+    ride along for a balance controller. ``step0`` is the first step's index."""
+
+    step0: int
+    times_s: FloatArray
+    q_rad: FloatArray
+    tension: FloatArray
+    damping: FloatArray
+    signals: FloatArray
+
+    @property
+    def n(self) -> int:
+        return int(self.times_s.size)
+
+
+@dataclass(frozen=True)
+class Measured:
+    """What the plant reports: time (s), joint angles (rad) and speeds (rad/s)."""
+
+    t_s: float
+    q_rad: FloatArray
+    qdot_rad_s: FloatArray
+
+
+class Output(Protocol):
+    """Where commands go. ``start`` gets the first command (the pose at t = 0) before any
+    push; ``push`` gets every control step once, in order; ``measured`` is the latest state
+    (None if the output cannot measure); ``stop`` ends the output safely (idempotent)."""
+
+    def start(self, first: CommandBlock) -> None: ...
+
+    def push(self, block: CommandBlock) -> None: ...
+
+    def measured(self) -> Measured | None: ...
+
+    def stop(self) -> None: ...
+
+
+class RecordingOutput:
+    """An output that keeps every pushed block (tests, benchmarks, dry runs)."""
+
+    def __init__(self) -> None:
+        self.blocks: list[CommandBlock] = []
+        self.push_wall_s: list[float] = []
+        self.started = False
+        self.stopped = False
+
+    def start(self, first: CommandBlock) -> None:
+        self.started = True
+
+    def push(self, block: CommandBlock) -> None:
+        self.blocks.append(block)
+        self.push_wall_s.append(time.perf_counter())
+
+    def measured(self) -> Measured | None:
+        return None
+
+    def stop(self) -> None:
+        self.stopped = True
+
+    def q(self) -> FloatArray:
+        return np.concatenate([b.q_rad for b in self.blocks]) if self.blocks else np.zeros(0)
+
+
+# ---------------------------------------------------------------------------------------
+# Clocks (the same protocol as hardware.perform's)
+# ---------------------------------------------------------------------------------------
+
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+    def sleep_until(self, t_s: float) -> None: ...
+
+
+class LockstepClock:
+    """Virtual time that jumps to each deadline: the session runs as fast as it can."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t_s: float) -> None:
+        self.t = max(self.t, t_s)
+
+
+class WallClock:
+    """Seconds since construction on the monotonic clock; sleeps coarse, spins the end."""
+
+    def __init__(self) -> None:
+        self.t0 = time.monotonic()
+
+    def now(self) -> float:
+        return time.monotonic() - self.t0
+
+    def sleep_until(self, t_s: float) -> None:
+        while True:
+            left = t_s - self.now()
+            if left <= 0:
+                return
+            time.sleep(left - 0.001 if left > 0.0015 else 0)
+
+
+# ---------------------------------------------------------------------------------------
+# Inputs
+# ---------------------------------------------------------------------------------------
+
+
+class Input(Protocol):
+    """A source of events, polled once per control step with the session time."""
+
+    name: str
+
+    def poll(self, now_s: float) -> list[Event]: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class SessionStats:
+    steps: int = 0
+    events: int = 0
+    rejected: int = 0
+    errors: list[str] = field(default_factory=list)
+    #: per handled event: (event, wall time received, wall time its first changed command
+    #: was pushed, or NaN while unchanged)
+    latencies: list[tuple[str, float, float]] = field(default_factory=list)
+
+
+class LiveSession:
+    """The control loop (module docstring). ``lookahead_steps``: how many control steps
+    ahead of the clock commands are pushed (the commit horizon; 1 = the next step)."""
+
+    def __init__(self, planner: LivePlanner, output: Output, *, rate_hz: float,
+                 clock: Clock | None = None, inputs: Sequence[Input] = (),
+                 lookahead_steps: int = 1, on_log: Callable[[str], None] | None = None,
+                 measure_latency: bool = False,
+                 ranges: dict[str, tuple[float, float]] | None = None) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"control rate must be > 0 Hz, got {rate_hz}")
+        self.planner = planner
+        self.output = output
+        self.rate = rate_hz
+        self.dt = 1.0 / rate_hz
+        self.clock = clock or LockstepClock()
+        self.inputs = list(inputs)
+        self.lookahead = max(0, int(lookahead_steps))
+        self.pushed = -1  # index of the last pushed step
+        self.queue: list[Event] = []
+        self.stats = SessionStats()
+        self.log = on_log or (lambda s: None)
+        self.started = False
+        self.finished = False
+        self.measure_latency = measure_latency
+        self.ranges = dict(ranges or {})
+        self._watch: list[tuple[str, float, int, FloatArray]] = []
+        sk = planner.skeleton
+        self.n_dofs = len(sk.dofs)
+
+    # ----- programmatic input --------------------------------------------------------
+    def submit(self, event: Event) -> None:
+        self.queue.append(event)
+
+    def _sample(self, first: int, last: int) -> CommandBlock:
+        steps = np.arange(first, last + 1)
+        t = np.asarray(steps * self.dt, dtype=np.float64)
+        s = self.planner.brep.sample(t)
+        n = self.n_dofs
+        return CommandBlock(first, t, np.ascontiguousarray(s.value[:, :n]),
+                            np.ascontiguousarray(s.tension), np.ascontiguousarray(s.damping),
+                            np.ascontiguousarray(s.value[:, n:]))
+
+    def _handle(self, ev: Event, at: float) -> None:
+        p = self.planner
+        if isinstance(ev, Trigger):
+            p.trigger(ev.action, at, ev.mode)
+        elif isinstance(ev, Command):
+            p.command(ev.name, at)
+        elif isinstance(ev, SetControl):
+            value = ev.value
+            if ev.relative:
+                cur = p.controls.get(ev.name)
+                base = 0.5 if cur is None else float(cur)
+                lo, hi = self.ranges.get(ev.name, (-math.inf, math.inf))
+                value = min(max(base + ev.value, lo), hi)
+            p.set_control(ev.name, value, at)
+        elif isinstance(ev, Gaze):
+            p.gaze(ev.yaw_rad, ev.pitch_rad, at)
+
+    def step(self) -> bool:
+        """One control cycle; False once the session has finished."""
+        if self.finished:
+            return False
+        if not self.started:
+            self.planner.committed_s = 0.0
+            self.planner.advance(0.0, 0.0)
+            self.output.start(self._sample(0, 0))
+            self.started = True
+        now = self.clock.now()
+        target = max(self.pushed, math.floor(now * self.rate + 1e-9) + self.lookahead)
+        if target <= self.pushed:
+            return True
+        next_s = (self.pushed + 1) * self.dt
+        until_s = target * self.dt
+        self.planner.committed_s = next_s
+        events: list[Event] = []
+        for src in self.inputs:
+            try:
+                events.extend(src.poll(now))
+            except Exception as exc:  # an input must never stop the stream
+                self.stats.errors.append(f"{src.name}: {exc!r}")
+        events.extend(self.queue)
+        self.queue = []
+        for ev in _coalesce(events):
+            self.stats.events += 1
+            try:
+                before = self._sample(self.pushed + 1, self.pushed + 8) if \
+                    self.measure_latency else None
+                self._handle(ev, next_s)
+                if before is not None:
+                    self._watch.append((repr(ev), ev.received_wall_s, self.pushed + 1,
+                                        before.q_rad))
+            except (KeyError, ValueError) as exc:
+                self.stats.rejected += 1
+                self.log(f"rejected {ev!r}: {exc}")
+            except Exception as exc:  # planning failed: keep streaming the plan we have
+                self.stats.errors.append(f"{ev!r}: {exc!r}")
+                self.log(f"error handling {ev!r}: {exc!r}")
+        try:
+            self.planner.advance(until_s, next_s)
+        except Exception as exc:
+            self.stats.errors.append(f"advance: {exc!r}")
+            self.log(f"error splicing: {exc!r}")
+        block = self._sample(self.pushed + 1, target)
+        self.output.push(block)
+        self._check_latency(block)
+        self.pushed = target
+        self.stats.steps = self.pushed + 1
+        stop_at = self.planner.stop_at
+        if stop_at is not None and until_s >= stop_at - 1e-9:
+            self.close()
+        return not self.finished
+
+    def _check_latency(self, block: CommandBlock) -> None:
+        if not self._watch:
+            return
+        wall = time.perf_counter()
+        keep = []
+        for what, t_in, step0, old in self._watch:
+            i0 = block.step0 - step0
+            hit = False
+            for i in range(block.n):
+                k = i0 + i
+                if 0 <= k < old.shape[0] and np.max(np.abs(block.q_rad[i] - old[k])) > 1e-6:
+                    hit = True
+                    break
+            if hit:
+                self.stats.latencies.append((what, t_in, wall))
+            elif block.step0 + block.n - step0 < old.shape[0]:
+                keep.append((what, t_in, step0, old))
+            else:
+                self.stats.latencies.append((what, t_in, math.nan))
+        self._watch = keep
+
+    def run(self, duration_s: float | None = None) -> None:
+        """Step until ``duration_s`` of session time (or stop)."""
+        while not self.finished:
+            if duration_s is not None and (self.pushed + 1) * self.dt > duration_s + 1e-9:
+                break
+            self.step()
+            self.clock.sleep_until((self.pushed + 1 - self.lookahead) * self.dt)
+
+    def close(self) -> None:
+        if self.finished:
+            return
+        self.finished = True
+        try:
+            self.output.stop()
+        finally:
+            for src in self.inputs:
+                try:
+                    src.close()
+                except Exception as exc:
+                    self.stats.errors.append(f"closing {src.name}: {exc!r}")
+
+    def take(self) -> TakeRecord:
+        return self.planner.take((self.pushed + 1) * self.dt)
+
+    def save(self, directory: Path) -> Path:
+        return write_take(self.take(), directory)
+
+
+def _coalesce(events: Sequence[Event]) -> list[Event]:
+    """Keep every trigger and command in order; of continuous controls (and gaze) only the
+    latest per name within one control step."""
+    last: dict[str, int] = {}
+    for i, ev in enumerate(events):
+        if isinstance(ev, SetControl) and not ev.relative:
+            last[f"c:{ev.name}"] = i
+        elif isinstance(ev, Gaze):
+            last["gaze"] = i
+    out = []
+    for i, ev in enumerate(events):
+        if isinstance(ev, SetControl) and not ev.relative and last[f"c:{ev.name}"] != i:
+            continue
+        if isinstance(ev, Gaze) and last["gaze"] != i:
+            continue
+        out.append(ev)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Entry point and command line
+# ---------------------------------------------------------------------------------------
+
+DESCRIPTION = """Puppeteer a robot live: trigger actions and play tension, tempo, extent,
+amplitude, gaze and balance while the plan is extended and streamed (thesis 10.2.6).
+Inputs: the keyboard in this terminal (always), MIDI (--midi PORT, or --midi-virtual NAME
+to open a virtual port) and OSC over UDP (--osc PORT). OSC listens on 127.0.0.1 only
+unless --osc-host says otherwise, which needs --allow-remote and a shared --token that
+every message must carry as its first argument. The mapping file (default:
+configs/live/default.toml) says which key, note, controller or address drives what.
+The take is written as SCENE + EDITS (+ ACT) to --record DIR; `aer plan DIR/take.scene`
+re-plans it to the same motion."""
+
+
+def add_live_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``aer live`` (the lead wires the command in aer_robot/cli.py)."""
+    p.add_argument("scene", help="a scene (its actions, sketches and edits are used; its "
+                   "script is not played) or an action file/directory to puppeteer")
+    p.add_argument("--robot", default=None, help="robot name or config TOML")
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--port", default=None, metavar="DEVICE",
+                     help="stream to the servos on this serial port (hardware streamer)")
+    out.add_argument("--sim", action="store_true",
+                     help="drive the MuJoCo plant in real time (the default output)")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH")
+    p.add_argument("--mapping", type=Path, default=None, metavar="TOML",
+                   help="input mapping (default configs/live/default.toml)")
+    p.add_argument("--midi", default=None, metavar="PORT", help="MIDI input port to open")
+    p.add_argument("--midi-virtual", default=None, metavar="NAME",
+                   help="open a virtual MIDI input port called NAME (ALSA)")
+    p.add_argument("--osc", type=int, default=None, metavar="PORT",
+                   help="listen for OSC on UDP PORT (127.0.0.1 unless --osc-host)")
+    p.add_argument("--osc-host", default="127.0.0.1", metavar="ADDR",
+                   help="address to listen on; anything but loopback needs --allow-remote "
+                        "and --token")
+    p.add_argument("--allow-remote", action="store_true",
+                   help="allow listening beyond this machine (with --token)")
+    p.add_argument("--token", default=None,
+                   help="shared token: OSC messages must carry it as their first argument")
+    p.add_argument("--no-keyboard", action="store_true", help="do not read the terminal")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="control rate (default: the robot's bus control_rate_hz)")
+    p.add_argument("--record", type=Path, default=Path("live-take"), metavar="DIR",
+                   help="where the take is written when the session ends (default "
+                        "./live-take)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="end the session after S seconds")
+
+
+@dataclass
+class LiveSetup:
+    """What :func:`build_planner` makes from a scene or action library."""
+
+    planner: LivePlanner
+    rate_hz: float
+    lookahead_steps: int
+
+
+def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[str] = (),
+                  edits: Sequence[str] = (), mapping: Path | None = None) -> LiveSetup:
+    """A LivePlanner for a scene (its robot, actions, sketches and edits) or for an action
+    file or directory (the shipped robot unless ``robot``)."""
+    from aer_robot.formats.scene import read_scene
+    from aer_robot.live.mapping import load_mapping
+    from aer_robot.scene import (
+        find_scene,
+        load_action_library,
+        load_edits,
+        load_sketch,
+        shipped_registry,
+    )
+    from aer_robot.skeleton import DEFAULT_ROBOT, find_robot_config, load_skeleton, load_toml
+
+    registry = shipped_registry()
+    m = load_mapping(mapping)
+    src = Path(source)
+    action_paths: list[Path] = []
+    sketch_names = list(sketches)
+    edit_paths = list(edits)
+    robot_name = robot
+    if src.suffix == ".act" or src.is_dir():
+        action_paths = [src]
+    else:
+        scene_path = find_scene(source)
+        node = read_scene(scene_path)
+        action_paths = [scene_path.parent / t.text for t in node.action_paths]
+        sketch_names = [t.text for t in node.sketches] + sketch_names
+        edit_paths = [str(scene_path.parent / t.text) for t in node.edits] + edit_paths
+        robot_name = robot or (node.robot.text if node.robot else None)
+    sk = load_skeleton(robot_name or DEFAULT_ROBOT)
+    lib = load_action_library(action_paths, sk, registry)
+    sk_atts = [load_sketch(s, sk, registry) for s in sketch_names]
+    ed_atts = [load_edits(e, sk, registry, (Path.cwd(),)) for e in edit_paths]
+    planner = LivePlanner(sk, lib.actions, registry=registry, sketches=sk_atts, edits=ed_atts,
+                          options=m.options, sketch_names=sketch_names, edit_paths=edit_paths,
+                          action_paths=[str(p) for p in action_paths])
+    data, _ = load_toml(find_robot_config(robot_name or DEFAULT_ROBOT))
+    rate = float(data.get("bus", {}).get("control_rate_hz", 100.0))
+    return LiveSetup(planner, m.rate_hz or rate, m.lookahead_steps)
+
+
+def run_live(source: str, output: Output, *, robot: str | None = None,
+             sketches: Sequence[str] = (), edits: Sequence[str] = (),
+             mapping: Path | None = None, inputs: Sequence[Input] = (),
+             clock: Clock | None = None, rate_hz: float | None = None,
+             duration_s: float | None = None, record: Path | None = None,
+             on_log: Callable[[str], None] | None = None) -> LiveSession:
+    """Run a live session to its end (stop, ``duration_s`` or Ctrl-C) and write the take.
+
+    ``output`` is any :class:`Output` (``sim.live_output.SimOutput``, the streamer);
+    ``inputs`` are opened sources (:func:`aer_robot.live.mapping.open_inputs` builds them
+    from the command line). Returns the finished session (stats, take)."""
+    setup = build_planner(source, robot=robot, sketches=sketches, edits=edits,
+                          mapping=mapping)
+    session = LiveSession(setup.planner, output, rate_hz=rate_hz or setup.rate_hz,
+                          clock=clock or WallClock(), inputs=inputs,
+                          lookahead_steps=setup.lookahead_steps, on_log=on_log)
+    try:
+        session.run(duration_s)
+    except KeyboardInterrupt:
+        session.log("interrupted: holding and stopping")
+    finally:
+        session.close()
+        if record is not None:
+            path = session.save(record)
+            session.log(f"take written to {path}")
+    return session
+
+
+__all__ = [
+    "DESCRIPTION", "Clock", "CommandBlock", "Input", "LiveSession", "LockstepClock",
+    "Measured", "Output", "RecordingOutput", "SessionStats", "WallClock",
+    "add_live_arguments", "build_planner", "run_live",
+]

@@ -1,0 +1,193 @@
+"""A live output on the MuJoCo plant: the dynamic simulator stepped as commands arrive.
+
+Implements ``aer_robot.live.session.Output`` (issue 8) with the control scheme of
+:mod:`sim.simulate`'s dynamic rehearsal (thesis 6.2-6.3, 7.5, 7.7): every joint is driven
+by the antagonistic actuator (eq 6.8, as the three gains-as-controls actuators of
+:func:`sim.simulate.build_sim_model`), the gains solved each control step from the
+commanded angle and tension on the isoangle line (eqs 6.10-6.11) with the external torque
+estimated by inverse dynamics -- gravity at the commanded upper-body configuration (the
+planned-gravity estimate of 6.2.7, re-solved every step: there is no whole transition to
+interpolate along when the plan is being extended live) and the sampling method on the
+simulated state for the stance legs -- the stance legs' tension raised to the whole-body
+floor ``M g h_com`` and the feet on sticky ground (7.7), as the rehearsal does.
+
+``lockstep=True`` (tests, benchmarks): each pushed step advances the physics one control
+period at once. ``lockstep=False``: a thread steps the physics at wall-clock pace and uses,
+at each control step, the latest command whose time has come (a late push holds the last).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.brep import antagonistic_gains
+from aer_robot.live.session import CommandBlock, Measured
+from sim.actuators import external_torque_inverse, external_torque_rne
+from sim.errors import SimError
+from sim.simulate import SimModel, _chain_dofs, build_sim_model, plant_feet, stance_tension_floor
+
+FloatArray = NDArray[np.float64]
+
+
+class SimOutput:
+    """The MuJoCo plant as a live output (see the module docstring)."""
+
+    def __init__(self, robot: str | Path | SimModel = "aer_humanoid", *, rate_hz: float = 100.0,
+                 timestep_s: float = 0.002, lockstep: bool = True, settle_s: float = 0.3,
+                 sampling_every: int = 5, record: bool = True) -> None:
+        self.sim = robot.copy() if isinstance(robot, SimModel) else build_sim_model(robot)
+        self.m = self.sim.model
+        self.m.opt.timestep = timestep_s
+        sub = 1.0 / (rate_hz * timestep_s)
+        if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
+            raise SimError(f"control rate {rate_hz} Hz is not a whole number of "
+                           f"{timestep_s} s physics steps")
+        self.n_sub = round(sub)
+        self.rate = rate_hz
+        self.lockstep = lockstep
+        self.settle_s = settle_s
+        self.sampling_every = max(1, sampling_every)
+        self.d = mujoco.MjData(self.m)
+        self.scratch = mujoco.MjData(self.m)
+        rm = self.sim.robot
+        self.sk = rm.skeleton
+        self.n = self.sim.n_dofs
+        self.qadr = np.asarray(rm.qpos_adr)
+        self.vadr = np.asarray(rm.dof_adr)
+        self.legs = _chain_dofs(self.sim) if (self.sim.floating_base and self.sim.has_feet) \
+            else np.zeros(0, dtype=np.intp)
+        self.floor = np.zeros(self.n)
+        self.k = 0
+        self.tau_legs = np.zeros(self.n)
+        self.record = record
+        self.log_t: list[float] = []
+        self.log_q: list[FloatArray] = []
+        self.log_qdot: list[FloatArray] = []
+        self.log_cmd: list[FloatArray] = []
+        self.log_tension: list[FloatArray] = []
+        self._lock = threading.RLock()
+        self._queue: deque[tuple[float, FloatArray, FloatArray, FloatArray]] = deque()
+        self._last: tuple[float, FloatArray, FloatArray, FloatArray] | None = None
+        self._thread: threading.Thread | None = None
+        self._running = False
+        self.stopped = False
+
+    # ----- Output protocol ---------------------------------------------------------------
+    def start(self, first: CommandBlock) -> None:
+        q0 = first.q_rad[0]
+        placed = plant_feet(self.sim, q0[None, :]).qpos[0]
+        self.d.qpos[:] = placed
+        mujoco.mj_forward(self.m, self.d)
+        if self.legs.size:
+            self.floor[self.legs] = stance_tension_floor(self.sim, placed)
+        row = (0.0, q0.copy(), first.tension[0].copy(), first.damping[0].copy())
+        for k in range(round(self.settle_s * self.rate)):
+            self._control(*row[1:], resample=k % self.sampling_every == 0)
+            mujoco.mj_step(self.m, self.d, self.n_sub)
+        self.d.time = 0.0
+        for i in range(self.sim.foot_sites.size):  # sticky ground: weld the feet here
+            site = self.sim.foot_sites[i]
+            mocap = int(self.m.body_mocapid[self.m.site_bodyid[self.sim.sticky_sites[i]]])
+            self.d.mocap_pos[mocap] = self.d.site_xpos[site]
+            quat = np.empty(4)
+            mujoco.mju_mat2Quat(quat, np.array(self.d.site_xmat[site]))
+            self.d.mocap_quat[mocap] = quat
+            self.d.eq_active[self.sim.sticky_eq[i]] = 1
+        self._last = row
+        if not self.lockstep:
+            self._running = True
+            self._thread = threading.Thread(target=self._realtime, name="sim-live", daemon=True)
+            self._thread.start()
+
+    def push(self, block: CommandBlock) -> None:
+        if self.stopped:
+            return
+        if self.lockstep:
+            for i in range(block.n):
+                self._step(block.q_rad[i], block.tension[i], block.damping[i])
+            return
+        with self._lock:
+            for i in range(block.n):
+                self._queue.append((float(block.times_s[i]), block.q_rad[i].copy(),
+                                    block.tension[i].copy(), block.damping[i].copy()))
+
+    def measured(self) -> Measured | None:
+        with self._lock:
+            return Measured(float(self.d.time), np.array(self.d.qpos[self.qadr]),
+                            np.array(self.d.qvel[self.vadr]))
+
+    def stop(self) -> None:
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self.stopped = True
+
+    # ----- physics -----------------------------------------------------------------------
+    def _control(self, q: FloatArray, tension: FloatArray, damping: FloatArray, *,
+                 resample: bool) -> None:
+        m, d, n = self.m, self.d, self.n
+        qpos = np.array(d.qpos)
+        qpos[self.qadr] = q
+        tau = external_torque_rne(m, self.scratch, qpos)[self.vadr]
+        if self.legs.size:
+            if resample:
+                ext = external_torque_inverse(m, d, self.scratch,
+                                              ignore_equality=self.sim.sticky_eq)
+                self.tau_legs[self.legs] = ext[self.vadr][self.legs]
+            tau[self.legs] = self.tau_legs[self.legs]
+        big_t = np.maximum(tension, self.floor)
+        kd = np.where(big_t > tension, damping * big_t / np.maximum(tension, 1e-9), damping)
+        kl, kh = antagonistic_gains(q, big_t, self.sk.theta_low_rad, self.sk.theta_high_rad,
+                                    tau)
+        d.ctrl[:n] = kl * self.sk.theta_low_rad + kh * self.sk.theta_high_rad
+        d.ctrl[n:2 * n] = -(kl + kh)
+        d.ctrl[2 * n:] = -kd
+
+    def _step(self, q: FloatArray, tension: FloatArray, damping: FloatArray) -> None:
+        with self._lock:
+            self._control(q, tension, damping, resample=self.k % self.sampling_every == 0)
+            mujoco.mj_step(self.m, self.d, self.n_sub)
+            self.k += 1
+            for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL):
+                if self.d.warning[int(w)].number > 0:
+                    raise SimError(f"live plant diverged at t = {self.d.time:.3f} s")
+            if self.record:
+                self.log_t.append(float(self.d.time))
+                self.log_q.append(np.array(self.d.qpos[self.qadr]))
+                self.log_qdot.append(np.array(self.d.qvel[self.vadr]))
+                self.log_cmd.append(np.array(q))
+                self.log_tension.append(np.array(tension))
+
+    def _realtime(self) -> None:
+        t0 = time.monotonic()
+        period = 1.0 / self.rate
+        while self._running:
+            t = self.k * period
+            with self._lock:
+                while self._queue and self._queue[0][0] <= t + 1e-9:
+                    self._last = self._queue.popleft()
+            if self._last is not None:
+                self._step(*self._last[1:])
+            left = t0 + (self.k) * period - time.monotonic()
+            if left > 0:
+                time.sleep(left)
+
+    # ----- records -----------------------------------------------------------------------
+    def log(self) -> dict[str, Any]:
+        """The run so far: times, measured q and qdot, commanded q and tension per step."""
+        with self._lock:
+            return {"t_s": np.array(self.log_t), "q_rad": np.array(self.log_q),
+                    "qdot_rad_s": np.array(self.log_qdot), "q_cmd_rad": np.array(self.log_cmd),
+                    "tension": np.array(self.log_tension)}
+
+
+__all__ = ["SimOutput"]
