@@ -250,14 +250,11 @@ dof r_elbow_pitch -0.6
 </Pose>
 </Action>
 """
-    # the robot config with its arm segments (shoulder-elbow, elbow-wrist) declared
-    from aer_robot.skeleton import find_robot_config
+    # the shipped robot config declares its arm segments (shoulder-elbow, elbow-wrist)
+    from aer_robot.skeleton import find_robot_config, load_toml
 
-    shipped = find_robot_config("aer_humanoid")
-    cfg = tmp_path / "aer_humanoid.toml"
-    cfg.write_text(shipped.read_text() + "\n[arm]\nupper_arm_m = 0.11\nforearm_m = 0.09\n")
-    for side in shipped.parent.glob("aer_humanoid.*.toml"):  # sidecars (tension scales)
-        (tmp_path / side.name).write_text(side.read_text())
+    cfg = find_robot_config("aer_humanoid")
+    assert load_toml(cfg)[0]["arm"] == {"upper_arm_m": 0.11, "forearm_m": 0.09}
     base = Planner().plan(load_scene(_scene(tmp_path, actions, robot=str(cfg))))
     far = Planner().plan(load_scene(_scene(tmp_path, actions, robot=str(cfg),
                                            edits="VaryReachExtent {act} 0.8\n")))
