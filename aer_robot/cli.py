@@ -48,8 +48,10 @@ def _add_plan_inputs(p: argparse.ArgumentParser) -> None:
 
 
 def _add_rehearsal_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic",
-                   help="physics with antagonistic actuators (default) or kinematic playback")
+    p.add_argument("--mode", choices=("dynamic", "kinematic", "servo"), default="dynamic",
+                   help="physics with antagonistic actuators (default), kinematic playback, or "
+                        "servo: the servos' own firmware model driven by the register values "
+                        "the streamer would send (predicts the real robot)")
     p.add_argument("--ground", choices=("sticky", "floor"), default="sticky",
                    help="sticky ground holds the feet where they stand (7.7); floor is plain")
     p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic")
@@ -177,6 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "--token)", description=LIVE_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_live_arguments(p)
+
+    from hardware.cli import add_commands
+
+    add_commands(sub)  # bus serve|budget, scan, servo get|set, calibrate, perform, telemetry,
+    # capture: the hardware layer's commands, each with its own ``func``
 
     p = sub.add_parser("properties", help="list the property registry")
     p.add_argument("--markdown", action="store_true", help="the reference page in Markdown")
@@ -335,7 +342,28 @@ def _print_event(ev: WatchEvent) -> None:
     print(ev.text, end="" if ev.text.endswith("\n") else "\n", flush=True)
 
 
+def _rehearse_servo(brep: BRep, args: argparse.Namespace) -> int:
+    from hardware.rehearse_servo import rehearse_servo
+    from sim.validation_store import record_verdict
+
+    result = rehearse_servo(brep, brep.meta.get("robot_config") or brep.skeleton.robot)
+    report = result.report()
+    record_verdict(brep.plan_hash(), report["robot_hash"], report)
+    if args.json:
+        print(json.dumps(report, indent=1, sort_keys=True, default=str))
+    else:
+        print(f"servo-mode rehearsal of plan {brep.plan_hash()[:12]}: "
+              f"{'VALIDATED' if report.get('validated') else 'NOT VALIDATED'}")
+        for k, v in sorted(report.items()):
+            if k not in ("checks", "validated"):
+                print(f"  {k}: {v}")
+    return EXIT_OK if report.get("validated") else EXIT_CHECK
+
+
 def cmd_rehearse(args: argparse.Namespace) -> int:
+    if args.mode == "servo":
+        return _rehearse_servo(_plan_or_load(args.scene, args.sketch, args.edits, args.robot),
+                               args)
     if args.watch:
         try:
             return watch(args, on_event=_print_event)
@@ -600,6 +628,9 @@ COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        func = getattr(args, "func", None)
+        if func is not None:
+            return int(func(args))
         return COMMANDS[args.command](args)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)

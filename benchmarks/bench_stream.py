@@ -1,0 +1,164 @@
+"""Streaming cost for the full humanoid (issue 5): host CPU per cycle against wire time, and
+the loop rate against the bus budget when the emulator paces bytes at the wire rate.
+
+1. **Host CPU per cycle** (floor: < 1 ms). The parts of one cycle that are the host's own
+   work, each timed in CPU time of the streaming thread (``time.thread_time``: time the
+   process is descheduled or blocked in a system call does not count) and without waiting
+   for the bus: filling the command arrays and sending
+   the Sync Writes (numpy fill + dynamixel-sdk packet building, stuffing, CRC, write),
+   sending the Fast Sync Read requests, the SDK parsing the replies once they are in the
+   buffer (``fastSyncReadRxPacket`` after a sleep, so no busy-wait is counted), decoding
+   the telemetry to joint units, the watch checks and the telemetry record. Printed with
+   its ratio to the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.layout.budget`).
+2. **Loop rate vs budget** (floor: >= 90 %). The streamer (``hardware.perform.Performer``,
+   free-running: no sleep between cycles) against ``python -m hardware.emulator
+   --pace-baud B`` (lockstep; every byte held for its wire time; return delay 0 after
+   set-up), for the given rates: achieved cycles/s over ``budget.max_rate_hz`` at B.
+
+    python benchmarks/bench_stream.py [--cycles N] [--bauds 1000000,2000000,4000000]
+
+Both processes want a core of their own; figures depend on the machine and its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from tempfile import TemporaryDirectory
+
+import numpy as np
+
+from aer_robot.cli import plan_scene
+from hardware.client import Bus, StreamBus, Telemetry
+from hardware.emulator import emulated_bus
+from hardware.layout import budget, plan_groups
+from hardware.perform import (
+    Performer,
+    PerformOptions,
+    SteppedClock,
+    Watch,
+    WatchLimits,
+    fill_commands,
+    prepare,
+)
+from hardware.robot import load_robot_hardware
+from hardware.telemetry import TelemetryWriter
+
+ROBOT = "aer_humanoid"
+PARTS = ("fill + sync write", "read requests", "SDK parses replies", "decode telemetry",
+         "watch + log")
+
+
+def host_cpu(cycles: int) -> dict[str, float]:
+    """Mean seconds per cycle of each host part (see the module docstring)."""
+    hw = load_robot_hardware(ROBOT)
+    prepared = prepare(plan_scene("greeting", [], [], ROBOT), hw)
+    regs = prepared.registers
+    models = [j.model for j in hw.joints]
+    center = np.array([float(m.center_pulse) for m in models])
+    rpp = np.array([m.rad_per_pulse for m in models])
+    times: dict[str, list[float]] = {p: [] for p in PARTS}
+    with TemporaryDirectory() as tmp, emulated_bus(ROBOT, in_process=False) as h:
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        stream = StreamBus(bus, models, hw.ids, direction=hw.direction,
+                           zero_offset_rad=hw.zero_offset_rad)
+        stream.setup()
+        arrays = stream.command_arrays()
+        members = [np.array(g.members) for g in stream.groups]
+        watch = Watch(hw, stream, WatchLimits(), 100.0, [80.0] * hw.n, [(9.5, 16.0)] * hw.n)
+        writer = TelemetryWriter(Path(tmp) / "bench.tel", robot=hw.robot,
+                                 joints=hw.skeleton.dof_names, ids=hw.ids, rate_hz=100.0)
+        row = np.zeros(1, dtype=writer.dtype)
+        stream.torque(True)
+        for k in range(cycles + 10):
+            i = k % prepared.n_steps
+            t0 = time.thread_time()
+            sp = np.clip(regs.setpoint_rad[i], hw.skeleton.theta_low_rad,
+                         hw.skeleton.theta_high_rad)
+            pulses = np.rint(center + (hw.direction * sp + hw.zero_offset_rad) / rpp).astype(
+                np.int64)
+            fill_commands(arrays, stream.groups, members, pulses, regs, i)
+            stream.send(arrays)
+            sample = {"fill + sync write": time.thread_time() - t0, "read requests": 0.0,
+                      "SDK parses replies": 0.0, "decode telemetry": 0.0}
+            tel = Telemetry.empty(hw.n)
+            for io in stream._io:
+                t1 = time.thread_time()
+                io.reader.fastSyncReadTxPacket()
+                t2 = time.thread_time()
+                time.sleep(0.01)  # let the reply arrive: the parse below does not wait
+                t3 = time.thread_time()
+                result = io.reader.fastSyncReadRxPacket()
+                t4 = time.thread_time()
+                raw = b"".join(bytes(io.reader.data_dict[sid]) for sid in io.ids)
+                stream._decode(io, raw, tel)
+                t5 = time.thread_time()
+                sample["read requests"] += t2 - t1
+                sample["SDK parses replies"] += t4 - t3
+                sample["decode telemetry"] += t5 - t4
+                assert result == 0, result
+            t6 = time.thread_time()
+            watch.check(tel)
+            r = row
+            r["plan_rad"] = prepared.plan_rad[i]
+            r["cmd_rad"] = sp
+            r["meas_rad"] = tel.position_rad
+            r["temperature_c"] = tel.temperature_c
+            r["stiffness"] = regs.stiffness_nm_per_rad[i]
+            writer.write(r)
+            sample["watch + log"] = time.thread_time() - t6
+            if k >= 10:
+                for p in PARTS:
+                    times[p].append(sample[p])
+        writer.close()
+        bus.close()
+    return {p: float(np.mean(v)) for p, v in times.items()}
+
+
+def paced_rate(baud: int, cycles: int) -> tuple[float, float]:
+    """(achieved cycles/s, budget cycles/s) with the emulator pacing at ``baud``."""
+    hw = load_robot_hardware(ROBOT)
+    groups = plan_groups([j.model for j in hw.joints], hw.ids)
+    top = budget(groups, baud, 0.0).max_rate_hz
+    brep = plan_scene("greeting", [], [], ROBOT)
+    prepared = prepare(brep, hw, rate_hz=top)
+    opts = PerformOptions(end_s=cycles / top, soft_start_s=0.2, soft_stop_s=0.1)
+    with emulated_bus(ROBOT, in_process=False, pace_baud=baud, baud=baud) as h:
+        bus = Bus(h.port, baud_bps=baud).open()
+        stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
+                           zero_offset_rad=hw.zero_offset_rad)
+        performer = Performer(prepared, stream, options=opts, clock=SteppedClock(),
+                              out=lambda s: None)
+        result = performer.run()
+        bus.close()
+    per_cycle = float(np.mean(result.cpu_s[10:]))
+    return 1.0 / per_cycle, top
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cycles", type=int, default=300)
+    ap.add_argument("--bauds", default="1000000,2000000,4000000")
+    args = ap.parse_args()
+    hw = load_robot_hardware(ROBOT)
+    groups = plan_groups([j.model for j in hw.joints], hw.ids)
+    print(f"{ROBOT}: {hw.n} servos in {len(groups)} sync groups")
+    parts = host_cpu(min(args.cycles, 200))
+    total = sum(parts.values())
+    for p, v in parts.items():
+        print(f"  {p:<22} {v * 1e3:6.3f} ms")
+    print(f"host CPU per cycle: {total * 1e3:.3f} ms (floor < 1 ms: "
+          f"{'ok' if total < 1e-3 else 'ABOVE'})")
+    for b in (1_000_000, 2_000_000, 4_000_000):
+        wire = budget(groups, b, 0.0).wire_time_s
+        print(f"  at {b // 1_000_000} Mbps: wire {wire * 1e3:.2f} ms per cycle; host CPU / "
+              f"wire = {total / wire:.2f}")
+    for b in (int(x) for x in args.bauds.split(",")):
+        got, top = paced_rate(b, args.cycles)
+        print(f"paced at {b // 1_000_000} Mbps: loop {got:.0f} Hz of a {top:.0f} Hz budget "
+              f"= {100 * got / top:.0f} % (floor 90 %)")
+
+
+if __name__ == "__main__":
+    main()

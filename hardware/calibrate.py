@@ -1,0 +1,273 @@
+"""Measuring each joint's stiffness at several gains: the per-robot calibration (thesis 6.3.5).
+
+The tension mapping (:mod:`hardware.mapping`) turns N.m/rad into register units with a model
+of the firmware (PWM scale, supply voltage, stall torque). Real servos differ from it
+(gear friction, supply sag, firmware details), so :func:`calibrate` measures the stiffness a
+P gain actually gives, using the one known external torque a robot on a stand has: gravity.
+
+For each joint: put it where gravity loads it most (the angle of its range where the gravity
+torque on it, from the robot's MuJoCo model with the other joints at rest, is largest), then
+for each P gain command that angle as the set point (no gravity compensation), approach it
+from above and from below (so Coulomb friction cancels in the mean), let it settle, and read
+the equilibrium ``q``. At rest ``K (sp - q) + tau_g(q) = 0``, so ``K = tau_g(q) / (q - sp)``.
+The joint's ``stiffness_scale`` is the least-squares ratio of measured to modelled K.
+
+The result is written as TOML (``aer-calibration/1``)::
+
+    format = "aer-calibration/1"
+    robot = "aer_torso"
+    [joint.l_shoulder_pitch]
+    stiffness_scale = 0.97
+    damping_scale = 1.0
+    samples = [[400, 9.1, 9.4], ...]   # [P gain, measured K, modelled K]
+
+``aer perform --calibration FILE`` applies it. It runs against a real robot or the emulated
+bus with the MuJoCo plant (``aer bus serve --plant mujoco``), whose servos follow the firmware
+model, so there the scales come out near 1.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hardware.client import Bus, StreamBus
+from hardware.control_table import Family
+from hardware.errors import HardwareError
+from hardware.layout import servo_layout
+from hardware.mapping import drives_for
+from hardware.perform import Clock, GravityModel, MonotonicClock
+from hardware.robot import RobotHardware
+
+FORMAT: Final = "aer-calibration/1"
+FloatArray = NDArray[np.float64]
+Out = Callable[[str], None]
+
+
+@dataclass
+class JointCalibration:
+    name: str
+    stiffness_scale: float = 1.0
+    damping_scale: float = 1.0
+    samples: list[tuple[float, float, float]] = field(default_factory=list)
+    test_angle_rad: float = 0.0
+    gravity_nm: float = 0.0
+
+
+@dataclass
+class Calibration:
+    robot: str
+    joints: dict[str, JointCalibration]
+    method: str = "gravity"
+    created: str = ""
+
+    def scales(self) -> dict[str, tuple[float, float]]:
+        return {n: (j.stiffness_scale, j.damping_scale) for n, j in self.joints.items()}
+
+    def to_toml(self) -> str:
+        lines = [f'format = "{FORMAT}"', f'robot = "{self.robot}"',
+                 f'method = "{self.method}"', f'created = "{self.created}"', ""]
+        for name, j in self.joints.items():
+            lines.append(f"[joint.{name}]")
+            lines.append(f"stiffness_scale = {j.stiffness_scale:.6g}")
+            lines.append(f"damping_scale = {j.damping_scale:.6g}")
+            lines.append(f"test_angle_rad = {j.test_angle_rad:.6g}")
+            lines.append(f"gravity_nm = {j.gravity_nm:.6g}")
+            samples = ", ".join(f"[{p:g}, {k:.6g}, {m:.6g}]" for p, k, m in j.samples)
+            lines.append(f"samples = [{samples}]  # [P gain, measured K, modelled K] N.m/rad")
+            lines.append("")
+        return "\n".join(lines)
+
+    def write(self, path: Path) -> Path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.to_toml(), encoding="utf-8")
+        return path
+
+
+def read_calibration(path: Path) -> Calibration:
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise HardwareError(f"{path}: unreadable calibration ({exc})") from None
+    if data.get("format") != FORMAT:
+        raise HardwareError(f"{path}: not an {FORMAT} file")
+    joints = {}
+    for name, j in data.get("joint", {}).items():
+        scale = float(j.get("stiffness_scale", 1.0))
+        if not (math.isfinite(scale) and scale > 0):
+            raise HardwareError(f"{path}: joint {name}: stiffness_scale {scale} must be > 0")
+        joints[name] = JointCalibration(
+            name=name, stiffness_scale=scale, damping_scale=float(j.get("damping_scale", 1.0)),
+            samples=[(float(s[0]), float(s[1]), float(s[2])) for s in j.get("samples", [])],
+            test_angle_rad=float(j.get("test_angle_rad", 0.0)),
+            gravity_nm=float(j.get("gravity_nm", 0.0)))
+    return Calibration(robot=str(data.get("robot", "")), joints=joints,
+                       method=str(data.get("method", "")), created=str(data.get("created", "")))
+
+
+def default_calibration_path(robot: str) -> Path:
+    return Path.home() / ".config" / "aer-robot" / "calibration" / f"{robot}.toml"
+
+
+def loaded_angles(hw: RobotHardware, gravity: GravityModel, names: Sequence[str], *,
+                margin_rad: float = 0.15, samples: int = 25) -> dict[str, tuple[float, float]]:
+    """Per joint, (angle, gravity torque) where gravity loads it most inside its range,
+    the other joints at rest."""
+    rest = np.array([j.rest_rad for j in hw.joints])
+    out = {}
+    for name in names:
+        j = hw.by_name(name)
+        lo, hi = j.lower_rad + margin_rad, j.upper_rad - margin_rad
+        if hi <= lo:
+            lo = hi = 0.5 * (j.lower_rad + j.upper_rad)
+        grid = np.linspace(lo, hi, samples)
+        q = np.tile(rest, (samples, 1))
+        q[:, j.index] = grid
+        tau = gravity.torque(q)[:, j.index]
+        k = int(np.argmax(np.abs(tau)))
+        out[name] = (float(grid[k]), float(tau[k]))
+    return out
+
+
+def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = None,
+              gains: Sequence[int] = (200, 400, 800), settle_s: float = 1.5,
+              approach_rad: float = 0.08, rate_hz: float | None = None,
+              clock: Clock | None = None, min_gravity_fraction: float = 0.03,
+              out: Out = print) -> Calibration:
+    """Measure stiffness at ``gains`` on each joint (see the module docstring). The robot
+    should be on a stand; only one joint moves at a time, the others hold their rest pose."""
+    gravity = GravityModel(hw)
+    if not gravity.ok:
+        raise HardwareError(f"robot {hw.robot} has no MuJoCo model: the gravity method "
+                            "needs one")
+    clock = clock or MonotonicClock()
+    rate = rate_hz or hw.bus.control_rate_hz
+    period = 1.0 / rate
+    models = [j.model for j in hw.joints]
+    stream = StreamBus(bus, models, hw.ids, direction=hw.direction,
+                       zero_offset_rad=hw.zero_offset_rad)
+    stream.check_servos()
+    stream.setup(position_limits_rad=list(zip(hw.skeleton.theta_low_rad,
+                                              hw.skeleton.theta_high_rad, strict=True)))
+    drives = drives_for(models, [servo_layout(m) for m in models], hw.direction,
+                        hw.zero_offset_rad)
+    if joints is None:
+        cands = [j.name for j in hw.joints if j.model.family is not Family.AX]
+    else:
+        cands = list(joints)
+    angles = loaded_angles(hw, gravity, cands)
+    chosen = [n for n in cands if abs(angles[n][1]) >= min_gravity_fraction
+              * hw.by_name(n).model.motor.stall_torque_nm]
+    skipped = sorted(set(cands) - set(chosen))
+    if skipped:
+        out(f"skipped (gravity too small to measure): {skipped}")
+    arrays = stream.command_arrays()
+    members = [np.array(g.members) for g in stream.groups]
+    rest = np.array([j.rest_rad for j in hw.joints])
+    hold_k = 8.0  # N.m/rad for the joints that do not move
+    hold_p = np.array([min(round(hold_k / d.stiffness_per_gain()), 16383)
+                       if d.model.family is not Family.AX else 32 for d in drives])
+    center = np.array([float(m.center_pulse) for m in models])
+    rpp = np.array([m.rad_per_pulse for m in models])
+
+    def command(q: FloatArray, p_gain: NDArray[np.int64]) -> None:
+        pulses = np.rint(center + (hw.direction * q + hw.zero_offset_rad) / rpp).astype(np.int64)
+        for a, mem, g in zip(arrays, members, stream.groups, strict=True):
+            a["goal_position"] = pulses[mem]
+            if g.layout.model.family is Family.X:
+                a["p_gain"] = p_gain[mem]
+                a["d_gain"] = 0
+                a["effort"] = [885 if lay.effort_register != "goal_current"
+                               else (lay.model["current_limit"].default or 0)
+                               for lay in g.layouts]
+            elif g.layout.model.family is Family.MX1:
+                a["p_gain"] = p_gain[mem]
+                a["torque_limit"] = 1023
+            else:
+                a["cw_slope"] = 32
+                a["ccw_slope"] = 32
+                a["torque_limit"] = 1023
+        stream.send(arrays)
+
+    t = clock.now()
+
+    def run(q: FloatArray, p_gain: NDArray[np.int64], seconds: float) -> FloatArray:
+        nonlocal t
+        meas = []
+        n = max(round(seconds * rate), 1)
+        for k in range(n):
+            t += period
+            clock.sleep_until(t)
+            command(q, p_gain)
+            tel = stream.read()
+            if k >= int(0.8 * n) and np.all(tel.ok):
+                meas.append(tel.position_rad.copy())
+        if not meas:
+            raise HardwareError("no telemetry while calibrating")
+        return np.asarray(np.mean(meas, axis=0), dtype=np.float64)
+
+    result: dict[str, JointCalibration] = {}
+    tel = stream.read()
+    q_now = tel.position_rad if np.all(tel.ok) else rest
+    try:
+        command(q_now, hold_p)
+        stream.torque(True)
+        run(rest, hold_p, settle_s)
+        for name in chosen:
+            j = hw.by_name(name)
+            angle, _ = angles[name]
+            d = drives[j.index]
+            cal = JointCalibration(name=name, test_angle_rad=angle)
+            ratios = []
+            for p in gains:
+                pg = hold_p.copy()
+                pg[j.index] = p
+                q_sp = rest.copy()
+                q_sp[j.index] = angle
+                eq = []
+                for side in (1.0, -1.0):
+                    q_pre = q_sp.copy()
+                    q_pre[j.index] = angle + side * approach_rad
+                    run(q_pre, pg, 0.4 * settle_s)
+                    eq.append(run(q_sp, pg, settle_s))
+                q_eq = 0.5 * (eq[0] + eq[1])
+                tau = float(gravity.torque(q_eq)[0, j.index])
+                defl = float(q_eq[j.index] - angle)
+                k_model = d.stiffness_per_gain() * p
+                if abs(defl) < 1e-4:
+                    continue
+                k_meas = tau / defl
+                cal.samples.append((float(p), k_meas, k_model))
+                cal.gravity_nm = tau
+                if k_meas > 0:
+                    ratios.append((k_meas, k_model))
+            if ratios:
+                km = np.array(ratios)
+                cal.stiffness_scale = float(np.sum(km[:, 0] * km[:, 1]) / np.sum(km[:, 1] ** 2))
+            out(f"{name}: stiffness scale {cal.stiffness_scale:.3f} from "
+                f"{len(cal.samples)} gains at {math.degrees(angle):.0f} deg")
+            result[name] = cal
+            run(rest, hold_p, 0.4 * settle_s)
+    finally:
+        bus.torque_off_best_effort(hw.ids)
+    return Calibration(robot=hw.robot, joints=result,
+                       created=datetime.now(UTC).isoformat(timespec="seconds"))
+
+
+__all__ = [
+    "FORMAT",
+    "Calibration",
+    "JointCalibration",
+    "calibrate",
+    "default_calibration_path",
+    "loaded_angles",
+    "read_calibration",
+]

@@ -1,0 +1,544 @@
+"""The hardware commands of ``aer``: functions taking parsed arguments, and their parsers.
+
+``aer_robot/cli.py`` wires them (the lead owns that file): :func:`add_commands` adds the
+subcommands ``bus serve``, ``bus budget``, ``scan``, ``servo get|set``, ``calibrate``,
+``perform``, ``telemetry`` and ``capture`` to an ``argparse`` sub-parser set, and each sets
+``args.func`` to one of the ``cmd_*`` functions below, which return an exit code
+(0 ok, 1 a check failed, 2 bad input, 4 another error). ``serve`` is also what
+``python -m hardware.emulator`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+EXIT_OK, EXIT_CHECK, EXIT_INPUT, EXIT_ERROR = 0, 1, 2, 4
+
+Out = Callable[[str], None]
+
+
+def _print(s: str) -> None:
+    print(s, flush=True)
+
+
+# ---------------------------------------------------------------------------------------
+# aer bus serve
+# ---------------------------------------------------------------------------------------
+
+def add_serve_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default=None, help="robot name or config TOML (its servos, "
+                   "protocol and baud)")
+    p.add_argument("--servos", default=None, metavar="ID:MODEL,...",
+                   help="an explicit servo list instead of a robot, e.g. 1:AX-12A,2:MX-28")
+    p.add_argument("--plant", choices=("simple", "mujoco"), default="simple",
+                   help="what the servos move: 1-DOF loads or the robot's MuJoCo model")
+    p.add_argument("--base", choices=("stand", "floor"), default="stand",
+                   help="MuJoCo plant: a floating-base robot on a stand or on the floor")
+    p.add_argument("--realtime", action="store_true",
+                   help="plant time follows the wall clock (default: lockstep, each Sync "
+                        "Write advances one control period)")
+    p.add_argument("--lockstep-step", type=float, default=None, metavar="S",
+                   help="plant seconds per Sync Write in lockstep (default 1/control rate)")
+    p.add_argument("--pace-baud", type=int, default=None, metavar="B",
+                   help="hold each byte for its wire time at B bit/s and honour return delay")
+    p.add_argument("--baud", type=int, default=None, help="the servos' baud rate (default: "
+                   "the robot config's)")
+    p.add_argument("--faults", type=Path, action="append", default=[], metavar="FILE",
+                   help="faults file (TOML [[fault]] tables or one fault per line)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="a fault, e.g. drop_reply:servo=3,at=1,for=2,p=0.5 (repeatable)")
+    p.add_argument("--link", type=Path, default=None, help="a stable symlink to the pty")
+    p.add_argument("--control", type=Path, default=None,
+                   help="Unix socket of the control channel (default: <pty link>.ctl or "
+                        "/tmp/aer-bus-<pid>.ctl)")
+    p.add_argument("--log", type=Path, default=None, help="packet log file ('-': stdout)")
+    p.add_argument("--state", type=Path, default=None,
+                   help="JSON file keeping the servos' EEPROM between runs")
+    p.add_argument("--seed", type=int, default=0, help="seed of probabilistic faults")
+
+
+def serve_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="aer bus serve", description="Serve an emulated "
+                                "Dynamixel bus on a pseudo-terminal.")
+    add_serve_arguments(p)
+    return p
+
+
+def serve(args: argparse.Namespace, out: Out = _print) -> int:
+    """``aer bus serve``: print the pty path (and link, control socket), then serve until
+    SIGINT/SIGTERM or a ``quit`` on the control channel."""
+    import os
+
+    from hardware.emulator import build_emulator, parse_servo_list
+    from hardware.faults import faults_from
+    from hardware.robot import load_robot_hardware
+
+    if args.robot is None and args.servos is None:
+        out("error: give --robot or --servos")
+        return EXIT_INPUT
+    faults = faults_from(args.fault, args.faults)
+    kw: dict[str, Any] = {}
+    rate = 100.0
+    if args.robot is not None:
+        rate = load_robot_hardware(args.robot).bus.control_rate_hz
+    kw["lockstep_step_s"] = args.lockstep_step if args.lockstep_step else 1.0 / rate
+    if args.baud:
+        kw["baud_bps"] = args.baud
+    log_stream = None
+    if args.log is not None:
+        log_stream = sys.stdout if str(args.log) == "-" else args.log.open("w", encoding="utf-8")
+    servos = parse_servo_list(args.servos) if args.servos else ()
+    emu = build_emulator(args.robot, servos=servos, plant=args.plant, realtime=args.realtime,
+                         pace_baud=args.pace_baud, faults=faults, log=log_stream,
+                         state_path=args.state, seed=args.seed, plant_base=args.base, **kw)
+    control = args.control
+    if control is None:
+        control = Path(f"{args.link}.ctl") if args.link else Path(f"/tmp/aer-bus-{os.getpid()}.ctl")
+    port = emu.open(link=args.link, control=control)
+    out(f"PORT {port}")
+    if args.link:
+        out(f"LINK {args.link}")
+    out(f"CONTROL {control}")
+    ids = ", ".join(f"{s.servo_id}:{s.model.name}" for s in emu.servos)
+    mode = "real time" if args.realtime else f"lockstep {kw['lockstep_step_s']:g} s/cycle"
+    out(f"SERVOS {ids}")
+    out(f"MODE plant={args.plant} {mode}" + (f" paced at {args.pace_baud} bit/s"
+                                            if args.pace_baud else ""))
+    out("READY")
+    stop = threading.Event()
+
+    def _stop(*_: object) -> None:
+        stop.set()
+
+    old = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        emu._stop = stop  # the control channel's quit sets it too
+        emu.serve(stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        emu.close()
+        if log_stream is not None and log_stream is not sys.stdout:
+            log_stream.close()
+    return EXIT_OK
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    return serve(args)
+
+
+# ---------------------------------------------------------------------------------------
+# aer bus budget
+# ---------------------------------------------------------------------------------------
+
+def budget_report(robot: str, baud_bps: int | None = None,
+                  return_delay_us: float | None = None) -> dict[str, Any]:
+    """Bytes per cycle and the maximum loop rate of a robot's streaming layout."""
+    from hardware.layout import budget, plan_groups
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(robot)
+    groups = plan_groups([j.model for j in hw.joints], hw.ids)
+    baud = baud_bps or hw.bus.baud_bps
+    rd = hw.bus.return_delay_us if return_delay_us is None else return_delay_us
+    b = budget(groups, baud, rd)
+    out = b.to_json()
+    out["robot"] = hw.robot
+    out["servos"] = hw.n
+    out["control_rate_hz"] = hw.bus.control_rate_hz
+    out["fits"] = b.max_rate_hz >= hw.bus.control_rate_hz
+    out["at_bauds"] = {str(bd): budget(groups, bd, rd).max_rate_hz
+                       for bd in (1_000_000, 2_000_000, 3_000_000, 4_000_000)}
+    return out
+
+
+def cmd_budget(args: argparse.Namespace, out: Out = _print) -> int:
+    import json
+
+    rep = budget_report(args.robot, args.baud, args.return_delay_us)
+    if args.json:
+        out(json.dumps(rep, indent=1))
+        return EXIT_OK
+    out(f"{rep['robot']}: {rep['servos']} servos at {rep['baud_bps']} bit/s, return delay "
+        f"{rep['return_delay_us']:g} us")
+    for g in rep["groups"]:
+        out(f"  group of {len(g['ids'])} ({g['read']}): write {g['write_bytes']} B, read "
+            f"request {g['read_request_bytes']} B, replies {g['read_reply_bytes']} B")
+    out(f"  {rep['bytes_per_cycle']} bytes per cycle = {rep['wire_time_ms']:.2f} ms on the "
+        f"wire -> at most {rep['max_rate_hz']:.0f} Hz (config asks {rep['control_rate_hz']:g} "
+        f"Hz: {'fits' if rep['fits'] else 'does NOT fit'})")
+    out("  max rate at " + ", ".join(f"{int(b) // 1_000_000} Mbps {r:.0f} Hz"
+                                     for b, r in rep["at_bauds"].items()))
+    return EXIT_OK if rep["fits"] else EXIT_CHECK
+
+
+# ---------------------------------------------------------------------------------------
+# aer scan, aer servo get|set
+# ---------------------------------------------------------------------------------------
+
+def _parse_ids(text: str | None) -> list[int] | None:
+    if not text:
+        return None
+    ids: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        ids += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return ids
+
+
+def cmd_scan(args: argparse.Namespace, out: Out = _print) -> int:
+    from hardware.client import Bus
+
+    bauds = args.baud or [1_000_000]
+    if args.all_bauds:
+        bauds = [9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000]
+    total = 0
+    for protocol in [args.protocol or 2]:
+        for baud in bauds:
+            with Bus(args.port, protocol=protocol, baud_bps=baud) as bus:
+                ids: Sequence[int] | None = _parse_ids(args.ids)
+                if protocol == 1 and ids is None:
+                    ids = range(0, 254)
+                found = bus.scan(ids)
+                for s in found:
+                    out(f"Protocol {protocol} {baud} bit/s: ID {s.servo_id:3d} "
+                        f"{s.model_name} (model {s.model_number}, firmware {s.firmware})")
+                total += len(found)
+                if protocol == 2:
+                    rep = bus.check_latency()
+                    if not rep.ok:
+                        out(rep.advice())
+    if not total:
+        out(f"no servos found on {args.port}")
+        return EXIT_CHECK
+    return EXIT_OK
+
+
+def cmd_servo(args: argparse.Namespace, out: Out = _print) -> int:
+    from hardware.client import Bus
+    from hardware.control_table import servo_model
+
+    with Bus(args.port, protocol=args.protocol, baud_bps=args.baud) as bus:
+        if args.model:
+            bus.models[args.id] = servo_model(args.model)
+        model = bus.model_of(args.id)
+        if args.register in ("table", "all"):
+            for r in model.registers:
+                if r.name.startswith("indirect_"):
+                    continue
+                value = bus.read(args.id, r.name)
+                unit = f" ({value * r.scale:.4g} {r.unit})" if r.scale and r.unit else ""
+                out(f"{r.address:4d} {r.name:<26} {r.access.value:<2} {value}{unit}")
+            return EXIT_OK
+        reg = model.register(args.register)
+        if args.servo_command == "get":
+            value = bus.read(args.id, reg.name)
+            si = f" = {value * reg.scale:.6g} (SI)" if reg.scale else ""
+            out(f"ID {args.id} {model.name} {reg.name} @ {reg.address}: {value}"
+                f"{' ' + reg.unit if reg.unit else ''}{si}")
+            return EXIT_OK
+        if args.value is None:
+            out("error: servo set needs a VALUE")
+            return EXIT_INPUT
+        bus.write(args.id, reg.name, int(args.value, 0))
+        out(f"ID {args.id} {reg.name} := {bus.read(args.id, reg.name)}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------
+# aer perform, aer telemetry
+# ---------------------------------------------------------------------------------------
+
+def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | None = None,
+                       edits: list[str] | None = None) -> Any:
+    """A plan JSON (``*.json``) or a scene planned now."""
+    from aer_robot.cli import load_plan, plan_scene
+    from hardware.testing import has_mjcf, plan_without_solver
+
+    if target.endswith(".json") and Path(target).is_file():
+        return load_plan(Path(target))
+    if robot is not None and not has_mjcf(robot) and not sketches and not edits:
+        return plan_without_solver(target, robot)  # a bench rig: no body to solve shapes on
+    return plan_scene(target, sketches or [], edits or [], robot)
+
+
+def cmd_perform(args: argparse.Namespace, out: Out = _print) -> int:
+    from hardware.perform import (
+        Performer,
+        PerformOptions,
+        SteppedClock,
+        WatchLimits,
+        perform,
+        summarize,
+    )
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(args.robot)
+    brep = load_plan_or_scene(args.plan, args.robot, args.sketch, args.edits)
+    opts = PerformOptions(start_s=args.start, end_s=args.end, loops=args.loops,
+                          soft_start_s=args.soft_start, soft_stop_s=args.soft_stop,
+                          keep_torque=args.keep_torque, watchdog_s=args.watchdog,
+                          limits=WatchLimits(max_comm_failures=args.max_comm_failures))
+    holder: list[Performer] = []
+
+    def stop(*_: object) -> None:
+        out("stop requested: soft stop")
+        for p in holder:
+            p.request_stop("interrupted")
+
+    from hardware.errors import ValidationRequired
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        result = perform(brep, hw, args.port, baud_bps=args.baud, rate_hz=args.rate,
+                         options=opts, clock=SteppedClock() if args.lockstep else None,
+                         telemetry=args.telemetry, force=args.force,
+                         calibration=args.calibration, out=out, on_performer=holder.append)
+    except ValidationRequired as exc:
+        out(f"refused: {exc}")
+        return EXIT_CHECK
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    summary = summarize(result, args.rate or hw.bus.control_rate_hz)
+    out(f"performed {summary['plan_cycles']} plan cycles ({summary['cycles']} in all), "
+        f"{summary['missed_deadlines']} missed deadlines, late p99 "
+        f"{summary['late_ms_p99']:.2f} ms, host CPU {summary['cpu_ms_mean']:.2f} ms/cycle")
+    if result.stopped:
+        out(f"stopped: {result.stopped}")
+        return 130 if result.stopped == "interrupted" else EXIT_CHECK
+    return EXIT_OK
+
+
+def cmd_telemetry(args: argparse.Namespace, out: Out = _print) -> int:
+    import json
+
+    from hardware.telemetry import plot_log, read_log
+
+    log = read_log(args.log)
+    s = log.summary()
+    if args.json:
+        out(json.dumps(s, indent=1))
+    else:
+        out(f"{args.log}: {s['records']} cycles of {s.get('robot')} at {s.get('rate_hz')} Hz")
+        if s["records"]:
+            out(f"  phases {s['phases']}, late p99 {s['late_ms']['p99']:.2f} ms, host CPU "
+                f"{s['cpu_ms']['mean']:.2f} ms/cycle, missing telemetry {s['missing_telemetry']}")
+            rms = s.get("tracking_rms_rad", {})
+            worst = sorted(rms.items(), key=lambda kv: -kv[1] if kv[1] == kv[1] else 0)[:5]
+            out("  tracking RMS (rad): " + ", ".join(f"{k} {v:.3f}" for k, v in worst))
+            out(f"  max temperature {s['max_temperature_c']:.1f} degC, clamped cycles "
+                f"{s['clamped_cycles']}, events {sorted(set(s['events']))}")
+    if args.plot:
+        joints = args.joints.split(",") if args.joints else None
+        plot_log(log, args.plot, joints)
+        out(f"plot -> {args.plot}")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------
+# aer calibrate, aer capture
+# ---------------------------------------------------------------------------------------
+
+def cmd_calibrate(args: argparse.Namespace, out: Out = _print) -> int:
+    from hardware.calibrate import calibrate, default_calibration_path
+    from hardware.client import Bus
+    from hardware.perform import SteppedClock
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(args.robot)
+    gains = [int(g) for g in args.gains.split(",")]
+    joints = args.joints.split(",") if args.joints else None
+    with Bus(args.port, protocol=hw.bus.protocol, baud_bps=args.baud or hw.bus.baud_bps) as bus:
+        cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
+                        clock=SteppedClock() if args.lockstep else None, out=out)
+    path = args.output or default_calibration_path(hw.robot)
+    cal.write(path)
+    out(f"calibration of {len(cal.joints)} joints -> {path}")
+    return EXIT_OK if cal.joints else EXIT_CHECK
+
+
+def cmd_capture(args: argparse.Namespace, out: Out = _print) -> int:
+    import queue
+
+    from hardware.capture import capture, write_action
+    from hardware.client import Bus
+    from hardware.perform import SteppedClock
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(args.robot)
+    joints = args.joints.split(",") if args.joints else None
+    keys: queue.Queue[str] = queue.Queue()
+
+    def reader() -> None:
+        while True:
+            try:
+                line = input()
+            except EOFError:
+                keys.put("q")
+                return
+            keys.put(line.strip())
+            if line.strip().lower().startswith("q"):
+                return
+
+    def poll() -> str | None:
+        try:
+            return keys.get_nowait()
+        except queue.Empty:
+            return None
+
+    if not args.continuous:
+        out("Enter records a pose; q then Enter finishes")
+        threading.Thread(target=reader, daemon=True).start()
+    with Bus(args.port, protocol=hw.bus.protocol, baud_bps=args.baud or hw.bus.baud_bps) as bus:
+        poses = capture(bus, hw, joints=joints, continuous=args.continuous, rate_hz=args.rate,
+                        duration_s=args.duration, poll=None if args.continuous else poll,
+                        clock=SteppedClock() if args.lockstep else None, out=out)
+    write_action(args.output, args.name, poses, continuous=args.continuous, robot=hw.robot,
+                 pose_duration_s=args.pose_duration)
+    out(f"{len(poses)} poses -> {args.output} (action {args.name!r})")
+    return EXIT_OK if poses else EXIT_CHECK
+
+
+# ---------------------------------------------------------------------------------------
+# registration into the aer parser (the lead calls this from aer_robot/cli.py)
+# ---------------------------------------------------------------------------------------
+
+def _port_args(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
+    if robot:
+        p.add_argument("--robot", required=True, help="robot name or config TOML")
+    p.add_argument("--port", required=True, help="serial port: /dev/ttyUSB0, or the "
+                   "emulator's pty / --link")
+    p.add_argument("--baud", type=int, default=None, help="bit/s (default: the robot's)")
+    p.add_argument("--lockstep", action="store_true", help="do not sleep between cycles "
+                   "(with an emulated bus in lockstep mode)")
+
+
+def add_commands(sub: Any) -> None:
+    """Add the hardware subcommands to ``sub`` (an ``add_subparsers()`` result); each sets
+    ``func`` (Namespace -> exit code)."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    bus = sub.add_parser("bus", help="the emulated bus and bus budgets")
+    bus_sub = bus.add_subparsers(dest="bus_command", required=True, metavar="BUS_COMMAND")
+    p = bus_sub.add_parser("serve", help="serve an emulated Dynamixel bus on a pty",
+                           formatter_class=fmt, epilog="example:\n  aer bus serve --robot "
+                           "aer_torso --plant mujoco --realtime --link /tmp/dxl")
+    add_serve_arguments(p)
+    p.set_defaults(func=cmd_serve)
+    p = bus_sub.add_parser("budget", help="bytes per cycle and the maximum loop rate",
+                           formatter_class=fmt, epilog="example:\n  aer bus budget --robot "
+                           "aer_humanoid --baud 4000000")
+    p.add_argument("--robot", required=True)
+    p.add_argument("--baud", type=int, default=None)
+    p.add_argument("--return-delay-us", type=float, default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_budget)
+
+    p = sub.add_parser("scan", help="find the servos on a port", formatter_class=fmt,
+                       epilog="example:\n  aer scan --port /dev/ttyUSB0 --baud 2000000")
+    p.add_argument("--port", required=True)
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=2,
+                   help="2 (broadcast ping) or 1 (each ID pinged: ~34 ms per missing ID)")
+    p.add_argument("--baud", type=int, action="append", default=None,
+                   help="bit/s to try (repeatable; default 1000000)")
+    p.add_argument("--all-bauds", action="store_true")
+    p.add_argument("--ids", default=None, help="ID range for Protocol 1 (e.g. 1-30)")
+    p.set_defaults(func=cmd_scan)
+
+    p = sub.add_parser("servo", help="read or write one register of one servo",
+                       formatter_class=fmt, epilog="examples:\n  aer servo get --port P "
+                       "--id 3 present_temperature\n  aer servo set --port P --id 3 led 1\n"
+                       "  aer servo get --port P --id 3 table")
+    p.add_argument("servo_command", choices=("get", "set"))
+    p.add_argument("register", help="register name (e.g. goal_position), or 'table'")
+    p.add_argument("value", nargs="?", default=None)
+    p.add_argument("--port", required=True)
+    p.add_argument("--id", type=int, required=True)
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=2)
+    p.add_argument("--baud", type=int, default=1_000_000)
+    p.add_argument("--model", default=None, help="skip the ping: the servo's model")
+    p.set_defaults(func=cmd_servo)
+
+    p = sub.add_parser("perform", help="perform a plan or scene on the servos",
+                       formatter_class=fmt, epilog="example:\n  aer perform greeting --robot "
+                       "aer_torso --port /tmp/dxl --telemetry run.tel")
+    p.add_argument("plan", help="a plan JSON or a scene")
+    p.add_argument("--sketch", action="append", default=[])
+    p.add_argument("--edits", action="append", default=[])
+    _port_args(p)
+    p.add_argument("--rate", type=float, default=None, metavar="HZ")
+    p.add_argument("--start", type=float, default=0.0, metavar="S", help="start time code")
+    p.add_argument("--end", type=float, default=None, metavar="S")
+    p.add_argument("--loops", type=int, default=1)
+    p.add_argument("--soft-start", type=float, default=2.0, metavar="S")
+    p.add_argument("--soft-stop", type=float, default=1.0, metavar="S")
+    p.add_argument("--watchdog", type=float, default=0.1, metavar="S")
+    p.add_argument("--max-comm-failures", type=int, default=10)
+    p.add_argument("--keep-torque", action="store_true")
+    p.add_argument("--force", action="store_true",
+                   help="perform without a passing validation record")
+    p.add_argument("--telemetry", type=Path, default=None, metavar="LOG")
+    p.add_argument("--calibration", type=Path, default=None)
+    p.set_defaults(func=cmd_perform)
+
+    p = sub.add_parser("telemetry", help="summarise and plot a performance log",
+                       formatter_class=fmt, epilog="example:\n  aer telemetry run.tel "
+                       "--plot run.png")
+    p.add_argument("log", type=Path)
+    p.add_argument("--plot", type=Path, default=None)
+    p.add_argument("--joints", default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_telemetry)
+
+    p = sub.add_parser("calibrate", help="measure stiffness per joint; write a calibration",
+                       formatter_class=fmt, epilog="example:\n  aer calibrate --robot "
+                       "aer_torso --port /tmp/dxl -o torso.cal.toml")
+    _port_args(p)
+    p.add_argument("--joints", default=None)
+    p.add_argument("--gains", default="200,400,800")
+    p.add_argument("--settle", type=float, default=1.5, metavar="S")
+    p.add_argument("-o", "--output", type=Path, default=None)
+    p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("capture", help="record poses by hand into an action file",
+                       formatter_class=fmt, epilog="example:\n  aer capture --robot "
+                       "aer_torso --port /tmp/dxl --joints r_elbow_pitch -o wave.act")
+    _port_args(p)
+    p.add_argument("--joints", default=None)
+    p.add_argument("-o", "--output", type=Path, required=True)
+    p.add_argument("--name", default="captured")
+    p.add_argument("--continuous", action="store_true")
+    p.add_argument("--rate", type=float, default=None)
+    p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--pose-duration", type=float, default=1.0)
+    p.set_defaults(func=cmd_capture)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """A stand-alone entry point with the hardware commands only (``python -m
+    hardware.cli``), mirroring how ``aer`` dispatches them."""
+    from aer_robot.errors import AerError, InputError
+
+    ap = argparse.ArgumentParser(prog="aer-hw")
+    sub = ap.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = ap.parse_args(argv)
+    try:
+        result: int = args.func(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except AerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    return result
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,712 @@
+"""The bus client on the real, unmodified dynamixel-sdk (issue 5).
+
+:class:`Bus` opens a port (a USB adapter or the emulator's pseudo-terminal) with the SDK's
+``PortHandler`` and ``PacketHandler`` and offers: ping, scan (broadcast ping on Protocol 2,
+ID by ID on Protocol 1), read/write of registers *by name* through the control tables
+(:mod:`hardware.control_table`), reboot and factory reset, and the USB latency-timer check
+(:func:`check_latency_timer`). Errors carry data: :class:`~hardware.errors.CommError` (ids,
+SDK result code) and :class:`~hardware.errors.ServoError` (id, error byte, register).
+
+:class:`StreamBus` is the per-cycle path: it sets the servos up for streaming
+(:meth:`StreamBus.setup`: torque off, Return Delay 0, Status Return Level, Operating
+Mode, position limits, the indirect address table of :mod:`hardware.layout`, watchdog
+cleared, RAM gains written and read back, since gains live in RAM and are lost at power-on,
+pypot/dynamixel-workbench #158) and then, each cycle, sends one ``GroupSyncWrite`` and does
+one ``GroupSyncRead`` (``fastSyncRead`` where the firmware supports it) per layout group;
+Protocol 1 uses ``GroupSyncWrite`` and ``GroupBulkRead`` (MX) or per-servo reads (AX).
+Telemetry is decoded vectorised from the groups' ``data_dict`` into SI arrays
+(:class:`Telemetry`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final
+
+import dynamixel_sdk as sdk
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hardware.control_table import (
+    Family,
+    Reg,
+    ServoModel,
+    model_by_number,
+)
+from hardware.errors import CommError, ControlTableError, ServoError, SetupError
+from hardware.layout import ServoLayout, SyncGroup, plan_groups
+from hardware.protocol import ERROR_NAMES
+from hardware.units import (
+    p1_signed_to_int,
+    velocity_units_to_rad_s,
+)
+
+FloatArray = NDArray[np.float64]
+COMM_SUCCESS: Final = sdk.COMM_SUCCESS
+
+
+def error_text(protocol: int, error: int) -> str:
+    """A status error byte in words."""
+    if protocol == 2:
+        parts = []
+        num = error & 0x7F
+        if num:
+            parts.append(ERROR_NAMES.get(num, f"error {num}"))
+        if error & 0x80:
+            parts.append("alert (hardware error)")
+        return ", ".join(parts) or "no error"
+    names = ["input voltage", "angle limit", "overheating", "range", "checksum", "overload",
+             "instruction"]
+    return ", ".join(n for b, n in enumerate(names) if error & (1 << b)) or "no error"
+
+
+@dataclass(frozen=True)
+class ServoInfo:
+    servo_id: int
+    model_number: int
+    firmware: int
+    model: ServoModel | None
+
+    @property
+    def model_name(self) -> str:
+        return self.model.name if self.model else f"unknown model {self.model_number}"
+
+
+@dataclass(frozen=True)
+class LatencyReport:
+    """The USB-serial latency timer of a port (FTDI adapters; 16 ms by default)."""
+
+    port: str
+    device: str
+    sysfs_path: Path | None
+    latency_ms: int | None
+
+    @property
+    def ok(self) -> bool:
+        return self.latency_ms is None or self.latency_ms <= 1
+
+    def advice(self) -> str:
+        if self.sysfs_path is None:
+            return (f"{self.port}: no USB latency timer (not a USB-serial FTDI device, e.g. a "
+                    "pseudo-terminal or ttyACM): nothing to set")
+        if self.ok:
+            return f"{self.port}: latency timer {self.latency_ms} ms (ok)"
+        return (f"{self.port}: latency timer is {self.latency_ms} ms; every read waits up to "
+                f"that long. Set it to 1 ms:\n  echo 1 | sudo tee {self.sysfs_path}\n"
+                "or permanently with a udev rule (/etc/udev/rules.d/99-dynamixel.rules):\n"
+                '  ACTION=="add", SUBSYSTEM=="usb-serial", DRIVER=="ftdi_sio", '
+                'ATTR{latency_timer}="1"')
+
+
+def check_latency_timer(port: str, sysfs_root: Path = Path("/sys/bus/usb-serial/devices")
+                        ) -> LatencyReport:
+    """Read ``/sys/bus/usb-serial/devices/<ttyUSBn>/latency_timer`` for ``port`` (symlinks
+    resolved)."""
+    device = os.path.basename(os.path.realpath(port))
+    path = sysfs_root / device / "latency_timer"
+    if not path.is_file():
+        return LatencyReport(port, device, None, None)
+    try:
+        value = int(path.read_text().strip())
+    except (OSError, ValueError):
+        return LatencyReport(port, device, path, None)
+    return LatencyReport(port, device, path, value)
+
+
+class Bus:
+    """A Dynamixel bus on a port, through the dynamixel-sdk (see the module docstring)."""
+
+    def __init__(self, port: str, *, protocol: int = 2, baud_bps: int = 1_000_000) -> None:
+        if protocol not in (1, 2):
+            raise ControlTableError(f"protocol {protocol}: expected 1 or 2")
+        self.port_name = str(port)
+        self.protocol = protocol
+        self.baud_bps = baud_bps
+        self.port = sdk.PortHandler(self.port_name)
+        self.ph = sdk.PacketHandler(float(protocol))
+        self.models: dict[int, ServoModel] = {}
+        self.firmware: dict[int, int] = {}
+        self.is_open = False
+
+    # ----- port ----------------------------------------------------------------------
+    def open(self) -> Bus:
+        try:
+            opened = self.port.openPort()
+        except Exception as exc:
+            raise CommError(f"cannot open {self.port_name}: {exc}") from None
+        if not opened or not self.port.setBaudRate(self.baud_bps):
+            raise CommError(f"cannot open {self.port_name} at {self.baud_bps} bit/s (the SDK "
+                            "accepts 9600 ... 4,000,000)")
+        self.is_open = True
+        return self
+
+    def close(self) -> None:
+        if self.is_open:
+            self.port.closePort()
+            self.is_open = False
+
+    def __enter__(self) -> Bus:
+        return self.open() if not self.is_open else self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def set_baud(self, baud_bps: int) -> None:
+        if not self.port.setBaudRate(baud_bps):
+            raise CommError(f"the SDK refuses {baud_bps} bit/s")
+        self.baud_bps = baud_bps
+
+    # ----- helpers -------------------------------------------------------------------
+    def _check(self, result: int, error: int, servo_id: int, what: str,
+               register: str = "") -> None:
+        if result != COMM_SUCCESS:
+            raise CommError(f"servo {servo_id}: {what}: {self.ph.getTxRxResult(result)}",
+                            ids=[servo_id], result=result)
+        if error & (0x7F if self.protocol == 2 else 0x5A):
+            # Protocol 2: an error number; Protocol 1: instruction/range/checksum/angle bits
+            raise ServoError(f"servo {servo_id}: {what}: {error_text(self.protocol, error)}",
+                             servo_id=servo_id, error=error, register=register)
+
+    def model_of(self, servo_id: int) -> ServoModel:
+        if servo_id not in self.models:
+            self.ping(servo_id)
+        return self.models[servo_id]
+
+    # ----- instructions --------------------------------------------------------------
+    def ping(self, servo_id: int) -> ServoInfo:
+        """Ping one servo; learns its model (and firmware, Protocol 2)."""
+        number, result, error = self.ph.ping(self.port, servo_id)
+        self._check(result, error & 0x7F if self.protocol == 2 else 0, servo_id, "ping")
+        model = None
+        with contextlib.suppress(ControlTableError):
+            model = model_by_number(number)
+        fw = 0
+        if model is not None:
+            self.models[servo_id] = model
+            data, result, error = self.ph.readTxRx(self.port, servo_id,
+                                                   model[Reg.FIRMWARE_VERSION].address, 1)
+            if result == COMM_SUCCESS and data:
+                fw = int(data[0])
+                self.firmware[servo_id] = fw
+        return ServoInfo(servo_id, number, fw, model)
+
+    def scan(self, ids: Iterable[int] | None = None) -> list[ServoInfo]:
+        """Find the servos on the bus: broadcast ping on Protocol 2, else ping each ID
+        (each missing ID costs the SDK's timeout, ~34 ms)."""
+        found: list[ServoInfo] = []
+        if self.protocol == 2 and ids is None:
+            data, result = self.ph.broadcastPing(self.port)
+            if result not in (COMM_SUCCESS, sdk.COMM_RX_TIMEOUT):
+                raise CommError(f"broadcast ping: {self.ph.getTxRxResult(result)}",
+                                result=result)
+            for sid in sorted(data or {}):
+                number, fw = data[sid]
+                model = None
+                with contextlib.suppress(ControlTableError):
+                    model = model_by_number(number)
+                if model is not None:
+                    self.models[sid] = model
+                self.firmware[sid] = fw
+                found.append(ServoInfo(sid, number, fw, model))
+            return found
+        for sid in ids if ids is not None else range(0, 253 if self.protocol == 2 else 254):
+            try:
+                found.append(self.ping(sid))
+            except CommError:
+                continue
+        return found
+
+    def read_raw(self, servo_id: int, address: int, length: int) -> bytes:
+        data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+        self._check(result, error, servo_id, f"read {address}+{length}")
+        return bytes(data)
+
+    def write_raw(self, servo_id: int, address: int, data: bytes) -> None:
+        result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
+        self._check(result, error, servo_id, f"write {address}+{len(data)}")
+
+    def read(self, servo_id: int, register: str) -> int:
+        """A register by name (decoded: signed where the register is)."""
+        r = self.model_of(servo_id)[register]
+        data, result, error = self.ph.readTxRx(self.port, servo_id, r.address, r.size)
+        self._check(result, error, servo_id, f"read {r.name}", r.name)
+        return r.decode(bytes(data))
+
+    def write(self, servo_id: int, register: str, value: int) -> None:
+        """Write a register by name; a value outside the table's range raises before
+        anything is sent."""
+        r = self.model_of(servo_id)[register]
+        if not r.writable:
+            raise ControlTableError(f"{r.name} of {self.models[servo_id].name} is read-only")
+        if not r.check_static(int(value)):
+            raise ControlTableError(f"{r.name} = {value}: outside {r.lo}..{r.hi}")
+        data = r.encode(int(value))
+        result, error = self.ph.writeTxRx(self.port, servo_id, r.address, r.size, list(data))
+        self._check(result, error, servo_id, f"write {r.name} = {value}", r.name)
+
+    def write_if_different(self, servo_id: int, register: str, value: int) -> bool:
+        """Write only when the value differs (spares EEPROM writes); True if written."""
+        if self.read(servo_id, register) == int(value):
+            return False
+        self.write(servo_id, register, value)
+        return True
+
+    def torque(self, servo_ids: Iterable[int], on: bool) -> None:
+        for sid in servo_ids:
+            self.write(sid, Reg.TORQUE_ENABLE, 1 if on else 0)
+
+    def torque_off_best_effort(self, servo_ids: Iterable[int]) -> list[int]:
+        """Torque off every servo, continuing past failures; returns the ids that failed.
+        Also broadcasts a Torque Enable = 0 write (no reply) for servos that missed it."""
+        failed = []
+        ids = list(servo_ids)
+        # a transaction interrupted between its request and its reply (an exception while
+        # a read was in flight) leaves the SDK's port marked busy, and then every call
+        # returns COMM_PORT_BUSY without sending: free it, and drop any late reply
+        self.port.is_using = False
+        with contextlib.suppress(Exception):
+            time.sleep(0.002)
+            self.port.clearPort()
+        for sid in ids:
+            try:
+                m = self.models.get(sid)
+                addr = m[Reg.TORQUE_ENABLE].address if m else (64 if self.protocol == 2 else 24)
+                result, _ = self.ph.write1ByteTxRx(self.port, sid, addr, 0)
+                if result != COMM_SUCCESS:
+                    failed.append(sid)
+            except Exception:
+                failed.append(sid)
+        with contextlib.suppress(Exception):
+            addr = 64 if self.protocol == 2 else 24
+            self.ph.write1ByteTxOnly(self.port, 0xFE, addr, 0)
+        return failed
+
+    def reboot(self, servo_id: int) -> None:
+        result, error = self.ph.reboot(self.port, servo_id)
+        self._check(result, error, servo_id, "reboot")
+
+    def factory_reset(self, servo_id: int, option: int = 0x02) -> None:
+        if self.protocol == 2:
+            result, error = self.ph.factoryReset(self.port, servo_id, option)
+        else:
+            result, error = self.ph.factoryReset(self.port, servo_id)
+        self._check(result, error, servo_id, "factory reset")
+
+    def check_latency(self) -> LatencyReport:
+        return check_latency_timer(self.port_name)
+
+
+# ---------------------------------------------------------------------------------------
+# Streaming
+# ---------------------------------------------------------------------------------------
+
+@dataclass
+class Telemetry:
+    """One cycle's measurements in joint units, arrays (n,) in joint order. ``ok[i]`` is
+    False where servo i's data did not arrive this cycle (then its values are NaN / -1)."""
+
+    position_rad: FloatArray
+    velocity_rad_s: FloatArray
+    load: FloatArray  # A for current-sensing servos, else fraction of max torque
+    voltage_v: FloatArray
+    temperature_c: FloatArray
+    hw_error: NDArray[np.int64]
+    torque_enabled: NDArray[np.int64]
+    ok: NDArray[np.bool_]
+    result: int = COMM_SUCCESS
+    failed_groups: tuple[int, ...] = ()
+
+    @staticmethod
+    def empty(n: int) -> Telemetry:
+        nan = np.full(n, np.nan)
+        return Telemetry(nan.copy(), nan.copy(), nan.copy(), nan.copy(), nan.copy(),
+                         np.full(n, -1, dtype=np.int64), np.full(n, -1, dtype=np.int64),
+                         np.zeros(n, dtype=bool))
+
+
+@dataclass
+class _GroupIO:
+    group: SyncGroup
+    writer: Any
+    reader: Any
+    direction: FloatArray
+    zero: FloatArray
+    dtype: np.dtype[Any]
+    tel_dtype: np.dtype[Any]
+    ids: list[int] = field(default_factory=list)
+    load_scale: FloatArray = field(default_factory=lambda: np.zeros(0))
+    members: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+
+
+def command_dtype(layout: ServoLayout) -> np.dtype[Any]:
+    """numpy structured dtype of one sync-write entry: ID then the command block."""
+    fields: list[tuple[str, str]] = [("id", "u1")]
+    for f in layout.command.fields:
+        code = {1: "i1", 2: "<i2", 4: "<i4"}[f.size] if f.signed else \
+            {1: "u1", 2: "<u2", 4: "<u4"}[f.size]
+        fields.append((f.name, code))
+    return np.dtype(fields)
+
+
+def telemetry_dtype(layout: ServoLayout) -> np.dtype[Any]:
+    fields: list[tuple[str, Any]] = []
+    for f in layout.telemetry.fields:
+        if f.size in (1, 2, 4):
+            code = {1: "i1", 2: "<i2", 4: "<i4"}[f.size] if f.signed else \
+                {1: "u1", 2: "<u2", 4: "<u4"}[f.size]
+            fields.append((f.name, code))
+        else:
+            fields.append((f.name, ("u1", f.size)))
+    return np.dtype(fields)
+
+
+class StreamBus:
+    """The streaming side of a :class:`Bus` for a robot's servos (see the module doc).
+
+    ``models``, ``ids``, ``direction``, ``zero_offset_rad``: per joint (joint order).
+    """
+
+    def __init__(self, bus: Bus, models: Sequence[ServoModel], ids: Sequence[int], *,
+                 direction: ArrayLike | None = None,
+                 zero_offset_rad: ArrayLike | None = None,
+                 modes: Sequence[int | None] | None = None, allow_fast: bool = True) -> None:
+        self.bus = bus
+        self.models = tuple(models)
+        self.ids = tuple(ids)
+        self.n = len(self.ids)
+        self.direction = np.ones(self.n) if direction is None else np.asarray(direction, float)
+        if not np.all(np.isin(self.direction, (-1.0, 1.0))):
+            raise ControlTableError(f"directions must be +1 or -1: {self.direction}")
+        self.zero = np.zeros(self.n) if zero_offset_rad is None else \
+            np.asarray(zero_offset_rad, float)
+        fw = {sid: bus.firmware.get(sid, m.firmware_version)
+              for sid, m in zip(self.ids, self.models, strict=True)}
+        self.groups = plan_groups(self.models, self.ids, firmware=fw, modes=modes,
+                                  allow_fast=allow_fast)
+        self._io: list[_GroupIO] = []
+        for g in self.groups:
+            lay = g.layout
+            writer = sdk.GroupSyncWrite(bus.port, bus.ph, lay.command_address,
+                                        lay.command.size)
+            reader: Any = None
+            if g.read in ("fast_sync", "sync"):
+                reader = sdk.GroupSyncRead(bus.port, bus.ph, lay.telemetry_address,
+                                           lay.telemetry.size)
+                for sid in g.ids:
+                    reader.addParam(sid)
+            elif g.read == "bulk":
+                reader = sdk.GroupBulkRead(bus.port, bus.ph)
+                for sid in g.ids:
+                    reader.addParam(sid, lay.telemetry_address, lay.telemetry.size)
+            members = np.array(g.members)
+            load_scale = np.array([
+                (m.current_unit_a if (m.current_unit_a is not None
+                                      and gl.telemetry.has("load")
+                                      and gl.telemetry.field("load").register
+                                      == Reg.PRESENT_CURRENT) else 1e-3)
+                for m, gl in ((self.models[k], g.layouts[j]) for j, k in enumerate(g.members))])
+            self._io.append(_GroupIO(g, writer, reader, self.direction[members],
+                                     self.zero[members], command_dtype(lay),
+                                     telemetry_dtype(lay), list(g.ids), load_scale,
+                                     members.astype(np.intp)))
+
+    @property
+    def layouts(self) -> list[ServoLayout]:
+        """Per joint, its layout."""
+        return [self.layout_of(k) for k in range(self.n)]
+
+    def layout_of(self, k: int) -> ServoLayout:
+        for g in self.groups:
+            if k in g.members:
+                return g.layouts[g.members.index(k)]
+        raise ControlTableError(f"joint {k} is in no group")
+
+    # ----- setup ---------------------------------------------------------------------
+    def check_servos(self) -> None:
+        """Ping every servo and compare with the config; raises :class:`SetupError` that
+        lists the missing IDs and wrong models."""
+        missing, wrong = [], []
+        for sid, m in zip(self.ids, self.models, strict=True):
+            try:
+                info = self.bus.ping(sid)
+            except CommError:
+                missing.append(sid)
+                continue
+            if info.model is None or info.model.model_number != m.model_number:
+                wrong.append((sid, m.name, info.model_name))
+        if missing or wrong:
+            parts = []
+            if missing:
+                parts.append(f"no answer from IDs {missing}")
+            if wrong:
+                parts.append("wrong models " + ", ".join(f"ID {s}: expected {e}, found {f}"
+                                                         for s, e, f in wrong))
+            raise SetupError("the bus does not match the robot config: " + "; ".join(parts),
+                             missing=missing, wrong_model=wrong)
+
+    def setup(self, *, position_limits_rad: Sequence[tuple[float, float]] | None = None,
+              status_return_level: int = 2) -> list[str]:
+        """Prepare every servo for streaming (torque left off); returns what was changed.
+
+        Torque off; Return Delay Time 0; Status Return Level; Operating Mode (X);
+        Min/Max Position Limit from the joint limits (X position mode); Bus Watchdog 0;
+        the indirect address table; profile velocity/acceleration 0 (the host plans the
+        motion). EEPROM items are written only when they differ.
+        """
+        from hardware.units import rad_to_pulses
+
+        b = self.bus
+        changes: list[str] = []
+        for k, (sid, m) in enumerate(zip(self.ids, self.models, strict=True)):
+            lay = self.layout_of(k)
+            b.write(sid, Reg.TORQUE_ENABLE, 0)
+            if b.write_if_different(sid, Reg.RETURN_DELAY_TIME, 0):
+                changes.append(f"ID {sid}: return delay 0")
+            if b.write_if_different(sid, Reg.STATUS_RETURN_LEVEL, status_return_level):
+                changes.append(f"ID {sid}: status return level {status_return_level}")
+            if m.family is Family.X:
+                if b.write_if_different(sid, Reg.OPERATING_MODE, lay.mode):
+                    changes.append(f"ID {sid}: operating mode {lay.mode}")
+                if position_limits_rad is not None:
+                    lo, hi = position_limits_rad[k]
+                    p = rad_to_pulses([lo, hi], m, direction=self.direction[k],
+                                      zero_offset_rad=self.zero[k])
+                    plo, phi = int(min(p)) - 8, int(max(p)) + 8
+                    plo, phi = max(plo, 0), min(phi, 4095)
+                    if b.write_if_different(sid, Reg.MIN_POSITION_LIMIT, plo):
+                        changes.append(f"ID {sid}: min position limit {plo}")
+                    if b.write_if_different(sid, Reg.MAX_POSITION_LIMIT, phi):
+                        changes.append(f"ID {sid}: max position limit {phi}")
+                b.write(sid, Reg.BUS_WATCHDOG, 0)
+                b.write(sid, Reg.PROFILE_VELOCITY, 0)
+                b.write(sid, Reg.PROFILE_ACCELERATION, 0)
+                self._write_indirect(sid, m, lay)
+        return changes
+
+    def _write_indirect(self, sid: int, model: ServoModel, lay: ServoLayout) -> None:
+        """Indirect Address n.. := the command block's targets, then the telemetry's;
+        one write per block (the addresses are contiguous 2-byte items)."""
+        b = self.bus
+        for slot, block in ((lay.command_slot, lay.command), (lay.telemetry_slot,
+                                                              lay.telemetry)):
+            targets = block.targets(model)
+            start = model[f"indirect_address_{slot}"].address
+            data = b"".join(t.to_bytes(2, "little") for t in targets)
+            b.write_raw(sid, start, data)
+            back = b.read_raw(sid, start, len(data))
+            if back != data:
+                raise SetupError(f"ID {sid}: indirect address table did not stick "
+                                 f"(wrote {data.hex()}, read {back.hex()})")
+
+    def verify_command(self, k: int, expected: Mapping[str, int]) -> None:
+        """Read back command registers of joint ``k`` (by register name) and raise if any
+        differs: gains silently not applied (dynamixel_hardware #57) fail loudly here."""
+        sid = self.ids[k]
+        for reg, val in expected.items():
+            got = self.bus.read(sid, reg)
+            if got != int(val):
+                raise SetupError(f"ID {sid}: {reg} reads {got} after writing {val}")
+
+    def arm_watchdog(self, timeout_s: float) -> None:
+        """Bus Watchdog on every X servo (they stop if the host falls silent)."""
+        from hardware.units import watchdog_s_to_units
+
+        units = watchdog_s_to_units(timeout_s)
+        for sid, m in zip(self.ids, self.models, strict=True):
+            if m.family is Family.X:
+                self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
+                if units:
+                    self.bus.write(sid, Reg.BUS_WATCHDOG, units)
+
+    def disarm_watchdog(self) -> None:
+        for sid, m in zip(self.ids, self.models, strict=True):
+            if m.family is Family.X:
+                with contextlib.suppress(CommError, ServoError):
+                    self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
+
+    def torque(self, on: bool) -> None:
+        self.bus.torque(self.ids, on)
+
+    # ----- per cycle -----------------------------------------------------------------
+    def command_arrays(self) -> list[NDArray[Any]]:
+        """One zeroed structured array per group (IDs filled in): fill and :meth:`send`."""
+        out = []
+        for io in self._io:
+            a = np.zeros(len(io.ids), dtype=io.dtype)
+            a["id"] = io.ids
+            out.append(a)
+        return out
+
+    def send(self, arrays: Sequence[NDArray[Any]]) -> None:
+        """One Sync Write per group with the given entries.
+
+        The entries are already laid out as the packet's parameters (ID then the block,
+        per servo), so they go to the SDK's ``syncWriteTxOnly`` in one piece, which is what
+        ``GroupSyncWrite.txPacket`` calls after assembling the same bytes servo by servo.
+        """
+        ph, port = self.bus.ph, self.bus.port
+        for io, a in zip(self._io, arrays, strict=True):
+            g = io.group
+            raw = a.tobytes()
+            result = ph.syncWriteTxOnly(port, g.layout.command_address, g.layout.command.size,
+                                        raw, len(raw))
+            if result != COMM_SUCCESS:
+                raise CommError(f"sync write: {ph.getTxRxResult(result)}", ids=io.ids,
+                                result=result)
+
+    def read(self) -> Telemetry:
+        """One (fast) sync read / bulk read per group, decoded to joint units."""
+        self.begin_read()
+        return self.finish_read()
+
+    def begin_read(self) -> None:
+        """Send the first group's read request and return without waiting for the reply:
+        the host can do other work while the request and the replies are on the wire
+        (the streamer logs the previous cycle then). :meth:`finish_read` completes it."""
+        self._pending_tx: tuple[int, int] | None = None
+        if not self._io:
+            return
+        io = self._io[0]
+        if io.group.read == "fast_sync":
+            self._pending_tx = (0, io.reader.fastSyncReadTxPacket())
+        elif io.group.read == "sync":
+            self._pending_tx = (0, io.reader.txPacket())
+
+    def finish_read(self) -> Telemetry:
+        tel = Telemetry.empty(self.n)
+        failed = []
+        worst = COMM_SUCCESS
+        pending = getattr(self, "_pending_tx", None)
+        self._pending_tx = None
+        for gi, io in enumerate(self._io):
+            if pending is not None and pending[0] == gi:
+                raw, result = self._finish_group(io, pending[1])
+            else:
+                raw, result = self._read_group(io)
+            if result != COMM_SUCCESS or raw is None:
+                failed.append(gi)
+                worst = result
+                continue
+            self._decode(io, raw, tel)
+        tel.result = worst
+        tel.failed_groups = tuple(failed)
+        return tel
+
+    def _finish_group(self, io: _GroupIO, tx_result: int) -> tuple[bytes | None, int]:
+        if tx_result != COMM_SUCCESS:
+            return None, tx_result
+        r = io.reader
+        result = r.fastSyncReadRxPacket() if io.group.read == "fast_sync" else r.rxPacket()
+        if result != COMM_SUCCESS:
+            return None, result
+        return self._gather(io)
+
+    def _gather(self, io: _GroupIO) -> tuple[bytes | None, int]:
+        r = io.reader
+        L = io.group.layout.telemetry.size
+        if io.group.read == "bulk":
+            parts = [bytes(r.data_dict[sid][sdk.PARAM_NUM_DATA]) for sid in io.ids]
+        else:
+            parts = [bytes(r.data_dict[sid]) for sid in io.ids]
+        if any(len(p) != L for p in parts):
+            return None, sdk.COMM_RX_CORRUPT
+        return b"".join(parts), COMM_SUCCESS
+
+    def _read_group(self, io: _GroupIO) -> tuple[bytes | None, int]:
+        g, r = io.group, io.reader
+        L = g.layout.telemetry.size
+        if g.read == "fast_sync":
+            result = r.fastSyncRead()
+        elif g.read == "sync":
+            result = r.txRxPacket()
+        elif g.read == "bulk":
+            # dynamixel-sdk 4.1.0: GroupBulkRead.txPacket passes one argument too many to
+            # Protocol 1's bulkReadTx (TypeError); call that SDK function directly instead
+            r.makeParam()
+            result = self.bus.ph.bulkReadTx(self.bus.port, r.param, len(r.data_dict) * 3)
+            if result == COMM_SUCCESS:
+                result = r.rxPacket()
+        else:
+            chunks = []
+            for sid in io.ids:
+                data, result, _err = self.bus.ph.readTxRx(self.bus.port, sid,
+                                                          g.layout.telemetry_address, L)
+                if result != COMM_SUCCESS:
+                    return None, result
+                chunks.append(bytes(data))
+            return b"".join(chunks), COMM_SUCCESS
+        if result != COMM_SUCCESS:
+            return None, result
+        return self._gather(io)
+
+    def _decode(self, io: _GroupIO, raw: bytes, tel: Telemetry) -> None:
+        g = io.group
+        lay = g.layout
+        m = lay.model
+        rec = np.frombuffer(raw, dtype=io.tel_dtype)
+        idx = io.members
+        # units.pulses_to_rad / velocity_units_to_rad_s, inlined (direction checked at init)
+        tel.position_rad[idx] = io.direction * (
+            (rec["position"].astype(np.float64) - m.center_pulse) * m.rad_per_pulse - io.zero)
+        if m.family is Family.X:
+            tel.velocity_rad_s[idx] = io.direction * rec["velocity"] * \
+                m.rad_s_per_velocity_unit
+            tel.load[idx] = io.direction * rec["load"].astype(np.float64) * io.load_scale
+            if lay.telemetry.has("voltage"):
+                tel.voltage_v[idx] = rec["voltage"] * 0.1
+            tel.temperature_c[idx] = rec["temperature"]
+            tel.hw_error[idx] = rec["hw_error"]
+            if lay.telemetry.has("torque_enable"):
+                tel.torque_enabled[idx] = rec["torque_enable"]
+            else:
+                # X330 block: a servo that rebooted has its indirect table reset, so its
+                # block reads zeros; a real temperature is never 0 degC here
+                tel.torque_enabled[idx] = np.where(rec["temperature"] == 0, 0, 1)
+        else:
+            speed = p1_signed_to_int(rec["speed_p1"]).astype(np.float64)
+            tel.velocity_rad_s[idx] = velocity_units_to_rad_s(speed, m, direction=io.direction)
+            tel.load[idx] = io.direction * p1_signed_to_int(rec["load_p1"]) / 1023.0
+            tel.voltage_v[idx] = rec["voltage"] * 0.1
+            tel.temperature_c[idx] = rec["temperature"]
+            tel.hw_error[idx] = 0
+            tel.torque_enabled[idx] = rec["torque_enable"]
+        tel.ok[idx] = True
+
+    # ----- diagnosis -----------------------------------------------------------------
+    def unresponsive(self) -> list[int]:
+        """Ping every servo; the IDs that do not answer (after a failed group read)."""
+        out = []
+        for sid in self.ids:
+            _number, result, _ = self.bus.ph.ping(self.bus.port, sid)
+            if result != COMM_SUCCESS:
+                out.append(sid)
+        return out
+
+
+@contextlib.contextmanager
+def torque_disabled(bus: Bus, ids: Sequence[int]) -> Iterator[None]:
+    """Torque off for the block, restored to on afterwards (LeRobot's pattern)."""
+    bus.torque(ids, False)
+    try:
+        yield
+    finally:
+        bus.torque(ids, True)
+
+
+def wait_for_port(path: str, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not os.path.exists(path):
+        if time.monotonic() > deadline:
+            raise CommError(f"port {path} did not appear within {timeout_s} s")
+        time.sleep(0.01)
+
+
+__all__ = [
+    "Bus", "LatencyReport", "ServoInfo", "StreamBus", "Telemetry", "check_latency_timer",
+    "command_dtype", "error_text", "telemetry_dtype", "torque_disabled", "wait_for_port",
+]

@@ -1,0 +1,158 @@
+"""Faults the emulated bus plays, by servo and time (issue 6; pypot #27, dynamixel_motor #31).
+
+A :class:`FaultSpec` names a kind, a servo (or every servo), a window of *plant time*
+(seconds of emulated time: wall time since start in real-time mode, simulated time in
+lockstep mode) and the kind's parameter:
+
+| kind | effect while active | parameter |
+|---|---|---|
+| ``drop_reply`` | the servo's status packets are not sent | ``p`` probability |
+| ``corrupt_crc`` | the CRC (checksum) of its replies is wrong | ``p`` probability |
+| ``delay_reply`` | replies leave ``delay`` seconds late | ``delay`` (s) |
+| ``no_answer`` | the servo hears nothing and answers nothing | |
+| ``overload`` | Hardware Error Status Overload bit raised (latched until reboot) | |
+| ``overheat`` | Present Temperature forced to ``value`` (default limit + 1 degC) | ``value`` |
+| ``brownout`` | input voltage ``value`` (V); below the model's reset voltage the |
+|   | servo resets and is deaf until the window ends | ``value`` |
+| ``reboot`` | the servo reboots at ``at`` (RAM lost, torque off) | |
+
+Faults come from a TOML file (``[[fault]]`` tables with keys ``kind servo at for p delay
+value``) or from flags in a compact form: ``kind:servo=3,at=1.5,for=2,p=0.5``
+(:func:`parse_fault`). The streamer's documented reaction to each is in docs/hardware.md
+and ``tests/test_hw_faults.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Iterable
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+
+from aer_robot.errors import InputError, SourceLocation, did_you_mean
+
+
+class FaultKind(StrEnum):
+    DROP_REPLY = "drop_reply"
+    CORRUPT_CRC = "corrupt_crc"
+    DELAY_REPLY = "delay_reply"
+    NO_ANSWER = "no_answer"
+    OVERLOAD = "overload"
+    OVERHEAT = "overheat"
+    BROWNOUT = "brownout"
+    REBOOT = "reboot"
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """One fault: ``kind`` on ``servo_id`` (None: every servo) during
+    ``[at_s, at_s + for_s)`` of plant time."""
+
+    kind: FaultKind
+    servo_id: int | None = None
+    at_s: float = 0.0
+    for_s: float = math.inf
+    probability: float = 1.0
+    delay_s: float = 0.0
+    value: float | None = None
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.probability <= 1.0:
+            raise ValueError(f"fault {self.kind}: probability {self.probability} not in 0..1")
+        if self.at_s < 0 or self.for_s <= 0 or self.delay_s < 0:
+            raise ValueError(f"fault {self.kind}: at >= 0, for > 0, delay >= 0 required")
+        if self.kind is FaultKind.BROWNOUT and self.value is None:
+            raise ValueError("fault brownout needs value = the sagged voltage (V)")
+
+    def active(self, t_s: float) -> bool:
+        return self.at_s <= t_s < self.at_s + self.for_s
+
+    def applies_to(self, servo_id: int) -> bool:
+        return self.servo_id is None or self.servo_id == servo_id
+
+    def to_text(self) -> str:
+        parts = [f"at={self.at_s:g}"]
+        if self.servo_id is not None:
+            parts.insert(0, f"servo={self.servo_id}")
+        if math.isfinite(self.for_s):
+            parts.append(f"for={self.for_s:g}")
+        if self.probability != 1.0:
+            parts.append(f"p={self.probability:g}")
+        if self.delay_s:
+            parts.append(f"delay={self.delay_s:g}")
+        if self.value is not None:
+            parts.append(f"value={self.value:g}")
+        return f"{self.kind.value}:" + ",".join(parts)
+
+
+_KEYS = {"servo": "servo_id", "id": "servo_id", "at": "at_s", "for": "for_s",
+         "p": "probability", "probability": "probability", "delay": "delay_s",
+         "value": "value"}
+
+
+def _build(kind_text: str, fields: dict[str, object], where: SourceLocation) -> FaultSpec:
+    try:
+        kind = FaultKind(kind_text)
+    except ValueError:
+        raise InputError(where, f"fault kind {kind_text!r}",
+                         f"one of {[k.value for k in FaultKind]}",
+                         suggestion=did_you_mean(kind_text, [k.value for k in FaultKind])
+                         ) from None
+    kw: dict[str, object] = {}
+    for key, val in fields.items():
+        if key == "kind":
+            continue
+        if key not in _KEYS:
+            raise InputError(where, f"fault key {key!r}", f"one of {sorted(_KEYS)}",
+                             suggestion=did_you_mean(key, _KEYS))
+        try:
+            kw[_KEYS[key]] = int(str(val)) if _KEYS[key] == "servo_id" else float(str(val))
+        except ValueError:
+            raise InputError(where, f"{key} = {val!r}", "a number") from None
+    try:
+        return FaultSpec(kind=kind, **kw)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise InputError(where, str(exc), "a consistent fault") from None
+
+
+def parse_fault(text: str) -> FaultSpec:
+    """``kind:servo=3,at=1.5,for=2,p=0.5`` -> a :class:`FaultSpec`."""
+    kind, _, rest = text.strip().partition(":")
+    fields: dict[str, object] = {}
+    for part in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, val = part.partition("=")
+        if not eq:
+            raise InputError(SourceLocation("--fault"), repr(part), "key=value")
+        fields[key.strip()] = val.strip()
+    return _build(kind.strip(), fields, SourceLocation("--fault"))
+
+
+def load_faults(path: Path) -> list[FaultSpec]:
+    """``[[fault]]`` tables of a TOML file, or one compact fault per line of a text file."""
+    text = path.read_text(encoding="utf-8")
+    if path.suffix != ".toml":
+        return [parse_fault(line) for line in text.splitlines()
+                if line.strip() and not line.lstrip().startswith("#")]
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(SourceLocation(str(path)), str(exc), "valid TOML") from None
+    out = []
+    for k, entry in enumerate(data.get("fault", []), start=1):
+        if not isinstance(entry, dict) or "kind" not in entry:
+            raise InputError(SourceLocation(str(path)), f"fault #{k} without a kind",
+                             "[[fault]] kind = ...")
+        out.append(_build(str(entry["kind"]), entry, SourceLocation(str(path))))
+    return out
+
+
+def faults_from(specs: Iterable[str | FaultSpec], files: Iterable[Path] = ()) -> list[FaultSpec]:
+    out = [s if isinstance(s, FaultSpec) else parse_fault(s) for s in specs]
+    for f in files:
+        out += load_faults(Path(f))
+    return out
+
+
+__all__ = ["FaultKind", "FaultSpec", "faults_from", "load_faults", "parse_fault"]

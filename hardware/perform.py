@@ -1,0 +1,848 @@
+"""Performing a plan on the servos: the streamer (issue 5; thesis 7.5's control step on a bus).
+
+:func:`prepare` turns a BRep into registers for every control cycle of the performance at
+once, vectorised: ``BRep.sample`` at the control rate, joint angles clipped to the limits,
+gravity torque at every planned pose (``mj_rne`` of the robot's MuJoCo model), and
+:func:`hardware.mapping.map_to_registers` (equilibrium-point control, eqs 6.26-6.28 and 6.2.2).
+
+:class:`Performer` streams them on a fixed-rate loop (a monotonic clock with deadlines;
+jitter and lateness are logged; when more than a period late it skips rows to keep the
+plan's time). Around the plan:
+
+- **set-up** (:meth:`hardware.client.StreamBus.setup`) and a check that the bus matches the
+  robot config; the USB latency timer is reported;
+- **soft start**: from the present (measured) pose to the plan's pose at the start time
+  code, along a minimum-jerk path whose peak speed stays under ``soft_speed_rad_s``, at a
+  fraction of the plan's tension that ramps up to it over the last third;
+- **the plan** from ``start_s`` to ``end_s`` (a seek), repeated ``loops`` times;
+- **soft stop**: hold the last pose while the tension ramps down, then torque off.
+
+Every command is limited: set point inside the antagonistic set points thL..thH, step per
+cycle at most ``max_speed x period`` (catches seeks and loop wraps). Every cycle the telemetry
+is watched (:class:`Watch`): temperature against the limit (warn, hold, stop margins) and a
+predictive check (the first-order thermal model of the control table from the present current:
+pypot #132, the sensor reacts late), input voltage, sustained load, hardware error status,
+torque dropped (a reboot or shutdown), and missing telemetry (warn, then stop after
+``max_comm_failures`` cycles, naming the servos that no longer answer). ``hold`` freezes the
+plan's time; ``stop`` leaves through the soft stop. SIGINT/SIGTERM ask for a controlled stop.
+The bus watchdog is armed while streaming, and torque is switched off on every exception
+path (``finally``). Telemetry goes to an append-only log (:mod:`hardware.telemetry`).
+
+A plan must have a passing validation record of its rehearsal (``sim.validation_store``,
+keyed by the plan hash and the robot config hash) unless ``force``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Final, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.brep import BRep
+from hardware.client import StreamBus, Telemetry
+from hardware.control_table import (
+    HW_ELECTRICAL_SHOCK,
+    HW_ENCODER,
+    HW_INPUT_VOLTAGE,
+    HW_OVERHEATING,
+    HW_OVERLOAD,
+    Family,
+    Reg,
+)
+from hardware.errors import HardwareError, ValidationRequired
+from hardware.layout import servo_layout
+from hardware.mapping import JointDrive, RegisterPlan, drives_for, map_to_registers
+from hardware.robot import RobotHardware
+from hardware.telemetry import (
+    PHASE_HOLD,
+    PHASE_PLAN,
+    PHASE_SOFT_START,
+    PHASE_SOFT_STOP,
+    TelemetryWriter,
+)
+
+FloatArray = NDArray[np.float64]
+Out = Callable[[str], None]
+
+ACTIONS: Final = ("warn", "hold", "stop")
+
+
+# ---------------------------------------------------------------------------------------
+# Clocks
+# ---------------------------------------------------------------------------------------
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+    def sleep_until(self, t_s: float) -> None: ...
+
+
+class MonotonicClock:
+    """Wall time: ``time.monotonic``; sleeps coarse, then spins the last half millisecond."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, t_s: float) -> None:
+        while True:
+            left = t_s - time.monotonic()
+            if left <= 0:
+                return
+            if left > 0.0015:
+                time.sleep(left - 0.001)
+            elif left > 0.0002:
+                time.sleep(0)
+
+
+class SteppedClock:
+    """Virtual time that jumps to each deadline (lockstep with an emulated bus: the loop
+    runs as fast as the bus answers; lateness is then meaningless and reads 0)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t_s: float) -> None:
+        self.t = max(self.t, t_s)
+
+
+# ---------------------------------------------------------------------------------------
+# Preparation
+# ---------------------------------------------------------------------------------------
+
+@dataclass
+class Prepared:
+    """Everything the loop streams, per control cycle: arrays (n_t, n_joints)."""
+
+    hw: RobotHardware
+    rate_hz: float
+    times_s: FloatArray
+    plan_rad: FloatArray
+    tension: FloatArray
+    damping: FloatArray
+    external_torque_nm: FloatArray
+    registers: RegisterPlan
+    drives: list[JointDrive]
+    plan_hash: str
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.times_s.size)
+
+
+class GravityModel:
+    """Gravity torque on each joint at a pose, from the robot's MuJoCo model (``mj_rne`` at
+    qdot = 0; the base where the model's qpos0 has it). None of this for a robot without a
+    model: then zero."""
+
+    def __init__(self, hw: RobotHardware) -> None:
+        self.ok = False
+        try:
+            import mujoco
+
+            from sim.models import load_robot_model
+
+            rm = load_robot_model(hw.config_path)
+        except Exception:
+            return
+        self._mj = mujoco
+        self.model = rm.model
+        self.data = mujoco.MjData(rm.model)
+        self.qpos0 = np.array(rm.model.qpos0)
+        self.qadr = np.asarray(rm.qpos_adr)
+        self.dadr = np.asarray(rm.dof_adr)
+        self.mjcf_path = rm.mjcf_path
+        self.ok = True
+
+    def torque(self, q_rad: FloatArray) -> FloatArray:
+        """(n_t, n) joint angles -> (n_t, n) gravity torques (N.m, the external torque)."""
+        q = np.atleast_2d(q_rad)
+        if not self.ok:
+            return np.zeros_like(q)
+        mj, m, d = self._mj, self.model, self.data
+        out = np.empty(q.shape)
+        buf = np.empty(m.nv)
+        for k in range(q.shape[0]):
+            d.qpos[:] = self.qpos0
+            d.qpos[self.qadr] = q[k]
+            d.qvel[:] = 0.0
+            mj.mj_kinematics(m, d)
+            mj.mj_comPos(m, d)
+            mj.mj_rne(m, d, 0, buf)
+            out[k] = -buf[self.dadr]
+        return out
+
+
+def load_calibration(path: Path | None) -> dict[str, tuple[float, float]] | None:
+    if path is None:
+        return None
+    from hardware.calibrate import read_calibration
+
+    return read_calibration(path).scales()
+
+
+def prepare(brep: BRep, hw: RobotHardware, *, rate_hz: float | None = None,
+            calibration: dict[str, tuple[float, float]] | None = None, gravity: bool = True,
+            gravity_model: GravityModel | None = None) -> Prepared:
+    """Registers for the whole plan at the control rate (see the module docstring)."""
+    if brep.skeleton.dof_names != hw.skeleton.dof_names:
+        raise HardwareError(f"the plan is for robot {brep.skeleton.robot!r}, the bus for "
+                            f"{hw.robot!r}")
+    rate = float(rate_hz or hw.bus.control_rate_hz)
+    n_t = math.floor(brep.duration_s * rate + 1e-9) + 1
+    times = np.arange(n_t) / rate
+    s = brep.sample(times)
+    n = hw.n
+    value = np.array(s.value[:, :n])
+    sk = hw.skeleton
+    warnings: list[str] = []
+    clipped = (value < sk.lower_rad) | (value > sk.upper_rad)
+    if np.any(clipped):
+        bad = sorted({sk.dof_names[j] for j in np.nonzero(clipped)[1]})
+        warnings.append(f"planned angles outside the joint limits were clipped: {bad}")
+        value = np.clip(value, sk.lower_rad, sk.upper_rad)
+    speed = np.abs(np.diff(value, axis=0)) * rate if n_t > 1 else np.zeros((0, n))
+    limit = np.array([j.model.motor.no_load_speed_rad_s for j in hw.joints])
+    fast = np.any(speed > limit, axis=0)
+    if np.any(fast):
+        names = [hw.joints[j].name for j in np.nonzero(fast)[0]]
+        warnings.append(f"the plan moves faster than the servos' no-load speed: {names}")
+    g = gravity_model if gravity_model is not None else (GravityModel(hw) if gravity else None)
+    tau = g.torque(value) if g is not None else np.zeros_like(value)
+    layouts = [servo_layout(j.model) for j in hw.joints]
+    drives = drives_for([j.model for j in hw.joints], layouts, hw.direction, hw.zero_offset_rad,
+                        calibration=calibration, names=[j.name for j in hw.joints])
+    regs = map_to_registers(value, s.tension, s.damping, drives, sk.theta_low_rad,
+                            sk.theta_high_rad, external_torque_nm=tau)
+    return Prepared(hw=hw, rate_hz=rate, times_s=times, plan_rad=value,
+                    tension=np.array(s.tension), damping=np.array(s.damping),
+                    external_torque_nm=tau, registers=regs, drives=drives,
+                    plan_hash=brep.plan_hash(), warnings=warnings)
+
+
+def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,
+                     directory: Path | None = None) -> str:
+    """Refuse a plan without a passing validation record (unless ``force``); returns a line
+    saying what was found."""
+    from sim.validation_store import find_verdict, robot_config_hash
+
+    g = GravityModel(hw)
+    if not g.ok:
+        if force:
+            return "no MuJoCo model for this robot: no validation possible (--force given)"
+        raise ValidationRequired(f"robot {hw.robot} has no MuJoCo model, so no plan can be "
+                                 "validated for it; use --force to perform anyway")
+    rh = robot_config_hash(hw.config_path, g.mjcf_path)
+    record = find_verdict(brep.plan_hash(), rh, directory=directory)
+    if record is not None and record.get("validated"):
+        return f"validation record found: plan {brep.plan_hash()[:12]} passed on this robot"
+    what = "no validation record" if record is None else "the validation record failed"
+    if force:
+        return f"{what} for this plan on this robot configuration (--force given)"
+    raise ValidationRequired(
+        f"{what} for plan {brep.plan_hash()[:12]} on robot {hw.robot} (config hash "
+        f"{rh[:12]}): rehearse it first (aer rehearse PLAN --robot {hw.robot}) or use --force")
+
+
+# ---------------------------------------------------------------------------------------
+# Watching the telemetry
+# ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Finding:
+    kind: str
+    action: str
+    servo_ids: tuple[int, ...]
+    message: str
+
+
+@dataclass
+class WatchLimits:
+    """Margins below each servo's Temperature Limit (degC) and other thresholds."""
+
+    warn_margin_c: float = 10.0
+    hold_margin_c: float = 5.0
+    stop_margin_c: float = 2.0
+    predict_horizon_s: float = 60.0
+    voltage_warn_margin_v: float = 0.3
+    load_warn_fraction: float = 0.95
+    load_warn_s: float = 1.0
+    max_comm_failures: int = 10
+    hold_timeout_s: float = 10.0
+    actions: dict[str, str] = field(default_factory=dict)  # kind -> action override
+
+
+HW_BITS: Final = {HW_INPUT_VOLTAGE: "input voltage", HW_OVERHEATING: "overheating",
+                  HW_ENCODER: "motor encoder", HW_ELECTRICAL_SHOCK: "electrical shock",
+                  HW_OVERLOAD: "overload"}
+
+
+class Watch:
+    """The per-cycle checks of the module docstring; :meth:`check` returns findings."""
+
+    def __init__(self, hw: RobotHardware, stream: StreamBus, limits: WatchLimits, rate_hz: float,
+                 temperature_limit_c: Sequence[float], voltage_limits_v: Sequence[tuple[float,
+                                                                                      float]]
+                 ) -> None:
+        self.hw = hw
+        self.stream = stream
+        self.limits = limits
+        self.period = 1.0 / rate_hz
+        self.temp_limit = np.asarray(temperature_limit_c, dtype=np.float64)
+        self.vmin = np.array([v[0] for v in voltage_limits_v])
+        self.vmax = np.array([v[1] for v in voltage_limits_v])
+        models = [j.model for j in hw.joints]
+        self.r_th = np.array([m.thermal.thermal_resistance_k_per_w for m in models])
+        self.tau_th = np.array([m.thermal.time_constant_s for m in models])
+        self.ambient = np.array([m.thermal.ambient_c for m in models])
+        self.resistance = np.array([m.motor.resistance_ohm for m in models])
+        self.stall_i = np.array([m.motor.stall_current_a for m in models])
+        self.has_current = np.array([m.current_unit_a is not None and m.family is Family.X
+                                     for m in models])
+        self.ids = np.array(hw.ids)
+        self.comm_failures = 0
+        self.load_s = np.zeros(hw.n)
+        self.warned: set[tuple[str, int]] = set()
+        self.last: Telemetry | None = None
+
+    def diagnose(self, finding: Finding) -> Finding:
+        """Name the servos that no longer answer a ping in a ``comm_lost`` finding."""
+        dead = self.stream.unresponsive()
+        return Finding(finding.kind, finding.action, tuple(dead),
+                       finding.message.rsplit(";", 1)[0]
+                       + f"; servos not answering a ping: {dead or 'none'}")
+
+    def _act(self, kind: str, default: str) -> str:
+        return self.limits.actions.get(kind, default)
+
+    def check(self, tel: Telemetry, *, diagnose: bool = True) -> list[Finding]:
+        """The findings of one cycle's telemetry; ``diagnose=False`` leaves the ping of a
+        lost bus to the caller (:meth:`diagnose`: it must not run while a read is in
+        flight)."""
+        lim = self.limits
+        out: list[Finding] = []
+        ok = tel.ok
+        if not np.all(ok):
+            self.comm_failures += 1
+            missing = tuple(int(i) for i in self.ids[~ok])
+            if self.comm_failures >= lim.max_comm_failures:
+                dead = self.stream.unresponsive() if diagnose else []
+                out.append(Finding("comm_lost", self._act("comm_lost", "stop"), tuple(dead),
+                                   f"telemetry missing for {self.comm_failures} cycles; "
+                                   f"servos not answering a ping: {dead or 'none'}"))
+            else:
+                out.append(Finding("telemetry_missing", self._act("telemetry_missing", "warn"),
+                                   missing, f"no telemetry this cycle from {len(missing)} "
+                                   f"servo(s) (SDK result {tel.result}); keeping the last"))
+        else:
+            self.comm_failures = 0
+        if not np.any(ok):
+            return out
+        err = np.where(ok, tel.hw_error, 0)
+        if np.any(err > 0):
+            bad = np.nonzero(err > 0)[0]
+            words = {int(self.ids[j]): [n for b, n in HW_BITS.items() if int(err[j]) & b]
+                     for j in bad}
+            out.append(Finding("hardware_error", self._act("hardware_error", "stop"),
+                               tuple(int(self.ids[j]) for j in bad),
+                               f"hardware error status: {words}"))
+        off = ok & (tel.torque_enabled == 0)
+        if np.any(off):
+            out.append(Finding("torque_lost", self._act("torque_lost", "stop"),
+                               tuple(int(i) for i in self.ids[off]),
+                               "torque switched off by the servo (reboot, brown-out or "
+                               "shutdown)"))
+        temp = np.where(ok, tel.temperature_c, np.nan)
+        for margin, kind, act in ((lim.stop_margin_c, "overheat_stop", "stop"),
+                                  (lim.hold_margin_c, "overheat_hold", "hold"),
+                                  (lim.warn_margin_c, "overheat_warn", "warn")):
+            hot = temp >= self.temp_limit - margin
+            if np.any(hot):
+                out.append(Finding(kind, self._act(kind, act),
+                                   tuple(int(i) for i in self.ids[hot]),
+                                   f"temperature {np.nanmax(temp[hot]):.0f} degC within "
+                                   f"{margin:g} degC of the limit"))
+                break
+        # predictive: the thermal model from the present current (pypot #132)
+        amps = np.where(self.has_current, np.abs(tel.load), np.abs(tel.load) * self.stall_i)
+        t_ss = self.ambient + amps ** 2 * self.resistance * self.r_th
+        pred = t_ss + (temp - t_ss) * np.exp(-lim.predict_horizon_s / self.tau_th)
+        risky = ok & (pred >= self.temp_limit) & (temp < self.temp_limit - lim.warn_margin_c)
+        if np.any(risky):
+            j = int(np.nonzero(risky)[0][0])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                frac = (self.temp_limit[j] - t_ss[j]) / (temp[j] - t_ss[j])
+                eta = -self.tau_th[j] * math.log(frac) if 0 < frac < 1 else float("nan")
+            out.append(Finding("overheat_predicted", self._act("overheat_predicted", "warn"),
+                               tuple(int(i) for i in self.ids[risky]),
+                               f"at the present current, servo {int(self.ids[j])} reaches "
+                               f"its temperature limit in about {eta:.0f} s"))
+        volts = np.where(ok, tel.voltage_v, np.nan)
+        low = volts < self.vmin
+        if np.any(low):
+            out.append(Finding("undervoltage", self._act("undervoltage", "stop"),
+                               tuple(int(i) for i in self.ids[low]),
+                               f"input voltage {np.nanmin(volts[low]):.1f} V below the limit"))
+        elif np.any(volts < self.vmin + lim.voltage_warn_margin_v):
+            sel = volts < self.vmin + lim.voltage_warn_margin_v
+            out.append(Finding("voltage_low", self._act("voltage_low", "warn"),
+                               tuple(int(i) for i in self.ids[sel]),
+                               f"input voltage {np.nanmin(volts[sel]):.1f} V near the limit"))
+        frac = np.where(self.has_current, np.abs(tel.load) / self.stall_i, np.abs(tel.load))
+        heavy = ok & (frac >= lim.load_warn_fraction)
+        self.load_s = np.where(heavy, self.load_s + self.period, 0.0)
+        if np.any(self.load_s >= lim.load_warn_s):
+            sel = self.load_s >= lim.load_warn_s
+            out.append(Finding("overload_risk", self._act("overload_risk", "warn"),
+                               tuple(int(i) for i in self.ids[sel]),
+                               f"load at the limit for {lim.load_warn_s:g} s"))
+        self.last = tel
+        return out
+
+
+# ---------------------------------------------------------------------------------------
+# The loop
+# ---------------------------------------------------------------------------------------
+
+def fill_commands(arrays: Sequence[NDArray[Any]], groups: Sequence[Any],
+                  members: Sequence[NDArray[np.intp]], pulses: NDArray[np.int64],
+                  regs: RegisterPlan, k: int) -> None:
+    """Write row ``k`` of ``regs`` (goal ``pulses`` per joint) into the per-group sync-write
+    arrays (:meth:`hardware.client.StreamBus.command_arrays`)."""
+    for a, mem, g in zip(arrays, members, groups, strict=True):
+        names = a.dtype.names or ()
+        a["goal_position"] = pulses[mem]
+        if g.layout.model.family is Family.AX:
+            slope = regs.p_gain[k, mem]
+            a["cw_slope"] = slope
+            a["ccw_slope"] = slope
+            a["cw_margin"] = regs.margin[k, mem]
+            a["ccw_margin"] = regs.margin[k, mem]
+            a["torque_limit"] = regs.effort[k, mem]
+            a["moving_speed"] = 0
+            continue
+        a["p_gain"] = regs.p_gain[k, mem]
+        a["d_gain"] = regs.d_gain[k, mem]
+        if "effort" in names:
+            a["effort"] = regs.effort[k, mem]
+        if "torque_limit" in names:
+            a["torque_limit"] = regs.effort[k, mem]
+            a["i_gain"] = 0
+            a["moving_speed"] = 0
+
+
+@dataclass
+class PerformOptions:
+    start_s: float = 0.0
+    end_s: float | None = None
+    loops: int = 1
+    soft_start_s: float = 2.0
+    soft_stop_s: float = 1.0
+    soft_tension_fraction: float = 0.3
+    soft_speed_rad_s: float = 0.6
+    max_speed_factor: float = 1.5
+    watchdog_s: float = 0.1
+    keep_torque: bool = False
+    limits: WatchLimits = field(default_factory=WatchLimits)
+    setup: bool = True
+
+
+@dataclass
+class PerformResult:
+    cycles: int
+    plan_cycles: int
+    missed_deadlines: int
+    stopped: str | None
+    findings: list[Finding]
+    late_s: FloatArray
+    cpu_s: FloatArray
+    changes: list[str]
+
+    @property
+    def ok(self) -> bool:
+        return self.stopped is None
+
+
+class Performer:
+    """Streams a :class:`Prepared` performance on a :class:`StreamBus` (see the module doc)."""
+
+    def __init__(self, prepared: Prepared, stream: StreamBus, *,
+                 options: PerformOptions | None = None, clock: Clock | None = None,
+                 writer: TelemetryWriter | None = None, out: Out = print) -> None:
+        self.p = prepared
+        self.stream = stream
+        self.opt = options or PerformOptions()
+        self.clock: Clock = clock or MonotonicClock()
+        self.writer = writer
+        self.out = out
+        hw = prepared.hw
+        self.hw = hw
+        self.n = hw.n
+        self.period = 1.0 / prepared.rate_hz
+        self.models = [j.model for j in hw.joints]
+        self.center = np.array([float(m.center_pulse) for m in self.models])
+        self.rpp = np.array([m.rad_per_pulse for m in self.models])
+        self.dir = hw.direction
+        self.zero = hw.zero_offset_rad
+        self.lo = hw.skeleton.theta_low_rad
+        self.hi = hw.skeleton.theta_high_rad
+        self.max_step = np.array([m.motor.no_load_speed_rad_s for m in self.models]) \
+            * self.opt.max_speed_factor * self.period
+        self.arrays = stream.command_arrays()
+        self._members = [np.array(g.members) for g in stream.groups]
+        self._stop_reason: str | None = None
+        self._stop_requested = False
+        self.findings: list[Finding] = []
+        self.last_cmd = np.zeros(self.n)
+        self.last_meas = np.zeros(self.n)
+        self.cycle = 0
+        self.late: list[float] = []
+        self.cpu: list[float] = []
+        self.missed = 0
+        self.row = np.zeros(1, dtype=writer.dtype) if writer is not None else None
+        self._printed: set[tuple[str, tuple[int, ...]]] = set()
+        self._pending: tuple[Any, ...] | None = None
+        self.torque_on = False
+
+    # ----- control -------------------------------------------------------------------
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Ask for a controlled stop (signal handlers call this)."""
+        self._stop_requested = True
+        if self._stop_reason is None:
+            self._stop_reason = reason
+
+    # ----- one cycle -----------------------------------------------------------------
+    def _fill(self, sp_rad: FloatArray, regs: RegisterPlan, k: int) -> None:
+        pulses = np.rint(self.center + (self.dir * sp_rad + self.zero) / self.rpp).astype(
+            np.int64)
+        fill_commands(self.arrays, self.stream.groups, self._members, pulses, regs, k)
+
+    def _step(self, sp_rad: FloatArray, plan_rad: FloatArray, regs: RegisterPlan, k: int,
+              phase: int, plan_t: float, deadline: float) -> list[Finding]:
+        """One cycle: commands out, the first read request out, then - while those bytes
+        and the replies are on the wire - the previous cycle's checks and log record, then
+        the telemetry in. Returns the findings of the previous cycle's telemetry (the
+        streamer reacts one cycle later than it could, and gains the host's time back)."""
+        self.clock.sleep_until(deadline)
+        t0 = time.perf_counter()
+        now = self.clock.now()
+        late = max(0.0, now - deadline)
+        sp = np.clip(sp_rad, self.lo, self.hi)
+        sp = np.clip(sp, self.last_cmd - self.max_step, self.last_cmd + self.max_step)
+        self._fill(sp, regs, k)
+        self.stream.send(self.arrays)
+        self.last_cmd = sp
+        self.stream.begin_read()
+        findings = self._finish_pending(diagnose=False)
+        tel = self.stream.finish_read()
+        lost = [self.watch.diagnose(f) for f in findings if f.kind == "comm_lost"]
+        if lost:
+            findings = [f for f in findings if f.kind != "comm_lost"] + lost
+            self.findings = [f for f in self.findings if f.kind != "comm_lost"] + lost
+            if ("comm_lost", lost[0].servo_ids) not in self._printed:
+                self._printed.add(("comm_lost", lost[0].servo_ids))
+                self.out(f"{lost[0].action}: comm_lost: {lost[0].message}")
+                if self.writer is not None:
+                    self.writer.event("comm_lost", action=lost[0].action,
+                                      servo_ids=list(lost[0].servo_ids),
+                                      message=lost[0].message, cycle=self.cycle)
+        cpu = time.perf_counter() - t0
+        self.late.append(late)
+        self.cpu.append(cpu)
+        self._pending = (tel, sp, plan_rad, regs.stiffness_nm_per_rad[k], regs.clamps[k],
+                         phase, plan_t, now, late, cpu)
+        return findings
+
+    def _finish_pending(self, *, diagnose: bool = True) -> list[Finding]:
+        """Watch and log the last cycle's telemetry (see :meth:`_step`)."""
+        if self._pending is None:
+            return []
+        tel, sp, plan_rad, stiffness, clamps, phase, plan_t, now, late, cpu = self._pending
+        self._pending = None
+        findings = self.watch.check(tel, diagnose=diagnose)
+        meas = np.where(tel.ok, tel.position_rad, self.last_meas)
+        self.last_meas = meas
+        if self.writer is not None and self.row is not None:
+            r = self.row
+            r["t_s"] = now - self._t_start
+            r["plan_t_s"] = plan_t
+            r["cycle"] = self.cycle
+            r["phase"] = phase
+            r["late_s"] = late
+            r["cpu_s"] = cpu
+            r["plan_rad"] = plan_rad
+            r["cmd_rad"] = sp
+            r["meas_rad"] = meas
+            r["meas_rad_s"] = np.nan_to_num(tel.velocity_rad_s)
+            r["load"] = np.nan_to_num(tel.load)
+            r["voltage_v"] = np.nan_to_num(tel.voltage_v)
+            r["temperature_c"] = np.nan_to_num(tel.temperature_c)
+            r["stiffness"] = stiffness
+            r["hw_error"] = np.clip(tel.hw_error, 0, 255)
+            r["clamps"] = clamps
+            r["ok"] = tel.ok
+            self.writer.write(r)
+        self.cycle += 1
+        for f in findings:
+            if f.kind == "comm_lost" and not diagnose:
+                continue  # reported by _report once the ping diagnosis is done
+            key = (f.kind, f.servo_ids)
+            if key not in self._printed:
+                self._printed.add(key)
+                self.out(f"{f.action}: {f.kind}: {f.message}")
+                if self.writer is not None:
+                    self.writer.event(f.kind, action=f.action, servo_ids=list(f.servo_ids),
+                                      message=f.message, cycle=self.cycle, plan_t_s=plan_t)
+        self.findings += findings
+        return findings
+
+    # ----- phases --------------------------------------------------------------------
+    def _ramp_plan(self, q_from: FloatArray, q_to: FloatArray, t_from: FloatArray,
+                   t_to: FloatArray, duration_s: float, damping: FloatArray,
+                   tension_up: bool) -> tuple[FloatArray, RegisterPlan]:
+        """Rows of a minimum-jerk move from ``q_from`` to ``q_to`` while the tension goes
+        from ``t_from`` to ``t_to`` (ramped in the last or first third)."""
+        n_s = max(round(duration_s / self.period), 1)
+        s = (np.arange(1, n_s + 1) / n_s)[:, None]
+        mj = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+        q = q_from + (q_to - q_from) * mj
+        w = np.clip((s - 2 / 3) * 3, 0, 1) if tension_up else np.clip(s * 3, 0, 1)
+        w = w * w * (3 - 2 * w)
+        tens = t_from + (t_to - t_from) * w
+        damp = damping * np.where(t_to > 0, tens / np.maximum(t_to, 1e-9), 1.0)
+        if self._gravity is None:
+            g = np.zeros_like(q)
+        elif np.array_equal(q_from, q_to):
+            # a hold (the soft stop): one pose, one inverse-dynamics call; this runs while
+            # the bus watchdog is armed, so it must be quick
+            g = np.broadcast_to(self._gravity.torque(q_from[None, :])[0], q.shape)
+        else:
+            g = self._gravity.torque(q)
+        regs = map_to_registers(q, tens, damp, self.p.drives, self.lo, self.hi,
+                                external_torque_nm=g)
+        return q, regs
+
+    def run(self) -> PerformResult:
+        """Set up, soft start, plan, soft stop; torque off on every exception path."""
+        st = self.stream
+        p = self.p
+        changes: list[str] = []
+        stopped: str | None = None
+        plan_cycles = 0
+        self._gravity: GravityModel | None = GravityModel(self.hw)
+        temp_limits, vlims = self._limits_from_servos()
+        self.watch = Watch(self.hw, st, self.opt.limits, p.rate_hz, temp_limits, vlims)
+        try:
+            if self.opt.setup:
+                st.check_servos()
+                limits = [(float(a), float(b)) for a, b in zip(self.lo, self.hi, strict=True)]
+                changes = st.setup(position_limits_rad=limits)
+                for c in changes:
+                    self.out(f"setup: {c}")
+            report = st.bus.check_latency()
+            self.out(report.advice())
+            for w in p.warnings:
+                self.out(f"warning: {w}")
+            tel = st.read()
+            if not np.all(tel.ok):
+                raise HardwareError("cannot read the present pose of every servo before "
+                                    "starting")
+            q0 = tel.position_rad.copy()
+            self.last_cmd = q0.copy()
+            self.last_meas = q0.copy()
+            i0 = round(self.opt.start_s * p.rate_hz)
+            i_end = p.n_steps - 1 if self.opt.end_s is None else round(
+                min(self.opt.end_s, p.times_s[-1]) * p.rate_hz)
+            if not 0 <= i0 <= i_end:
+                raise HardwareError(f"start {self.opt.start_s} s is outside the plan "
+                                    f"(0..{p.times_s[i_end]:.2f} s)")
+            # soft start: present pose -> plan pose at i0, low tension up to the plan's
+            t_plan0 = p.tension[i0]
+            t_soft = self.opt.soft_tension_fraction * t_plan0
+            dq = float(np.max(np.abs(p.plan_rad[i0] - q0)))
+            dur = max(self.opt.soft_start_s, 1.875 * dq / max(self.opt.soft_speed_rad_s, 1e-3))
+            q_ss, regs_ss = self._ramp_plan(q0, p.plan_rad[i0], t_soft, t_plan0, dur,
+                                            p.damping[i0], tension_up=True)
+            self._fill(q0, regs_ss, 0)  # goals = where it is, before torque on
+            st.send(self.arrays)
+            st.torque(True)
+            self.torque_on = True
+            st.arm_watchdog(self.opt.watchdog_s)
+            self._t_start = self.clock.now()
+            t = self._t_start
+            for k in range(q_ss.shape[0]):
+                t += self.period
+                findings = self._step(regs_ss.setpoint_rad[k], q_ss[k], regs_ss, k,
+                                      PHASE_SOFT_START, p.times_s[i0], t)
+                stopped = self._stop_if_needed(findings)
+                if stopped:
+                    break
+            hold_since: float | None = None
+            loop_i = 0
+            k = i0
+            while stopped is None and loop_i < self.opt.loops:
+                t += self.period
+                now = self.clock.now()
+                if now > t + self.period:  # late by more than a period: keep plan time
+                    skip = int((now - t) / self.period)
+                    self.missed += skip
+                    t += skip * self.period
+                    k += skip
+                if k > i_end:
+                    loop_i += 1
+                    k = i0 + (k - i_end - 1)
+                    if loop_i >= self.opt.loops:
+                        break
+                phase = PHASE_PLAN if hold_since is None else PHASE_HOLD
+                findings = self._step(p.registers.setpoint_rad[k], p.plan_rad[k], p.registers,
+                                      k, phase, float(p.times_s[k]), t)
+                plan_cycles += 1
+                stopped = self._stop_if_needed(findings)
+                if stopped:
+                    break
+                holding = any(f.action == "hold" for f in findings)
+                if holding and hold_since is None:
+                    hold_since = self.clock.now()
+                    self.out("hold: the plan's time is frozen until the condition clears")
+                elif not holding and hold_since is not None:
+                    hold_since = None
+                    self.out("hold released: resuming the plan")
+                if hold_since is not None:
+                    if self.clock.now() - hold_since > self.opt.limits.hold_timeout_s:
+                        stopped = "hold timed out"
+                        break
+                    continue  # the plan's time does not advance while holding
+                k += 1
+            self._soft_stop(t)
+            self._finish_pending()
+            if not self.opt.keep_torque or stopped is not None:
+                st.disarm_watchdog()
+                failed = st.bus.torque_off_best_effort(st.ids)
+                self.torque_on = False
+                if failed:
+                    self.out(f"error: torque off not confirmed by IDs {failed}")
+        finally:
+            if self.torque_on and (not self.opt.keep_torque or stopped is not None
+                                   or self._stop_reason is not None):
+                failed = st.bus.torque_off_best_effort(st.ids)
+                with_watchdog = [m for m in self.models if m.family is Family.X]
+                if with_watchdog:
+                    st.disarm_watchdog()
+                self.torque_on = False
+                if failed:
+                    self.out(f"error: torque off failed for IDs {failed}")
+            if self._pending is not None:
+                self._finish_pending()
+            if self.writer is not None:
+                self.writer.flush()
+        stopped = stopped or (self._stop_reason if self._stop_requested else None)
+        return PerformResult(cycles=self.cycle, plan_cycles=plan_cycles,
+                             missed_deadlines=self.missed, stopped=stopped,
+                             findings=self.findings, late_s=np.array(self.late),
+                             cpu_s=np.array(self.cpu), changes=changes)
+
+    def _stop_if_needed(self, findings: Sequence[Finding] = ()) -> str | None:
+        for f in findings:
+            if f.action == "stop":
+                self._stop_reason = f"{f.kind}: {f.message}"
+                return self._stop_reason
+        if self._stop_requested:
+            return self._stop_reason or "stop requested"
+        return None
+
+    def _soft_stop(self, t: float) -> None:
+        q = self.last_cmd.copy()
+        tens = self.p.tension[min(max(self.cycle - 1, 0), self.p.n_steps - 1)]
+        q_rows, regs = self._ramp_plan(q, q, tens, self.opt.soft_tension_fraction * tens,
+                                       self.opt.soft_stop_s, self.p.damping[0],
+                                       tension_up=False)
+        for k in range(q_rows.shape[0]):
+            t += self.period
+            self._step(regs.setpoint_rad[k], q_rows[k], regs, k, PHASE_SOFT_STOP,
+                       float("nan"), t)
+
+    def _limits_from_servos(self) -> tuple[list[float], list[tuple[float, float]]]:
+        """Temperature and voltage limits as the servos hold them (their EEPROM)."""
+        temps, volts = [], []
+        for sid, m in zip(self.stream.ids, self.models, strict=True):
+            try:
+                temps.append(float(self.stream.bus.read(sid, Reg.TEMPERATURE_LIMIT)))
+                volts.append((0.1 * self.stream.bus.read(sid, Reg.MIN_VOLTAGE_LIMIT),
+                              0.1 * self.stream.bus.read(sid, Reg.MAX_VOLTAGE_LIMIT)))
+            except HardwareError:
+                temps.append(float(m[Reg.TEMPERATURE_LIMIT].default or 70))
+                volts.append((0.1 * (m[Reg.MIN_VOLTAGE_LIMIT].default or 0),
+                              0.1 * (m[Reg.MAX_VOLTAGE_LIMIT].default or 255)))
+        return temps, volts
+
+
+def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = None,
+            rate_hz: float | None = None, options: PerformOptions | None = None,
+            clock: Clock | None = None, telemetry: Path | None = None, force: bool = False,
+            calibration: Path | None = None, out: Out = print,
+            on_performer: Callable[[Performer], None] | None = None,
+            validation_dir: Path | None = None) -> PerformResult:
+    """Check the validation record, prepare, connect and perform (see the module doc)."""
+    from hardware.client import Bus
+
+    out(check_validation(brep, hw, force=force, directory=validation_dir))
+    prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))
+    bus = Bus(port, protocol=hw.bus.protocol, baud_bps=baud_bps or hw.bus.baud_bps).open()
+    writer = None
+    try:
+        stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
+                           zero_offset_rad=hw.zero_offset_rad)
+        if telemetry is not None:
+            writer = TelemetryWriter(telemetry, robot=hw.robot, joints=hw.skeleton.dof_names,
+                                     ids=hw.ids, rate_hz=prepared.rate_hz,
+                                     plan_hash=prepared.plan_hash)
+        performer = Performer(prepared, stream, options=options, clock=clock, writer=writer,
+                              out=out)
+        if on_performer is not None:
+            on_performer(performer)
+        result = performer.run()
+    finally:
+        if writer is not None:
+            writer.close()
+        bus.close()
+    return result
+
+
+def summarize(result: PerformResult, rate_hz: float) -> dict[str, Any]:
+    late = result.late_s
+    return {"cycles": result.cycles, "plan_cycles": result.plan_cycles,
+            "missed_deadlines": result.missed_deadlines, "stopped": result.stopped,
+            "rate_hz": rate_hz,
+            "late_ms_p99": float(np.percentile(late, 99) * 1e3) if late.size else 0.0,
+            "cpu_ms_mean": float(np.mean(result.cpu_s) * 1e3) if result.cpu_s.size else 0.0,
+            "findings": sorted({f.kind for f in result.findings})}
+
+
+__all__ = [
+    "Clock",
+    "Finding",
+    "GravityModel",
+    "MonotonicClock",
+    "PerformOptions",
+    "PerformResult",
+    "Performer",
+    "Prepared",
+    "SteppedClock",
+    "Watch",
+    "WatchLimits",
+    "check_validation",
+    "fill_commands",
+    "load_calibration",
+    "perform",
+    "prepare",
+    "summarize",
+]

@@ -1,0 +1,209 @@
+"""Servo-mode rehearsal: the plan through the servo firmware model on MuJoCo (thesis 7.5, 7.7).
+
+``sim`` rehearses a plan with ideal antagonistic actuators. This rehearsal drives the same
+MuJoCo robot through what a real performance sends: the registers of
+:func:`hardware.perform.prepare` (equilibrium-point control mapped to Goal Position,
+P/D gains and an effort limit), delivered as the Sync Write packets the streamer sends, to
+the emulated servos of :mod:`hardware.emulator` (their control tables, position PID, PWM
+and current limits, DC-motor torque-speed curve, thermal model, hardware errors), stepped
+in lockstep with the plan. No pseudo-terminal and no SDK: the packets go straight into the
+emulator. What it shows that the ideal rehearsal cannot: register resolution and clamps,
+torque and speed saturation, heating, and the firmware's own dynamics.
+
+``aer rehearse --mode servo`` exposes :func:`rehearse_servo`; its :meth:`ServoRehearsal.report`
+is a validation report (``mode = "servo"``) that ``sim.validation_store.record_verdict``
+can keep next to the dynamic one.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.brep import BRep
+from hardware import protocol as P
+from hardware.client import command_dtype
+from hardware.control_table import Family, Reg
+from hardware.emulator import Emulator, servos_from_robot
+from hardware.layout import plan_groups
+from hardware.mapping import clamp_text
+from hardware.perform import fill_commands, load_calibration, prepare
+from hardware.robot import load_robot_hardware
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ServoRehearsal:
+    """Time series at the control rate: arrays (n_t, n_joints); angles rad, torques N.m,
+    currents A, temperatures degC. ``hw_error`` is the Hardware Error Status bits."""
+
+    robot: str
+    dof_names: tuple[str, ...]
+    rate_hz: float
+    t_s: FloatArray
+    q_plan_rad: FloatArray
+    q_rad: FloatArray
+    setpoint_rad: FloatArray
+    stiffness_nm_per_rad: FloatArray
+    torque_nm: FloatArray
+    current_a: FloatArray
+    temperature_c: FloatArray
+    hw_error: NDArray[np.int64]
+    clamps: NDArray[np.uint8]
+    stall_torque_nm: FloatArray
+    plan_hash: str
+    robot_hash: str
+    wall_time_s: float
+    warnings: tuple[str, ...] = ()
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def tracking_rms_rad(self) -> FloatArray:
+        return np.asarray(np.sqrt(np.mean((self.q_rad - self.q_plan_rad) ** 2, axis=0)))
+
+    @property
+    def saturation_fraction(self) -> FloatArray:
+        """Per joint, the fraction of cycles at >= 97 % of stall torque."""
+        return np.asarray(np.mean(np.abs(self.torque_nm) >= 0.97 * self.stall_torque_nm,
+                                  axis=0))
+
+    def report(self, *, max_rms_rad: float = 0.1, max_saturation: float = 0.05
+               ) -> dict[str, Any]:
+        """A validation report: fails on hardware errors, tracking RMS above
+        ``max_rms_rad`` or saturation above ``max_saturation`` on any joint."""
+        rms = self.tracking_rms_rad
+        sat = self.saturation_fraction
+        problems = []
+        errs = np.bitwise_or.reduce(self.hw_error, axis=0)
+        for j, name in enumerate(self.dof_names):
+            if errs[j]:
+                problems.append(f"{name}: hardware error status {int(errs[j]):#04x}")
+            if rms[j] > max_rms_rad:
+                problems.append(f"{name}: tracking RMS {rms[j]:.3f} rad > {max_rms_rad}")
+            if sat[j] > max_saturation:
+                problems.append(f"{name}: torque saturated {100 * sat[j]:.0f} % of the time")
+        clamped = np.bitwise_or.reduce(self.clamps, axis=0)
+        return {
+            "mode": "servo", "robot": self.robot, "plan_hash": self.plan_hash,
+            "robot_hash": self.robot_hash, "validated": not problems, "problems": problems,
+            "tracking_rms_rad": {n: float(v) for n, v in zip(self.dof_names, rms, strict=True)},
+            "max_temperature_c": float(np.max(self.temperature_c)),
+            "clamps": {n: clamp_text(int(c)) for n, c in zip(self.dof_names, clamped,
+                                                             strict=True) if c},
+            "warnings": list(self.warnings), "wall_time_s": self.wall_time_s,
+        }
+
+
+def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
+                   rate_hz: float | None = None, calibration: Path | None = None,
+                   plant_base: str = "stand", settle_s: float = 0.3,
+                   end_s: float | None = None) -> ServoRehearsal:
+    """Rehearse ``brep`` on ``robot`` through the servo firmware model (see the module doc).
+
+    Args:
+        brep: the plan (its skeleton must be the robot's).
+        robot: a shipped robot name or a robot TOML path (it needs a MuJoCo model).
+        rate_hz: control rate (default: the robot config's).
+        calibration: a calibration file of ``aer calibrate`` (stiffness scales).
+        plant_base: ``"stand"`` (a floating base welded where it stands) or ``"floor"``.
+        settle_s: time at the first pose before the plan starts.
+        end_s: stop the rehearsal here (default: the plan's end).
+    """
+    wall0 = time.perf_counter()
+    hw = load_robot_hardware(robot)
+    prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))
+    rate = prepared.rate_hz
+    cfgs, _proto, _baud = servos_from_robot(robot)
+    emu = Emulator(cfgs, plant="mujoco", robot=robot, lockstep_step_s=1.0 / rate,
+                   plant_base=plant_base)
+    models = [j.model for j in hw.joints]
+    groups = plan_groups(models, hw.ids, firmware={s.servo_id: s.firmware_version
+                                                  for s in emu.servos})
+    # set-up as the streamer does it, written straight into the servos
+    for g in groups:
+        for k, lay in zip(g.members, g.layouts, strict=True):
+            s = emu.servos[k]
+            m = s.model
+            if m.family is Family.X:
+                s.write(m[Reg.OPERATING_MODE].address, bytes([lay.mode]))
+                for slot, block in ((lay.command_slot, lay.command),
+                                    (lay.telemetry_slot, lay.telemetry)):
+                    a = m[f"indirect_address_{slot}"].address
+                    s.write(a, b"".join(t.to_bytes(2, "little") for t in block.targets(m)))
+    emu.plant.set_angles(prepared.plan_rad[0])
+    emu._sync_shaft()
+    for s in emu.servos:
+        s.write(s.model[Reg.TORQUE_ENABLE].address, b"\x01")
+    arrays: list[NDArray[Any]] = []
+    for g in groups:
+        arr = np.zeros(len(g.ids), dtype=command_dtype(g.layout))
+        arr["id"] = g.ids
+        arrays.append(arr)
+    members = [np.array(g.members) for g in groups]
+    center = np.array([float(m.center_pulse) for m in models])
+    rpp = np.array([m.rad_per_pulse for m in models])
+    regs = prepared.registers
+    lo, hi = hw.skeleton.theta_low_rad, hw.skeleton.theta_high_rad
+
+    def send(k: int) -> None:
+        sp = np.clip(regs.setpoint_rad[k], lo, hi)
+        pulses = np.rint(center + (hw.direction * sp + hw.zero_offset_rad) / rpp).astype(np.int64)
+        fill_commands(arrays, groups, members, pulses, regs, k)
+        for g, a in zip(groups, arrays, strict=True):
+            lay = g.layout
+            params = bytes([lay.command_address & 0xFF, lay.command_address >> 8,
+                            lay.command.size, 0]) + a.tobytes()
+            emu.handle_bytes(P.encode_p2(P.BROADCAST_ID, P.SYNC_WRITE, params), 0.0)
+        # an (empty) Sync Read closes the cycle, as the streamer's reads do
+        emu.handle_bytes(P.encode_instruction(2, P.BROADCAST_ID, P.SYNC_READ,
+                                              bytes([0, 0, 0, 0])), 0.0)
+        emu.outbox.clear()
+
+    n_settle = round(settle_s * rate)
+    for _ in range(n_settle):
+        send(0)
+    n_t = prepared.n_steps if end_s is None else min(prepared.n_steps,
+                                                      round(end_s * rate) + 1)
+    n = hw.n
+    q = np.empty((n_t, n))
+    tau = np.empty((n_t, n))
+    cur = np.empty((n_t, n))
+    temp = np.empty((n_t, n))
+    err = np.empty((n_t, n), dtype=np.int64)
+    b = emu.bank
+    for k in range(n_t):
+        send(k)
+        q[k] = emu.plant.angles_rad()[emu.joint_of]
+        tau[k] = b.torque_nm * emu.direction
+        cur[k] = b.current_a
+        temp[k] = b.present_temperature()
+        err[k] = b.hw_error
+    from sim.validation_store import robot_config_hash
+
+    mp = emu.plant
+    rh = robot_config_hash(hw.config_path, mp.robot.mjcf_path) if hasattr(mp, "robot") else ""
+    return ServoRehearsal(
+        robot=hw.robot, dof_names=hw.skeleton.dof_names, rate_hz=rate,
+        t_s=prepared.times_s[:n_t], q_plan_rad=prepared.plan_rad[:n_t], q_rad=q,
+        setpoint_rad=regs.setpoint_rad[:n_t], stiffness_nm_per_rad=regs.stiffness_nm_per_rad[:n_t],
+        torque_nm=tau, current_a=cur, temperature_c=temp, hw_error=err,
+        clamps=regs.clamps[:n_t],
+        stall_torque_nm=np.array([m.motor.stall_torque_nm for m in models]),
+        plan_hash=prepared.plan_hash, robot_hash=rh,
+        wall_time_s=time.perf_counter() - wall0, warnings=tuple(prepared.warnings))
+
+
+def series_names() -> Sequence[str]:
+    """The time-series fields of a :class:`ServoRehearsal` (for CSV export)."""
+    return ("q_plan_rad", "q_rad", "setpoint_rad", "stiffness_nm_per_rad", "torque_nm",
+            "current_a", "temperature_c")
+
+
+__all__ = ["ServoRehearsal", "rehearse_servo", "series_names"]

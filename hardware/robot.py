@@ -1,0 +1,146 @@
+"""The hardware half of a robot config: servo IDs, models, mounting and bus settings.
+
+``configs/robots/NAME.toml`` is the one source of truth for a robot (docs/formats.md "Robot
+configs"). The planning core reads its skeleton; this module reads, per ``[[joint]]``,
+``servo_id``, ``servo_model``, ``direction`` (+1/-1) and ``zero_offset_rad`` (the servo's
+angle from its centre pulse when the joint is at zero, :mod:`hardware.units`), and the
+``[bus]`` table (``protocol``, ``baud_bps``, ``return_delay_us``, ``control_rate_hz``).
+Errors carry the file, line and column (``InputError``), as the rest of the project's
+loaders do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.errors import InputError, SourceLocation
+from aer_robot.skeleton import Skeleton, find_robot_config, load_skeleton, load_toml, locate
+from hardware.control_table import ServoModel, servo_model
+from hardware.errors import ControlTableError
+
+
+@dataclass(frozen=True)
+class JointServo:
+    """One joint's servo: ``index`` is the joint's DOF index in the skeleton."""
+
+    index: int
+    name: str
+    servo_id: int
+    model: ServoModel
+    direction: int
+    zero_offset_rad: float
+    lower_rad: float
+    upper_rad: float
+    rest_rad: float
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    protocol: int = 2
+    baud_bps: int = 1_000_000
+    return_delay_us: float = 0.0
+    control_rate_hz: float = 100.0
+
+
+@dataclass(frozen=True)
+class RobotHardware:
+    """The servos of a robot in skeleton DOF order, and its bus settings."""
+
+    robot: str
+    config_path: Path
+    skeleton: Skeleton
+    joints: tuple[JointServo, ...]
+    bus: BusSettings
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        return tuple(j.servo_id for j in self.joints)
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+    def by_id(self, servo_id: int) -> JointServo:
+        for j in self.joints:
+            if j.servo_id == servo_id:
+                return j
+        raise ControlTableError(f"robot {self.robot} has no servo with ID {servo_id}")
+
+    def by_name(self, name: str) -> JointServo:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise ControlTableError(self.skeleton.unknown_track_message(name))
+
+    @property
+    def direction(self) -> NDArray[np.float64]:
+        return np.array([float(j.direction) for j in self.joints])
+
+    @property
+    def zero_offset_rad(self) -> NDArray[np.float64]:
+        return np.array([j.zero_offset_rad for j in self.joints])
+
+
+def load_robot_hardware(robot: str | Path) -> RobotHardware:
+    """Read a robot config's servos and bus (a shipped robot name or a TOML path)."""
+    path = find_robot_config(str(robot))
+    data, text = load_toml(path)
+    skeleton = load_skeleton(str(path))
+    src = str(path)
+
+    def fail(needle: str, found: str, expected: str, start: int = 1) -> InputError:
+        line, col = locate(text, needle, start)
+        return InputError(SourceLocation(src, line, col), found, expected)
+
+    bus_raw = data.get("bus", {})
+    if not isinstance(bus_raw, dict):
+        raise fail("[bus]", "a bus entry that is not a table", "[bus] protocol = 2 ...")
+    protocol = bus_raw.get("protocol", 2)
+    if protocol not in (1, 2):
+        raise fail("protocol", f"protocol = {protocol!r}", "1 or 2")
+    bus = BusSettings(protocol=int(protocol), baud_bps=int(bus_raw.get("baud_bps", 1_000_000)),
+                      return_delay_us=float(bus_raw.get("return_delay_us", 0.0)),
+                      control_rate_hz=float(bus_raw.get("control_rate_hz", 100.0)))
+    if bus.control_rate_hz <= 0 or bus.baud_bps <= 0:
+        raise fail("[bus]", f"baud {bus.baud_bps}, rate {bus.control_rate_hz}",
+                   "positive baud_bps and control_rate_hz")
+    joints: list[JointServo] = []
+    seen: dict[int, str] = {}
+    by_name = {j.get("name"): j for j in data.get("joint", [])}
+    for k, dof in enumerate(skeleton.dofs):
+        j = by_name[dof.name]
+        anchor, _ = locate(text, f'"{dof.name}"')
+        sid = j.get("servo_id")
+        if not isinstance(sid, int) or not 0 <= sid <= (252 if bus.protocol == 2 else 253):
+            raise fail("servo_id", f"servo_id = {sid!r} for joint {dof.name!r}",
+                       "an integer servo ID (0-252 on Protocol 2)", anchor)
+        if sid in seen:
+            raise fail("servo_id", f"servo_id {sid} on {dof.name!r} and {seen[sid]!r}",
+                       "one ID per servo", anchor)
+        seen[sid] = dof.name
+        try:
+            model = servo_model(str(j.get("servo_model", "")))
+        except ControlTableError as exc:
+            raise fail("servo_model", str(exc), "a known servo model", anchor) from None
+        if model.protocol != bus.protocol:
+            raise fail("servo_model", f"{model.name} (Protocol {model.protocol}) on a "
+                       f"Protocol {bus.protocol} bus", "servos of the bus's protocol", anchor)
+        direction = j.get("direction", 1)
+        if direction not in (1, -1):
+            raise fail("direction", f"direction = {direction!r}", "1 or -1", anchor)
+        zero = j.get("zero_offset_rad", 0.0)
+        if not isinstance(zero, (int, float)):
+            raise fail("zero_offset_rad", repr(zero), "an angle in radians", anchor)
+        joints.append(JointServo(index=k, name=dof.name, servo_id=sid, model=model,
+                                 direction=int(direction), zero_offset_rad=float(zero),
+                                 lower_rad=dof.lower_rad, upper_rad=dof.upper_rad,
+                                 rest_rad=dof.rest_rad))
+    return RobotHardware(robot=skeleton.robot, config_path=path, skeleton=skeleton,
+                         joints=tuple(joints), bus=bus)
+
+
+__all__ = ["BusSettings", "JointServo", "RobotHardware", "load_robot_hardware"]

@@ -1,0 +1,569 @@
+"""One emulated servo's control table and instruction semantics (ROBOTIS e-Manual).
+
+An :class:`EmulatedServo` owns its model's whole control table as bytes (EEPROM and RAM
+with their factory defaults, :mod:`hardware.control_table`), its registered instruction
+and its boot state, and shares the dynamic state with the other servos of the bus through
+a :class:`~hardware.firmware.FirmwareBank`. The bus (:mod:`hardware.emulator`) routes
+packets; this module decides what a servo does with each instruction and which error it
+answers, as the e-Manual describes:
+
+- Read: any range inside the table (reserved bytes read 0); beyond it, Access Error.
+- Write / Reg Write: every byte must belong to a register (else Access Error; Protocol 1
+  firmware skips reserved bytes), writable
+  (read-only: Access Error), EEPROM only with Torque Enable = 0 (Access Error); a
+  multi-byte register must be written whole (Data Length Error, Protocol 2); a value outside
+  the register's range is a Data Range Error, outside the limit registers a Data Limit
+  Error (Goal Position vs Min/Max Position Limit in position mode; Protocol 1: the Angle
+  Limit bit); after a bus-watchdog trip the goal registers answer Data Range Error until 0
+  is written to Bus Watchdog. Nothing of a failed write is applied.
+- Indirect Data bytes write and read their Indirect Address targets (RAM 64-661 on X430,
+  64-227 on X330; Indirect 29-56 only on Protocol 2).
+- Reg Write stores the write and sets Registered Instruction; Action applies it
+  (Instruction Error when none is registered).
+- Factory Reset (0xFF all, 0x01 all but ID, 0x02 all but ID and baud), Reboot (RAM to
+  defaults, hardware errors cleared, torque off), Clear (0x01 + ``44 58 4C 22``: multi-turn
+  reset, Result Fail while moving).
+- Turning torque on makes the servo hold where it is (Goal Position := Present Position)
+  unless the same write sets Goal Position; changing the Operating Mode restores the gains
+  and profiles of the table (reference/dynamixel.md).
+- Status error byte: Protocol 2 error number plus the Alert bit (0x80) while Hardware Error
+  Status is non-zero; Protocol 1 error bits plus the alarm bits (voltage, overheating,
+  overload) on every status packet.
+
+EEPROM persists across reboots (:attr:`EmulatedServo.eeprom`, saved by the emulator's
+``--state`` file); RAM does not.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Final
+
+from hardware import protocol as P
+from hardware.control_table import (
+    HW_INPUT_VOLTAGE,
+    HW_OVERHEATING,
+    HW_OVERLOAD,
+    MODE_POSITION,
+    P1_ANGLE_LIMIT,
+    P1_CHECKSUM,
+    P1_INSTRUCTION,
+    P1_RANGE,
+    Area,
+    Family,
+    Reg,
+    Register,
+    ServoModel,
+)
+from hardware.firmware import PWM_FULL, FirmwareBank, Snapshot
+
+_GOALS: Final = frozenset({Reg.GOAL_PWM, Reg.GOAL_CURRENT, Reg.GOAL_VELOCITY,
+                           Reg.GOAL_POSITION})
+#: registers a streamed command block writes; writing only these has no side effects
+_STREAMED: Final = frozenset({
+    Reg.GOAL_PWM, Reg.GOAL_CURRENT, Reg.GOAL_VELOCITY, Reg.GOAL_POSITION,
+    Reg.POSITION_P_GAIN, Reg.POSITION_I_GAIN, Reg.POSITION_D_GAIN, Reg.P_GAIN, Reg.I_GAIN,
+    Reg.D_GAIN, Reg.MOVING_SPEED, Reg.CW_COMPLIANCE_MARGIN, Reg.CCW_COMPLIANCE_MARGIN,
+    Reg.CW_COMPLIANCE_SLOPE, Reg.CCW_COMPLIANCE_SLOPE, Reg.LED})
+_RESET_ON_MODE: Final = (Reg.VELOCITY_I_GAIN, Reg.VELOCITY_P_GAIN, Reg.POSITION_D_GAIN,
+                         Reg.POSITION_I_GAIN, Reg.POSITION_P_GAIN, Reg.FEEDFORWARD_1ST_GAIN,
+                         Reg.FEEDFORWARD_2ND_GAIN, Reg.PROFILE_ACCELERATION,
+                         Reg.PROFILE_VELOCITY)
+CLEAR_MAGIC: Final = b"\x44\x58\x4c\x22"
+
+
+class Fault(IntEnum):
+    """What went wrong with an instruction, independent of the protocol's encoding."""
+
+    OK = 0
+    RESULT_FAIL = 1
+    INSTRUCTION = 2
+    CRC = 3
+    RANGE = 4
+    LENGTH = 5
+    LIMIT = 6
+    ACCESS = 7
+    ANGLE_LIMIT = 8
+
+
+_P1_BITS: Final = {
+    Fault.OK: 0, Fault.RESULT_FAIL: P1_RANGE, Fault.INSTRUCTION: P1_INSTRUCTION,
+    Fault.CRC: P1_CHECKSUM, Fault.RANGE: P1_RANGE, Fault.LENGTH: P1_RANGE,
+    Fault.LIMIT: P1_RANGE, Fault.ACCESS: P1_RANGE, Fault.ANGLE_LIMIT: P1_ANGLE_LIMIT,
+}
+
+
+@dataclass(frozen=True)
+class _WritePlan:
+    """Static validation of a write: a fault, or the targets, the data bytes kept, and per
+    register its (data index, byte offset) pairs."""
+
+    fault: Fault
+    targets: tuple[int, ...] = ()
+    keep: tuple[int, ...] = ()
+    regs: tuple[tuple[Register, tuple[tuple[int, int], ...]], ...] = ()
+    eeprom: bool = False
+    names: frozenset[str] = frozenset()
+
+
+def factory_image(model: ServoModel) -> bytearray:
+    """The control table with every register at its factory default (None -> 0)."""
+    mem = bytearray(model.table_size)
+    for r in model.registers:
+        if r.default is not None:
+            mem[r.address:r.end] = r.encode(r.default)
+    return mem
+
+
+class EmulatedServo:
+    """One servo on the emulated bus; ``index`` is its row in ``bank``."""
+
+    def __init__(self, model: ServoModel, bank: FirmwareBank, index: int, *,
+                 servo_id: int = 1, firmware_version: int | None = None,
+                 baud_value: int | None = None, return_delay_units: int | None = None,
+                 eeprom: bytes | None = None) -> None:
+        self.model = model
+        self.bank = bank
+        self.index = index
+        self.firmware_version = model.firmware_version if firmware_version is None \
+            else firmware_version
+        self.protocol = model.protocol
+        if eeprom is not None:
+            if len(eeprom) != model.eeprom_end:
+                raise ValueError(f"EEPROM image of {len(eeprom)} bytes for {model.name}")
+            self.eeprom = bytearray(eeprom)
+        else:
+            self.eeprom = factory_image(model)[:model.eeprom_end]
+            self._set_eeprom(Reg.ID, servo_id)
+            if baud_value is not None:
+                self._set_eeprom(Reg.BAUD_RATE, baud_value)
+            if return_delay_units is not None:
+                self._set_eeprom(Reg.RETURN_DELAY_TIME, return_delay_units)
+        self.mem = bytearray(model.table_size)
+        self._read_cache: dict[tuple[int, int], tuple[tuple[int, ...], frozenset[str], bool]] = {}
+        self._write_cache: dict[tuple[int, int], _WritePlan] = {}
+        self._bounds: dict[str, int] = {}
+        self.on_identity_change: Callable[[], None] | None = None
+        self.registered: tuple[int, bytes] | None = None
+        self.busy_until_s = 0.0  # rebooting: deaf until then (bus time)
+        self.power_on()
+
+    # ----- identity and bus settings -------------------------------------------------
+    def _set_eeprom(self, name: str, value: int) -> None:
+        r = self.model[name]
+        self.eeprom[r.address:r.end] = r.encode(value)
+
+    def get(self, name: str) -> int:
+        r = self.model[name]
+        return r.decode(self.mem, r.address)
+
+    def set_raw(self, name: str, value: int) -> None:
+        """Write a register bypassing the checks (the firmware's own writes)."""
+        r = self.model[name]
+        self.mem[r.address:r.end] = r.encode(value)
+        self._bounds.pop(r.name, None)
+        if r.area is Area.EEPROM:
+            self.eeprom[r.address:r.end] = self.mem[r.address:r.end]
+
+    @property
+    def servo_id(self) -> int:
+        return self.mem[self.model[Reg.ID].address]
+
+    @property
+    def baud_bps(self) -> int:
+        return self.model.baud_bps(self.get(Reg.BAUD_RATE))
+
+    @property
+    def return_delay_s(self) -> float:
+        return 2e-6 * self.get(Reg.RETURN_DELAY_TIME)
+
+    @property
+    def status_return_level(self) -> int:
+        return self.get(Reg.STATUS_RETURN_LEVEL)
+
+    @property
+    def torque_enabled(self) -> bool:
+        return self.get(Reg.TORQUE_ENABLE) == 1
+
+    # ----- power ---------------------------------------------------------------------
+    def power_on(self) -> None:
+        """Boot: EEPROM from its image, RAM to defaults, firmware state reset."""
+        m = self.model
+        self.mem[:] = factory_image(m)
+        self.mem[:m.eeprom_end] = self.eeprom
+        fw = m.register(Reg.FIRMWARE_VERSION)
+        self.mem[fw.address] = self.firmware_version & 0xFF
+        self.registered = None
+        self._read_cache.clear()
+        self._write_cache.clear()
+        self._bounds.clear()
+        if self.on_identity_change is not None:
+            self.on_identity_change()
+        b, i = self.bank, self.index
+        b.boot(i)
+        pos = round(b.present_position_pulses()[i])
+        if m.family is Family.X:
+            self.set_raw(Reg.GOAL_POSITION, pos)
+            self.set_raw(Reg.GOAL_PWM, self.get(Reg.PWM_LIMIT))
+            if m.has(Reg.GOAL_CURRENT):
+                self.set_raw(Reg.GOAL_CURRENT, self.get(Reg.CURRENT_LIMIT))
+        else:
+            lo, hi = m.position_register_range
+            self.set_raw(Reg.GOAL_POSITION, min(max(pos, lo), hi))
+            self.set_raw(Reg.TORQUE_LIMIT, self.get(Reg.MAX_TORQUE))
+        b.refresh(i, self.mem)
+        self.sync_present()
+
+    def reboot(self, now_s: float, boot_time_s: float = 0.1) -> None:
+        self.power_on()
+        self.busy_until_s = now_s + boot_time_s
+
+    def factory_reset(self, option: int, now_s: float) -> Fault:
+        if self.protocol == 2 and option not in (0xFF, 0x01, 0x02):
+            return Fault.RANGE
+        keep_id = self.servo_id
+        keep_baud = self.get(Reg.BAUD_RATE)
+        self.eeprom = factory_image(self.model)[:self.model.eeprom_end]
+        if self.protocol == 2 and option in (0x01, 0x02):
+            self._set_eeprom(Reg.ID, keep_id)
+        if self.protocol == 2 and option == 0x02:
+            self._set_eeprom(Reg.BAUD_RATE, keep_baud)
+        self.reboot(now_s)
+        return Fault.OK
+
+    # ----- present values ------------------------------------------------------------
+    def sync_present(self, needed: frozenset[str] | None = None) -> None:
+        """Copy the bank's present state into the read-only registers (only ``needed``
+        ones, by name, when given)."""
+        snap = self.bank.snapshot()
+        i, m = self.index, self.model
+        for name, fn in _present_writers(m):
+            if needed is None or name in needed:
+                r = m.by_name[name]
+                self.mem[r.address:r.end] = r.encode(fn(snap, i, self))
+
+    # ----- instructions --------------------------------------------------------------
+    def ping_params(self) -> bytes:
+        """Protocol 2 ping reply: model number L, H and firmware version."""
+        n = self.model.model_number
+        return bytes([n & 0xFF, n >> 8, self.firmware_version & 0xFF])
+
+    def read(self, address: int, length: int) -> tuple[Fault, bytes]:
+        key = (address, length)
+        plan = self._read_cache.get(key)
+        if plan is None:
+            if length < 0 or address < 0 or address + length > self.model.table_size:
+                return Fault.ACCESS, b""
+            targets = self._targets(address, length)
+            if isinstance(targets, Fault):
+                return targets, b""
+            owner = self.model.owner
+            present = _present_names(self.model)
+            names = frozenset(r.name for t in targets if (r := owner[t]) is not None
+                              and r.name in present)
+            direct = targets == list(range(address, address + length))
+            plan = (tuple(targets), names, direct)
+            self._read_cache[key] = plan
+        targets_t, names, direct = plan
+        if names:
+            self.sync_present(names)
+        if direct:
+            return Fault.OK, bytes(self.mem[address:address + length])
+        mem = self.mem
+        return Fault.OK, bytes(mem[t] for t in targets_t)
+
+    def _targets(self, address: int, length: int) -> list[int] | Fault:
+        """Per byte of ``address..+length`` the control-table byte it reaches (indirect
+        data resolved to its target)."""
+        m = self.model
+        out = []
+        for a in range(address, address + length):
+            bank = m.indirect_bank_of(a) if m.indirect else None
+            if bank is None:
+                out.append(a)
+                continue
+            if bank.protocol2_only and self.protocol != 2:
+                return Fault.ACCESS
+            slot = a - bank.data_start
+            ia = bank.address_start + 2 * slot
+            target = self.mem[ia] | (self.mem[ia + 1] << 8)
+            if not bank.target_lo <= target <= bank.target_hi or target >= m.table_size:
+                return Fault.ACCESS
+            out.append(target)
+        return out
+
+    def _write_plan(self, address: int, length: int) -> _WritePlan:
+        """The static part of validating a write of ``length`` bytes at ``address``
+        (cached: the streamer writes the same block every cycle)."""
+        m = self.model
+        if address < 0 or address + length > m.table_size or length <= 0:
+            return _WritePlan(Fault.ACCESS if length > 0 else Fault.LENGTH)
+        targets = self._targets(address, length)
+        if isinstance(targets, Fault):
+            return _WritePlan(targets)
+        owner = m.owner
+        keep: list[int] = []
+        by_reg: dict[str, list[tuple[int, int]]] = {}
+        regs: dict[str, Register] = {}
+        eeprom = False
+        for k, a in enumerate(targets):
+            r = owner[a]
+            if r is None and self.protocol == 1:
+                continue  # Protocol 1 firmware ignores reserved bytes in a write
+            if r is None or not r.writable:
+                return _WritePlan(Fault.ACCESS)
+            keep.append(k)
+            eeprom |= r.area is Area.EEPROM
+            regs[r.name] = r
+            by_reg.setdefault(r.name, []).append((k, a - r.address))
+        for name, r in regs.items():
+            if len(by_reg[name]) != r.size and self.protocol == 2:
+                return _WritePlan(Fault.LENGTH)
+        return _WritePlan(Fault.OK, tuple(targets), tuple(keep),
+                          tuple((regs[n], tuple(v)) for n, v in by_reg.items()), eeprom,
+                          frozenset(regs))
+
+    def check_write(self, address: int, data: bytes) -> tuple[Fault, dict[int, int]]:
+        """Validate a write; returns the fault and, when OK, the bytes to commit by
+        control-table address."""
+        m = self.model
+        key = (address, len(data))
+        plan = self._write_cache.get(key)
+        if plan is None:
+            plan = self._write_cache[key] = self._write_plan(address, len(data))
+        if plan.fault is not Fault.OK:
+            return plan.fault, {}
+        if plan.eeprom:
+            if m.family is Family.X and self.torque_enabled:
+                return Fault.ACCESS, {}
+            if m.family is not Family.X and self.get(Reg.LOCK) == 1:
+                return Fault.ACCESS, {}
+        staged = {plan.targets[k]: data[k] for k in plan.keep}
+        b, i = self.bank, self.index
+        mem = self.mem
+        for r, parts in plan.regs:
+            raw = bytearray(mem[r.address:r.end])
+            for k, off in parts:
+                raw[off] = data[k]
+            value = r.decode(raw)
+            name = r.name
+            if name in _GOALS and b.watchdog_tripped[i]:
+                return Fault.RANGE, {}
+            if name == Reg.OPERATING_MODE and value not in m.operating_modes:
+                return Fault.RANGE, {}
+            if name == Reg.BUS_WATCHDOG and value < 0:
+                return Fault.RANGE, {}
+            if not r.check_static(value):
+                return Fault.RANGE, {}
+            if r.limit_lo is not None or r.limit_hi is not None:
+                fault = self._check_limit(r, value, staged)
+                if fault is not Fault.OK:
+                    return fault, {}
+        return Fault.OK, staged
+
+    def _value_after(self, name: str, staged: dict[int, int]) -> int:
+        r = self.model.by_name[name]
+        if not any(a in staged for a in range(r.address, r.end)):
+            # limit registers change rarely (the slow commit path clears this cache)
+            got = self._bounds.get(name)
+            if got is None:
+                got = self._bounds[name] = r.decode(self.mem, r.address)
+            return got
+        raw = bytearray(self.mem[r.address:r.end])
+        for k, a in enumerate(range(r.address, r.end)):
+            if a in staged:
+                raw[k] = staged[a]
+        return r.decode(raw)
+
+    def _check_limit(self, r: Register, value: int, staged: dict[int, int]) -> Fault:
+        if r.limit_lo is None and r.limit_hi is None:
+            return Fault.OK
+        m = self.model
+        if r.name == Reg.GOAL_POSITION:
+            if m.family is Family.X:
+                if self._value_after(Reg.OPERATING_MODE, staged) != MODE_POSITION:
+                    return Fault.OK  # multi-turn / other modes: the static range only
+            else:
+                cw = self._value_after(Reg.CW_ANGLE_LIMIT, staged)
+                ccw = self._value_after(Reg.CCW_ANGLE_LIMIT, staged)
+                if cw == 0 and ccw == 0:
+                    return Fault.OK  # wheel mode
+                return Fault.OK if cw <= value <= ccw else Fault.ANGLE_LIMIT
+
+        def bound(spec: str | None) -> int | None:
+            if spec is None:
+                return None
+            neg = spec.startswith("-")
+            name = spec.lstrip("-")
+            if not m.has(name):
+                return None
+            v = self._value_after(name, staged)
+            return -v if neg else v
+
+        lo, hi = bound(r.limit_lo), bound(r.limit_hi)
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            return Fault.LIMIT
+        return Fault.OK
+
+    def commit(self, staged: dict[int, int], names: frozenset[str] | None = None) -> None:
+        """Apply a checked write and its side effects (``names``: the registers it
+        touches, when the caller knows them)."""
+        m, b, i = self.model, self.bank, self.index
+        if names is None:
+            owner = m.owner
+            names = frozenset(r.name for a in staged if (r := owner[a]) is not None)
+        mem = self.mem
+        if names <= _STREAMED:
+            # the per-cycle command block: goals and gains, no side effects to check
+            for a, v in staged.items():
+                mem[a] = v
+            b.refresh(i, mem, names)
+            return
+        self._bounds.clear()
+        te = m[Reg.TORQUE_ENABLE].address
+        was_on = self.mem[te] == 1
+        old_mode = self.get(Reg.OPERATING_MODE) if m.has(Reg.OPERATING_MODE) else None
+        for a, v in staged.items():
+            self.mem[a] = v
+            if a < m.eeprom_end:
+                self.eeprom[a] = v
+        if any(n.startswith("indirect_address") for n in names):
+            self._read_cache.clear()
+            self._write_cache.clear()
+        if (Reg.ID in names or Reg.BAUD_RATE in names) and self.on_identity_change is not None:
+            self.on_identity_change()
+        if Reg.OPERATING_MODE in names and self.get(Reg.OPERATING_MODE) != old_mode:
+            for name in _RESET_ON_MODE:
+                reg = m[name]
+                if reg.default is not None:
+                    self.mem[reg.address:reg.end] = reg.encode(reg.default)
+        if self.mem[te] == 1 and b.shutdown[i]:
+            self.mem[te] = 0  # a shut-down servo keeps its torque off until a reboot
+        if self.mem[te] == 1 and not was_on and Reg.GOAL_POSITION not in names:
+            pos = round(float(b.present_position_pulses()[i]))
+            if m.family is not Family.X:
+                lo, hi = m.position_register_range
+                pos = min(max(pos, lo), hi)
+            self.set_raw(Reg.GOAL_POSITION, pos)
+        if Reg.BUS_WATCHDOG in names and self.get(Reg.BUS_WATCHDOG) == 0:
+            b.watchdog_tripped[i] = False
+        b.refresh(i, self.mem, names)
+
+    def write(self, address: int, data: bytes) -> Fault:
+        fault, staged = self.check_write(address, data)
+        if fault is Fault.OK:
+            plan = self._write_cache.get((address, len(data)))
+            self.commit(staged, plan.names if plan is not None else None)
+        return fault
+
+    def reg_write(self, address: int, data: bytes) -> Fault:
+        fault, _ = self.check_write(address, data)
+        if fault is Fault.OK:
+            self.registered = (address, bytes(data))
+        return fault
+
+    def action(self) -> Fault:
+        if self.registered is None:
+            return Fault.INSTRUCTION
+        address, data = self.registered
+        self.registered = None
+        return self.write(address, data)
+
+    def clear(self, params: bytes) -> Fault:
+        if len(params) != 5 or params[0] != 0x01 or params[1:] != CLEAR_MAGIC:
+            return Fault.RANGE if params[:1] != b"\x01" else Fault.LENGTH
+        b, i = self.bank, self.index
+        if abs(float(b.present_velocity_units()[i])) > 1.0:
+            return Fault.RESULT_FAIL
+        pos = float(b.present_position_pulses()[i])
+        b.turn_offset[i] += math.floor(pos / 4096.0) * 4096.0
+        b.refresh(i, self.mem)
+        return Fault.OK
+
+    # ----- status --------------------------------------------------------------------
+    def status_error(self, fault: Fault) -> int:
+        """The error byte of this servo's status packet for ``fault``."""
+        hw = int(self.bank.hw_error[self.index])
+        if self.protocol == 2:
+            num = P.ERR_DATA_LIMIT if fault is Fault.ANGLE_LIMIT else int(fault)
+            return num | (P.ERR_ALERT if hw else 0)
+        alarms = hw & (HW_INPUT_VOLTAGE | HW_OVERHEATING | HW_OVERLOAD)
+        return _P1_BITS[fault] | alarms
+
+
+_Writer = Callable[[Snapshot, int, "EmulatedServo"], int]
+
+
+def _p1_signed(value: float) -> int:
+    mag = min(round(abs(value)), 1023)
+    return mag | (0x400 if value < 0 else 0)
+
+
+_WRITERS: dict[str, tuple[tuple[str, _Writer], ...]] = {}
+_NAMES: dict[str, frozenset[str]] = {}
+
+
+def _present_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
+    """Per model, the firmware-maintained registers and how to compute each from a
+    :class:`~hardware.firmware.Snapshot` (cached by model name)."""
+    got = _WRITERS.get(m.name)
+    if got is None:
+        got = _WRITERS[m.name] = _build_writers(m)
+    return got
+
+
+def _present_names(m: ServoModel) -> frozenset[str]:
+    got = _NAMES.get(m.name)
+    if got is None:
+        got = _NAMES[m.name] = frozenset(name for name, _ in _present_writers(m))
+    return got
+
+
+def _build_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
+    w: list[tuple[str, _Writer]] = []
+    if m.family is Family.X:
+        w += [
+            (Reg.PRESENT_POSITION, lambda s, i, _: int(s.position[i])),
+            (Reg.PRESENT_VELOCITY, lambda s, i, _: int(s.velocity[i])),
+            (Reg.PRESENT_PWM, lambda s, i, _: int(s.pwm[i])),
+            (Reg.PRESENT_INPUT_VOLTAGE, lambda s, i, _: int(s.voltage[i])),
+            (Reg.PRESENT_TEMPERATURE, lambda s, i, _: int(s.temperature[i])),
+            (Reg.HARDWARE_ERROR_STATUS, lambda s, i, _: int(s.hw_error[i]) & 0xFF),
+            (Reg.REALTIME_TICK, lambda s, i, _: s.tick_ms),
+            (Reg.MOVING, lambda s, i, _: int(s.moving[i])),
+            (Reg.MOVING_STATUS, lambda s, i, _: int(s.in_position[i]) | 2 * int(s.moving[i])),
+            (Reg.POSITION_TRAJECTORY, lambda s, i, _: int(s.traj_pos[i])),
+            (Reg.VELOCITY_TRAJECTORY, lambda s, i, _: int(s.traj_vel[i])),
+            (Reg.REGISTERED_INSTRUCTION, lambda s, i, sv: 1 if sv.registered else 0),
+            (Reg.BUS_WATCHDOG, lambda s, i, sv: -1 if s.watchdog_tripped[i]
+             else sv.get(Reg.BUS_WATCHDOG)),
+            (Reg.TORQUE_ENABLE, lambda s, i, sv: 0 if s.torque_off[i]
+             else sv.get(Reg.TORQUE_ENABLE)),
+        ]
+        if m.has(Reg.PRESENT_CURRENT):
+            unit = m.current_unit_a or 1.0
+            w.append((Reg.PRESENT_CURRENT, lambda s, i, _: round(s.current_a[i] / unit)))
+        else:
+            stall = m.motor.stall_current_a
+            w.append((Reg.PRESENT_LOAD, lambda s, i, _: max(-1000, min(1000, round(
+                s.current_a[i] / stall * 1000)))))
+    else:
+        lo, hi = m.position_register_range
+        w += [
+            (Reg.PRESENT_POSITION, lambda s, i, _: min(max(int(s.position[i]), lo), hi)),
+            (Reg.PRESENT_SPEED, lambda s, i, _: _p1_signed(float(s.velocity[i]))),
+            (Reg.PRESENT_LOAD, lambda s, i, _: _p1_signed(float(s.pwm[i]) / PWM_FULL * 1023)),
+            (Reg.PRESENT_VOLTAGE, lambda s, i, _: max(0, min(255, int(s.voltage[i])))),
+            (Reg.PRESENT_TEMPERATURE, lambda s, i, _: int(s.temperature[i])),
+            (Reg.MOVING, lambda s, i, _: int(s.moving[i])),
+            (Reg.REGISTERED, lambda s, i, sv: 1 if sv.registered else 0),
+            (Reg.TORQUE_ENABLE, lambda s, i, sv: 0 if s.torque_off[i]
+             else sv.get(Reg.TORQUE_ENABLE)),
+        ]
+    return tuple(w)
+
+
+__all__ = ["CLEAR_MAGIC", "EmulatedServo", "Fault", "factory_image"]

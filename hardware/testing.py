@@ -1,0 +1,99 @@
+"""Bench rigs: a small robot config, action file and scene written on the fly.
+
+A rig is a handful of servos on a bench (no MuJoCo model, fixed base): enough to exercise
+the streamer, the faults and Protocol 1 quickly. :func:`write_rig` writes
+``NAME.toml`` (docs/formats.md "Robot configs"), ``NAME.act`` (one action, ``swing``, that
+moves every joint out and back to zero) and ``NAME.scene`` into a directory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from aer_robot.brep import BRep
+
+
+def write_rig(directory: Path, models: Sequence[str] = ("XM430-W350", "XM430-W350",
+                                                        "XL430-W250"), *,
+              name: str = "rig", protocol: int = 2, baud_bps: int = 1_000_000,
+              rate_hz: float = 100.0, tension_nm: float | None = None,
+              swing_rad: float = 0.5, move_s: float = 0.5, hold_s: float = 0.0,
+              first_id: int = 1) -> tuple[Path, Path]:
+    """Write a rig of ``models`` (joint ``jK`` on ID ``first_id + K``); returns
+    (robot TOML, scene). ``tension_nm`` sets the swing's tension in N.m/rad."""
+    directory.mkdir(parents=True, exist_ok=True)
+    joints = []
+    for k, model in enumerate(models):
+        joints.append(f"""
+[[joint]]
+name = "j{k}"
+segment = "arm"
+zone = "arms"
+lower_rad = -1.5
+upper_rad = 1.5
+rest_rad = 0.0
+servo_id = {first_id + k}
+servo_model = "{model}"
+direction = {1 if k % 2 == 0 else -1}
+zero_offset_rad = {0.05 * k:.2f}
+""")
+    toml = f"""# a bench rig of {len(models)} servos (hardware.testing.write_rig)
+[robot]
+name = "{name}"
+floating_base = false
+setpoint_margin_rad = 0.1
+
+[bus]
+protocol = {protocol}
+baud_bps = {baud_bps}
+return_delay_us = 0
+control_rate_hz = {rate_hz}
+
+[tension]
+default_tension_nm_per_rad = 4.0
+thesis_tension_unit_nm_per_rad = 0.03
+default_damping_ratio = 0.1
+
+[segments]
+base = ""
+arm = "base"
+""" + "".join(joints)
+    robot = directory / f"{name}.toml"
+    robot.write_text(toml, encoding="utf-8")
+    tension = f"SetTension ABS {tension_nm} nm\n" if tension_nm is not None else ""
+    poses = []
+    for sign in (1.0, -0.6, 0.0):
+        dofs = "\n".join(f"dof j{k} {sign * swing_rad * (1 if k % 2 == 0 else -1):.3f}"
+                         for k in range(len(models)))
+        hold = f"SetHoldTime ABS {hold_s}\n" if hold_s else ""
+        poses.append(f"<Pose>\nSetDuration ABS {move_s}\n{hold}{dofs}\n</Pose>")
+    act = f"<Action> swing\n{tension}" + "\n".join(poses) + "\n</Action>\n"
+    (directory / f"{name}.act").write_text(act, encoding="utf-8")
+    scene = directory / f"{name}.scene"
+    scene.write_text(f"robot {robot}\nactions {name}.act\ntrack arms\n  0.0 swing\n",
+                     encoding="utf-8")
+    return robot, scene
+
+
+def plan_without_solver(scene: str | Path, robot: str | Path | None = None) -> BRep:
+    """Plan a scene with the MPI alone (no body shape solver: a rig has no MuJoCo model)."""
+    from aer_robot.mpi import Planner
+    from aer_robot.scene import load_scene
+
+    inputs = load_scene(str(scene), sketches=(), edits=(), robot=None if robot is None
+                        else str(robot))
+    if robot is not None:
+        inputs.meta["robot_config"] = str(Path(robot).resolve())
+    return Planner().plan(inputs)
+
+
+def has_mjcf(robot: str | Path) -> bool:
+    """Whether a robot config names a MuJoCo model (``[robot] mjcf``)."""
+    from aer_robot.skeleton import find_robot_config, load_toml
+
+    data, _ = load_toml(find_robot_config(str(robot)))
+    return bool(data.get("robot", {}).get("mjcf"))
+
+
+__all__ = ["has_mjcf", "plan_without_solver", "write_rig"]
