@@ -483,6 +483,7 @@ class _Compiled:
     bounds: NDArray[np.int64]  # track k's elements are [bounds[k], bounds[k+1])
     rest: FloatArray
     bank: CurveBank
+    damping_is_ratio: bool  # no element sets damping: kd = ratio x T everywhere
 
     @staticmethod
     def build(b: BRep) -> _Compiled:
@@ -522,6 +523,8 @@ class _Compiled:
             curve_id=arr[:, 6].astype(np.int64), t0=arr[:, 7], t1=arr[:, 8], d0=arr[:, 9],
             d1=arr[:, 10], offsets=offsets, bounds=np.array(bounds, dtype=np.int64), rest=rest,
             bank=CurveBank(list(curves)),
+            damping_is_ratio=not any(e.start_damping is not None or e.end_damping is not None
+                                     for tr in b.tracks.values() for e in tr),
         )
 
     def _step_fill(self, i_start: NDArray[np.int64], n_t: int, n_tracks: int,
@@ -551,8 +554,11 @@ class _Compiled:
         dof_el = int(self.bounds[n_d])
         tdef = np.full(n_d, sk.default_tension_nm_per_rad)
         tension = self._step_fill(i_start[:dof_el], n_t, n_d, tdef, self.t1[:dof_el])
-        damping = self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
-                                  self.d1[:dof_el])
+        # where no damping is set anywhere it is the default ratio of the tension (6.3.6)
+        ratio_only = self.damping_is_ratio
+        damping = (tension * sk.default_damping_ratio if ratio_only else
+                   self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
+                                   self.d1[:dof_el]))
         # Moving samples, grouped by curve so each group is one contiguous slice. Per-element
         # quantities are expanded with np.repeat (sequential) rather than gathered per sample.
         counts = i_move_end - i_start
@@ -563,8 +569,8 @@ class _Compiled:
             total = int(cnt.sum())
             csum = np.cumsum(cnt)
             first = csum - cnt  # where each element's run starts in the flat arrays
-            run = np.arange(total) - np.repeat(first, cnt)  # index within the element's run
-            si = np.repeat(i_start[moving], cnt) + run
+            si = np.arange(total)  # sample index: the run's start plus the index within it
+            si += np.repeat(i_start[moving] - first, cnt)
             tn = t[si]
             tn -= np.repeat(self.start[moving], cnt)
             tn *= np.repeat(1.0 / self.dur[moving], cnt)  # moving elements have dur > 0
@@ -591,7 +597,10 @@ class _Compiled:
                 flat = flat[ramp]
                 pc = np.clip(p[ramp], 0.0, 1.0)
                 tension.ravel()[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
-                damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
+                if ratio_only:
+                    damping.ravel()[flat] = tension.ravel()[flat] * sk.default_damping_ratio
+                else:
+                    damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
         # Offset curves over each element's transition and hold.
         for j, curves in self.offsets:
             a = int(i_start[j])
