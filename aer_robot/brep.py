@@ -443,6 +443,42 @@ def _signal_json(s: SignalSpec) -> dict[str, Any]:
             "upper": s.upper if np.isfinite(s.upper) else None}
 
 
+@dataclass(frozen=True)
+class Gains:
+    """Effective tension and damping of an element (N.m/rad, N.m.s/rad) at its start and
+    end, resolving the BRep's None = carry on (7.2); ``explicit_damping``: the damping is
+    a carried or set value rather than the default ratio x tension (6.3.6)."""
+
+    t0: float
+    t1: float
+    d0: float
+    d1: float
+    explicit_damping: bool
+
+
+def track_gains(brep: BRep, track: str) -> list[Gains]:
+    """Per element of a track, its effective gains: the one place that resolves unset
+    tension (the previous element's end, first the robot's default) and unset damping (the
+    last one set, else the default ratio of the tension)."""
+    sk = brep.skeleton
+    tension = sk.default_tension_nm_per_rad
+    ratio = sk.default_damping_ratio
+    damping: float | None = None
+    out = []
+    for e in brep.tracks[track]:
+        t_start = tension if e.start_tension is None else e.start_tension
+        t_end = t_start if e.end_tension is None else e.end_tension
+        if e.start_damping is not None:
+            damping = e.start_damping
+        d_start = ratio * t_start if damping is None else damping
+        if e.end_damping is not None:
+            damping = e.end_damping
+        d_end = ratio * t_end if damping is None else damping
+        out.append(Gains(t_start, t_end, d_start, d_end, damping is not None))
+        tension = t_end
+    return out
+
+
 def antagonistic_gains(
     value: ArrayLike, tension: ArrayLike, theta_low: ArrayLike, theta_high: ArrayLike,
     external_torque: ArrayLike = 0.0,
@@ -489,32 +525,21 @@ class _Compiled:
     def build(b: BRep) -> _Compiled:
         sk = b.skeleton
         names = sk.track_names
-        tdef = sk.default_tension_nm_per_rad
         rows: list[tuple[float, ...]] = []
         offsets: list[tuple[int, tuple[OffsetCurve, ...]]] = []
         curves: dict[tuple[float, float, float, float], int] = {}
         bounds = [0]
         rest = np.array([sk.rest_value(n) for n in names])
-        ratio = sk.default_damping_ratio
         for k, name in enumerate(names):
-            value, tension = float(rest[k]), tdef
-            damping: float | None = None  # None: ratio x tension (6.3.6)
-            for e in b.tracks[name]:
-                t_start = tension if e.start_tension is None else e.start_tension
-                t_end = t_start if e.end_tension is None else e.end_tension
-                if e.start_damping is not None:
-                    damping = e.start_damping
-                d_start = ratio * t_start if damping is None else damping
-                if e.end_damping is not None:
-                    damping = e.end_damping
-                d_end = ratio * t_end if damping is None else damping
+            value = float(rest[k])
+            for e, g in zip(b.tracks[name], track_gains(b, name), strict=True):
                 end_val = value if e.value is None else e.value
                 cid = curves.setdefault(e.curve.as_tuple(), len(curves))
                 rows.append((k, e.start_s, e.duration_s, e.end_s, value, end_val, cid,
-                             t_start, t_end, d_start, d_end))
+                             g.t0, g.t1, g.d0, g.d1))
                 if e.offsets:
                     offsets.append((len(rows) - 1, e.offsets))
-                value, tension = end_val, t_end
+                value = end_val
             bounds.append(len(rows))
         arr = np.array(rows, dtype=np.float64).reshape(-1, 11)
         return _Compiled(

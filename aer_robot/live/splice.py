@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from aer_robot.brep import BRep, Provenance, TransitionElement
+from aer_robot.brep import BRep, Gains, Provenance, TransitionElement, track_gains
 from aer_robot.curves import Hermite2D, OffsetCurve, solve_u
 from aer_robot.errors import CurveError
 from aer_robot.labels import Label
@@ -148,38 +148,6 @@ def p_extrema(curve: Hermite2D, tau_a: float, tau_b: float) -> list[float]:
 # ---------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class Gains:
-    """Effective tension and damping of an element (N.m/rad, N.m.s/rad) at its start and
-    end, resolving the BRep's None = carry on (7.2); ``explicit_damping``: the damping is
-    a carried or set value rather than the default ratio x tension."""
-
-    t0: float
-    t1: float
-    d0: float
-    d1: float
-    explicit_damping: bool
-
-
-def track_gains(brep: BRep, track: str) -> list[Gains]:
-    """Per element of a DOF track, its effective gains (the walk of the BRep's sampler)."""
-    sk = brep.skeleton
-    tension = sk.default_tension_nm_per_rad
-    ratio = sk.default_damping_ratio
-    damping: float | None = None
-    out = []
-    for e in brep.tracks[track]:
-        t_start = tension if e.start_tension is None else e.start_tension
-        t_end = t_start if e.end_tension is None else e.end_tension
-        if e.start_damping is not None:
-            damping = e.start_damping
-        d_start = ratio * t_start if damping is None else damping
-        if e.end_damping is not None:
-            damping = e.end_damping
-        d_end = ratio * t_end if damping is None else damping
-        out.append(Gains(t_start, t_end, d_start, d_end, damping is not None))
-        tension = t_end
-    return out
 
 
 @dataclass(frozen=True)
