@@ -130,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default ./aer-demo/NAME)")
     _add_rehearsal_options(p)
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
+    p.add_argument("--json", action="store_true", help="print the report and paths as JSON")
 
     p = sub.add_parser(
         "compare", help="one scene under several sketches or edit sets, side by side",
@@ -170,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", choices=("robot", "thesis"), default="robot",
                    help="target in the robot's world frame (m) or the thesis's frame")
     p.add_argument("--robot", default="aer_humanoid")
+    p.add_argument("--json", action="store_true", help="the posture text inside JSON")
 
     from aer_robot.live.session import DESCRIPTION as LIVE_DESCRIPTION
     from aer_robot.live.session import add_live_arguments
@@ -412,13 +414,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     brep = plan_scene(args.name, args.sketch, [], None)
     out.mkdir(parents=True, exist_ok=True)
     (out / "plan.json").write_text(brep.dumps(), encoding="utf-8")
-    print(f"planned {args.name} on {brep.skeleton.robot}: {brep.duration_s:.1f} s; "
-          f"rehearsing ({args.mode}) ...", flush=True)
+    if not args.json:
+        print(f"planned {args.name} on {brep.skeleton.robot}: {brep.duration_s:.1f} s; "
+              f"rehearsing ({args.mode}) ...", flush=True)
     _, report, paths = _rehearse_and_report(brep, args, out, not args.no_video)
-    print(report.summary(), end="")
-    print(f"plan: {out / 'plan.json'}")
-    for name, path in paths.items():
-        print(f"{name}: {path}")
+    paths = {"plan": out / "plan.json", **paths}
+    if args.json:
+        print(json.dumps({"report": report.to_json(),
+                          "paths": {k: str(v) for k, v in paths.items()}}, indent=1))
+    else:
+        print(report.summary(), end="")
+        for name, path in paths.items():
+            print(f"{name}: {path}")
     return EXIT_OK if report.validated else EXIT_CHECK
 
 
@@ -445,8 +452,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_shape(args: argparse.Namespace) -> int:
     from sim.shape.refine import posture_text
 
-    print(posture_text(args.shape_set, args.intensity, args.target, robot=args.robot,
-                       frame=args.frame), end="")
+    text = posture_text(args.shape_set, args.intensity, args.target, robot=args.robot,
+                        frame=args.frame)
+    if args.json:
+        print(json.dumps({"shape_set": args.shape_set, "intensity": args.intensity,
+                          "target": args.target, "robot": args.robot, "posture": text}))
+    else:
+        print(text, end="")
     return EXIT_OK
 
 

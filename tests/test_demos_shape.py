@@ -90,6 +90,7 @@ def test_recoil_styles_differ_in_tempo() -> None:
 
 
 @pytest.mark.parametrize(("scene", "sketch"), [("show_object", ""),
+                                               ("show_object", "old_man"),
                                                ("show_object_beauty", ""),
                                                ("show_object_beauty", "energetic")])
 def test_show_object_variants_validate(scene: str, sketch: str) -> None:
