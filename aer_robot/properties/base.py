@@ -17,7 +17,7 @@ REL 1.8`` does to every action.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
 from typing import TYPE_CHECKING, Any, ClassVar, Final
@@ -386,5 +386,3 @@ def parse_params(cls: PropertyType, args: Sequence[Token], loc: SourceLocation
         values[p.name] = p.default
     return values
 
-
-Validator = Callable[[Property], None]
