@@ -463,7 +463,14 @@ def cmd_shape(args: argparse.Namespace) -> int:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
-    from aer_robot.live.inputs import KeyboardInput, MidiInput, OscInput, gate_for
+    from aer_robot.live.inputs import (
+        GamepadInput,
+        KeyboardInput,
+        MidiInput,
+        OscInput,
+        find_gamepad,
+        gate_for,
+    )
     from aer_robot.live.mapping import load_mapping
     from aer_robot.live.session import build_planner, run_live
 
@@ -484,6 +491,11 @@ def cmd_live(args: argparse.Namespace) -> int:
                        token=args.token)
         print(f"OSC listening on {osc.host}:{osc.port}")
         inputs.append(osc)
+    if not args.no_gamepad:
+        device = find_gamepad() if args.gamepad == "auto" else args.gamepad
+        if device is not None:
+            print(f"gamepad: {device}")
+            inputs.append(GamepadInput(gate_for(mapping, actions), mapping, device=device))
     rate = args.rate or setup.rate_hz
     if args.port:
         raise AerError("aer live --port: streaming a live session to the servo bus is not "

@@ -30,6 +30,7 @@ import math
 import os
 import select
 import socket
+import struct
 import sys
 import threading
 from collections.abc import Callable, Collection, Sequence
@@ -432,5 +433,106 @@ class KeyboardInput:
             self._saved = None
 
 
-__all__ = ["Gate", "InputStats", "KeyboardInput", "MidiInput", "OscInput", "gate_for",
-           "is_loopback"]
+#: a Linux joystick-API event (linux/joystick.h): time ms u32, value s16, type u8, number u8
+_JS_EVENT: Final = struct.Struct("<IhBB")
+_JS_BUTTON, _JS_AXIS, _JS_INIT = 0x01, 0x02, 0x80
+
+
+def find_gamepad() -> str | None:
+    """The first joystick device (``/dev/input/js*``), or None when no gamepad is present."""
+    import glob
+
+    found = sorted(glob.glob("/dev/input/js[0-9]*"))
+    return found[0] if found else None
+
+
+class GamepadInput:
+    """A gamepad through the Linux joystick API (``/dev/input/jsN``, or any readable file
+    descriptor of js_event records in tests): mapped buttons trigger commands on press,
+    mapped axes play controls (-32767..32767 spans the control's range). Partial records are
+    kept until complete; the initial-state burst the kernel sends on open is ignored."""
+
+    def __init__(self, gate: Gate, mapping: LiveMapping, *, device: str | None = None,
+                 fd: int | None = None, name: str = "gamepad") -> None:
+        self.gate = gate
+        self.mapping = mapping
+        self.name = name
+        self._own = fd is None
+        if fd is None:
+            path = device or find_gamepad()
+            if path is None:
+                raise AerError("no gamepad: no /dev/input/js* device (give --gamepad DEVICE)")
+            try:
+                fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+            except OSError as exc:
+                raise AerError(f"cannot open gamepad {path}: {exc.strerror}") from None
+        self.fd = fd
+        self._buf = b""
+        self._gaze = (0.0, 0.0)
+
+    @property
+    def stats(self) -> InputStats:
+        return self.gate.stats
+
+    def poll(self, now_s: float) -> list[Event]:
+        out: list[Event] = []
+        while True:
+            r, _, _ = select.select([self.fd], [], [], 0)
+            if not r:
+                break
+            try:
+                data = os.read(self.fd, 64 * _JS_EVENT.size)
+            except BlockingIOError:
+                break
+            if not data:
+                break
+            self._buf += data
+            while len(self._buf) >= _JS_EVENT.size:
+                rec, self._buf = self._buf[: _JS_EVENT.size], self._buf[_JS_EVENT.size:]
+                ev = self.handle(*_JS_EVENT.unpack(rec)[1:])
+                if ev is not None:
+                    ok = self.gate.admit(now_s, ev)
+                    if ok is not None:
+                        out.append(ok)
+        return out
+
+    def handle(self, value: int, kind: int, number: int) -> Event | None:
+        """One joystick event (value, type, number) -> an event, or None."""
+        st = self.stats
+        st.received += 1
+        if kind & _JS_INIT:
+            return None
+        kind &= ~_JS_INIT
+        if kind == _JS_BUTTON:
+            if value != 1:
+                return None  # release
+            act = self.mapping.gamepad_buttons.get(number)
+            if act is None:
+                st.unknown += 1
+                return None
+            return act.event(f"gamepad:button {number}")
+        if kind == _JS_AXIS:
+            ctl = self.mapping.gamepad_axes.get(number)
+            if ctl is None:
+                st.unknown += 1
+                return None
+            lo, hi = self.gate.ranges.get(ctl, (0.0, 1.0))
+            v = lo + (hi - lo) * (max(-32767, min(32767, value)) + 32767) / 65534.0
+            if ctl == "gaze_yaw":
+                self._gaze = (v, self._gaze[1])
+                return Gaze(*self._gaze, source=f"gamepad:axis {number}")
+            if ctl == "gaze_pitch":
+                self._gaze = (self._gaze[0], v)
+                return Gaze(*self._gaze, source=f"gamepad:axis {number}")
+            return SetControl(ctl, v, False, f"gamepad:axis {number}")
+        st.malformed += 1
+        return None
+
+    def close(self) -> None:
+        if self._own and self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+__all__ = ["GamepadInput", "Gate", "InputStats", "KeyboardInput", "MidiInput", "OscInput",
+           "find_gamepad", "gate_for", "is_loopback"]

@@ -70,6 +70,8 @@ class LiveMapping:
     keyboard: dict[str, Action] = field(default_factory=dict)
     midi_notes: dict[int, Action] = field(default_factory=dict)
     midi_cc: dict[int, str] = field(default_factory=dict)
+    gamepad_buttons: dict[int, Action] = field(default_factory=dict)
+    gamepad_axes: dict[int, str] = field(default_factory=dict)
     osc_prefix: str = "/aer"
     source: str = "<defaults>"
 
@@ -198,6 +200,16 @@ def load_mapping(path: Path | None = None) -> LiveMapping:
             raise InputError(where(key), f"midi cc {key!r} = {ctl!r}",
                              f"a controller 0..127 = one of {', '.join(INPUT_CONTROLS)}")
         m.midi_cc[int(key)] = str(ctl)
+    for key, cmd in table("gamepad.buttons").items():
+        if not key.isdigit() or not 0 <= int(key) <= 255 or not isinstance(cmd, str):
+            raise InputError(where(key), f"gamepad button {key!r}",
+                             "a button number 0..255 = a command")
+        m.gamepad_buttons[int(key)] = parse_command(cmd, ranges, where(key))
+    for key, ctl in table("gamepad.axes").items():
+        if not key.isdigit() or not 0 <= int(key) <= 255 or ctl not in INPUT_CONTROLS:
+            raise InputError(where(key), f"gamepad axis {key!r} = {ctl!r}",
+                             f"an axis number 0..255 = one of {', '.join(INPUT_CONTROLS)}")
+        m.gamepad_axes[int(key)] = str(ctl)
     return m
 
 

@@ -395,6 +395,10 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--token", default=None,
                    help="shared token: OSC messages must carry it as their first argument")
     p.add_argument("--no-keyboard", action="store_true", help="do not read the terminal")
+    p.add_argument("--gamepad", nargs="?", const="auto", default="auto", metavar="DEVICE",
+                   help="a gamepad (Linux joystick API); default: the first /dev/input/js* "
+                        "when one is present")
+    p.add_argument("--no-gamepad", action="store_true", help="ignore any gamepad")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="control rate (default: the robot's bus control_rate_hz)")
     p.add_argument("--record", type=Path, default=Path("live-take"), metavar="DIR",
