@@ -68,9 +68,11 @@ def test_corrupted_crc_warn_and_continue(rig: tuple[Path, object], tmp_path: Pat
 
 def test_delayed_replies_arrive_late_but_arrive(rig: tuple[Path, object],
                                                 tmp_path: Path) -> None:
-    res, _log, _ = run(rig, ["delay_reply:servo=3,at=1.0,for=0.2,delay=0.004"], tmp_path)
+    res, _log, _ = run(rig, ["delay_reply:servo=3,at=1.0,for=0.2,delay=0.008"], tmp_path)
     assert res.ok and "telemetry_missing" not in kinds(res)
-    assert float(np.max(res.cpu_s)) >= 0.004  # the cycle waited for the late reply
+    # the cycle waited for the late reply (part of the wait may overlap the host's own
+    # work of the cycle, so only most of the 8 ms shows)
+    assert float(np.max(res.cpu_s)) >= 0.005
 
 
 def test_a_servo_that_stops_answering_stops_the_performance(rig: tuple[Path, object],
