@@ -498,8 +498,23 @@ def cmd_live(args: argparse.Namespace) -> int:
             inputs.append(GamepadInput(gate_for(mapping, actions), mapping, device=device))
     rate = args.rate or setup.rate_hz
     if args.port:
-        raise AerError("aer live --port: streaming a live session to the servo bus is not "
-                       "wired yet; use --sim (the MuJoCo robot) for now")
+        from hardware.live_output import BusOutput
+        from hardware.robot import load_robot_hardware
+
+        hw = load_robot_hardware(args.robot or setup.planner.skeleton.robot)
+        if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
+            raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, the "
+                           f"bus config for {hw.robot!r}")
+        bus_output = BusOutput(hw, args.port, rate_hz=rate, out=print)
+        s = run_live(args.scene, bus_output, robot=args.robot, sketches=args.sketch,
+                     edits=args.edits, mapping=args.mapping, inputs=inputs, rate_hz=rate,
+                     duration_s=args.duration, record=args.record, on_log=print,
+                     clock=bus_output.clock)
+        print(f"{s.stats.steps} steps, {s.stats.events} events, {s.stats.rejected} rejected, "
+              f"{len(s.stats.errors)} errors, {bus_output.skipped} late rows skipped; take in "
+              f"{args.record}" + (f"; stopped: {bus_output.stop_reason}"
+                                  if bus_output.stop_reason else ""))
+        return EXIT_OK
     from sim.live_output import SimOutput
 
     output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,

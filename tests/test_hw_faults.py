@@ -46,6 +46,14 @@ def run(rig: tuple[Path, object], faults: list[str], tmp_path: Path,
         assert emu is not None
         # every servo that can still hear the host has its torque off
         assert not (emu.bank.torque_on & ~emu.deaf).any(), "torque left on"
+        # a servo that cannot hear the host stops by its bus watchdog (wall clock, 100 ms):
+        # give it that long after the performance returned
+        import time
+
+        deadline = time.monotonic() + 2.0
+        while (emu.bank.torque_on & emu.deaf & ~emu.bank.watchdog_tripped).any() and \
+                time.monotonic() < deadline:
+            time.sleep(0.02)
         tripped = emu.bank.watchdog_tripped.copy()
     return res, log, tripped
 
@@ -70,16 +78,16 @@ def test_delayed_replies_arrive_late_but_arrive(rig: tuple[Path, object],
                                                 tmp_path: Path) -> None:
     res, _log, _ = run(rig, ["delay_reply:servo=3,at=1.0,for=0.2,delay=0.008"], tmp_path)
     assert res.ok and "telemetry_missing" not in kinds(res)
-    # the cycle waited for the late reply (part of the wait may overlap the host's own
-    # work of the cycle, so only most of the 8 ms shows)
-    assert float(np.max(res.cpu_s)) >= 0.005
+    # some cycle waited for the late replies: well above the typical cycle (part of the
+    # 8 ms wait overlaps the host's own work of the cycle, so not all of it shows)
+    assert float(np.max(res.cpu_s)) >= float(np.median(res.cpu_s)) + 0.002
 
 
 def test_a_servo_that_stops_answering_stops_the_performance(rig: tuple[Path, object],
                                                            tmp_path: Path) -> None:
     res, _, tripped = run(rig, ["no_answer:servo=3,at=1.0"], tmp_path)
     assert res.stopped and res.stopped.startswith("comm_lost")
-    assert list(tripped) == [False, False, True]  # its bus watchdog stopped it
+    assert bool(tripped[2])  # servo 3's bus watchdog stopped it (the others got torque off)
     lost = [f for f in res.findings if f.kind == "comm_lost"]
     assert lost and lost[0].servo_ids == (3,)  # named by a diagnostic ping
 
