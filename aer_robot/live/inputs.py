@@ -139,6 +139,25 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+class _Knobs:
+    """Continuous inputs (MIDI controllers, gamepad axes) playing controls: a fraction of
+    the control's range becomes its value; the two gaze axes combine into one Gaze."""
+
+    def __init__(self) -> None:
+        self.gaze = (0.0, 0.0)
+
+    def play(self, gate: Gate, ctl: str, fraction: float, source: str) -> Event:
+        lo, hi = gate.ranges.get(ctl, (0.0, 1.0))
+        v = lo + (hi - lo) * fraction
+        if ctl == "gaze_yaw":
+            self.gaze = (v, self.gaze[1])
+            return Gaze(*self.gaze, source=source)
+        if ctl == "gaze_pitch":
+            self.gaze = (self.gaze[0], v)
+            return Gaze(*self.gaze, source=source)
+        return SetControl(ctl, v, False, source)
+
+
 class OscInput:
     """OSC over UDP on ``host:port`` (port 0: any free port, see :attr:`port`)."""
 
@@ -165,7 +184,6 @@ class OscInput:
         self.sock.bind((host, port))
         self.host = host
         self.port = int(self.sock.getsockname()[1])
-        self._gaze = (0.0, 0.0)
 
     @property
     def stats(self) -> InputStats:
@@ -283,7 +301,7 @@ class MidiInput:
         self.name = name
         self._lock = threading.Lock()
         self._buf: list[Any] = []
-        self._gaze = (0.0, 0.0)
+        self._knobs = _Knobs()
         self._port: Any = None
         if port is not None:
             import mido
@@ -340,15 +358,7 @@ class MidiInput:
             if ctl is None:
                 st.unknown += 1
                 return None
-            lo, hi = self.gate.ranges.get(ctl, (0.0, 1.0))
-            v = lo + (hi - lo) * val / 127.0
-            if ctl == "gaze_yaw":
-                self._gaze = (v, self._gaze[1])
-                return Gaze(*self._gaze, source=f"midi:cc {cc}")
-            if ctl == "gaze_pitch":
-                self._gaze = (self._gaze[0], v)
-                return Gaze(*self._gaze, source=f"midi:cc {cc}")
-            return SetControl(ctl, v, False, f"midi:cc {cc}")
+            return self._knobs.play(self.gate, ctl, val / 127.0, f"midi:cc {cc}")
         if kind in ("note_off", "note_on", "clock", "active_sensing", "sysex", None):
             if kind is None:
                 st.malformed += 1
@@ -468,7 +478,7 @@ class GamepadInput:
                 raise AerError(f"cannot open gamepad {path}: {exc.strerror}") from None
         self.fd = fd
         self._buf = b""
-        self._gaze = (0.0, 0.0)
+        self._knobs = _Knobs()
 
     @property
     def stats(self) -> InputStats:
@@ -516,15 +526,8 @@ class GamepadInput:
             if ctl is None:
                 st.unknown += 1
                 return None
-            lo, hi = self.gate.ranges.get(ctl, (0.0, 1.0))
-            v = lo + (hi - lo) * (max(-32767, min(32767, value)) + 32767) / 65534.0
-            if ctl == "gaze_yaw":
-                self._gaze = (v, self._gaze[1])
-                return Gaze(*self._gaze, source=f"gamepad:axis {number}")
-            if ctl == "gaze_pitch":
-                self._gaze = (self._gaze[0], v)
-                return Gaze(*self._gaze, source=f"gamepad:axis {number}")
-            return SetControl(ctl, v, False, f"gamepad:axis {number}")
+            fraction = (max(-32767, min(32767, value)) + 32767) / 65534.0
+            return self._knobs.play(self.gate, ctl, fraction, f"gamepad:axis {number}")
         st.malformed += 1
         return None
 

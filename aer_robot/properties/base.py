@@ -16,6 +16,7 @@ REL 1.8`` does to every action.
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -24,6 +25,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Final
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
 from aer_robot.formats.ast import PropertyCall, Token
+from aer_robot.formats.lexer import parse_number as lexer_number
 
 if TYPE_CHECKING:
     from aer_robot.actions import Node
@@ -100,18 +102,12 @@ class Origin:
 # Parameters
 # ---------------------------------------------------------------------------------------
 
-_NUM: Final = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
-
-
 def parse_number(tok: Token, what: str = "a number") -> float:
-    """Numbers as the thesis writes them (``.9``, ``-.3``, ``1.``); ``deg`` suffix converts."""
-    text = tok.text
-    scale = 1.0
-    if text.endswith("deg"):
-        text, scale = text[:-3], 3.141592653589793 / 180.0
-    if not _NUM.match(text):
-        raise InputError(tok.loc, repr(tok.text), what)
-    return float(text) * scale
+    """Numbers as the thesis writes them (the lexer's rules: ``.9``, ``-.3``, ``1.``); a
+    ``deg`` suffix converts degrees to radians."""
+    if tok.text.endswith("deg") and len(tok.text) > 3:
+        return lexer_number(Token(tok.text[:-3], tok.loc), what) * math.pi / 180.0
+    return lexer_number(tok, what)
 
 
 @dataclass(frozen=True)
