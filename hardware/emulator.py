@@ -107,6 +107,7 @@ class Stats:
     damaged_in: int = 0
     dropped_replies: int = 0
     corrupted_replies: int = 0
+    delayed_replies: int = 0
     watchdog_trips: int = 0
     plant_steps: int = 0
     realtime_overruns: int = 0
@@ -198,6 +199,7 @@ class Emulator:
         self.rng = random.Random(seed)
         self.log = PacketLog(log)
         self.stats = Stats()
+        self._chain_delay_s = 0.0  # a fast read chain's longest reply delay (faults)
         self.interbyte_timeout_s = interbyte_timeout_s
         self.state_path = state_path
         self.reboot_time_s = reboot_time_s
@@ -443,9 +445,11 @@ class Emulator:
                     Fault.CRC))))
         else:
             self._touch_watchdog(frame, proto, now)
+            self._chain_delay_s = 0.0
             replies = self._dispatch2(frame, now) if proto == 2 else self._dispatch1(frame, now)
         fast = frame.ok and frame.code in (P.FAST_SYNC_READ, P.FAST_BULK_READ)
-        self._schedule(replies, proto, now, allow_drop=not fast)
+        self._schedule(replies, proto, now, allow_drop=not fast,
+                       extra_delay_s=self._chain_delay_s if fast else 0.0)
         if frame.ok and not self.realtime:
             # lockstep: a cycle is writes then reads (one of each per layout group); the
             # first Sync/Bulk Write after a read starts the next cycle and advances the plant
@@ -459,15 +463,20 @@ class Emulator:
                 self._read_since_write = True
 
     def _schedule(self, replies: list[tuple[int, bytes]], proto: int, now: float, *,
-                  allow_drop: bool = True) -> None:
+                  allow_drop: bool = True, extra_delay_s: float = 0.0) -> None:
+        """Queue replies; ``extra_delay_s``: a fast read's chain waits for its slowest
+        member (a delayed servo later in the chain holds back the whole packet)."""
         for i, pkt in replies:
             drop, corrupt, delay = self._reply_faults(i) if i >= 0 else (False, False, 0.0)
+            delay = max(delay, extra_delay_s)
             if drop and allow_drop:
                 self.stats.dropped_replies += 1
                 continue
             if corrupt:
                 pkt = pkt[:-1] + bytes([pkt[-1] ^ 0xFF])
                 self.stats.corrupted_replies += 1
+            if delay > 0:
+                self.stats.delayed_replies += 1
             rd = self.servos[i].return_delay_s if (self.pace_baud and i >= 0) else 0.0
             start = self.bus_free_s + rd + delay
             end = start + self._wire_s(len(pkt))
@@ -640,6 +649,7 @@ class Emulator:
             fault, data = self.servos[i].read(addr, n)
             segments.append((self.servos[i].status_error(fault), sid,
                              data if fault is Fault.OK else bytes(n)))
+            self._chain_delay_s = max(self._chain_delay_s, self._reply_faults(i)[2])
             n_ok += 1
             if first < 0:
                 first = i

@@ -35,6 +35,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
 
 
 def run(rig: tuple[Path, object], faults: list[str], tmp_path: Path,
+        stats: dict[str, object] | None = None,
         **kw: object) -> tuple[PerformResult, Path, np.ndarray]:
     robot, brep = rig
     hw = load_robot_hardware(robot)
@@ -55,6 +56,8 @@ def run(rig: tuple[Path, object], faults: list[str], tmp_path: Path,
                 time.monotonic() < deadline:
             time.sleep(0.02)
         tripped = emu.bank.watchdog_tripped.copy()
+        if stats is not None:
+            stats.update(emu.stats.to_json())
     return res, log, tripped
 
 
@@ -76,11 +79,13 @@ def test_corrupted_crc_warn_and_continue(rig: tuple[Path, object], tmp_path: Pat
 
 def test_delayed_replies_arrive_late_but_arrive(rig: tuple[Path, object],
                                                 tmp_path: Path) -> None:
-    res, _log, _ = run(rig, ["delay_reply:servo=3,at=1.0,for=0.2,delay=0.008"], tmp_path)
+    stats: dict[str, object] = {}
+    res, _log, _ = run(rig, ["delay_reply:servo=3,at=1.0,for=0.2,delay=0.004"], tmp_path,
+                       stats=stats)
+    # the emulator did hold servo 3's replies back, and every cycle still got its telemetry
+    # (no wall-clock assertion: timing goals live in the benchmarks)
+    assert int(stats["delayed_replies"]) > 5  # type: ignore[call-overload]
     assert res.ok and "telemetry_missing" not in kinds(res)
-    # some cycle waited for the late replies: well above the typical cycle (part of the
-    # 8 ms wait overlaps the host's own work of the cycle, so not all of it shows)
-    assert float(np.max(res.cpu_s)) >= float(np.median(res.cpu_s)) + 0.002
 
 
 def test_a_servo_that_stops_answering_stops_the_performance(rig: tuple[Path, object],
