@@ -30,7 +30,7 @@ from tempfile import TemporaryDirectory
 import numpy as np
 
 from aer_robot.cli import plan_scene
-from hardware.client import Bus, StreamBus, Telemetry
+from hardware.client import Bus, StreamBus
 from hardware.emulator import emulated_bus
 from hardware.layout import budget, plan_groups
 from hardware.perform import (
@@ -46,8 +46,7 @@ from hardware.robot import load_robot_hardware
 from hardware.telemetry import TelemetryWriter
 
 ROBOT = "aer_humanoid"
-PARTS = ("fill + sync write", "read requests", "SDK parses replies", "decode telemetry",
-         "watch + log")
+PARTS = ("fill + sync write", "read request", "replies: parse + decode", "watch + log")
 
 
 def host_cpu(cycles: int) -> dict[str, float]:
@@ -59,6 +58,7 @@ def host_cpu(cycles: int) -> dict[str, float]:
     center = np.array([float(m.center_pulse) for m in models])
     rpp = np.array([m.rad_per_pulse for m in models])
     times: dict[str, list[float]] = {p: [] for p in PARTS}
+    failed = 0
     with TemporaryDirectory() as tmp, emulated_bus(ROBOT, in_process=False) as h:
         bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
         stream = StreamBus(bus, models, hw.ids, direction=hw.direction,
@@ -80,24 +80,16 @@ def host_cpu(cycles: int) -> dict[str, float]:
                 np.int64)
             fill_commands(arrays, stream.groups, members, pulses, regs, i)
             stream.send(arrays)
-            sample = {"fill + sync write": time.thread_time() - t0, "read requests": 0.0,
-                      "SDK parses replies": 0.0, "decode telemetry": 0.0}
-            tel = Telemetry.empty(hw.n)
-            for io in stream._io:
-                t1 = time.thread_time()
-                io.reader.fastSyncReadTxPacket()
-                t2 = time.thread_time()
-                time.sleep(0.01)  # let the reply arrive: the parse below does not wait
-                t3 = time.thread_time()
-                result = io.reader.fastSyncReadRxPacket()
-                t4 = time.thread_time()
-                raw = b"".join(bytes(io.reader.data_dict[sid]) for sid in io.ids)
-                stream._decode(io, raw, tel)
-                t5 = time.thread_time()
-                sample["read requests"] += t2 - t1
-                sample["SDK parses replies"] += t4 - t3
-                sample["decode telemetry"] += t5 - t4
-                assert result == 0, result
+            t1 = time.thread_time()
+            stream.begin_read()
+            t2 = time.thread_time()
+            # blocked in select while the replies are on the wire: not CPU time
+            tel = stream.finish_read()
+            t3 = time.thread_time()
+            if not tel.ok.all():
+                failed += 1
+            sample = {"fill + sync write": t1 - t0, "read request": t2 - t1,
+                      "replies: parse + decode": t3 - t2}
             t6 = time.thread_time()
             watch.check(tel)
             r = row
@@ -113,10 +105,12 @@ def host_cpu(cycles: int) -> dict[str, float]:
                     times[p].append(sample[p])
         writer.close()
         bus.close()
+    if failed:
+        print(f"  ({failed} of {cycles + 10} cycles lost a reply: the emulator stalled)")
     return {p: float(np.mean(v)) for p, v in times.items()}
 
 
-def paced_rate(baud: int, cycles: int) -> tuple[float, float]:
+def paced_rate(baud: int, cycles: int) -> tuple[float, float, dict[str, float]]:
     """(achieved cycles/s, budget cycles/s) with the emulator pacing at ``baud``."""
     hw = load_robot_hardware(ROBOT)
     groups = plan_groups([j.model for j in hw.joints], hw.ids)
@@ -130,10 +124,19 @@ def paced_rate(baud: int, cycles: int) -> tuple[float, float]:
                            zero_offset_rad=hw.zero_offset_rad)
         performer = Performer(prepared, stream, options=opts, clock=SteppedClock(),
                               out=lambda s: None)
+        stats0 = h.request(cmd="stats")["stats"]
         result = performer.run()
+        stats = h.request(cmd="stats")["stats"]
         bus.close()
     per_cycle = float(np.mean(result.cpu_s[10:]))
-    return 1.0 / per_cycle, top
+    replies = max(stats["packets_out"] - stats0["packets_out"], 1)
+    n = max(result.cycles, 1)
+    emu = {"busy_ms_per_cycle": 1e3 * (stats["busy_s"] - stats0["busy_s"]) / n,
+           "mean_late_ms": 1e3 * (stats["reply_lateness_s"] - stats0["reply_lateness_s"])
+           / replies,
+           "late_fraction": (stats["late_replies"] - stats0["late_replies"]) / replies,
+           "median_cycle_ms": 1e3 * float(np.median(result.cpu_s[10:]))}
+    return 1.0 / per_cycle, top, emu
 
 
 def main() -> None:
@@ -155,9 +158,14 @@ def main() -> None:
         print(f"  at {b // 1_000_000} Mbps: wire {wire * 1e3:.2f} ms per cycle; host CPU / "
               f"wire = {total / wire:.2f}")
     for b in (int(x) for x in args.bauds.split(",")):
-        got, top = paced_rate(b, args.cycles)
+        got, top, emu = paced_rate(b, args.cycles)
+        median_ms = emu["median_cycle_ms"]
         print(f"paced at {b // 1_000_000} Mbps: loop {got:.0f} Hz of a {top:.0f} Hz budget "
-              f"= {100 * got / top:.0f} % (floor 90 %)")
+              f"= {100 * got / top:.0f} % (floor 90 %); median cycle "
+              f"{median_ms:.2f} ms = {100 / (median_ms * 1e-3 * top):.0f} %")
+        print(f"  emulator: {emu['busy_ms_per_cycle']:.2f} ms handling packets per cycle, "
+              f"replies {emu['mean_late_ms'] * 1e3:.0f} us late on average "
+              f"({100 * emu['late_fraction']:.0f} % more than 0.1 ms late)")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import select
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ import dynamixel_sdk as sdk
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hardware import protocol as P
 from hardware.control_table import (
     Family,
     Reg,
@@ -48,6 +50,7 @@ from hardware.units import (
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS
+_SDK_LATENCY_MS: Final = float(sdk.port_handler.LATENCY_TIMER)
 
 
 def error_text(protocol: int, error: int) -> str:
@@ -341,6 +344,57 @@ class _GroupIO:
     ids: list[int] = field(default_factory=list)
     load_scale: FloatArray = field(default_factory=lambda: np.zeros(0))
     members: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    # the direct wire path (see StreamBus's docstring); None: through the SDK's groups
+    wire: _WirePath | None = None
+
+
+class _WirePath:
+    """One Protocol 2 group's cycle packets, built and parsed with numpy.
+
+    The Sync Write's header (through the block length) is fixed, so a cycle's packet is that
+    header, the entries' bytes and the CRC (:func:`hardware.protocol.crc16`, vectorised);
+    an entry that needs byte stuffing goes through :func:`hardware.protocol.encode_p2`. The
+    Fast Sync Read request is fixed; its reply has a fixed length (8 + N (L + 4)) and is one
+    numpy record array: per device ERR, ID, the telemetry block and the running CRC.
+    """
+
+    def __init__(self, group: SyncGroup, tel_dtype: np.dtype[Any]) -> None:
+        lay = group.layout
+        n = len(group.ids)
+        self.ids = np.array(group.ids, dtype=np.uint8)
+        self.sw_params = (lay.command_address.to_bytes(2, "little")
+                          + lay.command.size.to_bytes(2, "little"))
+        length = 1 + len(self.sw_params) + n * (1 + lay.command.size) + 2
+        self.sw_head = (P.HEADER2 + bytes([P.BROADCAST_ID, length & 0xFF, length >> 8,
+                                           P.SYNC_WRITE]) + self.sw_params)
+        self.read_request = P.encode_p2(
+            P.BROADCAST_ID, P.FAST_SYNC_READ,
+            lay.telemetry_address.to_bytes(2, "little")
+            + lay.telemetry.size.to_bytes(2, "little") + bytes(group.ids))
+        self.reply_len = 8 + n * (lay.telemetry.size + 4)
+        self.reply_head = P.HEADER2 + bytes([P.BROADCAST_ID, (self.reply_len - 7) & 0xFF,
+                                             (self.reply_len - 7) >> 8, P.STATUS])
+        self.row_dtype = np.dtype([("err", "u1"), ("id", "u1"), ("tel", tel_dtype),
+                                   ("crc", "<u2")])
+        assert self.row_dtype.itemsize == lay.telemetry.size + 4
+
+    def sync_write(self, entries: NDArray[Any]) -> bytes:
+        body = self.sw_head + entries.tobytes()
+        if b"\xff\xff\xfd" in body[7:]:
+            return P.encode_p2(P.BROADCAST_ID, P.SYNC_WRITE, self.sw_params + body[12:])
+        crc = P.crc16(body)
+        return body + bytes((crc & 0xFF, crc >> 8))
+
+    def parse(self, buf: bytes | bytearray) -> tuple[NDArray[Any] | None, int]:
+        """The telemetry records of a complete reply, or (None, SDK result code)."""
+        if len(buf) != self.reply_len or not buf.startswith(self.reply_head):
+            return None, sdk.COMM_RX_CORRUPT
+        if P.crc16(memoryview(buf)[:-2]) != (buf[-2] | (buf[-1] << 8)):
+            return None, sdk.COMM_RX_CORRUPT
+        rows = np.frombuffer(buf, dtype=self.row_dtype, offset=8)
+        if not np.array_equal(rows["id"], self.ids):
+            return None, sdk.COMM_RX_CORRUPT
+        return rows["tel"], COMM_SUCCESS
 
 
 def command_dtype(layout: ServoLayout) -> np.dtype[Any]:
@@ -374,7 +428,8 @@ class StreamBus:
     def __init__(self, bus: Bus, models: Sequence[ServoModel], ids: Sequence[int], *,
                  direction: ArrayLike | None = None,
                  zero_offset_rad: ArrayLike | None = None,
-                 modes: Sequence[int | None] | None = None, allow_fast: bool = True) -> None:
+                 modes: Sequence[int | None] | None = None, allow_fast: bool = True,
+                 wire: bool = True) -> None:
         self.bus = bus
         self.models = tuple(models)
         self.ids = tuple(ids)
@@ -410,10 +465,17 @@ class StreamBus:
                                       and gl.telemetry.field("load").register
                                       == Reg.PRESENT_CURRENT) else 1e-3)
                 for m, gl in ((self.models[k], g.layouts[j]) for j, k in enumerate(g.members))])
+            tel_dtype = telemetry_dtype(lay)
+            direct = (_WirePath(g, tel_dtype) if wire and bus.protocol == 2
+                      and g.read == "fast_sync" else None)
             self._io.append(_GroupIO(g, writer, reader, self.direction[members],
                                      self.zero[members], command_dtype(lay),
-                                     telemetry_dtype(lay), list(g.ids), load_scale,
-                                     members.astype(np.intp)))
+                                     tel_dtype, list(g.ids), load_scale,
+                                     members.astype(np.intp), direct))
+        self._pending_tx: tuple[int, int] | None = None
+        self._deadline_s = 0.0
+        if any(io.wire is not None for io in self._io):
+            P.warm_up()
 
     @property
     def layouts(self) -> list[ServoLayout]:
@@ -546,11 +608,17 @@ class StreamBus:
         """One Sync Write per group with the given entries.
 
         The entries are already laid out as the packet's parameters (ID then the block,
-        per servo), so they go to the SDK's ``syncWriteTxOnly`` in one piece, which is what
-        ``GroupSyncWrite.txPacket`` calls after assembling the same bytes servo by servo.
+        per servo). On the direct wire path every group's packet is built here and all go
+        out in one write; otherwise they go to the SDK's ``syncWriteTxOnly`` in one piece,
+        which is what ``GroupSyncWrite.txPacket`` calls after assembling the same bytes
+        servo by servo.
         """
         ph, port = self.bus.ph, self.bus.port
+        out: list[bytes] = []
         for io, a in zip(self._io, arrays, strict=True):
+            if io.wire is not None:
+                out.append(io.wire.sync_write(a))
+                continue
             g = io.group
             raw = a.tobytes()
             result = ph.syncWriteTxOnly(port, g.layout.command_address, g.layout.command.size,
@@ -558,6 +626,18 @@ class StreamBus:
             if result != COMM_SUCCESS:
                 raise CommError(f"sync write: {ph.getTxRxResult(result)}", ids=io.ids,
                                 result=result)
+        if out:
+            self._write(b"".join(out), io.ids)
+
+    def _write(self, data: bytes, ids: Sequence[int]) -> None:
+        try:
+            written = self.bus.port.writePort(data)
+        except OSError as exc:
+            raise CommError(f"write to {self.bus.port_name}: {exc}", ids=list(ids),
+                            result=sdk.COMM_TX_FAIL) from None
+        if written != len(data):
+            raise CommError(f"write to {self.bus.port_name}: {written} of {len(data)} bytes",
+                            ids=list(ids), result=sdk.COMM_TX_FAIL)
 
     def read(self) -> Telemetry:
         """One (fast) sync read / bulk read per group, decoded to joint units."""
@@ -568,11 +648,13 @@ class StreamBus:
         """Send the first group's read request and return without waiting for the reply:
         the host can do other work while the request and the replies are on the wire
         (the streamer logs the previous cycle then). :meth:`finish_read` completes it."""
-        self._pending_tx: tuple[int, int] | None = None
+        self._pending_tx = None
         if not self._io:
             return
         io = self._io[0]
-        if io.group.read == "fast_sync":
+        if io.wire is not None:
+            self._pending_tx = (0, self._request(io))
+        elif io.group.read == "fast_sync":
             self._pending_tx = (0, io.reader.fastSyncReadTxPacket())
         elif io.group.read == "sync":
             self._pending_tx = (0, io.reader.txPacket())
@@ -581,21 +663,91 @@ class StreamBus:
         tel = Telemetry.empty(self.n)
         failed = []
         worst = COMM_SUCCESS
-        pending = getattr(self, "_pending_tx", None)
+        pending = self._pending_tx
         self._pending_tx = None
         for gi, io in enumerate(self._io):
-            if pending is not None and pending[0] == gi:
-                raw, result = self._finish_group(io, pending[1])
+            rec: NDArray[Any] | None
+            if io.wire is not None:
+                sent = pending[1] if pending is not None and pending[0] == gi \
+                    else self._request(io)
+                rec, result = self._receive(io) if sent == COMM_SUCCESS else (None, sent)
+                # the next group's request goes out before this one is decoded: the bus
+                # is busy with it while the host decodes
+                nxt = self._io[gi + 1] if gi + 1 < len(self._io) else None
+                pending = (gi + 1, self._request(nxt)) if nxt is not None \
+                    and nxt.wire is not None else None
             else:
-                raw, result = self._read_group(io)
-            if result != COMM_SUCCESS or raw is None:
+                if pending is not None and pending[0] == gi:
+                    raw, result = self._finish_group(io, pending[1])
+                else:
+                    raw, result = self._read_group(io)
+                pending = None
+                rec = None if raw is None else np.frombuffer(raw, dtype=io.tel_dtype)
+            if result != COMM_SUCCESS or rec is None:
                 failed.append(gi)
                 worst = result
                 continue
-            self._decode(io, raw, tel)
+            self._decode(io, rec, tel)
         tel.result = worst
         tel.failed_groups = tuple(failed)
         return tel
+
+    # ----- the direct wire path ------------------------------------------------------
+    def _request(self, io: _GroupIO) -> int:
+        """Send ``io``'s read request (input flushed first, as the SDK's txPacket does)."""
+        assert io.wire is not None
+        port = self.bus.port
+        try:
+            port.clearPort()
+            port.writePort(io.wire.read_request)
+        except OSError:
+            return int(sdk.COMM_TX_FAIL)
+        # the SDK's reply timeout: wire time of the reply + 2 latency timers + 2 ms
+        self._deadline_s = time.monotonic() + 1e-3 * (
+            port.tx_time_per_byte * io.wire.reply_len + 2.0 * _SDK_LATENCY_MS + 2.0)
+        return int(COMM_SUCCESS)
+
+    def _receive(self, io: _GroupIO) -> tuple[NDArray[Any] | None, int]:
+        """Wait (blocked in ``select``, not spinning) for ``io``'s reply and parse it."""
+        assert io.wire is not None
+        w = io.wire
+        ser = self.bus.port.ser
+        fd = ser.fileno()
+        buf = bytearray()
+        want = w.reply_len
+        while True:
+            if len(buf) >= 7:
+                start = buf.find(w.reply_head[:5])
+                if start > 0:
+                    del buf[:start]  # stale bytes before the reply's header
+                elif start < 0:
+                    del buf[:-4]
+                if len(buf) >= 10 and buf.startswith(w.reply_head[:5]):
+                    n_bytes = (buf[5] | (buf[6] << 8)) + 7
+                    if buf[9] != w.ids[0]:
+                        # another group's late reply (its request timed out): skip it
+                        if len(buf) < n_bytes:
+                            want = n_bytes + w.reply_len
+                        else:
+                            del buf[:n_bytes]
+                            want = w.reply_len
+                            continue
+                    else:
+                        # a chain that broke early is shorter: its LEN says so
+                        want = min(w.reply_len, n_bytes)
+            if len(buf) >= want:
+                break
+            left = self._deadline_s - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
+                return None, int(sdk.COMM_RX_TIMEOUT if not buf else sdk.COMM_RX_CORRUPT)
+            try:
+                chunk = os.read(fd, max(want - len(buf), 1))
+            except OSError:
+                return None, int(sdk.COMM_RX_FAIL)
+            buf += chunk
+        if len(buf) > want:
+            del buf[want:]
+        return w.parse(bytes(buf))
 
     def _finish_group(self, io: _GroupIO, tx_result: int) -> tuple[bytes | None, int]:
         if tx_result != COMM_SUCCESS:
@@ -644,11 +796,10 @@ class StreamBus:
             return None, result
         return self._gather(io)
 
-    def _decode(self, io: _GroupIO, raw: bytes, tel: Telemetry) -> None:
+    def _decode(self, io: _GroupIO, rec: NDArray[Any], tel: Telemetry) -> None:
         g = io.group
         lay = g.layout
         m = lay.model
-        rec = np.frombuffer(raw, dtype=io.tel_dtype)
         idx = io.members
         # units.pulses_to_rad / velocity_units_to_rad_s, inlined (direction checked at init)
         tel.position_rad[idx] = io.direction * (

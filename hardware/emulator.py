@@ -111,6 +111,11 @@ class Stats:
     watchdog_trips: int = 0
     plant_steps: int = 0
     realtime_overruns: int = 0
+    # paced replies written after their wire-schedule time (the emulator's own lateness)
+    late_replies: int = 0
+    reply_lateness_s: float = 0.0
+    max_reply_lateness_s: float = 0.0
+    busy_s: float = 0.0  # CPU time (its thread's) spent handling packets
     by_instruction: dict[str, int] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
@@ -119,23 +124,31 @@ class Stats:
 
 class PacketLog:
     """One line per packet: ``t_s dir protocol id instruction bytes hex`` (dir ``>`` to the
-    servos, ``<`` from them). Keeps the last ``keep`` lines in memory too."""
+    servos, ``<`` from them). Keeps the last ``keep`` packets in memory too, formatted only
+    when asked for (:meth:`lines`)."""
 
     def __init__(self, stream: IO[str] | None = None, keep: int = 200) -> None:
         self.stream = stream
-        self.recent: deque[str] = deque(maxlen=keep)
+        self._recent: deque[tuple[float, str, int, bytes]] = deque(maxlen=keep)
 
-    def write(self, t_s: float, direction: str, protocol: int, data: bytes) -> None:
+    @staticmethod
+    def format(t_s: float, direction: str, protocol: int, data: bytes) -> str:
         pid = data[4] if protocol == 2 and len(data) > 4 else (data[2] if len(data) > 2 else -1)
         code = data[7] if protocol == 2 and len(data) > 7 else (data[4] if len(data) > 4 else -1)
         name = P.INSTRUCTION_NAMES.get(code, f"0x{code:02x}") if direction == ">" else (
             "status" if protocol == 1 else P.INSTRUCTION_NAMES.get(code, "status"))
-        line = f"{t_s:10.6f} {direction} P{protocol} id={pid:3d} {name:<15} {len(data):4d} " \
+        return f"{t_s:10.6f} {direction} P{protocol} id={pid:3d} {name:<15} {len(data):4d} " \
                f"{P.hexdump(data[:48])}{' ...' if len(data) > 48 else ''}"
-        self.recent.append(line)
+
+    def write(self, t_s: float, direction: str, protocol: int, data: bytes) -> None:
+        self._recent.append((t_s, direction, protocol, data))
         if self.stream is not None:
-            self.stream.write(line + "\n")
+            self.stream.write(self.format(t_s, direction, protocol, data) + "\n")
             self.stream.flush()
+
+    def lines(self) -> list[str]:
+        """The last packets, formatted."""
+        return [self.format(*p) for p in list(self._recent)]
 
 
 def servos_from_robot(robot: str | Path) -> tuple[list[ServoConfig], int, int]:
@@ -194,6 +207,7 @@ class Emulator:
         self.bank = FirmwareBank(self.models, supply_v=supply_v, ambient_c=ambient_c)
         self.realtime = realtime
         self.pace_baud = pace_baud
+        P.warm_up()
         self.lockstep_step_s = lockstep_step_s
         self.faults = list(faults)
         self.rng = random.Random(seed)
@@ -227,6 +241,7 @@ class Emulator:
                 firmware_version=cfg.firmware_version, baud_value=baud_value,
                 return_delay_units=rd, eeprom=eeproms.get(cfg.servo_id)))
         self._by_id: dict[tuple[int, int], int] | None = None
+        self._bauds: list[int] = []
         for s in self.servos:
             s.on_identity_change = self._identity_changed
         self.protocols = sorted({m.protocol for m in self.models})
@@ -395,20 +410,30 @@ class Emulator:
         s = self.servos[i]
         if self.deaf[i] or s.protocol != protocol or now_s < s.busy_until_s:
             return False
-        return self.host_baud is None or s.baud_bps == self.host_baud
+        if self.host_baud is None:
+            return True
+        if self._by_id is None:
+            self._servo_table()
+        return self._bauds[i] == self.host_baud
 
     def _identity_changed(self) -> None:
         self._by_id = None
 
+    def _servo_table(self) -> dict[tuple[int, int], int]:
+        """(ID, protocol) -> servo index, and each servo's baud rate; rebuilt whenever an
+        ID or a baud rate changes (:meth:`_identity_changed`)."""
+        # several servos may share an ID after a misconfiguration: the first one wins
+        table: dict[tuple[int, int], int] = {}
+        for k in range(len(self.servos) - 1, -1, -1):
+            s = self.servos[k]
+            table[(s.servo_id, s.protocol)] = k
+        self._bauds = [s.baud_bps for s in self.servos]
+        self._by_id = table
+        return table
+
     def _servo(self, servo_id: int, protocol: int, now_s: float) -> int | None:
-        if self._by_id is None:
-            # several servos may share an ID after a misconfiguration: the first one wins
-            table: dict[tuple[int, int], int] = {}
-            for k in range(len(self.servos) - 1, -1, -1):
-                s = self.servos[k]
-                table[(s.servo_id, s.protocol)] = k
-            self._by_id = table
-        i = self._by_id.get((servo_id, protocol))
+        table = self._by_id if self._by_id is not None else self._servo_table()
+        i = table.get((servo_id, protocol))
         if i is None or not self._hears(i, protocol, now_s):
             return None
         return i
@@ -417,11 +442,13 @@ class Emulator:
     def handle_bytes(self, data: bytes, now_s: float | None = None) -> None:
         """Feed bytes from the host; queues replies in :attr:`outbox`."""
         now = time.monotonic() if now_s is None else now_s
+        t0 = time.thread_time()
         with self._lock:
             self.stats.bytes_in += len(data)
             for proto, dec in self.decoders.items():
                 for frame in dec.feed(data):
                     self._handle_frame(frame, proto, now)
+            self.stats.busy_s += time.thread_time() - t0
 
     def _wire_s(self, n_bytes: int) -> float:
         return 0.0 if not self.pace_baud else n_bytes * 10.0 / self.pace_baud
@@ -837,6 +864,14 @@ class Emulator:
             if not due:
                 return
             self.outbox = [p for p in self.outbox if p[0] > now]
+        if self.pace_baud:
+            st = self.stats
+            for release, _ in due:
+                late = now - release
+                if late > 1e-4:
+                    st.late_replies += 1
+                st.reply_lateness_s += late
+                st.max_reply_lateness_s = max(st.max_reply_lateness_s, late)
         data = b"".join(pkt for _, pkt in sorted(due, key=lambda x: x[0]))
         with contextlib.suppress(OSError):
             os.write(self._master, data)
@@ -925,7 +960,7 @@ class Emulator:
             if cmd == "advance":
                 return {"ok": True, "steps": self.advance(float(req.get("seconds", 0.0)))}
             if cmd == "stats":
-                return {"ok": True, "stats": self.stats.to_json(), "log": list(self.log.recent)}
+                return {"ok": True, "stats": self.stats.to_json(), "log": self.log.lines()}
             if cmd == "quit":
                 self._stop.set()
                 return {"ok": True}

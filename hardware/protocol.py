@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 from hardware.errors import CodecError
 
@@ -89,12 +89,96 @@ def _crc_table() -> tuple[int, ...]:
 _CRC_TABLE: Final = _crc_table()
 
 
-def crc16(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
-    """CRC-16/BUYPASS of ``data`` continuing from ``crc`` (check("123456789") = 0xFEE8)."""
+def crc16_loop(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
+    """CRC-16/BUYPASS of ``data`` continuing from ``crc``, byte by byte (the reference
+    algorithm of the e-Manual's crc page; :func:`crc16` agrees with it)."""
     t = _CRC_TABLE
     for b in data:
         crc = ((crc << 8) & 0xFFFF) ^ t[((crc >> 8) ^ b) & 0xFF]
     return crc
+
+
+class _LinearCrc:
+    """The CRC as a sum over bytes, vectorised with numpy.
+
+    With init 0 and no final XOR the CRC is linear over GF(2) in the message, and leading
+    zero bytes do not change it, so ``crc(m) = XOR_j T[d_j, m_j]`` where ``d_j`` is byte
+    j's distance from the end and ``T[d, v]`` the CRC of ``v`` followed by ``d`` zero bytes.
+    A running CRC ``c`` continued over ``data`` equals the plain CRC of ``u(c) + data``
+    where ``u(c)`` is the 2-byte word whose CRC is ``c`` (a bijection; :attr:`pre`).
+    """
+
+    MAX_BYTES: Final = 1280  # above the SDK's 1024-byte packet cap
+
+    def __init__(self) -> None:
+        import numpy as np
+
+        self.np = np
+        t = np.array(_CRC_TABLE, dtype=np.uint32)
+        table = np.empty((self.MAX_BYTES, 256), dtype=np.uint16)
+        c = t.copy()  # the CRC of v alone
+        for d in range(self.MAX_BYTES):
+            table[d] = c
+            c = ((c << 8) & 0xFFFF) ^ t[(c >> 8) & 0xFF]  # one more zero byte
+        self.table = table
+        self.rev = np.arange(self.MAX_BYTES - 1, -1, -1, dtype=np.intp)
+        u = np.arange(65536, dtype=np.uint32)
+        hi, lo = u >> 8, u & 0xFF
+        c1 = t[hi]
+        c2 = ((c1 << 8) & 0xFFFF) ^ t[((c1 >> 8) ^ lo) & 0xFF]
+        pre = np.empty(65536, dtype=np.uint16)
+        pre[c2] = u
+        self.pre = pre
+
+    def crc(self, data: bytes | bytearray | memoryview) -> int:
+        np = self.np
+        a = np.frombuffer(data, dtype=np.uint8)
+        n = a.size
+        return int(np.bitwise_xor.reduce(self.table[self.rev[self.MAX_BYTES - n:], a]))
+
+    def rows(self, rows: Any) -> Any:
+        """The CRC of each row of a 2-D uint8 array (equal-length messages)."""
+        np = self.np
+        n = rows.shape[1]
+        return np.bitwise_xor.reduce(self.table[self.rev[self.MAX_BYTES - n:], rows], axis=1)
+
+
+_LINEAR: _LinearCrc | None = None
+_FAST_FROM_BYTES: Final = 48  # below this the byte loop is quicker than numpy's call cost
+
+
+def _linear() -> _LinearCrc:
+    """The tables, built on first use (about 10 ms); :func:`warm_up` builds them early."""
+    global _LINEAR
+    if _LINEAR is None:
+        _LINEAR = _LinearCrc()
+    return _LINEAR
+
+
+def warm_up() -> None:
+    """Build the CRC tables now (the emulator and the streamer call it at start-up, so the
+    first packet of a session does not pay for them)."""
+    _linear()
+
+
+def crc16(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
+    """CRC-16/BUYPASS of ``data`` continuing from ``crc`` (check("123456789") = 0xFEE8).
+
+    Long inputs go through the vectorised form (:class:`_LinearCrc`), short ones through
+    the byte loop (:func:`crc16_loop`); both give the same value."""
+    n = len(data)
+    if n < _FAST_FROM_BYTES or n + 2 > _LinearCrc.MAX_BYTES:
+        return crc16_loop(data, crc)
+    lin = _linear()
+    if crc:
+        u = int(lin.pre[crc & 0xFFFF])
+        return lin.crc(bytes([u >> 8, u & 0xFF]) + bytes(data))
+    return lin.crc(data)
+
+
+def crc16_rows(rows: Any) -> Any:
+    """CRC-16/BUYPASS of every row of a 2-D ``uint8`` array, as a ``uint16`` array."""
+    return _linear().rows(rows)
 
 
 def checksum1(body: bytes | bytearray) -> int:

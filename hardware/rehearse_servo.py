@@ -13,6 +13,19 @@ torque and speed saturation, heating, and the firmware's own dynamics.
 ``aer rehearse --mode servo`` exposes :func:`rehearse_servo`; its :meth:`ServoRehearsal.report`
 is a validation report (``mode = "servo"``) that ``sim.validation_store.record_verdict``
 can keep next to the dynamic one.
+
+**Tracking: the plan's lag and the servo's.** Equilibrium-point control (thesis 6.2.2) damps
+the *absolute* joint velocity (eq 6.8, ``- kd qdot``), so even an ideal actuator lags a moving
+plan: with little inertia, ``kd qdot = K (v - q)`` is a first-order lag of time constant
+``kd / K`` (0.1 s at the robots' default damping ratio). That lag is the plan's compliance
+(6.3.2's loose tracking), not a servo fault, so the report judges the servo against the
+plan's *compliant response* (:func:`compliant_response`: that first-order lag of the planned
+angles at the plan's own K and kd) and fails when the measured angles stray from it by more
+than ``max_rms_rad`` RMS (torque or speed saturation, gains clamped at their register limits,
+back-EMF damping above the plan's, register resolution). Tracking RMS against the planned
+angles is still reported, and warns above the same threshold naming the plan's ``kd / K``, as
+the dynamic rehearsal's ``tracking`` check does (``sim.validate``: a warning, because loose
+tracking is by design).
 """
 
 from __future__ import annotations
@@ -63,10 +76,40 @@ class ServoRehearsal:
     wall_time_s: float
     warnings: tuple[str, ...] = ()
     meta: dict[str, Any] = field(default_factory=dict)
+    #: the plan's tension K (N.m/rad) and damping kd (N.m.s/rad) per cycle and joint (None:
+    #: unknown, then the compliant response is the plan itself)
+    tension_nm_per_rad: FloatArray | None = None
+    damping_nm_s_per_rad: FloatArray | None = None
 
     @property
     def tracking_rms_rad(self) -> FloatArray:
+        """Per joint RMS of measured - planned (rad): the plan's own lag included."""
         return np.asarray(np.sqrt(np.mean((self.q_rad - self.q_plan_rad) ** 2, axis=0)))
+
+    @property
+    def response_rad(self) -> FloatArray:
+        """The plan's compliant response (:func:`compliant_response`), (n_t, n_joints)."""
+        if self.tension_nm_per_rad is None or self.damping_nm_s_per_rad is None:
+            return self.q_plan_rad
+        return compliant_response(self.q_plan_rad, self.tension_nm_per_rad,
+                                  self.damping_nm_s_per_rad, self.rate_hz,
+                                  q0_rad=self.q_rad[0] if len(self.q_rad) else None)
+
+    @property
+    def response_rms_rad(self) -> FloatArray:
+        """Per joint RMS of measured - the plan's compliant response (rad): what the servo
+        adds to the plan's designed lag."""
+        return np.asarray(np.sqrt(np.mean((self.q_rad - self.response_rad) ** 2, axis=0)))
+
+    @property
+    def lag_s(self) -> FloatArray:
+        """Per joint, the plan's median damping / tension (s): its designed lag."""
+        if self.tension_nm_per_rad is None or self.damping_nm_s_per_rad is None:
+            return np.zeros(len(self.dof_names))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lag = np.where(self.tension_nm_per_rad > 0,
+                           self.damping_nm_s_per_rad / self.tension_nm_per_rad, 0.0)
+        return np.asarray(np.median(lag, axis=0), dtype=np.float64)
 
     @property
     def saturation_fraction(self) -> FloatArray:
@@ -76,29 +119,71 @@ class ServoRehearsal:
 
     def report(self, *, max_rms_rad: float = 0.1, max_saturation: float = 0.05
                ) -> dict[str, Any]:
-        """A validation report: fails on hardware errors, tracking RMS above
-        ``max_rms_rad`` or saturation above ``max_saturation`` on any joint."""
+        """A validation report: fails on hardware errors, on a joint straying from the
+        plan's compliant response by more than ``max_rms_rad`` RMS, or torque saturated
+        more than ``max_saturation`` of the time. Tracking RMS against the planned angles
+        above ``max_rms_rad`` only warns, naming the plan's designed lag (see the module
+        doc)."""
         rms = self.tracking_rms_rad
+        resp = self.response_rms_rad
+        lag = self.lag_s
         sat = self.saturation_fraction
         problems = []
+        warnings = list(self.warnings)
         errs = np.bitwise_or.reduce(self.hw_error, axis=0)
         for j, name in enumerate(self.dof_names):
             if errs[j]:
                 problems.append(f"{name}: hardware error status {int(errs[j]):#04x}")
-            if rms[j] > max_rms_rad:
-                problems.append(f"{name}: tracking RMS {rms[j]:.3f} rad > {max_rms_rad}")
+            if resp[j] > max_rms_rad:
+                problems.append(f"{name}: strays from the plan's compliant response by RMS "
+                                f"{resp[j]:.3f} rad > {max_rms_rad} (tracking RMS "
+                                f"{rms[j]:.3f} rad)")
+            elif rms[j] > max_rms_rad:
+                warnings.append(f"{name}: tracking RMS {rms[j]:.3f} rad > {max_rms_rad}: the "
+                                f"plan's damping over its tension lags by design (kd/K = "
+                                f"{lag[j]:.2f} s); the servo follows that compliant response "
+                                f"within {resp[j]:.3f} rad RMS")
             if sat[j] > max_saturation:
                 problems.append(f"{name}: torque saturated {100 * sat[j]:.0f} % of the time")
         clamped = np.bitwise_or.reduce(self.clamps, axis=0)
+        names = self.dof_names
         return {
             "mode": "servo", "robot": self.robot, "plan_hash": self.plan_hash,
             "robot_hash": self.robot_hash, "validated": not problems, "problems": problems,
-            "tracking_rms_rad": {n: float(v) for n, v in zip(self.dof_names, rms, strict=True)},
+            "max_rms_rad": max_rms_rad,
+            "tracking_rms_rad": {n: float(v) for n, v in zip(names, rms, strict=True)},
+            "response_rms_rad": {n: float(v) for n, v in zip(names, resp, strict=True)},
+            "lag_s": {n: float(v) for n, v in zip(names, lag, strict=True)},
             "max_temperature_c": float(np.max(self.temperature_c)),
-            "clamps": {n: clamp_text(int(c)) for n, c in zip(self.dof_names, clamped,
+            "clamps": {n: clamp_text(int(c)) for n, c in zip(names, clamped,
                                                              strict=True) if c},
-            "warnings": list(self.warnings), "wall_time_s": self.wall_time_s,
+            "warnings": warnings, "wall_time_s": self.wall_time_s,
         }
+
+
+def compliant_response(plan_rad: FloatArray, tension_nm_per_rad: FloatArray,
+                       damping_nm_s_per_rad: FloatArray, rate_hz: float, *,
+                       q0_rad: FloatArray | None = None) -> FloatArray:
+    """The plan's compliant response: the planned angles through the first-order lag of its
+    own equilibrium-point control, ``kd qdot = K (v - q)`` (eq 6.8 with inertia and the
+    gravity the set point compensates left out), the planned angle held over each control
+    period (exact for a held input: ``q_k = v_k + (q_(k-1) - v_k) exp(-K_k / (kd_k rate))``;
+    no lag where kd = 0). Arrays (n_t, n_joints); starts at ``q0_rad`` (default: the plan's
+    first pose)."""
+    v = np.atleast_2d(np.asarray(plan_rad, dtype=np.float64))
+    k = np.broadcast_to(np.asarray(tension_nm_per_rad, dtype=np.float64), v.shape)
+    kd = np.broadcast_to(np.asarray(damping_nm_s_per_rad, dtype=np.float64), v.shape)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        decay = np.where((kd > 0) & (k > 0), np.exp(-k / (kd * rate_hz)), 0.0)
+    out = np.empty_like(v)
+    if not len(v):
+        return out
+    q = v[0].copy() if q0_rad is None else np.asarray(q0_rad, dtype=np.float64).copy()
+    out[0] = q
+    for i in range(1, v.shape[0]):
+        q = v[i] + (q - v[i]) * decay[i]
+        out[i] = q
+    return out
 
 
 def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
@@ -197,7 +282,9 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
         clamps=regs.clamps[:n_t],
         stall_torque_nm=np.array([m.motor.stall_torque_nm for m in models]),
         plan_hash=prepared.plan_hash, robot_hash=rh,
-        wall_time_s=time.perf_counter() - wall0, warnings=tuple(prepared.warnings))
+        wall_time_s=time.perf_counter() - wall0, warnings=tuple(prepared.warnings),
+        tension_nm_per_rad=prepared.tension[:n_t, :n],
+        damping_nm_s_per_rad=prepared.damping[:n_t, :n])
 
 
 def series_names() -> Sequence[str]:
@@ -206,4 +293,4 @@ def series_names() -> Sequence[str]:
             "current_a", "temperature_c")
 
 
-__all__ = ["ServoRehearsal", "rehearse_servo", "series_names"]
+__all__ = ["ServoRehearsal", "compliant_response", "rehearse_servo", "series_names"]

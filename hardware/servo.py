@@ -58,7 +58,7 @@ from hardware.control_table import (
     Register,
     ServoModel,
 )
-from hardware.firmware import PWM_FULL, FirmwareBank, Snapshot
+from hardware.firmware import _FAST_P1, _FAST_X, PWM_FULL, FirmwareBank, Snapshot
 
 _GOALS: Final = frozenset({Reg.GOAL_PWM, Reg.GOAL_CURRENT, Reg.GOAL_VELOCITY,
                            Reg.GOAL_POSITION})
@@ -94,6 +94,20 @@ _P1_BITS: Final = {
     Fault.CRC: P1_CHECKSUM, Fault.RANGE: P1_RANGE, Fault.LENGTH: P1_RANGE,
     Fault.LIMIT: P1_RANGE, Fault.ACCESS: P1_RANGE, Fault.ANGLE_LIMIT: P1_ANGLE_LIMIT,
 }
+
+
+@dataclass(frozen=True)
+class _StreamEntry:
+    """One register of a streamed write (:meth:`EmulatedServo._stream_plan`)."""
+
+    reg: Register
+    k0: int  # its first byte in the data
+    size: int
+    signed: bool
+    attr: str  # the FirmwareBank array that holds its value
+    factor: float  # register units -> the bank's units
+    goal: bool
+    limited: bool
 
 
 @dataclass(frozen=True)
@@ -143,9 +157,12 @@ class EmulatedServo:
             if return_delay_units is not None:
                 self._set_eeprom(Reg.RETURN_DELAY_TIME, return_delay_units)
         self.mem = bytearray(model.table_size)
-        self._read_cache: dict[tuple[int, int], tuple[tuple[int, ...], frozenset[str], bool]] = {}
+        self._read_cache: dict[tuple[int, int],
+                               tuple[tuple[tuple[int, int], ...], frozenset[str]]] = {}
         self._write_cache: dict[tuple[int, int], _WritePlan] = {}
+        self._stream_cache: dict[tuple[int, int], tuple[_StreamEntry, ...] | None] = {}
         self._bounds: dict[str, int] = {}
+        self._limit_cache: dict[str, tuple[int | None, int | None, Fault]] = {}
         self.on_identity_change: Callable[[], None] | None = None
         self.registered: tuple[int, bytes] | None = None
         self.busy_until_s = 0.0  # rebooting: deaf until then (bus time)
@@ -165,6 +182,7 @@ class EmulatedServo:
         r = self.model[name]
         self.mem[r.address:r.end] = r.encode(value)
         self._bounds.pop(r.name, None)
+        self._limit_cache.clear()
         if r.area is Area.EEPROM:
             self.eeprom[r.address:r.end] = self.mem[r.address:r.end]
 
@@ -199,7 +217,9 @@ class EmulatedServo:
         self.registered = None
         self._read_cache.clear()
         self._write_cache.clear()
+        self._stream_cache.clear()
         self._bounds.clear()
+        self._limit_cache.clear()
         if self.on_identity_change is not None:
             self.on_identity_change()
         b, i = self.bank, self.index
@@ -240,10 +260,11 @@ class EmulatedServo:
         ones, by name, when given)."""
         snap = self.bank.snapshot()
         i, m = self.index, self.model
-        for name, fn in _present_writers(m):
-            if needed is None or name in needed:
-                r = m.by_name[name]
-                self.mem[r.address:r.end] = r.encode(fn(snap, i, self))
+        writers = _present_writers(m) if needed is None else _writers_for(m, needed)
+        mem = self.mem
+        for name, fn in writers:
+            r = m.by_name[name]
+            mem[r.address:r.end] = r.encode(fn(snap, i, self))
 
     # ----- instructions --------------------------------------------------------------
     def ping_params(self) -> bytes:
@@ -264,16 +285,23 @@ class EmulatedServo:
             present = _present_names(self.model)
             names = frozenset(r.name for t in targets if (r := owner[t]) is not None
                               and r.name in present)
-            direct = targets == list(range(address, address + length))
-            plan = (tuple(targets), names, direct)
+            # the targets as runs of consecutive addresses (one slice each)
+            runs: list[tuple[int, int]] = []
+            for t in targets:
+                if runs and runs[-1][1] == t:
+                    runs[-1] = (runs[-1][0], t + 1)
+                else:
+                    runs.append((t, t + 1))
+            plan = (tuple(runs), names)
             self._read_cache[key] = plan
-        targets_t, names, direct = plan
+        runs_t, names = plan
         if names:
             self.sync_present(names)
-        if direct:
-            return Fault.OK, bytes(self.mem[address:address + length])
         mem = self.mem
-        return Fault.OK, bytes(mem[t] for t in targets_t)
+        if len(runs_t) == 1:
+            a, b = runs_t[0]
+            return Fault.OK, bytes(mem[a:b])
+        return Fault.OK, b"".join([mem[a:b] for a, b in runs_t])
 
     def _targets(self, address: int, length: int) -> list[int] | Fault:
         """Per byte of ``address..+length`` the control-table byte it reaches (indirect
@@ -378,6 +406,30 @@ class EmulatedServo:
                 raw[k] = staged[a]
         return r.decode(raw)
 
+    def _limits_now(self, r: Register) -> tuple[int | None, int | None, Fault]:
+        """The bounds :meth:`_check_limit` applies to ``r`` while no limit register is being
+        written, and the fault outside them (cached until a limit or the mode changes)."""
+        m = self.model
+        if r.name == Reg.GOAL_POSITION:
+            if m.family is Family.X:
+                if self._value_after(Reg.OPERATING_MODE, {}) != MODE_POSITION:
+                    return None, None, Fault.OK
+            else:
+                cw = self._value_after(Reg.CW_ANGLE_LIMIT, {})
+                ccw = self._value_after(Reg.CCW_ANGLE_LIMIT, {})
+                if cw == 0 and ccw == 0:
+                    return None, None, Fault.OK
+                return cw, ccw, Fault.ANGLE_LIMIT
+        out: list[int | None] = []
+        for spec in (r.limit_lo, r.limit_hi):
+            name = spec.lstrip("-") if spec else ""
+            if not spec or not m.has(name):
+                out.append(None)
+                continue
+            v = self._value_after(name, {})
+            out.append(-v if spec.startswith("-") else v)
+        return out[0], out[1], Fault.LIMIT
+
     def _check_limit(self, r: Register, value: int, staged: dict[int, int]) -> Fault:
         if r.limit_lo is None and r.limit_hi is None:
             return Fault.OK
@@ -423,6 +475,7 @@ class EmulatedServo:
             b.refresh(i, mem, names)
             return
         self._bounds.clear()
+        self._limit_cache.clear()
         te = m[Reg.TORQUE_ENABLE].address
         was_on = self.mem[te] == 1
         old_mode = self.get(Reg.OPERATING_MODE) if m.has(Reg.OPERATING_MODE) else None
@@ -433,6 +486,7 @@ class EmulatedServo:
         if any(n.startswith("indirect_address") for n in names):
             self._read_cache.clear()
             self._write_cache.clear()
+            self._stream_cache.clear()
         if (Reg.ID in names or Reg.BAUD_RATE in names) and self.on_identity_change is not None:
             self.on_identity_change()
         if Reg.OPERATING_MODE in names and self.get(Reg.OPERATING_MODE) != old_mode:
@@ -452,12 +506,77 @@ class EmulatedServo:
             b.watchdog_tripped[i] = False
         b.refresh(i, self.mem, names)
 
+    def _stream_plan(self, address: int, length: int) -> tuple[_StreamEntry, ...] | None:
+        """For a write of only streamed registers (goals and gains, no side effects), each
+        whole and in order in the data: per register what :meth:`write` needs to check
+        and apply it without staging byte by byte. None: use the general path."""
+        key = (address, length)
+        plan = self._write_cache.get(key)
+        if plan is None:
+            plan = self._write_cache[key] = self._write_plan(address, length)
+        if plan.fault is not Fault.OK or plan.eeprom or not plan.names <= _STREAMED:
+            return None
+        fast = _FAST_X if self.model.family is Family.X else _FAST_P1
+        out = []
+        for r, parts in plan.regs:
+            if r.name not in fast or r.allowed:
+                return None
+            k0 = parts[0][0]
+            if [p for p in parts] != [(k0 + j, j) for j in range(r.size)]:
+                return None
+            sources = {spec.lstrip("-") for spec in (r.limit_lo, r.limit_hi) if spec}
+            if sources & plan.names:
+                return None  # a limit written by the same packet: stage it
+            attr, scale = fast[r.name]
+            factor = (self.model.current_unit_a or 0.0) if scale == "current" else \
+                (1 / 1023.0 if scale == "p1frac" else 1.0)
+            out.append(_StreamEntry(r, k0, r.end - r.address, r.signed, attr, factor,
+                                    r.name in _GOALS,
+                                    r.limit_lo is not None or r.limit_hi is not None))
+        return tuple(out)
+
     def write(self, address: int, data: bytes) -> Fault:
+        key = (address, len(data))
+        if key in self._stream_cache:
+            stream = self._stream_cache[key]
+        else:
+            stream = self._stream_cache[key] = self._stream_plan(address, len(data))
+        if stream is not None:
+            return self._write_streamed(stream, data)
         fault, staged = self.check_write(address, data)
         if fault is Fault.OK:
             plan = self._write_cache.get((address, len(data)))
             self.commit(staged, plan.names if plan is not None else None)
         return fault
+
+    def _write_streamed(self, entries: tuple[_StreamEntry, ...], data: bytes) -> Fault:
+        """:meth:`write` for a block of streamed registers: the same checks as
+        :meth:`check_write` (goal after a watchdog trip, static range, limits), then the
+        bytes and the bank's copies of the values, all or nothing."""
+        b, i = self.bank, self.index
+        values = []
+        for e in entries:
+            r = e.reg
+            v = int.from_bytes(data[e.k0:e.k0 + e.size], "little", signed=e.signed)
+            if e.goal and b.watchdog_tripped[i]:
+                return Fault.RANGE
+            if (r.lo is not None and v < r.lo) or (r.hi is not None and v > r.hi):
+                return Fault.RANGE
+            if e.limited:
+                got = self._limit_cache.get(r.name)
+                if got is None:
+                    got = self._limit_cache[r.name] = self._limits_now(r)
+                lo, hi, fault = got
+                if (lo is not None and v < lo) or (hi is not None and v > hi):
+                    return fault
+            values.append(v)
+        mem = self.mem
+        for e, v in zip(entries, values, strict=True):
+            a = e.reg.address
+            mem[a:a + e.size] = data[e.k0:e.k0 + e.size]
+            getattr(b, e.attr)[i] = v * e.factor if e.factor != 1.0 else v
+        b.version += 1
+        return Fault.OK
 
     def reg_write(self, address: int, data: bytes) -> Fault:
         fault, _ = self.check_write(address, data)
@@ -512,6 +631,18 @@ def _present_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
     got = _WRITERS.get(m.name)
     if got is None:
         got = _WRITERS[m.name] = _build_writers(m)
+    return got
+
+
+_WRITERS_FOR: dict[tuple[str, frozenset[str]], tuple[tuple[str, _Writer], ...]] = {}
+
+
+def _writers_for(m: ServoModel, needed: frozenset[str]) -> tuple[tuple[str, _Writer], ...]:
+    """The present-value writers of ``needed`` (cached per model and set of names)."""
+    key = (m.name, needed)
+    got = _WRITERS_FOR.get(key)
+    if got is None:
+        got = _WRITERS_FOR[key] = tuple((n, f) for n, f in _present_writers(m) if n in needed)
     return got
 
 

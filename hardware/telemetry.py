@@ -16,6 +16,11 @@ per joint: ``plan_rad`` (planned angle), ``cmd_rad`` (commanded set point),
 ``meas_rad`` / ``meas_rad_s`` (measured), ``load``, ``voltage_v``, ``temperature_c``,
 ``stiffness`` (commanded K, N.m/rad), ``hw_error``, ``clamps`` (bit mask of
 :mod:`hardware.mapping`), ``ok`` (telemetry arrived).
+
+:func:`compare_with_rehearsal` sets a log's measured angles against a rehearsal's, aligned on
+the plan's time code (hardware in the loop: a performance on the emulated bus against
+``aer rehearse --mode servo`` of the same plan); :func:`compare_servo_rehearsal` runs that
+servo-mode rehearsal for the log's plan and compares.
 """
 
 from __future__ import annotations
@@ -26,12 +31,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, Final
+from typing import IO, TYPE_CHECKING, Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hardware.errors import HardwareError
+
+if TYPE_CHECKING:
+    from aer_robot.brep import BRep
 
 FORMAT: Final = "aer-telemetry/1"
 PHASES: Final = ("soft_start", "plan", "hold", "soft_stop")
@@ -193,6 +201,103 @@ def read_log(path: Path) -> TelemetryLog:
     return TelemetryLog(path, header, records, events)
 
 
+@dataclass(frozen=True)
+class Agreement:
+    """Measured angles of a log against a rehearsal's, per joint, over the plan phase:
+    ``rms_rad`` and ``max_rad`` of log - rehearsal (rad), on ``cycles`` plan cycles aligned
+    on the plan's time code; ``tracking_rms_rad`` (log) and ``rehearsal_tracking_rms_rad``
+    against the planned angles over the same cycles."""
+
+    joints: tuple[str, ...]
+    rms_rad: NDArray[np.float64]
+    max_rad: NDArray[np.float64]
+    tracking_rms_rad: NDArray[np.float64]
+    rehearsal_tracking_rms_rad: NDArray[np.float64]
+    cycles: int
+
+    @property
+    def worst(self) -> tuple[str, float]:
+        """The joint of the largest RMS difference and that difference (rad)."""
+        j = int(np.nanargmax(self.rms_rad))
+        return self.joints[j], float(self.rms_rad[j])
+
+    def to_json(self) -> dict[str, Any]:
+        name, worst = self.worst
+        return {"cycles": self.cycles, "worst_joint": name, "worst_rms_rad": worst,
+                "median_rms_rad": float(np.nanmedian(self.rms_rad)),
+                "rms_rad": dict(zip(self.joints, self.rms_rad.tolist(), strict=True)),
+                "max_rad": dict(zip(self.joints, self.max_rad.tolist(), strict=True)),
+                "tracking_rms_rad": dict(zip(self.joints, self.tracking_rms_rad.tolist(),
+                                             strict=True)),
+                "rehearsal_tracking_rms_rad": dict(zip(
+                    self.joints, self.rehearsal_tracking_rms_rad.tolist(), strict=True))}
+
+    def summary(self, k: int = 5) -> str:
+        order = np.argsort(-np.nan_to_num(self.rms_rad))[:k]
+        return (f"measured vs servo rehearsal over {self.cycles} plan cycles: RMS difference "
+                f"(rad) " + ", ".join(f"{self.joints[j]} {self.rms_rad[j]:.4f}"
+                                     for j in order)
+                + f"; median {float(np.nanmedian(self.rms_rad)):.4f}")
+
+
+def compare_with_rehearsal(log: TelemetryLog, q_rad: NDArray[Any], *, joints: Sequence[str],
+                           rate_hz: float, q_plan_rad: NDArray[Any] | None = None,
+                           skip_s: float = 0.0) -> Agreement:
+    """Measured angles of ``log`` against a rehearsal's ``q_rad`` ((n_t, n_joints), row k at
+    plan time k / ``rate_hz``, e.g. :class:`hardware.rehearse_servo.ServoRehearsal`), per
+    joint of ``joints`` (matched by name), over the plan phase: each record is aligned on its
+    plan time code (so seeks, holds and skipped cycles line up), cycles without telemetry
+    are left out, and so are the first ``skip_s`` of plan time. ``q_plan_rad`` (the
+    rehearsal's planned angles) adds the rehearsal's tracking RMS over the same cycles."""
+    r = log.records
+    names = list(joints)
+    missing = [n for n in names if n not in log.joints]
+    if missing:
+        raise HardwareError(f"{log.path}: the log has no joints {missing}")
+    cols = np.array([log.joints.index(n) for n in names], dtype=np.intp)
+    q = np.asarray(q_rad, dtype=np.float64)
+    sel = r["phase"] == PHASE_PLAN if len(r) else np.zeros(0, dtype=bool)
+    k = np.rint(np.asarray(r["plan_t_s"], dtype=np.float64) * rate_hz)
+    sel &= np.isfinite(k) & (k >= round(skip_s * rate_hz)) & (k < q.shape[0])
+    if not np.any(sel):
+        raise HardwareError(f"{log.path}: no plan cycles to compare")
+    k = k[sel].astype(np.intp)
+    meas = r["meas_rad"][sel][:, cols].astype(np.float64)
+    ok = r["ok"][sel][:, cols].astype(bool)
+    diff = np.where(ok, meas - q[k], np.nan)
+    err = np.where(ok, meas - r["plan_rad"][sel][:, cols].astype(np.float64), np.nan)
+    plan = None if q_plan_rad is None else np.asarray(q_plan_rad, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        reh = (np.full(len(names), np.nan) if plan is None
+               else np.sqrt(np.mean((q[k] - plan[k]) ** 2, axis=0)))
+        return Agreement(joints=tuple(names),
+                         rms_rad=np.sqrt(np.nanmean(diff ** 2, axis=0)),
+                         max_rad=np.nanmax(np.abs(diff), axis=0),
+                         tracking_rms_rad=np.sqrt(np.nanmean(err ** 2, axis=0)),
+                         rehearsal_tracking_rms_rad=np.asarray(reh, dtype=np.float64),
+                         cycles=int(k.size))
+
+
+def compare_servo_rehearsal(log: TelemetryLog, brep: BRep, robot: str | Path | None = None,
+                            *, calibration: Path | None = None, skip_s: float = 0.0
+                            ) -> Agreement:
+    """Rehearse ``brep`` in servo mode (:func:`hardware.rehearse_servo.rehearse_servo`, at the
+    log's control rate, on ``robot``: default the log's) and compare the log with it
+    (:func:`compare_with_rehearsal`). The plan must be the log's (its hash is checked when
+    the log has one); ``calibration``: the one the performance used."""
+    from hardware.rehearse_servo import rehearse_servo
+
+    logged = str(log.header.get("plan_hash") or "")
+    if logged and logged != brep.plan_hash():
+        raise HardwareError(f"{log.path}: the log is of plan {logged[:12]}, not "
+                            f"{brep.plan_hash()[:12]}")
+    rate = float(log.header["rate_hz"])
+    reh = rehearse_servo(brep, robot if robot is not None else str(log.header["robot"]),
+                         rate_hz=rate, calibration=calibration)
+    return compare_with_rehearsal(log, reh.q_rad, joints=reh.dof_names, rate_hz=rate,
+                                  q_plan_rad=reh.q_plan_rad, skip_s=skip_s)
+
+
 def plot_log(log: TelemetryLog, out: Path, joints: Sequence[str] | None = None) -> Path:
     """Planned vs commanded vs measured angle per joint (and temperature), to a PNG."""
     import matplotlib
@@ -236,5 +341,6 @@ def _most_active(log: TelemetryLog, k: int) -> list[str]:
 
 __all__ = [
     "FORMAT", "PHASES", "PHASE_HOLD", "PHASE_PLAN", "PHASE_SOFT_START", "PHASE_SOFT_STOP",
-    "TelemetryLog", "TelemetryWriter", "plot_log", "read_log", "record_dtype",
+    "Agreement", "TelemetryLog", "TelemetryWriter", "compare_servo_rehearsal",
+    "compare_with_rehearsal", "plot_log", "read_log", "record_dtype",
 ]
