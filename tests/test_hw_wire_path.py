@@ -1,0 +1,162 @@
+"""The streamer's direct wire path (hardware.client._WirePath) against the unmodified
+dynamixel-sdk: the vectorised CRC agrees with the byte loop and the SDK's updateCRC, the
+cycle packets are byte-for-byte what the SDK's GroupSyncWrite / GroupSyncRead send (except
+where the entries need byte stuffing, which the SDK 4.1.0 leaves out), and replies parse as
+the SDK parses them."""
+
+from __future__ import annotations
+
+import os
+import pty
+import tty
+
+import dynamixel_sdk as sdk
+import numpy as np
+import pytest
+from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hardware import protocol as P
+from hardware.client import Bus, StreamBus
+from hardware.emulator import emulated_bus
+from hardware.robot import load_robot_hardware
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=0, max_size=1100), st.integers(0, 0xFFFF))
+def test_vectorised_crc_is_the_byte_loop(data: bytes, start: int) -> None:
+    assert P.crc16(data, start) == P.crc16_loop(data, start)
+    if not start:
+        assert P.crc16(data) == Protocol2PacketHandler().updateCRC(0, list(data), len(data))
+
+
+def test_crc_rows() -> None:
+    rng = np.random.default_rng(3)
+    rows = rng.integers(0, 256, (17, 60), dtype=np.uint8)
+    assert [int(c) for c in P.crc16_rows(rows)] == [P.crc16_loop(bytes(r)) for r in rows]
+    assert P.crc16(b"123456789" * 8) == P.crc16_loop(b"123456789" * 8)
+
+
+@pytest.fixture()
+def raw_port() -> tuple[Bus, int]:
+    """A Bus on one end of a pty whose other end the test reads: what the host sends."""
+    master, slave = pty.openpty()
+    tty.setraw(master)
+    bus = Bus(os.ttyname(slave), baud_bps=1_000_000).open()
+    yield bus, master
+    bus.close()
+    os.close(master)
+    os.close(slave)
+
+
+def _drain(fd: int) -> bytes:
+    import select
+
+    out = b""
+    while select.select([fd], [], [], 0.05)[0]:
+        out += os.read(fd, 65536)
+    return out
+
+
+def _stream(bus: Bus) -> StreamBus:
+    hw = load_robot_hardware("aer_humanoid")
+    return StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
+                     zero_offset_rad=hw.zero_offset_rad)
+
+
+@pytest.mark.parametrize("stuffed", [False, True])
+def test_cycle_packets_are_the_sdks(raw_port: tuple[Bus, int], stuffed: bool) -> None:
+    bus, master = raw_port
+    stream = _stream(bus)
+    assert all(io.wire is not None for io in stream._io)  # the humanoid is all Protocol 2
+    arrays = stream.command_arrays()
+    rng = np.random.default_rng(7)
+    for a in arrays:
+        for name in a.dtype.names or ():
+            if name != "id":
+                info = np.iinfo(a.dtype[name])
+                a[name] = rng.integers(max(info.min, -30000), min(info.max, 30000) + 1,
+                                       len(a))
+    if stuffed:  # FF FF FD inside the entries: the packet must be stuffed
+        raw = bytearray(arrays[0].tobytes())
+        raw[3:6] = b"\xff\xff\xfd"
+        arrays[0] = np.frombuffer(bytes(raw), dtype=arrays[0].dtype).copy()
+    stream.send(arrays)
+    ours = _drain(master)
+    for io, a in zip(stream._io, arrays, strict=True):
+        g = io.group
+        w = sdk.GroupSyncWrite(bus.port, bus.ph, g.layout.command_address,
+                               g.layout.command.size)
+        for row in a:
+            w.addParam(int(row["id"]), list(row.tobytes()[1:]))
+        assert w.txPacket() == sdk.COMM_SUCCESS
+    theirs = _drain(master)
+    if not stuffed:
+        assert ours.hex() == theirs.hex()
+        assert b"\xff\xff\xfd\xfd" not in ours
+    else:
+        # dynamixel-sdk 4.1.0's txPacket drops addStuffing's result, so it sends such a
+        # packet unstuffed (LEN unchanged); ours is stuffed as the e-Manual says and
+        # carries the same parameters
+        assert len(ours) == len(theirs) + 1 and b"\xff\xff\xfd\xfd" in ours
+        mine = P.split_packets(2, ours)
+        assert [f.ok for f in mine] == [True, True]
+        assert mine[0].raw == P.encode_p2(P.BROADCAST_ID, P.SYNC_WRITE,
+                                          mine[0].params)
+        sdk_params = theirs[8:8 + len(mine[0].params)]
+        assert sdk_params == mine[0].params
+        assert ours[len(mine[0].raw):] == theirs[len(mine[0].raw) - 1:]
+    # the read requests: ours, then the SDK's fastSyncReadTxPacket
+    for io in stream._io:
+        assert stream._request(io) == sdk.COMM_SUCCESS
+        mine = _drain(master)
+        assert io.reader.fastSyncReadTxPacket() == sdk.COMM_SUCCESS
+        bus.port.is_using = False  # the SDK's transaction stays open until its rx
+        assert mine == _drain(master)
+
+
+def test_replies_decode_as_the_sdk_decodes() -> None:
+    """Through the emulator: the same cycle read by the wire path and by the SDK's groups
+    gives identical telemetry."""
+    hw = load_robot_hardware("aer_humanoid")
+    with emulated_bus("aer_humanoid") as h:
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        models = [j.model for j in hw.joints]
+        fast = StreamBus(bus, models, hw.ids, direction=hw.direction,
+                         zero_offset_rad=hw.zero_offset_rad)
+        slow = StreamBus(bus, models, hw.ids, direction=hw.direction,
+                         zero_offset_rad=hw.zero_offset_rad, wire=False)
+        fast.setup()
+        assert h.emulator is not None
+        h.emulator.servos[3].bank.hw_error[3] = 4  # something non-trivial to decode
+        a, b = fast.read(), slow.read()
+        bus.close()
+    assert a.ok.all() and b.ok.all()
+    for name in ("position_rad", "velocity_rad_s", "load", "voltage_v", "temperature_c",
+                 "hw_error", "torque_enabled"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.hw_error[3] == 4
+
+
+def test_a_late_reply_of_another_group_is_skipped() -> None:
+    """A stale reply of group 0 in the buffer ahead of group 1's reply is passed over."""
+    hw = load_robot_hardware("aer_humanoid")
+    with emulated_bus("aer_humanoid") as h:
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        stream = _stream(bus)
+        stream.setup()
+        io0, io1 = stream._io
+        assert io0.wire is not None and io1.wire is not None
+        # request group 0's reply and leave it unread, then ask for group 1 without the
+        # input flush the request does (as if group 0's reply came late)
+        bus.port.writePort(io0.wire.read_request)
+        import time
+
+        time.sleep(0.05)
+        bus.port.writePort(io1.wire.read_request)
+        stream._deadline_s = time.monotonic() + 0.2
+        rec, result = stream._receive(io1)
+        bus.close()
+    assert result == sdk.COMM_SUCCESS and rec is not None
+    assert len(rec) == len(io1.ids)
