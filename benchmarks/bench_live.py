@@ -1,14 +1,16 @@
 """Live latency (issue 8): input message -> first changed servo command, and planning time
 per triggered action. Floor: latency under two control cycles plus 20 ms.
 
-Two runs: the greeting's gestures (no shape data), and the shape-set actions of
-configs/actions/showcase_reach.act with the body shape solver plugged in and a new
-intensity before every trigger (each plan solves its shape-set pose afresh); the second
-reports the planning time per action with shapes (``shape_plan_ms_*``).
+Two runs. (1) The greeting's gestures (no shape data) in a lockstep session. (2) The
+shape-set actions of configs/actions/showcase_reach.act with the body shape solver plugged
+in (as `aer live` does), paced in real time, a new intensity 0.3 s before every trigger:
+each trigger needs its shape-set pose solved at an intensity never seen before, which the
+planner's solve-ahead thread does in those 0.3 s; ``shape_plan_ms_*`` is the planning time
+per action with shapes, ``solved_ahead`` how many actions the thread planned.
 
-OSC messages on loopback UDP into a lockstep session on the MuJoCo plant; the latency is
-wall time from the message's arrival at the input to the push of the first command whose
-values differ from what the old plan would have sent.
+OSC messages on loopback UDP into a session on the MuJoCo plant; the latency is wall time
+from the message's arrival at the input to the push of the first command whose values
+differ from what the old plan would have sent.
 
     python benchmarks/bench_live.py [--n 30]
 """
@@ -26,7 +28,7 @@ from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.live.inputs import OscInput, gate_for
 from aer_robot.live.mapping import load_mapping
-from aer_robot.live.session import LiveSession, LockstepClock, build_planner
+from aer_robot.live.session import LiveSession, LockstepClock, WallClock, build_planner
 from sim.live_output import SimOutput
 
 
@@ -45,13 +47,16 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool) -> dict[str, o
     warm_s = time.perf_counter() - t0
     out = SimOutput("aer_humanoid", rate_hz=setup.rate_hz, record=False)
     osc = OscInput(gate_for(load_mapping(), setup.planner.library), port=0)
-    s = LiveSession(setup.planner, out, rate_hz=setup.rate_hz, clock=LockstepClock(),
+    # the shape run is paced in real time, as aer live runs: the intensity changes 0.3 s
+    # before each trigger and the solve-ahead thread uses that time
+    clock = WallClock() if shapes else LockstepClock()
+    s = LiveSession(setup.planner, out, rate_hz=setup.rate_hz, clock=clock,
                     inputs=[osc], measure_latency=True)
     client = SimpleUDPClient("127.0.0.1", osc.port)
-    period = 300 if shapes else 60  # the shape actions take ~2.5 s
+    period = 260 if shapes else 60  # the shape actions take ~2.4 s
     for k in range(n * period):
         j = k // period
-        if shapes and k % period == 20:
+        if shapes and k % period == 0:  # 0.3 s before the trigger
             client.send_message("/aer/control/intensity", 0.05 + 0.9 * ((j * 0.618) % 1.0))
             osc.wait(1.0)
         if k % period == 30:
@@ -77,6 +82,7 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool) -> dict[str, o
     if shapes:
         sp = np.array(s.planner.shape_plan_times_s) * 1e3
         res.update({"warm_up_s": warm_s, "shape_plans": int(sp.size),
+                    "solved_ahead": s.planner.presolved,
                     "shape_plan_ms_median": float(np.median(sp)),
                     "shape_plan_ms_max": float(sp.max())})
     return res

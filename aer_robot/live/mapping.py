@@ -24,7 +24,13 @@ from typing import Any, Final
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
-from aer_robot.live.planner import CONTROLS, GazeOptions, IdleOptions, PlannerOptions
+from aer_robot.live.planner import (
+    CONTROLS,
+    LIMITS,
+    GazeOptions,
+    IdleOptions,
+    PlannerOptions,
+)
 from aer_robot.live.timeline import BlendOptions
 
 #: continuous inputs: the planner's controls plus the two gaze angles
@@ -158,6 +164,10 @@ def load_mapping(path: Path | None = None) -> LiveMapping:
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
                 or not float(v[0]) < float(v[1])):
             raise InputError(where(k), f"{k} = {v!r}", "[min, max] with min < max")
+        lo, hi = LIMITS.get(k, (-math.inf, math.inf))
+        if float(v[0]) < lo or float(v[1]) > hi:
+            raise InputError(where(k), f"{k} = {v!r}",
+                             f"a range within [{lo:g}, {hi:g}] (the planner's own limits)")
         ranges[k] = (float(v[0]), float(v[1]))
     options = PlannerOptions(
         queue_depth=max(1, get(s, "queue_depth", int, 2, "session")),

@@ -14,10 +14,13 @@ does that on top of :class:`~aer_robot.live.timeline.TakeTimeline`:
   action-level property, so it applies from the next action), tension (SetTension ABS on the
   normalised very_loose..very_tense scale of 6.3.5/10.2.6, a 0..1 knob interpolated per
   joint), gaze (a head movement toward a yaw/pitch), balance offset (balance_x_m /
-  balance_y_m signals) and the shape-set intensity (passed through; no shape solver is
-  plugged into live planning yet). A change applies from the next transition: later poses
-  of running actions get lines and are re-planned, queued actions are re-planned; tension
-  and gaze change smoothly within the current transition (a tension split; a gaze
+  balance_y_m signals) and the shape-set intensity (5.5: a 0..1 factor on the intensity
+  ``i`` of every shape-set call reaching a pose, ``i -> k i``: 0 the neutral origin of the
+  set, 1 the pose as authored; the calls are restated at ``k i`` as pose lines of the take,
+  solved by the injected :class:`~aer_robot.mpi.ShapeSolver`). A change applies from the
+  next transition: later poses of running actions get lines and are re-planned, queued
+  actions are re-planned (intensity lazily: just before the pose it changes is streamed);
+  tension and gaze change smoothly within the current transition (a tension split; a gaze
   movement that blends from the present head motion).
 - **Idle**: with nothing triggered the character shifts its weight (the balance signal of
   GenerateWeightShifts, 7.3.3 and 9.3.4) with a small torso sway, one shift ahead.
@@ -32,6 +35,8 @@ does that on top of :class:`~aer_robot.live.timeline.TakeTimeline`:
 from __future__ import annotations
 
 import math
+import queue
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,7 +48,7 @@ from aer_robot.actions import ActionDesc, ScriptEntry
 from aer_robot.brep import BRep
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.formats.properties import parse_property_lines
-from aer_robot.labels import parse_pattern
+from aer_robot.labels import Label, parse_pattern
 from aer_robot.live import splice
 from aer_robot.live.timeline import (
     GAZE,
@@ -59,15 +64,21 @@ from aer_robot.live.timeline import (
     alias_for,
     tension_values,
 )
-from aer_robot.mpi import Attachment, Planner
-from aer_robot.properties.base import Channel, Level, Origin, Registry, bind
+from aer_robot.mpi import Attachment, Planner, ShapeRequest, ShapeSolver
+from aer_robot.properties.base import Category, Channel, Level, Origin, Property, Registry, bind
+from aer_robot.properties.composite import CompositeProperty
 from aer_robot.skeleton import TENSION_LEVELS, Skeleton
 
 CONTROLS: Final = ("tempo", "extent", "amplitude", "tension", "intensity", "balance_x",
                    "balance_y")
-#: neutral values: no edit line is written for them
+#: neutral values: no edit line is written for them (intensity 1: shape sets as authored)
 NEUTRAL: Final[dict[str, float]] = {"tempo": 1.0, "extent": 1.0, "amplitude": 1.0,
-                                    "intensity": 0.0, "balance_x": 0.0, "balance_y": 0.0}
+                                    "intensity": 1.0, "balance_x": 0.0, "balance_y": 0.0}
+#: controls whose range the planner itself enforces (a mapping's [controls] may narrow it)
+LIMITS: Final[dict[str, tuple[float, float]]] = {"intensity": (0.0, 1.0)}
+#: shape data the live intensity does not restate (they do not set the pose's shape keys in
+#: order: the default posture blends by Table 5.5, the balance offset merges on its own)
+_NOT_RESTATED: Final = ("SetCharShapeParam", "AdjustBalance")
 LEVELS: Final = tuple(TENSION_LEVELS)
 Mode = Literal["cut", "queue"]
 
@@ -90,6 +101,120 @@ def _num(x: float) -> str:
         raise ValueError(f"not a finite number: {x}")
     text = repr(float(x))
     return text
+
+
+def _word(v: object) -> str:
+    """A low-level shape value as a posture line writes it."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return _num(float(v))
+    return str(v)
+
+
+def restate_shape_line(prop: Property, pattern: str, factor: float) -> str:
+    """One line restating a pose's shape data (5.5) with every shape-set intensity times
+    ``factor``: a shape-set call (SetReach / SetPosture, CreateRecoil's SetPosture) as the
+    same call at ``factor * i`` (target, frame, arm, perturbation and anticipation kept), a
+    low-level SetPosture (keys or a posture file) as its ``KEY VALUE`` pairs."""
+    vals = prop.values
+    if "call" in vals:
+        c = vals["call"]
+        name = "SetReach" if prop.name == "SetReach" else "SetPosture"
+        parts = [name, "{" + pattern + "}", str(c.shape_set)]
+        if c.target_object:
+            parts.append(str(c.target_object))
+        elif c.target is not None:
+            parts += [_num(float(x)) for x in c.target]
+        parts.append(_num(float(c.intensity) * factor))
+        if c.frame != "thesis":
+            parts.append(f"frame={c.frame}")
+        if c.arm:
+            parts.append(f"arm={c.arm}")
+        if c.vary:
+            parts.append(f"vary={_num(float(c.vary))}")
+        if c.seed:
+            parts.append(f"seed={int(c.seed)}")
+        if c.anticipate:
+            parts.append(f"anticipate={_num(float(c.anticipate))}")
+        return " ".join(parts)
+    params = vals.get("params", {})
+    pairs = " ".join(f"{k} {_word(v)}" for k, v in params.items())
+    return f"SetPosture {{{pattern}}} {pairs}"
+
+
+def _is_shape_data(p: Property) -> bool:
+    return p.category is Category.SHAPE_SOLVER or isinstance(p, CompositeProperty)
+
+
+def _has_shape_call(p: Property) -> bool:
+    """A shape-set call, or a composite that may expand into one (CreateRecoil)."""
+    return "call" in p.values or isinstance(p, CompositeProperty)
+
+
+def _desc_props(desc: ActionDesc) -> list[Property]:
+    out = list(desc.properties)
+    for c in desc.cycles:
+        out.extend(c.properties)
+        for pose in c.poses:
+            out.extend(pose.properties)
+            out.extend(pose.calc)
+            for d in pose.dofs:
+                out.extend(d.properties)
+    return out
+
+
+@dataclass(frozen=True)
+class ShapePose:
+    """A pose's authored shape data as M2 gathered it (the take's own lines left out):
+    ``restate`` the sources from its first shape-set call on that set shape keys in merge
+    order; ``pose_level`` whether any of its shape data is the pose's own (then the solver
+    writes the whole body, 5.5.3, and the restated lines address the pose, else its cycle);
+    ``last_key`` the latest merge key among them (the restated lines must sort after it)."""
+
+    cycle: int
+    pose: int
+    rep: int
+    restate: tuple[Property, ...]
+    pose_level: bool
+    last_key: tuple[int, int, int]
+
+
+class LockedSolver:
+    """A shape solver shared by the live planner and its solve-ahead thread: one solve at a
+    time, each caller keeping the warnings of its own solves."""
+
+    def __init__(self, solver: ShapeSolver, lock: threading.Lock) -> None:
+        self.solver = solver
+        self.lock = lock
+        self._warnings: list[str] = []
+
+    def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
+        with self.lock:
+            out = self.solver.solve_pose(request)
+            self._warnings.extend(self.solver.take_warnings())
+        return out
+
+    def take_warnings(self) -> list[str]:
+        out, self._warnings = self._warnings, []
+        return out
+
+
+class ShapeCapture:
+    """The injected shape solver (M2, 7.4.2), passing every request on and keeping the
+    pose labels and shape data the MPI gathered, so that the live intensity restates exactly
+    what the planner merged (no property semantics re-implemented here)."""
+
+    def __init__(self, solver: ShapeSolver) -> None:
+        self.solver = solver
+        self.seen: list[tuple[Label, tuple[Property, ...]]] = []
+
+    def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
+        self.seen.append((request.label, request.properties))
+        return self.solver.solve_pose(request)
+
+    def take_warnings(self) -> list[str]:
+        return self.solver.take_warnings()
 
 
 @dataclass(frozen=True)
@@ -175,18 +300,29 @@ class TakeRecord:
     action_paths: list[str]
     options: PlannerOptions
     end_s: float
+    #: the scene's world objects (name -> x y z, m): shape-set targets may name them
+    world: dict[str, tuple[float, float, float]] = field(default_factory=dict)
 
 
 class LivePlanner:
     """See the module docstring. ``library`` maps action names to bound descriptions (the
-    scene's and the shipped ones); the generated ``live_*`` actions are added here."""
+    scene's and the shipped ones); the generated ``live_*`` actions are added here.
+
+    ``solver``: the body shape solver (an :class:`~aer_robot.mpi.ShapeSolver`, e.g.
+    ``sim.shape.BodyShapeSolver``) plugged into every plan as M2, as ``aer plan`` does; the
+    intensity control needs it. ``world``: the scene's objects (shape-set targets).
+    ``warm``: with a solver, plan each action that carries shape-set calls once at start
+    (its shape data are read and its authored poses solved ahead, so a trigger solves only
+    what a changed intensity asks)."""
 
     def __init__(self, skeleton: Skeleton, library: Mapping[str, ActionDesc], *,
                  registry: Registry, sketches: Sequence[tuple[str, list[Attachment]]] = (),
                  edits: Sequence[tuple[str, list[Attachment]]] = (),
                  options: PlannerOptions | None = None, planner: Planner | None = None,
                  sketch_names: Sequence[str] = (), edit_paths: Sequence[str] = (),
-                 action_paths: Sequence[str] = ()) -> None:
+                 action_paths: Sequence[str] = (), solver: ShapeSolver | None = None,
+                 world: Mapping[str, tuple[float, float, float]] | None = None,
+                 warm: bool = True, presolve: bool = False) -> None:
         from aer_robot.formats.actions import parse_actions
         from aer_robot.scene import bind_action
 
@@ -208,8 +344,35 @@ class LivePlanner:
         self.take_lines: list[str] = []
         self._by_alias: dict[str, list[Attachment]] = {}
         self._all_take: list[Attachment] = []
-        self.timeline = TakeTimeline(skeleton, list(sketches), list(edits),
-                                     planner or Planner(registry), self.options.blend)
+        if planner is not None and solver is not None:
+            raise ValueError("give the shape solver or a planner (with its solver), not both")
+        base = planner or Planner(registry, solver=solver)
+        self.solver: ShapeSolver | None = base.solver
+        self._lock = threading.Lock()
+        self._capture = (ShapeCapture(LockedSolver(base.solver, self._lock))
+                         if base.solver is not None else None)
+        mpi = Planner(base.registry, solver=self._capture) if self._capture else base
+        self.world: dict[str, tuple[float, float, float]] = {
+            k: (float(v[0]), float(v[1]), float(v[2])) for k, v in (world or {}).items()}
+        self.timeline = TakeTimeline(skeleton, list(sketches), list(edits), mpi,
+                                     self.options.blend, self.world)
+        self._presolve: queue.SimpleQueue[tuple[int, float] | None] | None = None
+        self._generation = 0
+        self.presolved = 0  # shape actions solved ahead (for benchmarks)
+        if presolve and base.solver is not None:
+            self._presolve = queue.SimpleQueue()
+            ahead = TakeTimeline(skeleton, list(sketches), list(edits),
+                                 Planner(base.registry,
+                                         solver=LockedSolver(base.solver, self._lock)),
+                                 self.options.blend, self.world)
+            threading.Thread(target=self._solve_ahead, args=(ahead,), daemon=True,
+                             name="aer-live-presolve").start()
+        #: per action name: its poses with shape-set calls (read from M2's requests)
+        self._shape_poses: dict[str, dict[tuple[int, int, int], ShapePose]] = {}
+        #: per (alias, pose key): the intensity factor its lines restate (1: none written)
+        self._intensity_written: dict[tuple[str, tuple[int, int, int]], float] = {}
+        self._intensity_due = False
+        self.intensity_horizon_s = 0.1
         self.seq = 0
         self.committed_s = 0.0
         self.pending: list[Pending] = []
@@ -219,6 +382,8 @@ class LivePlanner:
         self._rng = np.random.default_rng(self.options.idle.seed)
         self.stop_at: float | None = None
         self.plan_times_s: list[float] = []
+        #: planning times of the plans in which the shape solver was asked (s)
+        self.shape_plan_times_s: list[float] = []
         self.events: list[str] = []
         self._applied: dict[tuple[int, int, int, int], dict[str, float]] = {}
         self._tension_written: dict[str, float] = {}
@@ -229,12 +394,122 @@ class LivePlanner:
                            SourceLocation("mapping"))
         self.tension_dofs = tuple(d for d in (td.dofs or skeleton.dof_names)
                                   if not skeleton.is_signal(d))
+        self._sketch_calls = any(_has_shape_call(a.prop) for _, atts in [*sketches, *edits]
+                                 for a in atts)
+        if self._capture is not None and warm:
+            for name, desc in self.library.items():
+                if self._sketch_calls or any(_has_shape_call(p) for p in _desc_props(desc)):
+                    self._shape_data(f"{name}.warm", desc)
+
+    # ----- shape data (the intensity control) ------------------------------------------
+    def uses_shape_data(self) -> bool:
+        """Whether any action, sketch or edit line carries shape-solver data (SetReach,
+        SetPosture, CreateRecoil, SetCharShapeParam, AdjustBalance): then the body shape
+        solver must be plugged in for the take to re-plan as ``aer plan`` plans it."""
+        for _, atts in [*self.timeline.sketches, *self.timeline.edits]:
+            if any(_is_shape_data(a.prop) for a in atts):
+                return True
+        return any(_is_shape_data(p) for d in self.library.values() for p in _desc_props(d))
+
+    def _record_shapes(self, action: str) -> None:
+        """Read the shape data of the plan just made (M2's requests) into the cache."""
+        cap = self._capture
+        if cap is None:
+            return
+        poses: dict[tuple[int, int, int], ShapePose] = {}
+        for label, props in cap.seen:
+            flat: list[Property] = []
+            ids: set[int] = set()
+            for p in props:
+                for src in p.sources or [p]:
+                    if src.origin.channel_name == self.edits_name or id(src) in ids:
+                        continue
+                    ids.add(id(src))
+                    flat.append(src)
+            flat.sort(key=lambda q: q.origin.sort_key())
+            first = next((i for i, q in enumerate(flat)
+                          if q.name not in _NOT_RESTATED and "call" in q.values), None)
+            if first is None:
+                continue
+            restate = tuple(q for q in flat[first:] if q.name not in _NOT_RESTATED
+                            and ("call" in q.values or "params" in q.values))
+            own = any(q.origin.level >= Level.POSE and q.name not in _NOT_RESTATED
+                      for q in flat)
+            key = (label.cycle, label.pose, max(label.rep, 0))
+            poses[key] = ShapePose(*key, restate, own,
+                                   max(q.origin.sort_key() for q in flat))
+        cap.seen.clear()
+        self._shape_poses[action] = poses
+
+    def _shape_data(self, alias: str, desc: ActionDesc
+                    ) -> dict[tuple[int, int, int], ShapePose]:
+        """The poses of ``desc`` with shape-set calls; planned once to read them if not
+        known yet (the real MPI and solver: it also solves the authored poses ahead)."""
+        if self._capture is None:
+            return {}
+        have = self._shape_poses.get(desc.name)
+        if have is None:
+            self._capture.seen.clear()
+            entry = ScriptEntry(desc, 0.0, alias, "live",
+                                SourceLocation(f"{self.options.take_name}.scene"))
+            extra = [(n, [a for a in atts if a.prop.category is not Category.SHAPE_SOLVER])
+                     for n, atts in self._extra(alias)]
+            self.timeline.plan(entry, extra)
+            self._record_shapes(desc.name)
+            have = self._shape_poses[desc.name]
+        return have
+
+    def _intensity_lines(self, alias: str, desc: ActionDesc,
+                         keys: set[tuple[int, int, int]] | None = None) -> bool:
+        """Lines restating the shape data of the instance's poses (all, or ``keys``) at
+        the present intensity factor, where what is written differs from it."""
+        poses = self._shape_data(alias, desc)
+        if not poses:
+            return False
+        k = self._knob()
+        wrote = False
+        cycles_done: set[int] = set()
+        for key in sorted(poses):
+            sp = poses[key]
+            if keys is not None and key not in keys:
+                continue
+            if self._intensity_written.get((alias, key), 1.0) == k:
+                continue
+            if sp.pose_level:
+                pattern = f"{alias} {sp.cycle} {sp.pose}"
+                covered = [q for q in poses if q[:2] == key[:2]]
+            else:
+                if sp.cycle in cycles_done:
+                    continue
+                cycles_done.add(sp.cycle)
+                pattern = f"{alias} {sp.cycle}"
+                covered = [q for q in poses if q[0] == sp.cycle]
+            level = Level.POSE if sp.pose_level else Level.CYCLE
+            mine = (int(Channel.EDIT), int(level), len(self._all_take))
+            if sp.last_key >= mine:
+                self.timeline.warn(
+                    f"live intensity on {alias} {key[:2]}: its shape data include a line "
+                    f"that merges after the take's lines (merge key {sp.last_key}); that "
+                    "line keeps its values")
+            for src in sp.restate:
+                self.add_line(restate_shape_line(src, pattern, k))
+            for q in covered:
+                self._intensity_written[(alias, q)] = k
+            wrote = True
+        return wrote
 
     # ----- edit lines ------------------------------------------------------------------
     def add_line(self, text: str) -> Attachment:
         """Append one line to the take's edits (bound exactly as ``aer plan`` will bind
         the written file: same channel, order and location)."""
         lineno = len(self.take_lines) + 1 + len(self._header())
+        att = self._bind_line(text, lineno, len(self._all_take))
+        self.take_lines.append(text)
+        self._all_take.append(att)
+        self._by_alias.setdefault(att.pattern.name, []).append(att)
+        return att
+
+    def _bind_line(self, text: str, lineno: int, order: int) -> Attachment:
         calls = parse_property_lines("\n" * (lineno - 1) + text + "\n", self.edits_path)
         if len(calls) != 1:
             raise ValueError(f"not one property line: {text!r}")
@@ -243,13 +518,9 @@ class LivePlanner:
         ploc = call.pattern.loc if call.pattern else call.loc
         pattern = parse_pattern(ptxt, self.skeleton, ploc)
         level = Level(pattern.depth - 1)
-        prop = bind(call, Origin(Channel.EDIT, self.edits_name, level, len(self._all_take),
-                                 ptxt, call.loc), self.registry)
-        att = Attachment(prop, pattern)
-        self.take_lines.append(text)
-        self._all_take.append(att)
-        self._by_alias.setdefault(pattern.name, []).append(att)
-        return att
+        prop = bind(call, Origin(Channel.EDIT, self.edits_name, level, order, ptxt, call.loc),
+                    self.registry)
+        return Attachment(prop, pattern)
 
     @staticmethod
     def _header() -> list[str]:
@@ -286,10 +557,17 @@ class LivePlanner:
                 if dof in self.tension_dofs:
                     t = tension_at(self.skeleton, dof, knob)
                     self.add_line(f"SetTension {{{alias} * * {dof}}} ABS {_num(t)} nm")
+        self._intensity_lines(alias, desc)
 
     def _plan(self, entry: ScriptEntry) -> Planned:
+        if self._capture is not None:
+            self._capture.seen.clear()
         op = self.timeline.plan(entry, self._extra(entry.name))
         self.plan_times_s.append(op.plan_s)
+        if self._capture is not None:
+            if self._capture.seen:
+                self.shape_plan_times_s.append(op.plan_s)
+            self._record_shapes(entry.action.name)
         return op
 
     def _user_end(self) -> float:
@@ -371,14 +649,25 @@ class LivePlanner:
             raise KeyError(name)
         if not math.isfinite(value):
             raise ValueError(f"{name}: {value} is not a finite number")
+        lo, hi = LIMITS.get(name, (-math.inf, math.inf))
+        if not lo <= value <= hi:
+            raise ValueError(f"{name}: {value:g} outside [{lo:g}, {hi:g}]")
         at = max(at_s, self.committed_s)
         old = self.controls.get(name)
         if old == value:
             return
         self.controls[name] = value
         self.events.append(f"{at:.3f} {name} = {value:g}")
-        if name in ("intensity", "balance_x", "balance_y"):
-            if name != "intensity" and not self.idle_on:
+        if name == "intensity":
+            # applied lazily (advance): just before a pose it changes is streamed, so a
+            # knob swept over many control steps re-plans each affected action once
+            self._intensity_due = self._capture is not None
+            if self._presolve is not None:
+                self._generation += 1
+                self._presolve.put((self._generation, value))
+            return
+        if name in ("balance_x", "balance_y"):
+            if not self.idle_on:
                 self._idle_shift(at, amplitude=0.0)
             return
         if name == "amplitude":
@@ -526,6 +815,119 @@ class LivePlanner:
                 if dof in self.tension_dofs:
                     t = tension_at(self.skeleton, dof, knob)
                     self.add_line(f"SetTension {{{alias} * * {dof}}} ABS {_num(t)} nm")
+        self._intensity_lines(alias, entry.action)
+
+    # ----- intensity ------------------------------------------------------------------
+    def _knob(self) -> float:
+        v = self.controls["intensity"]
+        return 1.0 if v is None else float(v)
+
+    def _pose_starts(self, inst: Instance) -> dict[tuple[int, int, int], float]:
+        starts: dict[tuple[int, int, int], float] = {}
+        for tr in inst.tracks:
+            for e in self.timeline.elements_of(inst, tr):
+                lb = e.label
+                if lb.cycle < 0 or lb.pose < 0:
+                    continue
+                key = (lb.cycle, lb.pose, max(lb.rep, 0))
+                starts[key] = min(starts.get(key, math.inf), e.start_s)
+        return starts
+
+    def _future_keys(self, inst: Instance, at: float,
+                     starts: Mapping[tuple[int, int, int], float] | None = None
+                     ) -> set[tuple[int, int, int]]:
+        """Shape pose keys of ``inst`` whose lines may still change: none of the poses the
+        line addresses (every repetition of the pose; for a cycle line, every pose of the
+        cycle) has started by ``at``."""
+        starts = self._pose_starts(inst) if starts is None else starts
+        out: set[tuple[int, int, int]] = set()
+        for key, sp in self._shape_poses.get(inst.entry.action.name, {}).items():
+            group = [s for q, s in starts.items()
+                     if q[0] == key[0] and (not sp.pose_level or q[1] == key[1])]
+            if group and min(group) >= at - splice.EPS_S:
+                out.add(key)
+        return out
+
+    def _stale(self, alias: str, action: str,
+               keys: set[tuple[int, int, int]] | None = None) -> list[tuple[int, int, int]]:
+        k = self._knob()
+        return [q for q in self._shape_poses.get(action, {})
+                if (keys is None or q in keys) and self._intensity_written.get((alias, q), 1.0)
+                != k]
+
+    def _apply_intensity(self, until_s: float, next_s: float) -> None:
+        """Bring running and planned-ahead actions to the present intensity from their next
+        pose, once that pose starts within ``intensity_horizon_s`` of ``until_s`` (the change
+        stays due until every affected action has it)."""
+        horizon = until_s + self.intensity_horizon_s
+        left = False
+        for inst in self.timeline.instances:
+            if inst.cut_s is not None or inst.end_s <= next_s + splice.EPS_S:
+                continue
+            starts = self._pose_starts(inst)
+            stale = self._stale(inst.alias, inst.entry.action.name,
+                                self._future_keys(inst, next_s, starts))
+            if not stale:
+                continue
+            if min(starts.get(q, math.inf) for q in stale) > horizon:
+                left = True
+                continue
+            if self._intensity_lines(inst.alias, inst.entry.action, set(stale)):
+                self._capture_clear()
+                self.timeline.replan_from(inst, next_s, self._extra(inst.alias))
+        for i, p in enumerate(self.pending):
+            entry = p.planned.entry
+            if not self._stale(entry.name, entry.action.name):
+                continue
+            if p.planned.start_s > horizon:
+                left = True
+                continue
+            self._intensity_lines(entry.name, entry.action)
+            self.pending[i] = Pending(self._plan(entry), p.queued)
+        self._intensity_due = left
+
+    def _solve_ahead(self, ahead: TakeTimeline) -> None:
+        """The solve-ahead thread: after an intensity change, plan every shape-set action
+        at the new intensity (scratch lines, never the take's), so the solver's cache holds
+        its poses when it is triggered; a newer change abandons the older one."""
+        assert self._presolve is not None
+        while True:
+            job = self._presolve.get()
+            if job is None:
+                return
+            gen, k = job
+            for name, poses in list(self._shape_poses.items()):
+                if gen != self._generation:
+                    break
+                if not poses or name not in self.library or k == 1.0:
+                    continue
+                try:
+                    alias = f"{name}.ahead"
+                    atts: list[Attachment] = []
+                    for key in sorted(poses):
+                        sp = poses[key]
+                        pat = (f"{alias} {sp.cycle} {sp.pose}" if sp.pose_level
+                               else f"{alias} {sp.cycle}")
+                        for src in sp.restate:
+                            atts.append(self._bind_line(restate_shape_line(src, pat, k), 1,
+                                                        10 ** 9 + len(atts)))
+                    entry = ScriptEntry(self.library[name], 0.0, alias, "live",
+                                        SourceLocation(f"{self.options.take_name}.scene"))
+                    ahead.plan(entry, [(self.edits_name, atts)])
+                    self.presolved += 1
+                except Exception:  # solving ahead is an optimisation: never fatal
+                    continue
+
+    def close(self) -> None:
+        """End the solve-ahead thread (if any)."""
+        if self._presolve is not None:
+            self._generation += 1
+            self._presolve.put(None)
+            self._presolve = None
+
+    def _capture_clear(self) -> None:
+        if self._capture is not None:
+            self._capture.seen.clear()
 
     # ----- idle ----------------------------------------------------------------------
     def _idle_shift(self, at: float, amplitude: float | None = None) -> None:
@@ -558,6 +960,7 @@ class LivePlanner:
         self.add_line(f"SetHoldTime {{{entry.name} 0 0 *}} ABS {_num(0.4 * period)}")
         self.add_line(f"VaryAmplitude {{{entry.name}}} ABS 1")
         self.add_line(f"VaryExtent {{{entry.name}}} ABS 1")
+        self._intensity_lines(entry.name, entry.action)
         self.pending.append(Pending(self._plan(entry), queued=False))
 
     def _user_busy(self, t: float) -> bool:
@@ -578,6 +981,8 @@ class LivePlanner:
             pending_idle = any(p.planned.kind == "idle" for p in self.pending)
             if not pending_idle and last_end <= until_s + splice.EPS_S:
                 self._idle_shift(max(next_s, last_end))
+        if self._intensity_due:
+            self._apply_intensity(until_s, next_s)
         done: list[Instance] = []
         while True:
             due = [p for p in self.pending if p.planned.start_s <= until_s + splice.EPS_S]
@@ -608,7 +1013,8 @@ class LivePlanner:
             robot=self.skeleton.robot, entries=entries,
             edit_lines=[*self._header(), *self.take_lines], actions_text=self.actions_text,
             sketches=self.sketch_names, base_edits=self.edit_paths,
-            action_paths=self.action_paths, options=self.options, end_s=end_s)
+            action_paths=self.action_paths, options=self.options, end_s=end_s,
+            world=dict(self.world))
 
 
 def write_take(record: TakeRecord, directory: Path) -> Path:
@@ -647,6 +1053,8 @@ def write_take(record: TakeRecord, directory: Path) -> Path:
         f"set live_tension_ramp_s {_num(b.tension_ramp_s)}",
         "actions " + " ".join([f"{name}.act", *(rel(p) for p in record.action_paths)]),
     ]
+    lines += [f"object {n} {_num(x)} {_num(y)} {_num(z)}"
+              for n, (x, y, z) in record.world.items()]
     lines += [f"sketch {rel(s)}" for s in record.sketches]
     lines += [f"edits {rel(e)}" for e in record.base_edits]
     lines.append(f"edits {name}.edits")
@@ -663,9 +1071,11 @@ def write_take(record: TakeRecord, directory: Path) -> Path:
 
 
 def replan_take(scene: str | Path, *, robot: str | None = None,
-                registry: Registry | None = None) -> object:
+                registry: Registry | None = None, solver: ShapeSolver | None = None
+                ) -> BRep:
     """Load a take's scene and plan it with the take timeline (what ``aer plan`` does for
-    ``set timeline take`` once dispatched there). Returns the BRep."""
+    ``set timeline take`` once dispatched there; ``solver`` is the body shape solver it
+    plugs in). Returns the BRep."""
     from aer_robot.formats.scene import read_scene
     from aer_robot.live.timeline import plan_take
     from aer_robot.scene import find_scene, load_scene
@@ -674,10 +1084,12 @@ def replan_take(scene: str | Path, *, robot: str | None = None,
     inputs = load_scene(path, robot=robot, registry=registry)
     node = read_scene(path)
     inputs.meta["settings"] = {k: t.text for k, t in node.settings.items()}
-    return plan_take(inputs, Planner(registry) if registry is not None else None)
+    planner = Planner(registry, solver=solver) if registry is not None or solver else None
+    return plan_take(inputs, planner)
 
 
 __all__ = [
-    "CONTROLS", "GazeOptions", "IdleOptions", "LivePlanner", "PlannerOptions", "TakeRecord",
-    "generated_actions_text", "replan_take", "tension_at", "write_take",
+    "CONTROLS", "LIMITS", "GazeOptions", "IdleOptions", "LivePlanner", "PlannerOptions",
+    "ShapeCapture", "ShapePose", "TakeRecord", "generated_actions_text", "replan_take",
+    "restate_shape_line", "tension_at", "write_take",
 ]

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
+from aer_robot.mpi import ShapeSolver
 
 FloatArray = NDArray[np.float64]
 
@@ -318,6 +319,7 @@ class LiveSession:
         if self.finished:
             return
         self.finished = True
+        self.planner.close()
         try:
             self.output.stop()
         finally:
@@ -406,6 +408,10 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
                         "./live-take)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="end the session after S seconds")
+    p.add_argument("--no-shape-solver", action="store_true",
+                   help="plan without the body shape solver (shape sets, postures and the "
+                        "intensity control then do nothing; re-plan the take with aer plan "
+                        "--no-shape-solver)")
 
 
 @dataclass
@@ -418,9 +424,14 @@ class LiveSetup:
 
 
 def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[str] = (),
-                  edits: Sequence[str] = (), mapping: Path | None = None) -> LiveSetup:
-    """A LivePlanner for a scene (its robot, actions, sketches and edits) or for an action
-    file or directory (the shipped robot unless ``robot``)."""
+                  edits: Sequence[str] = (), mapping: Path | None = None,
+                  solver: ShapeSolver | None = None, warm: bool = True,
+                  presolve: bool = True) -> LiveSetup:
+    """A LivePlanner for a scene (its robot, actions, sketches, edits and world objects) or
+    for an action file or directory (the shipped robot unless ``robot``). ``solver``: the
+    body shape solver to plug into planning (``aer live`` passes ``sim.shape``'s);
+    ``warm``: solve the shape-set actions ahead at start, ``presolve``: again in a
+    background thread after each intensity change (:class:`LivePlanner`)."""
     from aer_robot.formats.scene import read_scene
     from aer_robot.live.mapping import load_mapping
     from aer_robot.scene import (
@@ -439,6 +450,7 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
     sketch_names = list(sketches)
     edit_paths = list(edits)
     robot_name = robot
+    world: dict[str, tuple[float, float, float]] = {}
     if src.suffix == ".act" or src.is_dir():
         action_paths = [src]
     else:
@@ -448,13 +460,15 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
         sketch_names = [t.text for t in node.sketches] + sketch_names
         edit_paths = [str(scene_path.parent / t.text) for t in node.edits] + edit_paths
         robot_name = robot or (node.robot.text if node.robot else None)
+        world = {o.name: o.position_m for o in node.objects}
     sk = load_skeleton(robot_name or DEFAULT_ROBOT)
     lib = load_action_library(action_paths, sk, registry)
     sk_atts = [load_sketch(s, sk, registry) for s in sketch_names]
     ed_atts = [load_edits(e, sk, registry, (Path.cwd(),)) for e in edit_paths]
     planner = LivePlanner(sk, lib.actions, registry=registry, sketches=sk_atts, edits=ed_atts,
                           options=m.options, sketch_names=sketch_names, edit_paths=edit_paths,
-                          action_paths=[str(p) for p in action_paths])
+                          action_paths=[str(p) for p in action_paths], solver=solver,
+                          world=world, warm=warm, presolve=presolve)
     data, _ = load_toml(find_robot_config(robot_name or DEFAULT_ROBOT))
     rate = float(data.get("bus", {}).get("control_rate_hz", 100.0))
     return LiveSetup(planner, m.rate_hz or rate, m.lookahead_steps)
@@ -465,14 +479,16 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
              mapping: Path | None = None, inputs: Sequence[Input] = (),
              clock: Clock | None = None, rate_hz: float | None = None,
              duration_s: float | None = None, record: Path | None = None,
-             on_log: Callable[[str], None] | None = None) -> LiveSession:
+             on_log: Callable[[str], None] | None = None,
+             solver: ShapeSolver | None = None) -> LiveSession:
     """Run a live session to its end (stop, ``duration_s`` or Ctrl-C) and write the take.
 
     ``output`` is any :class:`Output` (``sim.live_output.SimOutput``, the streamer);
     ``inputs`` are opened sources (:func:`aer_robot.live.mapping.open_inputs` builds them
-    from the command line). Returns the finished session (stats, take)."""
+    from the command line); ``solver`` the body shape solver (see :func:`build_planner`).
+    Returns the finished session (stats, take)."""
     setup = build_planner(source, robot=robot, sketches=sketches, edits=edits,
-                          mapping=mapping)
+                          mapping=mapping, solver=solver)
     session = LiveSession(setup.planner, output, rate_hz=rate_hz or setup.rate_hz,
                           clock=clock or WallClock(), inputs=inputs,
                           lookahead_steps=setup.lookahead_steps, on_log=on_log)
