@@ -181,6 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "--token)", description=LIVE_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_live_arguments(p)
+    p.add_argument("--view", action="store_true",
+                   help="show the live simulation in the MuJoCo viewer, synced every control "
+                        "step (the --sim output; needs a display)")
 
     from hardware.cli import add_commands
 
@@ -463,6 +466,13 @@ def cmd_shape(args: argparse.Namespace) -> int:
 
 
 def cmd_live(args: argparse.Namespace) -> int:
+    if args.view:  # checked before any input opens (the terminal's mode, sockets, ports)
+        if args.port:
+            raise InputError(SourceLocation("--view"), "--view with --port",
+                             "--sim: the viewer shows the simulated plant")
+        from sim.live_output import require_display
+
+        require_display("--view")
     from aer_robot.live.inputs import (
         GamepadInput,
         KeyboardInput,
@@ -475,7 +485,12 @@ def cmd_live(args: argparse.Namespace) -> int:
     from aer_robot.live.session import build_planner, run_live
 
     setup = build_planner(args.scene, robot=args.robot, sketches=args.sketch,
-                          edits=args.edits, mapping=args.mapping)
+                          edits=args.edits, mapping=args.mapping, warm=False)
+    solver = None  # the body shape solver, as aer plan plugs it in (shape sets, intensity)
+    if not getattr(args, "no_shape_solver", False) and setup.planner.uses_shape_data():
+        from sim.shape.solver import BodyShapeSolver
+
+        solver = BodyShapeSolver(args.robot or setup.planner.skeleton.robot)
     mapping = load_mapping(args.mapping)
     actions = setup.planner.library
     inputs: list[Any] = []
@@ -509,7 +524,7 @@ def cmd_live(args: argparse.Namespace) -> int:
         s = run_live(args.scene, bus_output, robot=args.robot, sketches=args.sketch,
                      edits=args.edits, mapping=args.mapping, inputs=inputs, rate_hz=rate,
                      duration_s=args.duration, record=args.record, on_log=print,
-                     clock=bus_output.clock)
+                     clock=bus_output.clock, solver=solver)
         print(f"{s.stats.steps} steps, {s.stats.events} events, {s.stats.rejected} rejected, "
               f"{len(s.stats.errors)} errors, {bus_output.skipped} late rows skipped; take in "
               f"{args.record}" + (f"; stopped: {bus_output.stop_reason}"
@@ -518,10 +533,10 @@ def cmd_live(args: argparse.Namespace) -> int:
     from sim.live_output import SimOutput
 
     output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,
-                       lockstep=False)
+                       lockstep=False, view=args.view)
     s = run_live(args.scene, output, robot=args.robot, sketches=args.sketch, edits=args.edits,
                  mapping=args.mapping, inputs=inputs, rate_hz=rate, duration_s=args.duration,
-                 record=args.record, on_log=print)
+                 record=args.record, on_log=print, solver=solver)
     print(f"{s.stats.steps} steps, {s.stats.events} events, {s.stats.rejected} rejected, "
           f"{len(s.stats.errors)} errors; take in {args.record}")
     return EXIT_OK

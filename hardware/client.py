@@ -50,6 +50,7 @@ from hardware.units import (
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS
+_RETRY_RESULTS: Final = frozenset({sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT})
 _SDK_LATENCY_MS: Final = float(sdk.port_handler.LATENCY_TIMER)
 
 
@@ -122,13 +123,19 @@ def check_latency_timer(port: str, sysfs_root: Path = Path("/sys/bus/usb-serial/
 
 
 class Bus:
-    """A Dynamixel bus on a port, through the dynamixel-sdk (see the module docstring)."""
+    """A Dynamixel bus on a port, through the dynamixel-sdk (see the module docstring).
 
-    def __init__(self, port: str, *, protocol: int = 2, baud_bps: int = 1_000_000) -> None:
+    ``retries``: a register read or write whose reply timed out or arrived damaged is sent
+    again up to this many times (both are idempotent; a busy host can miss the SDK's
+    34 ms reply window). Pings, reboots and factory resets are sent once."""
+
+    def __init__(self, port: str, *, protocol: int = 2, baud_bps: int = 1_000_000,
+                 retries: int = 2) -> None:
         if protocol not in (1, 2):
             raise ControlTableError(f"protocol {protocol}: expected 1 or 2")
         self.port_name = str(port)
         self.protocol = protocol
+        self.retries = max(int(retries), 0)
         self.baud_bps = baud_bps
         self.port = sdk.PortHandler(self.port_name)
         self.ph = sdk.PacketHandler(float(protocol))
@@ -224,19 +231,38 @@ class Bus:
                 continue
         return found
 
+    def _read_txrx(self, servo_id: int, address: int, length: int) -> tuple[Any, int, int]:
+        """The SDK's readTxRx, tried again (up to :attr:`retries` times) when the reply
+        timed out or came damaged: a register read has no side effect."""
+        for _ in range(self.retries):
+            data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+            if result not in _RETRY_RESULTS:
+                return data, result, error
+        return self.ph.readTxRx(self.port, servo_id, address, length)
+
+    def _write_txrx(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
+        """The SDK's writeTxRx, tried again on a lost or damaged *status*: writing the same
+        value to a register twice is the same as once."""
+        for _ in range(self.retries):
+            result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data),
+                                              list(data))
+            if result not in _RETRY_RESULTS:
+                return result, error
+        return self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
+
     def read_raw(self, servo_id: int, address: int, length: int) -> bytes:
-        data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+        data, result, error = self._read_txrx(servo_id, address, length)
         self._check(result, error, servo_id, f"read {address}+{length}")
         return bytes(data)
 
     def write_raw(self, servo_id: int, address: int, data: bytes) -> None:
-        result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
+        result, error = self._write_txrx(servo_id, address, data)
         self._check(result, error, servo_id, f"write {address}+{len(data)}")
 
     def read(self, servo_id: int, register: str) -> int:
         """A register by name (decoded: signed where the register is)."""
         r = self.model_of(servo_id)[register]
-        data, result, error = self.ph.readTxRx(self.port, servo_id, r.address, r.size)
+        data, result, error = self._read_txrx(servo_id, r.address, r.size)
         self._check(result, error, servo_id, f"read {r.name}", r.name)
         return r.decode(bytes(data))
 
@@ -249,7 +275,7 @@ class Bus:
         if not r.check_static(int(value)):
             raise ControlTableError(f"{r.name} = {value}: outside {r.lo}..{r.hi}")
         data = r.encode(int(value))
-        result, error = self.ph.writeTxRx(self.port, servo_id, r.address, r.size, list(data))
+        result, error = self._write_txrx(servo_id, r.address, data)
         self._check(result, error, servo_id, f"write {r.name} = {value}", r.name)
 
     def write_if_different(self, servo_id: int, register: str, value: int) -> bool:

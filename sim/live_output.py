@@ -14,10 +14,16 @@ floor ``M g h_com`` and the feet on sticky ground (7.7), as the rehearsal does.
 ``lockstep=True`` (tests, benchmarks): each pushed step advances the physics one control
 period at once. ``lockstep=False``: a thread steps the physics at wall-clock pace and uses,
 at each control step, the latest command whose time has come (a late push holds the last).
+
+``view=True`` (``aer live --sim --view``): the simulation is shown in MuJoCo's passive
+viewer (:class:`LiveViewer`), synced after every control step; it opens when the output
+starts and closes with ``stop``. It needs a display (``DISPLAY`` or ``WAYLAND_DISPLAY``,
+one GLFW can open): without one the output refuses at construction, naming the option.
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections import deque
@@ -29,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import antagonistic_gains
+from aer_robot.errors import InputError, SourceLocation
 from aer_robot.live.session import CommandBlock, Measured
 from sim.actuators import external_torque_inverse, external_torque_rne
 from sim.errors import SimError
@@ -37,12 +44,86 @@ from sim.simulate import SimModel, _chain_dofs, build_sim_model, plant_feet, sta
 FloatArray = NDArray[np.float64]
 
 
+_VIEW_EXPECTED = ("a desktop session for the MuJoCo viewer; run without --view here (the "
+                  "take is recorded all the same)")
+
+
+def require_display(option: str = "--view") -> None:
+    """Raise an :class:`~aer_robot.errors.InputError` naming ``option`` unless a display
+    (``DISPLAY`` or ``WAYLAND_DISPLAY``) is set and can be opened for the MuJoCo viewer
+    (checked here: a display GLFW cannot open would otherwise end the process from the
+    viewer's thread)."""
+    where = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    if not where:
+        raise InputError(SourceLocation(option), "no display (neither DISPLAY nor "
+                         "WAYLAND_DISPLAY is set)", _VIEW_EXPECTED)
+    if not _display_opens():
+        raise InputError(SourceLocation(option), f"a display that cannot be opened "
+                         f"({where!r})", _VIEW_EXPECTED)
+
+
+def _display_opens() -> bool:
+    """Whether GLFW (the viewer's window library) can open the display. GLFW is left
+    initialised: the viewer initialises it once per process and never terminates it, so
+    terminating it here would break the next viewer (glfwInit is idempotent)."""
+    import glfw
+
+    saved = glfw.ERROR_REPORTING
+    glfw.ERROR_REPORTING = "ignore"
+    try:
+        return bool(glfw.init())
+    finally:
+        glfw.ERROR_REPORTING = saved
+
+
+class LiveViewer:
+    """MuJoCo's passive viewer (``mujoco.viewer.launch_passive``) on a live model and data:
+    :meth:`sync` after each control step shows the new state; :meth:`close` closes the
+    window and waits for the viewer's thread to end (so nothing of GLFW is left running
+    when the interpreter exits). Closing the window by hand ends the syncing, not the
+    session."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, *,
+                 option: str = "--view") -> None:
+        require_display(option)
+        import mujoco.viewer
+
+        before = set(threading.enumerate())
+        self.handle: Any = mujoco.viewer.launch_passive(model, data, show_left_ui=False,
+                                                        show_right_ui=False)
+        self._threads = [t for t in threading.enumerate() if t not in before]
+        self.syncs = 0
+        self.closed = False
+
+    @property
+    def running(self) -> bool:
+        return not self.closed and bool(self.handle.is_running())
+
+    def sync(self) -> bool:
+        """Show the data's present state; False once the window is closed."""
+        if not self.running:
+            return False
+        self.handle.sync()
+        self.syncs += 1
+        return True
+
+    def close(self, timeout_s: float = 5.0) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self.handle.close()
+        for t in self._threads:
+            t.join(timeout=timeout_s)
+
+
 class SimOutput:
     """The MuJoCo plant as a live output (see the module docstring)."""
 
     def __init__(self, robot: str | Path | SimModel = "aer_humanoid", *, rate_hz: float = 100.0,
                  timestep_s: float = 0.002, lockstep: bool = True, settle_s: float = 0.3,
-                 sampling_every: int = 5, record: bool = True) -> None:
+                 sampling_every: int = 5, record: bool = True, view: bool = False) -> None:
+        if view:
+            require_display()  # before anything is built: the error comes at once
         self.sim = robot.copy() if isinstance(robot, SimModel) else build_sim_model(robot)
         self.m = self.sim.model
         self.m.opt.timestep = timestep_s
@@ -79,6 +160,8 @@ class SimOutput:
         self._thread: threading.Thread | None = None
         self._running = False
         self.stopped = False
+        self.view = view
+        self.viewer: LiveViewer | None = None
 
     # ----- Output protocol ---------------------------------------------------------------
     def start(self, first: CommandBlock) -> None:
@@ -102,6 +185,9 @@ class SimOutput:
             self.d.mocap_quat[mocap] = quat
             self.d.eq_active[self.sim.sticky_eq[i]] = 1
         self._last = row
+        if self.view:
+            self.viewer = LiveViewer(self.m, self.d)
+            self.viewer.sync()
         if not self.lockstep:
             self._running = True
             self._thread = threading.Thread(target=self._realtime, name="sim-live", daemon=True)
@@ -126,10 +212,14 @@ class SimOutput:
 
     def stop(self) -> None:
         self._running = False
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
-        self.stopped = True
+        try:
+            if self._thread is not None:
+                self._thread.join(timeout=2.0)
+                self._thread = None
+        finally:
+            self.stopped = True
+            if self.viewer is not None:
+                self.viewer.close()
 
     # ----- physics -----------------------------------------------------------------------
     def _control(self, q: FloatArray, tension: FloatArray, damping: FloatArray, *,
@@ -166,6 +256,8 @@ class SimOutput:
                 self.log_qdot.append(np.array(self.d.qvel[self.vadr]))
                 self.log_cmd.append(np.array(q))
                 self.log_tension.append(np.array(tension))
+            if self.viewer is not None:
+                self.viewer.sync()
 
     def _realtime(self) -> None:
         t0 = time.monotonic()
@@ -190,4 +282,4 @@ class SimOutput:
                     "tension": np.array(self.log_tension)}
 
 
-__all__ = ["SimOutput"]
+__all__ = ["LiveViewer", "SimOutput", "require_display"]
