@@ -4,8 +4,9 @@
    (31 X430 + 8 X330 servos, 10-byte command blocks) and two Fast Sync Reads (15- and
    10-byte telemetry), fed to ``Emulator.handle_bytes``; with the plant held still
    (``--realtime`` semantics, no stepping) and in lockstep (one 10 ms plant period per
-   cycle: 5 MuJoCo steps of the firmware and the robot). Prints cycles/s, instruction
-   packets/s and time per cycle.
+   cycle: 5 MuJoCo steps of the firmware and the robot). Prints CPU time per cycle (and
+   wall time), cycles/s, instruction packets/s, and the CPU time's ratio to the cycle's
+   wire time at 1, 2 and 4 Mbps: below 1 the emulator keeps up with the wire it paces.
 2. Through the pseudo-terminal with the unmodified dynamixel-sdk: ``python -m
    hardware.emulator`` in its own process, unpaced, and a host streaming back-to-back
    cycles (``hardware.client.StreamBus``). Prints time per cycle and packets/s (both
@@ -25,7 +26,7 @@ import numpy as np
 from hardware import protocol as P
 from hardware.client import Bus, StreamBus, command_dtype
 from hardware.emulator import build_emulator, emulated_bus
-from hardware.layout import plan_groups
+from hardware.layout import budget, plan_groups
 from hardware.robot import load_robot_hardware
 
 ROBOT = "aer_humanoid"
@@ -70,14 +71,19 @@ def emulator_alone(plant: str, cycles: int) -> None:
         for _ in range(20):
             emu.handle_bytes(data, 0.0)
             emu.outbox.clear()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(cycles):
             emu.handle_bytes(data, 0.0)
             emu.outbox.clear()
         dt = (time.perf_counter() - t0) / cycles
+        cpu = (time.process_time() - c0) / cycles
         mode = f"lockstep ({plant} plant, 10 ms per cycle)" if lockstep else "plant held"
-        print(f"emulator alone, {mode}: {dt * 1e3:.2f} ms per cycle, {1 / dt:.0f} cycles/s, "
-              f"{len(packets) / dt:.0f} instruction packets/s")
+        wire = {b: budget(groups, b, 0.0).wire_time_s for b in (1_000_000, 2_000_000,
+                                                                 4_000_000)}
+        print(f"emulator alone, {mode}: {cpu * 1e3:.2f} ms CPU per cycle ({dt * 1e3:.2f} ms "
+              f"wall), {1 / cpu:.0f} cycles/s, {len(packets) / cpu:.0f} instruction "
+              f"packets/s; CPU / wire time: " + ", ".join(
+                  f"{cpu / w:.2f} at {b // 1_000_000} Mbps" for b, w in wire.items()))
 
 
 def through_pty(plant: str, cycles: int) -> None:

@@ -1,16 +1,20 @@
 """Live latency (issue 8): input message -> first changed servo command, and planning time
 per triggered action. Floor: latency under two control cycles plus 20 ms.
 
-Two runs. (1) The greeting's gestures (no shape data) in a lockstep session. (2) The
+Three runs. (1) The greeting's gestures (no shape data) in a lockstep session. (2), (3) The
 shape-set actions of configs/actions/showcase_reach.act with the body shape solver plugged
-in (as `aer live` does), paced in real time, a new intensity 0.3 s before every trigger:
-each trigger needs its shape-set pose solved at an intensity never seen before, which the
-planner's solve-ahead thread does in those 0.3 s; ``shape_plan_ms_*`` is the planning time
-per action with shapes, ``solved_ahead`` how many actions the thread planned.
+in (as `aer live` does), paced in real time, a new intensity 0.3 s and 0.1 s before every
+trigger: each trigger needs its shape-set pose at an intensity never seen before, which the
+planner's solve-ahead process solves meanwhile (``solved_ahead`` poses); a pose it has not
+solved yet the trigger solves itself (``trigger_solves``), it never waits for the process.
+``shape_plan_ms_*`` is the planning time per action with shapes, ``step_ms_max`` the
+longest control step (poll, plan, splice, sample, push, background work).
 
 OSC messages on loopback UDP into a session on the MuJoCo plant; the latency is wall time
 from the message's arrival at the input to the push of the first command whose values
-differ from what the old plan would have sent.
+differ from what the old plan would have sent (the new motion starts from the present
+value and velocity, so the first changed command is the step after the trigger's: one
+control cycle of the latency is that).
 
     python benchmarks/bench_live.py [--n 30]
 """
@@ -32,11 +36,13 @@ from aer_robot.live.session import LiveSession, LockstepClock, WallClock, build_
 from sim.live_output import SimOutput
 
 
-def _run(scene: str, actions: list[str], n: int, *, shapes: bool) -> dict[str, object]:
+def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
+         lead_steps: int = 30) -> dict[str, object]:
     """Trigger ``actions`` in turn, ``n`` times, on ``scene``'s planner. With ``shapes`` the
     body shape solver is plugged in (as ``aer live`` does) and every trigger follows a new
-    intensity, so each plan solves its shape-set poses afresh (the worst case: nothing from
-    the solver's cache); without, a tension change follows each trigger."""
+    intensity ``lead_steps`` control steps earlier, so each plan needs its shape-set poses
+    at a value never seen (nothing from the solver's cache but what was solved ahead in
+    between); without, a tension change follows each trigger."""
     solver = None
     if shapes:
         from sim.shape.solver import BodyShapeSolver
@@ -45,18 +51,21 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool) -> dict[str, o
     t0 = time.perf_counter()
     setup = build_planner(scene, solver=solver)
     warm_s = time.perf_counter() - t0
+    setup.planner.wait_presolved()  # the solve-ahead process has started
     out = SimOutput("aer_humanoid", rate_hz=setup.rate_hz, record=False)
     osc = OscInput(gate_for(load_mapping(), setup.planner.library), port=0)
-    # the shape run is paced in real time, as aer live runs: the intensity changes 0.3 s
-    # before each trigger and the solve-ahead thread uses that time
+    # the shape runs are paced in real time, as aer live runs: the intensity changes
+    # lead_steps before each trigger and the solve-ahead process uses that time
     clock = WallClock() if shapes else LockstepClock()
     s = LiveSession(setup.planner, out, rate_hz=setup.rate_hz, clock=clock,
                     inputs=[osc], measure_latency=True)
     client = SimpleUDPClient("127.0.0.1", osc.port)
     period = 260 if shapes else 60  # the shape actions take ~2.4 s
+    step_s: list[float] = []
+    n_stats = len(solver.stats) if solver is not None else 0
     for k in range(n * period):
         j = k // period
-        if shapes and k % period == 0:  # 0.3 s before the trigger
+        if shapes and k % period == 30 - lead_steps:
             client.send_message("/aer/control/intensity", 0.05 + 0.9 * ((j * 0.618) % 1.0))
             osc.wait(1.0)
         if k % period == 30:
@@ -65,7 +74,9 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool) -> dict[str, o
         if not shapes and k % period == 45:
             client.send_message("/aer/control/tension", float(j % 5) / 4)
             osc.wait(1.0)
+        t_step = time.perf_counter()
         s.step()
+        step_s.append(time.perf_counter() - t_step)
         s.clock.sleep_until((s.pushed + 1 - s.lookahead) * s.dt)
     s.close()
     # the latency of triggers (an intensity change shows only at the next transition)
@@ -78,11 +89,17 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool) -> dict[str, o
         "events": len(s.stats.latencies), "errors": len(s.stats.errors),
         "latency_ms_median": float(np.median(lat)), "latency_ms_max": float(lat.max()),
         "plan_ms_median": float(np.median(plan)), "plan_ms_max": float(plan.max()),
+        "step_ms_max": 1e3 * max(step_s),
         "floor_ms": floor_ms, "ok": bool(lat.max() < floor_ms and not s.stats.errors)}
-    if shapes:
+    if shapes and solver is not None:
         sp = np.array(s.planner.shape_plan_times_s) * 1e3
-        res.update({"warm_up_s": warm_s, "shape_plans": int(sp.size),
-                    "solved_ahead": s.planner.presolved,
+        # poses a trigger (or its lazy re-plan) solved itself: not solved ahead in time
+        own = [st for st in solver.stats[n_stats:] if st.solve_time_s > 0]
+        res.update({"intensity_lead_s": lead_steps / s.rate, "warm_up_s": warm_s,
+                    "shape_plans": int(sp.size), "solved_ahead": s.planner.presolved,
+                    "trigger_solves": len(own),
+                    "trigger_solve_ms_max": 1e3 * max((st.solve_time_s for st in own),
+                                                      default=0.0),
                     "shape_plan_ms_median": float(np.median(sp)),
                     "shape_plan_ms_max": float(sp.max())})
     return res
@@ -92,9 +109,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=30, help="triggers")
     args = ap.parse_args(argv)
+    shape_actions = ["reach_keen", "reach_beauty", "recoil_strong", "reach_default",
+                     "recoil_shrink"]
     runs = [_run("greeting", ["wave", "beckon", "nod", "shrug", "twist"], args.n, shapes=False),
-            _run("reach_keen", ["reach_keen", "reach_beauty", "recoil_strong", "reach_default",
-                                "recoil_shrink"], max(5, args.n // 2), shapes=True)]
+            *(_run("reach_keen", shape_actions, max(5, args.n // 2), shapes=True,
+                   lead_steps=lead) for lead in (30, 10))]
     print(json.dumps(runs, indent=1))
     return 0 if all(r["ok"] for r in runs) else 1
 

@@ -117,13 +117,16 @@ def paced_rate(baud: int, cycles: int) -> tuple[float, float, dict[str, float]]:
     top = budget(groups, baud, 0.0).max_rate_hz
     brep = plan_scene("greeting", [], [], ROBOT)
     prepared = prepare(brep, hw, rate_hz=top)
-    opts = PerformOptions(end_s=cycles / top, soft_start_s=0.2, soft_stop_s=0.1)
+    opts = PerformOptions(end_s=cycles / top, soft_start_s=0.2, soft_stop_s=0.1, setup=False)
     with emulated_bus(ROBOT, in_process=False, pace_baud=baud, baud=baud) as h:
         bus = Bus(h.port, baud_bps=baud).open()
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
                            zero_offset_rad=hw.zero_offset_rad)
         performer = Performer(prepared, stream, options=opts, clock=SteppedClock(),
                               out=lambda s: None)
+        stream.check_servos()
+        stream.setup(position_limits_rad=list(zip(hw.skeleton.theta_low_rad,
+                                                  hw.skeleton.theta_high_rad, strict=True)))
         stats0 = h.request(cmd="stats")["stats"]
         result = performer.run()
         stats = h.request(cmd="stats")["stats"]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import termios
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -237,8 +238,9 @@ class Bus:
         for _ in range(self.retries):
             data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
             if result not in _RETRY_RESULTS:
-                return data, result, error
-        return self.ph.readTxRx(self.port, servo_id, address, length)
+                return data, int(result), int(error)
+        data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+        return data, int(result), int(error)
 
     def _write_txrx(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
         """The SDK's writeTxRx, tried again on a lost or damaged *status*: writing the same
@@ -247,8 +249,9 @@ class Bus:
             result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data),
                                               list(data))
             if result not in _RETRY_RESULTS:
-                return result, error
-        return self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
+                return int(result), int(error)
+        result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
+        return int(result), int(error)
 
     def read_raw(self, servo_id: int, address: int, length: int) -> bytes:
         data, result, error = self._read_txrx(servo_id, address, length)
@@ -630,8 +633,9 @@ class StreamBus:
             out.append(a)
         return out
 
-    def send(self, arrays: Sequence[NDArray[Any]]) -> None:
-        """One Sync Write per group with the given entries.
+    def send(self, arrays: Sequence[NDArray[Any]], *, begin_read: bool = False) -> None:
+        """One Sync Write per group with the given entries; with ``begin_read``, then
+        :meth:`begin_read` (on the wire path in the same write as the Sync Writes).
 
         The entries are already laid out as the packet's parameters (ID then the block,
         per servo). On the direct wire path every group's packet is built here and all go
@@ -652,8 +656,60 @@ class StreamBus:
             if result != COMM_SUCCESS:
                 raise CommError(f"sync write: {ph.getTxRxResult(result)}", ids=io.ids,
                                 result=result)
+        if not begin_read:
+            if out:
+                self._write(b"".join(out), io.ids)
+            return
+        first = self._io[0] if self._io else None
+        if first is not None and first.wire is not None and len(out) == len(self._io):
+            # the Sync Writes and the first read request in one write: they reach the
+            # bus back to back, as one burst
+            result = self._request(first, b"".join(out))
+            if result != COMM_SUCCESS:
+                raise CommError(f"sync write to {self.bus.port_name} failed", ids=first.ids,
+                                result=result)
+            self._pending_tx = (0, result)
+            return
         if out:
             self._write(b"".join(out), io.ids)
+        self.begin_read()
+
+    def build_packets(self, entries: Sequence[NDArray[Any]]) -> list[bytes] | None:
+        """The Sync Writes of many cycles at once: ``entries[g]`` is group g's entries for
+        every cycle, shape (n_cycles, n_members) of :func:`command_dtype`; returns per cycle
+        the bytes of every group's packet (CRCs vectorised over the cycles; a cycle whose
+        entries need byte stuffing is built by :meth:`_WirePath.sync_write`). None unless
+        every group is on the wire path. Send one with :meth:`send_packet`."""
+        if not self._io or any(io.wire is None for io in self._io):
+            return None
+        n = int(entries[0].shape[0])
+        rows: list[tuple[NDArray[np.uint8], NDArray[np.bool_], _WirePath, NDArray[Any]]] = []
+        for io, e in zip(self._io, entries, strict=True):
+            w = io.wire
+            assert w is not None
+            e = np.ascontiguousarray(e, dtype=io.dtype)
+            head = len(w.sw_head)
+            body = np.empty((n, head + e.dtype.itemsize * e.shape[1] + 2), dtype=np.uint8)
+            body[:, :head] = np.frombuffer(w.sw_head, dtype=np.uint8)
+            body[:, head:-2] = e.view(np.uint8).reshape(n, -1)
+            crc = P.crc16_rows(body[:, :-2])
+            body[:, -2] = crc & 0xFF
+            body[:, -1] = crc >> 8
+            x = body[:, 7:-2]  # instruction to the last parameter
+            stuff = ((x[:, :-2] == 0xFF) & (x[:, 1:-1] == 0xFF) & (x[:, 2:] == 0xFD)).any(1)
+            rows.append((body, stuff, w, e))
+        return [b"".join(w.sync_write(e[k]) if stuff[k] else body[k].tobytes()
+                         for body, stuff, w, e in rows) for k in range(n)]
+
+    def send_packet(self, data: bytes) -> None:
+        """Send one cycle of :meth:`build_packets` and the first read request, in one write
+        (what ``send(arrays, begin_read=True)`` does with entries built there)."""
+        first = self._io[0]
+        result = self._request(first, data)
+        if result != COMM_SUCCESS:
+            raise CommError(f"sync write to {self.bus.port_name} failed", ids=first.ids,
+                            result=result)
+        self._pending_tx = (0, result)
 
     def _write(self, data: bytes, ids: Sequence[int]) -> None:
         try:
@@ -686,9 +742,14 @@ class StreamBus:
             self._pending_tx = (0, io.reader.txPacket())
 
     def finish_read(self) -> Telemetry:
-        tel = Telemetry.empty(self.n)
-        failed = []
-        worst = COMM_SUCCESS
+        """Complete the read :meth:`begin_read` started (or do it all) and decode it."""
+        return self.decode(self.finish_read_raw())
+
+    def finish_read_raw(self) -> list[tuple[NDArray[Any] | None, int]]:
+        """:meth:`finish_read` without the decoding: per group its telemetry records (or
+        None) and the SDK result code. :meth:`decode` makes the :class:`Telemetry`; the
+        streamer decodes while the next cycle is on the wire."""
+        out: list[tuple[NDArray[Any] | None, int]] = []
         pending = self._pending_tx
         self._pending_tx = None
         for gi, io in enumerate(self._io):
@@ -709,6 +770,15 @@ class StreamBus:
                     raw, result = self._read_group(io)
                 pending = None
                 rec = None if raw is None else np.frombuffer(raw, dtype=io.tel_dtype)
+            out.append((rec, result))
+        return out
+
+    def decode(self, raw: Sequence[tuple[NDArray[Any] | None, int]]) -> Telemetry:
+        """The :class:`Telemetry` of :meth:`finish_read_raw`'s records."""
+        tel = Telemetry.empty(self.n)
+        failed = []
+        worst = COMM_SUCCESS
+        for gi, (io, (rec, result)) in enumerate(zip(self._io, raw, strict=True)):
             if result != COMM_SUCCESS or rec is None:
                 failed.append(gi)
                 worst = result
@@ -719,18 +789,30 @@ class StreamBus:
         return tel
 
     # ----- the direct wire path ------------------------------------------------------
-    def _request(self, io: _GroupIO) -> int:
-        """Send ``io``'s read request (input flushed first, as the SDK's txPacket does)."""
+    def _request(self, io: _GroupIO, before: bytes = b"") -> int:
+        """Send ``io``'s read request, after ``before`` (the cycle's Sync Writes) in the same
+        write; input flushed first, as the SDK's txPacket does."""
         assert io.wire is not None
         port = self.bus.port
+        data = before + io.wire.read_request
+        fd = port.ser.fd
         try:
-            port.clearPort()
-            port.writePort(io.wire.read_request)
-        except OSError:
+            # what the SDK's clearPort and writePort do, without pyserial's extra select
+            # per write
+            termios.tcflush(fd, termios.TCIFLUSH)
+            view = memoryview(data)
+            while view:
+                try:
+                    view = view[os.write(fd, view):]
+                except BlockingIOError:
+                    if not select.select([], [fd], [], 0.1)[1]:
+                        return int(sdk.COMM_TX_FAIL)
+        except (OSError, termios.error):
             return int(sdk.COMM_TX_FAIL)
         # the SDK's reply timeout: wire time of the reply + 2 latency timers + 2 ms
         self._deadline_s = time.monotonic() + 1e-3 * (
-            port.tx_time_per_byte * io.wire.reply_len + 2.0 * _SDK_LATENCY_MS + 2.0)
+            port.tx_time_per_byte * (len(data) + io.wire.reply_len) + 2.0 * _SDK_LATENCY_MS
+            + 2.0)
         return int(COMM_SUCCESS)
 
     def _receive(self, io: _GroupIO) -> tuple[NDArray[Any] | None, int]:

@@ -98,6 +98,9 @@ class ServoConfig:
     return_delay_us: float | None = None
 
 
+PACED_SPIN_S: Final = 1.5e-3  # poll instead of sleeping this close to a paced reply
+
+
 @dataclass
 class Stats:
     packets_in: int = 0
@@ -242,6 +245,7 @@ class Emulator:
                 return_delay_units=rd, eeprom=eeproms.get(cfg.servo_id)))
         self._by_id: dict[tuple[int, int], int] | None = None
         self._bauds: list[int] = []
+        self._last_tx_s = 0.0
         for s in self.servos:
             s.on_identity_change = self._identity_changed
         self.protocols = sorted({m.protocol for m in self.models})
@@ -821,8 +825,11 @@ class Emulator:
             if self._ctl is not None:
                 fds.append(self._ctl)
                 fds += [c for c, _ in self._ctl_clients]
-            if timeout < 3e-4 and self.outbox:
-                # spin for sub-select precision when a paced reply is due
+            if self.pace_baud and ((self.outbox and timeout < PACED_SPIN_S)
+                                   or now - self._last_tx_s < PACED_SPIN_S):
+                # spin for sub-select precision when a paced reply is due (a select
+                # timeout wakes 50-150 us late, a tenth of a 4 Mbps cycle), and just
+                # after a reply, when the host's next packet is about to come
                 ready = select.select(fds, [], [], 0)[0]
                 if not ready:
                     continue
@@ -875,6 +882,7 @@ class Emulator:
         data = b"".join(pkt for _, pkt in sorted(due, key=lambda x: x[0]))
         with contextlib.suppress(OSError):
             os.write(self._master, data)
+        self._last_tx_s = time.monotonic()
 
     def _advance_realtime(self, target_s: float) -> None:
         dt = self.plant.dt_s

@@ -134,9 +134,7 @@ class _LivePerformer(Performer):
     def latest(self) -> Telemetry | None:
         """The telemetry of the last cycle (read, not yet watched)."""
         if self._pending is not None:
-            tel = self._pending[0]
-            assert isinstance(tel, Telemetry)
-            return tel
+            return self.stream.decode(self._pending[0])  # decoded on demand (Performer)
         return self.watch.last if hasattr(self, "watch") else None
 
     def end(self, *, soft: bool) -> list[str]:

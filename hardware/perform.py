@@ -415,12 +415,13 @@ class Watch:
 
 def fill_commands(arrays: Sequence[NDArray[Any]], groups: Sequence[Any],
                   members: Sequence[NDArray[np.intp]], pulses: NDArray[np.int64],
-                  regs: RegisterPlan, k: int) -> None:
+                  regs: RegisterPlan, k: int | slice) -> None:
     """Write row ``k`` of ``regs`` (goal ``pulses`` per joint) into the per-group sync-write
-    arrays (:meth:`hardware.client.StreamBus.command_arrays`)."""
+    arrays (:meth:`hardware.client.StreamBus.command_arrays`); with ``k`` a slice, rows
+    ``k`` into arrays of shape (rows, members) (``pulses`` then (rows, joints))."""
     for a, mem, g in zip(arrays, members, groups, strict=True):
         names = a.dtype.names or ()
-        a["goal_position"] = pulses[mem]
+        a["goal_position"] = pulses[..., mem]
         if g.layout.model.family is Family.AX:
             slope = regs.p_gain[k, mem]
             a["cw_slope"] = slope
@@ -512,6 +513,21 @@ class Performer:
         self._printed: set[tuple[str, tuple[int, ...]]] = set()
         self._pending: tuple[Any, ...] | None = None
         self.torque_on = False
+        self._plan_sp, self._plan_packets = self._precompute()
+
+    def _precompute(self) -> tuple[FloatArray | None, list[bytes] | None]:
+        """Every plan cycle's Sync Write bytes, built at once (the cycle then only sends
+        them, unless the per-cycle step limit changed its set points): the set points
+        clipped to the joint limits and the packets, or (None, None) off the wire path."""
+        regs = self.p.registers
+        st = self.stream
+        if any(io.wire is None for io in st._io):
+            return None, None
+        sp = np.clip(regs.setpoint_rad, self.lo, self.hi)
+        pulses = np.rint(self.center + (self.dir * sp + self.zero) / self.rpp).astype(np.int64)
+        entries = [np.repeat(a[None, :], sp.shape[0], axis=0) for a in self.arrays]
+        fill_commands(entries, st.groups, self._members, pulses, regs, slice(None))
+        return sp, st.build_packets(entries)
 
     # ----- control -------------------------------------------------------------------
     def request_stop(self, reason: str = "stop requested") -> None:
@@ -538,12 +554,17 @@ class Performer:
         late = max(0.0, now - deadline)
         sp = np.clip(sp_rad, self.lo, self.hi)
         sp = np.clip(sp, self.last_cmd - self.max_step, self.last_cmd + self.max_step)
-        self._fill(sp, regs, k)
-        self.stream.send(self.arrays)
+        if (regs is self.p.registers and self._plan_packets is not None
+                and self._plan_sp is not None and np.array_equal(sp, self._plan_sp[k])):
+            self.stream.send_packet(self._plan_packets[k])
+        else:
+            self._fill(sp, regs, k)
+            self.stream.send(self.arrays, begin_read=True)
         self.last_cmd = sp
-        self.stream.begin_read()
         findings = self._finish_pending(diagnose=False)
-        tel = self.stream.finish_read()
+        # the telemetry is decoded in the next cycle's _finish_pending, while that cycle's
+        # packets are on the wire
+        raw = self.stream.finish_read_raw()
         lost = [self.watch.diagnose(f) for f in findings if f.kind == "comm_lost"]
         if lost:
             findings = [f for f in findings if f.kind != "comm_lost"] + lost
@@ -558,7 +579,7 @@ class Performer:
         cpu = time.perf_counter() - t0
         self.late.append(late)
         self.cpu.append(cpu)
-        self._pending = (tel, sp, plan_rad, regs.stiffness_nm_per_rad[k], regs.clamps[k],
+        self._pending = (raw, sp, plan_rad, regs.stiffness_nm_per_rad[k], regs.clamps[k],
                          phase, plan_t, now, late, cpu)
         return findings
 
@@ -566,8 +587,9 @@ class Performer:
         """Watch and log the last cycle's telemetry (see :meth:`_step`)."""
         if self._pending is None:
             return []
-        tel, sp, plan_rad, stiffness, clamps, phase, plan_t, now, late, cpu = self._pending
+        raw, sp, plan_rad, stiffness, clamps, phase, plan_t, now, late, cpu = self._pending
         self._pending = None
+        tel = self.stream.decode(raw)
         findings = self.watch.check(tel, diagnose=diagnose)
         meas = np.where(tel.ok, tel.position_rad, self.last_meas)
         self.last_meas = meas
