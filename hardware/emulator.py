@@ -23,9 +23,9 @@ a robot config (or of an explicit list) on it:
 - **Plant**: :class:`~hardware.plant.SimplePlant` or :class:`~hardware.plant.MujocoPlant`,
   stepped with the firmware (:class:`~hardware.firmware.FirmwareBank`). ``realtime=True``
   keeps plant time with the wall clock; otherwise the plant runs in lockstep with the
-  streamer: a cycle is its writes then its reads, and the first Sync/Bulk Write after a
-  read advances the plant ``lockstep_step_s`` (one control period), as fast as the host can
-  go.
+  streamer: a cycle is its Sync/Bulk Writes then its reads, and the first read after a
+  write advances the plant ``lockstep_step_s`` (one control period) under every group's
+  new commands before it is answered, as fast as the host can go.
 - **Bus watchdog** (wall clock), hardware errors and shutdown, **faults**
   (:mod:`hardware.faults`) by servo and plant time.
 - **Observability**: a packet log (file or stdout), counters, and a control channel (a Unix
@@ -98,6 +98,8 @@ class ServoConfig:
     return_delay_us: float | None = None
 
 
+_LOCKSTEP_READS: Final = frozenset({P.READ, P.SYNC_READ, P.FAST_SYNC_READ, P.BULK_READ,
+                                    P.FAST_BULK_READ})
 PACED_SPIN_S: Final = 1.5e-3  # poll instead of sleeping this close to a paced reply
 
 
@@ -185,7 +187,7 @@ class Emulator:
         baud_bps: the rate every servo is set to (EEPROM Baud Rate) unless its config says.
         realtime: plant time follows the wall clock; else lockstep (see the module docs).
         pace_baud: hold every byte for its wire time at this rate; None: no pacing.
-        lockstep_step_s: plant time per Sync/Bulk Write in lockstep mode.
+        lockstep_step_s: plant time per cycle (writes, then a read) in lockstep mode.
         faults: faults to play.
         log: a text stream for the packet log.
         state_path: JSON file of EEPROM images, loaded at start and saved by :meth:`close`.
@@ -254,7 +256,7 @@ class Emulator:
         self.deaf = np.zeros(len(self.servos), dtype=bool)
         self._fault_state: dict[int, bool] = {}
         self.outbox: list[tuple[float, bytes]] = []
-        self._read_since_write = True
+        self._write_since_read = False
         self.bus_free_s = 0.0
         self.host_baud: int | None = None
         self._master = -1
@@ -477,21 +479,20 @@ class Emulator:
         else:
             self._touch_watchdog(frame, proto, now)
             self._chain_delay_s = 0.0
+            if (not self.realtime and self._write_since_read
+                    and frame.code in _LOCKSTEP_READS):
+                # lockstep: a cycle is its writes (one per layout group), then its reads;
+                # the first read after the writes advances the plant one control period
+                # under every group's new commands, and then answers
+                self._write_since_read = False
+                for _ in range(max(round(self.lockstep_step_s / self.plant.dt_s), 0)):
+                    self._step_once(self.plant.dt_s)
             replies = self._dispatch2(frame, now) if proto == 2 else self._dispatch1(frame, now)
+            if frame.code in (P.SYNC_WRITE, P.BULK_WRITE):
+                self._write_since_read = True
         fast = frame.ok and frame.code in (P.FAST_SYNC_READ, P.FAST_BULK_READ)
         self._schedule(replies, proto, now, allow_drop=not fast,
                        extra_delay_s=self._chain_delay_s if fast else 0.0)
-        if frame.ok and not self.realtime:
-            # lockstep: a cycle is writes then reads (one of each per layout group); the
-            # first Sync/Bulk Write after a read starts the next cycle and advances the plant
-            if frame.code in (P.SYNC_WRITE, P.BULK_WRITE):
-                if self._read_since_write:
-                    self._read_since_write = False
-                    for _ in range(max(round(self.lockstep_step_s / self.plant.dt_s), 0)):
-                        self._step_once(self.plant.dt_s)
-            elif frame.code in (P.READ, P.SYNC_READ, P.FAST_SYNC_READ, P.BULK_READ,
-                                P.FAST_BULK_READ):
-                self._read_since_write = True
 
     def _schedule(self, replies: list[tuple[int, bytes]], proto: int, now: float, *,
                   allow_drop: bool = True, extra_delay_s: float = 0.0) -> None:

@@ -243,9 +243,15 @@ def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,
                                  "validated for it; use --force to perform anyway")
     rh = robot_config_hash(hw.config_path, g.mjcf_path)
     record = find_verdict(brep.plan_hash(), rh, directory=directory)
-    if record is not None and record.get("validated"):
-        return f"validation record found: plan {brep.plan_hash()[:12]} passed on this robot"
-    what = "no validation record" if record is None else "the validation record failed"
+    # the dynamic rehearsal must have passed, and no other stored mode (servo) failed
+    failed_modes = sorted(mode for mode, rep in (record or {}).get("reports", {}).items()
+                          if isinstance(rep, dict) and not rep.get("validated"))
+    if record is not None and record.get("validated") and not failed_modes:
+        modes = "+".join(sorted(record.get("reports", {})))
+        return (f"validation record found: plan {brep.plan_hash()[:12]} passed on this robot "
+                f"({modes})")
+    what = "no validation record" if record is None else (
+        f"the validation record failed ({', '.join(failed_modes) or 'dynamic'} rehearsal)")
     if force:
         return f"{what} for this plan on this robot configuration (--force given)"
     raise ValidationRequired(

@@ -151,6 +151,12 @@ def test_validation_gate(tmp_path: Path, greeting_torso: object) -> None:
         check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
     record_verdict(plan_hash, rh, {"mode": "dynamic", "validated": True}, directory=tmp_path)
     assert "passed" in check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
+    # a failing servo-mode verdict stops it, a passing one joins the dynamic one
+    record_verdict(plan_hash, rh, {"mode": "servo", "validated": False}, directory=tmp_path)
+    with pytest.raises(ValidationRequired, match=r"failed \(servo rehearsal"):
+        check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
+    record_verdict(plan_hash, rh, {"mode": "servo", "validated": True}, directory=tmp_path)
+    assert "(dynamic+servo)" in check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
     # a rig without a MuJoCo model can never be validated
     robot, scene = write_rig(tmp_path / "rig")
     brep = plan_without_solver(scene, robot)
