@@ -118,7 +118,10 @@ def paced_rate(baud: int, cycles: int) -> tuple[float, float, dict[str, float]]:
     brep = plan_scene("greeting", [], [], ROBOT)
     prepared = prepare(brep, hw, rate_hz=top)
     opts = PerformOptions(end_s=cycles / top, soft_start_s=0.2, soft_stop_s=0.1, setup=False)
-    with emulated_bus(ROBOT, in_process=False, pace_baud=baud, baud=baud) as h:
+    # the plant advances one control period of the loop per cycle (lockstep), as it
+    # would under a real robot streaming at that rate
+    with emulated_bus(ROBOT, in_process=False, pace_baud=baud, baud=baud,
+                      lockstep_step_s=1.0 / top) as h:
         bus = Bus(h.port, baud_bps=baud).open()
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
                            zero_offset_rad=hw.zero_offset_rad)

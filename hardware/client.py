@@ -452,13 +452,17 @@ class StreamBus:
     """The streaming side of a :class:`Bus` for a robot's servos (see the module doc).
 
     ``models``, ``ids``, ``direction``, ``zero_offset_rad``: per joint (joint order).
+    ``wire``: the cycle's packets on the direct wire path (docs/hardware.md) rather than
+    the SDK's groups. ``spin_s``: poll for a reply from this long before its wire time is
+    over to twice this long after (0: always sleep in ``select``): a sleeping process
+    wakes 50-100 us after the bytes arrive, a few percent of a 4 Mbps cycle.
     """
 
     def __init__(self, bus: Bus, models: Sequence[ServoModel], ids: Sequence[int], *,
                  direction: ArrayLike | None = None,
                  zero_offset_rad: ArrayLike | None = None,
                  modes: Sequence[int | None] | None = None, allow_fast: bool = True,
-                 wire: bool = True) -> None:
+                 wire: bool = True, spin_s: float = 3e-4) -> None:
         self.bus = bus
         self.models = tuple(models)
         self.ids = tuple(ids)
@@ -503,6 +507,8 @@ class StreamBus:
                                      members.astype(np.intp), direct))
         self._pending_tx: tuple[int, int] | None = None
         self._deadline_s = 0.0
+        self._expected_s = 0.0
+        self.spin_s = spin_s
         if any(io.wire is not None for io in self._io):
             P.warm_up()
 
@@ -810,13 +816,15 @@ class StreamBus:
         except (OSError, termios.error):
             return int(sdk.COMM_TX_FAIL)
         # the SDK's reply timeout: wire time of the reply + 2 latency timers + 2 ms
-        self._deadline_s = time.monotonic() + 1e-3 * (
-            port.tx_time_per_byte * (len(data) + io.wire.reply_len) + 2.0 * _SDK_LATENCY_MS
-            + 2.0)
+        now = time.monotonic()
+        wire_s = 1e-3 * port.tx_time_per_byte * (len(data) + io.wire.reply_len)
+        self._expected_s = now + wire_s
+        self._deadline_s = now + wire_s + 1e-3 * (2.0 * _SDK_LATENCY_MS + 2.0)
         return int(COMM_SUCCESS)
 
     def _receive(self, io: _GroupIO) -> tuple[NDArray[Any] | None, int]:
-        """Wait (blocked in ``select``, not spinning) for ``io``'s reply and parse it."""
+        """Wait for ``io``'s reply (in ``select``, polling only within :attr:`spin_s` of
+        its expected arrival) and parse it."""
         assert io.wire is not None
         w = io.wire
         ser = self.bus.port.ser
@@ -845,9 +853,22 @@ class StreamBus:
                         want = min(w.reply_len, n_bytes)
             if len(buf) >= want:
                 break
-            left = self._deadline_s - time.monotonic()
-            if left <= 0 or not select.select([fd], [], [], left)[0]:
+            now = time.monotonic()
+            left = self._deadline_s - now
+            if left <= 0:
                 return None, int(sdk.COMM_RX_TIMEOUT if not buf else sdk.COMM_RX_CORRUPT)
+            # sleep in select until shortly before the reply's wire time is over, then
+            # poll for a short window around it (a sleeping process wakes 50-100 us after
+            # the bytes arrive), then sleep again up to the timeout
+            spin_from = self._expected_s - self.spin_s
+            if self.spin_s > 0 and spin_from <= now <= self._expected_s + 2 * self.spin_s:
+                if not select.select([fd], [], [], 0)[0]:
+                    continue
+            elif now < spin_from:
+                if not select.select([fd], [], [], spin_from - now)[0]:
+                    continue
+            elif not select.select([fd], [], [], left)[0]:
+                continue
             try:
                 chunk = os.read(fd, max(want - len(buf), 1))
             except OSError:

@@ -39,6 +39,7 @@ from pytest (``hardware.pytest_plugin``) or from the command line (``aer bus ser
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import math
 import os
@@ -801,6 +802,9 @@ class Emulator:
         if self._master < 0:
             self.open()
         stop = stop or self._stop
+        # what exists now (models, tables) is permanent: the cyclic collector then only
+        # walks the few objects a cycle creates, instead of pausing the bus for the heap
+        gc.freeze()
         self._t0 = time.monotonic()
         wall0 = self._t0
         sim0 = self.bank.time_s
@@ -835,7 +839,9 @@ class Emulator:
                 if not ready:
                     continue
             else:
-                ready = select.select(fds, [], [], timeout)[0]
+                if self.pace_baud and self.outbox:
+                    timeout -= 0.5 * PACED_SPIN_S  # wake early, then spin to the release
+                ready = select.select(fds, [], [], max(timeout, 0.0))[0]
             for r in ready:
                 if r == self._master:
                     self._read_master()

@@ -34,6 +34,7 @@ keyed by the plan hash and the robot config hash) unless ``force``.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -705,6 +706,7 @@ class Performer:
             st.torque(True)
             self.torque_on = True
             st.arm_watchdog(self.opt.watchdog_s)
+            gc.freeze()  # the plan and models are permanent: no collector pauses for them
             self._t_start = self.clock.now()
             t = self._t_start
             for k in range(q_ss.shape[0]):
