@@ -323,6 +323,14 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = _print) -> int:
 
     log = read_log(args.log)
     s = log.summary()
+    agree = None
+    if args.compare_servo_rehearsal:
+        from hardware.telemetry import compare_servo_rehearsal
+
+        robot = args.robot or str(log.header.get("robot") or "") or None
+        brep = load_plan_or_scene(args.compare_servo_rehearsal, robot)
+        agree = compare_servo_rehearsal(log, brep, robot, calibration=args.calibration)
+        s["servo_rehearsal"] = agree.to_json()
     if args.json:
         out(json.dumps(s, indent=1))
     else:
@@ -335,6 +343,8 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = _print) -> int:
             out("  tracking RMS (rad): " + ", ".join(f"{k} {v:.3f}" for k, v in worst))
             out(f"  max temperature {s['max_temperature_c']:.1f} degC, clamped cycles "
                 f"{s['clamped_cycles']}, events {sorted(set(s['events']))}")
+    if agree is not None and not args.json:
+        out("  " + agree.summary())
     if args.plot:
         joints = args.joints.split(",") if args.joints else None
         plot_log(log, args.plot, joints)
@@ -494,6 +504,13 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--plot", type=Path, default=None)
     p.add_argument("--joints", default=None)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--compare-servo-rehearsal", default=None, metavar="PLAN_OR_SCENE",
+                   help="rehearse the log's plan in servo mode (aer rehearse --mode servo) "
+                   "and print how far the measured angles are from it, per joint")
+    p.add_argument("--robot", default=None, help="robot of the comparison (default: the "
+                   "log's)")
+    p.add_argument("--calibration", type=Path, default=None,
+                   help="the calibration the performance used")
     p.set_defaults(func=cmd_telemetry)
 
     p = sub.add_parser("calibrate", help="measure stiffness per joint; write a calibration",

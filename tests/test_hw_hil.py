@@ -169,6 +169,12 @@ def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
                                atol=MAX_AGREEMENT_RMS_RAD)
     reported = np.array([servo_report["tracking_rms_rad"][n] for n in reh.dof_names])
     np.testing.assert_allclose(reh.tracking_rms_rad, reported, atol=1e-9)
+    # the same comparison from the command line
+    res = _run(["telemetry", str(log), "--compare-servo-rehearsal", "greeting", "--json"], env)
+    assert res.returncode == 0, res.stdout + res.stderr
+    cli = json.loads(res.stdout)["servo_rehearsal"]
+    assert cli["cycles"] == n_plan and cli["worst_joint"] == name
+    assert cli["worst_rms_rad"] == pytest.approx(worst, abs=1e-9)
 
 
 def test_compliant_response_and_the_servo_verdict() -> None:
