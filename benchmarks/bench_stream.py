@@ -3,17 +3,19 @@ the loop rate against the bus budget when the emulator paces bytes at the wire r
 
 1. **Host CPU per cycle** (floor: < 1 ms). The parts of one cycle that are the host's own
    work, each timed in CPU time of the streaming thread (``time.thread_time``: time the
-   process is descheduled or blocked in a system call does not count) and without waiting
-   for the bus: filling the command arrays and sending
-   the Sync Writes (numpy fill + dynamixel-sdk packet building, stuffing, CRC, write),
-   sending the Fast Sync Read requests, the SDK parsing the replies once they are in the
-   buffer (``fastSyncReadRxPacket`` after a sleep, so no busy-wait is counted), decoding
-   the telemetry to joint units, the watch checks and the telemetry record. Printed with
-   its ratio to the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.layout.budget`).
+   process is descheduled or blocked in a system call does not count): filling the command
+   arrays and sending the Sync Writes (numpy fill, the wire path's packet with its
+   vectorised CRC, one write), sending the first Fast Sync Read request, receiving and
+   parsing both groups' replies and decoding them to joint units (the wait in ``select``
+   is not CPU time), the watch checks and the telemetry record. Printed with its ratio to
+   the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.layout.budget`).
 2. **Loop rate vs budget** (floor: >= 90 %). The streamer (``hardware.perform.Performer``,
    free-running: no sleep between cycles) against ``python -m hardware.emulator
-   --pace-baud B`` (lockstep; every byte held for its wire time; return delay 0 after
-   set-up), for the given rates: achieved cycles/s over ``budget.max_rate_hz`` at B.
+   --pace-baud B`` (lockstep at the loop's period; every byte held for its wire time;
+   return delay 0 after set-up), for the given rates: achieved cycles/s (mean over the
+   run) over ``budget.max_rate_hz`` at B, and the same for the median cycle; then the
+   emulator's own figures over the run (CPU per cycle handling packets, how late its
+   paced replies left against the wire schedule).
 
     python benchmarks/bench_stream.py [--cycles N] [--bauds 1000000,2000000,4000000]
 
