@@ -89,7 +89,7 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
         "events": len(s.stats.latencies), "errors": len(s.stats.errors),
         "latency_ms_median": float(np.median(lat)), "latency_ms_max": float(lat.max()),
         "plan_ms_median": float(np.median(plan)), "plan_ms_max": float(plan.max()),
-        "step_ms_max": 1e3 * max(step_s),
+        "step_ms_max": 1e3 * max(step_s[1:]),  # the first starts the output
         "floor_ms": floor_ms, "ok": bool(lat.max() < floor_ms and not s.stats.errors)}
     if shapes and solver is not None:
         sp = np.array(s.planner.shape_plan_times_s) * 1e3

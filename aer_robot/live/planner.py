@@ -34,13 +34,22 @@ does that on top of :class:`~aer_robot.live.timeline.TakeTimeline`:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
-import queue
+import os
+import pickle
+import socket
+import subprocess
+import sys
 import threading
-from collections.abc import Mapping, Sequence
+import time
+import weakref
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Final, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -180,24 +189,244 @@ class ShapePose:
     last_key: tuple[int, int, int]
 
 
-class LockedSolver:
-    """A shape solver shared by the live planner and its solve-ahead thread: one solve at a
-    time, each caller keeping the warnings of its own solves."""
+class RequestCapture:
+    """A stand-in shape solver that keeps M2's requests and solves nothing: planning an
+    action with it costs a fraction of a millisecond, so the control loop itself gathers
+    the poses a changed intensity needs (what the MPI would hand the real solver) and the
+    solve-ahead process solves them (:class:`SolveAhead`)."""
 
-    def __init__(self, solver: ShapeSolver, lock: threading.Lock) -> None:
-        self.solver = solver
-        self.lock = lock
-        self._warnings: list[str] = []
+    def __init__(self) -> None:
+        self.requests: list[ShapeRequest] = []
 
     def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
-        with self.lock:
-            out = self.solver.solve_pose(request)
-            self._warnings.extend(self.solver.take_warnings())
-        return out
+        self.requests.append(request)
+        return {}
 
     def take_warnings(self) -> list[str]:
-        out, self._warnings = self._warnings, []
-        return out
+        return []
+
+
+#: jobs sent but not yet read by the solve-ahead process, at most (more wait in the planner,
+#: so a send never blocks: what is in flight fits the socket's buffer many times over)
+_MAX_IN_FLIGHT: Final = 8
+#: the solve-ahead process runs at this niceness: on a loaded machine the control loop wins
+_AHEAD_NICE: Final = 5
+_AHEAD_MAIN: Final = ("import sys; from aer_robot.live.planner import _solve_ahead_main; "
+                      "_solve_ahead_main(int(sys.argv[1]))")
+
+
+class _Pickler(pickle.Pickler):
+    """Requests name the skeleton the solve-ahead process already has (sent once)."""
+
+    def __init__(self, file: io.BytesIO, skeleton: Skeleton) -> None:
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self.skeleton = skeleton
+
+    def persistent_id(self, obj: object) -> str | None:
+        return "skeleton" if obj is self.skeleton else None
+
+
+class _Unpickler(pickle.Unpickler):
+    def __init__(self, data: bytes, skeleton: object) -> None:
+        super().__init__(io.BytesIO(data))
+        self.skeleton = skeleton
+
+    def persistent_load(self, pid: object) -> object:
+        if pid != "skeleton":
+            raise pickle.UnpicklingError(f"unknown reference {pid!r}")
+        return self.skeleton
+
+
+def _solve_ahead_main(fd: int) -> None:
+    """The solve-ahead process (started by :class:`SolveAhead`): a copy of the live
+    planner's shape solver solving the requests it is sent, each solution sent back as soon
+    as it is made. Between poses it reads every job waiting: a job of a newer generation (a
+    newer intensity) replaces the work left, one of the same generation adds to it."""
+    conn = Connection(fd)
+    with contextlib.suppress(OSError):
+        os.nice(_AHEAD_NICE)
+    try:
+        solver, skeleton = pickle.loads(conn.recv_bytes())
+        conn.send(("ready", 0, None))
+        gen, read = 0, 0
+        work: list[Any] = []
+        while True:
+            n = 0
+            while not work or conn.poll(0):  # block only when there is nothing to solve
+                data = conn.recv_bytes()
+                job = _Unpickler(data, skeleton).load()
+                if job is None:
+                    return
+                g, requests = job
+                n += 1
+                if g != gen:
+                    gen, work = g, list(requests)
+                else:
+                    work.extend(requests)
+                if not work and not conn.poll(0):
+                    break
+            if n:
+                read += n
+                conn.send(("taken", read, None))
+            if work:
+                req = work.pop(0)
+                try:
+                    key, sol = solver.export_solution(req)
+                    solver.take_warnings()
+                    conn.send(("solution", key, sol))
+                except Exception:  # solving ahead is an optimisation: never fatal
+                    pass
+            if not work:
+                conn.send(("idle", read, None))
+    except (EOFError, OSError, KeyboardInterrupt):
+        return  # the live planner has gone
+    except Exception as exc:
+        with contextlib.suppress(Exception):
+            conn.send(("error", 0, repr(exc)))
+
+
+def _stop_ahead(proc: subprocess.Popen[bytes], conn: Connection) -> None:
+    with contextlib.suppress(Exception):
+        conn.send_bytes(pickle.dumps(None))
+    deadline = time.monotonic() + 2.0
+    while proc.poll() is None and time.monotonic() < deadline:
+        with contextlib.suppress(Exception):  # drain: the process may be sending
+            while conn.poll(0):
+                conn.recv_bytes()
+        time.sleep(0.01)
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(2.0)
+    conn.close()
+
+
+class SolveAhead:
+    """Solving shape-set poses ahead in a separate process with a copy of the shape solver
+    (it must pickle and offer ``export_solution(request) -> (key, solution)`` and
+    ``import_solution(key, solution)``, as ``sim.shape.BodyShapeSolver`` does).
+
+    A process, not a thread: the solver and the MPI are mostly Python, so a solving thread
+    holds the interpreter lock for whole switch intervals (5 ms) at a time and the control
+    loop waits behind it at every call that releases the lock (measured: a control step's
+    push 0.5 -> 7 ms, a trigger's handling before its plan 0.5 -> 12 ms, and a trigger waited
+    for the shared solver while a solve ran). The process has its own solver, so nothing in
+    the control loop ever waits for it: requests go out as small messages (never more than a
+    few unread, so a send cannot block), solutions come back and are added to the live
+    solver's cache (:meth:`pump`, non-blocking); a pose not solved yet is solved by the
+    trigger itself. Started with ``sys.executable -c`` (not multiprocessing's spawn, which
+    would re-run the main script of the program in the child)."""
+
+    def __init__(self, solver: ShapeSolver, skeleton: Skeleton) -> None:
+        imp = getattr(solver, "import_solution", None)
+        if not (callable(getattr(solver, "export_solution", None)) and callable(imp)):
+            raise TypeError(f"{type(solver).__name__} cannot solve ahead (it has no "
+                            "export_solution/import_solution)")
+        self._import: Callable[[str, object], None] = imp
+        self.skeleton = skeleton
+        blob = pickle.dumps((solver, skeleton), protocol=pickle.HIGHEST_PROTOCOL)
+        mine, theirs = socket.socketpair()
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)  # as it imports here
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", _AHEAD_MAIN, str(theirs.fileno())],
+                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, env=env,
+                start_new_session=True)  # Ctrl-C in the terminal is the planner's to handle
+        finally:
+            theirs.close()
+        self._conn = Connection(mine.detach())
+        # the solver (MBs) goes out while the process starts; jobs wait for its "ready"
+        threading.Thread(target=self._send_quietly, args=(blob,), daemon=True,
+                         name="aer-live-solve-ahead-init").start()
+        self._stop = weakref.finalize(self, _stop_ahead, self._proc, self._conn)
+        self.ready = False
+        self.gen = 0
+        self.sent = 0       # jobs sent
+        self.taken = 0      # jobs the process has read
+        self.idle_at = 0    # jobs read when the process last ran out of work
+        self.held: list[bytes] = []  # jobs not sent yet (at most _MAX_IN_FLIGHT in flight)
+        self.requests = 0   # poses submitted
+        self.imported = 0   # solutions added to the live solver
+        self.error: str | None = None
+
+    def _send_quietly(self, blob: bytes) -> None:
+        with contextlib.suppress(OSError):
+            self._conn.send_bytes(blob)
+
+    @property
+    def alive(self) -> bool:
+        return self.error is None and self._stop.alive and self._proc.poll() is None
+
+    def new_generation(self) -> int:
+        """A new intensity: jobs of older generations still waiting are dropped, and the
+        process drops their work left when it reads the next job."""
+        self.gen += 1
+        self.held = []
+        return self.gen
+
+    def submit(self, requests: Sequence[ShapeRequest]) -> None:
+        """Solve these poses too (after what this generation already asked)."""
+        if not requests or not self.alive:
+            return
+        buf = io.BytesIO()
+        _Pickler(buf, self.skeleton).dump((self.gen, list(requests)))
+        self.held.append(buf.getvalue())
+        self.requests += len(requests)
+        self.pump()
+
+    def pump(self) -> int:
+        """Send what may go out and add the solutions that have arrived to the live solver
+        (never blocks); returns how many solutions."""
+        n = 0
+        try:
+            while self._conn.poll(0):
+                n += self._take(self._conn.recv())
+            while self.ready and self.held and self.sent - self.taken < _MAX_IN_FLIGHT:
+                self._conn.send_bytes(self.held.pop(0))
+                self.sent += 1
+        except (EOFError, OSError) as exc:
+            self.error = self.error or f"the solve-ahead process has gone ({exc!r})"
+        return n
+
+    def _take(self, msg: tuple[str, Any, Any]) -> int:
+        kind, a, b = msg
+        if kind == "solution":
+            self._import(a, b)
+            self.imported += 1
+            return 1
+        if kind == "ready":
+            self.ready = True
+        elif kind == "taken":
+            self.taken = int(a)
+        elif kind == "idle":
+            self.idle_at = int(a)
+        elif kind == "error":
+            self.error = str(b)
+        return 0
+
+    @property
+    def busy(self) -> bool:
+        """Whether jobs are waiting, unread or being solved."""
+        return bool(self.held) or self.idle_at < self.sent
+
+    def wait(self, timeout_s: float = 120.0) -> bool:
+        """Block until the process has started and every submitted job is solved and its
+        solutions added (tests, benchmarks; the control loop never calls it). False on
+        timeout or a dead process."""
+        deadline = time.monotonic() + timeout_s
+        self.pump()
+        while self.busy or not self.ready:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self.alive:
+                return False
+            self._conn.poll(min(left, 0.5))
+            self.pump()
+        return True
+
+    def close(self) -> None:
+        """End the process (idempotent)."""
+        self._stop()
 
 
 class ShapeCapture:
@@ -313,7 +542,11 @@ class LivePlanner:
     intensity control needs it. ``world``: the scene's objects (shape-set targets).
     ``warm``: with a solver, plan each action that carries shape-set calls once at start
     (its shape data are read and its authored poses solved ahead, so a trigger solves only
-    what a changed intensity asks)."""
+    what a changed intensity asks). ``presolve``: after each intensity change, solve the
+    poses of every shape-set action at the new intensity in a separate process
+    (:class:`SolveAhead`; the session calls :meth:`background` after each control step), so
+    that a trigger finds them solved; a trigger never waits for it. Call :meth:`close` to
+    end the process."""
 
     def __init__(self, skeleton: Skeleton, library: Mapping[str, ActionDesc], *,
                  registry: Registry, sketches: Sequence[tuple[str, list[Attachment]]] = (),
@@ -348,27 +581,33 @@ class LivePlanner:
             raise ValueError("give the shape solver or a planner (with its solver), not both")
         base = planner or Planner(registry, solver=solver)
         self.solver: ShapeSolver | None = base.solver
-        self._lock = threading.Lock()
-        self._capture = (ShapeCapture(LockedSolver(base.solver, self._lock))
-                         if base.solver is not None else None)
+        self._capture = ShapeCapture(base.solver) if base.solver is not None else None
         mpi = Planner(base.registry, solver=self._capture) if self._capture else base
         self.world: dict[str, tuple[float, float, float]] = {
             k: (float(v[0]), float(v[1]), float(v[2])) for k, v in (world or {}).items()}
         self.timeline = TakeTimeline(skeleton, list(sketches), list(edits), mpi,
                                      self.options.blend, self.world)
-        self._presolve: queue.SimpleQueue[tuple[int, float] | None] | None = None
-        self._generation = 0
-        self.presolved = 0  # shape actions solved ahead (for benchmarks)
+        #: the solve-ahead process (``presolve``; None without a solver that supports it)
+        self.solve_ahead: SolveAhead | None = None
+        self._ahead_due: float | None = None  # a new intensity, not yet taken up
+        self._ahead_k = 1.0
+        self._ahead_todo: list[str] = []  # actions whose requests at _ahead_k are to send
+        self._ahead_capture = RequestCapture()
+        self._ahead_timeline: TakeTimeline | None = None
         if presolve and base.solver is not None:
-            self._presolve = queue.SimpleQueue()
-            ahead = TakeTimeline(skeleton, list(sketches), list(edits),
-                                 Planner(base.registry,
-                                         solver=LockedSolver(base.solver, self._lock)),
-                                 self.options.blend, self.world)
-            threading.Thread(target=self._solve_ahead, args=(ahead,), daemon=True,
-                             name="aer-live-presolve").start()
+            try:
+                self.solve_ahead = SolveAhead(base.solver, skeleton)
+            except Exception as exc:  # no solving ahead: every trigger solves its own poses
+                self.timeline.warn(f"live intensity: not solving ahead ({exc})")
+            else:
+                self._ahead_timeline = TakeTimeline(
+                    skeleton, list(sketches), list(edits),
+                    Planner(base.registry, solver=self._ahead_capture), self.options.blend,
+                    self.world)
         #: per action name: its poses with shape-set calls (read from M2's requests)
         self._shape_poses: dict[str, dict[tuple[int, int, int], ShapePose]] = {}
+        #: per action name: how long its first plan took (its solves: the solve-ahead order)
+        self._shape_cost: dict[str, float] = {}
         #: per (alias, pose key): the intensity factor its lines restate (1: none written)
         self._intensity_written: dict[tuple[str, tuple[int, int, int]], float] = {}
         self._intensity_due = False
@@ -454,8 +693,9 @@ class LivePlanner:
                                 SourceLocation(f"{self.options.take_name}.scene"))
             extra = [(n, [a for a in atts if a.prop.category is not Category.SHAPE_SOLVER])
                      for n, atts in self._extra(alias)]
-            self.timeline.plan(entry, extra)
+            op = self.timeline.plan(entry, extra)
             self._record_shapes(desc.name)
+            self._shape_cost[desc.name] = op.plan_s  # mostly its poses' solves
             have = self._shape_poses[desc.name]
         return have
 
@@ -560,6 +800,7 @@ class LivePlanner:
         self._intensity_lines(alias, desc)
 
     def _plan(self, entry: ScriptEntry) -> Planned:
+        self._collect_ahead()  # the solutions that have arrived (never waits for more)
         if self._capture is not None:
             self._capture.seen.clear()
         op = self.timeline.plan(entry, self._extra(entry.name))
@@ -662,9 +903,8 @@ class LivePlanner:
             # applied lazily (advance): just before a pose it changes is streamed, so a
             # knob swept over many control steps re-plans each affected action once
             self._intensity_due = self._capture is not None
-            if self._presolve is not None:
-                self._generation += 1
-                self._presolve.put((self._generation, value))
+            if self.solve_ahead is not None:
+                self._ahead_due = value  # sent by background(), after the step's push
             return
         if name in ("balance_x", "balance_y"):
             if not self.idle_on:
@@ -874,6 +1114,7 @@ class LivePlanner:
                 continue
             if self._intensity_lines(inst.alias, inst.entry.action, set(stale)):
                 self._capture_clear()
+                self._collect_ahead()
                 self.timeline.replan_from(inst, next_s, self._extra(inst.alias))
         for i, p in enumerate(self.pending):
             entry = p.planned.entry
@@ -886,44 +1127,89 @@ class LivePlanner:
             self.pending[i] = Pending(self._plan(entry), p.queued)
         self._intensity_due = left
 
-    def _solve_ahead(self, ahead: TakeTimeline) -> None:
-        """The solve-ahead thread: after an intensity change, plan every shape-set action
-        at the new intensity (scratch lines, never the take's), so the solver's cache holds
-        its poses when it is triggered; a newer change abandons the older one."""
-        assert self._presolve is not None
-        while True:
-            job = self._presolve.get()
-            if job is None:
-                return
-            gen, k = job
-            for name, poses in list(self._shape_poses.items()):
-                if gen != self._generation:
-                    break
-                if not poses or name not in self.library or k == 1.0:
-                    continue
-                try:
-                    alias = f"{name}.ahead"
-                    atts: list[Attachment] = []
-                    for key in sorted(poses):
-                        sp = poses[key]
-                        pat = (f"{alias} {sp.cycle} {sp.pose}" if sp.pose_level
-                               else f"{alias} {sp.cycle}")
-                        for src in sp.restate:
-                            atts.append(self._bind_line(restate_shape_line(src, pat, k), 1,
-                                                        10 ** 9 + len(atts)))
-                    entry = ScriptEntry(self.library[name], 0.0, alias, "live",
-                                        SourceLocation(f"{self.options.take_name}.scene"))
-                    ahead.plan(entry, [(self.edits_name, atts)])
-                    self.presolved += 1
-                except Exception:  # solving ahead is an optimisation: never fatal
-                    continue
+    def _ahead_order(self) -> list[str]:
+        """The shape-set actions to solve ahead: those running or planned ahead first (a
+        lazy re-plan needs them), then the rest, costliest first (a trigger that comes
+        before the process is done then solves only a cheap pose itself)."""
+        first = [i.entry.action.name for i in self.timeline.instances
+                 if i.cut_s is None and i.end_s > self.committed_s]
+        first += [p.planned.entry.action.name for p in self.pending]
+        rest = sorted(self._shape_poses, key=lambda n: -self._shape_cost.get(n, 0.0))
+        return [n for n in dict.fromkeys([*first, *rest])
+                if self._shape_poses.get(n) and n in self.library]
+
+    def _ahead_requests(self, name: str, k: float) -> list[ShapeRequest]:
+        """The shape requests of action ``name`` at intensity ``k`` (its poses with
+        shape-set calls): planned with scratch lines (never the take's) by the planner with
+        the request-capturing solver, which solves nothing (about a millisecond)."""
+        tl = self._ahead_timeline
+        poses = self._shape_poses.get(name)
+        if tl is None or not poses:
+            return []
+        alias = f"{name}.ahead"
+        atts: list[Attachment] = []
+        for key in sorted(poses):
+            sp = poses[key]
+            pat = f"{alias} {sp.cycle} {sp.pose}" if sp.pose_level else f"{alias} {sp.cycle}"
+            for src in sp.restate:
+                atts.append(self._bind_line(restate_shape_line(src, pat, k), 1,
+                                            10 ** 9 + len(atts)))
+        entry = ScriptEntry(self.library[name], 0.0, alias, "live",
+                            SourceLocation(f"{self.options.take_name}.scene"))
+        self._ahead_capture.requests.clear()
+        tl.plan(entry, [(self.edits_name, atts)])
+        return [r for r in self._ahead_capture.requests
+                if (r.label.cycle, r.label.pose, max(r.label.rep, 0)) in poses]
+
+    def background(self, budget_s: float = 0.001) -> None:
+        """Work between control steps (the session calls it after each push; never blocks):
+        after an intensity change, gather the shape requests of the shape-set actions at the
+        new value, one action after another while ``budget_s`` lasts (at least one per
+        call), and send them to the solve-ahead process; keep the solutions it has sent
+        back. A newer value abandons what is left of an older one (a swept knob costs one
+        action's gathering per step)."""
+        sa = self.solve_ahead
+        if sa is None:
+            return
+        if self._ahead_due is not None:
+            self._ahead_k, self._ahead_due = self._ahead_due, None
+            sa.new_generation()
+            # k = 1: the authored poses, solved at start (warm)
+            self._ahead_todo = self._ahead_order() if self._ahead_k != 1.0 else []
+        t0 = time.perf_counter()
+        while self._ahead_todo:
+            name = self._ahead_todo.pop(0)
+            with contextlib.suppress(Exception):  # solving ahead is an optimisation
+                sa.submit(self._ahead_requests(name, self._ahead_k))
+            if time.perf_counter() - t0 >= budget_s:
+                break
+        self._collect_ahead()
+
+    def _collect_ahead(self) -> None:
+        if self.solve_ahead is not None:
+            self.solve_ahead.pump()
+
+    @property
+    def presolved(self) -> int:
+        """Shape-set poses solved ahead and added to the solver (benchmarks)."""
+        return 0 if self.solve_ahead is None else self.solve_ahead.imported
+
+    def wait_presolved(self, timeout_s: float = 120.0) -> bool:
+        """Gather and send everything due and block until the solve-ahead process has
+        solved it and the solutions are in the solver (tests, benchmarks). True when all
+        arrived (also without solving ahead: nothing to wait for)."""
+        sa = self.solve_ahead
+        if sa is None:
+            return True
+        self.background(budget_s=math.inf)
+        return sa.wait(timeout_s)
 
     def close(self) -> None:
-        """End the solve-ahead thread (if any)."""
-        if self._presolve is not None:
-            self._generation += 1
-            self._presolve.put(None)
-            self._presolve = None
+        """End the solve-ahead process (if any)."""
+        if self.solve_ahead is not None:
+            self.solve_ahead.close()
+            self._ahead_due = None
+            self._ahead_todo = []
 
     def _capture_clear(self) -> None:
         if self._capture is not None:
@@ -1090,6 +1376,6 @@ def replan_take(scene: str | Path, *, robot: str | None = None,
 
 __all__ = [
     "CONTROLS", "LIMITS", "GazeOptions", "IdleOptions", "LivePlanner", "PlannerOptions",
-    "ShapeCapture", "ShapePose", "TakeRecord", "generated_actions_text", "replan_take",
-    "restate_shape_line", "tension_at", "write_take",
+    "RequestCapture", "ShapeCapture", "ShapePose", "SolveAhead", "TakeRecord",
+    "generated_actions_text", "replan_take", "restate_shape_line", "tension_at", "write_take",
 ]

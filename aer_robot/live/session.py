@@ -281,6 +281,10 @@ class LiveSession:
         self._check_latency(block)
         self.pushed = target
         self.stats.steps = self.pushed + 1
+        try:  # after the push: the planner's work ahead (solving ahead) never delays it
+            self.planner.background()
+        except Exception as exc:
+            self.stats.errors.append(f"background: {exc!r}")
         stop_at = self.planner.stop_at
         if stop_at is not None and until_s >= stop_at - 1e-9:
             self.close()
@@ -431,7 +435,7 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
     for an action file or directory (the shipped robot unless ``robot``). ``solver``: the
     body shape solver to plug into planning (``aer live`` passes ``sim.shape``'s);
     ``warm``: solve the shape-set actions ahead at start, ``presolve``: again in a
-    background thread after each intensity change (:class:`LivePlanner`)."""
+    separate process after each intensity change (:class:`LivePlanner`)."""
     from aer_robot.formats.scene import read_scene
     from aer_robot.live.mapping import load_mapping
     from aer_robot.scene import (

@@ -746,11 +746,33 @@ class BodyShapeSolver:
         self._reported = len(self.warnings)
         return list(out)
 
-    def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
-        """M2 (7.4.2): the pose's solved DOF and signal values for its owned tracks."""
+    def _check_robot(self, request: ShapeRequest) -> None:
         if request.skeleton.robot != self.skeleton.robot:
             raise SimError(f"shape solver built for robot {self.skeleton.robot}, asked to "
                            f"solve a pose of {request.skeleton.robot}")
+
+    def export_solution(self, request: ShapeRequest) -> tuple[str, PoseSolution]:
+        """Solve a request's pose (or find it solved) and return the key of its shape data
+        with the solution, for :meth:`import_solution` of another solver of the same robot
+        (``aer live`` solves ahead with a copy of the solver in a separate process)."""
+        self._check_robot(request)
+        spec = self.spec_from_request(request)
+        key = _fingerprint(spec)
+        sol = self.solve(spec, label=str(request.label))
+        return key, self._cache.get(key, sol)
+
+    def import_solution(self, key: str, solution: PoseSolution) -> None:
+        """Keep a solution :meth:`export_solution` of a copy of this solver made: a pose with
+        the same shape data is then not solved again (the solve is deterministic)."""
+        if self.cache_size <= 0 or key in self._cache:
+            return
+        if len(self._cache) >= self.cache_size:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = solution
+
+    def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
+        """M2 (7.4.2): the pose's solved DOF and signal values for its owned tracks."""
+        self._check_robot(request)
         spec = self.spec_from_request(request)
         sol = self.solve(spec, label=str(request.label))
         owned = set(self.owned_tracks(request))
