@@ -391,6 +391,7 @@ class _WirePath:
         lay = group.layout
         n = len(group.ids)
         self.ids = np.array(group.ids, dtype=np.uint8)
+        self.id_bytes = bytes(group.ids)
         self.sw_params = (lay.command_address.to_bytes(2, "little")
                           + lay.command.size.to_bytes(2, "little"))
         length = 1 + len(self.sw_params) + n * (1 + lay.command.size) + 2
@@ -420,9 +421,9 @@ class _WirePath:
             return None, sdk.COMM_RX_CORRUPT
         if P.crc16(memoryview(buf)[:-2]) != (buf[-2] | (buf[-1] << 8)):
             return None, sdk.COMM_RX_CORRUPT
-        rows = np.frombuffer(buf, dtype=self.row_dtype, offset=8)
-        if not np.array_equal(rows["id"], self.ids):
+        if buf[9::self.row_dtype.itemsize] != self.id_bytes:
             return None, sdk.COMM_RX_CORRUPT
+        rows = np.frombuffer(buf, dtype=self.row_dtype, offset=8)
         return rows["tel"], COMM_SUCCESS
 
 

@@ -559,10 +559,13 @@ class Performer:
         t0 = time.perf_counter()
         now = self.clock.now()
         late = max(0.0, now - deadline)
-        sp = np.clip(sp_rad, self.lo, self.hi)
-        sp = np.clip(sp, self.last_cmd - self.max_step, self.last_cmd + self.max_step)
+        # joint range, then the step limit (ufuncs: np.clip's own overhead is several
+        # microseconds a call, and this is the cycle's critical path)
+        last = self.last_cmd
+        sp = np.minimum(np.maximum(sp_rad, self.lo), self.hi)
+        sp = np.minimum(np.maximum(sp, last - self.max_step), last + self.max_step)
         if (regs is self.p.registers and self._plan_packets is not None
-                and self._plan_sp is not None and np.array_equal(sp, self._plan_sp[k])):
+                and self._plan_sp is not None and bool((sp == self._plan_sp[k]).all())):
             self.stream.send_packet(self._plan_packets[k])
         else:
             self._fill(sp, regs, k)
