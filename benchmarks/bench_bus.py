@@ -7,10 +7,10 @@
    cycle: 5 MuJoCo steps of the firmware and the robot). Prints CPU time per cycle (and
    wall time), cycles/s, instruction packets/s, and the CPU time's ratio to the cycle's
    wire time at 1, 2 and 4 Mbps: below 1 the emulator keeps up with the wire it paces.
-2. Through the pseudo-terminal with the unmodified dynamixel-sdk: ``python -m
-   hardware.emulator`` in its own process, unpaced, and a host streaming back-to-back
-   cycles (``hardware.client.StreamBus``). Prints time per cycle and packets/s (both
-   directions).
+2. Through the pseudo-terminal: ``python -m hardware.emulator`` in its own process,
+   unpaced, and a host streaming back-to-back cycles (``hardware.client.StreamBus``: its
+   wire path on the unmodified dynamixel-sdk's port, set-up through the SDK). Prints time
+   per cycle and packets/s (both directions).
 
     python benchmarks/bench_bus.py [--cycles N] [--plant simple|mujoco]
 """
@@ -111,7 +111,7 @@ def through_pty(plant: str, cycles: int) -> None:
         stats = h.request(cmd="stats")["stats"]
         bus.close()
     n_groups = len(stream.groups)
-    print(f"through the pty with dynamixel-sdk ({plant} plant, lockstep, unpaced): "
+    print(f"through the pty, StreamBus on the SDK's port ({plant} plant, lockstep, unpaced): "
           f"{dt * 1e3:.2f} ms per cycle ({1 / dt:.0f} Hz), {4 * n_groups / 2 / dt:.0f} "
           f"packets/s each way ({ok}/{cycles} cycles with all telemetry); emulator saw "
           f"{stats['packets_in']} packets in, {stats['packets_out']} out")
