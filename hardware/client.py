@@ -11,11 +11,14 @@ SDK result code) and :class:`~hardware.errors.ServoError` (id, error byte, regis
 (:meth:`StreamBus.setup`: torque off, Return Delay 0, Status Return Level, Operating
 Mode, position limits, the indirect address table of :mod:`hardware.layout`, watchdog
 cleared, RAM gains written and read back, since gains live in RAM and are lost at power-on,
-pypot/dynamixel-workbench #158) and then, each cycle, sends one ``GroupSyncWrite`` and does
-one ``GroupSyncRead`` (``fastSyncRead`` where the firmware supports it) per layout group;
-Protocol 1 uses ``GroupSyncWrite`` and ``GroupBulkRead`` (MX) or per-servo reads (AX).
-Telemetry is decoded vectorised from the groups' ``data_dict`` into SI arrays
-(:class:`Telemetry`).
+pypot/dynamixel-workbench #158) and then, each cycle, sends one Sync Write and does one
+Fast Sync Read per layout group. On Protocol 2 those packets go through the direct wire path
+(:class:`_WirePath`: built and parsed with numpy on the SDK's ``PortHandler``, byte for byte
+the SDK's packets, the CRC vectorised, replies awaited in ``select``; docs/hardware.md says
+why); ``wire=False``, Protocol 1 (``GroupSyncWrite`` and ``GroupBulkRead`` on MX, per-servo
+reads on AX) and firmware without Fast Sync Read use the SDK's groups. Telemetry is decoded
+vectorised into SI arrays (:class:`Telemetry`). Register reads and writes outside the cycle
+(set-up, diagnosis) go through the SDK and are retried on a lost reply.
 """
 
 from __future__ import annotations
