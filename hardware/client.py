@@ -430,6 +430,44 @@ class _WirePath:
         return rows["tel"], COMM_SUCCESS
 
 
+class PacketTable:
+    """Every cycle's Sync Write packets of a performance (:meth:`StreamBus.build_packets`),
+    kept as one uint8 array per group (about the packets' size in memory) with the CRCs
+    computed vectorised, in blocks of cycles; ``table[k]`` is cycle k's bytes. A cycle whose
+    entries need byte stuffing is built by :meth:`_WirePath.sync_write`."""
+
+    BLOCK: Final = 4096  # cycles per vectorised CRC pass (bounds its temporary memory)
+
+    def __init__(self, paths: Sequence[_WirePath], entries: Sequence[NDArray[Any]]) -> None:
+        self.paths = list(paths)
+        self.entries = list(entries)
+        self.n = int(entries[0].shape[0]) if entries else 0
+        self.bodies: list[NDArray[np.uint8]] = []
+        self.stuff: list[NDArray[np.bool_]] = []
+        for w, e in zip(self.paths, self.entries, strict=True):
+            head = len(w.sw_head)
+            body = np.empty((self.n, head + e.dtype.itemsize * e.shape[1] + 2), dtype=np.uint8)
+            body[:, :head] = np.frombuffer(w.sw_head, dtype=np.uint8)
+            body[:, head:-2] = e.view(np.uint8).reshape(self.n, -1)
+            for k0 in range(0, self.n, self.BLOCK):
+                blk = body[k0:k0 + self.BLOCK]
+                crc = P.crc16_rows(blk[:, :-2])
+                blk[:, -2] = crc & 0xFF
+                blk[:, -1] = crc >> 8
+            x = body[:, 7:-2]  # instruction to the last parameter
+            self.stuff.append(((x[:, :-2] == 0xFF) & (x[:, 1:-1] == 0xFF)
+                               & (x[:, 2:] == 0xFD)).any(axis=1))
+            self.bodies.append(body)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, k: int) -> bytes:
+        return b"".join(w.sync_write(e[k]) if stuff[k] else body[k].tobytes()
+                        for w, e, body, stuff in zip(self.paths, self.entries, self.bodies,
+                                                     self.stuff, strict=True))
+
+
 def command_dtype(layout: ServoLayout) -> np.dtype[Any]:
     """numpy structured dtype of one sync-write entry: ID then the command block."""
     fields: list[tuple[str, str]] = [("id", "u1")]
@@ -684,32 +722,16 @@ class StreamBus:
             self._write(b"".join(out), io.ids)
         self.begin_read()
 
-    def build_packets(self, entries: Sequence[NDArray[Any]]) -> list[bytes] | None:
+    def build_packets(self, entries: Sequence[NDArray[Any]]) -> PacketTable | None:
         """The Sync Writes of many cycles at once: ``entries[g]`` is group g's entries for
-        every cycle, shape (n_cycles, n_members) of :func:`command_dtype`; returns per cycle
-        the bytes of every group's packet (CRCs vectorised over the cycles; a cycle whose
-        entries need byte stuffing is built by :meth:`_WirePath.sync_write`). None unless
+        every cycle, shape (n_cycles, n_members) of :func:`command_dtype`; returns a
+        :class:`PacketTable` (per cycle the bytes of every group's packet). None unless
         every group is on the wire path. Send one with :meth:`send_packet`."""
         if not self._io or any(io.wire is None for io in self._io):
             return None
-        n = int(entries[0].shape[0])
-        rows: list[tuple[NDArray[np.uint8], NDArray[np.bool_], _WirePath, NDArray[Any]]] = []
-        for io, e in zip(self._io, entries, strict=True):
-            w = io.wire
-            assert w is not None
-            e = np.ascontiguousarray(e, dtype=io.dtype)
-            head = len(w.sw_head)
-            body = np.empty((n, head + e.dtype.itemsize * e.shape[1] + 2), dtype=np.uint8)
-            body[:, :head] = np.frombuffer(w.sw_head, dtype=np.uint8)
-            body[:, head:-2] = e.view(np.uint8).reshape(n, -1)
-            crc = P.crc16_rows(body[:, :-2])
-            body[:, -2] = crc & 0xFF
-            body[:, -1] = crc >> 8
-            x = body[:, 7:-2]  # instruction to the last parameter
-            stuff = ((x[:, :-2] == 0xFF) & (x[:, 1:-1] == 0xFF) & (x[:, 2:] == 0xFD)).any(1)
-            rows.append((body, stuff, w, e))
-        return [b"".join(w.sync_write(e[k]) if stuff[k] else body[k].tobytes()
-                         for body, stuff, w, e in rows) for k in range(n)]
+        paths = [io.wire for io in self._io if io.wire is not None]
+        return PacketTable(paths, [np.ascontiguousarray(e, dtype=io.dtype)
+                                   for io, e in zip(self._io, entries, strict=True)])
 
     def send_packet(self, data: bytes) -> None:
         """Send one cycle of :meth:`build_packets` and the first read request, in one write
@@ -991,6 +1013,7 @@ def wait_for_port(path: str, timeout_s: float = 5.0) -> None:
 
 
 __all__ = [
-    "Bus", "LatencyReport", "ServoInfo", "StreamBus", "Telemetry", "check_latency_timer",
-    "command_dtype", "error_text", "telemetry_dtype", "torque_disabled", "wait_for_port",
+    "Bus", "LatencyReport", "PacketTable", "ServoInfo", "StreamBus", "Telemetry",
+    "check_latency_timer", "command_dtype", "error_text", "telemetry_dtype", "torque_disabled",
+    "wait_for_port",
 ]

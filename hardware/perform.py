@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
-from hardware.client import StreamBus, Telemetry
+from hardware.client import PacketTable, StreamBus, Telemetry
 from hardware.control_table import (
     HW_ELECTRICAL_SHOCK,
     HW_ENCODER,
@@ -522,7 +522,7 @@ class Performer:
         self.torque_on = False
         self._plan_sp, self._plan_packets = self._precompute()
 
-    def _precompute(self) -> tuple[FloatArray | None, list[bytes] | None]:
+    def _precompute(self) -> tuple[FloatArray | None, PacketTable | None]:
         """Every plan cycle's Sync Write bytes, built at once (the cycle then only sends
         them, unless the per-cycle step limit changed its set points): the set points
         clipped to the joint limits and the packets, or (None, None) off the wire path."""

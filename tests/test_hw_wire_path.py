@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hardware import protocol as P
-from hardware.client import Bus, StreamBus
+from hardware.client import Bus, PacketTable, StreamBus
 from hardware.emulator import emulated_bus
 from hardware.robot import load_robot_hardware
 
@@ -160,3 +160,30 @@ def test_a_late_reply_of_another_group_is_skipped() -> None:
         bus.close()
     assert result == sdk.COMM_SUCCESS and rec is not None
     assert len(rec) == len(io1.ids)
+
+
+def test_precomputed_packet_table_is_each_cycles_packet(raw_port: tuple[Bus, int]) -> None:
+    """A performance's packets built at once (vectorised CRCs in blocks, stuffing where a
+    cycle needs it) equal the packets built cycle by cycle."""
+    bus, _master = raw_port
+    stream = _stream(bus)
+    n = PacketTable.BLOCK + 37  # more than one CRC block
+    rng = np.random.default_rng(11)
+    entries = []
+    for a in stream.command_arrays():
+        e = np.repeat(a[None, :], n, axis=0)
+        for name in e.dtype.names or ():
+            if name != "id":
+                e[name] = rng.integers(-3000, 3000, e.shape)
+        entries.append(e)
+    raw = bytearray(entries[1][5].tobytes())
+    raw[2:5] = b"\xff\xff\xfd"  # cycle 5 of group 1 needs stuffing
+    entries[1][5] = np.frombuffer(bytes(raw), dtype=entries[1].dtype)
+    table = stream.build_packets(entries)
+    assert table is not None and len(table) == n
+    for k in (0, 5, PacketTable.BLOCK - 1, PacketTable.BLOCK, n - 1):
+        want = b"".join(io.wire.sync_write(e[k]) for io, e in zip(stream._io, entries,
+                                                                   strict=True)
+                        if io.wire is not None)
+        assert table[k] == want, k
+    assert b"\xff\xff\xfd\xfd" in table[5] and b"\xff\xff\xfd\xfd" not in table[4]
