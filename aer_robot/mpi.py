@@ -200,9 +200,16 @@ class Planner:
             ctx.instances.append(ActionInstance(i, entry.name, entry.track, entry.start_s))
 
         # alpha: attach sketch and edit properties (composites expand, applicators attach).
-        for _, atts in channels:
+        # A sketch is written for any script, so its lines may match nothing here; an edit
+        # line that matches nothing is a mistake worth a warning (a typo in its label).
+        for _, atts in inputs.sketches:
             for att in atts:
                 self._attach(ctx, att)
+        for _, atts in inputs.edits:
+            for att in atts:
+                if not self._attach(ctx, att) and att.prop.category is not Category.GENERATOR:
+                    ctx.warn(f"{att.prop.origin.loc}: {att.pattern} matches nothing in this "
+                             f"script: {att.prop.name} not applied")
 
         # Composites expand into their low-level properties first (7.4.2).
         for root in ctx.roots:
@@ -241,10 +248,11 @@ class Planner:
         return ctx.brep
 
     # ----- alpha ---------------------------------------------------------------------
-    def _attach(self, ctx: PlanContext, att: Attachment) -> None:
+    def _attach(self, ctx: PlanContext, att: Attachment) -> int:
+        """Attach one sketch or edit line; returns how many actions or nodes it reached."""
         prop, pattern = att.prop, att.pattern
         if prop.category is Category.GENERATOR:
-            return
+            return 0
         for miss in pattern.missing:
             ctx.warn(f"{prop.origin.loc}: {pattern} names {miss}, which robot "
                      f"{ctx.skeleton.robot} lacks: not applied there")
@@ -252,13 +260,17 @@ class Planner:
             applier = getattr(prop, "attach_to", None)
             if applier is None:
                 raise PlanError(f"applicator {prop.name} has no attach_to()")
-            applier(ctx, [r for r in ctx.roots if pattern.matches_action(r.label.action)])
-            return
+            roots = [r for r in ctx.roots if pattern.matches_action(r.label.action)]
+            applier(ctx, roots)
+            return len(roots)
+        reached = 0
         for root in ctx.roots:
             if not pattern.matches_action(root.label.action):
                 continue
             for node in _nodes_at(root, pattern):
                 node.attached.append(prop)
+                reached += 1
+        return reached
 
     @staticmethod
     def _report_missing(ctx: PlanContext, entry: ScriptEntry) -> None:

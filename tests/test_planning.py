@@ -429,3 +429,22 @@ def test_tension_levels_use_the_calibrated_scale(tmp_path: Path, skeleton) -> No
     bad = write_scene(tmp_path, "track a\n  0 reach\n", "SetTension {*} REL tense\n")
     with pytest.raises(InputError, match="ABS with a tension level"):
         plan(bad)
+
+
+def test_an_edit_line_that_matches_nothing_is_warned(tmp_path: Path) -> None:
+    """An animator's edit whose label reaches no action or node is named (file and line);
+    a sketch's line may match nothing in a given script without a warning."""
+    edits = tmp_path / "typo.edits"
+    edits.write_text("SetTensionValues {greet_wave 1 * r_shoulder*} tense tense\n"
+                     "SetTensionValues {no_such_action} tense tense\n"
+                     "SetTensionValues {greet_wave * * r_wrist*} very_loose very_loose\n")
+    sketch = tmp_path / "any.sketch"
+    sketch.write_text("SetTensionValues {* 7 *} tense tense\n")  # no action has 8 cycles
+    inputs = load_scene("wave", edits=[str(edits)], sketches=[str(sketch)],
+                        robot="aer_humanoid")
+    brep = Planner().plan(inputs)
+    nothing = [w for w in brep.warnings if "matches nothing" in w]
+    assert len(nothing) == 2, brep.warnings
+    assert f"{edits}:1:" in nothing[0] and "r_shoulder" in nothing[0]
+    assert f"{edits}:2:" in nothing[1]
+    assert not any(str(sketch) in w for w in brep.warnings)
