@@ -17,6 +17,9 @@ decimal point, as elsewhere in the OCR).
 
 from __future__ import annotations
 
+import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Final
 
@@ -133,7 +136,8 @@ def solve_u(t_norm: ArrayLike, t_r0: ArrayLike, t_r1: ArrayLike) -> FloatArray:
         bn, cn, dn = bc / ac, cc / ac, -tc / ac
         p = cn - bn * bn / 3.0
         q = 2.0 * bn**3 / 27.0 - bn * cn / 3.0 + dn
-        disc = (q / 2.0) ** 2 + (p / 3.0) ** 3
+        half_q = q / 2.0
+        disc = half_q * half_q + (p / 3.0) ** 3  # numpy squares by a product
         shift = -bn / 3.0
         roots = np.full((3, ac.size), np.nan)
         flat = np.abs(p) < 1e-12  # x^3 + q = 0: a (near) triple root
@@ -169,6 +173,71 @@ def _pick_in_unit(roots: FloatArray) -> FloatArray:
     idx = np.argmin(dist, axis=0)
     chosen = np.take_along_axis(r, idx[None, :], axis=0)[0]
     return np.clip(np.where(np.isfinite(chosen), chosen, 0.0), 0.0, 1.0)
+
+
+def solve_u_scalar(t_norm: float, t_r0: float, t_r1: float) -> float:
+    """:func:`solve_u` for one time and one tangent pair, in plain float arithmetic.
+
+    The same steps as the vectorised solver (the same branch, root formula, root choice and
+    two Newton polish steps, operation for operation), without numpy's per-call overhead on
+    one-element arrays (about 5 us here against 60-200 us): the splicer asks for single
+    values. Results agree with :func:`solve_u` to a few ulp (the transcendental functions
+    may round differently in the last bit; the Newton steps then agree), tested in
+    tests/test_live_splice_fast.py.
+    """
+    try:
+        return _solve_u_scalar(float(t_norm), float(t_r0), float(t_r1))
+    except (ArithmeticError, ValueError):  # overflow in ** (numpy gives inf there): as there
+        return float(solve_u(np.array([t_norm], dtype=np.float64), t_r0, t_r1)[0])
+
+
+def _solve_u_scalar(t_norm: float, r0: float, r1: float) -> float:
+    t = min(max(t_norm, 0.0), 1.0)
+    a, b, c = -2.0 + r0 + r1, 3.0 - 2.0 * r0 - r1, r0
+    if abs(a) > _EPS_DEGENERATE:
+        bn, cn, dn = b / a, c / a, -t / a
+        p = cn - bn * bn / 3.0
+        q = 2.0 * bn**3 / 27.0 - bn * cn / 3.0 + dn
+        half_q = q / 2.0
+        disc = half_q * half_q + (p / 3.0) ** 3  # numpy squares by a product
+        shift = -bn / 3.0
+        roots: tuple[float, ...]
+        if abs(p) < 1e-12:  # x^3 + q = 0: a (near) triple root
+            roots = (math.cbrt(-q) + shift,)
+        elif disc > 0:
+            sd = math.sqrt(disc)
+            roots = (math.cbrt(-q / 2.0 + sd) + math.cbrt(-q / 2.0 - sd) + shift,)
+        else:
+            m = 2.0 * math.sqrt(-p / 3.0)
+            arg = min(max(3.0 * q / (p * m), -1.0), 1.0)
+            theta = math.acos(arg) / 3.0
+            roots = tuple(m * math.cos(theta - 2.0 * math.pi * k / 3.0) + shift
+                          for k in range(3))
+        u = _pick_in_unit_scalar(roots)
+    elif abs(b) > _EPS_DEGENERATE:
+        disc = max(c * c + 4.0 * b * t, 0.0)
+        sq = math.sqrt(disc)
+        qv = -0.5 * (c + math.copysign(sq, c + (1.0 if c == 0 else 0.0)))
+        u = _pick_in_unit_scalar((qv / b, -t / qv) if qv != 0 else (0.0, 0.0))
+    else:
+        u = t / c if abs(c) > _EPS_DEGENERATE else t
+    for _ in range(2):
+        f = ((a * u + b) * u + c) * u - t
+        df = (3.0 * a * u + 2.0 * b) * u + c
+        step = f / df if abs(df) > 1e-12 else 0.0
+        u = min(max(u - step, 0.0), 1.0)
+    return 1.0 if t >= 1.0 else 0.0 if t <= 0.0 else u
+
+
+def _pick_in_unit_scalar(roots: tuple[float, ...]) -> float:
+    """:func:`_pick_in_unit` for one column: the first root in (or nearest to) [0, 1]."""
+    best, best_d = math.inf, math.inf  # no finite root: 0, as there
+    for x in roots:
+        if math.isfinite(x):
+            d = max(-x, 0.0) + max(x - 1.0, 0.0)
+            if d < best_d:  # argmin: the first of equal distances
+                best, best_d = x, d
+    return min(max(best if math.isfinite(best) else 0.0, 0.0), 1.0)
 
 
 def hermite_position(u: ArrayLike, p_r0: ArrayLike, p_r1: ArrayLike) -> FloatArray:
@@ -264,31 +333,59 @@ class CurveBank:
     The result agrees with the analytic root to better than 2e-7 in p (tested over the
     presets and random tangents), a 1/7000th of a Dynamixel encoder step for a 1 rad move,
     at a fraction of the analytic root's cost. Curves with H_t(u) = u (ease-in-out and
-    every set with tR0 = tR1 = 1) need no solve at all.
+    every set with tR0 = tR1 = 1) need no solve at all. A table depends on the time tangents
+    only, so tables are shared between banks (:meth:`time_table`; ``cache=False`` builds
+    them afresh, with the same values).
     """
 
     GRID: Final = 16384
     FLAT_SLOPE: Final = 0.05
+    #: how many time-curve tables are kept between banks (a table is 128 kB)
+    CACHE_SIZE: Final = 96
 
-    def __init__(self, curves: list[tuple[float, float, float, float]]) -> None:
+    def __init__(self, curves: list[tuple[float, float, float, float]], *,
+                 cache: bool = True) -> None:
         self.curves = curves
-        self._u = np.linspace(0.0, 1.0, self.GRID + 1)
-        self._tables: list[tuple[FloatArray, float, float, bool] | None] = []
-        for t_r0, _, t_r1, _ in curves:
-            a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
-            if abs(a) < _EPS_DEGENERATE and abs(b) < _EPS_DEGENERATE:
-                self._tables.append(None)
-                continue
-            u = self._u
-            table = ((a * u + b) * u + c) * u
-            flat = ((3.0 * a * u + 2.0 * b) * u + c) < self.FLAT_SLOPE
-            n = flat.size
-            head = int(np.argmin(flat)) if not flat.all() else n  # flat prefix length
-            tail = int(np.argmin(flat[::-1])) if not flat.all() else n  # flat suffix length
-            interior = bool(flat[head : n - tail].any()) or head + tail >= n
-            t_lo = float(table[min(head, n - 1)])
-            t_hi = float(table[max(n - 1 - tail, 0)])
-            self._tables.append((table, t_lo, t_hi, interior))
+        self._u = _grid_u(self.GRID)
+        self._tables: list[_TableEntry] = [
+            self.time_table(t_r0, t_r1) if cache else self._build_table(t_r0, t_r1)
+            for t_r0, _, t_r1, _ in curves]
+
+    @classmethod
+    def time_table(cls, t_r0: float, t_r1: float) -> _TableEntry:
+        """The tabulated time curve of a tangent pair, shared by every bank (a live take
+        re-compiles its BRep after each change, with the same few time curves): built once
+        and kept (least recently used first out, ``CACHE_SIZE``), read-only. Identical to a
+        fresh :meth:`_build_table`: it depends on the time tangents only."""
+        key = (float(t_r0), float(t_r1))
+        with _TABLES_LOCK:
+            if key in _TABLES:
+                _TABLES.move_to_end(key)
+                return _TABLES[key]
+        entry = cls._build_table(*key)
+        if entry is not None:
+            entry[0].setflags(write=False)
+        with _TABLES_LOCK:
+            _TABLES[key] = entry
+            while len(_TABLES) > cls.CACHE_SIZE:
+                _TABLES.popitem(last=False)
+        return entry
+
+    @classmethod
+    def _build_table(cls, t_r0: float, t_r1: float) -> _TableEntry:
+        a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
+        if abs(a) < _EPS_DEGENERATE and abs(b) < _EPS_DEGENERATE:
+            return None
+        u = _grid_u(cls.GRID)
+        table = ((a * u + b) * u + c) * u
+        flat = ((3.0 * a * u + 2.0 * b) * u + c) < cls.FLAT_SLOPE
+        n = flat.size
+        head = int(np.argmin(flat)) if not flat.all() else n  # flat prefix length
+        tail = int(np.argmin(flat[::-1])) if not flat.all() else n  # flat suffix length
+        interior = bool(flat[head : n - tail].any()) or head + tail >= n
+        t_lo = float(table[min(head, n - 1)])
+        t_hi = float(table[max(n - 1 - tail, 0)])
+        return (table, t_lo, t_hi, interior)
 
     def progress(self, curve_id: int, t_norm: FloatArray) -> FloatArray:
         """p at normalised times in [0, 1] (the sampler's moving samples)."""
@@ -313,6 +410,23 @@ class CurveBank:
         if edge.size:
             u[edge] = solve_u(t_norm[edge], t_r0, t_r1)
         return _horner_p(u, p_r0, p_r1)
+
+
+_TableEntry = tuple[FloatArray, float, float, bool] | None
+#: CurveBank's time-curve tables by (tR0, tR1), least recently used first
+_TABLES: OrderedDict[tuple[float, float], _TableEntry] = OrderedDict()
+_TABLES_LOCK = threading.Lock()
+_GRIDS: dict[int, FloatArray] = {}
+
+
+def _grid_u(n: int) -> FloatArray:
+    """The uniform grid of u of a curve bank (n + 1 points), shared and read-only."""
+    g = _GRIDS.get(n)
+    if g is None:
+        g = np.linspace(0.0, 1.0, n + 1)
+        g.setflags(write=False)
+        _GRIDS[n] = g
+    return g
 
 
 def _horner_p(u: FloatArray, p_r0: float, p_r1: float) -> FloatArray:

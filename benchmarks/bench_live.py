@@ -8,7 +8,9 @@ trigger: each trigger needs its shape-set pose at an intensity never seen before
 planner's solve-ahead process solves meanwhile (``solved_ahead`` poses); a pose it has not
 solved yet the trigger solves itself (``trigger_solves``), it never waits for the process.
 ``shape_plan_ms_*`` is the planning time per action with shapes, ``step_ms_max`` the
-longest control step (poll, plan, splice, sample, push, background work).
+longest control step (poll, plan, splice, sample, push, background work), ``splice_ms``
+per action the time of its splice into the take (cut, settle, matched starts: median /
+max), ``first_sample_ms`` the first sample of the BRep after a change (its re-compile).
 
 OSC messages on loopback UDP into a session on the MuJoCo plant; the latency is wall time
 from the message's arrival at the input to the push of the first command whose values
@@ -28,12 +30,43 @@ import sys
 import time
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pythonosc.udp_client import SimpleUDPClient
 
+from aer_robot.brep import Samples
 from aer_robot.live.inputs import OscInput, gate_for
 from aer_robot.live.mapping import load_mapping
+from aer_robot.live.planner import LivePlanner
 from aer_robot.live.session import LiveSession, LockstepClock, WallClock, build_planner
+from aer_robot.live.timeline import Instance, Planned
 from sim.live_output import SimOutput
+
+
+def _time_splices(planner: LivePlanner) -> tuple[dict[str, list[float]], list[float]]:
+    """Time every splice into the take (per action name, ms) and every first sample of the
+    BRep after a change (its re-compile, ms): wraps the planner's timeline and BRep."""
+    tl = planner.timeline
+    splice, sample = tl.splice, tl.brep.sample
+    per: dict[str, list[float]] = {}
+    first: list[float] = []
+
+    def timed_splice(op: Planned) -> Instance:
+        t0 = time.perf_counter()
+        inst = splice(op)
+        per.setdefault(op.entry.action.name, []).append(1e3 * (time.perf_counter() - t0))
+        return inst
+
+    def timed_sample(times: ArrayLike) -> Samples:
+        fresh = tl.brep._compiled is None  # a re-compile is due
+        t0 = time.perf_counter()
+        out = sample(times)
+        if fresh:
+            first.append(1e3 * (time.perf_counter() - t0))
+        return out
+
+    tl.splice = timed_splice  # type: ignore[method-assign]
+    tl.brep.sample = timed_sample  # type: ignore[method-assign,assignment]
+    return per, first
 
 
 def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
@@ -60,6 +93,7 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
     s = LiveSession(setup.planner, out, rate_hz=setup.rate_hz, clock=clock,
                     inputs=[osc], measure_latency=True)
     client = SimpleUDPClient("127.0.0.1", osc.port)
+    splice_ms, first_ms = _time_splices(setup.planner)
     period = 260 if shapes else 60  # the shape actions take ~2.4 s
     step_s: list[float] = []
     n_stats = len(solver.stats) if solver is not None else 0
@@ -90,7 +124,10 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
         "latency_ms_median": float(np.median(lat)), "latency_ms_max": float(lat.max()),
         "plan_ms_median": float(np.median(plan)), "plan_ms_max": float(plan.max()),
         "step_ms_max": 1e3 * max(step_s[1:]),  # the first starts the output
-        "floor_ms": floor_ms, "ok": bool(lat.max() < floor_ms and not s.stats.errors)}
+        "floor_ms": floor_ms, "ok": bool(lat.max() < floor_ms and not s.stats.errors),
+        "splice_ms": {a: [round(float(np.median(v)), 2), round(max(v), 2)]
+                      for a, v in sorted(splice_ms.items())},
+        "first_sample_ms": [round(float(np.median(first_ms)), 2), round(max(first_ms), 2)]}
     if shapes and solver is not None:
         sp = np.array(s.planner.shape_plan_times_s) * 1e3
         # poses a trigger (or its lazy re-plan) solved itself: not solved ahead in time

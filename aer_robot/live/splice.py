@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from aer_robot.brep import BRep, Gains, Provenance, TransitionElement, track_gains
-from aer_robot.curves import Hermite2D, OffsetCurve, solve_u
+from aer_robot.curves import Hermite2D, OffsetCurve, solve_u_scalar
 from aer_robot.errors import CurveError
 from aer_robot.labels import Label
 
@@ -67,12 +67,13 @@ def _dh(r0: float, r1: float, u: float) -> float:
 
 
 def u_at(curve: Hermite2D, tau: float) -> float:
-    """The curve parameter u at normalised time tau (exact root, eq 6.4)."""
+    """The curve parameter u at normalised time tau (exact root, eq 6.4; in plain float
+    arithmetic: :func:`~aer_robot.curves.solve_u_scalar`)."""
     if tau <= 0.0:
         return 0.0
     if tau >= 1.0:
         return 1.0
-    return float(solve_u(np.array([tau]), curve.t_r0, curve.t_r1)[0])
+    return solve_u_scalar(tau, curve.t_r0, curve.t_r1)
 
 
 def progress_at(curve: Hermite2D, tau: float) -> float:
@@ -283,6 +284,8 @@ def cut_track(brep: BRep, track: str, elements: list[TransitionElement], t: floa
         return
     mine = {id(e) for e in elements}
     track_els = brep.tracks[track]
+    if not cut_needed(elements, t):
+        return
     gains = track_gains(brep, track) if not brep.skeleton.is_signal(track) else None
     starts = start_values(brep, track)
     new: list[TransitionElement] = []
@@ -316,6 +319,13 @@ def cut_track(brep: BRep, track: str, elements: list[TransitionElement], t: floa
     if changed:
         track_els[:] = new
         brep.touched()
+
+
+def cut_needed(elements: list[TransitionElement], t: float) -> bool:
+    """Whether :func:`cut_track` changes anything: some element starts at or after ``t`` or
+    runs at ``t``. Most tracks of a cut action have no element left by then; for those the
+    loop would keep the track as it is, so its gains and start values are not computed."""
+    return not all(e.start_s < t - EPS_S and e.end_s <= t + EPS_S for e in elements)
 
 
 def split_for_tension(brep: BRep, track: str, t: float, tension: float, ramp_s: float,
@@ -441,17 +451,66 @@ def match_start_velocity(brep: BRep, e: TransitionElement, v0: float, velocity: 
     want = min(max(want, -max_slope), max_slope)
     t_r0 = c.t_r0 if c.t_r0 >= 0.3 else 0.3
     lo, hi = brep.skeleton.limits(e.track)
-    taus = np.linspace(0.0, 1.0, 65)
     for _ in range(6):
         try:
             cand = Hermite2D(t_r0, want * t_r0, c.t_r1, c.p_r1)
         except CurveError:
             return False
-        vals = v0 + span * cand.progress(taus)
-        if float(vals.min()) >= lo - 1e-9 and float(vals.max()) <= hi + 1e-9:
+        if within_limits(cand, v0, span, lo, hi):
             e.curve = cand
             e.note("curve", Provenance("LiveBlend", PROV_CHANNEL, str(e.label),
                                        f"{why}: start tangent for {velocity:+.3f}/s"))
             return True
         want *= 0.5
     return False
+
+
+#: the normalised times at which a matched start is checked against the joint limits
+LIMIT_TAUS = np.linspace(0.0, 1.0, 65)
+LIMIT_TAUS.setflags(write=False)
+#: how far inside the tolerance the exact progress range must lie to decide without samples
+_RANGE_MARGIN = 1e-10
+
+
+def within_limits(curve: Hermite2D, v0: float, span: float, lo: float, hi: float) -> bool:
+    """Whether ``v0 + span p(tau)`` stays within [lo, hi] (1e-9 tolerance) at the 65
+    :data:`LIMIT_TAUS`: the check of a matched start (:func:`match_start_velocity`).
+
+    Fast path: the exact range of the progress over the whole curve (its ends and the
+    extrema of H_p, :func:`progress_range`) bounds every sample, so when that range lies
+    within the limits by :data:`_RANGE_MARGIN` (far above float rounding) so do the samples
+    and the answer is the same without sampling. Otherwise (a curve that reaches a limit)
+    the samples decide: :func:`within_limits_sampled`."""
+    if abs(curve.p_r0) + abs(curve.p_r1) < 1e3:
+        p_lo, p_hi = progress_range(curve.p_r0, curve.p_r1)
+        a, b = v0 + span * p_lo, v0 + span * p_hi
+        if (min(a, b) >= lo - 1e-9 + _RANGE_MARGIN
+                and max(a, b) <= hi + 1e-9 - _RANGE_MARGIN):
+            return True
+    return within_limits_sampled(curve, v0, span, lo, hi)
+
+
+def within_limits_sampled(curve: Hermite2D, v0: float, span: float, lo: float, hi: float
+                          ) -> bool:
+    """:func:`within_limits` by sampling the curve at :data:`LIMIT_TAUS` (the reference)."""
+    vals = v0 + span * curve.progress(LIMIT_TAUS)
+    return float(vals.min()) >= lo - 1e-9 and float(vals.max()) <= hi + 1e-9
+
+
+def progress_range(p_r0: float, p_r1: float) -> tuple[float, float]:
+    """Least and greatest H_p(u) over u in [0, 1] (eq 6.2): the ends (0 and 1) and where
+    dH_p/du = 3 a u^2 + 2 b u + c vanishes inside. The time curve maps [0, 1] onto [0, 1]
+    monotonically, so this is the range of the progress over the element."""
+    a, b, c = _coeffs(p_r0, p_r1)
+    vals = [0.0, _h(p_r0, p_r1, 1.0)]
+    qa, qb = 3.0 * a, 2.0 * b
+    if abs(qa) < 1e-12:
+        if abs(qb) > 1e-12:
+            vals.append(_h(p_r0, p_r1, min(max(-c / qb, 0.0), 1.0)))
+    else:
+        disc = qb * qb - 4.0 * qa * c
+        if disc >= 0:
+            sq = math.sqrt(disc)
+            for u in ((-qb - sq) / (2 * qa), (-qb + sq) / (2 * qa)):
+                vals.append(_h(p_r0, p_r1, min(max(u, 0.0), 1.0)))
+    return min(vals), max(vals)
