@@ -105,6 +105,9 @@ class PlanInputs:
     warnings: list[str] = field(default_factory=list)
     #: every file the inputs were read from (for ``aer rehearse --watch``)
     files: list[Path] = field(default_factory=list)
+    #: warn about an edit line that matches nothing (off where a caller plans part of a
+    #: script with all its edits, as a live take does action by action)
+    warn_unmatched_edits: bool = True
 
 
 @dataclass
@@ -207,7 +210,8 @@ class Planner:
                 self._attach(ctx, att)
         for _, atts in inputs.edits:
             for att in atts:
-                if not self._attach(ctx, att) and att.prop.category is not Category.GENERATOR:
+                if (not self._attach(ctx, att) and inputs.warn_unmatched_edits
+                        and att.prop.category is not Category.GENERATOR):
                     ctx.warn(f"{att.prop.origin.loc}: {att.pattern} matches nothing in this "
                              f"script: {att.prop.name} not applied")
 

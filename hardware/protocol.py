@@ -414,9 +414,9 @@ class Decoder:
             crc = raw[-2] | (raw[-1] << 8)
             ok = crc16(raw[:-2]) == crc
             code = raw[7]
-            body = raw[8:-2]
-            if ok:
-                body = unstuff(body)
+            # stuffing covers the instruction and the parameters together: an FF FF FD can
+            # begin in the instruction byte
+            body = unstuff(raw[7:-2])[1:] if ok else raw[8:-2]
             if self.status and code == STATUS and body:
                 return Frame(2, pid, code, bytes(body[1:]), raw, ok, error=body[0])
             return Frame(2, pid, code, bytes(body), raw, ok)

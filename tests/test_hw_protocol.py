@@ -4,7 +4,7 @@ stuffing and hypothesis round trips of arbitrary packets through encoder and dec
 from __future__ import annotations
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hardware import protocol as P
@@ -211,6 +211,8 @@ def test_p1_roundtrip(pid: int, code: int, params: bytes) -> None:
 @given(packets=st.lists(st.tuples(st.integers(0, 252), st.integers(0, 255),
                                   st.one_of(payload, stuffy)), min_size=1, max_size=5),
        junk=st.binary(max_size=20), split=st.integers(0, 2000))
+# an FF FF FD that begins in the instruction byte is stuffed too (found by hypothesis)
+@example(packets=[(0, 0xFF, b"\xff\xfd")], junk=b"", split=0)
 def test_stream_of_packets(packets: list[tuple[int, int, bytes]], junk: bytes,
                            split: int) -> None:
     """Packets after leading junk, fed in two arbitrary chunks, all come out intact."""

@@ -127,6 +127,10 @@ def test_take_replans_to_the_performed_motion(skeleton: Skeleton, registry, libr
     edits = (tmp_path / "take.edits").read_text()
     for word in ("SetDuration", "SetTension", "VaryExtent", "SetDOFValue"):
         assert word in edits
+    # a take's lines are for its other actions too: planning one action with all of
+    # them is not an edit "matching nothing" (that warning is for an animator's edits)
+    for brep in (lp.brep, again):
+        assert not [w for w in brep.warnings if "matches nothing" in w], brep.warnings[:3]
 
 
 def test_queue_plans_ahead_and_chains(skeleton: Skeleton, registry, library

@@ -171,7 +171,8 @@ class TakeTimeline:
         inputs = PlanInputs(
             skeleton=self.skeleton, script=script,
             sketches=self._channels(self.sketches, entry.name),
-            edits=self._channels([*self.edits, *extra], entry.name), world=dict(self.world))
+            edits=self._channels([*self.edits, *extra], entry.name), world=dict(self.world),
+            warn_unmatched_edits=False)  # the take's lines are for the other actions too
         sub = self.planner.plan(inputs)
         elements: dict[str, list[TransitionElement]] = {}
         for track, els in sub.tracks.items():
