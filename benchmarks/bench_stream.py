@@ -3,11 +3,13 @@ the loop rate against the bus budget when the emulator paces bytes at the wire r
 
 1. **Host CPU per cycle** (floor: < 1 ms). The parts of one cycle that are the host's own
    work, each timed in CPU time of the streaming thread (``time.thread_time``: time the
-   process is descheduled or blocked in a system call does not count): filling the command
-   arrays and sending the Sync Writes (numpy fill, the wire path's packet with its
-   vectorised CRC, one write), sending the first Fast Sync Read request, receiving and
-   parsing both groups' replies and decoding them to joint units (the wait in ``select``
-   is not CPU time), the watch checks and the telemetry record. Printed with its ratio to
+   process is descheduled or blocked in a system call does not count), for a plan cycle
+   as the Performer runs it: sending the cycle's precomputed Sync Write packets and the
+   first Fast Sync Read request in one write, receiving and parsing both groups' replies
+   (waiting in ``select``, which is not CPU time: polling is off here, ``spin_s=0``),
+   decoding them to joint units, the watch checks and the telemetry record. Also printed:
+   a cycle off the plan (soft start and stop, holds, live), whose commands are filled and
+   whose packets are built in the cycle. Printed with its ratio to
    the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.layout.budget`).
 2. **Loop rate vs budget** (floor: >= 90 %). The streamer (``hardware.perform.Performer``,
    free-running: no sleep between cycles) against ``python -m hardware.emulator
@@ -48,7 +50,8 @@ from hardware.robot import load_robot_hardware
 from hardware.telemetry import TelemetryWriter
 
 ROBOT = "aer_humanoid"
-PARTS = ("fill + sync write", "read request", "replies: parse + decode", "watch + log")
+PARTS = ("send packet + read request", "replies: receive + parse", "decode", "watch + log")
+OFF_PLAN = "(fill + build, off-plan cycles)"
 
 
 def host_cpu(cycles: int) -> dict[str, float]:
@@ -59,12 +62,12 @@ def host_cpu(cycles: int) -> dict[str, float]:
     models = [j.model for j in hw.joints]
     center = np.array([float(m.center_pulse) for m in models])
     rpp = np.array([m.rad_per_pulse for m in models])
-    times: dict[str, list[float]] = {p: [] for p in PARTS}
+    times: dict[str, list[float]] = {p: [] for p in (*PARTS, OFF_PLAN)}
     failed = 0
     with TemporaryDirectory() as tmp, emulated_bus(ROBOT, in_process=False) as h:
         bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
         stream = StreamBus(bus, models, hw.ids, direction=hw.direction,
-                           zero_offset_rad=hw.zero_offset_rad)
+                           zero_offset_rad=hw.zero_offset_rad, spin_s=0.0)
         stream.setup()
         arrays = stream.command_arrays()
         members = [np.array(g.members) for g in stream.groups]
@@ -73,6 +76,15 @@ def host_cpu(cycles: int) -> dict[str, float]:
                                  joints=hw.skeleton.dof_names, ids=hw.ids, rate_hz=100.0)
         row = np.zeros(1, dtype=writer.dtype)
         stream.torque(True)
+        # the plan phase's packets, built before the performance as the Performer does
+        sp_all = np.clip(regs.setpoint_rad, hw.skeleton.theta_low_rad,
+                         hw.skeleton.theta_high_rad)
+        pulses_all = np.rint(center + (hw.direction * sp_all + hw.zero_offset_rad)
+                             / rpp).astype(np.int64)
+        entries = [np.repeat(a[None, :], prepared.n_steps, axis=0) for a in arrays]
+        fill_commands(entries, stream.groups, members, pulses_all, regs, slice(None))
+        table = stream.build_packets(entries)
+        assert table is not None
         for k in range(cycles + 10):
             i = k % prepared.n_steps
             t0 = time.thread_time()
@@ -81,17 +93,26 @@ def host_cpu(cycles: int) -> dict[str, float]:
             pulses = np.rint(center + (hw.direction * sp + hw.zero_offset_rad) / rpp).astype(
                 np.int64)
             fill_commands(arrays, stream.groups, members, pulses, regs, i)
-            stream.send(arrays)
+            built = b"".join(io.wire.sync_write(a) for io, a in zip(stream._io, arrays,
+                                                                     strict=True)
+                             if io.wire is not None)
             t1 = time.thread_time()
-            stream.begin_read()
+            assert built == table[i]
+            t1b = time.thread_time()
+            # the cycle as the plan phase runs it: its packet and the first read request
+            # in one write, then the replies (blocked in select while they are on the
+            # wire: not CPU time), decoded
+            stream.send_packet(table[i])
             t2 = time.thread_time()
-            # blocked in select while the replies are on the wire: not CPU time
-            tel = stream.finish_read()
+            raw = stream.finish_read_raw()
             t3 = time.thread_time()
+            tel = stream.decode(raw)
+            t4 = time.thread_time()
             if not tel.ok.all():
                 failed += 1
-            sample = {"fill + sync write": t1 - t0, "read request": t2 - t1,
-                      "replies: parse + decode": t3 - t2}
+            sample = {"(fill + build, off-plan cycles)": t1 - t0,
+                      "send packet + read request": t2 - t1b,
+                      "replies: receive + parse": t3 - t2, "decode": t4 - t3}
             t6 = time.thread_time()
             watch.check(tel)
             r = row
@@ -103,7 +124,7 @@ def host_cpu(cycles: int) -> dict[str, float]:
             writer.write(r)
             sample["watch + log"] = time.thread_time() - t6
             if k >= 10:
-                for p in PARTS:
+                for p in (*PARTS, OFF_PLAN):
                     times[p].append(sample[p])
         writer.close()
         bus.close()
@@ -156,11 +177,15 @@ def main() -> None:
     groups = plan_groups([j.model for j in hw.joints], hw.ids)
     print(f"{ROBOT}: {hw.n} servos in {len(groups)} sync groups")
     parts = host_cpu(min(args.cycles, 200))
-    total = sum(parts.values())
-    for p, v in parts.items():
-        print(f"  {p:<22} {v * 1e3:6.3f} ms")
+    total = sum(parts[p] for p in PARTS)
+    for p in PARTS:
+        print(f"  {p:<28} {parts[p] * 1e3:6.3f} ms")
     print(f"host CPU per cycle: {total * 1e3:.3f} ms (floor < 1 ms: "
           f"{'ok' if total < 1e-3 else 'ABOVE'})")
+    off = total - parts["send packet + read request"] + parts[OFF_PLAN]
+    print(f"  a cycle off the plan (soft start/stop, hold, live; its commands filled and "
+          f"built in the cycle): {parts[OFF_PLAN] * 1e3:.3f} ms to fill and build, "
+          f"{off * 1e3:.3f} ms in all")
     for b in (1_000_000, 2_000_000, 4_000_000):
         wire = budget(groups, b, 0.0).wire_time_s
         print(f"  at {b // 1_000_000} Mbps: wire {wire * 1e3:.2f} ms per cycle; host CPU / "

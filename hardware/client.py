@@ -54,6 +54,7 @@ from hardware.units import (
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS
+PTY_SPIN_S: Final = 3e-4  # StreamBus's default polling window on a pseudo-terminal
 _RETRY_RESULTS: Final = frozenset({sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT})
 _SDK_LATENCY_MS: Final = float(sdk.port_handler.LATENCY_TIMER)
 
@@ -497,14 +498,16 @@ class StreamBus:
     ``wire``: the cycle's packets on the direct wire path (docs/hardware.md) rather than
     the SDK's groups. ``spin_s``: poll for a reply from this long before its wire time is
     over to twice this long after (0: always sleep in ``select``): a sleeping process
-    wakes 50-100 us after the bytes arrive, a few percent of a 4 Mbps cycle.
+    wakes 50-100 us after the bytes arrive, a few percent of a 4 Mbps cycle. Default:
+    :data:`PTY_SPIN_S` on a pseudo-terminal (the emulated bus), 0 on a USB adapter, whose
+    latency timer delays every reply by a millisecond or more anyway.
     """
 
     def __init__(self, bus: Bus, models: Sequence[ServoModel], ids: Sequence[int], *,
                  direction: ArrayLike | None = None,
                  zero_offset_rad: ArrayLike | None = None,
                  modes: Sequence[int | None] | None = None, allow_fast: bool = True,
-                 wire: bool = True, spin_s: float = 3e-4) -> None:
+                 wire: bool = True, spin_s: float | None = None) -> None:
         self.bus = bus
         self.models = tuple(models)
         self.ids = tuple(ids)
@@ -550,7 +553,13 @@ class StreamBus:
         self._pending_tx: tuple[int, int] | None = None
         self._deadline_s = 0.0
         self._expected_s = 0.0
-        self.spin_s = spin_s
+        if spin_s is None:
+            # a pseudo-terminal (the emulated bus) delivers bytes the moment they are
+            # written; through a USB adapter they come a latency-timer tick (>= 1 ms) later,
+            # so polling near the wire time would only burn the core
+            pty = os.path.realpath(bus.port_name).startswith("/dev/pts/")
+            spin_s = PTY_SPIN_S if pty else 0.0
+        self.spin_s = float(spin_s)
         if any(io.wire is not None for io in self._io):
             P.warm_up()
 
