@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -357,6 +358,24 @@ class BRep:
                     )
                 prev = e
 
+    def check_order(self, name: str, since_s: float = -math.inf, why: str = "") -> None:
+        """Raise :class:`PlanError` naming the track and the times if the elements of track
+        ``name`` that end after ``since_s`` are out of time order or overlap (7.2: a track
+        is a time-ordered sequence of disjoint elements). Scans back from the track's end
+        only as far as ``since_s``, so checking what an edit at ``since_s`` changed costs
+        the few elements after it."""
+        tr = self._track(name)
+        for i in range(len(tr) - 1, 0, -1):
+            a, b = tr[i - 1], tr[i]
+            if b.start_s < a.end_s - 1e-9:
+                what = "out of time order after" if b.start_s < a.start_s else "overlapping"
+                where = f" ({why})" if why else ""
+                raise PlanError(
+                    f"track {name}: {b.label} starting {b.start_s:.3f} s is {what} "
+                    f"{a.label} [{a.start_s:.3f}, {a.end_s:.3f}] s{where}")
+            if a.end_s < since_s - 1e-9:
+                return
+
     # ----- sampling ------------------------------------------------------------------
     def sample(self, times_s: ArrayLike) -> Samples:
         """Evaluate every track at the given times (any order), vectorised."""
@@ -542,6 +561,14 @@ class _Compiled:
                 value = end_val
             bounds.append(len(rows))
         arr = np.array(rows, dtype=np.float64).reshape(-1, 11)
+        # sampling needs every track's starts in order (one array op: a clear error, not
+        # numpy's "repeats may not contain negative values" in _step_fill)
+        bad = np.flatnonzero((np.diff(arr[:, 1]) < 0) & (np.diff(arr[:, 0]) == 0))
+        if bad.size:
+            i = int(bad[0])
+            name = names[int(arr[i, 0])]
+            raise PlanError(f"track {name}: an element starting {arr[i + 1, 1]:.3f} s is out "
+                            f"of time order after one starting {arr[i, 1]:.3f} s (7.2)")
         return _Compiled(
             skeleton=sk, names=names, n_dofs=len(sk.dofs), track_of=arr[:, 0].astype(np.int64),
             start=arr[:, 1], dur=arr[:, 2], end=arr[:, 3], v0=arr[:, 4], v1=arr[:, 5],

@@ -16,7 +16,11 @@ A take is an ordinary script (7.3.1) whose entries carry a sequence number in th
 2. Its elements are spliced into the take's BRep at that start. An earlier action still
    running there on a track the new one drives is cut (every track of it): the element
    running at the cut ends exactly where it is (:func:`~aer_robot.live.splice.cut_track`),
-   its later elements go. ``live_hold``/``live_stop`` cut everything.
+   its later elements go. ``live_hold``/``live_stop`` cut everything. An action cut before
+   whose settles still run drives only the settling tracks (the rest were taken over): only
+   those are cut and settled again, so no track ever gets two settles at once. Every
+   splice checks that the tracks it changed are still time-ordered and disjoint
+   (:meth:`~aer_robot.brep.BRep.check_order`).
 3. No pop, no velocity jump: each new element begins from the track's value (BRep
    semantics, 7.2); the first transition of the new action leaves with the velocity the
    track had (its Hermite start tangent, 6.1.2); a cut action's tracks that nothing takes
@@ -190,6 +194,26 @@ class TakeTimeline:
         ends = [e.end_s for tr in inst.tracks for e in self.elements_of(inst, tr)]
         return max(ends, default=inst.start_s)
 
+    def _running_tracks(self, inst: Instance, t: float) -> frozenset[str]:
+        """The tracks of ``inst`` on which one of its elements ends after ``t`` (runs at
+        ``t`` or starts later). Tracks are time-ordered and disjoint, so each is scanned back
+        from its end only as far as ``t``."""
+        out = []
+        for tr in inst.tracks:
+            for e in reversed(self.brep.tracks[tr]):
+                if e.end_s <= t + splice.EPS_S:
+                    break
+                if e.action_id == inst.action_id:
+                    out.append(tr)
+                    break
+        return frozenset(out)
+
+    def _check_order(self, tracks: Iterable[str], t: float, why: str) -> None:
+        """Every changed track still time-ordered and disjoint from ``t`` on (the past
+        never changes): a clear error here rather than a wrong sample later."""
+        for tr in sorted(tracks):
+            self.brep.check_order(tr, t, why)
+
     def active(self, t: float) -> list[Instance]:
         return [i for i in self.instances if i.active_at(t)]
 
@@ -205,11 +229,17 @@ class TakeTimeline:
         for y in self.instances:
             if y.end_s <= t + splice.EPS_S or y.start_s > t + splice.EPS_S:
                 continue
-            shared = y.tracks if everything else y.tracks & tracks
+            # An action cut before whose settles still run drives only those tracks: the
+            # others were taken over, and it must neither be cut nor settle there again (a
+            # second settle stacked on the taker's track: a pop, elements out of order).
+            # An action not cut yet drives all its tracks (nothing else moves them).
+            own = self._running_tracks(y, t)
+            mine = y.tracks if y.cut_s is None else own
+            shared = mine if everything else mine & tracks
             if not shared:
                 continue
             # an action is cut on all its tracks; a tension ramp only where it is taken over
-            victims.append((y, shared if y.kind == "tension" else y.tracks))
+            victims.append((y, shared if y.kind == "tension" else own))
         touched = set(tracks) | {tr for _, cut in victims for tr in cut}
         before = {tr: splice.track_state(self.brep, tr, t) for tr in touched}
         why = f"{op.alias} at {t:.3f} s"
@@ -236,6 +266,7 @@ class TakeTimeline:
                 self.brep.add_transition_element(e)
         if op.kind != "tension":
             self._match(inst, op, before, why)
+        self._check_order(touched | set(op.elements), t, why)
         self.instances.append(inst)
         inst.end_s = self._end_of(inst)
         self.brep.meta["actions"].append({
@@ -294,6 +325,7 @@ class TakeTimeline:
                 e.action_id = inst.action_id
             self.brep.tracks[tr][:] = sorted([*keep, *new], key=lambda e: (e.start_s, e.end_s))
         self.brep.touched()
+        self._check_order(inst.tracks, since_s, f"re-planning {inst.alias} from {since_s:.3f} s")
         inst.end_s = self._end_of(inst)
         return op
 
@@ -305,6 +337,7 @@ class TakeTimeline:
                                      (inst.action_id, Label(inst.alias, 0, 0, dof)),
                                      f"{inst.alias}: tension -> {value:.3g} N.m/rad")
         inst.tracks = frozenset(values)
+        self._check_order(values, inst.start_s, f"{inst.alias} at {inst.start_s:.3f} s")
         inst.end_s = self._end_of(inst)
 
     def warn(self, msg: str) -> None:
