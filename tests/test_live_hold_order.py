@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from live_driver import DT, play
 
 from aer_robot.brep import BRep, TransitionElement
 from aer_robot.errors import PlanError
@@ -23,7 +24,6 @@ from aer_robot.live.planner import LivePlanner, replan_take, write_take
 from aer_robot.scene import load_action_library, shipped_registry
 from aer_robot.skeleton import Skeleton
 
-DT = 0.01
 ACTIONS = ("wave", "beckon", "nod", "shrug", "twist", "bow", "greet_wave", "look_left")
 
 
@@ -38,30 +38,9 @@ def library(skeleton: Skeleton, registry):  # type: ignore[no-untyped-def]
 
 
 def _play(lp: LivePlanner, events: dict[int, tuple[Any, ...]], steps: int) -> np.ndarray:
-    """Drive the planner as the session does (one step streamed per tick), checking after
-    every step that each track is time-ordered and disjoint; the samples streamed."""
-    sent = []
-    for k in range(steps):
-        t = k * DT
-        lp.committed_s = t
-        ev = events.get(k)
-        if ev is not None:
-            kind, *args = ev
-            if kind == "trigger":
-                lp.trigger(args[0], t)
-            elif kind == "queue":
-                lp.trigger(args[0], t, "queue")
-            elif kind in ("hold", "rest"):
-                lp.command(kind, t)
-            elif kind == "gaze":
-                lp.gaze(args[0], args[1], t)
-            else:
-                lp.set_control(kind, args[0], t)
-        lp.advance(t, t)
-        lp.brep.validate()  # time-ordered, disjoint (7.2)
-        s = lp.brep.sample([t])
-        sent.append(np.concatenate([s.value[0], s.tension[0]]))
-    return np.array(sent)
+    """:func:`live_driver.play`, checking after every step that each track is
+    time-ordered and disjoint (7.2)."""
+    return play(lp, events, steps, each_step=lambda p, _k: p.brep.validate())
 
 
 def _check_take(lp: LivePlanner, sent: np.ndarray, steps: int) -> None:

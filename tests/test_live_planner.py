@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from live_driver import DT, play
 
 from aer_robot.actions import ScriptEntry
 from aer_robot.curves import PRESETS
@@ -17,8 +18,6 @@ from aer_robot.live.timeline import TakeTimeline
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_action_library, load_sketch, shipped_registry
 from aer_robot.skeleton import Skeleton
-
-DT = 0.01
 
 
 @pytest.fixture(scope="module")
@@ -31,30 +30,7 @@ def library(skeleton: Skeleton, registry):  # type: ignore[no-untyped-def]
     return load_action_library([], skeleton, registry).actions
 
 
-def _play(lp: LivePlanner, events: dict[int, tuple], steps: int) -> np.ndarray:
-    """Drive the planner as the session does (one step streamed per tick); the samples
-    streamed, one row per step (values, then tensions)."""
-    sent = []
-    for k in range(steps):
-        t = k * DT
-        lp.committed_s = t
-        ev = events.get(k)
-        if ev is not None:
-            kind, *args = ev
-            if kind == "trigger":
-                lp.trigger(args[0], t)
-            elif kind == "queue":
-                lp.trigger(args[0], t, "queue")
-            elif kind in ("hold", "rest", "stop"):
-                lp.command(kind, t)
-            elif kind == "gaze":
-                lp.gaze(args[0], args[1], t)
-            else:
-                lp.set_control(kind, args[0], t)
-        lp.advance(t, t)
-        s = lp.brep.sample([t])
-        sent.append(np.concatenate([s.value[0], s.tension[0]]))
-    return np.array(sent)
+_play = play  # the session's stepping (tests/live_driver.py)
 
 
 def _full(brep, steps: int) -> np.ndarray:  # type: ignore[no-untyped-def]

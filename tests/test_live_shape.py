@@ -11,6 +11,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from live_driver import CUP, DT, SLUMP, play
 
 from aer_robot.errors import InputError
 from aer_robot.live.events import SetControl
@@ -21,29 +22,6 @@ from aer_robot.live.session import LiveSession, LockstepClock, RecordingOutput
 from aer_robot.scene import load_action_library, shipped_registry
 from aer_robot.skeleton import Skeleton
 from sim.shape.solver import BodyShapeSolver
-
-DT = 0.01
-CUP = (0.23, -0.13, 0.47)  # configs/scenes/reach_keen.scene
-
-SLUMP = """
-<Action> slump
-<Pose>
-SetDuration ABS 0.8
-SetHoldTime ABS 0.2
-<CalcPose>
-SetPosture alberts 0.6
-</CalcPose>
-</Pose>
-<Pose>
-SetDuration ABS 0.8
-SetHoldTime ABS 0.3
-<CalcPose>
-SetPosture alberts 1.0
-SetPosture SagAmp 0.5
-</CalcPose>
-</Pose>
-</Action>
-"""
 
 
 @pytest.fixture(scope="module")
@@ -75,27 +53,7 @@ def _planner(skeleton: Skeleton, registry, library, solver: BodyShapeSolver,  # 
                        world={"cup": CUP}, action_paths=[str(act_file)], options=opts, **kw)
 
 
-def _play(lp: LivePlanner, events: dict[int, tuple], steps: int) -> np.ndarray:  # type: ignore[type-arg]
-    """Drive the planner as the session does (one step per tick); the values streamed."""
-    sent = []
-    for k in range(steps):
-        t = k * DT
-        lp.committed_s = t
-        ev = events.get(k)
-        if ev is not None:
-            kind, *args = ev
-            if kind == "trigger":
-                lp.trigger(args[0], t)
-            elif kind == "queue":
-                lp.trigger(args[0], t, "queue")
-            elif kind in ("hold", "rest", "stop"):
-                lp.command(kind, t)
-            else:
-                lp.set_control(kind, args[0], t)
-        lp.advance(t, t)
-        s = lp.brep.sample([t])
-        sent.append(np.concatenate([s.value[0], s.tension[0]]))
-    return np.array(sent)
+_play = play  # the session's stepping (tests/live_driver.py)
 
 
 def _full(brep, steps: int) -> np.ndarray:  # type: ignore[no-untyped-def]

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from live_driver import CUP, DT, SLUMP
 
 from aer_robot.live.events import SetControl, Trigger
 from aer_robot.live.planner import LivePlanner, PlannerOptions, replan_take, write_take
@@ -20,29 +21,6 @@ from aer_robot.mpi import ShapeRequest
 from aer_robot.scene import load_action_library, shipped_registry
 from aer_robot.skeleton import Skeleton
 from sim.shape.solver import BodyShapeSolver
-
-DT = 0.01
-CUP = (0.23, -0.13, 0.47)  # configs/scenes/reach_keen.scene
-
-SLUMP = """
-<Action> slump
-<Pose>
-SetDuration ABS 0.8
-SetHoldTime ABS 0.2
-<CalcPose>
-SetPosture alberts 0.6
-</CalcPose>
-</Pose>
-<Pose>
-SetDuration ABS 0.8
-SetHoldTime ABS 0.3
-<CalcPose>
-SetPosture alberts 1.0
-SetPosture SagAmp 0.5
-</CalcPose>
-</Pose>
-</Action>
-"""
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from live_driver import CUP, DT, play
 
 from aer_robot import curves
 from aer_robot.curves import PRESETS, CurveBank, Hermite2D, solve_u, solve_u_scalar
@@ -34,9 +35,7 @@ from aer_robot.live.planner import LivePlanner, PlannerOptions
 from aer_robot.scene import load_action_library, shipped_registry
 from aer_robot.skeleton import Skeleton
 
-DT = 0.01
 TOL = 1e-12
-CUP = (0.23, -0.13, 0.47)  # configs/scenes/reach_keen.scene
 GESTURES = ("wave", "beckon", "nod", "shrug", "twist", "bow", "greet_wave", "look_left",
             "dance_arms", "twist_cycle", "gesture_right", "lean_left")
 SHAPES = ("reach_keen", "recoil_strong", "reach_beauty", "recoil_shrink", "reach_default")
@@ -247,27 +246,7 @@ def _events(rng: np.random.Generator, actions: tuple[str, ...], n: int
     return ev, k + 150
 
 
-def _play(lp: LivePlanner, events: dict[int, tuple[Any, ...]], steps: int) -> np.ndarray:
-    """Drive the planner as the session does; the samples streamed (values, tensions)."""
-    sent = []
-    for k in range(steps):
-        t = k * DT
-        lp.committed_s = t
-        ev = events.get(k)
-        if ev is not None:
-            kind, *args = ev
-            if kind == "trigger":
-                lp.trigger(args[0], t)
-            elif kind in ("hold", "rest"):
-                lp.command(kind, t)
-            elif kind == "gaze":
-                lp.gaze(args[0], args[1], t)
-            else:
-                lp.set_control(kind, args[0], t)
-        lp.advance(t, t)
-        s = lp.brep.sample([t])
-        sent.append(np.concatenate([s.value[0], s.tension[0]]))
-    return np.array(sent)
+_play = play  # the session's stepping (tests/live_driver.py)
 
 
 def _fields(lp: LivePlanner) -> dict[str, list[tuple[Any, ...]]]:
