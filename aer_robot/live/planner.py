@@ -951,14 +951,7 @@ class LivePlanner:
     # ----- mid-action changes ----------------------------------------------------------
     def _future_pose_lines(self, inst: Instance, name: str, at: float) -> bool:
         """Lines for the poses of ``inst`` that have not started by ``at``."""
-        poses: dict[tuple[int, int, int], float] = {}
-        for tr in inst.tracks:
-            for e in self.timeline.elements_of(inst, tr):
-                lb = e.label
-                if lb.cycle < 0 or lb.pose < 0:
-                    continue
-                key = (lb.cycle, lb.pose, max(lb.rep, 0))
-                poses[key] = min(poses.get(key, math.inf), e.start_s)
+        poses = self._pose_starts(inst)
         future = sorted(k for k, s in poses.items() if s >= at - splice.EPS_S)
         if not future:
             return False
