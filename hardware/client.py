@@ -798,12 +798,15 @@ class StreamBus:
             if io.wire is not None:
                 sent = pending[1] if pending is not None and pending[0] == gi \
                     else self._request(io)
-                rec, result = self._receive(io) if sent == COMM_SUCCESS else (None, sent)
-                # the next group's request goes out before this one is decoded: the bus
-                # is busy with it while the host decodes
+                got, result = self._receive_raw(io) if sent == COMM_SUCCESS else (None, sent)
+                # the next group's request goes out before this reply is checked and
+                # parsed: the bus is busy with it meanwhile
                 nxt = self._io[gi + 1] if gi + 1 < len(self._io) else None
                 pending = (gi + 1, self._request(nxt)) if nxt is not None \
                     and nxt.wire is not None else None
+                rec = None
+                if got is not None:
+                    rec, result = io.wire.parse(got)
             else:
                 if pending is not None and pending[0] == gi:
                     raw, result = self._finish_group(io, pending[1])
@@ -857,9 +860,9 @@ class StreamBus:
         self._deadline_s = now + wire_s + 1e-3 * (2.0 * _SDK_LATENCY_MS + 2.0)
         return int(COMM_SUCCESS)
 
-    def _receive(self, io: _GroupIO) -> tuple[NDArray[Any] | None, int]:
+    def _receive_raw(self, io: _GroupIO) -> tuple[bytes | None, int]:
         """Wait for ``io``'s reply (in ``select``, polling only within :attr:`spin_s` of
-        its expected arrival) and parse it."""
+        its expected arrival): its bytes (not yet checked), or None and the result code."""
         assert io.wire is not None
         w = io.wire
         ser = self.bus.port.ser
@@ -911,7 +914,13 @@ class StreamBus:
             buf += chunk
         if len(buf) > want:
             del buf[want:]
-        return w.parse(bytes(buf))
+        return bytes(buf), int(COMM_SUCCESS)
+
+    def _receive(self, io: _GroupIO) -> tuple[NDArray[Any] | None, int]:
+        """:meth:`_receive_raw`, parsed: the telemetry records or None, the result code."""
+        assert io.wire is not None
+        got, result = self._receive_raw(io)
+        return (None, result) if got is None else io.wire.parse(got)
 
     def _finish_group(self, io: _GroupIO, tx_result: int) -> tuple[bytes | None, int]:
         if tx_result != COMM_SUCCESS:

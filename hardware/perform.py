@@ -521,6 +521,15 @@ class Performer:
         self._pending: tuple[Any, ...] | None = None
         self.torque_on = False
         self._plan_sp, self._plan_packets = self._precompute()
+        # per plan row: is the step from the row before within the per-cycle step limit?
+        self._plan_step_ok: NDArray[np.bool_] | None = None
+        if self._plan_sp is not None:
+            ok = np.zeros(self._plan_sp.shape[0], dtype=bool)
+            ok[1:] = np.all(np.abs(np.diff(self._plan_sp, axis=0)) <= self.max_step, axis=1)
+            self._plan_step_ok = ok
+        self._sent_plan_k = -2  # the plan row the last cycle sent as it is (-2: none)
+        self._next_packet: bytes = b""
+        self._next_packet_k = -1
 
     def _precompute(self) -> tuple[FloatArray | None, PacketTable | None]:
         """Every plan cycle's Sync Write bytes, built at once (the cycle then only sends
@@ -561,16 +570,34 @@ class Performer:
         late = max(0.0, now - deadline)
         # joint range, then the step limit (ufuncs: np.clip's own overhead is several
         # microseconds a call, and this is the cycle's critical path)
-        last = self.last_cmd
-        sp = np.minimum(np.maximum(sp_rad, self.lo), self.hi)
-        sp = np.minimum(np.maximum(sp, last - self.max_step), last + self.max_step)
-        if (regs is self.p.registers and self._plan_packets is not None
-                and self._plan_sp is not None and bool((sp == self._plan_sp[k]).all())):
-            self.stream.send_packet(self._plan_packets[k])
+        on_plan = regs is self.p.registers and self._plan_packets is not None
+        if (on_plan and self._sent_plan_k == k - 1 and self._plan_step_ok is not None
+                and self._plan_sp is not None and self._plan_step_ok[k]):
+            # the previous cycle sent plan row k - 1 unclipped and the plan's step to row
+            # k is within the step limit (checked for the whole plan before it started):
+            # the clips below would give row k as it is
+            sp = self._plan_sp[k]
+            assert self._plan_packets is not None
+            packet = self._next_packet if self._next_packet_k == k else self._plan_packets[k]
+            self.stream.send_packet(packet)
+            self._sent_plan_k = k
         else:
-            self._fill(sp, regs, k)
-            self.stream.send(self.arrays, begin_read=True)
+            last = self.last_cmd
+            sp = np.minimum(np.maximum(sp_rad, self.lo), self.hi)
+            sp = np.minimum(np.maximum(sp, last - self.max_step), last + self.max_step)
+            if (on_plan and self._plan_packets is not None and self._plan_sp is not None
+                    and bool((sp == self._plan_sp[k]).all())):
+                self.stream.send_packet(self._plan_packets[k])
+                self._sent_plan_k = k
+            else:
+                self._fill(sp, regs, k)
+                self.stream.send(self.arrays, begin_read=True)
+                self._sent_plan_k = -2
         self.last_cmd = sp
+        if self._sent_plan_k == k and self._plan_packets is not None \
+                and k + 1 < len(self._plan_packets):
+            # the next plan cycle's bytes, fetched while this cycle is on the wire
+            self._next_packet, self._next_packet_k = self._plan_packets[k + 1], k + 1
         findings = self._finish_pending(diagnose=False)
         # the telemetry is decoded in the next cycle's _finish_pending, while that cycle's
         # packets are on the wire

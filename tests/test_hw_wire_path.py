@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import pty
 import tty
+from pathlib import Path
 
 import dynamixel_sdk as sdk
 import numpy as np
@@ -187,3 +188,40 @@ def test_precomputed_packet_table_is_each_cycles_packet(raw_port: tuple[Bus, int
                         if io.wire is not None)
         assert table[k] == want, k
     assert b"\xff\xff\xfd\xfd" in table[5] and b"\xff\xff\xfd\xfd" not in table[4]
+
+
+def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
+        tmp_path: Path) -> None:
+    """The same plan streamed twice in lockstep, through the wire path (packets built before
+    the performance, the clips skipped where the whole plan's steps are within the limit)
+    and through the SDK's groups (every cycle filled and clipped): the same commands,
+    bit for bit, and the same measured angles."""
+    from aer_robot.cli import plan_scene
+    from hardware.perform import Performer, PerformOptions, SteppedClock, prepare
+    from hardware.telemetry import TelemetryWriter, read_log
+
+    hw = load_robot_hardware("aer_torso")
+    prepared = prepare(plan_scene("greeting", [], [], "aer_torso"), hw)
+    logs = []
+    for wire in (True, False):
+        log = tmp_path / f"wire_{wire}.tel"
+        with emulated_bus("aer_torso") as h:
+            bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+            stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                               direction=hw.direction, zero_offset_rad=hw.zero_offset_rad,
+                               wire=wire)
+            writer = TelemetryWriter(log, robot=hw.robot, joints=hw.skeleton.dof_names,
+                                     ids=hw.ids, rate_hz=prepared.rate_hz)
+            perf = Performer(prepared, stream, clock=SteppedClock(), writer=writer,
+                             options=PerformOptions(end_s=3.0), out=lambda s: None)
+            assert (perf._plan_packets is not None) == wire
+            res = perf.run()
+            writer.close()
+            bus.close()
+        assert res.ok
+        logs.append(read_log(log))
+    a, b = (t.records for t in logs)
+    assert len(a) == len(b) and len(a) > 300
+    np.testing.assert_array_equal(a["cmd_rad"], b["cmd_rad"])
+    np.testing.assert_array_equal(a["phase"], b["phase"])
+    np.testing.assert_allclose(a["meas_rad"], b["meas_rad"], atol=1e-6)
