@@ -40,12 +40,13 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, Protocol
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
+from aer_robot.clocks import Clock, LockstepClock
 from hardware.client import PacketTable, StreamBus, Telemetry
 from hardware.control_table import (
     HW_ELECTRICAL_SHOCK,
@@ -78,12 +79,6 @@ ACTIONS: Final = ("warn", "hold", "stop")
 # Clocks
 # ---------------------------------------------------------------------------------------
 
-class Clock(Protocol):
-    def now(self) -> float: ...
-
-    def sleep_until(self, t_s: float) -> None: ...
-
-
 class MonotonicClock:
     """Wall time: ``time.monotonic``; sleeps coarse, then spins the last half millisecond."""
 
@@ -101,18 +96,9 @@ class MonotonicClock:
                 time.sleep(0)
 
 
-class SteppedClock:
-    """Virtual time that jumps to each deadline (lockstep with an emulated bus: the loop
-    runs as fast as the bus answers; lateness is then meaningless and reads 0)."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep_until(self, t_s: float) -> None:
-        self.t = max(self.t, t_s)
+#: virtual time that jumps to each deadline (lockstep with an emulated bus: the loop runs
+#: as fast as the bus answers; lateness is then meaningless and reads 0)
+SteppedClock = LockstepClock
 
 
 # ---------------------------------------------------------------------------------------

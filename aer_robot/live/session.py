@@ -26,6 +26,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.clocks import Clock, LockstepClock
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
 from aer_robot.mpi import ShapeSolver
@@ -106,27 +107,8 @@ class RecordingOutput:
 
 
 # ---------------------------------------------------------------------------------------
-# Clocks (the same protocol as hardware.perform's)
+# Clocks (Clock and LockstepClock: aer_robot.clocks, shared with hardware.perform)
 # ---------------------------------------------------------------------------------------
-
-
-class Clock(Protocol):
-    def now(self) -> float: ...
-
-    def sleep_until(self, t_s: float) -> None: ...
-
-
-class LockstepClock:
-    """Virtual time that jumps to each deadline: the session runs as fast as it can."""
-
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def sleep_until(self, t_s: float) -> None:
-        self.t = max(self.t, t_s)
 
 
 class WallClock:
