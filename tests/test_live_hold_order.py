@@ -21,20 +21,9 @@ from aer_robot.brep import BRep, TransitionElement
 from aer_robot.errors import PlanError
 from aer_robot.labels import Label
 from aer_robot.live.planner import LivePlanner, replan_take, write_take
-from aer_robot.scene import load_action_library, shipped_registry
 from aer_robot.skeleton import Skeleton
 
 ACTIONS = ("wave", "beckon", "nod", "shrug", "twist", "bow", "greet_wave", "look_left")
-
-
-@pytest.fixture(scope="module")
-def registry():  # type: ignore[no-untyped-def]
-    return shipped_registry()
-
-
-@pytest.fixture(scope="module")
-def library(skeleton: Skeleton, registry):  # type: ignore[no-untyped-def]
-    return load_action_library([], skeleton, registry).actions
 
 
 def _play(lp: LivePlanner, events: dict[int, tuple[Any, ...]], steps: int) -> np.ndarray:

@@ -16,19 +16,8 @@ from aer_robot.live.planner import LivePlanner, replan_take, tension_at, write_t
 from aer_robot.live.splice import progress_at, sub_curve
 from aer_robot.live.timeline import TakeTimeline
 from aer_robot.mpi import Planner
-from aer_robot.scene import load_action_library, load_sketch, shipped_registry
+from aer_robot.scene import load_sketch
 from aer_robot.skeleton import Skeleton
-
-
-@pytest.fixture(scope="module")
-def registry():  # type: ignore[no-untyped-def]
-    return shipped_registry()
-
-
-@pytest.fixture(scope="module")
-def library(skeleton: Skeleton, registry):  # type: ignore[no-untyped-def]
-    return load_action_library([], skeleton, registry).actions
-
 
 _play = play  # the session's stepping (tests/live_driver.py)
 

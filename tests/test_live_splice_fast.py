@@ -32,7 +32,6 @@ from aer_robot.curves import PRESETS, CurveBank, Hermite2D, solve_u, solve_u_sca
 from aer_robot.errors import CurveError
 from aer_robot.live import splice
 from aer_robot.live.planner import LivePlanner, PlannerOptions
-from aer_robot.scene import load_action_library, shipped_registry
 from aer_robot.skeleton import Skeleton
 
 TOL = 1e-12
@@ -215,16 +214,6 @@ def test_shared_time_tables_give_the_same_samples() -> None:
 # ---------------------------------------------------------------------------------------
 # Whole sessions: fast paths against the straightforward computation
 # ---------------------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def registry():  # type: ignore[no-untyped-def]
-    return shipped_registry()
-
-
-@pytest.fixture(scope="module")
-def library(skeleton: Skeleton, registry):  # type: ignore[no-untyped-def]
-    return load_action_library([], skeleton, registry).actions
 
 
 def _events(rng: np.random.Generator, actions: tuple[str, ...], n: int
