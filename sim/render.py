@@ -154,17 +154,23 @@ def moving_dofs(rehearsal: Rehearsal, *, plan_range_rad: float = 1e-3,
     return [int(j) for j in np.flatnonzero(moved)]
 
 
-def plot_tracking(rehearsal: Rehearsal, path: Path, *, columns: int = 4) -> Path:
-    """Planned (dashed) vs simulated (solid) angle of every DOF that moves."""
-    r = rehearsal
+def _dof_grid(r: Rehearsal, columns: int) -> tuple[Any, Any, list[tuple[Any, int]]]:
+    """A figure with one small axes per moving DOF (:func:`moving_dofs`), the rest hidden:
+    (figure, the axes grid, [(axes, DOF index)])."""
     dofs = moving_dofs(r) or [0]
     rows = math.ceil(len(dofs) / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.2 * rows), sharex=True,
                              squeeze=False)
-    for ax in axes.ravel():
+    for ax in axes.ravel()[len(dofs):]:
         ax.set_visible(False)
-    for ax, j in zip(axes.ravel(), dofs, strict=False):
-        ax.set_visible(True)
+    return fig, axes, list(zip(axes.ravel(), dofs, strict=False))
+
+
+def plot_tracking(rehearsal: Rehearsal, path: Path, *, columns: int = 4) -> Path:
+    """Planned (dashed) vs simulated (solid) angle of every DOF that moves."""
+    r = rehearsal
+    fig, axes, cells = _dof_grid(r, columns)
+    for ax, j in cells:
         ax.plot(r.t_s, r.q_plan_rad[:, j], "--", color="0.4", lw=1, label="planned")
         ax.plot(r.t_s, r.q_rad[:, j], color="C0", lw=1, label="simulated")
         ax.set_title(r.dof_names[j], fontsize=9)
@@ -180,14 +186,8 @@ def plot_tracking(rehearsal: Rehearsal, path: Path, *, columns: int = 4) -> Path
 def plot_gains(rehearsal: Rehearsal, path: Path, *, columns: int = 4) -> Path:
     """Tension T = kL + kH and the two spring gains over time for the moving DOFs."""
     r = rehearsal
-    dofs = moving_dofs(r) or [0]
-    rows = math.ceil(len(dofs) / columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.2 * rows), sharex=True,
-                             squeeze=False)
-    for ax in axes.ravel():
-        ax.set_visible(False)
-    for ax, j in zip(axes.ravel(), dofs, strict=False):
-        ax.set_visible(True)
+    fig, axes, cells = _dof_grid(r, columns)
+    for ax, j in cells:
         ax.plot(r.t_s, r.tension[:, j], color="k", lw=1, label="T = kL + kH")
         ax.plot(r.t_s, r.k_low[:, j], color="C1", lw=0.8, label="kL")
         ax.plot(r.t_s, r.k_high[:, j], color="C2", lw=0.8, label="kH")
