@@ -44,6 +44,7 @@ from hardware.perform import (
     Watch,
     WatchLimits,
     fill_commands,
+    plan_packets,
     prepare,
 )
 from hardware.robot import load_robot_hardware
@@ -77,13 +78,7 @@ def host_cpu(cycles: int) -> dict[str, float]:
         row = np.zeros(1, dtype=writer.dtype)
         stream.torque(True)
         # the plan phase's packets, built before the performance as the Performer does
-        sp_all = np.clip(regs.setpoint_rad, hw.skeleton.theta_low_rad,
-                         hw.skeleton.theta_high_rad)
-        pulses_all = np.rint(center + (hw.direction * sp_all + hw.zero_offset_rad)
-                             / rpp).astype(np.int64)
-        entries = [np.repeat(a[None, :], prepared.n_steps, axis=0) for a in arrays]
-        fill_commands(entries, stream.groups, members, pulses_all, regs, slice(None))
-        table = stream.build_packets(entries)
+        _sp, table = plan_packets(prepared, stream)
         assert table is not None
         for k in range(cycles + 10):
             i = k % prepared.n_steps

@@ -434,6 +434,25 @@ def fill_commands(arrays: Sequence[NDArray[Any]], groups: Sequence[Any],
             a["moving_speed"] = 0
 
 
+def plan_packets(prepared: Prepared, stream: StreamBus
+                 ) -> tuple[FloatArray | None, PacketTable | None]:
+    """Every plan cycle's Sync Write bytes, built at once (the cycle then only sends them,
+    unless the per-cycle step limit changes its set points): the set points clipped to the
+    joint limits and the packets, or (None, None) off the wire path."""
+    if any(io.wire is None for io in stream._io):
+        return None, None
+    hw = prepared.hw
+    regs = prepared.registers
+    center = np.array([float(j.model.center_pulse) for j in hw.joints])
+    rpp = np.array([j.model.rad_per_pulse for j in hw.joints])
+    sp = np.clip(regs.setpoint_rad, hw.skeleton.theta_low_rad, hw.skeleton.theta_high_rad)
+    pulses = np.rint(center + (hw.direction * sp + hw.zero_offset_rad) / rpp).astype(np.int64)
+    entries = [np.repeat(a[None, :], sp.shape[0], axis=0) for a in stream.command_arrays()]
+    fill_commands(entries, stream.groups, [np.array(g.members) for g in stream.groups],
+                  pulses, regs, slice(None))
+    return sp, stream.build_packets(entries)
+
+
 @dataclass
 class PerformOptions:
     start_s: float = 0.0
@@ -518,18 +537,7 @@ class Performer:
         self._next_packet_k = -1
 
     def _precompute(self) -> tuple[FloatArray | None, PacketTable | None]:
-        """Every plan cycle's Sync Write bytes, built at once (the cycle then only sends
-        them, unless the per-cycle step limit changed its set points): the set points
-        clipped to the joint limits and the packets, or (None, None) off the wire path."""
-        regs = self.p.registers
-        st = self.stream
-        if any(io.wire is None for io in st._io):
-            return None, None
-        sp = np.clip(regs.setpoint_rad, self.lo, self.hi)
-        pulses = np.rint(self.center + (self.dir * sp + self.zero) / self.rpp).astype(np.int64)
-        entries = [np.repeat(a[None, :], sp.shape[0], axis=0) for a in self.arrays]
-        fill_commands(entries, st.groups, self._members, pulses, regs, slice(None))
-        return sp, st.build_packets(entries)
+        return plan_packets(self.p, self.stream)
 
     # ----- control -------------------------------------------------------------------
     def request_stop(self, reason: str = "stop requested") -> None:
@@ -889,6 +897,7 @@ __all__ = [
     "fill_commands",
     "load_calibration",
     "perform",
+    "plan_packets",
     "prepare",
     "summarize",
 ]
