@@ -498,24 +498,6 @@ def track_gains(brep: BRep, track: str) -> list[Gains]:
     return out
 
 
-def antagonistic_gains(
-    value: ArrayLike, tension: ArrayLike, theta_low: ArrayLike, theta_high: ArrayLike,
-    external_torque: ArrayLike = 0.0,
-) -> tuple[FloatArray, FloatArray]:
-    """Spring gains (kL, kH) with kL + kH = T whose equilibrium is ``value`` (eqs 6.8-6.11).
-
-    At equilibrium kL (thL - v) + kH (thH - v) + tau_ext = 0; with kL = T - kH this gives
-    kH = (T (v - thL) - tau_ext) / (thH - thL). Gains are clipped at zero (a spring cannot
-    push): requests outside the reachable range saturate.
-    """
-    v = np.asarray(value, dtype=np.float64)
-    big_t = np.asarray(tension, dtype=np.float64)
-    lo = np.asarray(theta_low, dtype=np.float64)
-    hi = np.asarray(theta_high, dtype=np.float64)
-    k_high = np.clip((big_t * (v - lo) - np.asarray(external_torque)) / (hi - lo), 0.0, big_t)
-    return big_t - k_high, k_high
-
-
 @dataclass
 class _Compiled:
     """Flat arrays of all elements, built once per plan change, for vectorised sampling."""
@@ -664,7 +646,7 @@ class _Compiled:
                 for c in curves:
                     value[k, a:z] += c.evaluate(elapsed, span)
         # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
-        # computed row-wise in place: the same formula as antagonistic_gains.
+        # computed row-wise in place: the same formula as aer_robot.actuator.isoangle_gains.
         lo = sk.theta_low_rad[:, None]
         set_span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
         k_high = value[:n_d] - lo

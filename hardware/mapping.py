@@ -1,38 +1,11 @@
-"""Tension as compliance: a plan's angle, tension, damping -> servo registers (thesis 6.2.2-4).
+"""Tension as compliance: a plan's angle, tension, damping -> servo registers (thesis 6.2.2-6.2.4).
 
-The thesis drives each DOF with two antagonistic springs, tau = kL(thL - q) + kH(thH - q)
-- kd qdot (eq 6.8). A servo is a PD controller, and the two are the same law (6.2.4):
-
-- eq 6.26: K = kL + kH = T (the tension),
-- eq 6.28: set point theta_sp = (kL thL + kH thH) / K.
-
-Equilibrium-point control (6.2.2): the animator gives the *actual* angle v and the tension;
-the gains come from the isoangle line with the external (gravity) torque tau_ext
-(:func:`aer_robot.brep.antagonistic_gains`, eq 6.11, the project's one isoangle formula), so
-the set point is the gravity-compensated ``theta_sp = v - tau_ext / K``: the servo is sent
-where its spring, loaded by gravity, comes to rest at v. Because kL, kH >= 0, theta_sp lies
-between thL and thH, the set points just past the joint limits (7.2).
-
-Registers, per family (a documented model, refined per joint by a calibration):
-
-- X series, modes 3/5 (e-Manual KPP = P/128, KPD = D/16, PWM 885 = 100 %): the firmware
-  model of :mod:`hardware.firmware` gives the stiffness of a P gain,
-  ``K = tau_stall (V/V_rated) (P/128) / 885 / rad_per_pulse`` (PWM modes; current-based
-  position mode drops the voltage ratio), so ``P = K / (scale * K(1))``; ``D`` from kd the
-  same way, minus the back-EMF damping the motor already has in PWM modes
-  (tau_stall / w_no_load, shared/reference/dynamixel.md); Goal Position from theta_sp; an
-  effort limit (Goal Current, or Goal PWM) ``|tau_ext| + K x effort_span_rad``, so a loose
-  joint is also weak (it gives way when pushed) and a tense one may use more torque.
-- AX-12A: compliance slope from K (``slope = (TL - punch) tau_stall / (K rad_per_pulse)``),
-  written as the nearest of the seven effective steps (2 .. 128; a written value rounds down
-  to its step, :func:`hardware.firmware.ax_slope_step`), margin 1, punch 32, Torque Limit
-  from the effort.
-- MX-28 on Protocol 1: P from K (:func:`hardware.firmware.mx1_stiffness_nm_per_rad`), D
-  from kd, I = 0, Torque Limit from the effort.
-
-Every register is clamped to its range; :class:`RegisterPlan` keeps a per-cycle, per-joint
-bit mask of what was clamped (``CLAMP_*``), which the streamer logs with the telemetry.
-``scale`` is K_measured / K_model per joint from ``aer calibrate`` (:mod:`hardware.calibrate`).
+The gains and their PD equivalent come from :mod:`aer_robot.actuator` (equilibrium-point
+control: the set point ``v - tau_ext / K``, between thL and thH); here they become Goal
+Position, P/D gains (AX: compliance slope) and an effort limit per servo family under the
+firmware model of :mod:`hardware.firmware`, scaled per joint by ``aer calibrate``. Every
+register is clamped to its range and :class:`RegisterPlan` records what was (``CLAMP_*``).
+docs/hardware.md, "Tension as compliance", has the models and their sources.
 """
 
 from __future__ import annotations
@@ -44,7 +17,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from aer_robot.brep import antagonistic_gains
+from aer_robot.actuator import equilibrium_setpoint
 from hardware.control_table import (
     MODE_CURRENT_BASED_POSITION,
     Family,
@@ -76,33 +49,6 @@ GAIN_MAX: Final = 16383
 EFFORT_SPAN_RAD: Final = 0.35
 #: the effort limit never drops below this fraction of the stall torque
 EFFORT_FLOOR: Final = 0.1
-
-
-def pd_equivalent(k_low: ArrayLike, k_high: ArrayLike, theta_low_rad: ArrayLike,
-                  theta_high_rad: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """(K, set point) of the PD law equal to the antagonistic one (eqs 6.26, 6.28).
-
-    Where K = 0 the set point is undefined; it is returned as the mid set point."""
-    kl = np.asarray(k_low, dtype=np.float64)
-    kh = np.asarray(k_high, dtype=np.float64)
-    lo = np.asarray(theta_low_rad, dtype=np.float64)
-    hi = np.asarray(theta_high_rad, dtype=np.float64)
-    stiffness = kl + kh
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sp = np.where(stiffness > 0, (kl * lo + kh * hi) / stiffness, 0.5 * (lo + hi))
-    return stiffness, sp
-
-
-def equilibrium_setpoint(value_rad: ArrayLike, tension: ArrayLike, theta_low_rad: ArrayLike,
-                         theta_high_rad: ArrayLike, external_torque_nm: ArrayLike = 0.0
-                         ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Equilibrium-point control (6.2.2): gains on the isoangle line of ``value_rad`` under
-    ``external_torque_nm`` (eq 6.11), and their PD equivalent. Returns (kL, kH, K, set
-    point); the set point is ``value - tau_ext / K`` unless the gains saturate."""
-    kl, kh = antagonistic_gains(value_rad, tension, theta_low_rad, theta_high_rad,
-                                external_torque_nm)
-    stiffness, sp = pd_equivalent(kl, kh, theta_low_rad, theta_high_rad)
-    return kl, kh, stiffness, sp
 
 
 # ---------------------------------------------------------------------------------------
@@ -319,6 +265,5 @@ def clamp_text(mask: int) -> str:
 __all__ = [
     "CLAMP_D", "CLAMP_EFFORT", "CLAMP_GOAL", "CLAMP_NAMES", "CLAMP_P_HIGH", "CLAMP_P_LOW",
     "CLAMP_SLOPE", "EFFORT_FLOOR", "EFFORT_SPAN_RAD", "GAIN_MAX", "JointDrive",
-    "RegisterPlan", "clamp_text", "drives_for", "equilibrium_setpoint", "map_to_registers",
-    "pd_equivalent",
+    "RegisterPlan", "clamp_text", "drives_for", "map_to_registers",
 ]

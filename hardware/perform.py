@@ -127,21 +127,24 @@ class Prepared:
 
 
 class GravityModel:
-    """Gravity torque on each joint at a pose, from the robot's MuJoCo model (``mj_rne`` at
-    qdot = 0; the base where the model's qpos0 has it). None of this for a robot without a
-    model: then zero."""
+    """Gravity torque on each joint at a pose, from the robot's MuJoCo model: the rehearsal's
+    predictive estimate :func:`sim.actuators.external_torque_rne` (``mj_rne`` at qdot = 0),
+    the base where the model's qpos0 has it. None of this for a robot without a model: then
+    zero."""
 
     def __init__(self, hw: RobotHardware) -> None:
         self.ok = False
         try:
             import mujoco
 
+            from sim.actuators import external_torque_rne
             from sim.models import load_robot_model
 
             rm = load_robot_model(hw.config_path)
         except Exception:
             return
         self._mj = mujoco
+        self._rne = external_torque_rne
         self.model = rm.model
         self.data = mujoco.MjData(rm.model)
         self.qpos0 = np.array(rm.model.qpos0)
@@ -155,17 +158,11 @@ class GravityModel:
         q = np.atleast_2d(q_rad)
         if not self.ok:
             return np.zeros_like(q)
-        mj, m, d = self._mj, self.model, self.data
         out = np.empty(q.shape)
-        buf = np.empty(m.nv)
+        qpos = self.qpos0.copy()
         for k in range(q.shape[0]):
-            d.qpos[:] = self.qpos0
-            d.qpos[self.qadr] = q[k]
-            d.qvel[:] = 0.0
-            mj.mj_kinematics(m, d)
-            mj.mj_comPos(m, d)
-            mj.mj_rne(m, d, 0, buf)
-            out[k] = -buf[self.dadr]
+            qpos[self.qadr] = q[k]
+            out[k] = self._rne(self.model, self.data, qpos)[self.dadr]
         return out
 
 

@@ -1,41 +1,11 @@
-"""The antagonistic actuator and equilibrium-point control (thesis 6.2.2-6.2.7, 6.3.6).
+"""Compensation, gain paths, low-gain checks of the antagonistic actuator (thesis 6.2.5-6.3).
 
-Every DOF is driven by two angular springs with fixed set points ``thL``/``thH`` just past
-the joint limits and a damper (eq 6.8)::
-
-    tau = kL (thL - q) + kH (thH - q) - kd qdot
-
-which is a PD controller with stiffness ``K = kL + kH`` (the tension T, eq 6.26) and set
-point ``(kL thL + kH thH) / K`` (eq 6.28). The animator gives the angle and the tension; the
-system finds the gains whose equilibrium *with the external torque* is that angle: the
-isoangle line, eqs 6.10/6.11, computed in one place,
-:func:`aer_robot.brep.antagonistic_gains` (re-exported here as :func:`isoangle_gains`).
-
-How the external torque is estimated (6.2.7) is a per-DOF :class:`Compensation`:
-
-- ``PREDICTIVE`` (upper body by default): gravity at the *planned* configuration by inverse
-  dynamics (``mj_rne`` at qdot = 0, :func:`external_torque_rne`); during a transition the
-  gains move on a straight line in gain space from the isoangle point of the start to that of
-  the end (:func:`transition_gains`): slope -1 when the tension is constant, from the start to
-  the end tension otherwise, which warps the motion envelope (6.3.1).
-- ``ISOANGLE``: the same planned gravity, but gains re-solved at every control step from the
-  planned angle and tension (the "tension change without warping" of 6.3.1).
-- ``SAMPLING`` (stance legs by default): the external torque is re-estimated from the
-  *simulated* state at a set frequency (:func:`external_torque_inverse`, ``mj_inverse`` on
-  the current contact state with qdot = qacc = 0, which includes ground reactions) and the
-  gains re-solved for the planned angle.
-- ``PASSIVE``: no compensation (loose, passive joints of 6.3.3): gravity and momentum act.
-
-:class:`GainSpace` chooses where transitions interpolate: in antagonistic (kL, kH) space
-(the thesis) or in PD (K, set point) space; the two agree unless the tension changes (6.2.5).
-
-Low gains can leave a DOF with several equilibria under gravity (6.2.6).
-:func:`low_gain_scan` checks, at the planned angle, that the net torque falls with the angle
-(dtau/dq < 0, i.e. the tension exceeds the gravity stiffness of the joint's subtree) and
-counts the zeros of the net torque over the joint range.
-
-The quaternion progress scaling of eq 6.38 applies to ball joints; our robots have only
-hinges (one servo per axis), so it has no counterpart here.
+The control law itself (eqs 6.8-6.11, 6.26-6.29) is :mod:`aer_robot.actuator`. Here: how a
+DOF's external torque is estimated (:class:`Compensation`, 6.2.7: predictive ``mj_rne``,
+isoangle, sampling ``mj_inverse``, passive), the space transitions interpolate in
+(:class:`GainSpace`, 6.2.5), the predictive gain path (:func:`transition_gains`) and the
+multiple-equilibria scan at low gains (:func:`low_gain_scan`, 6.2.6). docs/rehearsal.md
+explains each choice.
 """
 
 from __future__ import annotations
@@ -48,12 +18,9 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from aer_robot.brep import antagonistic_gains
+from aer_robot.actuator import antagonistic_from_pd, isoangle_gains, pd_equivalent
 
 FloatArray = NDArray[np.float64]
-
-#: the one isoangle formula (eqs 6.10/6.11), owned by the planning core
-isoangle_gains = antagonistic_gains
 
 
 class Compensation(StrEnum):
@@ -70,63 +37,6 @@ class GainSpace(StrEnum):
 
     ANTAGONISTIC = "antagonistic"
     PD = "pd"
-
-
-# ---------------------------------------------------------------------------------------
-# The control law and its PD equivalent (6.2.3, 6.2.4)
-# ---------------------------------------------------------------------------------------
-
-
-def antagonistic_torque(
-    q_rad: ArrayLike, qdot_rad_s: ArrayLike, k_low: ArrayLike, k_high: ArrayLike,
-    k_damping: ArrayLike, theta_low_rad: ArrayLike, theta_high_rad: ArrayLike,
-) -> FloatArray:
-    """Eq 6.8: tau = kL (thL - q) + kH (thH - q) - kd qdot (N.m); arrays broadcast."""
-    q = np.asarray(q_rad, dtype=np.float64)
-    return np.asarray(
-        np.asarray(k_low) * (np.asarray(theta_low_rad) - q)
-        + np.asarray(k_high) * (np.asarray(theta_high_rad) - q)
-        - np.asarray(k_damping) * np.asarray(qdot_rad_s),
-        dtype=np.float64,
-    )
-
-
-def pd_torque(q_rad: ArrayLike, qdot_rad_s: ArrayLike, stiffness: ArrayLike,
-              setpoint_rad: ArrayLike, k_damping: ArrayLike) -> FloatArray:
-    """Eq 6.5: tau = ks (theta_desired - q) - kd qdot (N.m); arrays broadcast."""
-    return np.asarray(
-        np.asarray(stiffness) * (np.asarray(setpoint_rad) - np.asarray(q_rad))
-        - np.asarray(k_damping) * np.asarray(qdot_rad_s),
-        dtype=np.float64,
-    )
-
-
-def pd_equivalent(k_low: ArrayLike, k_high: ArrayLike, theta_low_rad: ArrayLike,
-                  theta_high_rad: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """Eqs 6.26/6.28: the PD stiffness K = kL + kH (N.m/rad) and set point
-    (kL thL + kH thH) / K (rad) of an antagonistic pair. K = 0 gives a NaN set point."""
-    kl = np.asarray(k_low, dtype=np.float64)
-    kh = np.asarray(k_high, dtype=np.float64)
-    k = kl + kh
-    with np.errstate(invalid="ignore", divide="ignore"):
-        setpoint = (kl * np.asarray(theta_low_rad) + kh * np.asarray(theta_high_rad)) / k
-    return k, np.asarray(setpoint, dtype=np.float64)
-
-
-def antagonistic_from_pd(stiffness: ArrayLike, setpoint_rad: ArrayLike, theta_low_rad: ArrayLike,
-                         theta_high_rad: ArrayLike) -> tuple[FloatArray, FloatArray]:
-    """The inverse of :func:`pd_equivalent`: kH = K (set point - thL) / (thH - thL),
-    kL = K - kH, clipped so both springs only pull (a set point beyond thL/thH saturates)."""
-    k = np.asarray(stiffness, dtype=np.float64)
-    lo = np.asarray(theta_low_rad, dtype=np.float64)
-    hi = np.asarray(theta_high_rad, dtype=np.float64)
-    k_high = np.clip(k * (np.asarray(setpoint_rad) - lo) / (hi - lo), 0.0, k)
-    return k - k_high, np.asarray(k_high, dtype=np.float64)
-
-
-def equilibrium_angle_pd(stiffness: float, setpoint_rad: float, external_torque_nm: float) -> float:
-    """Eq 6.29 with a constant external torque: theta = set point + F / K (rad)."""
-    return setpoint_rad + external_torque_nm / stiffness
 
 
 # ---------------------------------------------------------------------------------------
@@ -168,10 +78,11 @@ def transition_gains(
             fraction = np.where(t_line > 0, kh_line / t_line, 0.0)
         setpoint = lo + fraction * span
     else:
-        _, sp0 = pd_equivalent(kl0, kh0, lo, hi)
-        _, sp1 = pd_equivalent(kl1, kh1, lo, hi)
-        sp0 = np.where(np.isfinite(sp0), sp0, np.asarray(value_start_rad))
-        sp1 = np.where(np.isfinite(sp1), sp1, np.asarray(value_end_rad))
+        # at zero tension a set point is arbitrary: the line starts (ends) at the planned angle
+        k0, sp0 = pd_equivalent(kl0, kh0, lo, hi)
+        k1, sp1 = pd_equivalent(kl1, kh1, lo, hi)
+        sp0 = np.where(k0 > 0, sp0, np.asarray(value_start_rad))
+        sp1 = np.where(k1 > 0, sp1, np.asarray(value_end_rad))
         setpoint = sp0 + (sp1 - sp0) * p
     setpoint = setpoint + np.asarray(offset_rad)
     return antagonistic_from_pd(t_now, setpoint, lo, hi)
@@ -366,8 +277,7 @@ def low_gain_scan(
 
 
 __all__ = [
-    "Compensation", "GainSpace", "GravityLever", "LowGainWarning", "antagonistic_from_pd",
-    "antagonistic_torque", "count_equilibria", "equilibrium_angle_pd", "external_torque_inverse",
-    "external_torque_rne", "gravity_lever", "gravity_lever_from", "isoangle_gains",
-    "low_gain_scan", "pd_equivalent", "pd_torque", "transition_gains",
+    "Compensation", "GainSpace", "GravityLever", "LowGainWarning", "count_equilibria",
+    "external_torque_inverse", "external_torque_rne", "gravity_lever", "gravity_lever_from",
+    "low_gain_scan", "transition_gains",
 ]

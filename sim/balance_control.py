@@ -22,7 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.brep import BRep, ControlParam, antagonistic_gains
+from aer_robot.actuator import isoangle_gains
+from aer_robot.brep import BRep, ControlParam
 from sim.models import RobotModel
 from sim.shape.balance import KinematicBalanceController
 from sim.simulate import SimState
@@ -90,7 +91,7 @@ class BalanceReactive:
                 k_low = big_k - k_high
             else:
                 t = float(self._tension[k, j])
-                kl, kh = antagonistic_gains(q_b, t, lo, hi)
+                kl, kh = isoangle_gains(q_b, t, lo, hi)
                 k_low, k_high, kd = float(kl), float(kh), float(self._damping[k, j])
             out[name] = ControlParam(q_b, k_low, k_high, kd, lo, hi)
         self._cached = out

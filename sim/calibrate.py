@@ -46,7 +46,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.actuators import external_torque_rne, gravity_lever, isoangle_gains
+from aer_robot.actuator import isoangle_gains
+from sim.actuators import external_torque_rne, gravity_lever
 from sim.errors import SimError, bad_argument
 from sim.simulate import SimModel, build_sim_model
 

@@ -29,9 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep, ControlParam, Samples
 from aer_robot.skeleton import Skeleton
-from sim.actuators import Compensation, GainSpace, isoangle_gains, transition_gains
+from sim.actuators import Compensation, GainSpace, transition_gains
 from sim.errors import SimError, bad_argument
 
 FloatArray = NDArray[np.float64]

@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.brep import antagonistic_gains
+from aer_robot.actuator import isoangle_gains
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.live.session import CommandBlock, Measured
 from sim.actuators import external_torque_inverse, external_torque_rne
@@ -236,7 +236,7 @@ class SimOutput:
             tau[self.legs] = self.tau_legs[self.legs]
         big_t = np.maximum(tension, self.floor)
         kd = np.where(big_t > tension, damping * big_t / np.maximum(tension, 1e-9), damping)
-        kl, kh = antagonistic_gains(q, big_t, self.sk.theta_low_rad, self.sk.theta_high_rad,
+        kl, kh = isoangle_gains(q, big_t, self.sk.theta_low_rad, self.sk.theta_high_rad,
                                     tau)
         d.ctrl[:n] = kl * self.sk.theta_low_rad + kh * self.sk.theta_high_rad
         d.ctrl[n:2 * n] = -(kl + kh)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from aer_robot.actions import ActionDesc, Script, ScriptEntry
-from aer_robot.brep import BRep, ControlParam, TransitionElement, antagonistic_gains
+from aer_robot.actuator import isoangle_gains
+from aer_robot.brep import BRep, ControlParam, TransitionElement
 from aer_robot.curves import PRESETS, OffsetCurve
 from aer_robot.errors import AerError, PlanError, SkeletonError, SourceLocation
 from aer_robot.labels import Label, parse_pattern
@@ -84,7 +85,7 @@ def test_sampling_any_order_and_offsets(skeleton) -> None:
     i = s.tracks.index("r_elbow_pitch")
     assert s.tension[2, i] == 2.0 and s.tension[3, i] == 8.0
     assert np.all(s.damping[:, i] == pytest.approx(0.1 * s.tension[:, i]))
-    kl, kh = antagonistic_gains(col, s.tension[:, i], skeleton.theta_low_rad[i],
+    kl, kh = isoangle_gains(col, s.tension[:, i], skeleton.theta_low_rad[i],
                                 skeleton.theta_high_rad[i])
     assert np.allclose(kl, s.k_low[:, i]) and np.allclose(kh, s.k_high[:, i])
     # overshoot past -1 during the move (the set point overshoots, the gains stay >= 0)

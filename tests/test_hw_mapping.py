@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
 from hardware.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION, servo_model
 from hardware.firmware import (
     AX_SLOPE_STEPS,
@@ -21,9 +22,7 @@ from hardware.mapping import (
     CLAMP_P_HIGH,
     CLAMP_SLOPE,
     JointDrive,
-    equilibrium_setpoint,
     map_to_registers,
-    pd_equivalent,
 )
 
 XM = servo_model("XM430-W350")

@@ -15,16 +15,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from sim.actuators import (
-    GainSpace,
+from aer_robot.actuator import (
     antagonistic_from_pd,
     antagonistic_torque,
-    count_equilibria,
-    external_torque_rne,
-    gravity_lever,
     isoangle_gains,
     pd_equivalent,
     pd_torque,
+)
+from sim.actuators import (
+    GainSpace,
+    count_equilibria,
+    external_torque_rne,
+    gravity_lever,
     transition_gains,
 )
 from sim.models import RobotModel, load_robot_model
