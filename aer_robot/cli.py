@@ -219,6 +219,7 @@ def load_plan(path: Path) -> BRep:
 def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
                robot: str | None, *, shape_solver: bool = True) -> BRep:
     """Plan a scene with the body shape solver (MuJoCo kinematics) plugged into M2."""
+    from aer_robot.live.takes import plan_inputs
     from aer_robot.mpi import Planner
     from aer_robot.scene import load_scene
 
@@ -230,7 +231,7 @@ def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
         from sim.shape.solver import BodyShapeSolver
 
         solver = BodyShapeSolver(robot or inputs.skeleton.robot, script=inputs.script)
-    return Planner(solver=solver).plan(inputs)
+    return plan_inputs(inputs, Planner(solver=solver))
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -304,7 +305,7 @@ def watch(args: argparse.Namespace, *, on_event: Callable[[WatchEvent], None],
     """Re-plan and re-rehearse on every change of an input file until ``should_stop``."""
     import time
 
-    from aer_robot.mpi import Planner
+    from aer_robot.live.takes import plan_inputs
     from aer_robot.scene import load_scene
 
     files: list[Path] = [Path(args.scene)] if Path(args.scene).exists() else []
@@ -316,7 +317,7 @@ def watch(args: argparse.Namespace, *, on_event: Callable[[WatchEvent], None],
             inputs = load_scene(args.scene, sketches=args.sketch, edits=args.edits,
                                 robot=args.robot)
             files = inputs.files
-            brep = Planner().plan(inputs)
+            brep = plan_inputs(inputs)
             _, report, _ = _rehearse_and_report(brep, args, args.report, False)
             latency = time.monotonic() - changed_at
             on_event(WatchEvent(run, True, latency, report.summary(), report))

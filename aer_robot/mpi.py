@@ -151,6 +151,13 @@ class PlanContext:
         return out
 
 
+def wants_take_timeline(inputs: PlanInputs) -> bool:
+    """Whether the scene chose the take timeline (``set timeline take``, a recorded live
+    take): its caller plans it with ``aer_robot.live.takes.plan_inputs``."""
+    settings = inputs.meta.get("settings", {})
+    return isinstance(settings, dict) and settings.get("timeline") == "take"
+
+
 class Planner:
     """Runs the MPI. Pass a shape solver to enable M2 (the body shape solver, ch 5)."""
 
@@ -174,11 +181,9 @@ class Planner:
                 gc.enable()
 
     def _plan(self, inputs: PlanInputs) -> BRep:
-        if inputs.meta.get("settings", {}).get("timeline") == "take":
-            # a recorded live take keeps its performed timing (aer_robot.live)
-            from aer_robot.live.timeline import plan_take
-
-            return plan_take(inputs, self)
+        if wants_take_timeline(inputs):
+            raise PlanError("a recorded live take (set timeline take) keeps its performed "
+                            "timing: plan it with aer_robot.live.takes.plan_inputs, not the MPI")
         sk = inputs.skeleton
         script = inputs.script.copy()
         ctx = PlanContext(sk, BRep(sk), script, self.registry, dict(inputs.world),

@@ -78,14 +78,14 @@ arm = "base"
 
 def plan_without_solver(scene: str | Path, robot: str | Path | None = None) -> BRep:
     """Plan a scene with the MPI alone (no body shape solver: a rig has no MuJoCo model)."""
-    from aer_robot.mpi import Planner
+    from aer_robot.live.takes import plan_inputs
     from aer_robot.scene import load_scene
 
     inputs = load_scene(str(scene), sketches=(), edits=(), robot=None if robot is None
                         else str(robot))
     if robot is not None:
         inputs.meta["robot_config"] = str(Path(robot).resolve())
-    return Planner().plan(inputs)
+    return plan_inputs(inputs)
 
 
 def has_mjcf(robot: str | Path) -> bool:

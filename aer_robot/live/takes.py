@@ -12,7 +12,8 @@ from aer_robot.errors import InputError, SourceLocation
 from aer_robot.formats.properties import parse_property_lines
 from aer_robot.labels import parse_pattern
 from aer_robot.live.controls import PlannerOptions, number_text
-from aer_robot.mpi import Attachment, Planner, ShapeSolver
+from aer_robot.live.timeline import plan_take
+from aer_robot.mpi import Attachment, PlanInputs, Planner, ShapeSolver, wants_take_timeline
 from aer_robot.properties.base import Channel, Level, Origin, Registry, bind
 from aer_robot.skeleton import Skeleton
 
@@ -137,7 +138,6 @@ def replan_take(scene: str | Path, *, robot: str | None = None,
     ``set timeline take`` once dispatched there; ``solver`` is the body shape solver it
     plugs in). Returns the BRep."""
     from aer_robot.formats.scene import read_scene
-    from aer_robot.live.timeline import plan_take
     from aer_robot.scene import find_scene, load_scene
 
     path = find_scene(str(scene))
@@ -147,3 +147,12 @@ def replan_take(scene: str | Path, *, robot: str | None = None,
     planner = Planner(registry, solver=solver) if registry is not None or solver else None
     return plan_take(inputs, planner)
 
+
+def plan_inputs(inputs: PlanInputs, planner: Planner | None = None) -> BRep:
+    """Plan loaded scene inputs on the timeline the scene chose: a recorded take (``set
+    timeline take``) with the take timeline (:func:`~aer_robot.live.timeline.plan_take`,
+    using ``planner`` per action), anything else with the MPI (``planner``, default
+    ``Planner()``). The MPI itself plans no take (the core does not import live)."""
+    if wants_take_timeline(inputs):
+        return plan_take(inputs, planner)
+    return (planner or Planner()).plan(inputs)
