@@ -284,6 +284,7 @@ def cmd_perform(args: argparse.Namespace, out: Out = _print) -> int:
     opts = PerformOptions(start_s=args.start, end_s=args.end, loops=args.loops,
                           soft_start_s=args.soft_start, soft_stop_s=args.soft_stop,
                           keep_torque=args.keep_torque, watchdog_s=args.watchdog,
+                          reply_timeout_s=args.reply_timeout,
                           limits=WatchLimits(max_comm_failures=args.max_comm_failures))
     holder: list[Performer] = []
 
@@ -489,6 +490,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--soft-start", type=float, default=2.0, metavar="S")
     p.add_argument("--soft-stop", type=float, default=1.0, metavar="S")
     p.add_argument("--watchdog", type=float, default=0.1, metavar="S")
+    p.add_argument("--reply-timeout", type=float, default=None, metavar="S",
+                   help="how long past its wire time a reply may come (default: the SDK's "
+                   "34 ms; an emulated bus on a busy machine: a few seconds)")
     p.add_argument("--max-comm-failures", type=int, default=10)
     p.add_argument("--keep-torque", action="store_true")
     p.add_argument("--force", action="store_true",

@@ -57,6 +57,8 @@ COMM_SUCCESS: Final = sdk.COMM_SUCCESS
 PTY_SPIN_S: Final = 3e-4  # StreamBus's default polling window on a pseudo-terminal
 _RETRY_RESULTS: Final = frozenset({sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT})
 _SDK_LATENCY_MS: Final = float(sdk.port_handler.LATENCY_TIMER)
+#: the SDK's reply timeout past a reply's wire time: two latency timers + 2 ms (34 ms)
+SDK_REPLY_TIMEOUT_S: Final = 1e-3 * (2.0 * _SDK_LATENCY_MS + 2.0)
 
 
 def error_text(protocol: int, error: int) -> str:
@@ -127,22 +129,44 @@ def check_latency_timer(port: str, sysfs_root: Path = Path("/sys/bus/usb-serial/
     return LatencyReport(port, device, path, value)
 
 
+class _PortHandler(sdk.PortHandler):  # type: ignore[misc]
+    """The SDK's port handler with its :class:`Bus`'s reply timeout: a reply may come until
+    ``reply_timeout_ms`` after its wire time (the SDK's own: :data:`SDK_REPLY_TIMEOUT_S`).
+    Only the SDK's per-packet timeout changes; its broadcast ping keeps its fixed window."""
+
+    def __init__(self, port_name: str, reply_timeout_ms: float) -> None:
+        super().__init__(port_name)
+        self.reply_timeout_ms = reply_timeout_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (the SDK's name)
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + self.reply_timeout_ms
+
+
 class Bus:
     """A Dynamixel bus on a port, through the dynamixel-sdk (see the module docstring).
 
     ``retries``: a register read or write whose reply timed out or arrived damaged is sent
     again up to this many times (both are idempotent; a busy host can miss the SDK's
-    34 ms reply window). Pings, reboots and factory resets are sent once."""
+    34 ms reply window). Pings, reboots and factory resets are sent once.
+    ``reply_timeout_s``: how long past its wire time a reply may come, for the SDK's
+    transactions and the streamer's wire path alike (None: the SDK's 34 ms). The emulated
+    bus in tests on a loaded machine wants seconds: a host or bus process descheduled for
+    a few hundred milliseconds must not lose a reply that is on its way."""
 
     def __init__(self, port: str, *, protocol: int = 2, baud_bps: int = 1_000_000,
-                 retries: int = 2) -> None:
+                 retries: int = 2, reply_timeout_s: float | None = None) -> None:
         if protocol not in (1, 2):
             raise ControlTableError(f"protocol {protocol}: expected 1 or 2")
         self.port_name = str(port)
         self.protocol = protocol
         self.retries = max(int(retries), 0)
         self.baud_bps = baud_bps
-        self.port = sdk.PortHandler(self.port_name)
+        self.reply_timeout_s = SDK_REPLY_TIMEOUT_S if reply_timeout_s is None \
+            else float(reply_timeout_s)
+        if not self.reply_timeout_s > 0:
+            raise ControlTableError(f"reply timeout {reply_timeout_s} s: expected > 0")
+        self.port = _PortHandler(self.port_name, 1e3 * self.reply_timeout_s)
         self.ph = sdk.PacketHandler(float(protocol))
         self.models: dict[int, ServoModel] = {}
         self.firmware: dict[int, int] = {}
@@ -853,11 +877,11 @@ class StreamBus:
                         return int(sdk.COMM_TX_FAIL)
         except (OSError, termios.error):
             return int(sdk.COMM_TX_FAIL)
-        # the SDK's reply timeout: wire time of the reply + 2 latency timers + 2 ms
+        # the Bus's reply timeout past the wire time (the SDK's: 2 latency timers + 2 ms)
         now = time.monotonic()
         wire_s = 1e-3 * port.tx_time_per_byte * (len(data) + io.wire.reply_len)
         self._expected_s = now + wire_s
-        self._deadline_s = now + wire_s + 1e-3 * (2.0 * _SDK_LATENCY_MS + 2.0)
+        self._deadline_s = now + wire_s + self.bus.reply_timeout_s
         return int(COMM_SUCCESS)
 
     def _receive_raw(self, io: _GroupIO) -> tuple[bytes | None, int]:

@@ -261,7 +261,8 @@ class BusOutput:
                             damping=np.array(first.damping[:1], dtype=np.float64),
                             external_torque_nm=np.zeros_like(q), registers=regs,
                             drives=self.drives, plan_hash="live")
-        self.bus = Bus(self.port, protocol=hw.bus.protocol, baud_bps=self.baud).open()
+        self.bus = Bus(self.port, protocol=hw.bus.protocol, baud_bps=self.baud,
+                       reply_timeout_s=self.options.reply_timeout_s).open()
         try:
             stream = StreamBus(self.bus, [j.model for j in hw.joints], hw.ids,
                                direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)

@@ -461,6 +461,8 @@ class PerformOptions:
     soft_speed_rad_s: float = 0.6
     max_speed_factor: float = 1.5
     watchdog_s: float = 0.1
+    # past its wire time, how long a reply may come (None: the SDK's 34 ms; see Bus)
+    reply_timeout_s: float | None = None
     keep_torque: bool = False
     limits: WatchLimits = field(default_factory=WatchLimits)
     setup: bool = True
@@ -847,7 +849,8 @@ def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = 
 
     out(check_validation(brep, hw, force=force, directory=validation_dir))
     prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))
-    bus = Bus(port, protocol=hw.bus.protocol, baud_bps=baud_bps or hw.bus.baud_bps).open()
+    bus = Bus(port, protocol=hw.bus.protocol, baud_bps=baud_bps or hw.bus.baud_bps,
+              reply_timeout_s=options.reply_timeout_s if options is not None else None).open()
     writer = None
     try:
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
