@@ -5,10 +5,9 @@ Resolves the scene's robot, action files, character sketches (7.3.5), animator e
 Everything is checked before planning starts, so a malformed sketch never half-applies:
 one :class:`~aer_robot.errors.InputError` names the file, line and column.
 
-Name lookup: ``--sketch NAME`` finds ``configs/sketches/NAME.sketch``; a sketch's
-``SetCharShapeParam ... load FILE`` finds FILE beside the sketch or in ``configs/postures``;
-a scene's actions come from its ``actions`` paths, then from the shipped library
-``configs/actions``.
+Name lookup (:mod:`aer_robot.shipped`): ``--sketch NAME`` finds ``configs/sketches/NAME.sketch``;
+a sketch's ``SetCharShapeParam ... load FILE`` finds FILE beside the sketch or in
+``configs/postures``; a scene's actions come from its ``actions`` paths, then ``configs/actions``.
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ import itertools
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
-from importlib import resources
 from pathlib import Path
 
 from aer_robot.actions import ActionDesc, CycleDesc, DofEntryDesc, PoseDesc, Script, ScriptEntry
@@ -33,11 +31,8 @@ from aer_robot.properties import default_registry
 from aer_robot.properties import shape as _shape  # noqa: F401
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
 from aer_robot.properties.composite import load_composites
+from aer_robot.shipped import configs_dir, find_named
 from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, shipped_robots
-
-
-def configs_dir() -> Path:
-    return Path(str(resources.files("aer_robot.configs")))
 
 
 @cache
@@ -51,24 +46,6 @@ def known_track_names() -> frozenset[str]:
         except InputError:
             continue
     return frozenset(names)
-
-
-def find_named(kind: str, name_or_path: str, suffixes: Sequence[str],
-               extra_dirs: Sequence[Path] = ()) -> Path:
-    """A file given by path, or by name in extra_dirs then configs/<kind>."""
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    dirs = [*extra_dirs, configs_dir() / kind]
-    for d in dirs:
-        for suf in ("", *suffixes):
-            cand = d / f"{name_or_path}{suf}"
-            if cand.is_file():
-                return cand
-    known = sorted({f.stem for d in dirs if d.is_dir() for f in d.iterdir()
-                    if f.suffix in suffixes})
-    raise InputError(SourceLocation(name_or_path), f"no {kind[:-1]} {name_or_path!r}",
-                     f"a path or one of {known}", suggestion=did_you_mean(name_or_path, known))
 
 
 # ---------------------------------------------------------------------------------------

@@ -248,7 +248,7 @@ _KEYWORDS: Final = ("frame", "arm", "vary", "seed", "anticipate")
 
 
 def shapesets_dir() -> Path:
-    from aer_robot.scene import configs_dir
+    from aer_robot.shipped import configs_dir
 
     return configs_dir() / "shapesets"
 
@@ -403,7 +403,7 @@ class SetPosture(_ShapeSolverProperty):
     @classmethod
     def parse_args(cls, args: Sequence[Token], loc: SourceLocation) -> dict[str, Any]:
         from aer_robot.posture import load_posture
-        from aer_robot.scene import find_named
+        from aer_robot.shipped import find_named
 
         texts = tuple(t.text for t in args)
         if not args:
@@ -462,7 +462,7 @@ class SetCharShapeParam(_ShapeSolverProperty):
     @classmethod
     def parse_args(cls, args: Sequence[Token], loc: SourceLocation) -> dict[str, Any]:
         from aer_robot.posture import load_posture
-        from aer_robot.scene import find_named
+        from aer_robot.shipped import find_named
 
         values = parse_params(cls, args, loc)
         here = Path(loc.path).parent
