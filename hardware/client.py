@@ -575,6 +575,7 @@ class StreamBus:
                                      tel_dtype, list(g.ids), load_scale,
                                      members.astype(np.intp), direct))
         self._pending_tx: tuple[int, int] | None = None
+        self._watchdog_reader: Any = None
         self._deadline_s = 0.0
         self._expected_s = 0.0
         if spin_s is None:
@@ -700,6 +701,38 @@ class StreamBus:
             if m.family is Family.X:
                 with contextlib.suppress(CommError, ServoError):
                     self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
+
+    @property
+    def watchdog_ids(self) -> list[int]:
+        """The servos that have a Bus Watchdog (X series, Protocol 2); Protocol 1 has none."""
+        return [sid for sid, m in zip(self.ids, self.models, strict=True)
+                if m.family is Family.X]
+
+    def watchdog_state(self) -> dict[int, int | None]:
+        """Bus Watchdog (address 98) of every servo that has one, in one Sync Read: -1 after
+        a trip (the servo has stopped where it was and refuses goal writes until 0 is
+        written), else the armed value (20 ms units, 0 off); None where no reply came
+        (read again one by one). Call between cycles, when no read is in flight."""
+        ids = self.watchdog_ids
+        if not ids or self.bus.protocol != 2:
+            return {}
+        addr = 98  # Bus Watchdog, the same address on every X-series table
+        if self._watchdog_reader is None:
+            self._watchdog_reader = sdk.GroupSyncRead(self.bus.port, self.bus.ph, addr, 1)
+            for sid in ids:
+                self._watchdog_reader.addParam(sid)
+        reader = self._watchdog_reader
+        result = reader.txRxPacket()
+        out: dict[int, int | None] = {}
+        for sid in ids:
+            raw: int | None = None
+            if result == COMM_SUCCESS and reader.isAvailable(sid, addr, 1):
+                raw = int(reader.getData(sid, addr, 1))
+            else:
+                value, r1, _err = self.bus.ph.read1ByteTxRx(self.bus.port, sid, addr)
+                raw = int(value) if r1 == COMM_SUCCESS else None
+            out[sid] = None if raw is None else (raw - 256 if raw >= 128 else raw)
+        return out
 
     def torque(self, on: bool) -> None:
         self.bus.torque(self.ids, on)
@@ -1026,12 +1059,27 @@ class StreamBus:
         tel.ok[idx] = True
 
     # ----- diagnosis -----------------------------------------------------------------
-    def unresponsive(self) -> list[int]:
-        """Ping every servo; the IDs that do not answer (after a failed group read)."""
+    def unresponsive(self, ids: Iterable[int] | None = None, *, tries: int = 3) -> list[int]:
+        """Ping ``ids`` (default every servo); the IDs that do not answer ``tries`` pings in
+        a row (after a failed group read). A late reply still on its way is drained first,
+        and a servo is named only if every try failed: one ping lost to a busy host or a
+        descheduled bus process must not name a healthy servo."""
+        port = self.bus.port
+        port.is_using = False
+        with contextlib.suppress(OSError, ValueError):
+            port.clearPort()
         out = []
-        for sid in self.ids:
-            _number, result, _ = self.bus.ph.ping(self.bus.port, sid)
-            if result != COMM_SUCCESS:
+        for sid in (self.ids if ids is None else tuple(ids)):
+            for k in range(max(tries, 1)):
+                _number, result, _ = self.bus.ph.ping(port, sid)
+                if result == COMM_SUCCESS:
+                    break
+                if k + 1 < tries:
+                    # drop whatever came late (another servo's reply, a fast read's tail)
+                    time.sleep(0.002 * (k + 1))
+                    with contextlib.suppress(OSError, ValueError):
+                        port.clearPort()
+            else:
                 out.append(sid)
         return out
 
