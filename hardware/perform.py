@@ -300,13 +300,16 @@ class Watch:
                                      for m in models])
         self.ids = np.array(hw.ids)
         self.comm_failures = 0
+        self.missing_ids: tuple[int, ...] = ()  # servos missing from the last telemetry
         self.load_s = np.zeros(hw.n)
         self.warned: set[tuple[str, int]] = set()
         self.last: Telemetry | None = None
 
     def diagnose(self, finding: Finding) -> Finding:
-        """Name the servos that no longer answer a ping in a ``comm_lost`` finding."""
-        dead = self.stream.unresponsive()
+        """Name the servos that no longer answer a ping in a ``comm_lost`` finding: only
+        those whose telemetry was missing, and only if several pings in a row fail (a
+        healthy servo whose one ping was lost on a loaded machine is not named)."""
+        dead = self.stream.unresponsive(self.missing_ids)
         return Finding(finding.kind, finding.action, tuple(dead),
                        finding.message.rsplit(";", 1)[0]
                        + f"; servos not answering a ping: {dead or 'none'}")
@@ -324,8 +327,9 @@ class Watch:
         if not np.all(ok):
             self.comm_failures += 1
             missing = tuple(int(i) for i in self.ids[~ok])
+            self.missing_ids = missing
             if self.comm_failures >= lim.max_comm_failures:
-                dead = self.stream.unresponsive() if diagnose else []
+                dead = self.stream.unresponsive(missing) if diagnose else []
                 out.append(Finding("comm_lost", self._act("comm_lost", "stop"), tuple(dead),
                                    f"telemetry missing for {self.comm_failures} cycles; "
                                    f"servos not answering a ping: {dead or 'none'}"))
@@ -450,6 +454,10 @@ def plan_packets(prepared: Prepared, stream: StreamBus
     return sp, stream.build_packets(entries)
 
 
+class _NotStarted(Exception):
+    """A stop was requested before torque went on (Performer.run ends at once)."""
+
+
 @dataclass
 class PerformOptions:
     start_s: float = 0.0
@@ -461,6 +469,11 @@ class PerformOptions:
     soft_speed_rad_s: float = 0.6
     max_speed_factor: float = 1.5
     watchdog_s: float = 0.1
+    #: read every servo's Bus Watchdog this often while torque is on (a trip reads -1)
+    watchdog_check_s: float = 0.25
+    #: a commanded-vs-measured gap this large (rad) on a joint that does not move asks for
+    #: a watchdog check at once (a tripped servo stands still while the commands go on)
+    trip_gap_rad: float = 0.15
     # past its wire time, how long a reply may come (None: the SDK's 34 ms; see Bus)
     reply_timeout_s: float | None = None
     keep_torque: bool = False
@@ -489,7 +502,8 @@ class Performer:
 
     def __init__(self, prepared: Prepared, stream: StreamBus, *,
                  options: PerformOptions | None = None, clock: Clock | None = None,
-                 writer: TelemetryWriter | None = None, out: Out = print) -> None:
+                 writer: TelemetryWriter | None = None, out: Out = print,
+                 wall_clock: Callable[[], float] | None = None) -> None:
         self.p = prepared
         self.stream = stream
         self.opt = options or PerformOptions()
@@ -534,6 +548,17 @@ class Performer:
         self._sent_plan_k = -2  # the plan row the last cycle sent as it is (-2: none)
         self._next_packet: bytes = b""
         self._next_packet_k = -1
+        # the bus watchdog guard: the servos' watchdog runs on real time whatever the
+        # loop's clock (a lockstep clock is virtual), so the host's silence is measured on
+        # ``wall_clock`` (default time.monotonic)
+        self._wall: Callable[[], float] = wall_clock or time.monotonic
+        self._last_tx_wall: float | None = None
+        self._wd_ids = stream.watchdog_ids if stream.bus.protocol == 2 else []
+        self._wd_every = max(1, round(self.opt.watchdog_check_s * prepared.rate_hz))
+        self._since_wd_check = 0
+        self._wd_check_now = False
+        self._gap_check_cycle = -(10 ** 9)
+        self.watchdog_checks = 0
 
     def _precompute(self) -> tuple[FloatArray | None, PacketTable | None]:
         return plan_packets(self.p, self.stream)
@@ -561,6 +586,7 @@ class Performer:
         t0 = time.perf_counter()
         now = self.clock.now()
         late = max(0.0, now - deadline)
+        tripped = self._watchdog_guard(plan_t) if self.torque_on and self._wd_ids else []
         # joint range, then the step limit (ufuncs: np.clip's own overhead is several
         # microseconds a call, and this is the cycle's critical path)
         on_plan = regs is self.p.registers and self._plan_packets is not None
@@ -587,6 +613,7 @@ class Performer:
                 self.stream.send(self.arrays, begin_read=True)
                 self._sent_plan_k = -2
         self.last_cmd = sp
+        self._last_tx_wall = self._wall()
         if self._sent_plan_k == k and self._plan_packets is not None \
                 and k + 1 < len(self._plan_packets):
             # the next plan cycle's bytes, fetched while this cycle is on the wire
@@ -611,7 +638,97 @@ class Performer:
         self.cpu.append(cpu)
         self._pending = (raw, sp, plan_rad, regs.stiffness_nm_per_rad[k], regs.clamps[k],
                          phase, plan_t, now, late, cpu)
-        return findings
+        return tripped + findings
+
+    # ----- the bus watchdog ------------------------------------------------------------
+    def _watchdog_guard(self, plan_t: float) -> list[Finding]:
+        """Before a cycle's writes: has a servo's bus watchdog tripped? Its Bus Watchdog
+        register is read every ``watchdog_check_s``, at once when the host was silent for
+        more than half the watchdog time (a pause, a descheduled process, a slow disk),
+        and when a joint that stands still is far from its command (what a tripped servo
+        does). A trip is a ``watchdog_tripped`` stop; a silence longer than the watchdog
+        that the servos survived is a ``deadline_gap`` warning."""
+        wd_s = self.opt.watchdog_s
+        if wd_s <= 0:
+            return []
+        gap = 0.0 if self._last_tx_wall is None else self._wall() - self._last_tx_wall
+        self._since_wd_check += 1
+        if not (self._wd_check_now or self._since_wd_check >= self._wd_every
+                or gap > 0.5 * wd_s):
+            return []
+        self._wd_check_now = False
+        self._since_wd_check = 0
+        self.watchdog_checks += 1
+        state = self.stream.watchdog_state()
+        tripped = tuple(sid for sid, v in state.items() if v == -1)
+        found: list[Finding] = []
+        if tripped:
+            silent = f"; the host sent nothing for {gap * 1e3:.0f} ms" if gap > wd_s else ""
+            found.append(Finding(
+                "watchdog_tripped", self.opt.limits.actions.get("watchdog_tripped", "stop"),
+                tripped, f"bus watchdog tripped on {len(tripped)} servo(s) (Bus Watchdog "
+                f"reads -1: they stopped where they were and refuse goals){silent}; "
+                f"watchdog {wd_s * 1e3:.0f} ms"))
+        elif gap > wd_s:
+            found.append(Finding(
+                "deadline_gap", self.opt.limits.actions.get("deadline_gap", "warn"), (),
+                f"the host sent nothing for {gap * 1e3:.0f} ms, longer than the bus watchdog "
+                f"({wd_s * 1e3:.0f} ms), but no servo tripped"))
+        for f in found:
+            self._announce(f, plan_t)
+        self.findings += found
+        return found
+
+    def _announce(self, f: Finding, plan_t: float) -> None:
+        key = (f.kind, f.servo_ids)
+        if key in self._printed:
+            return
+        self._printed.add(key)
+        self.out(f"{f.action}: {f.kind}: {f.message}")
+        if self.writer is not None:
+            self.writer.event(f.kind, action=f.action, servo_ids=list(f.servo_ids),
+                              message=f.message, cycle=self.cycle, plan_t_s=plan_t)
+
+    def _tripped(self) -> bool:
+        return any(f.kind == "watchdog_tripped" for f in self.findings)
+
+    def _recover_from_trip(self) -> bool:
+        """After a trip the servos hold where they stopped and refuse goals: finish the
+        pending cycle, read where they are, make that pose the command (the last command
+        ran on without them: going back to it would be a jump), then write Bus Watchdog 0
+        (which clears the trip and lets goals in again: the goals the servos hold are
+        their own present positions, so nothing moves) and re-arm it for the soft stop.
+        False (said why) when that failed: then no soft stop, torque off at once."""
+        try:
+            self._clear_trip()
+        except HardwareError as exc:
+            self.out(f"error: the tripped watchdog could not be cleared ({exc}); torque off "
+                     "without a soft stop")
+            if self.writer is not None:
+                self.writer.event("watchdog_not_cleared", cycle=self.cycle, message=str(exc))
+            return False
+        return True
+
+    def _clear_trip(self) -> None:
+        self._finish_pending()
+        tel = self.stream.read()
+        meas = np.where(tel.ok, tel.position_rad, self.last_meas)
+        self.last_meas = meas
+        self.last_cmd = meas.copy()
+        self._sent_plan_k = -2
+        self.stream.arm_watchdog(self.opt.watchdog_s)
+        self._last_tx_wall = self._wall()
+        self._since_wd_check = 0
+        after = self.stream.watchdog_state()
+        still = sorted(sid for sid, v in after.items() if v == -1)
+        if still:
+            raise HardwareError(f"the bus watchdog of servos {still} could not be cleared")
+        self.out("watchdog: cleared (Bus Watchdog 0, then re-armed); soft stop from the "
+                 "measured pose")
+        if self.writer is not None:
+            self.writer.event("watchdog_cleared", cycle=self.cycle,
+                              message="Bus Watchdog written 0 and re-armed; soft stop from "
+                                      "the measured pose")
 
     def _finish_pending(self, *, diagnose: bool = True) -> list[Finding]:
         """Watch and log the last cycle's telemetry (see :meth:`_step`)."""
@@ -623,6 +740,14 @@ class Performer:
         findings = self.watch.check(tel, diagnose=diagnose)
         meas = np.where(tel.ok, tel.position_rad, self.last_meas)
         self.last_meas = meas
+        if self.torque_on and self._wd_ids and self.cycle - self._gap_check_cycle >= 10:
+            # a tripped servo stands still wherever its commands go: ask for a check
+            with np.errstate(invalid="ignore"):
+                far = tel.ok & (np.abs(sp - meas) > self.opt.trip_gap_rad) & (
+                    np.abs(tel.velocity_rad_s) < 0.05)
+            if bool(far.any()):
+                self._wd_check_now = True
+                self._gap_check_cycle = self.cycle
         if self.writer is not None and self.row is not None:
             r = self.row
             r["t_s"] = now - self._t_start
@@ -724,11 +849,14 @@ class Performer:
             dur = max(self.opt.soft_start_s, 1.875 * dq / max(self.opt.soft_speed_rad_s, 1e-3))
             q_ss, regs_ss = self._ramp_plan(q0, p.plan_rad[i0], t_soft, t_plan0, dur,
                                             p.damping[i0], tension_up=True)
+            if self._stop_requested:  # asked to stop before torque went on
+                raise _NotStarted
             self._fill(q0, regs_ss, 0)  # goals = where it is, before torque on
             st.send(self.arrays)
             st.torque(True)
             self.torque_on = True
             st.arm_watchdog(self.opt.watchdog_s)
+            self._last_tx_wall = self._wall()
             gc.freeze()  # the plan and models are permanent: no collector pauses for them
             self._t_start = self.clock.now()
             t = self._t_start
@@ -775,7 +903,8 @@ class Performer:
                         break
                     continue  # the plan's time does not advance while holding
                 k += 1
-            self._soft_stop(t)
+            if not self._tripped() or self._recover_from_trip():
+                self._soft_stop(t)
             self._finish_pending()
             if not self.opt.keep_torque or stopped is not None:
                 st.disarm_watchdog()
@@ -783,6 +912,9 @@ class Performer:
                 self.torque_on = False
                 if failed:
                     self.out(f"error: torque off not confirmed by IDs {failed}")
+        except _NotStarted:
+            stopped = self._stop_reason
+            self.out(f"stopped before torque on: {stopped}")
         finally:
             if self.torque_on and (not self.opt.keep_torque or stopped is not None
                                    or self._stop_reason is not None):
@@ -813,15 +945,27 @@ class Performer:
         return None
 
     def _soft_stop(self, t: float) -> None:
-        q = self.last_cmd.copy()
+        """Hold the last command while the tension ramps down. A watchdog trip found on
+        the way (the host stalled again) is cleared once and the ramp restarts from the
+        measured pose; a second one leaves it to the torque off."""
         tens = self.p.tension[min(max(self.cycle - 1, 0), self.p.n_steps - 1)]
-        q_rows, regs = self._ramp_plan(q, q, tens, self.opt.soft_tension_fraction * tens,
-                                       self.opt.soft_stop_s, self.p.damping[0],
-                                       tension_up=False)
-        for k in range(q_rows.shape[0]):
-            t += self.period
-            self._step(regs.setpoint_rad[k], q_rows[k], regs, k, PHASE_SOFT_STOP,
-                       float("nan"), t)
+        for attempt in range(2):
+            q = self.last_cmd.copy()
+            q_rows, regs = self._ramp_plan(q, q, tens, self.opt.soft_tension_fraction * tens,
+                                           self.opt.soft_stop_s, self.p.damping[0],
+                                           tension_up=False)
+            tripped = False
+            for k in range(q_rows.shape[0]):
+                t += self.period
+                found = self._step(regs.setpoint_rad[k], q_rows[k], regs, k,
+                                   PHASE_SOFT_STOP, float("nan"), t)
+                if any(f.kind == "watchdog_tripped" for f in found):
+                    tripped = True
+                    break
+            if not tripped:
+                return
+            if attempt > 0 or not self._recover_from_trip():
+                return
 
     def _limits_from_servos(self) -> tuple[list[float], list[tuple[float, float]]]:
         """Temperature and voltage limits as the servos hold them (their EEPROM)."""
