@@ -1,0 +1,227 @@
+"""Imports go one way (issue 14): the module import graph of aer_robot, hardware and sim,
+built from the source with ast (imports inside functions count, ``if TYPE_CHECKING:``
+blocks do not), has no cycle among aer_robot's modules."""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterable, Iterator, Mapping
+from pathlib import Path
+
+import pytest
+
+from aer_robot.errors import PlanError
+from aer_robot.live.takes import plan_inputs
+from aer_robot.live.timeline import plan_take
+from aer_robot.mpi import Planner
+from aer_robot.scene import load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ("aer_robot", "hardware", "sim")
+Graph = dict[str, set[str]]
+
+#: The one known remaining case: the command lines of the two layers import each other
+#: (aer_robot.cli hands the hardware commands to hardware.cli, which builds its parser from
+#: aer_robot.cli's; hardware.emulator's ``serve`` entry imports hardware.cli). Issue 14's
+#: CLI work removes it; then delete these edges here (test_known_cycle_still_exists fails).
+KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset({
+    ("hardware.cli", "aer_robot.cli"),
+    ("hardware.emulator", "hardware.cli"),
+})
+
+
+def module_name(root: Path, path: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return ((isinstance(test, ast.Name) and test.id == "TYPE_CHECKING")
+            or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"))
+
+
+def _imports(node: ast.AST) -> Iterator[ast.Import | ast.ImportFrom]:
+    """Every import statement under ``node`` at any depth, except in TYPE_CHECKING blocks
+    (their ``else`` branches do run)."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, ast.If) and _is_type_checking(child.test):
+            for stmt in child.orelse:
+                if isinstance(stmt, (ast.Import, ast.ImportFrom)):
+                    yield stmt
+                yield from _imports(stmt)
+            continue
+        if isinstance(child, (ast.Import, ast.ImportFrom)):
+            yield child
+        yield from _imports(child)
+
+
+def build_graph(root: Path, packages: Iterable[str] = PACKAGES) -> Graph:
+    """module -> the modules of ``packages`` it imports. ``from pkg import x`` imports
+    ``pkg.x`` when that is a module, else ``pkg``; relative imports are resolved."""
+    files = {module_name(root, p): p for pkg in packages
+             for p in sorted((root / pkg).rglob("*.py"))}
+    graph: Graph = {}
+    for mod, path in files.items():
+        is_package = path.name == "__init__.py"
+        out: set[str] = set()
+        for imp in _imports(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+            if isinstance(imp, ast.Import):
+                out.update(a.name for a in imp.names if a.name in files)
+                continue
+            if imp.level:
+                base = mod.split(".") if is_package else mod.split(".")[:-1]
+                base = base[:len(base) - (imp.level - 1)]
+                source = ".".join([*base, *([imp.module] if imp.module else [])])
+            else:
+                source = imp.module or ""
+            for a in imp.names:
+                if f"{source}.{a.name}" in files:
+                    out.add(f"{source}.{a.name}")
+                elif source in files:
+                    out.add(source)
+        out.discard(mod)
+        graph[mod] = out
+    return graph
+
+
+def cycles(graph: Mapping[str, Iterable[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+    for start in sorted(graph):
+        if start in index:
+            continue
+        work: list[tuple[str, Iterator[str]]] = [(start, iter(sorted(graph[start])))]
+        index[start] = low[start] = len(index)
+        stack.append(start)
+        on_stack.add(start)
+        while work:
+            v, it = work[-1]
+            w = next(it, None)
+            if w is not None:
+                if w not in graph:
+                    continue
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(graph[w]))))
+                elif w in on_stack:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp: list[str] = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    found.append(sorted(comp))
+    return found
+
+
+def _edges_in(graph: Graph, members: Iterable[str]) -> list[str]:
+    inside = set(members)
+    return [f"{a} -> {b}" for a in sorted(inside) for b in sorted(graph[a] & inside)]
+
+
+@pytest.fixture(scope="module")
+def graph() -> Graph:
+    return build_graph(REPO)
+
+
+# ----- the graph builder itself --------------------------------------------------------
+def _write(root: Path, files: Mapping[str, str]) -> None:
+    for rel, text in files.items():
+        p = root / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text, encoding="utf-8")
+
+
+def test_builder_counts_function_imports_and_skips_type_checking(tmp_path: Path) -> None:
+    _write(tmp_path, {
+        "pkg/__init__.py": "",
+        "pkg/a.py": ("from typing import TYPE_CHECKING\nimport typing\n"
+                     "if TYPE_CHECKING:\n    from pkg import b\nelse:\n    import pkg.e\n"
+                     "if typing.TYPE_CHECKING:\n    import pkg.f\n"
+                     "def g():\n    from pkg.c import thing\n    return thing\n"),
+        "pkg/b.py": "", "pkg/c.py": "thing = 1\n", "pkg/e.py": "", "pkg/f.py": "",
+    })
+    g = build_graph(tmp_path, ["pkg"])
+    assert g["pkg.a"] == {"pkg.c", "pkg.e"}
+
+
+def test_builder_resolves_from_imports_and_relative_imports(tmp_path: Path) -> None:
+    _write(tmp_path, {
+        "pkg/__init__.py": "from pkg import sub\n",
+        "pkg/sub/__init__.py": "from . import mod\nfrom .mod import value\n",
+        "pkg/sub/mod.py": "from .. import helper_name\nfrom pkg import sub\nvalue = 1\n",
+    })
+    g = build_graph(tmp_path, ["pkg"])
+    assert g["pkg"] == {"pkg.sub"}
+    assert g["pkg.sub"] == {"pkg.sub.mod"}
+    assert g["pkg.sub.mod"] == {"pkg", "pkg.sub"}  # a name of pkg imports pkg itself
+    # a package importing its submodule that imports the package is a cycle
+    assert cycles(g) == [["pkg", "pkg.sub", "pkg.sub.mod"]]
+
+
+def test_cycles_finds_each_component_once() -> None:
+    g = {"a": {"b"}, "b": {"a", "c"}, "c": set(), "d": {"e"}, "e": {"f"}, "f": {"d"}}
+    assert sorted(cycles(g)) == [["a", "b"], ["d", "e", "f"]]
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": set()}) == []
+
+
+# ----- the repository --------------------------------------------------------------------
+def test_graph_covers_the_layers(graph: Graph) -> None:
+    assert {"aer_robot.mpi", "aer_robot.timeplanner", "aer_robot.live.planner",
+            "hardware.cli", "sim"} <= set(graph)
+    assert "aer_robot.timeplanner.model" in graph["aer_robot.timeplanner.planner"]
+
+
+def test_no_import_cycle_among_aer_robot_modules(graph: Graph) -> None:
+    core = {m: {d for d in deps if d.split(".")[0] == "aer_robot"}
+            for m, deps in graph.items() if m.split(".")[0] == "aer_robot"}
+    found = cycles(core)
+    assert not found, "import cycles in aer_robot:\n" + "\n".join(
+        "  " + "; ".join(_edges_in(graph, c)) for c in found)
+
+
+def test_no_cross_layer_cycle_through_aer_robot_but_the_known_one(graph: Graph) -> None:
+    cut = {m: {d for d in deps if (m, d) not in KNOWN_CYCLE_EDGES} for m, deps in graph.items()}
+    found = [c for c in cycles(cut) if any(m.split(".")[0] == "aer_robot" for m in c)]
+    assert not found, "import cycles through aer_robot:\n" + "\n".join(
+        "  " + "; ".join(_edges_in(cut, c)) for c in found)
+
+
+def test_known_cycle_still_exists(graph: Graph) -> None:
+    """Keeps KNOWN_CYCLE_EDGES honest: once the CLI work removes an edge, drop it there."""
+    gone = sorted(f"{a} -> {b}" for a, b in KNOWN_CYCLE_EDGES if b not in graph.get(a, set()))
+    assert not gone, f"no longer imported, remove from KNOWN_CYCLE_EDGES: {gone}"
+    assert any("aer_robot.cli" in c and "hardware.cli" in c for c in cycles(graph))
+
+
+def test_the_core_planner_does_not_import_live(graph: Graph) -> None:
+    core = ["aer_robot.mpi", *(m for m in graph if m.startswith("aer_robot.timeplanner"))]
+    for mod in core:
+        assert not {d for d in graph[mod] if d.startswith("aer_robot.live")}, mod
+
+
+def test_callers_choose_the_take_timeline() -> None:
+    """The MPI refuses a take scene (it used to switch to the live take timeline itself);
+    plan_inputs plans it with the take timeline and any other scene with the MPI."""
+    inputs = load_scene("greeting")
+    assert plan_inputs(inputs).dumps() == Planner().plan(inputs).dumps()
+    inputs.meta["settings"] = {**inputs.meta.get("settings", {}), "timeline": "take"}
+    with pytest.raises(PlanError, match="plan_inputs"):
+        Planner().plan(inputs)
+    assert plan_inputs(inputs).dumps() == plan_take(inputs).dumps()
