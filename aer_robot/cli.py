@@ -11,6 +11,7 @@ project error; 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -474,6 +475,41 @@ def cmd_live(args: argparse.Namespace) -> int:
         from sim.live_output import require_display
 
         require_display("--view")
+    from aer_robot.live.session import StopSignals
+
+    # from here on SIGINT, SIGTERM, SIGHUP and SIGQUIT end the session through the soft
+    # stop (torque off) and the take is written; nothing is open yet
+    with StopSignals() as stop:
+        return _live(args, stop)
+
+
+def _say(text: str, *, err: bool = False) -> None:
+    """Print, never raising: after a SIGHUP the terminal may be gone, and the clean-up
+    (soft stop, torque off, the take) must not fail on a print."""
+    with contextlib.suppress(OSError, ValueError):
+        print(text, file=sys.stderr if err else sys.stdout, flush=True)
+
+
+def _status_printer() -> Callable[[str], None]:
+    """The running status line: redrawn in place on a terminal, else a line whenever it
+    changed (at most one a second of session time)."""
+    tty = sys.stdout.isatty()
+    last: list[str] = []
+
+    def show(line: str) -> None:
+        body = line.split(" | ", 1)[1] if " | " in line else line
+        if tty:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stdout.write("\r\x1b[K" + line[:200])
+                sys.stdout.flush()
+        elif not last or last[0] != body:
+            _say(f"status: {line}")
+        last[:] = [body]
+
+    return show
+
+
+def _live(args: argparse.Namespace, stop: Any) -> int:
     from aer_robot.live.inputs import (
         GamepadInput,
         KeyboardInput,
@@ -483,7 +519,7 @@ def cmd_live(args: argparse.Namespace) -> int:
         gate_for,
     )
     from aer_robot.live.mapping import load_mapping
-    from aer_robot.live.session import build_planner, run_live
+    from aer_robot.live.session import LiveSession, build_planner, run_live
 
     setup = build_planner(args.scene, robot=args.robot, sketches=args.sketch,
                           edits=args.edits, mapping=args.mapping, warm=False)
@@ -495,52 +531,106 @@ def cmd_live(args: argparse.Namespace) -> int:
     mapping = load_mapping(args.mapping)
     actions = setup.planner.library
     inputs: list[Any] = []
-    if not args.no_keyboard:
-        inputs.append(KeyboardInput(gate_for(mapping, actions), mapping))
-    if args.midi or args.midi_virtual:
-        inputs.append(MidiInput(gate_for(mapping, actions), mapping,
-                                port=args.midi or args.midi_virtual,
-                                virtual=bool(args.midi_virtual)))
-    if args.osc is not None:
-        osc = OscInput(gate_for(mapping, actions), host=args.osc_host, port=args.osc,
-                       prefix=mapping.osc_prefix, allow_remote=args.allow_remote,
-                       token=args.token)
-        print(f"OSC listening on {osc.host}:{osc.port}")
-        inputs.append(osc)
-    if not args.no_gamepad:
-        device = find_gamepad() if args.gamepad == "auto" else args.gamepad
-        if device is not None:
-            print(f"gamepad: {device}")
-            inputs.append(GamepadInput(gate_for(mapping, actions), mapping, device=device))
-    rate = args.rate or setup.rate_hz
-    if args.port:
-        from hardware.live_output import BusOutput
-        from hardware.robot import load_robot_hardware
+    sessions: list[LiveSession] = []
+    try:
+        if not args.no_keyboard:
+            inputs.append(KeyboardInput(gate_for(mapping, actions), mapping))
+        if args.midi or args.midi_virtual:
+            inputs.append(MidiInput(gate_for(mapping, actions), mapping,
+                                    port=args.midi or args.midi_virtual,
+                                    virtual=bool(args.midi_virtual)))
+        if args.osc is not None:
+            osc = OscInput(gate_for(mapping, actions), host=args.osc_host, port=args.osc,
+                           prefix=mapping.osc_prefix, allow_remote=args.allow_remote,
+                           token=args.token)
+            _say(f"OSC listening on {osc.host}:{osc.port}")
+            inputs.append(osc)
+        if not args.no_gamepad:
+            device = find_gamepad() if args.gamepad == "auto" else args.gamepad
+            if device is not None:
+                _say(f"gamepad: {device}")
+                inputs.append(GamepadInput(gate_for(mapping, actions), mapping,
+                                           device=device))
+        rate = args.rate or setup.rate_hz
+        common: dict[str, Any] = dict(
+            robot=args.robot, sketches=args.sketch, edits=args.edits, mapping=args.mapping,
+            inputs=inputs, rate_hz=rate, duration_s=args.duration, record=args.record,
+            on_log=_say, solver=solver, stop=stop, on_status=_status_printer(),
+            on_session=sessions.append)
+        if args.port:
+            from hardware.live_output import BusOutput, StreamStopped
+            from hardware.robot import load_robot_hardware
 
-        hw = load_robot_hardware(args.robot or setup.planner.skeleton.robot)
-        if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
-            raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, the "
-                           f"bus config for {hw.robot!r}")
-        bus_output = BusOutput(hw, args.port, rate_hz=rate, out=print)
-        s = run_live(args.scene, bus_output, robot=args.robot, sketches=args.sketch,
-                     edits=args.edits, mapping=args.mapping, inputs=inputs, rate_hz=rate,
-                     duration_s=args.duration, record=args.record, on_log=print,
-                     clock=bus_output.clock, solver=solver)
-        print(f"{s.stats.steps} steps, {s.stats.events} events, {s.stats.rejected} rejected, "
-              f"{len(s.stats.errors)} errors, {bus_output.skipped} late rows skipped; take in "
-              f"{args.record}" + (f"; stopped: {bus_output.stop_reason}"
-                                  if bus_output.stop_reason else ""))
-        return EXIT_OK
-    from sim.live_output import SimOutput
+            hw = load_robot_hardware(args.robot or setup.planner.skeleton.robot)
+            if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
+                raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, "
+                               f"the bus config for {hw.robot!r}")
+            bus_output = BusOutput(hw, args.port, rate_hz=rate, out=_say)
+            stream_stop: str | None = None
+            try:
+                run_live(args.scene, bus_output, clock=bus_output.clock, **common)
+            except StreamStopped as exc:  # the take is written, torque is off
+                stream_stop = str(exc)
+            return _live_report(args, sessions[0] if sessions else None, stop, {
+                "skipped_rows": bus_output.skipped,
+                "watchdog_tripped": list(bus_output.watchdog_tripped),
+                "bus_stop_reason": bus_output.stop_reason or stream_stop,
+                "bus_errors": list(bus_output.errors)})
+        from sim.live_output import SimOutput
 
-    output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,
-                       lockstep=False, view=args.view)
-    s = run_live(args.scene, output, robot=args.robot, sketches=args.sketch, edits=args.edits,
-                 mapping=args.mapping, inputs=inputs, rate_hz=rate, duration_s=args.duration,
-                 record=args.record, on_log=print, solver=solver)
-    print(f"{s.stats.steps} steps, {s.stats.events} events, {s.stats.rejected} rejected, "
-          f"{len(s.stats.errors)} errors; take in {args.record}")
-    return EXIT_OK
+        output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,
+                           lockstep=False, view=args.view)
+        run_live(args.scene, output, **common)
+        return _live_report(args, sessions[0] if sessions else None, stop, {})
+    finally:
+        for src in inputs:  # the session closes them; this covers a failure before it
+            with contextlib.suppress(OSError, AerError):
+                src.close()
+
+
+def _live_report(args: argparse.Namespace, session: Any, stop: Any,
+                 bus: dict[str, Any]) -> int:
+    """The session's summary (text, or JSON with ``--json``) and its exit code: 1 when rows
+    were skipped, a bus watchdog tripped or the bus watch stopped the stream; else 130 when
+    a signal ended it; else 0."""
+    summary: dict[str, Any] = session.summary() if session is not None else {}
+    summary.update(bus)
+    summary["take"] = str(args.record)
+    summary["signal"] = stop.reason
+    problems = []
+    if bus.get("skipped_rows"):
+        problems.append(f"{bus['skipped_rows']} control rows skipped (late)")
+    if bus.get("watchdog_tripped"):
+        problems.append(f"bus watchdog tripped on IDs {bus['watchdog_tripped']}")
+    reason = bus.get("bus_stop_reason")
+    if reason and not (stop.reason and stop.reason in reason):
+        problems.append(f"the bus stream stopped: {reason}")
+    summary["problems"] = problems
+    code = EXIT_CHECK if problems else 130 if stop.reason else EXIT_OK
+    summary["exit_code"] = code
+    if sys.stdout.isatty():
+        _say("")  # end the status line
+    if getattr(args, "json", False):
+        _say(json.dumps(summary))
+        return code
+    if session is not None:
+        st = session.stats
+        _say(f"{st.steps} steps, {st.events} events, {st.rejected} rejected by the planner, "
+             f"{len(st.errors)} errors, {st.late_rows} late rows"
+             + (f", {bus['skipped_rows']} late rows skipped" if "skipped_rows" in bus else "")
+             + f"; take in {args.record}")
+        for name, c in summary["inputs"].items():
+            _say(f"  {name}: {c['received']} received, {c['accepted']} accepted, "
+                 f"{c['malformed']} malformed, {c['out_of_range']} out of range, "
+                 f"{c['unknown']} unknown, {c['rate_limited']} rate-limited, "
+                 f"{c['unauthorised']} unauthorised, {c['over_bound']} dropped by the "
+                 f"per-cycle bound, {c['kernel_dropped']} lost in the kernel (busiest poll "
+                 f"{c['busiest_poll']} messages)")
+    if stop.reason:
+        _say(f"stopped by {stop.reason}: soft stop, torque off")
+    for p in problems:
+        _say(f"error: {p}", err=True)
+    return code
 
 
 def cmd_tension_scale(args: argparse.Namespace) -> int:

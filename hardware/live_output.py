@@ -23,7 +23,18 @@ register mapping or the checks is re-implemented here:
   session then closes and writes its take);
 - **stop** (idempotent; also on any exception in start or push, KeyboardInterrupt
   included): the Performer's soft stop (hold the last pose while the tension ramps down),
-  then the watchdog disarmed and torque off on every servo, whatever failed before.
+  then the watchdog disarmed and torque off on every servo, whatever failed before;
+- **request_stop** (a signal, through the session, while ``start`` runs): the soft start
+  ends at its next row and leaves through the soft stop (:class:`StreamStopped`).
+
+Bus watchdog trips (issue 17): a servo whose watchdog tripped holds where it is and refuses
+goals, so the stream would go on commanding a robot that no longer follows. Whenever the
+host was silent on the bus for longer than the watchdog's timeout (on the wall clock, as
+the servos' own timer), and once more at ``stop`` before the watchdog is disarmed, every X
+servo's Bus Watchdog register is read: -1 means tripped. A trip during the stream stops it
+(``stop_reason`` names the IDs); :attr:`BusOutput.watchdog_tripped` lists them, and
+:attr:`BusOutput.skipped` counts the rows skipped because they were late: ``aer live``
+reports both and exits non-zero.
 
 :attr:`BusOutput.clock` is a session clock whose zero is the end of the soft start: pass it
 to the session (``run_live(..., clock=output.clock)``) so that step ``s`` is computed at
@@ -36,6 +47,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +55,8 @@ from numpy.typing import NDArray
 
 from aer_robot.live.session import CommandBlock, Measured
 from hardware.client import Bus, StreamBus, Telemetry
-from hardware.errors import HardwareError
+from hardware.control_table import Family, Reg
+from hardware.errors import CommError, HardwareError, ServoError
 from hardware.layout import servo_layout
 from hardware.mapping import RegisterPlan, drives_for, map_to_registers
 from hardware.perform import (
@@ -216,6 +229,10 @@ class BusOutput:
         self.clipped: set[str] = set()
         self.skipped = 0
         self.steps = 0
+        #: IDs of the servos whose bus watchdog tripped (see the module docstring)
+        self.watchdog_tripped: list[int] = []
+        self._stop_request: str | None = None
+        self._last_io_wall: float | None = None  # time.monotonic() after the last cycle
         self._t_ss_end = 0.0
         self._hold_since: float | None = None
         self._held: tuple[FloatArray, FloatArray, RegisterPlan, int] | None = None
@@ -273,7 +290,10 @@ class BusOutput:
             self.performer = _LivePerformer(prepared, stream, options=self.options,
                                             clock=self.inner_clock, writer=self.writer,
                                             out=self.out)
+            if self._stop_request is not None:
+                self.performer.request_stop(self._stop_request)
             stopped = self.performer.begin(self._g)
+            self._last_io_wall = time.monotonic()
             self._t_ss_end = self.performer.t
             self.clock.origin = self._t_ss_end
             self._held = (regs.setpoint_rad[0], q[0], regs, 0)
@@ -298,12 +318,53 @@ class BusOutput:
     def measured(self) -> Measured | None:
         return self._meas
 
+    def request_stop(self, reason: str) -> None:
+        """Cut the soft start short (a signal while :meth:`start` runs): it leaves at its
+        next row through the soft stop. Only sets flags (safe from a signal handler)."""
+        if self._stop_request is None:
+            self._stop_request = reason
+        if self.performer is not None:
+            self.performer.request_stop(reason)
+
+    def check_watchdogs(self) -> list[int]:
+        """Read every X servo's Bus Watchdog; the IDs that read -1 (tripped) are added to
+        :attr:`watchdog_tripped` and returned (a servo that does not answer is skipped:
+        the telemetry watch reports lost servos)."""
+        perf = self.performer
+        if perf is None or not perf.torque_on:
+            return []
+        st = perf.stream
+        new: list[int] = []
+        for sid, m in zip(st.ids, st.models, strict=True):
+            if m.family is not Family.X or sid in self.watchdog_tripped:
+                continue
+            try:
+                if st.bus.read(sid, Reg.BUS_WATCHDOG) < 0:
+                    new.append(int(sid))
+            except (CommError, ServoError):
+                continue
+        if new:
+            self.watchdog_tripped += new
+            self.out(f"error: the bus watchdog tripped on IDs {new}: those servos stopped "
+                     "following (the host was silent longer than the watchdog timeout)")
+            if self.writer is not None:
+                with contextlib.suppress(Exception):
+                    self.writer.event("watchdog_tripped", action="stop", servo_ids=new,
+                                      message="bus watchdog tripped", cycle=perf.cycle)
+        return new
+
     def stop(self) -> None:
         if self.stopped:
             return
         self.stopped = True
         try:
             if self.performer is not None:
+                if self.performer.torque_on:
+                    try:  # before the soft stop, which disarms the watchdog at its end
+                        self.performer._finish_pending()
+                        self.check_watchdogs()
+                    except (HardwareError, OSError) as exc:  # the bus may be what failed
+                        self.errors.append(f"watchdog check failed: {exc!r}")
                 self.errors += self.performer.end(soft=True)
                 for e in self.errors:
                     self.out(f"error: {e}")
@@ -332,7 +393,18 @@ class BusOutput:
                 perf.p.tension[0] = block.tension[i]
                 perf.p.damping[0] = block.damping[i]
             perf.t = deadline
-            found = perf._step(sp, plan_rad, r, k, phase, float(block.times_s[i]), deadline)
+            early: list[Finding] = []
+            if self._last_io_wall is not None and \
+                    time.monotonic() - self._last_io_wall > self.options.watchdog_s:
+                # the servos heard nothing for longer than their watchdog: did it trip?
+                # (the last cycle's telemetry is watched first: the bus must be idle)
+                early = perf._finish_pending()
+                tripped = self.check_watchdogs()
+                if tripped:
+                    self._stop_now(f"bus watchdog tripped on IDs {tripped}")
+            found = early + perf._step(sp, plan_rad, r, k, phase, float(block.times_s[i]),
+                                       deadline)
+            self._last_io_wall = time.monotonic()
             if phase == PHASE_PLAN:
                 self._held = (perf.last_cmd.copy(), plan_rad, r, k)
             self.steps += 1
@@ -342,6 +414,10 @@ class BusOutput:
     def _watch(self, found: list[Finding]) -> None:
         perf = self.performer
         assert perf is not None
+        for f in found:  # the streamer's own watch may find trips too
+            if f.kind == "watchdog_tripped":
+                self.watchdog_tripped += [i for i in f.servo_ids
+                                          if i not in self.watchdog_tripped]
         stopped = perf._stop_if_needed(found)
         if stopped:
             self._stop_now(stopped)

@@ -13,6 +13,14 @@ except mido's callback thread, which only appends to a lock-protected list) and 
   triggers and commands (token buckets on the session clock; extra messages are counted).
 - **Malformed** datagrams and messages (not OSC, unknown address, wrong argument count or
   type, NaN) are counted and dropped; nothing an input receives can raise into the session.
+- **Bounded per control cycle** (issue 17): one poll handles at most
+  ``PollBound.messages`` messages (keys, MIDI messages, OSC messages, gamepad records) and
+  stops handling once ``PollBound.time_s`` has passed; up to ``PollBound.discard`` more
+  that are waiting are read without being parsed, dropped and counted (``over_bound``).
+  Anything beyond stays queued (the OS buffers are bounded; what the kernel drops from a
+  full OSC socket is counted too, ``kernel_dropped``, where Linux reports it). A flood, with
+  or without the token, costs a bounded amount of work per cycle and cannot delay the
+  control cycle.
 
 OSC address space (prefix ``/aer`` by default)::
 
@@ -25,6 +33,8 @@ OSC address space (prefix ``/aer`` by default)::
 
 from __future__ import annotations
 
+import codecs
+import contextlib
 import ipaddress
 import math
 import os
@@ -33,6 +43,7 @@ import socket
 import struct
 import sys
 import threading
+import time
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -42,6 +53,29 @@ from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.mapping import DEFAULT_RANGES, LiveMapping
 
 MAX_DATAGRAM: Final = 8192
+#: Linux's SO_RXQ_OVFL (asm-generic/socket.h): each datagram then carries the number of
+#: datagrams the kernel dropped from the socket's full receive buffer (not in ``socket``)
+_SO_RXQ_OVFL: Final = 40
+_BUNDLE: Final = b"#bundle\0"
+
+
+@dataclass(frozen=True)
+class PollBound:
+    """The input work of one poll (one control cycle): at most ``messages`` handled, and
+    once ``time_s`` has passed (None: no time bound; at least one is always handled) no
+    more. Past the count, at most ``discard`` more waiting are read unparsed and dropped
+    (counted ``over_bound``); what the time bound leaves stays queued for the next poll.
+    ``aer live`` takes the mapping's ``[limits]`` (32 messages, 2 ms, 256)."""
+
+    messages: int = 32
+    time_s: float | None = None
+    discard: int = 256
+
+    def __post_init__(self) -> None:
+        if self.messages < 1 or self.discard < 0 or (
+                self.time_s is not None and not (math.isfinite(self.time_s)
+                                                 and self.time_s >= 0)):
+            raise ValueError(f"bad poll bound {self}")
 
 
 @dataclass
@@ -55,11 +89,76 @@ class InputStats:
     unknown: int = 0
     rate_limited: int = 0
     unauthorised: int = 0
+    #: dropped unparsed by the per-cycle bound (:class:`PollBound`)
+    over_bound: int = 0
+    #: dropped by the kernel from the full socket buffer (OSC on Linux; not in received)
+    kernel_dropped: int = 0
+    #: polls (one per control cycle)
+    polls: int = 0
+    #: the most messages one poll handled (parsed), at most ``PollBound.messages``
+    busiest_poll: int = 0
 
     @property
     def dropped(self) -> int:
         return (self.malformed + self.out_of_range + self.unknown + self.rate_limited
-                + self.unauthorised)
+                + self.unauthorised + self.over_bound + self.kernel_dropped)
+
+    def as_dict(self) -> dict[str, int]:
+        return {"received": self.received, "accepted": self.accepted,
+                "malformed": self.malformed, "out_of_range": self.out_of_range,
+                "unknown": self.unknown, "rate_limited": self.rate_limited,
+                "unauthorised": self.unauthorised, "over_bound": self.over_bound,
+                "kernel_dropped": self.kernel_dropped, "dropped": self.dropped,
+                "polls": self.polls, "busiest_poll": self.busiest_poll}
+
+    def brief(self) -> str:
+        """``12 in, 10 ok`` and the non-zero reasons for dropping (a status line)."""
+        parts = [f"{self.received} in", f"{self.accepted} ok"]
+        for label, n in (("malformed", self.malformed), ("out of range", self.out_of_range),
+                         ("unknown", self.unknown), ("rate-limited", self.rate_limited),
+                         ("unauthorised", self.unauthorised),
+                         ("over the per-cycle bound", self.over_bound),
+                         ("lost in the kernel", self.kernel_dropped)):
+            if n:
+                parts.append(f"{n} {label}")
+        return ", ".join(parts)
+
+
+class _Budget:
+    """One poll's share of a :class:`PollBound` (see there)."""
+
+    def __init__(self, bound: PollBound, stats: InputStats) -> None:
+        self.bound = bound
+        self.stats = stats
+        self.used = 0
+        self.deadline = math.inf if bound.time_s is None else time.perf_counter() + bound.time_s
+        stats.polls += 1
+
+    def left(self) -> int:
+        """How many more messages this poll may handle (0: the count or the time is up)."""
+        if self.used >= self.bound.messages:
+            return 0
+        if self.used and self.expired():
+            return 0
+        return self.bound.messages - self.used
+
+    @property
+    def counted_out(self) -> bool:
+        """Whether the count (not the time) ended this poll: the rest is dropped."""
+        return self.used >= self.bound.messages
+
+    def take(self, n: int = 1) -> None:
+        self.used += n
+        if self.used > self.stats.busiest_poll:
+            self.stats.busiest_poll = self.used
+
+    def expired(self) -> bool:
+        return self.deadline != math.inf and time.perf_counter() >= self.deadline
+
+    def drop(self, n: int = 1) -> None:
+        """``n`` messages received and dropped unparsed (over the bound)."""
+        self.stats.received += n
+        self.stats.over_bound += n
 
 
 class _Bucket:
@@ -87,10 +186,15 @@ class Gate:
     messages_per_s: float = 200.0
     triggers_per_s: float = 20.0
     stats: InputStats = field(default_factory=InputStats)
+    bound: PollBound = field(default_factory=PollBound)
 
     def __post_init__(self) -> None:
         self._all = _Bucket(self.messages_per_s)
         self._trig = _Bucket(self.triggers_per_s)
+
+    def budget(self) -> _Budget:
+        """The work one poll may do (:class:`PollBound`)."""
+        return _Budget(self.bound, self.stats)
 
     def admit(self, now: float, ev: Event) -> Event | None:
         """The event if it passes (counted accepted), else None (counted by reason)."""
@@ -122,7 +226,9 @@ class Gate:
 
 
 def gate_for(mapping: LiveMapping, actions: Collection[str]) -> Gate:
-    return Gate(actions, dict(mapping.ranges), mapping.messages_per_s, mapping.triggers_per_s)
+    return Gate(actions, dict(mapping.ranges), mapping.messages_per_s, mapping.triggers_per_s,
+                bound=PollBound(mapping.messages_per_cycle, mapping.poll_ms / 1000.0,
+                                mapping.discard_per_cycle))
 
 
 # ---------------------------------------------------------------------------------------
@@ -158,6 +264,30 @@ class _Knobs:
         return SetControl(ctl, v, False, source)
 
 
+def osc_message_count(data: bytes, depth: int = 0) -> int | None:
+    """How many OSC messages a datagram holds (1, or a bundle's, nested bundles counted
+    through), read from the bundle's element sizes without parsing anything; None if it is
+    neither a message nor a well-formed bundle (or nests deeper than 8)."""
+    if data[:1] == b"/":
+        return 1
+    if not data.startswith(_BUNDLE) or len(data) < 16 or depth > 8:
+        return None
+    n, i = 0, 16
+    while i < len(data):
+        if i + 4 > len(data):
+            return None
+        size = int.from_bytes(data[i:i + 4], "big", signed=True)
+        i += 4
+        if size <= 0 or size % 4 or i + size > len(data):
+            return None
+        k = osc_message_count(data[i:i + size], depth + 1)
+        if k is None:
+            return None
+        n += k
+        i += size
+    return n
+
+
 class OscInput:
     """OSC over UDP on ``host:port`` (port 0: any free port, see :attr:`port`)."""
 
@@ -181,6 +311,15 @@ class OscInput:
         family = socket.AF_INET6 if ":" in host else socket.AF_INET
         self.sock = socket.socket(family, socket.SOCK_DGRAM)
         self.sock.setblocking(False)
+        # the kernel's count of datagrams it dropped from the full buffer (Linux only)
+        self._overflow_count = False
+        if sys.platform.startswith("linux"):
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+                self._overflow_count = True
+            except OSError:
+                pass
+        self._anc = socket.CMSG_SPACE(4)
         self.sock.bind((host, port))
         self.host = host
         self.port = int(self.sock.getsockname()[1])
@@ -195,23 +334,50 @@ class OscInput:
         r, _, _ = select.select([self.sock], [], [], timeout_s)
         return bool(r)
 
+    def _recv(self) -> bytes | None:
+        """The next datagram, or None when none is waiting (a socket error is counted as
+        malformed and ends this poll's reading too)."""
+        try:
+            if not self._overflow_count:
+                data, _addr = self.sock.recvfrom(MAX_DATAGRAM)
+                return data
+            data, anc, _flags, _addr = self.sock.recvmsg(MAX_DATAGRAM, self._anc)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            self.stats.malformed += 1
+            return None
+        for level, kind, value in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                self.stats.kernel_dropped = int.from_bytes(value[:4], sys.byteorder)
+        return data
+
     def poll(self, now_s: float) -> list[Event]:
+        """The events of the datagrams waiting, within the gate's :class:`PollBound`."""
         from pythonosc.osc_message import OscMessage
         from pythonosc.osc_packet import OscPacket, ParseError
 
         out: list[Event] = []
-        while True:
-            try:
-                data, _addr = self.sock.recvfrom(MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
+        budget = self.gate.budget()
+        while budget.left():
+            data = self._recv()
+            if data is None:
+                return out
+            n = osc_message_count(data)
+            if n is None:  # not an OSC message or bundle: never parsed
+                budget.take()
+                self.stats.received += 1
                 self.stats.malformed += 1
+                continue
+            if n > budget.left():  # a bundle larger than what is left of the bound
+                budget.drop(n)
                 break
+            budget.take(max(n, 1))
             try:
                 packet = OscPacket(data)
                 messages: list[OscMessage] = [m.message for m in packet.messages]
-            except (ParseError, Exception):
+            except (ParseError, ValueError, TypeError, IndexError, struct.error,
+                    UnicodeError):
                 self.stats.received += 1
                 self.stats.malformed += 1
                 continue
@@ -222,6 +388,14 @@ class OscInput:
                     ok = self.gate.admit(now_s, ev)
                     if ok is not None:
                         out.append(ok)
+        # the bound is reached: what else is waiting is read unparsed and dropped
+        for _ in range(self.gate.bound.discard):
+            if budget.expired():
+                break
+            data = self._recv()
+            if data is None:
+                break
+            budget.drop(osc_message_count(data) or 1)
         return out
 
     def _event(self, address: str, args: list[Any]) -> Event | None:
@@ -301,6 +475,7 @@ class MidiInput:
         self.name = name
         self._lock = threading.Lock()
         self._buf: list[Any] = []
+        self._overflow = 0
         self._knobs = _Knobs()
         self._port: Any = None
         if port is not None:
@@ -317,19 +492,35 @@ class MidiInput:
         return self.gate.stats
 
     def _callback(self, msg: Any) -> None:
-        with self._lock:
-            self._buf.append(msg)
+        self.feed([msg])
 
     def feed(self, messages: Sequence[Any]) -> None:
-        """Queue messages as if they had arrived on the port."""
+        """Queue messages as if they had arrived on the port (mido's callback thread
+        calls this). The queue holds at most one poll's bound plus its discard; messages
+        beyond are dropped here and counted at the next poll (``over_bound``)."""
+        cap = self.gate.bound.messages + self.gate.bound.discard
         with self._lock:
-            self._buf.extend(messages)
+            room = max(0, cap - len(self._buf))
+            self._buf.extend(messages[:room])
+            self._overflow += max(0, len(messages) - room)
 
     def poll(self, now_s: float) -> list[Event]:
         with self._lock:
             msgs, self._buf = self._buf, []
+            overflow, self._overflow = self._overflow, 0
         out: list[Event] = []
-        for m in msgs:
+        budget = self.gate.budget()
+        if overflow:
+            budget.drop(overflow)
+        for i, m in enumerate(msgs):
+            if not budget.left():
+                if budget.counted_out:
+                    budget.drop(len(msgs) - i)
+                else:  # the time is up: the rest waits for the next poll
+                    with self._lock:
+                        self._buf[:0] = msgs[i:]
+                break
+            budget.take()
             ev = self.handle(m)
             if ev is not None:
                 ok = self.gate.admit(now_s, ev)
@@ -395,6 +586,8 @@ class KeyboardInput:
         self.mapping = mapping
         self.name = name
         self.fd = sys.stdin.fileno() if fd is None else fd
+        self._decoder = codecs.getincrementaldecoder("utf-8")(errors="replace")
+        self._pending = ""  # keys the time bound left for the next poll
         self._saved: Any = None
         if os.isatty(self.fd):
             import termios
@@ -408,20 +601,34 @@ class KeyboardInput:
         return self.gate.stats
 
     def poll(self, now_s: float) -> list[Event]:
+        """The keys waiting: one read of at most the bound plus its discard (in bytes),
+        the first keys handled within the :class:`PollBound`; past the count the rest is
+        dropped, past the time it waits for the next poll."""
         out: list[Event] = []
-        while True:
-            r, _, _ = select.select([self.fd], [], [], 0)
-            if not r:
+        keys, self._pending = self._pending, ""
+        bound = self.gate.bound
+        room = bound.messages + bound.discard - len(keys)
+        r, _, _ = select.select([self.fd], [], [], 0)
+        if r and room > 0:
+            try:
+                data = os.read(self.fd, room)
+            except (BlockingIOError, InterruptedError):
+                data = b""
+            keys += self._decoder.decode(data)
+        budget = self.gate.budget()
+        for i, ch in enumerate(keys):
+            if not budget.left():
+                if budget.counted_out:
+                    budget.drop(len(keys) - i)
+                else:  # the time is up: the rest waits for the next poll
+                    self._pending = keys[i:]
                 break
-            data = os.read(self.fd, 64)
-            if not data:
-                break
-            for ch in data.decode("utf-8", errors="replace"):
-                ev = self.key(ch)
-                if ev is not None:
-                    ok = self.gate.admit(now_s, ev)
-                    if ok is not None:
-                        out.append(ok)
+            budget.take()
+            ev = self.key(ch)
+            if ev is not None:
+                ok = self.gate.admit(now_s, ev)
+                if ok is not None:
+                    out.append(ok)
         return out
 
     def key(self, ch: str) -> Event | None:
@@ -485,25 +692,37 @@ class GamepadInput:
         return self.gate.stats
 
     def poll(self, now_s: float) -> list[Event]:
+        """The records waiting: one read of at most the bound plus its discard, the first
+        records handled within the :class:`PollBound`; past the count the rest is dropped,
+        past the time it waits for the next poll (as a partial record does)."""
         out: list[Event] = []
-        while True:
-            r, _, _ = select.select([self.fd], [], [], 0)
-            if not r:
+        bound = self.gate.bound
+        room = (bound.messages + bound.discard) * _JS_EVENT.size - len(self._buf)
+        r, _, _ = select.select([self.fd], [], [], 0)
+        if r and room >= _JS_EVENT.size:
+            with contextlib.suppress(BlockingIOError, InterruptedError):
+                self._buf += os.read(self.fd, room)
+        whole = len(self._buf) // _JS_EVENT.size * _JS_EVENT.size
+        recs, self._buf = self._buf[:whole], self._buf[whole:]
+        budget = self.gate.budget()
+        n = whole // _JS_EVENT.size
+        for i in range(n):
+            value, kind, number = _JS_EVENT.unpack_from(recs, i * _JS_EVENT.size)[1:]
+            if kind & _JS_INIT:  # the initial-state burst: ignored, costs no budget
+                self.handle(value, kind, number)
+                continue
+            if not budget.left():
+                if budget.counted_out:
+                    budget.drop(n - i)
+                else:  # the time is up: the rest waits for the next poll
+                    self._buf = recs[i * _JS_EVENT.size:] + self._buf
                 break
-            try:
-                data = os.read(self.fd, 64 * _JS_EVENT.size)
-            except BlockingIOError:
-                break
-            if not data:
-                break
-            self._buf += data
-            while len(self._buf) >= _JS_EVENT.size:
-                rec, self._buf = self._buf[: _JS_EVENT.size], self._buf[_JS_EVENT.size:]
-                ev = self.handle(*_JS_EVENT.unpack(rec)[1:])
-                if ev is not None:
-                    ok = self.gate.admit(now_s, ev)
-                    if ok is not None:
-                        out.append(ok)
+            budget.take()
+            ev = self.handle(value, kind, number)
+            if ev is not None:
+                ok = self.gate.admit(now_s, ev)
+                if ok is not None:
+                    out.append(ok)
         return out
 
     def handle(self, value: int, kind: int, number: int) -> Event | None:
@@ -538,4 +757,4 @@ class GamepadInput:
 
 
 __all__ = ["GamepadInput", "Gate", "InputStats", "KeyboardInput", "MidiInput", "OscInput",
-           "find_gamepad", "gate_for", "is_loopback"]
+           "PollBound", "find_gamepad", "gate_for", "is_loopback", "osc_message_count"]

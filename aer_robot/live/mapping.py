@@ -2,7 +2,9 @@
 
 Sections: ``[session]``, ``[idle]``, ``[gaze]``, ``[rest]`` (planner options, thesis 10.2.6,
 7.3.3), ``[controls]`` (the range of every continuous control: values outside are dropped
-and counted, never clamped), ``[limits]`` (rate limits per input), ``[keyboard]`` (key ->
+and counted, never clamped), ``[limits]`` (rate limits and the per-cycle bound of each
+input: ``messages_per_s``, ``triggers_per_s``, ``messages_per_cycle``, ``poll_ms``,
+``discard_per_cycle``), ``[keyboard]`` (key ->
 command), ``[midi.notes]`` (note -> command), ``[midi.cc]`` (controller -> control; 0..127
 spans the control's range) and ``[osc]`` (address prefix). Command words:
 
@@ -73,6 +75,10 @@ class LiveMapping:
     ranges: dict[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_RANGES))
     messages_per_s: float = 200.0
     triggers_per_s: float = 20.0
+    #: the per-cycle bound of every input (aer_robot.live.inputs.PollBound)
+    messages_per_cycle: int = 32
+    poll_ms: float = 2.0
+    discard_per_cycle: int = 256
     keyboard: dict[str, Action] = field(default_factory=dict)
     midi_notes: dict[int, Action] = field(default_factory=dict)
     midi_cc: dict[int, str] = field(default_factory=dict)
@@ -194,8 +200,15 @@ def load_mapping(path: Path | None = None) -> LiveMapping:
         lookahead_steps=get(s, "lookahead_steps", int, 1, "session"), ranges=ranges,
         messages_per_s=get(lim, "messages_per_s", float, 200.0, "limits"),
         triggers_per_s=get(lim, "triggers_per_s", float, 20.0, "limits"),
+        messages_per_cycle=get(lim, "messages_per_cycle", int, 32, "limits"),
+        poll_ms=get(lim, "poll_ms", float, 2.0, "limits"),
+        discard_per_cycle=get(lim, "discard_per_cycle", int, 256, "limits"),
         osc_prefix=get(table("osc"), "prefix", str, "/aer", "osc").rstrip("/"),
         source=str(p))
+    for key, least in (("messages_per_cycle", 1), ("discard_per_cycle", 0)):
+        if getattr(m, key) < least:
+            raise InputError(where(key), f"limits.{key} = {getattr(m, key)}",
+                             f"an integer >= {least}")
     for key, cmd in table("keyboard").items():
         if not isinstance(cmd, str) or len(key) != 1:
             raise InputError(where(key), f"keyboard {key!r} = {cmd!r}",

@@ -11,17 +11,25 @@ honoured: a soft hold, then ``Output.stop``.
 
 The clock is injected: :class:`LockstepClock` (tests, benchmarks: time advances one control
 period per step, as fast as the machine runs) or :class:`WallClock` (real time).
+
+Every input's work per cycle is bounded (``aer_robot.live.inputs.PollBound``), so no input
+can delay a cycle; a block of more than one row (the loop fell behind) is counted
+(``late_rows``). :meth:`LiveSession.request_stop` (what :class:`StopSignals` calls on SIGINT,
+SIGTERM, SIGHUP and SIGQUIT) ends the session at the next cycle through ``Output.stop``
+(the soft stop), or, during ``Output.start``, asks the output to cut its soft start short.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from types import FrameType
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -147,8 +155,13 @@ class Input(Protocol):
 class SessionStats:
     steps: int = 0
     events: int = 0
+    #: events the planner refused (an unknown action or control reaching it, a bad value)
     rejected: int = 0
     errors: list[str] = field(default_factory=list)
+    #: blocks pushed (in lockstep: one per step) and the rows beyond one per block (the
+    #: loop fell behind and caught up: those rows reached the output late)
+    blocks: int = 0
+    late_rows: int = 0
     #: per handled event: (event, wall time received, wall time its first changed command
     #: was pushed, or NaN while unchanged)
     latencies: list[tuple[str, float, float]] = field(default_factory=list)
@@ -162,7 +175,9 @@ class LiveSession:
                  clock: Clock | None = None, inputs: Sequence[Input] = (),
                  lookahead_steps: int = 1, on_log: Callable[[str], None] | None = None,
                  measure_latency: bool = False,
-                 ranges: dict[str, tuple[float, float]] | None = None) -> None:
+                 ranges: dict[str, tuple[float, float]] | None = None,
+                 on_status: Callable[[str], None] | None = None,
+                 status_every_s: float = 1.0) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"control rate must be > 0 Hz, got {rate_hz}")
         self.planner = planner
@@ -181,12 +196,72 @@ class LiveSession:
         self.measure_latency = measure_latency
         self.ranges = dict(ranges or {})
         self._watch: list[tuple[str, float, int, FloatArray]] = []
+        #: why the session was asked to stop (a signal's name, ...), None while it runs
+        self.stop_reason: str | None = None
+        self.on_status = on_status
+        self.status_every_s = status_every_s
+        self._next_status_s = status_every_s
         sk = planner.skeleton
         self.n_dofs = len(sk.dofs)
 
     # ----- programmatic input --------------------------------------------------------
     def submit(self, event: Event) -> None:
         self.queue.append(event)
+
+    def request_stop(self, reason: str) -> None:
+        """End the session at the next cycle (:meth:`run` returns; :meth:`close` then runs
+        the output's soft stop). Safe from a signal handler: it only sets flags. While the
+        output is starting (a soft start of seconds on the bus) the output is asked to stop
+        too, if it can be (``request_stop`` on the output)."""
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        if not self.started:
+            ask = getattr(self.output, "request_stop", None)
+            if callable(ask):
+                ask(reason)
+
+    # ----- diagnostics ---------------------------------------------------------------
+    def input_stats(self) -> dict[str, Any]:
+        """Per input (by name): its counters (``InputStats.as_dict``)."""
+        out: dict[str, Any] = {}
+        for src in self.inputs:
+            st = getattr(src, "stats", None)
+            if st is not None and hasattr(st, "as_dict"):
+                out[src.name] = st.as_dict()
+        return out
+
+    def output_skipped(self) -> int:
+        """Rows the output skipped because they were late (the bus output's count; 0 for
+        outputs that never skip)."""
+        return int(getattr(self.output, "skipped", 0) or 0)
+
+    def status_line(self) -> str:
+        """One line: session time, steps, events and every input's counters."""
+        st = self.stats
+        parts = [f"t {(self.pushed + 1) * self.dt:7.2f} s", f"{st.steps} steps",
+                 f"{st.events} events"]
+        if st.rejected:
+            parts.append(f"{st.rejected} rejected")
+        if st.errors:
+            parts.append(f"{len(st.errors)} errors")
+        if st.late_rows:
+            parts.append(f"{st.late_rows} late rows")
+        skipped = self.output_skipped()
+        if skipped:
+            parts.append(f"{skipped} rows skipped")
+        for src in self.inputs:
+            stats = getattr(src, "stats", None)
+            if stats is not None and hasattr(stats, "brief"):
+                parts.append(f"{src.name}: {stats.brief()}")
+        return " | ".join(parts)
+
+    def summary(self) -> dict[str, Any]:
+        """What the session did, for the command's summary and ``--json``."""
+        st = self.stats
+        return {"steps": st.steps, "events": st.events, "rejected": st.rejected,
+                "errors": list(st.errors), "blocks": st.blocks, "late_rows": st.late_rows,
+                "output_skipped_rows": self.output_skipped(), "stop_reason": self.stop_reason,
+                "inputs": self.input_stats()}
 
     def _sample(self, first: int, last: int) -> CommandBlock:
         steps = np.arange(first, last + 1)
@@ -263,6 +338,8 @@ class LiveSession:
         self._check_latency(block)
         self.pushed = target
         self.stats.steps = self.pushed + 1
+        self.stats.blocks += 1
+        self.stats.late_rows += block.n - 1
         try:  # after the push: the planner's work ahead (solving ahead) never delays it
             self.planner.background()
         except Exception as exc:
@@ -270,6 +347,9 @@ class LiveSession:
         stop_at = self.planner.stop_at
         if stop_at is not None and until_s >= stop_at - 1e-9:
             self.close()
+        if self.on_status is not None and until_s >= self._next_status_s - 1e-9:
+            self._next_status_s = until_s + self.status_every_s
+            self.on_status(self.status_line())
         return not self.finished
 
     def _check_latency(self, block: CommandBlock) -> None:
@@ -295,10 +375,12 @@ class LiveSession:
 
     def run(self, duration_s: float | None = None) -> None:
         """Step until ``duration_s`` of session time (or stop)."""
-        while not self.finished:
+        while not self.finished and self.stop_reason is None:
             if duration_s is not None and (self.pushed + 1) * self.dt > duration_s + 1e-9:
                 break
             self.step()
+            if self.stop_reason is not None:
+                break
             self.clock.sleep_until((self.pushed + 1 - self.lookahead) * self.dt)
 
     def close(self) -> None:
@@ -394,6 +476,9 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
                         "./live-take)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="end the session after S seconds")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as JSON (steps, late and skipped rows, watchdog "
+                        "trips, every input's counters, the exit code)")
     p.add_argument("--no-shape-solver", action="store_true",
                    help="plan without the body shape solver (shape sets, postures and the "
                         "intensity control then do nothing; re-plan the take with aer plan "
@@ -460,27 +545,89 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
     return LiveSetup(planner, m.rate_hz or rate, m.lookahead_steps)
 
 
+#: every way to end the process that can be caught (SIGKILL and SIGSTOP cannot)
+STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT") if hasattr(signal, n))
+
+
+class StopSignals:
+    """While active (``with StopSignals() as stop:``), SIGINT, SIGTERM, SIGHUP and SIGQUIT
+    do not end the process: the first sets :attr:`reason` (the signal's name) and asks the
+    attached session to stop (:meth:`LiveSession.request_stop`), so it leaves through the
+    soft stop, torque off, and writes its log and take. A later signal changes nothing (the
+    soft stop in progress is not cut short). The previous handlers come back on exit.
+    Install it before anything is opened (the terminal's mode, sockets, the bus), so no
+    signal can end the process between the opening and the session's own clean-up."""
+
+    def __init__(self, signals: Sequence[signal.Signals] = STOP_SIGNALS) -> None:
+        self.signals = tuple(signals)
+        self.reason: str | None = None
+        self.received: list[str] = []
+        self._session: LiveSession | None = None
+        self._old: dict[signal.Signals, Any] = {}
+
+    def __enter__(self) -> StopSignals:
+        for sig in self.signals:
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        name = signal.Signals(signum).name
+        self.received.append(name)
+        if self.reason is None:
+            self.reason = name
+        if self._session is not None:
+            self._session.request_stop(name)
+
+    def attach(self, session: LiveSession) -> None:
+        """The session a signal stops (one that came before it stops it at once)."""
+        self._session = session
+        if self.reason is not None:
+            session.request_stop(self.reason)
+
+
 def run_live(source: str, output: Output, *, robot: str | None = None,
              sketches: Sequence[str] = (), edits: Sequence[str] = (),
              mapping: Path | None = None, inputs: Sequence[Input] = (),
              clock: Clock | None = None, rate_hz: float | None = None,
              duration_s: float | None = None, record: Path | None = None,
              on_log: Callable[[str], None] | None = None,
-             solver: ShapeSolver | None = None) -> LiveSession:
-    """Run a live session to its end (stop, ``duration_s`` or Ctrl-C) and write the take.
+             solver: ShapeSolver | None = None, stop: StopSignals | None = None,
+             on_status: Callable[[str], None] | None = None,
+             on_session: Callable[[LiveSession], None] | None = None) -> LiveSession:
+    """Run a live session to its end (stop, ``duration_s``, a signal or Ctrl-C) and write
+    the take.
 
     ``output`` is any :class:`Output` (``sim.live_output.SimOutput``, the streamer);
     ``inputs`` are opened sources (:func:`aer_robot.live.mapping.open_inputs` builds them
-    from the command line); ``solver`` the body shape solver (see :func:`build_planner`).
-    Returns the finished session (stats, take)."""
+    from the command line); ``solver`` the body shape solver (see :func:`build_planner`);
+    ``stop``: the active :class:`StopSignals` (a caught signal ends the session cleanly);
+    ``on_status``: gets a status line every second of session time; ``on_session``: called
+    with the session before it runs (so a caller can still report on it if the output
+    raises).
+    Returns the finished session (stats, take). An exception from the output (the bus
+    stream stopping) propagates after the session is closed and the take written."""
     setup = build_planner(source, robot=robot, sketches=sketches, edits=edits,
                           mapping=mapping, solver=solver)
     session = LiveSession(setup.planner, output, rate_hz=rate_hz or setup.rate_hz,
                           clock=clock or WallClock(), inputs=inputs,
-                          lookahead_steps=setup.lookahead_steps, on_log=on_log)
+                          lookahead_steps=setup.lookahead_steps, on_log=on_log,
+                          on_status=on_status)
+    if on_session is not None:
+        on_session(session)
+    if stop is not None:
+        stop.attach(session)
     try:
         session.run(duration_s)
+        if session.stop_reason is not None:
+            session.log(f"{session.stop_reason}: soft stop, torque off, writing the take")
     except KeyboardInterrupt:
+        session.stop_reason = session.stop_reason or "SIGINT"
         session.log("interrupted: holding and stopping")
     finally:
         session.close()
@@ -491,7 +638,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
 
 
 __all__ = [
-    "DESCRIPTION", "Clock", "CommandBlock", "Input", "LiveSession", "LockstepClock",
-    "Measured", "Output", "RecordingOutput", "SessionStats", "WallClock",
-    "add_live_arguments", "build_planner", "run_live",
+    "DESCRIPTION", "STOP_SIGNALS", "Clock", "CommandBlock", "Input", "LiveSession",
+    "LockstepClock", "Measured", "Output", "RecordingOutput", "SessionStats", "StopSignals",
+    "WallClock", "add_live_arguments", "build_planner", "run_live",
 ]
