@@ -28,7 +28,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 _EXPORTS = {
     "rehearse": "sim.simulate",
-    "Rehearsal": "sim.simulate",
+    "Rehearsal": "sim.rehearsal",
     "validate": "sim.validate",
     "ValidationReport": "sim.validate",
     "write_report_dir": "sim.render",

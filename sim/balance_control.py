@@ -25,8 +25,8 @@ from numpy.typing import NDArray
 from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep, ControlParam
 from sim.models import RobotModel
+from sim.rehearsal import SimState
 from sim.shape.balance import KinematicBalanceController
-from sim.simulate import SimState
 
 FloatArray = NDArray[np.float64]
 SIGNALS = ("balance_x_m", "balance_y_m", "dominant_foot")

@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from aer_robot.actuator import isoangle_gains
 from sim.actuators import external_torque_rne, gravity_lever
 from sim.errors import SimError, bad_argument
-from sim.simulate import SimModel, build_sim_model
+from sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
 

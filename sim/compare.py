@@ -19,8 +19,9 @@ import numpy as np
 
 from aer_robot.brep import BRep
 from sim.errors import SimError
+from sim.rehearsal import Rehearsal
 from sim.render import render_frames
-from sim.simulate import Rehearsal, rehearse
+from sim.simulate import rehearse
 
 
 @dataclass(frozen=True)

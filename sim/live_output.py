@@ -3,7 +3,7 @@
 Implements ``aer_robot.live.session.Output`` (issue 8) with the control scheme of
 :mod:`sim.simulate`'s dynamic rehearsal (thesis 6.2-6.3, 7.5, 7.7): every joint is driven
 by the antagonistic actuator (eq 6.8, as the three gains-as-controls actuators of
-:func:`sim.simulate.build_sim_model`), the gains solved each control step from the
+:func:`sim.sim_model.build_sim_model`), the gains solved each control step from the
 commanded angle and tension on the isoangle line (eqs 6.10-6.11) with the external torque
 estimated by inverse dynamics -- gravity at the commanded upper-body configuration (the
 planned-gravity estimate of 6.2.7, re-solved every step: there is no whole transition to
@@ -39,7 +39,8 @@ from aer_robot.errors import InputError, SourceLocation
 from aer_robot.live.session import CommandBlock, Measured
 from sim.actuators import external_torque_inverse, external_torque_rne
 from sim.errors import SimError
-from sim.simulate import SimModel, _chain_dofs, build_sim_model, plant_feet, stance_tension_floor
+from sim.feet import chain_dofs, plant_feet, stance_tension_floor
+from sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
 
@@ -143,7 +144,7 @@ class SimOutput:
         self.n = self.sim.n_dofs
         self.qadr = np.asarray(rm.qpos_adr)
         self.vadr = np.asarray(rm.dof_adr)
-        self.legs = _chain_dofs(self.sim) if (self.sim.floating_base and self.sim.has_feet) \
+        self.legs = chain_dofs(self.sim) if (self.sim.floating_base and self.sim.has_feet) \
             else np.zeros(0, dtype=np.intp)
         self.floor = np.zeros(self.n)
         self.k = 0

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.errors import SimError
-from sim.simulate import Rehearsal
+from sim.rehearsal import Rehearsal
 from sim.validate import ValidationReport, support_margin
 
 Image = NDArray[np.uint8]

@@ -19,7 +19,8 @@ import pytest
 from aer_robot.brep import BRep, TransitionElement
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from sim.simulate import Rehearsal, rehearse
+from sim.rehearsal import Rehearsal
+from sim.simulate import rehearse
 from sim.validate import validate
 
 ROBOT = "aer_humanoid"

@@ -12,7 +12,8 @@ import pytest
 
 from aer_robot.brep import BRep
 from aer_robot.cli import plan_scene
-from sim.simulate import Rehearsal, rehearse
+from sim.rehearsal import Rehearsal
+from sim.simulate import rehearse
 from sim.validate import validate
 
 CUP = np.array([0.23, -0.13, 0.47])

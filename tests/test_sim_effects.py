@@ -14,7 +14,8 @@ from aer_robot.brep import BRep, TransitionElement
 from aer_robot.labels import Label
 from aer_robot.skeleton import load_skeleton
 from sim.models import RobotModel
-from sim.simulate import Rehearsal, rehearse
+from sim.rehearsal import Rehearsal
+from sim.simulate import rehearse
 from sim.testbench import Move, limb_plan, limb_robot
 
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from sim.simulate import convex_hull_2d
+from sim.contacts import convex_hull_2d
 from sim.validate import support_margin
 
 points = arrays(np.float64, st.tuples(st.integers(3, 20), st.just(2)),

@@ -19,8 +19,9 @@ from aer_robot.skeleton import load_skeleton
 from sim.calibrate import LEVELS, calibration_chart, plot_calibration, write_tension_scale
 from sim.errors import SimError
 from sim.models import load_robot_model
+from sim.rehearsal import FunctionController, Rehearsal, SimState
 from sim.render import write_report_dir
-from sim.simulate import FunctionController, Rehearsal, SimState, rehearse
+from sim.simulate import rehearse
 from sim.testbench import Move, limb_plan, limb_robot
 from sim.validate import ValidationReport, validate
 from sim.validation_store import (
@@ -59,7 +60,7 @@ def test_kinematic_rehearsal_tracks_the_plan_exactly(greeting: BRep) -> None:
     # the free base is placed so that the planted feet do not move
     assert np.ptp(r.foot_pos_m, axis=0).max() < 1e-9
     assert r.foot_pos_m[:, :, 2] == pytest.approx(0.0, abs=1e-9)
-    assert r.realtime_factor > 100.0
+    # (its speed is a benchmark figure, benchmarks/bench_rehearsal.py, not a test)
     report = validate(r)
     assert report.validated, report.summary()
     assert report.check("tracking").figures["max_error_rad"] == 0.0

@@ -43,7 +43,7 @@ from sim.shape.lower_body import LowerBodyGoal, LowerBodySolution, heading, solv
 BALANCE_TOL_M = 1e-4
 #: largest ankle offset the search or the controller will use, rad
 MAX_OFFSET_RAD = 0.5
-#: a free foot this much higher than the root foot is lifted, not rooted (sim.simulate's
+#: a free foot this much higher than the root foot is lifted, not rooted (sim.feet's
 #: convention for stance feet), m
 LIFT_HEIGHT_M = 5e-3
 

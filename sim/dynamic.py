@@ -1,0 +1,440 @@
+"""The dynamic rehearsal: antagonistic actuators on MuJoCo physics (thesis 6.2.7-6.2.8, 7.5, 7.7).
+
+Commands for the whole plan are precomputed (:mod:`sim.control`, gravity on a grid by
+``mj_rne``); the robot settles, then the loop copies one control row per step and records
+the state, doing Python work only at events: sampled external torques (6.2.7), sticky-ground
+weld toggles, shoves, frames and reactive controllers (7.5). docs/rehearsal.md has details.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.actuator import isoangle_gains
+from aer_robot.brep import BRep
+from sim.actuators import (
+    Compensation,
+    GainSpace,
+    LowGainWarning,
+    external_torque_inverse,
+    external_torque_rne,
+    gravity_lever_from,
+)
+from sim.contacts import ContactLog, HullCache, RawContacts, contact_log, raw_contacts
+from sim.control import (
+    Commands,
+    PlanSchedule,
+    generate_commands,
+    plan_schedule,
+    resolve_compensation,
+)
+from sim.errors import SimError, bad_argument
+from sim.feet import chain_dofs, mat2quat, plant_feet, scan_low_gains, stance_tension_floor
+from sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
+from sim.sim_model import SimModel
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+
+@dataclass(frozen=True)
+class _Shove:
+    body: int
+    site: int
+    force_n: FloatArray
+    start_step: int
+    stop_step: int
+
+
+class DynamicRehearsal:
+    """One dynamic rehearsal: precompute, settle, step, assemble."""
+
+    def __init__(self, brep: BRep, sim: SimModel, duration: float, *, ground: str,
+                 space: GainSpace, timestep_s: float, control_rate_hz: float,
+                 frame_rate_hz: float, compensation: Mapping[str, Compensation | str] | None,
+                 sampling_rate_hz: float, compensation_rate_hz: float, lower_body: str,
+                 stance_tension: float | None, controllers: tuple[ReactiveController, ...],
+                 settle_s: float, analyse: bool, progress: bool, wall0: float) -> None:
+        self.brep, self.sim, self.ground, self.space = brep, sim, ground, space
+        self.m = sim.model
+        self.m.opt.timestep = timestep_s
+        sub = 1.0 / (control_rate_hz * timestep_s)
+        if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
+            raise bad_argument("control_rate_hz", control_rate_hz,
+                               f"a rate whose period is a whole number of {timestep_s} s steps")
+        self.n_sub = round(sub)
+        self.rate = control_rate_hz
+        self.n = n_samples(duration, control_rate_hz)
+        self.t = np.arange(self.n) / control_rate_hz
+        self.frame_every = max(1, round(control_rate_hz / frame_rate_hz))
+        self.sample_every = max(1, round(control_rate_hz / sampling_rate_hz))
+        self.grid_every = max(1, round(control_rate_hz / compensation_rate_hz))
+        self.compensation = compensation
+        self.lower_body = lower_body
+        self.stance_tension = stance_tension
+        self.controllers = controllers
+        self.settle_steps = round(settle_s * control_rate_hz)
+        self.analyse = analyse
+        self.progress = progress
+        self.wall0 = wall0
+        self.warnings: list[str] = []
+
+    # ----- precompute ------------------------------------------------------------------
+    def _plan(self) -> tuple[PlanSchedule, Commands, FloatArray, NDArray[np.bool_],
+                             list[LowGainWarning]]:
+        sim, m, rm = self.sim, self.m, self.sim.robot
+        sk = self.brep.skeleton
+        sched = plan_schedule(self.brep, self.t)
+        methods = resolve_compensation(sk, self.compensation,
+                                       floating_base=sim.floating_base and sim.has_feet)
+        self.methods = methods
+        grid_idx = np.unique(np.append(np.arange(0, self.n, self.grid_every), self.n - 1))
+        placed = plant_feet(sim, sched.value_rad[grid_idx])
+        qpos_grid, stance_grid = placed.qpos, placed.stance
+        scratch = mujoco.MjData(m)
+        n_g, n_d = grid_idx.size, sim.n_dofs
+        tau_grid = np.empty((n_g, n_d))
+        axes = np.empty((n_g, n_d, 3))
+        r = np.empty((n_g, n_d, 3))
+        body = np.asarray(m.jnt_bodyid[rm.joint_ids])
+        dof_adr = np.asarray(rm.dof_adr)
+        for g in range(n_g):
+            # the predictive estimate (6.2.7); it leaves scratch's kinematics at this pose
+            tau_grid[g] = external_torque_rne(m, scratch, qpos_grid[g])[dof_adr]
+            axes[g] = scratch.xaxis[rm.joint_ids]
+            r[g] = scratch.subtree_com[body] - scratch.xanchor[rm.joint_ids]
+        grid_t = self.t[grid_idx]
+
+        def torque_at(times: FloatArray) -> FloatArray:
+            return _interp_rows(grid_t, tau_grid, np.asarray(times))
+
+        tau_steps = torque_at(self.t)
+        floor_t: FloatArray | None = None
+        self.stance_floor = 0.0
+        if self.lower_body == "hold" and sim.floating_base and sim.has_feet:
+            level = (stance_tension_floor(sim, qpos_grid[0]) if self.stance_tension is None
+                     else float(self.stance_tension))
+            self.stance_floor = level
+            floor_t = np.zeros(n_d)
+            floor_t[chain_dofs(sim)] = level
+        cmd = generate_commands(sched, sk, methods, tau_steps, torque_at, space=self.space,
+                                control_params=self.brep.control_params,
+                                tension_floor=floor_t)
+        low: list[LowGainWarning] = []
+        if self.analyse:
+            force = m.body_subtreemass[body][:, None] * np.asarray(m.opt.gravity)[None, :]
+            lever = gravity_lever_from(axes, r, np.broadcast_to(force, r.shape))
+            low = scan_low_gains(sim, grid_t, sched.value_rad[grid_idx], cmd.k_low[grid_idx],
+                        cmd.k_high[grid_idx], tau_grid, lever, self.brep)
+            if sim.floating_base and sim.has_feet:
+                level = stance_tension_floor(sim, qpos_grid[0])
+                low += self._stance_check(grid_t, cmd, grid_idx, axes, level)
+        # weld schedule (per foot, per step) from the planted stance
+        stance_steps = stance_grid[np.searchsorted(grid_idx, np.arange(self.n), side="right") - 1]
+        return sched, cmd, qpos_grid[0], stance_steps, low
+
+    def _stance_check(self, grid_t: FloatArray, cmd: Commands, grid_idx: IntArray,
+                      axes: FloatArray, level: float) -> list[LowGainWarning]:
+        """Stance-leg joints about horizontal axes below half the body's gravity stiffness
+        ``level`` = M g h_com: the stance folds (6.2.6 for the whole body)."""
+        sim = self.sim
+        chain = chain_dofs(sim)
+        out = []
+        tension = cmd.stiffness[grid_idx]
+        for j in chain:
+            horizontal = np.abs(axes[:, j, 2]) < 0.5
+            low = horizontal & (tension[:, j] < 0.5 * level)
+            if low.any():
+                i = int(np.flatnonzero(low)[0])
+                out.append(LowGainWarning(
+                    dof=sim.robot.joint_names[j], time_s=float(grid_t[i]), kind="unstable",
+                    tension_nm_per_rad=float(tension[i, j]),
+                    gravity_stiffness_nm_per_rad=0.5 * level, n_equilibria=0))
+        return out
+
+    def _shoves(self) -> list[_Shove]:
+        m = self.m
+        out = []
+        for k, s in enumerate(self.brep.meta.get("shoves", []) or []):
+            name = str(s["body"])
+            body = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name))
+            site = -1
+            if body < 0:
+                site = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, name))
+                if site < 0:
+                    bodies = [m.body(i).name for i in range(1, m.nbody)]
+                    sites = [m.site(i).name for i in range(m.nsite)]
+                    raise SimError(f"shove {k}: {name!r} is neither a body nor a site of "
+                                   f"{self.sim.robot.name}; bodies {bodies}, sites {sites}")
+                body = int(m.site_bodyid[site])
+            force = np.asarray(s["force_n"], dtype=np.float64).reshape(3)
+            a = math.floor(float(s["start_s"]) * self.rate + 0.5)
+            z = math.floor((float(s["start_s"]) + float(s["duration_s"])) * self.rate + 0.5)
+            out.append(_Shove(body, site, force, a, max(z, a + 1)))
+        return out
+
+    # ----- run -------------------------------------------------------------------------
+    def run(self) -> Rehearsal:
+        sim, m, rm = self.sim, self.m, self.sim.robot
+        sched, cmd, qpos0, stance_steps, low = self._plan()
+        self.warnings += [w.message() for w in low]
+        n, n_d = self.n, sim.n_dofs
+        bias = cmd.bias_nm
+        stiff = cmd.stiffness
+        ctrl = np.empty((n, 3 * n_d))
+        ctrl[:, :n_d] = bias
+        ctrl[:, n_d:2 * n_d] = -stiff
+        ctrl[:, 2 * n_d:] = -cmd.k_damping
+        sampled = np.array([c == Compensation.SAMPLING for c in self.methods])
+        s_idx = np.flatnonzero(sampled)
+        s_dof = np.asarray(rm.dof_adr)[s_idx]
+        cols: slice | IntArray = s_idx
+        cols_k: slice | IntArray = n_d + s_idx
+        if s_idx.size and np.array_equal(s_idx, np.arange(s_idx[0], s_idx[-1] + 1)):
+            cols = slice(int(s_idx[0]), int(s_idx[-1]) + 1)
+            cols_k = slice(n_d + int(s_idx[0]), n_d + int(s_idx[-1]) + 1)
+        tension_cmd = stiff[:, cols].copy()
+        value_s = np.ascontiguousarray(sched.value_rad[:, cols])
+        thl_s = np.ascontiguousarray(cmd.theta_low_rad[:, cols])
+        thh_s = np.ascontiguousarray(cmd.theta_high_rad[:, cols])
+        lo_s = rm.skeleton.theta_low_rad[s_idx]
+        hi_s = rm.skeleton.theta_high_rad[s_idx]
+        overrides = bool(cmd.overridden[:, cols].any())
+        d = mujoco.MjData(m)
+        scratch = mujoco.MjData(m)
+        d.qpos[:] = qpos0
+        mujoco.mj_forward(m, d)
+        every = self.sample_every
+
+        def resample(k: int, row_ctrl: FloatArray | None = None) -> None:
+            """The sampling method (6.2.7): external torque from the simulated state, gains
+            re-solved for the planned angle until the next sample."""
+            if not s_idx.size:
+                return
+            tau = external_torque_inverse(m, d, scratch, ignore_equality=sim.sticky_eq)[s_dof]
+            a, z = k, min(k + every, n)
+            kl, kh = isoangle_gains(value_s[a:z], tension_cmd[a:z], lo_s, hi_s, tau)
+            if overrides:
+                keep = cmd.overridden[a:z, cols]
+                kl = np.where(keep, cmd.k_low[a:z, cols], kl)
+                kh = np.where(keep, cmd.k_high[a:z, cols], kh)
+            cmd.k_low[a:z, cols] = kl
+            cmd.k_high[a:z, cols] = kh
+            u0 = kl * thl_s[a:z] + kh * thh_s[a:z]
+            ctrl[a:z, cols] = u0
+            ctrl[a:z, cols_k] = -(kl + kh)
+            if row_ctrl is not None:
+                row_ctrl[cols] = u0[0]
+                row_ctrl[cols_k] = -(kl[0] + kh[0])
+
+        # settle at the initial pose (floor only), then weld the stance feet where they are
+        row0 = ctrl[0].copy()
+        for k in range(self.settle_steps):
+            if k % self.sample_every == 0:
+                resample(0, row0)
+            d.ctrl[:] = row0
+            mujoco.mj_step(m, d, self.n_sub)
+        self._check_warnings(d, -self.settle_steps / self.rate)
+        d.time = 0.0
+        welds_on = np.zeros(sim.foot_sites.size, dtype=bool)
+        weld_events: dict[int, NDArray[np.bool_]] = {}
+        if self.ground == "sticky" and sim.has_feet:
+            weld_events[0] = stance_steps[0]
+            changes = np.flatnonzero(np.any(stance_steps[1:] != stance_steps[:-1], axis=1)) + 1
+            for step in changes:
+                weld_events[int(step)] = stance_steps[step]
+        shoves = self._shoves()
+        shove_start: dict[int, list[_Shove]] = {}
+        shove_stop: dict[int, list[_Shove]] = {}
+        for s in shoves:
+            shove_start.setdefault(s.start_step, []).append(s)
+            shove_stop.setdefault(min(s.stop_step, n), []).append(s)
+        active: list[_Shove] = []
+
+        event = [False] * n
+        for k in range(0, n, self.sample_every):
+            event[k] = True
+        for k in (*weld_events, *shove_start, *shove_stop):
+            if 0 <= k < n:
+                event[k] = True
+        if self.controllers:
+            event = [True] * n
+        frame = [False] * n
+        frame_steps = list(range(0, n, self.frame_every))
+        for k in frame_steps:
+            frame[k] = True
+        n_f = len(frame_steps)
+        self.frame_steps = np.array(frame_steps, dtype=np.intp)
+        qpos_rec = np.empty((n, m.nq))
+        qvel_rec = np.empty((n, m.nv))
+        com = np.empty((n_f, 3))
+        foot_pos = np.empty((n_f, sim.foot_sites.size, 3))
+        base_pos = np.empty((n_f, 3))
+        base_up = np.empty((n_f, 3))
+        root = max(sim.root_body, 0)
+        logs: list[RawContacts] = []
+        bar = _progress_bar(n, self.progress)
+        qadr, vadr = np.asarray(rm.qpos_adr), np.asarray(rm.dof_adr)
+        f = 0
+        # the hot loop: views bound once (MjData arrays are views of its C buffers)
+        step, qpos_v, qvel_v, ctrl_v = mujoco.mj_step, d.qpos, d.qvel, d.ctrl
+        subtree_com, site_xpos, xpos, xmat = d.subtree_com, d.site_xpos, d.xpos, d.xmat
+        feet, n_sub, sample_every = sim.foot_sites, self.n_sub, self.sample_every
+        for k in range(n):
+            if event[k]:
+                if k in weld_events:
+                    welds_on = self._set_welds(d, weld_events[k], welds_on)
+                if k % sample_every == 0:
+                    resample(k)
+                for s in shove_stop.get(k, ()):
+                    active.remove(s)
+                    d.xfrc_applied[s.body] = 0.0
+                active.extend(shove_start.get(k, ()))
+                if self.controllers:
+                    self._react(k, d, cmd, ctrl, qadr, vadr)
+            qpos_rec[k] = qpos_v
+            qvel_rec[k] = qvel_v
+            ctrl_v[:] = ctrl[k]
+            for s in active:
+                self._push(d, s)
+            step(m, d, n_sub)
+            if frame[k]:
+                com[f] = subtree_com[0]
+                foot_pos[f] = site_xpos[feet]
+                base_pos[f] = xpos[root]
+                base_up[f] = xmat[root, [2, 5, 8]]
+                raw = raw_contacts(m, d, f, forces=True)
+                if raw is not None:
+                    logs.append(raw)
+                f += 1
+                if bar is not None:
+                    bar.update(k + 1 - bar.n)
+                if f % 25 == 0:
+                    self._check_warnings(d, float(self.t[k]))
+        self._check_warnings(d, float(self.t[-1]))
+        if bar is not None:
+            bar.update(n - bar.n)
+            bar.close()
+        return self._assemble(sched, cmd, qpos_rec, qvel_rec, com, foot_pos, base_pos,
+                              base_up, contact_log(m, sim.geom_is_floor, logs), low)
+
+    def _set_welds(self, d: Any, want: NDArray[np.bool_], on: NDArray[np.bool_]
+                   ) -> NDArray[np.bool_]:
+        sim, m = self.sim, self.m
+        for i in range(sim.foot_sites.size):
+            if want[i] and not on[i]:
+                site = sim.foot_sites[i]
+                mocap = int(m.body_mocapid[m.site_bodyid[sim.sticky_sites[i]]])
+                d.mocap_pos[mocap] = d.site_xpos[site]
+                d.mocap_quat[mocap] = mat2quat(np.array(d.site_xmat[site]))
+            d.eq_active[sim.sticky_eq[i]] = bool(want[i])
+        return want.copy()
+
+    @staticmethod
+    def _push(d: Any, s: _Shove) -> None:
+        d.xfrc_applied[s.body, :3] = s.force_n
+        if s.site >= 0:
+            lever = np.asarray(d.site_xpos[s.site]) - np.asarray(d.xipos[s.body])
+            d.xfrc_applied[s.body, 3:] = np.cross(lever, s.force_n)
+
+    def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray, qadr: IntArray,
+               vadr: IntArray) -> None:
+        n_d = self.sim.n_dofs
+        state = SimState(t_s=float(self.t[k]), step=k, q_rad=np.array(d.qpos[qadr]),
+                         qdot_rad_s=np.array(d.qvel[vadr]), qpos=np.array(d.qpos),
+                         qvel=np.array(d.qvel), data=d, planned_ctrl=np.array(ctrl[k]))
+        index = self.brep.skeleton.dof_index_map
+        for c in self.controllers:
+            overrides = c.before_step(state.t_s, state)
+            for name, cp in (overrides or {}).items():
+                if name not in index:
+                    raise SimError(self.brep.skeleton.unknown_track_message(name))
+                j = index[name]
+                cmd.set_override(k, j, cp)
+                ctrl[k, j] = cp.k_low * cp.theta_low + cp.k_high * cp.theta_high
+                ctrl[k, n_d + j] = -(cp.k_low + cp.k_high)
+                ctrl[k, 2 * n_d + j] = -cp.k_damping
+
+    @staticmethod
+    def _check_warnings(d: Any, t_s: float) -> None:
+        for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                  mujoco.mjtWarning.mjWARN_BADQPOS):
+            if d.warning[int(w)].number > 0:
+                raise SimError(f"physics diverged at t = {t_s:.3f} s ({w.name}); lower the "
+                               "timestep or raise joint armature/damping")
+
+    def _assemble(self, sched: PlanSchedule, cmd: Commands, qpos_rec: FloatArray,
+                  qvel_rec: FloatArray, com: FloatArray, foot_pos: FloatArray,
+                  base_pos: FloatArray, base_up: FloatArray, contacts: ContactLog,
+                  low: list[LowGainWarning]) -> Rehearsal:
+        sim, rm = self.sim, self.sim.robot
+        q = np.ascontiguousarray(qpos_rec[:, rm.qpos_adr])
+        qd = np.ascontiguousarray(qvel_rec[:, rm.dof_adr])
+        torque = cmd.bias_nm - cmd.stiffness * q - cmd.k_damping * qd
+        applied = np.clip(torque, -sim.stall_torque_nm, sim.stall_torque_nm)
+        frames = self.frame_steps
+        n_f = frames.size
+        polys: list[FloatArray] = [np.zeros((0, 2))] * n_f
+        in_contact = np.zeros((n_f, sim.foot_sites.size), dtype=bool)
+        sup = np.flatnonzero(contacts.support)
+        if sup.size:
+            hulls = HullCache()
+            frames_sup = contacts.frame[sup]
+            edges = np.flatnonzero(np.diff(frames_sup)) + 1
+            for rows in np.split(sup, edges):
+                f = int(contacts.frame[rows[0]])
+                polys[f] = hulls(contacts.pos_m[rows, :2])
+            for i, b in enumerate(sim.foot_bodies):
+                hit = sup[(contacts.body[sup] == b).any(axis=1)]
+                in_contact[contacts.frame[hit], i] = True
+        wall = time.perf_counter() - self.wall0
+        return Rehearsal(
+            robot=rm.name, mode="dynamic", ground=self.ground, actuator=str(self.space),
+            servo_mode=sim.servo_mode, dof_names=rm.joint_names,
+            timestep_s=float(self.m.opt.timestep), control_rate_hz=self.rate,
+            frame_rate_hz=self.rate / self.frame_every, t_s=self.t,
+            q_plan_rad=sched.value_rad, q_rad=q, qdot_rad_s=qd, torque_nm=torque,
+            torque_applied_nm=applied, k_low=cmd.k_low, k_high=cmd.k_high,
+            k_damping=cmd.k_damping, compensation=self.methods, frame_index=frames,
+            frame_t_s=self.t[frames], frame_qpos=qpos_rec[frames], com_m=com,
+            support_polygons=tuple(polys), contacts=contacts, foot_pos_m=foot_pos,
+            foot_in_contact=in_contact, base_pos_m=base_pos, base_up=base_up,
+            low_gain=tuple(low), warnings=tuple(self.warnings), sim=sim,
+            plan_hash=self.brep.plan_hash(), wall_time_s=wall,
+            meta={"stance_hold": self.stance_floor > 0,
+                  "stance_tension_nm_per_rad": self.stance_floor,
+                  "settle_s": self.settle_steps / self.rate,
+                  "sampling_rate_hz": self.rate / self.sample_every,
+                  "compensation_rate_hz": self.rate / self.grid_every,
+                  "shoves": list(self.brep.meta.get("shoves", []) or [])},
+        )
+
+
+def _interp_rows(xp: FloatArray, fp: FloatArray, x: FloatArray) -> FloatArray:
+    """Row-wise linear interpolation of fp (len(xp), k) at x (m,), clamped at the ends."""
+    if xp.size == 1:
+        return np.repeat(fp, x.size, axis=0)
+    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
+    w = np.clip((x - xp[i]) / (xp[i + 1] - xp[i]), 0.0, 1.0)[:, None]
+    return np.asarray(fp[i] * (1.0 - w) + fp[i + 1] * w)
+
+
+def _progress_bar(total: int, enabled: bool) -> Any:
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", desc="rehearsal")
+
+
+__all__ = [
+    "DynamicRehearsal",
+]
