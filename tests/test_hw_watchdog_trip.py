@@ -1,0 +1,154 @@
+"""A tripped bus watchdog is found and met (issue 17 point 1), and ``comm_lost`` names only
+the servos that failed (point 11).
+
+The trips are made deterministic, not by sleeping: :class:`PausingClock` is the lockstep
+clock with one pause in it. At the chosen cycle the host's wall clock (what the Performer
+measures its silence on) jumps by the pause, and the emulator's watchdogs are checked at
+"now + the pause" (:meth:`hardware.emulator.Emulator.check_watchdogs`, the code its serve
+loop runs), which is what a host that really stalled that long looks like to the servos.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from aer_robot.clocks import LockstepClock
+from hardware.client import Bus, StreamBus
+from hardware.control_table import Reg
+from hardware.emulator import Emulator, emulated_bus
+from hardware.perform import PerformOptions, Performer, PerformResult, prepare
+from hardware.robot import load_robot_hardware
+from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
+from hardware.testing import plan_without_solver, write_rig
+
+OPTS = dict(soft_start_s=0.5, soft_stop_s=0.3)
+
+
+class PausingClock(LockstepClock):
+    """Lockstep time with one host pause of ``pause_s`` before the deadline ``at_s``; with
+    ``trip`` the emulator's watchdogs see that pause too (else only the host does)."""
+
+    def __init__(self, emulator: Emulator, at_s: float, pause_s: float, *,
+                 host_gap: bool = True, trip: bool = True) -> None:
+        super().__init__()
+        self.emulator = emulator
+        self.at_s = at_s
+        self.pause_s = pause_s
+        self.host_gap = host_gap
+        self.trip = trip
+        self.offset_s = 0.0
+        self.paused = False
+
+    def wall(self) -> float:
+        return time.monotonic() + self.offset_s
+
+    def sleep_until(self, t_s: float) -> None:
+        if not self.paused and t_s >= self.at_s:
+            self.paused = True
+            if self.host_gap:
+                self.offset_s += self.pause_s
+                self.t += self.pause_s
+            if self.trip:
+                self.emulator.check_watchdogs(time.monotonic() + self.pause_s)
+        super().sleep_until(t_s)
+
+
+def run_rig(tmp_path: Path, *, at_s: float = 1.2, pause_s: float = 0.15,
+            host_gap: bool = True, trip: bool = True, **opts: float
+            ) -> tuple[PerformResult, list[str], Path, list[bool], list[int]]:
+    robot, scene = write_rig(tmp_path, hold_s=1.0)
+    hw = load_robot_hardware(robot)
+    prepared = prepare(plan_without_solver(scene, robot), hw)
+    log = tmp_path / "trip.tel"
+    lines: list[str] = []
+    with emulated_bus(robot) as h:
+        emu = h.emulator
+        assert emu is not None
+        clock = PausingClock(emu, at_s, pause_s, host_gap=host_gap, trip=trip)
+        with Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+            stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                               direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
+            with TelemetryWriter(log, robot=hw.robot, joints=hw.skeleton.dof_names,
+                                 ids=hw.ids, rate_hz=prepared.rate_hz) as writer:
+                performer = Performer(prepared, stream, options=PerformOptions(
+                    **{**OPTS, **opts}), clock=clock, writer=writer, out=lines.append,
+                    wall_clock=clock.wall)
+                res = performer.run()
+        torque = [bool(x) for x in emu.bank.torque_on]
+        watchdog = [s.get(Reg.BUS_WATCHDOG) for s in emu.servos]
+    return res, lines, log, torque, watchdog
+
+
+def test_a_host_pause_trips_the_watchdog_and_the_performer_stops(tmp_path: Path) -> None:
+    res, lines, log, torque, watchdog = run_rig(tmp_path)
+    assert res.stopped is not None and res.stopped.startswith("watchdog_tripped"), res.stopped
+    trip = [f for f in res.findings if f.kind == "watchdog_tripped"]
+    assert trip and trip[0].servo_ids == (1, 2, 3)
+    assert "the host sent nothing for" in trip[0].message  # its own silence, reported
+    assert any("watchdog: cleared" in s for s in lines)
+    assert not any(torque) and watchdog == [0, 0, 0]  # torque off, watchdog disarmed
+    t = read_log(log)
+    phases = t.records["phase"]
+    # stopped within a cycle of the pause (the plan is 1.0 s of soft start... 4.5 s long)
+    t_plan = t.records["t_s"][phases == PHASE_PLAN]
+    assert t_plan.max() < 1.2 + 0.15 + 0.03
+    assert phases[-1] == PHASE_SOFT_STOP
+    kinds = [e["kind"] for e in t.events]
+    assert "watchdog_tripped" in kinds and "watchdog_cleared" in kinds
+    # the soft stop starts from where the servos stood, not from the last command: no jump
+    soft = phases == PHASE_SOFT_STOP
+    cmd, meas = t.records["cmd_rad"][soft], t.records["meas_rad"][soft]
+    assert np.max(np.abs(cmd[0] - meas[0])) < 0.05
+    assert np.max(np.abs(np.diff(meas, axis=0))) < 0.02
+
+
+def test_a_trip_the_host_did_not_notice_is_found_by_the_periodic_check(tmp_path: Path
+                                                                       ) -> None:
+    # the servos trip (say a bus stall the host's clock did not see): the register check
+    res, _lines, log, torque, _wd = run_rig(tmp_path, host_gap=False, trip=True,
+                                            trip_gap_rad=10.0)
+    assert res.stopped is not None and res.stopped.startswith("watchdog_tripped")
+    assert not any(torque)
+    t = read_log(log)
+    t_plan = t.records["t_s"][t.records["phase"] == PHASE_PLAN]
+    assert t_plan.max() < 1.2 + 0.25 + 0.03  # within one watchdog_check_s
+
+
+def test_the_tracking_gap_asks_for_a_check_at_once(tmp_path: Path) -> None:
+    # periodic check off (100 s), no host gap: only the commanded-vs-measured gap of the
+    # frozen servos can find the trip, while the plan moves them away (the swing)
+    res, _lines, _log, torque, _wd = run_rig(tmp_path, at_s=0.55, host_gap=False,
+                                             trip=True, watchdog_check_s=100.0)
+    assert res.stopped is not None and res.stopped.startswith("watchdog_tripped")
+    assert not any(torque)
+
+
+def test_a_host_gap_the_servos_survived_is_a_warning(tmp_path: Path) -> None:
+    res, lines, _log, torque, _wd = run_rig(tmp_path, host_gap=True, trip=False)
+    assert res.ok, res.stopped
+    assert [f.kind for f in res.findings if f.kind == "deadline_gap"] == ["deadline_gap"]
+    assert any("no servo tripped" in s for s in lines)
+    assert not any(torque)
+
+
+def test_comm_lost_names_only_the_servo_that_failed(tmp_path: Path) -> None:
+    """Servo 2 stops answering; servo 1 loses half its replies to single reads (what a
+    busy bus process on a loaded machine looks like to a ping) but answers: only 2 is
+    named. The drops come from the emulator's seeded generator, so in lockstep they are
+    the same every run; with one ping per servo (the old diagnosis) this seed names 1 too."""
+    robot, scene = write_rig(tmp_path, hold_s=1.0)
+    hw = load_robot_hardware(robot)
+    prepared = prepare(plan_without_solver(scene, robot), hw)
+    with emulated_bus(robot, faults=["no_answer:servo=2,at=1.0",
+                                     "drop_reply:servo=1,at=1.0,p=0.5"], seed=3) as h:
+        with Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+            stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                               direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
+            res = Performer(prepared, stream, options=PerformOptions(**OPTS),
+                            clock=LockstepClock(), out=lambda _s: None).run()
+    lost = [f for f in res.findings if f.kind == "comm_lost"]
+    assert lost, res.findings
+    assert all(f.servo_ids == (2,) for f in lost), lost
