@@ -13,7 +13,8 @@ a sketch's ``SetCharShapeParam ... load FILE`` finds FILE beside the sketch or i
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -31,7 +32,7 @@ from aer_robot.properties import default_registry
 from aer_robot.properties import shape as _shape  # noqa: F401
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
 from aer_robot.properties.composite import load_composites
-from aer_robot.shipped import configs_dir, find_named
+from aer_robot.shipped import configs_dir, find_named, find_shared
 from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, shipped_robots
 
 
@@ -204,9 +205,18 @@ def load_scene(
         registry = shipped_registry()
     if "properties" in node.settings:
         tok = node.settings["properties"]
-        load_composites(_relative(base, tok.text, tok.loc), registry)
-    robot_name = robot or (node.robot.text if node.robot else DEFAULT_ROBOT)
-    skeleton = load_skeleton(robot_name)
+        load_composites(find_shared("properties", tok.text, (".props",), base, tok.loc),
+                        registry)
+    if robot is None and node.robot is not None:
+        # a robot the scene names is reported at the scene's line, not at --robot
+        with _reported_at(node.robot.loc):
+            skeleton = load_skeleton(node.robot.text)
+    else:
+        skeleton = load_skeleton(robot or DEFAULT_ROBOT)
+    for t in node.action_paths:
+        if not (base / t.text).exists():
+            raise InputError(t.loc, f"no action file or folder {t.text!r}",
+                             "an action file or a folder of .act files, relative to the scene")
     lib = load_action_library([base / t.text for t in node.action_paths], skeleton, registry)
 
     script = Script()
@@ -217,9 +227,15 @@ def load_scene(
                                           tr.name, ent.loc))
     _check_track_order(script)
 
-    sk_atts = [load_sketch(t.text, skeleton, registry) for t in node.sketches]
+    sk_atts = []
+    for t in node.sketches:
+        with _reported_at(t.loc):
+            sk_atts.append(load_sketch(t.text, skeleton, registry))
     sk_atts += [load_sketch(s, skeleton, registry) for s in sketches]
-    ed_atts = [load_edits(t.text, skeleton, registry, (base,)) for t in node.edits]
+    ed_atts = []
+    for t in node.edits:
+        with _reported_at(t.loc):
+            ed_atts.append(load_edits(t.text, skeleton, registry, (base,)))
     ed_atts += [load_edits(e, skeleton, registry, (Path.cwd(),)) for e in edits]
     world = {o.name: o.position_m for o in node.objects}
     meta = {
@@ -251,11 +267,18 @@ def _attachment_files(channels: Sequence[tuple[str, list[Attachment]]]) -> list[
     return out
 
 
-def _relative(base: Path, name: str, loc: SourceLocation) -> Path:
-    p = base / name
-    if not p.is_file():
-        raise InputError(loc, f"no file {name!r}", "a file relative to the scene")
-    return p
+@contextmanager
+def _reported_at(loc: SourceLocation) -> Iterator[None]:
+    """Re-raise a lookup error that has no line of its own (a robot, sketch or edits file
+    that is not found) at the scene line that named it."""
+    try:
+        yield
+    except InputError as exc:
+        if exc.location.line > 0:
+            raise
+        where = exc.location.path
+        found = exc.found if where in exc.found or where == "--robot" else f"{exc.found} ({where})"
+        raise InputError(loc, found, exc.expected, suggestion=exc.suggestion) from None
 
 
 def _check_track_order(script: Script) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
+from typing import Final
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
 
@@ -34,5 +35,52 @@ def find_named(kind: str, name_or_path: str, suffixes: Sequence[str],
                 return cand
     known = sorted({f.stem for d in dirs if d.is_dir() for f in d.iterdir()
                     if f.suffix in suffixes})
-    raise InputError(SourceLocation(name_or_path), f"no {kind[:-1]} {name_or_path!r}",
+    raise InputError(SourceLocation(name_or_path), f"no {singular(kind)} {name_or_path!r}",
                      f"a path or one of {known}", suggestion=did_you_mean(name_or_path, known))
+
+
+#: the singular of each kind of shipped file (``configs/<kind>``), for messages
+_SINGULAR: Final = {"sketches": "sketch", "edits": "edits file", "scenes": "scene",
+                    "postures": "posture file", "shapesets": "shape set",
+                    "actions": "action file", "properties": "properties file",
+                    "robots": "robot"}
+
+
+def singular(kind: str) -> str:
+    """``sketches`` -> ``sketch``: the word for one file of a kind, in messages."""
+    return _SINGULAR.get(kind, kind.removesuffix("s"))
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        path.resolve().relative_to(folder.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def find_shared(kind: str, name: str, suffixes: Sequence[str], here: Path,
+                loc: SourceLocation) -> Path:
+    """A file a shared file (sketch, edits, action, posture or shape-set reference) loads:
+    ``name`` resolves only inside ``here`` (the referring file's own folder, subfolders
+    included) or the shipped ``configs/<kind>``, after following symbolic links. An
+    absolute path or one that leads out of those folders is refused before anything is
+    read, so an error never shows a line of a file outside them (issue 17, point 8)."""
+    shipped = configs_dir() / kind
+    what = singular(kind)
+    expected = (f"a {what} in the folder of {Path(loc.path).name or 'the file'} or the "
+                f"shipped {kind} (a name or a relative path inside them)")
+    if Path(name).is_absolute() or ".." in Path(name).parts:
+        raise InputError(loc, f"{what} {name!r} outside the file's folder", expected)
+    for d in (here, shipped):
+        for suf in ("", *suffixes):
+            cand = d / f"{name}{suf}"
+            if cand.is_file():
+                if not _inside(cand, d):
+                    raise InputError(loc, f"{what} {name!r} linking outside its folder",
+                                     expected)
+                return cand
+    known = sorted({f.stem for d in (here, shipped) if d.is_dir() for f in d.iterdir()
+                    if f.suffix in suffixes})
+    raise InputError(loc, f"no {what} {name!r}", expected,
+                     suggestion=did_you_mean(name, known))

@@ -260,13 +260,12 @@ def _squash(name: str) -> str:
 def resolve_shape_set(tok: Token, here: Path | None = None) -> str:
     """A shape-set name as written (``beautyLine``, ``beauty_line``) or a ``.toml`` path ->
     the shipped set's name or the file path; InputError with a suggestion otherwise."""
+    from aer_robot.shipped import find_shared
+
     text = tok.text
     if text.endswith(".toml"):
-        for base in ([here] if here else []) + [Path.cwd()]:
-            p = (base / text) if not Path(text).is_absolute() else Path(text)
-            if p.is_file():
-                return str(p.resolve())
-        raise InputError(tok.loc, f"no shape-set file {text!r}", "a path to a .toml shape set")
+        # a shared file's shape-set file resolves inside its own folder (issue 17, point 8)
+        return str(find_shared("shapesets", text, (), here or Path.cwd(), tok.loc).resolve())
     names = sorted(p.stem for p in shapesets_dir().glob("*.toml"))
     by_squash = {_squash(n): n for n in names}
     hit = by_squash.get(_squash(text))
@@ -403,7 +402,7 @@ class SetPosture(_ShapeSolverProperty):
     @classmethod
     def parse_args(cls, args: Sequence[Token], loc: SourceLocation) -> dict[str, Any]:
         from aer_robot.posture import load_posture
-        from aer_robot.shipped import find_named
+        from aer_robot.shipped import find_shared
 
         texts = tuple(t.text for t in args)
         if not args:
@@ -413,11 +412,8 @@ class SetPosture(_ShapeSolverProperty):
             if len(args) != 2:
                 raise InputError(args[0].loc, f"{len(args) - 1} values after load",
                                  "SetPosture load FILE.shp")
-            try:
-                path = find_named("postures", args[1].text, (".shp",), (Path(loc.path).parent,))
-            except InputError as exc:
-                raise InputError(args[1].loc, exc.found, exc.expected,
-                                 suggestion=exc.suggestion) from None
+            path = find_shared("postures", args[1].text, (".shp",), Path(loc.path).parent,
+                               args[1].loc)
             posture = load_posture(path)
             return {"params": posture_values(dict(posture.values)), "source": str(path),
                     "args": texts}
@@ -462,15 +458,11 @@ class SetCharShapeParam(_ShapeSolverProperty):
     @classmethod
     def parse_args(cls, args: Sequence[Token], loc: SourceLocation) -> dict[str, Any]:
         from aer_robot.posture import load_posture
-        from aer_robot.shipped import find_named
+        from aer_robot.shipped import find_shared
 
         values = parse_params(cls, args, loc)
-        here = Path(loc.path).parent
-        try:
-            path = find_named("postures", str(values["file"]), (".shp",), (here,))
-        except InputError as exc:
-            raise InputError(args[2].loc, exc.found, exc.expected,
-                             suggestion=exc.suggestion) from None
+        path = find_shared("postures", str(values["file"]), (".shp",), Path(loc.path).parent,
+                           args[2].loc)
         values["posture"] = load_posture(path)
         values["params"] = posture_values(dict(values["posture"].values))
         values["args"] = tuple(t.text for t in args)
