@@ -68,6 +68,7 @@ from hardware.telemetry import (
     PHASE_SOFT_STOP,
     TelemetryWriter,
 )
+from hardware.units import JointPulses, rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 Out = Callable[[str], None]
@@ -444,10 +445,9 @@ def plan_packets(prepared: Prepared, stream: StreamBus
         return None, None
     hw = prepared.hw
     regs = prepared.registers
-    center = np.array([float(j.model.center_pulse) for j in hw.joints])
-    rpp = np.array([j.model.rad_per_pulse for j in hw.joints])
     sp = np.clip(regs.setpoint_rad, hw.skeleton.theta_low_rad, hw.skeleton.theta_high_rad)
-    pulses = np.rint(center + (hw.direction * sp + hw.zero_offset_rad) / rpp).astype(np.int64)
+    pulses = rad_to_pulses(sp, JointPulses.of([j.model for j in hw.joints]),
+                           direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
     entries = [np.repeat(a[None, :], sp.shape[0], axis=0) for a in stream.command_arrays()]
     fill_commands(entries, stream.groups, [np.array(g.members) for g in stream.groups],
                   pulses, regs, slice(None))
@@ -515,8 +515,7 @@ class Performer:
         self.n = hw.n
         self.period = 1.0 / prepared.rate_hz
         self.models = [j.model for j in hw.joints]
-        self.center = np.array([float(m.center_pulse) for m in self.models])
-        self.rpp = np.array([m.rad_per_pulse for m in self.models])
+        self.pulse_units = JointPulses.of(self.models)
         self.dir = hw.direction
         self.zero = hw.zero_offset_rad
         self.lo = hw.skeleton.theta_low_rad
@@ -572,8 +571,8 @@ class Performer:
 
     # ----- one cycle -----------------------------------------------------------------
     def _fill(self, sp_rad: FloatArray, regs: RegisterPlan, k: int) -> None:
-        pulses = np.rint(self.center + (self.dir * sp_rad + self.zero) / self.rpp).astype(
-            np.int64)
+        pulses = rad_to_pulses(sp_rad, self.pulse_units, direction=self.dir,
+                               zero_offset_rad=self.zero)
         fill_commands(self.arrays, self.stream.groups, self._members, pulses, regs, k)
 
     def _step(self, sp_rad: FloatArray, plan_rad: FloatArray, regs: RegisterPlan, k: int,
@@ -987,15 +986,29 @@ def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = 
             clock: Clock | None = None, telemetry: Path | None = None, force: bool = False,
             calibration: Path | None = None, out: Out = print,
             on_performer: Callable[[Performer], None] | None = None,
-            validation_dir: Path | None = None) -> PerformResult:
-    """Check the validation record, prepare, connect and perform (see the module doc)."""
+            validation_dir: Path | None = None, guardian: bool | None = None
+            ) -> PerformResult:
+    """Check the validation record, prepare, connect and perform (see the module doc).
+
+    ``guardian``: run :class:`hardware.guardian.Guardian` (torque off by broadcast if this
+    process dies, ``kill -9`` included); None: where a servo has no bus watchdog (the
+    Protocol 1 models)."""
     from hardware.client import Bus
+    from hardware.guardian import guarded
 
     out(check_validation(brep, hw, force=force, directory=validation_dir))
     prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))
     bus = Bus(port, protocol=hw.bus.protocol, baud_bps=baud_bps or hw.bus.baud_bps,
               reply_timeout_s=options.reply_timeout_s if options is not None else None).open()
     writer = None
+    if guardian is None:
+        guardian = any(j.model.family is not Family.X for j in hw.joints)
+    try:
+        guard = guarded(port, protocol=hw.bus.protocol, needed=guardian)
+        guard.__enter__()
+    except BaseException:
+        bus.close()
+        raise
     try:
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
                            zero_offset_rad=hw.zero_offset_rad)
@@ -1009,9 +1022,12 @@ def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = 
             on_performer(performer)
         result = performer.run()
     finally:
-        if writer is not None:
-            writer.close()
-        bus.close()
+        try:
+            if writer is not None:
+                writer.close()
+            bus.close()
+        finally:
+            guard.__exit__(None, None, None)
     return result
 
 

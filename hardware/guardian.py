@@ -1,0 +1,134 @@
+"""The guardian: torque off when the host process dies (issue 17 point 4; thesis 7.5's
+control step must end with the body at rest, whatever ends the host).
+
+Protocol 1 servos (AX-12A, MX-28 1.0) have no bus watchdog: a host killed with ``kill -9``
+(or a crash the interpreter cannot catch) leaves their torque on at the last goal, for as
+long as they have power. :class:`Guardian` is a small child process started next to a
+streaming command: it opens the same serial port (it reads nothing, so it takes no replies
+away) and waits on a pipe from its parent. The kernel closes that pipe when the parent
+dies, however it dies; the guardian then broadcasts Torque Enable = 0 (a write to ID 0xFE,
+which no servo answers) three times, 60 ms apart (the first may land in a packet the dying
+host left half-written: a servo drops that after its own timeout). A parent that ends
+normally says ``release`` first, and the guardian exits without touching the bus (torque is
+already off, or ``--keep-torque`` asked to leave it on). The guardian ignores the terminal's
+signals (Ctrl-C reaches the whole process group): its parent handles those.
+
+``python -m hardware.guardian PORT --protocol 1`` is the child.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from typing import IO, Final, TextIO
+
+from hardware import protocol as P
+from hardware.errors import HardwareError
+
+#: Torque Enable: address 24 on Protocol 1 tables, 64 on Protocol 2 (X series)
+TORQUE_ENABLE_ADDRESS: Final = {1: 24, 2: 64}
+REPEATS: Final = 3
+REPEAT_GAP_S: Final = 0.06
+
+
+def torque_off_broadcast(protocol: int) -> bytes:
+    """The broadcast write Torque Enable = 0 (no servo replies to a broadcast write)."""
+    return P.encode_instruction(protocol, P.BROADCAST_ID, P.WRITE,
+                                bytes([TORQUE_ENABLE_ADDRESS[protocol], 0])
+                                if protocol == 1 else
+                                TORQUE_ENABLE_ADDRESS[protocol].to_bytes(2, "little") + b"\0")
+
+
+class Guardian:
+    """The parent's handle on a running guardian (see the module docstring)."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.proc = proc
+
+    @classmethod
+    def start(cls, port: str, *, protocol: int, timeout_s: float = 30.0) -> Guardian:
+        proc = subprocess.Popen([sys.executable, "-m", "hardware.guardian", port,
+                                 "--protocol", str(protocol)],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert proc.stdout is not None
+        line = proc.stdout.readline()  # "ready" once it holds the port
+        if not line.startswith("ready"):
+            proc.kill()
+            proc.wait(timeout_s)
+            raise HardwareError(f"the torque-off guardian did not start on {port}: "
+                                f"{line.strip() or 'no answer'}")
+        return cls(proc)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def release(self) -> None:
+        """A normal end: the guardian exits without writing anything."""
+        stdin: IO[str] | None = self.proc.stdin
+        with contextlib.suppress(OSError, ValueError):
+            if stdin is not None:
+                stdin.write("release\n")
+                stdin.close()
+        try:
+            self.proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+@contextlib.contextmanager
+def guarded(port: str, *, protocol: int, needed: bool = True) -> Iterator[Guardian | None]:
+    """A guardian for the block (None when not ``needed``), released at its end: only a
+    parent that dies inside the block (``kill -9``) leaves the guardian to act."""
+    if not needed:
+        yield None
+        return
+    g = Guardian.start(port, protocol=protocol)
+    try:
+        yield g
+    finally:
+        g.release()
+
+
+def watch(port: str, protocol: int, stdin: TextIO) -> int:
+    """The child: hold the port, wait for the parent's pipe to close, act unless
+    released."""
+    for s in (signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM, signal.SIGTSTP):
+        signal.signal(s, signal.SIG_IGN)
+    fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    print("ready", flush=True)
+    released = False
+    for line in stdin:
+        if line.strip() == "release":
+            released = True
+    if released:
+        os.close(fd)
+        return 0
+    packet = torque_off_broadcast(protocol)
+    for k in range(REPEATS):
+        if k:
+            time.sleep(REPEAT_GAP_S)
+        with contextlib.suppress(OSError):
+            os.write(fd, packet)
+    with contextlib.suppress(OSError):
+        os.close(fd)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hardware.guardian")
+    ap.add_argument("port")
+    ap.add_argument("--protocol", type=int, choices=(1, 2), default=1)
+    args = ap.parse_args(argv)
+    return watch(args.port, args.protocol, sys.stdin)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
