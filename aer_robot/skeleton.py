@@ -15,6 +15,7 @@ The file's other sections (servo IDs, models, bus settings, MJCF) belong to ``ha
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -35,6 +36,9 @@ ZONES: Final = ("lower_body", "torso", "arms", "head")
 TENSION_LEVELS: Final[dict[str, float]] = {
     "very_loose": 0.25, "loose": 0.5, "medium": 1.0, "tense": 2.0, "very_tense": 4.0,
 }
+#: the largest tension T = kL + kH a file may ask for, N.m/rad (a stall-torque servo at
+#: full compliance slope is far below this; docs/formats.md "Limits")
+MAX_TENSION_NM_PER_RAD: Final = 1000.0
 SIDES: Final = ("left", "right", "")
 THESIS_AXES: Final = ("x", "y", "z")
 DEFAULT_ROBOT: Final = "aer_humanoid"
@@ -267,10 +271,19 @@ _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
 def load_toml(path: Path) -> tuple[dict[str, Any], str]:
     """Read a TOML file, turning decode errors into InputError with line and column."""
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as exc:
         raise InputError(SourceLocation(str(path)), f"unreadable file ({exc.strerror})",
                          "a readable TOML file") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        head = raw[:exc.start]
+        line = head.count(b"\n") + 1
+        col = len(head[head.rfind(b"\n") + 1:].decode("utf-8", "replace")) + 1
+        raise InputError(SourceLocation(str(path), line, col),
+                         f"byte 0x{raw[exc.start]:02x} that is not UTF-8",
+                         "UTF-8 text") from None
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
@@ -287,6 +300,41 @@ def locate(text: str, needle: str, start_line: int = 1) -> tuple[int, int]:
         if col >= 0:
             return i, col + 1
     return 0, 0
+
+
+#: joint limits, rest angles and pose angles lie within this many radians of zero
+MAX_JOINT_ANGLE_RAD: Final = 2 * math.pi
+
+
+def config_number(table: Mapping[str, Any], key: str, fail: Any, *, default: float | None = None,
+                  low: float | None = None, high: float | None = None,
+                  low_open: bool = False, what: str = "a number", anchor: int = 1,
+                  integer: bool = False) -> float:
+    """``table[key]`` checked to be a finite number (an integer if ``integer``) in
+    ``[low, high]`` (``(low, high]`` if ``low_open``); ``fail(needle, found, expected,
+    start)`` builds the error at the key's line. A missing key gives ``default``, or is an
+    error when there is none. Booleans are not numbers."""
+    rng = ""
+    if low is not None and high is not None:
+        rng = f" in {'(' if low_open else '['}{low:g}, {high:g}]"
+    elif low is not None:
+        rng = f" {'>' if low_open else '>='} {low:g}"
+    elif high is not None:
+        rng = f" <= {high:g}"
+    expected = f"{what}{rng}"
+    if key not in table:
+        if default is None:
+            raise fail(key, f"no {key}", f"{key} = {expected}", anchor)
+        return default
+    v = table[key]
+    ok_type = isinstance(v, int) if integer else isinstance(v, (int, float))
+    if isinstance(v, bool) or not ok_type:
+        raise fail(key, f"{key} = {v!r}", expected, anchor)
+    x = float(v)
+    if not math.isfinite(x) or (low is not None and (x <= low if low_open else x < low)) or (
+            high is not None and x > high):
+        raise fail(key, f"{key} = {v!r}", expected, anchor)
+    return x
 
 
 def robots_dir() -> Path:
@@ -329,9 +377,8 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
     robot = data.get("robot")
     if not isinstance(robot, dict) or not isinstance(robot.get("name"), str):
         raise fail("[robot]", "no [robot] table with a name", "[robot] name = \"...\"")
-    margin = robot.get("setpoint_margin_rad", 0.1)
-    if not isinstance(margin, (int, float)) or margin <= 0:
-        raise fail("setpoint_margin_rad", repr(margin), "a positive number of radians")
+    margin = config_number(robot, "setpoint_margin_rad", fail, default=0.1, low=0.0,
+                           high=1.0, low_open=True, what="a margin in radians")
 
     segments_raw = data.get("segments", {})
     if not isinstance(segments_raw, dict):
@@ -347,6 +394,8 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
         raise fail("[[joint]]", "no [[joint]] entries", "at least one [[joint]] table")
     dofs: list[DofSpec] = []
     for j in joints:
+        if not isinstance(j, dict):
+            raise fail("joint", f"joint entry {j!r}", "[[joint]] tables")
         name = j.get("name")
         if not isinstance(name, str):
             raise fail("[[joint]]", "a joint without a name", "name = \"joint_name\"")
@@ -354,6 +403,9 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
         for key in ("segment", "zone", "lower_rad", "upper_rad"):
             if key not in j:
                 raise fail(f'"{name}"', f"joint {name!r} without {key}", f"a {key} key")
+        for key in ("segment", "zone"):
+            if not isinstance(j[key], str):
+                raise fail(key, f"{key} = {j[key]!r}", f"a {key} name in quotes", anchor)
         if j["zone"] not in ZONES:
             raise fail("zone", repr(j["zone"]), f"one of {ZONES}", anchor,
                        did_you_mean(str(j["zone"]), ZONES))
@@ -365,16 +417,23 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
             raise fail("segment", f"segment {seg!r} not declared in [segments]",
                        "a segment named in [segments]", anchor,
                        did_you_mean(seg, segment_parent))
-        lo, hi = float(j["lower_rad"]), float(j["upper_rad"])
+        lim = MAX_JOINT_ANGLE_RAD
+        lo = config_number(j, "lower_rad", fail, low=-lim, high=lim, anchor=anchor,
+                           what="a joint limit in radians")
+        hi = config_number(j, "upper_rad", fail, low=-lim, high=lim, anchor=anchor,
+                           what="a joint limit in radians")
         if not lo < hi:
             raise fail("lower_rad", f"limits {lo}..{hi}", "lower_rad < upper_rad", anchor)
-        rest = float(j.get("rest_rad", 0.0 if lo <= 0.0 <= hi else lo))
+        rest = config_number(j, "rest_rad", fail, default=0.0 if lo <= 0.0 <= hi else lo,
+                             low=-lim, high=lim, anchor=anchor, what="an angle in radians")
         if not lo <= rest <= hi:
             raise fail("rest_rad", f"rest {rest} outside {lo}..{hi}", "a rest inside the limits",
                        anchor)
         thesis = j.get("thesis_dofs", [])
-        if not isinstance(thesis, list) or not all(isinstance(x, int) for x in thesis):
-            raise fail("thesis_dofs", repr(thesis), "a list of thesis DOF indices", anchor)
+        if not isinstance(thesis, list) or not all(
+                isinstance(x, int) and not isinstance(x, bool) and 0 <= x < 47 for x in thesis):
+            raise fail("thesis_dofs", repr(thesis), "a list of thesis DOF indices (0-46)",
+                       anchor)
         dofs.append(
             DofSpec(
                 name=name, segment=seg, zone=j["zone"], lower_rad=lo, upper_rad=hi,
@@ -385,22 +444,28 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
         )
 
     signals: list[SignalSpec] = []
-    for s in data.get("signal", []):
+    signals_raw = data.get("signal", [])
+    if not isinstance(signals_raw, list) or not all(isinstance(s, dict) for s in signals_raw):
+        raise fail("signal", f"signal = {signals_raw!r}", "[[signal]] tables")
+    for s in signals_raw:
         sname = s.get("name")
         if not isinstance(sname, str):
             raise fail("[[signal]]", "a signal without a name", "name = \"signal_name\"")
-        try:
-            signals.append(
-                SignalSpec(
-                    name=sname, unit=str(s.get("unit", "")), default=float(s.get("default", 0)),
-                    lower=float(s.get("lower", -np.inf)), upper=float(s.get("upper", np.inf)),
-                    description=str(s.get("description", "")),
-                )
-            )
-        except (TypeError, ValueError):
-            raise fail(f'"{sname}"', "a non-numeric signal bound", "numbers") from None
+        at, _ = locate(text, f'"{sname}"')
+        lower = config_number(s, "lower", fail, anchor=at, what="a finite lower bound")
+        upper = config_number(s, "upper", fail, anchor=at, what="a finite upper bound")
+        default = config_number(s, "default", fail, default=0.0, anchor=at,
+                                what="a default inside the bounds")
+        if not lower < upper or not lower <= default <= upper:
+            raise fail("lower", f"signal {sname!r} bounds {lower:g}..{upper:g}, default "
+                       f"{default:g}", "lower < upper and the default between them", at)
+        signals.append(SignalSpec(name=sname, unit=str(s.get("unit", "")), default=default,
+                                  lower=lower, upper=upper,
+                                  description=str(s.get("description", ""))))
 
     poses_raw = data.get("pose", {})
+    if not isinstance(poses_raw, dict):
+        raise fail("pose", f"pose = {poses_raw!r}", "[pose.NAME] tables of joint = angle_rad")
     names = {d.name for d in dofs}
     poses: dict[str, dict[str, float]] = {}
     for pname, pose in poses_raw.items():
@@ -410,19 +475,23 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
             if joint not in names:
                 raise fail(joint, f"unknown joint {joint!r} in pose {pname!r}", "a joint name",
                            hint=did_you_mean(joint, names))
-            if not isinstance(val, (int, float)):
-                raise fail(joint, repr(val), "an angle in radians")
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or not (
+                    math.isfinite(val) and abs(val) <= MAX_JOINT_ANGLE_RAD):
+                raise fail(joint, f"{joint} = {val!r}",
+                           f"an angle in radians in [-{MAX_JOINT_ANGLE_RAD:g}, "
+                           f"{MAX_JOINT_ANGLE_RAD:g}]", locate(text, f"[pose.{pname}]")[0] or 1)
         poses[pname] = {k: float(v) for k, v in pose.items()}
 
     tension = data.get("tension", {})
+    if not isinstance(tension, dict):
+        raise fail("tension", f"tension = {tension!r}", "a [tension] table")
     tension_kw: dict[str, float] = {}
-    for key in ("default_tension_nm_per_rad", "thesis_tension_unit_nm_per_rad",
-                "default_damping_ratio"):
+    for key, high in (("default_tension_nm_per_rad", MAX_TENSION_NM_PER_RAD),
+                      ("thesis_tension_unit_nm_per_rad", MAX_TENSION_NM_PER_RAD),
+                      ("default_damping_ratio", 10.0)):
         if key in tension:
-            val = tension[key]
-            if not isinstance(val, (int, float)) or val <= 0:
-                raise fail(key, repr(val), "a positive number")
-            tension_kw[key] = float(val)
+            tension_kw[key] = config_number(tension, key, fail, low=0.0, high=high,
+                                            low_open=True, what="a positive number")
     scale: dict[str, dict[str, float]] = {}
     if "scale_file" in tension:
         scale = _load_tension_scale(path.parent / str(tension["scale_file"]),
@@ -441,14 +510,20 @@ def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, flo
     """A normalised tension scale written by ``aer tension-scale`` (sim.calibrate)."""
     data, text = load_toml(path)
     out: dict[str, dict[str, float]] = {}
-    for joint, levels in data.get("joint", {}).items():
+    joints_raw = data.get("joint", {})
+    if not isinstance(joints_raw, dict) or not all(isinstance(v, dict)
+                                                   for v in joints_raw.values()):
+        raise InputError(SourceLocation(str(path)), "a [joint] entry that is not a table",
+                         "[joint.NAME] tables of level = N.m/rad")
+    for joint, levels in joints_raw.items():
         line, col = locate(text, f"[joint.{joint}]")
         if joint not in joints:
             raise InputError(SourceLocation(str(path), line, col), f"joint {joint!r}",
                              "a joint of the robot", suggestion=did_you_mean(joint, joints))
         vals: dict[str, float] = {}
         for level, v in levels.items():
-            if level not in TENSION_LEVELS or not isinstance(v, (int, float)) or not v > 0:
+            if level not in TENSION_LEVELS or isinstance(v, bool) or not isinstance(
+                    v, (int, float)) or not 0 < v <= MAX_TENSION_NM_PER_RAD:
                 raise InputError(SourceLocation(str(path), line, col), f"{level} = {v!r}",
                                  f"levels {', '.join(TENSION_LEVELS)} with positive N.m/rad")
             vals[level] = float(v)

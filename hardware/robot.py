@@ -11,16 +11,34 @@ loaders do.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.errors import InputError, SourceLocation
-from aer_robot.skeleton import Skeleton, find_robot_config, load_skeleton, load_toml, locate
+from aer_robot.skeleton import (
+    Skeleton,
+    config_number,
+    find_robot_config,
+    load_skeleton,
+    load_toml,
+    locate,
+)
 from hardware.control_table import ServoModel, servo_model
 from hardware.errors import ControlTableError
+
+
+#: ``[bus]`` bounds (docs/formats.md "Limits"): the Dynamixel baud rates span 9600 bit/s to
+#: 10.5 Mbit/s; the Return Delay Time register holds at most 254 x 2 us; a host loop faster
+#: than 1 kHz is beyond any bus of servos
+MIN_BAUD_BPS: Final = 9600
+MAX_BAUD_BPS: Final = 10_500_000
+MAX_RETURN_DELAY_US: Final = 508.0
+MAX_CONTROL_RATE_HZ: Final = 1000.0
 
 
 @dataclass(frozen=True)
@@ -100,14 +118,18 @@ def load_robot_hardware(robot: str | Path) -> RobotHardware:
     if not isinstance(bus_raw, dict):
         raise fail("[bus]", "a bus entry that is not a table", "[bus] protocol = 2 ...")
     protocol = bus_raw.get("protocol", 2)
-    if protocol not in (1, 2):
+    if isinstance(protocol, bool) or protocol not in (1, 2):
         raise fail("protocol", f"protocol = {protocol!r}", "1 or 2")
-    bus = BusSettings(protocol=int(protocol), baud_bps=int(bus_raw.get("baud_bps", 1_000_000)),
-                      return_delay_us=float(bus_raw.get("return_delay_us", 0.0)),
-                      control_rate_hz=float(bus_raw.get("control_rate_hz", 100.0)))
-    if bus.control_rate_hz <= 0 or bus.baud_bps <= 0:
-        raise fail("[bus]", f"baud {bus.baud_bps}, rate {bus.control_rate_hz}",
-                   "positive baud_bps and control_rate_hz")
+    bus = BusSettings(
+        protocol=int(protocol),
+        baud_bps=int(config_number(bus_raw, "baud_bps", fail, default=1_000_000,
+                                   low=MIN_BAUD_BPS, high=MAX_BAUD_BPS, integer=True,
+                                   what="a whole number of bit/s")),
+        return_delay_us=config_number(bus_raw, "return_delay_us", fail, default=0.0, low=0.0,
+                                      high=MAX_RETURN_DELAY_US, what="microseconds"),
+        control_rate_hz=config_number(bus_raw, "control_rate_hz", fail, default=100.0,
+                                      low=0.0, high=MAX_CONTROL_RATE_HZ, low_open=True,
+                                      what="a loop rate in Hz"))
     joints: list[JointServo] = []
     seen: dict[int, str] = {}
     by_name = {j.get("name"): j for j in data.get("joint", [])}
@@ -115,7 +137,8 @@ def load_robot_hardware(robot: str | Path) -> RobotHardware:
         j = by_name[dof.name]
         anchor, _ = locate(text, f'"{dof.name}"')
         sid = j.get("servo_id")
-        if not isinstance(sid, int) or not 0 <= sid <= (252 if bus.protocol == 2 else 253):
+        if isinstance(sid, bool) or not isinstance(sid, int) or not 0 <= sid <= (
+                252 if bus.protocol == 2 else 253):
             raise fail("servo_id", f"servo_id = {sid!r} for joint {dof.name!r}",
                        "an integer servo ID (0-252 on Protocol 2)", anchor)
         if sid in seen:
@@ -130,13 +153,13 @@ def load_robot_hardware(robot: str | Path) -> RobotHardware:
             raise fail("servo_model", f"{model.name} (Protocol {model.protocol}) on a "
                        f"Protocol {bus.protocol} bus", "servos of the bus's protocol", anchor)
         direction = j.get("direction", 1)
-        if direction not in (1, -1):
+        if isinstance(direction, bool) or direction not in (1, -1):
             raise fail("direction", f"direction = {direction!r}", "1 or -1", anchor)
-        zero = j.get("zero_offset_rad", 0.0)
-        if not isinstance(zero, (int, float)):
-            raise fail("zero_offset_rad", repr(zero), "an angle in radians", anchor)
+        zero = config_number(j, "zero_offset_rad", fail, default=0.0, low=-math.pi,
+                             high=math.pi, anchor=anchor,
+                             what="the servo's angle at joint zero, in radians")
         joints.append(JointServo(index=k, name=dof.name, servo_id=sid, model=model,
-                                 direction=int(direction), zero_offset_rad=float(zero),
+                                 direction=int(direction), zero_offset_rad=zero,
                                  lower_rad=dof.lower_rad, upper_rad=dof.upper_rad,
                                  rest_rad=dof.rest_rad))
     return RobotHardware(robot=skeleton.robot, config_path=path, skeleton=skeleton,
