@@ -28,6 +28,109 @@ def _print(s: str) -> None:
 
 
 # ---------------------------------------------------------------------------------------
+# Signals and option checks of the commands that switch torque on
+# ---------------------------------------------------------------------------------------
+
+#: every signal that ends a process by default and can be caught (SIGPIPE and SIGXFSZ
+#: Python already ignores: they come back as OSError on the write, an exception path)
+TERMINATING_SIGNALS: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, n) for n in ("SIGHUP", "SIGINT", "SIGQUIT", "SIGTERM", "SIGUSR1",
+                                 "SIGUSR2", "SIGALRM", "SIGXCPU", "SIGVTALRM", "SIGPROF")
+    if hasattr(signal, n))
+
+
+class Interrupted(KeyboardInterrupt):
+    """A terminating signal, raised where the command was (its ``finally`` blocks switch
+    torque off); the command then exits 128 + the signal's number."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class _SignalGuard:
+    """While a hardware command runs, every catchable terminating signal either asks for
+    a controlled stop (``on_signal`` returns True: the streamer's soft stop) or raises
+    :class:`Interrupted` in the main thread. Only the first signal acts; later ones (a
+    second Ctrl-C during the soft stop or the torque off) are noted and ignored."""
+
+    def __init__(self, on_signal: Callable[[int], bool] | None = None) -> None:
+        self.on_signal = on_signal
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        if self.signum is not None:
+            return
+        self.signum = signum
+        if self.on_signal is not None and self.on_signal(signum):
+            return
+        raise Interrupted(signum)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + (self.signum or 0)
+
+    def __enter__(self) -> _SignalGuard:
+        for s in TERMINATING_SIGNALS:
+            self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+class _BadOption(Exception):
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.message = message
+
+
+def _check(ok: bool, option: str, value: object, expected: str) -> None:
+    if not ok:
+        raise _BadOption(f"{option} {value}: expected {expected}")
+
+
+def _positive(option: str, value: float | None, *, allow_none: bool = True,
+              zero: bool = False) -> None:
+    import math
+
+    if value is None:
+        _check(allow_none, option, value, "a value")
+        return
+    good = math.isfinite(value) and (value >= 0 if zero else value > 0)
+    _check(good, option, value, "a number >= 0" if zero else "a number > 0")
+
+
+def _output_file(option: str, path: Path | None) -> None:
+    if path is None:
+        return
+    _check(not path.is_dir(), option, path, "a file name, not a folder")
+    parent = path.parent if str(path.parent) else Path(".")
+    _check(parent.is_dir(), option, path, f"a file in an existing folder ({parent} does "
+           "not exist)")
+
+
+def _input_file(option: str, path: Path | None) -> None:
+    if path is not None:
+        _check(path.is_file(), option, path, "an existing file")
+
+
+def _check_watchdog(watchdog_s: float, rate_hz: float) -> None:
+    """The bus watchdog must be armed (it is what stops the servos if this process
+    stalls or dies), within the register's 20 ms x 1..127, and several control periods
+    long (else it trips on an ordinary late cycle)."""
+    import math
+
+    lo = max(0.02, 3.0 / rate_hz)
+    _check(math.isfinite(watchdog_s) and lo - 1e-9 <= watchdog_s <= 2.54, "--watchdog",
+           watchdog_s, f"{lo:g}..2.54 s (the servos' Bus Watchdog, 20 ms units, at least "
+           f"3 control periods at {rate_hz:g} Hz; it cannot be switched off for a "
+           "performance)")
+
+
+# ---------------------------------------------------------------------------------------
 # aer bus serve
 # ---------------------------------------------------------------------------------------
 
@@ -221,6 +324,32 @@ def cmd_scan(args: argparse.Namespace, out: Out = _print) -> int:
 
 
 def cmd_servo(args: argparse.Namespace, out: Out = _print) -> int:
+    try:
+        _check(0 <= args.id <= 253, "--id", args.id, "a servo ID 0..253")
+        _check(args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        if args.value is not None:
+            try:
+                int(args.value, 0)
+            except ValueError:
+                _check(False, "VALUE", args.value, "an integer (e.g. 1, -20, 0x1F)")
+    except _BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
+    with _SignalGuard() as guard:
+        try:
+            return _servo(args, out)
+        except Interrupted as exc:
+            if args.servo_command == "set" and "torque" in args.register:
+                # a torque write cut short must not leave torque on
+                from hardware.client import Bus
+
+                with Bus(args.port, protocol=args.protocol, baud_bps=args.baud) as bus:
+                    bus.torque_off_best_effort([args.id])
+            out(f"interrupted ({exc})")
+            return guard.exit_code
+
+
+def _servo(args: argparse.Namespace, out: Out) -> int:
     from hardware.client import Bus
     from hardware.control_table import servo_model
 
@@ -269,33 +398,69 @@ def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | Non
 
 
 def cmd_perform(args: argparse.Namespace, out: Out = _print) -> int:
+    from hardware.perform import Performer
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(args.robot)
+    try:
+        _positive("--rate", args.rate)
+        _check(args.rate is None or args.rate <= 1000, "--rate", args.rate, "at most 1000 Hz")
+        _check_watchdog(args.watchdog, args.rate or hw.bus.control_rate_hz)
+        _positive("--start", args.start, zero=True)
+        _positive("--end", args.end)
+        _check(args.end is None or args.end > args.start, "--end", args.end,
+               f"a time after --start ({args.start:g} s)")
+        _check(args.loops >= 1, "--loops", args.loops, "an integer >= 1")
+        _positive("--soft-start", args.soft_start, zero=True)
+        _positive("--soft-stop", args.soft_stop, zero=True)
+        _check(args.max_comm_failures >= 1, "--max-comm-failures", args.max_comm_failures,
+               "an integer >= 1")
+        _check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        _positive("--reply-timeout", args.reply_timeout)
+        _output_file("--telemetry", args.telemetry)
+        _input_file("--calibration", args.calibration)
+    except _BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
+    holder: list[Performer] = []
+
+    def stop(signum: int) -> bool:
+        if not holder:
+            return False  # nothing on the bus yet: end here (Interrupted)
+        out(f"stop requested ({signal.Signals(signum).name}): soft stop")
+        for p in holder:
+            p.request_stop("interrupted")
+        return True
+
+    guard = _SignalGuard(stop)
+    guard.__enter__()
+    try:
+        return _perform(args, hw, holder, guard, out)
+    except Interrupted as exc:
+        out(f"interrupted ({exc}) before the performance started")
+        return 128 + exc.signum
+    finally:
+        guard.__exit__()
+
+
+def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: _SignalGuard,
+             out: Out) -> int:
     from hardware.perform import (
-        Performer,
         PerformOptions,
         SteppedClock,
         WatchLimits,
         perform,
         summarize,
     )
-    from hardware.robot import load_robot_hardware
 
-    hw = load_robot_hardware(args.robot)
     brep = load_plan_or_scene(args.plan, args.robot, args.sketch, args.edits)
     opts = PerformOptions(start_s=args.start, end_s=args.end, loops=args.loops,
                           soft_start_s=args.soft_start, soft_stop_s=args.soft_stop,
                           keep_torque=args.keep_torque, watchdog_s=args.watchdog,
                           reply_timeout_s=args.reply_timeout,
                           limits=WatchLimits(max_comm_failures=args.max_comm_failures))
-    holder: list[Performer] = []
-
-    def stop(*_: object) -> None:
-        out("stop requested: soft stop")
-        for p in holder:
-            p.request_stop("interrupted")
-
     from hardware.errors import ValidationRequired
 
-    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = perform(brep, hw, args.port, baud_bps=args.baud, rate_hz=args.rate,
                          options=opts, clock=SteppedClock() if args.lockstep else None,
@@ -304,16 +469,17 @@ def cmd_perform(args: argparse.Namespace, out: Out = _print) -> int:
     except ValidationRequired as exc:
         out(f"refused: {exc}")
         return EXIT_CHECK
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
     summary = summarize(result, args.rate or hw.bus.control_rate_hz)
     out(f"performed {summary['plan_cycles']} plan cycles ({summary['cycles']} in all), "
         f"{summary['missed_deadlines']} missed deadlines, late p99 "
         f"{summary['late_ms_p99']:.2f} ms, host CPU {summary['cpu_ms_mean']:.2f} ms/cycle")
     if result.stopped:
         out(f"stopped: {result.stopped}")
+        if result.stopped == "interrupted" and guard.signum is not None:
+            return guard.exit_code
         return 130 if result.stopped == "interrupted" else EXIT_CHECK
+    if guard.signum is not None:  # a signal in the soft stop of a run that had ended
+        return guard.exit_code
     return EXIT_OK
 
 
@@ -357,18 +523,46 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = _print) -> int:
 # aer calibrate, aer capture
 # ---------------------------------------------------------------------------------------
 
+def _no_watchdog(hw: Any) -> bool:
+    """Whether a servo of the robot has no bus watchdog (Protocol 1): then a guardian."""
+    from hardware.control_table import Family
+
+    return any(j.model.family is not Family.X for j in hw.joints)
+
+
 def cmd_calibrate(args: argparse.Namespace, out: Out = _print) -> int:
     from hardware.calibrate import calibrate, default_calibration_path
     from hardware.client import Bus
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
 
+    from hardware.guardian import guarded
+
     hw = load_robot_hardware(args.robot)
-    gains = [int(g) for g in args.gains.split(",")]
+    try:
+        try:
+            gains = [int(g) for g in args.gains.split(",")]
+        except ValueError:
+            gains = []
+        _check(bool(gains) and all(0 < g <= 16383 for g in gains), "--gains", args.gains,
+               "comma-separated P gains 1..16383, e.g. 200,400,800")
+        _positive("--settle", args.settle)
+        _check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        _output_file("--output", args.output)
+    except _BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
     joints = args.joints.split(",") if args.joints else None
-    with Bus(args.port, protocol=hw.bus.protocol, baud_bps=args.baud or hw.bus.baud_bps) as bus:
-        cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
-                        clock=SteppedClock() if args.lockstep else None, out=out)
+    with _SignalGuard() as guard:
+        try:
+            with Bus(args.port, protocol=hw.bus.protocol,
+                     baud_bps=args.baud or hw.bus.baud_bps) as bus, \
+                    guarded(args.port, protocol=hw.bus.protocol, needed=_no_watchdog(hw)):
+                cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
+                                clock=SteppedClock() if args.lockstep else None, out=out)
+        except Interrupted as exc:  # calibrate's finally switched torque off
+            out(f"interrupted ({exc}): no calibration written")
+            return guard.exit_code
     path = args.output or default_calibration_path(hw.robot)
     cal.write(path)
     out(f"calibration of {len(cal.joints)} joints -> {path}")
@@ -383,7 +577,18 @@ def cmd_capture(args: argparse.Namespace, out: Out = _print) -> int:
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
 
+    from hardware.guardian import guarded
+
     hw = load_robot_hardware(args.robot)
+    try:
+        _positive("--rate", args.rate)
+        _positive("--duration", args.duration)
+        _positive("--pose-duration", args.pose_duration)
+        _check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        _output_file("--output", args.output)
+    except _BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
     joints = args.joints.split(",") if args.joints else None
     keys: queue.Queue[str] = queue.Queue()
 
@@ -407,10 +612,18 @@ def cmd_capture(args: argparse.Namespace, out: Out = _print) -> int:
     if not args.continuous:
         out("Enter records a pose; q then Enter finishes")
         threading.Thread(target=reader, daemon=True).start()
-    with Bus(args.port, protocol=hw.bus.protocol, baud_bps=args.baud or hw.bus.baud_bps) as bus:
-        poses = capture(bus, hw, joints=joints, continuous=args.continuous, rate_hz=args.rate,
-                        duration_s=args.duration, poll=None if args.continuous else poll,
-                        clock=SteppedClock() if args.lockstep else None, out=out)
+    with _SignalGuard() as guard:
+        try:
+            with Bus(args.port, protocol=hw.bus.protocol,
+                     baud_bps=args.baud or hw.bus.baud_bps) as bus, \
+                    guarded(args.port, protocol=hw.bus.protocol, needed=_no_watchdog(hw)):
+                poses = capture(bus, hw, joints=joints, continuous=args.continuous,
+                                rate_hz=args.rate, duration_s=args.duration,
+                                poll=None if args.continuous else poll,
+                                clock=SteppedClock() if args.lockstep else None, out=out)
+        except Interrupted as exc:  # capture's finally switched torque off
+            out(f"interrupted ({exc}): no action written")
+            return guard.exit_code
     write_action(args.output, args.name, poses, continuous=args.continuous, robot=hw.robot,
                  pose_duration_s=args.pose_duration)
     out(f"{len(poses)} poses -> {args.output} (action {args.name!r})")
