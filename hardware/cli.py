@@ -533,10 +533,9 @@ def _no_watchdog(hw: Any) -> bool:
 def cmd_calibrate(args: argparse.Namespace, out: Out = _print) -> int:
     from hardware.calibrate import calibrate, default_calibration_path
     from hardware.client import Bus
+    from hardware.guardian import guarded
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
-
-    from hardware.guardian import guarded
 
     hw = load_robot_hardware(args.robot)
     try:
@@ -574,10 +573,9 @@ def cmd_capture(args: argparse.Namespace, out: Out = _print) -> int:
 
     from hardware.capture import capture, write_action
     from hardware.client import Bus
+    from hardware.guardian import guarded
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
-
-    from hardware.guardian import guarded
 
     hw = load_robot_hardware(args.robot)
     try:
