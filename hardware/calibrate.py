@@ -46,6 +46,7 @@ from hardware.layout import servo_layout
 from hardware.mapping import drives_for
 from hardware.perform import Clock, GravityModel, MonotonicClock
 from hardware.robot import RobotHardware
+from hardware.units import JointPulses, rad_to_pulses
 
 FORMAT: Final = "aer-calibration/1"
 FloatArray = NDArray[np.float64]
@@ -175,11 +176,10 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
     hold_k = 8.0  # N.m/rad for the joints that do not move
     hold_p = np.array([min(round(hold_k / d.stiffness_per_gain()), 16383)
                        if d.model.family is not Family.AX else 32 for d in drives])
-    center = np.array([float(m.center_pulse) for m in models])
-    rpp = np.array([m.rad_per_pulse for m in models])
+    units = JointPulses.of(models)
 
     def command(q: FloatArray, p_gain: NDArray[np.int64]) -> None:
-        pulses = np.rint(center + (hw.direction * q + hw.zero_offset_rad) / rpp).astype(np.int64)
+        pulses = rad_to_pulses(q, units, direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
         for a, mem, g in zip(arrays, members, stream.groups, strict=True):
             a["goal_position"] = pulses[mem]
             if g.layout.model.family is Family.X:

@@ -37,6 +37,7 @@ from hardware.layout import servo_layout
 from hardware.mapping import drives_for
 from hardware.perform import Clock, MonotonicClock
 from hardware.robot import RobotHardware
+from hardware.units import JointPulses, rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
@@ -106,9 +107,8 @@ def capture(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = None,
                         hw.zero_offset_rad)
     arrays = stream.command_arrays()
     members = [np.array(g.members) for g in stream.groups]
-    center = np.array([float(m.center_pulse) for m in models])
-    rpp = np.array([m.rad_per_pulse for m in models])
-    pulses = np.rint(center + (hw.direction * hold + hw.zero_offset_rad) / rpp).astype(np.int64)
+    pulses = rad_to_pulses(hold, JointPulses.of(models), direction=hw.direction,
+                           zero_offset_rad=hw.zero_offset_rad)
     p_hold = np.array([min(round(hold_tension_nm_per_rad / d.stiffness_per_gain()), 16383)
                        if d.model.family is not Family.AX else 32 for d in drives])
     for a, mem, g in zip(arrays, members, stream.groups, strict=True):

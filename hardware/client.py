@@ -49,6 +49,7 @@ from hardware.layout import ServoLayout, SyncGroup, plan_groups
 from hardware.protocol import ERROR_NAMES
 from hardware.units import (
     p1_signed_to_int,
+    pulses_to_rad,
     velocity_units_to_rad_s,
 )
 
@@ -1031,9 +1032,9 @@ class StreamBus:
         lay = g.layout
         m = lay.model
         idx = io.members
-        # units.pulses_to_rad / velocity_units_to_rad_s, inlined (direction checked at init)
-        tel.position_rad[idx] = io.direction * (
-            (rec["position"].astype(np.float64) - m.center_pulse) * m.rad_per_pulse - io.zero)
+        # units.velocity_units_to_rad_s inlined below (direction checked at init)
+        tel.position_rad[idx] = pulses_to_rad(rec["position"], m, direction=io.direction,
+                                              zero_offset_rad=io.zero)
         if m.family is Family.X:
             tel.velocity_rad_s[idx] = io.direction * rec["velocity"] * \
                 m.rad_s_per_velocity_unit

@@ -1,31 +1,11 @@
 """Servo-mode rehearsal: the plan through the servo firmware model on MuJoCo (thesis 7.5, 7.7).
 
-``sim`` rehearses a plan with ideal antagonistic actuators. This rehearsal drives the same
-MuJoCo robot through what a real performance sends: the registers of
-:func:`hardware.perform.prepare` (equilibrium-point control mapped to Goal Position,
-P/D gains and an effort limit), delivered as the Sync Write packets the streamer sends, to
-the emulated servos of :mod:`hardware.emulator` (their control tables, position PID, PWM
-and current limits, DC-motor torque-speed curve, thermal model, hardware errors), stepped
-in lockstep with the plan. No pseudo-terminal and no SDK: the packets go straight into the
-emulator. What it shows that the ideal rehearsal cannot: register resolution and clamps,
-torque and speed saturation, heating, and the firmware's own dynamics.
-
-``aer rehearse --mode servo`` exposes :func:`rehearse_servo`; its :meth:`ServoRehearsal.report`
-is a validation report (``mode = "servo"``) that ``sim.validation_store.record_verdict``
-can keep next to the dynamic one.
-
-**Tracking: the plan's lag and the servo's.** Equilibrium-point control (thesis 6.2.2) damps
-the *absolute* joint velocity (eq 6.8, ``- kd qdot``), so even an ideal actuator lags a moving
-plan: with little inertia, ``kd qdot = K (v - q)`` is a first-order lag of time constant
-``kd / K`` (0.1 s at the robots' default damping ratio). That lag is the plan's compliance
-(6.3.2's loose tracking), not a servo fault, so the report judges the servo against the
-plan's *compliant response* (:func:`compliant_response`: that first-order lag of the planned
-angles at the plan's own K and kd) and fails when the measured angles stray from it by more
-than ``max_rms_rad`` RMS (torque or speed saturation, gains clamped at their register limits,
-back-EMF damping above the plan's, register resolution). Tracking RMS against the planned
-angles is still reported, and warns above the same threshold naming the plan's ``kd / K``, as
-the dynamic rehearsal's ``tracking`` check does (``sim.validate``: a warning, because loose
-tracking is by design).
+The registers of :func:`hardware.perform.prepare`, as the streamer's Sync Write packets,
+go straight into the emulated servos of :mod:`hardware.emulator` (firmware PID, limits,
+motor, thermal model) on the robot's MuJoCo model, in lockstep with the plan: register
+resolution, clamps, saturation and heating show up. ``aer rehearse --mode servo`` runs
+:func:`rehearse_servo`; its report (``mode = "servo"``) judges the servo against the plan's
+compliant response (:func:`compliant_response`). docs/hardware.md, "Servo-mode rehearsal".
 """
 
 from __future__ import annotations
@@ -48,6 +28,7 @@ from hardware.layout import plan_groups
 from hardware.mapping import clamp_text
 from hardware.perform import fill_commands, load_calibration, prepare
 from hardware.robot import load_robot_hardware
+from hardware.units import JointPulses, rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 
@@ -232,14 +213,14 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
         arr["id"] = g.ids
         arrays.append(arr)
     members = [np.array(g.members) for g in groups]
-    center = np.array([float(m.center_pulse) for m in models])
-    rpp = np.array([m.rad_per_pulse for m in models])
+    units = JointPulses.of(models)
     regs = prepared.registers
     lo, hi = hw.skeleton.theta_low_rad, hw.skeleton.theta_high_rad
 
     def send(k: int) -> None:
         sp = np.clip(regs.setpoint_rad[k], lo, hi)
-        pulses = np.rint(center + (hw.direction * sp + hw.zero_offset_rad) / rpp).astype(np.int64)
+        pulses = rad_to_pulses(sp, units, direction=hw.direction,
+                               zero_offset_rad=hw.zero_offset_rad)
         fill_commands(arrays, groups, members, pulses, regs, k)
         for g, a in zip(groups, arrays, strict=True):
             lay = g.layout

@@ -1,26 +1,16 @@
 """Unit conversions between SI and Dynamixel register units, as tested pairs (pypot style).
 
-Every conversion has its inverse next to it (``rad_to_pulses`` / ``pulses_to_rad``, ...);
-``tests/test_hw_units.py`` round-trips each pair and checks hand-computed values. All
-functions are vectorised over numpy arrays and also take scalars.
-
-Joint angle <-> servo position (robot config keys ``direction`` and ``zero_offset_rad``)::
-
-    servo_angle_rad = direction * joint_angle_rad + zero_offset_rad
-    pulses          = center_pulse + servo_angle_rad / rad_per_pulse
-
-so ``zero_offset_rad`` is the servo's own angle (from its centre pulse, 2048 on X/MX, 512 on
-AX) when the joint is at zero, and ``direction = -1`` flips a servo mounted the other way.
-Velocities and torques follow ``direction``. Sources for the unit sizes: the e-Manual pages
-cited in :mod:`hardware.control_table` (0.229 rpm per velocity unit on X, 0.114 on MX,
-0.111 on AX; 2.69 mA per current unit on XM430, 1 mA on X330; 0.113 % of PWM per unit,
-885 = 100 %; 0.1 V; 1 degC). Protocol 1 speed and load carry the direction in bit 10
-(:func:`p1_signed_to_int` / :func:`int_to_p1_signed`).
+Each conversion has its inverse next to it (``rad_to_pulses`` / ``pulses_to_rad``, ...),
+vectorised, also for scalars; :class:`JointPulses` converts all joints of a robot at once.
+Angles: ``pulses = center_pulse + (direction * joint_angle + zero_offset_rad) / rad_per_pulse``
+(docs/hardware.md, "Conventions", has the unit sizes and their e-Manual sources).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,22 +28,37 @@ def _f(x: ArrayLike) -> FloatArray:
 
 def _check_direction(direction: ArrayLike) -> FloatArray:
     d = _f(direction)
-    if not np.all(np.isin(d, (-1.0, 1.0))):
+    if not np.all((d == 1.0) | (d == -1.0)):
         raise ControlTableError(f"direction must be +1 or -1, got {direction!r}")
     return d
 
 
 # ----- angle ---------------------------------------------------------------------------
-def rad_to_pulses(angle_rad: ArrayLike, model: ServoModel, *, direction: ArrayLike = 1,
-                  zero_offset_rad: ArrayLike = 0.0) -> IntArray:
-    """Joint angle (rad) -> servo position (pulses, rounded to the nearest)."""
+@dataclass(frozen=True)
+class JointPulses:
+    """Centre pulse and pulse size of each joint's servo (arrays in joint order), so that
+    :func:`rad_to_pulses` / :func:`pulses_to_rad` convert all joints of a robot at once."""
+
+    center_pulse: FloatArray
+    rad_per_pulse: FloatArray
+
+    @staticmethod
+    def of(models: Sequence[ServoModel]) -> JointPulses:
+        return JointPulses(np.array([float(m.center_pulse) for m in models]),
+                           np.array([m.rad_per_pulse for m in models]))
+
+
+def rad_to_pulses(angle_rad: ArrayLike, model: ServoModel | JointPulses, *,
+                  direction: ArrayLike = 1, zero_offset_rad: ArrayLike = 0.0) -> IntArray:
+    """Joint angle (rad) -> servo position (pulses, rounded to the nearest); one servo
+    model, or :class:`JointPulses` for per-joint arrays (last axis = joints)."""
     servo = _check_direction(direction) * _f(angle_rad) + _f(zero_offset_rad)
     return np.rint(model.center_pulse + servo / model.rad_per_pulse).astype(np.int64)
 
 
-def pulses_to_rad(pulses: ArrayLike, model: ServoModel, *, direction: ArrayLike = 1,
-                  zero_offset_rad: ArrayLike = 0.0) -> FloatArray:
-    """Servo position (pulses) -> joint angle (rad)."""
+def pulses_to_rad(pulses: ArrayLike, model: ServoModel | JointPulses, *,
+                  direction: ArrayLike = 1, zero_offset_rad: ArrayLike = 0.0) -> FloatArray:
+    """Servo position (pulses) -> joint angle (rad); one model or :class:`JointPulses`."""
     servo = (_f(pulses) - model.center_pulse) * model.rad_per_pulse
     return _check_direction(direction) * (servo - _f(zero_offset_rad))
 
@@ -171,7 +176,7 @@ def int_to_p1_signed(value: ArrayLike) -> IntArray:
 
 
 __all__ = [
-    "PWM_FULL_SCALE", "amps_to_current_units", "current_units_to_amps",
+    "PWM_FULL_SCALE", "JointPulses", "amps_to_current_units", "current_units_to_amps",
     "fraction_to_load_units", "fraction_to_pwm_units", "int_to_p1_signed",
     "load_units_to_fraction", "p1_signed_to_int", "pulses_to_rad", "pwm_units_to_fraction",
     "rad_s_to_rpm", "rad_s_to_velocity_units", "rad_to_pulses", "return_delay_units_to_us",

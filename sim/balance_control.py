@@ -1,16 +1,10 @@
 """The kinematic balance controller as a reactive controller of the rehearsal (5.3, 7.5).
 
-Each control step it reads the simulated state, the plan's joint angles and its balance
-signals (``balance_x_m``, ``balance_y_m``, ``dominant_foot``) and asks
-:class:`sim.shape.balance.KinematicBalanceController` for lower-body angles that keep the
-centre-of-mass projection at the requested point of the support polygon; it returns them as
-ControlParams for the lower-body DOFs (7.5: reactive controllers write control params).
-
-In dynamic mode the override keeps the plan's stiffness K and its gravity compensation and
-only moves the equilibrium: with the planned command u0 = kL thL + kH thH (which holds the
-planned angle q_p against the external torque), the new set point q_b needs
-u0' = u0 + K (q_b - q_p), and the springs split as kH = (u0' - K thL) / (thH - thL),
-kL = K - kH (eqs 6.8-6.11), saturating at 0 and K.
+Each control step it asks :class:`sim.shape.balance.KinematicBalanceController` for the
+lower-body angles that keep the COM projection at the plan's balance point
+(``balance_x_m``, ``balance_y_m``, ``dominant_foot``) and returns them as ControlParams
+(7.5). In dynamic mode it keeps the plan's stiffness and gravity compensation and only moves
+the equilibrium (docs/rehearsal.md, "Lower body, balance and sticky ground").
 """
 
 from __future__ import annotations

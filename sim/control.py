@@ -1,24 +1,10 @@
 """The control signal generator: a plan at the control rate -> per-DOF commands (thesis 7.5).
 
-Figure 7.3's time step: reactive controllers adjust the BRep (ControlParams), then the
-Control Signal Generator turns the DOF tracks into what the simulator needs. Here that is
-done once for the whole plan, vectorised, before the physics loop starts:
-
-1. :func:`plan_schedule` samples the BRep at every control step (one vectorised
-   ``BRep.sample`` call) and adds what the gain paths need and the samples lack: for every
-   transition of every DOF its start and end angle and tension and the transition curve's
-   progress ``p`` at each step (6.1.2), so the predictive gain path can move along its line
-   in gain space (6.2.7).
-2. :func:`generate_commands` solves the gains of every DOF at every step from the planned
-   angle, tension and external torque (:mod:`sim.actuators`), per the DOF's
-   :class:`~sim.actuators.Compensation`, and applies the BRep's ControlParam overrides
-   (``BRep.control_params[(track, step)]``, step = control step index, 7.2).
-3. :class:`Commands` holds the result: kL, kH, kd and the set points per step and DOF, and
-   the equivalent PD terms ``stiffness = kL + kH`` and ``bias = kL thL + kH thH`` (eq 6.28)
-   that the MuJoCo actuators take.
-
-The simulator only overwrites rows in the loop where the state matters: sampled external
-torques (6.2.7) and reactive-controller overrides (7.5).
+Fig 7.3's step for the whole plan at once, vectorised, before the physics loop:
+:func:`plan_schedule` samples the BRep at every control step with each transition's ends
+and progress, :func:`generate_commands` solves the gains per DOF and compensation method
+(:mod:`sim.actuators`) and applies ControlParam overrides, and :class:`Commands` holds kL,
+kH, kd and the PD terms the MuJoCo actuators take (eq 6.28). docs/rehearsal.md has more.
 """
 
 from __future__ import annotations

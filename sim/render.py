@@ -74,7 +74,8 @@ def render_frames(rehearsal: Rehearsal, *, width: int = 640, height: int = 480,
     d = mujoco.MjData(m)
     try:
         renderer = mujoco.Renderer(m, height=height, width=width)
-    except Exception as exc:  # the GL backend reports failures as assorted exception types
+    except (ImportError, RuntimeError, AttributeError, mujoco.FatalError) as exc:
+        # what mujoco's EGL / OSMesa / GLFW backends raise when no context can be made
         raise SimError(f"cannot open an offscreen GL context ({exc}); set MUJOCO_GL=egl") from None
     try:
         renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0

@@ -82,3 +82,22 @@ def test_vectorised() -> None:
     q = np.array([-1.0, 0.0, 1.0])
     p = U.rad_to_pulses(q, XM, direction=np.array([1, -1, 1]))
     assert p.shape == (3,) and p[1] == 2048
+
+
+def test_joint_pulses_convert_mixed_servos_at_once() -> None:
+    """JointPulses (one row of joints: an X and an AX servo) gives each joint what its own
+    model gives, with per-joint direction and zero offset, and round-trips."""
+    units = U.JointPulses.of([XM, AX])
+    q = np.array([[0.4, -0.3], [-1.0, 0.25]])
+    direction = np.array([1.0, -1.0])
+    zero = np.array([0.1, -0.05])
+    pulses = U.rad_to_pulses(q, units, direction=direction, zero_offset_rad=zero)
+    for j, m in enumerate((XM, AX)):
+        assert pulses[:, j].tolist() == U.rad_to_pulses(
+            q[:, j], m, direction=direction[j], zero_offset_rad=zero[j]).tolist()
+    assert pulses[0].tolist() == [round(2048 + 0.5 * 4096 / (2 * math.pi)),
+                                  round(512 + 0.25 / math.radians(300 / 1024))]
+    back = U.pulses_to_rad(pulses, units, direction=direction, zero_offset_rad=zero)
+    assert np.abs(back - q).max() <= 0.5 * math.radians(300 / 1024) + 1e-12
+    with pytest.raises(ControlTableError):
+        U.rad_to_pulses(q, units, direction=np.array([1.0, 0.5]))
