@@ -112,6 +112,7 @@ class Stats:
     bytes_out: int = 0
     damaged_in: int = 0
     dropped_replies: int = 0
+    collisions: int = 0  # replies of servos sharing an ID and a baud rate
     corrupted_replies: int = 0
     delayed_replies: int = 0
     watchdog_trips: int = 0
@@ -414,6 +415,8 @@ class Emulator:
 
     # ----- who hears -----------------------------------------------------------------
     def _hears(self, i: int, protocol: int, now_s: float) -> bool:
+        """Whether servo ``i`` receives a packet now: it speaks ``protocol``, is not deaf
+        (fault) or booting, and its Baud Rate is the host's (each servo by itself)."""
         s = self.servos[i]
         if self.deaf[i] or s.protocol != protocol or now_s < s.busy_until_s:
             return False
@@ -426,24 +429,40 @@ class Emulator:
     def _identity_changed(self) -> None:
         self._by_id = None
 
-    def _servo_table(self) -> dict[tuple[int, int], int]:
-        """(ID, protocol) -> servo index, and each servo's baud rate; rebuilt whenever an
-        ID or a baud rate changes (:meth:`_identity_changed`)."""
-        # several servos may share an ID after a misconfiguration: the first one wins
-        table: dict[tuple[int, int], int] = {}
-        for k in range(len(self.servos) - 1, -1, -1):
-            s = self.servos[k]
-            table[(s.servo_id, s.protocol)] = k
+    def _servo_table(self) -> dict[tuple[int, int], tuple[int, ...]]:
+        """(ID, protocol) -> every servo index with that ID, and each servo's baud rate;
+        rebuilt whenever an ID or a baud rate changes (:meth:`_identity_changed`)."""
+        # several servos may share an ID (a factory reset, a misconfiguration): each one
+        # still hears only at its own baud rate, so the table keeps them all
+        table: dict[tuple[int, int], tuple[int, ...]] = {}
+        for k, s in enumerate(self.servos):
+            key = (s.servo_id, s.protocol)
+            table[key] = (*table.get(key, ()), k)
         self._bauds = [s.baud_bps for s in self.servos]
         self._by_id = table
         return table
 
-    def _servo(self, servo_id: int, protocol: int, now_s: float) -> int | None:
+    def _servos_with(self, servo_id: int, protocol: int, now_s: float) -> list[int]:
+        """Every servo with ID ``servo_id`` that hears a ``protocol`` packet now (more than
+        one: they all act on it, and their replies collide)."""
         table = self._by_id if self._by_id is not None else self._servo_table()
-        i = table.get((servo_id, protocol))
-        if i is None or not self._hears(i, protocol, now_s):
-            return None
-        return i
+        return [i for i in table.get((servo_id, protocol), ()) if self._hears(i, protocol,
+                                                                                now_s)]
+
+    def _collide(self, replies: list[tuple[int, bytes]]) -> list[tuple[int, bytes]]:
+        """Status packets that several servos send at once (same ID, same baud): on the
+        half-duplex line the host gets one garbled packet (their bytes ANDed: the CRC or
+        checksum no longer matches), counted in :attr:`Stats.collisions`."""
+        if len(replies) <= 1:
+            return replies
+        self.stats.collisions += 1
+        n = max(len(pkt) for _, pkt in replies)
+        merged = bytearray(b"\xff" * n)
+        for _, pkt in replies:
+            for k, byte in enumerate(pkt):
+                merged[k] &= byte
+        merged[-1] ^= 0x5A  # identical replies would AND to themselves: still a collision
+        return [(replies[0][0], bytes(merged))]
 
     # ----- packet handling -----------------------------------------------------------
     def handle_bytes(self, data: bytes, now_s: float | None = None) -> None:
@@ -471,12 +490,12 @@ class Emulator:
         replies: list[tuple[int, bytes]] = []
         if not frame.ok:
             self.stats.damaged_in += 1
-            i = self._servo(frame.packet_id, proto, now) if frame.packet_id != P.BROADCAST_ID \
-                else None
-            if i is not None and self.servos[i].status_return_level >= 2:
-                s = self.servos[i]
-                replies.append((i, P.encode_status(proto, s.servo_id, s.status_error(
-                    Fault.CRC))))
+            if frame.packet_id != P.BROADCAST_ID:
+                replies = self._collide([
+                    (i, P.encode_status(proto, self.servos[i].servo_id,
+                                        self.servos[i].status_error(Fault.CRC)))
+                    for i in self._servos_with(frame.packet_id, proto, now)
+                    if self.servos[i].status_return_level >= 2])
         else:
             self._touch_watchdog(frame, proto, now)
             self._chain_delay_s = 0.0
@@ -492,17 +511,20 @@ class Emulator:
             if frame.code in (P.SYNC_WRITE, P.BULK_WRITE):
                 self._write_since_read = True
         fast = frame.ok and frame.code in (P.FAST_SYNC_READ, P.FAST_BULK_READ)
-        self._schedule(replies, proto, now, allow_drop=not fast,
+        self._schedule(replies, proto, now, chain=fast,
                        extra_delay_s=self._chain_delay_s if fast else 0.0)
 
     def _schedule(self, replies: list[tuple[int, bytes]], proto: int, now: float, *,
-                  allow_drop: bool = True, extra_delay_s: float = 0.0) -> None:
-        """Queue replies; ``extra_delay_s``: a fast read's chain waits for its slowest
-        member (a delayed servo later in the chain holds back the whole packet)."""
+                  chain: bool = False, extra_delay_s: float = 0.0) -> None:
+        """Queue replies. ``chain``: a fast read's one packet, whose members' drop and
+        corrupt faults :meth:`_group2` already applied servo by servo; it waits
+        ``extra_delay_s`` for its slowest member (a delayed servo later in the chain holds
+        back the whole packet)."""
         for i, pkt in replies:
-            drop, corrupt, delay = self._reply_faults(i) if i >= 0 else (False, False, 0.0)
+            drop, corrupt, delay = self._reply_faults(i) if (i >= 0 and not chain) else (
+                False, False, 0.0)
             delay = max(delay, extra_delay_s)
-            if drop and allow_drop:
+            if drop:
                 self.stats.dropped_replies += 1
                 continue
             if corrupt:
@@ -521,11 +543,14 @@ class Emulator:
             self.log.write(release - self._t0, "<", proto, pkt)
 
     def _touch_watchdog(self, frame: P.Frame, proto: int, now: float) -> None:
+        """A packet refreshes the bus watchdog of the servos it reaches: every servo that
+        hears it (protocol, baud, not deaf) for a broadcast, else those with its ID."""
         if frame.packet_id == P.BROADCAST_ID:
-            self.last_heard_s[:] = now
+            for i in range(len(self.servos)):
+                if self._hears(i, proto, now):
+                    self.last_heard_s[i] = now
             return
-        i = self._servo(frame.packet_id, proto, now)
-        if i is not None:
+        for i in self._servos_with(frame.packet_id, proto, now):
             self.last_heard_s[i] = now
 
     def check_watchdogs(self, now_s: float | None = None) -> None:
@@ -551,34 +576,37 @@ class Emulator:
         s = self.servos[i]
         return i, P.encode_status(s.protocol, s.servo_id, s.status_error(fault), params)
 
+    def _targets(self, pid: int, protocol: int, now: float) -> list[int]:
+        """The servos an instruction to ``pid`` reaches: every one that hears it for a
+        broadcast, else every one with that ID that hears it."""
+        if pid == P.BROADCAST_ID:
+            return [i for i in range(len(self.servos)) if self._hears(i, protocol, now)]
+        return self._servos_with(pid, protocol, now)
+
     def _dispatch2(self, f: P.Frame, now: float) -> list[tuple[int, bytes]]:
         pid, inst, prm = f.packet_id, f.code, f.params
         bcast = pid == P.BROADCAST_ID
         out: list[tuple[int, bytes]] = []
         if inst == P.PING:
             if bcast:
-                for i in sorted(range(len(self.servos)), key=lambda k: self.servos[k].servo_id):
-                    if self._hears(i, 2, now):
-                        out.append(self._status(i, Fault.OK, self.servos[i].ping_params()))
+                # each ID answers in its own slot; servos sharing an ID answer in the same
+                # slot and collide
+                by_id: dict[int, list[tuple[int, bytes]]] = {}
+                for i in self._targets(pid, 2, now):
+                    by_id.setdefault(self.servos[i].servo_id, []).append(
+                        self._status(i, Fault.OK, self.servos[i].ping_params()))
+                for sid in sorted(by_id):
+                    out += self._collide(by_id[sid])
                 return out
-            j = self._servo(pid, 2, now)
-            return [] if j is None else [self._status(j, Fault.OK,
-                                                      self.servos[j].ping_params())]
+            return self._collide([self._status(j, Fault.OK, self.servos[j].ping_params())
+                                  for j in self._targets(pid, 2, now)])
         if inst in (P.SYNC_READ, P.FAST_SYNC_READ, P.SYNC_WRITE, P.BULK_READ,
                     P.FAST_BULK_READ, P.BULK_WRITE):
             if not bcast:
-                j = self._servo(pid, 2, now)
-                return [] if j is None else [self._status(j, Fault.INSTRUCTION)]
+                return self._collide([self._status(j, Fault.INSTRUCTION)
+                                      for j in self._targets(pid, 2, now)])
             return self._group2(inst, prm, now)
-        targets = list(range(len(self.servos))) if bcast else []
-        if not bcast:
-            j = self._servo(pid, 2, now)
-            if j is None:
-                return []
-            targets = [j]
-        for i in targets:
-            if not self._hears(i, 2, now):
-                continue
+        for i in self._targets(pid, 2, now):
             s = self.servos[i]
             reply_level = 2
             level = s.status_return_level  # as it was when the packet arrived
@@ -600,25 +628,34 @@ class Emulator:
             elif inst == P.ACTION:
                 fault = s.action()
             elif inst == P.FACTORY_RESET:
-                option = prm[0] if prm else 0xFF
-                if bcast and option == 0xFF:
-                    continue  # firmware 42+: not by broadcast
-                if not bcast and s.status_return_level >= 2:
-                    out.append(self._status(i, Fault.OK))
-                s.factory_reset(option, now)
-                continue
+                # one parameter, 0xFF / 0x01 / 0x02; a malformed packet is refused with an
+                # error status and changes nothing
+                if len(prm) != 1:
+                    fault = Fault.LENGTH
+                elif prm[0] not in (0xFF, 0x01, 0x02):
+                    fault = Fault.RANGE
+                else:
+                    if bcast and prm[0] == 0xFF:
+                        continue  # firmware 42+: not by broadcast
+                    if not bcast and level >= 2:
+                        out.append(self._status(i, Fault.OK))
+                    s.factory_reset(prm[0], now)
+                    continue
             elif inst == P.REBOOT:
-                if not bcast and s.status_return_level >= 2:
-                    out.append(self._status(i, Fault.OK))
-                s.reboot(now, self.reboot_time_s)
-                continue
+                if prm:
+                    fault = Fault.LENGTH
+                else:
+                    if not bcast and level >= 2:
+                        out.append(self._status(i, Fault.OK))
+                    s.reboot(now, self.reboot_time_s)
+                    continue
             elif inst == P.CLEAR:
                 fault = s.clear(bytes(prm))
             else:
                 fault = Fault.INSTRUCTION
             if not bcast and level >= reply_level:
                 out.append(self._status(i, fault, params if fault is Fault.OK else b""))
-        return out
+        return out if bcast else self._collide(out)
 
     def _group2(self, inst: int, prm: bytes, now: float) -> list[tuple[int, bytes]]:
         out: list[tuple[int, bytes]] = []
@@ -632,8 +669,7 @@ class Emulator:
                 if n == 0 or len(body) % (n + 1):
                     return out
                 for k in range(0, len(body), n + 1):
-                    i = self._servo(body[k], 2, now)
-                    if i is not None:
+                    for i in self._servos_with(body[k], 2, now):
                         self.servos[i].write(addr, bytes(body[k + 1:k + 1 + n]))
                 return out
             requests = [(sid, addr, n) for sid in body]
@@ -645,9 +681,9 @@ class Emulator:
                 n = prm[k + 3] | (prm[k + 4] << 8)
                 data = bytes(prm[k + 5:k + 5 + n])
                 k += 5 + n
-                i = self._servo(sid, 2, now)
-                if i is not None and len(data) == n:
-                    self.servos[i].write(addr, data)
+                if len(data) == n:
+                    for i in self._servos_with(sid, 2, now):
+                        self.servos[i].write(addr, data)
             return out
         else:  # bulk reads
             if len(prm) % 5:
@@ -657,41 +693,60 @@ class Emulator:
         fast = inst in (P.FAST_SYNC_READ, P.FAST_BULK_READ)
         if not fast:
             for sid, addr, n in requests:
-                i = self._servo(sid, 2, now)
-                if i is None or self.servos[i].status_return_level < 1:
-                    continue
-                fault, data = self.servos[i].read(addr, n)
-                out.append(self._status(i, fault, data if fault is Fault.OK else b""))
+                answers = []
+                for i in self._servos_with(sid, 2, now):
+                    if self.servos[i].status_return_level < 1:
+                        continue
+                    fault, data = self.servos[i].read(addr, n)
+                    answers.append(self._status(i, fault, data if fault is Fault.OK else b""))
+                out += self._collide(answers)
             return out
         # fast read: one chain; each servo appends its segment after the previous one, so
-        # the chain breaks at the first servo that cannot answer (the packet is cut there)
+        # the chain breaks at the first servo that cannot answer (the packet is cut there).
+        # Faults are each member's own: a dropped member cuts the chain, a delayed one holds
+        # the packet back, a corrupted one spoils its own segment's CRC
         segments: list[tuple[int, int, bytes]] = []
+        corrupt_at: list[int] = []
         n_ok = 0
         first = -1
         for sid, addr, n in requests:
-            i = self._servo(sid, 2, now)
-            ok = (n_ok == len(segments) and i is not None
-                  and self.servos[i].model.fast_read_ok(self.servos[i].firmware_version)
-                  and self.servos[i].status_return_level >= 1)
-            if ok and i is not None and self._reply_faults(i)[0]:
+            members = [i for i in self._servos_with(sid, 2, now)
+                       if self.servos[i].model.fast_read_ok(self.servos[i].firmware_version)
+                       and self.servos[i].status_return_level >= 1]
+            if len(members) > 1 and n_ok == len(segments):
+                self.stats.collisions += 1  # two servos append at once: the chain breaks
+            ok = n_ok == len(segments) and len(members) == 1
+            if not ok:
+                segments.append((0, sid, bytes(n)))
+                continue
+            i = members[0]
+            drop, corrupt, delay = self._reply_faults(i)
+            if drop:
                 self.stats.dropped_replies += 1
-                ok = False
-            if not ok or i is None:
                 segments.append((0, sid, bytes(n)))
                 continue
             fault, data = self.servos[i].read(addr, n)
+            if corrupt:
+                corrupt_at.append(len(segments))
             segments.append((self.servos[i].status_error(fault), sid,
                              data if fault is Fault.OK else bytes(n)))
-            self._chain_delay_s = max(self._chain_delay_s, self._reply_faults(i)[2])
+            self._chain_delay_s = max(self._chain_delay_s, delay)
             n_ok += 1
             if first < 0:
                 first = i
         if n_ok == 0:
             return out
-        pkt = P.encode_fast_reply(segments)
+        pkt = bytearray(P.encode_fast_reply(segments))
+        for k in corrupt_at:
+            # the segment's CRC as the host receives it (every later CRC was computed over
+            # the true bytes, so the packet's CRC no longer matches either)
+            end = 8 + sum(len(d) + 4 for _, _, d in segments[:k + 1])
+            pkt[end - 2] ^= 0xFF
+            pkt[end - 1] ^= 0xFF
+            self.stats.corrupted_replies += 1
         if n_ok < len(segments):
             pkt = pkt[:8 + sum(len(d) + 4 for _, _, d in segments[:n_ok])]
-        return [(first, pkt)]
+        return [(first, bytes(pkt))]
 
     # ----- Protocol 1 ----------------------------------------------------------------
     def _dispatch1(self, f: P.Frame, now: float) -> list[tuple[int, bytes]]:
@@ -706,8 +761,7 @@ class Emulator:
             if n == 0 or len(body) % (n + 1):
                 return out
             for k in range(0, len(body), n + 1):
-                i = self._servo(body[k], 1, now)
-                if i is not None:
+                for i in self._servos_with(body[k], 1, now):
                     self.servos[i].write(addr, bytes(body[k + 1:k + 1 + n]))
             return out
         if inst == P.BULK_READ:
@@ -715,23 +769,17 @@ class Emulator:
                 return out
             for k in range(1, len(prm), 3):
                 n, sid, addr = prm[k], prm[k + 1], prm[k + 2]
-                i = self._servo(sid, 1, now)
-                if i is None or self.servos[i].model.family is not Family.MX1:
-                    continue
-                if self.servos[i].status_return_level < 1:
-                    continue
-                fault, data = self.servos[i].read(addr, n)
-                out.append(self._status(i, fault, data if fault is Fault.OK else b""))
+                answers = []
+                for i in self._servos_with(sid, 1, now):
+                    if self.servos[i].model.family is not Family.MX1:
+                        continue
+                    if self.servos[i].status_return_level < 1:
+                        continue
+                    fault, data = self.servos[i].read(addr, n)
+                    answers.append(self._status(i, fault, data if fault is Fault.OK else b""))
+                out += self._collide(answers)
             return out
-        targets = list(range(len(self.servos))) if bcast else []
-        if not bcast:
-            i = self._servo(pid, 1, now)
-            if i is None:
-                return out
-            targets = [i]
-        for i in targets:
-            if not self._hears(i, 1, now):
-                continue
+        for i in self._targets(pid, 1, now):
             s = self.servos[i]
             level = 2
             srl = s.status_return_level  # as it was when the packet arrived
@@ -753,7 +801,7 @@ class Emulator:
             elif inst == P.ACTION:
                 fault = s.action()
             elif inst == P.FACTORY_RESET:
-                if not bcast and s.status_return_level >= 2:
+                if not bcast and srl >= 2:
                     out.append(self._status(i, Fault.OK))
                 s.factory_reset(0xFF, now)
                 continue
@@ -761,7 +809,7 @@ class Emulator:
                 fault = Fault.INSTRUCTION
             if not bcast and srl >= level:
                 out.append(self._status(i, fault, params if fault is Fault.OK else b""))
-        return out
+        return out if bcast else self._collide(out)
 
     # ----- the pty and the serving loop ----------------------------------------------
     def open(self, link: Path | None = None, control: Path | None = None) -> str:

@@ -1,0 +1,207 @@
+"""Faults and bus rules of the emulated bus apply servo by servo (issue 17, point 9).
+
+The unmodified dynamixel-sdk on the emulator's pseudo-terminal: a ``corrupt_crc`` fault on
+any member of a Fast Sync Read chain spoils the chain's packet (not only on the first
+member); servos that share an ID after a factory reset each answer at their own baud rate
+(the recovery workflow: find the reset servo at 57600 and give it back its ID and baud);
+servos sharing an ID *and* a baud rate all act on a packet and their replies collide; a
+malformed Factory Reset is refused with an error status and resets nothing (ROBOTIS
+e-Manual, Protocol 2.0: Factory Reset 0x06 takes one parameter, 0xFF / 0x01 / 0x02); a
+broadcast refreshes the bus watchdog only of the servos that hear it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import dynamixel_sdk as sdk
+import pytest
+
+from hardware import protocol as P
+from hardware.control_table import Reg, servo_model
+from hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from hardware.faults import parse_fault
+
+BAUD = 1_000_000
+XM = servo_model("XM430-W350")
+GOAL = XM[Reg.GOAL_POSITION].address
+PRESENT = XM[Reg.PRESENT_POSITION].address
+
+
+def _open(port: str, baud: int = BAUD) -> tuple[sdk.PortHandler, sdk.PacketHandler]:
+    ph = sdk.PortHandler(port)
+    assert ph.openPort()
+    assert ph.setBaudRate(baud)
+    return ph, sdk.PacketHandler(2.0)
+
+
+@pytest.fixture
+def chain() -> Iterator[BusHandle]:
+    servos = [ServoConfig(k, "XM430-W350") for k in (1, 2, 3)]
+    with emulated_bus(None, servos=servos, baud_bps=BAUD) as h:
+        yield h
+
+
+def _fast_read(port: sdk.PortHandler, pk: sdk.PacketHandler) -> tuple[int, list[int]]:
+    r = sdk.GroupSyncRead(port, pk, PRESENT, 4)
+    for sid in (1, 2, 3):
+        assert r.addParam(sid)
+    result = r.fastSyncRead()
+    return result, [r.getData(sid, PRESENT, 4) for sid in (1, 2, 3)] if result == 0 else []
+
+
+@pytest.mark.parametrize("faulty", [1, 2, 3])
+def test_corrupt_crc_on_any_chain_member_spoils_the_fast_read(chain: BusHandle,
+                                                               faulty: int) -> None:
+    port, pk = _open(chain.port)
+    try:
+        assert _fast_read(port, pk)[0] == sdk.COMM_SUCCESS
+        chain.request(cmd="fault", spec=f"corrupt_crc:servo={faulty}")
+        result, _ = _fast_read(port, pk)
+        assert result == sdk.COMM_RX_CORRUPT
+        emu = chain.emulator
+        assert emu is not None and emu.stats.corrupted_replies == 1
+    finally:
+        port.closePort()
+
+
+def test_corrupt_crc_names_its_own_segment() -> None:
+    """The reply's running CRCs: the faulty servo's segment fails, the ones before it
+    check (what a host that checks every segment, like hardware.client, sees)."""
+    from hardware.emulator import Emulator
+
+    emu = Emulator([ServoConfig(k, "XM430-W350") for k in (1, 2, 3)],
+                   faults=[parse_fault("corrupt_crc:servo=2")])
+    emu.handle_bytes(P.encode_p2(P.BROADCAST_ID, P.FAST_SYNC_READ,
+                                 bytes([PRESENT, 0, 4, 0, 1, 2, 3])), 1.0)
+    (_, pkt), = emu.outbox
+    with pytest.raises(P.CodecError, match="CRC of device 2 "):
+        P.decode_fast_reply(pkt, [4, 4, 4])
+    emu.close()
+
+
+def test_drop_reply_later_in_the_chain_cuts_it_there(chain: BusHandle) -> None:
+    port, pk = _open(chain.port)
+    try:
+        chain.request(cmd="fault", spec="drop_reply:servo=3")
+        assert _fast_read(port, pk)[0] != sdk.COMM_SUCCESS
+        r = sdk.GroupSyncRead(port, pk, PRESENT, 4)
+        for sid in (1, 2):
+            r.addParam(sid)
+        assert r.fastSyncRead() == sdk.COMM_SUCCESS  # the healthy part of the bus reads
+    finally:
+        port.closePort()
+
+
+def test_reset_servo_sharing_an_id_answers_at_its_own_baud() -> None:
+    """ID 1 at 1 Mbps and ID 5, which a factory reset makes ID 1 at 57600: each answers
+    only at its own rate, and the reset one can be given back its ID and baud."""
+    xl = servo_model("XL430-W250")
+    servos = [ServoConfig(1, "XM430-W350"), ServoConfig(5, "XL430-W250")]
+    with emulated_bus(None, servos=servos, baud_bps=BAUD) as h:
+        port, pk = _open(h.port)
+        try:
+            assert pk.factoryReset(port, 5, 0xFF) == (0, 0)
+            deadline = time.monotonic() + 5.0
+            while h.emulator is not None and time.monotonic() < deadline and \
+                    time.monotonic() < h.emulator.servos[1].busy_until_s:
+                time.sleep(0.01)
+            assert pk.ping(port, 1)[:2] == (XM.model_number, sdk.COMM_SUCCESS)
+            port.setBaudRate(57600)
+            found, result = pk.broadcastPing(port)
+            assert result == sdk.COMM_SUCCESS and list(found) == [1]
+            assert found[1][0] == xl.model_number
+            # the direct ping reaches the servo at this baud, not the first ID 1 in a table
+            assert pk.ping(port, 1)[:2] == (xl.model_number, sdk.COMM_SUCCESS)
+            # (the status of an ID write comes from the new ID, which the SDK skips)
+            pk.write1ByteTxRx(port, 1, xl[Reg.ID].address, 5)
+            assert pk.write1ByteTxRx(port, 5, xl[Reg.BAUD_RATE].address,
+                                     xl.baud_value(BAUD)) == (0, 0)
+            port.setBaudRate(BAUD)
+            assert pk.ping(port, 1)[:2] == (XM.model_number, sdk.COMM_SUCCESS)
+            assert pk.ping(port, 5)[:2] == (xl.model_number, sdk.COMM_SUCCESS)
+        finally:
+            port.closePort()
+
+
+def test_servos_sharing_id_and_baud_all_act_and_collide() -> None:
+    servos = [ServoConfig(1, "XM430-W350"), ServoConfig(2, "XM430-W350")]
+    with emulated_bus(None, servos=servos, baud_bps=BAUD) as h:
+        emu = h.emulator
+        assert emu is not None
+        port, pk = _open(h.port)
+        try:
+            rd = XM[Reg.RETURN_DELAY_TIME].address
+            pk.write1ByteTxRx(port, 2, XM[Reg.ID].address, 1)  # its status: from ID 1
+            assert [s.servo_id for s in emu.servos] == [1, 1]
+            # both hear the write; both answer at once: the host gets a garbled status
+            assert pk.write1ByteTxRx(port, 1, rd, 7)[0] != sdk.COMM_SUCCESS
+            assert [s.get(Reg.RETURN_DELAY_TIME) for s in emu.servos] == [7, 7]
+            assert pk.ping(port, 1)[1] != sdk.COMM_SUCCESS
+            assert emu.stats.collisions >= 2
+        finally:
+            port.closePort()
+
+
+def _raw_status(port: sdk.PortHandler, pk: sdk.PacketHandler, packet: bytes
+                ) -> tuple[list[int], int]:
+    port.clearPort()
+    port.writePort(packet)
+    port.setPacketTimeout(11)
+    rx, result = pk.rxPacket(port, False)
+    return list(rx), result
+
+
+@pytest.mark.parametrize(("params", "error"), [(b"", P.ERR_DATA_LENGTH),
+                                               (b"\x01\x02", P.ERR_DATA_LENGTH),
+                                               (b"\x07", P.ERR_DATA_RANGE)])
+def test_malformed_factory_reset_is_refused(params: bytes, error: int) -> None:
+    with emulated_bus(None, servos=[ServoConfig(7, "XM430-W350")], baud_bps=BAUD) as h:
+        port, pk = _open(h.port)
+        try:
+            rd = XM[Reg.RETURN_DELAY_TIME].address
+            assert pk.write1ByteTxRx(port, 7, rd, 9) == (0, 0)
+            rx, result = _raw_status(port, pk, P.encode_p2(7, P.FACTORY_RESET, params))
+            assert result == sdk.COMM_SUCCESS and rx[8] == error
+            # nothing was reset: same ID, same baud, same EEPROM
+            assert pk.read1ByteTxRx(port, 7, rd)[:2] == (9, sdk.COMM_SUCCESS)
+        finally:
+            port.closePort()
+
+
+def test_reboot_with_parameters_is_refused() -> None:
+    with emulated_bus(None, servos=[ServoConfig(7, "XM430-W350")], baud_bps=BAUD) as h:
+        port, pk = _open(h.port)
+        try:
+            pg = XM[Reg.POSITION_P_GAIN].address
+            assert pk.write2ByteTxRx(port, 7, pg, 99) == (0, 0)
+            rx, result = _raw_status(port, pk, P.encode_p2(7, P.REBOOT, b"\x01"))
+            assert result == sdk.COMM_SUCCESS and rx[8] == P.ERR_DATA_LENGTH
+            assert pk.read2ByteTxRx(port, 7, pg)[:2] == (99, sdk.COMM_SUCCESS)  # RAM kept
+        finally:
+            port.closePort()
+
+
+def test_broadcast_at_another_baud_does_not_feed_the_watchdog() -> None:
+    """Servo 1 at 57600 arms its watchdog (200 ms); the host then streams broadcast Sync
+    Writes at 1 Mbps to servo 2. Servo 1 hears none of them: its watchdog trips."""
+    servos = [ServoConfig(1, "XM430-W350", baud_bps=57600), ServoConfig(2, "XM430-W350")]
+    with emulated_bus(None, servos=servos, baud_bps=BAUD) as h:
+        emu = h.emulator
+        assert emu is not None
+        port, pk = _open(h.port, 57600)
+        try:
+            assert pk.write1ByteTxRx(port, 1, XM[Reg.TORQUE_ENABLE].address, 1) == (0, 0)
+            assert pk.write1ByteTxRx(port, 1, XM[Reg.BUS_WATCHDOG].address, 10) == (0, 0)
+            port.setBaudRate(BAUD)
+            w = sdk.GroupSyncWrite(port, pk, XM[Reg.LED].address, 1)
+            w.addParam(2, [1])
+            deadline = time.monotonic() + 10.0
+            while not emu.bank.watchdog_tripped[0] and time.monotonic() < deadline:
+                assert w.txPacket() == sdk.COMM_SUCCESS
+                time.sleep(0.005)
+            assert emu.bank.watchdog_tripped[0]
+            assert not emu.bank.watchdog_tripped[1]
+        finally:
+            port.closePort()
