@@ -207,14 +207,25 @@ def load_plan(path: Path) -> BRep:
     except OSError as exc:
         raise InputError(SourceLocation(str(path)), f"unreadable plan ({exc.strerror})",
                          "a plan JSON written by 'aer plan'") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(SourceLocation(str(path)), f"byte {exc.object[exc.start]:#04x} at "
+                         f"offset {exc.start} that is not UTF-8", "a UTF-8 plan JSON") from None
     except json.JSONDecodeError as exc:
         raise InputError(SourceLocation(str(path), exc.lineno, exc.colno), exc.msg,
                          "valid JSON") from None
-    if not isinstance(data, dict) or "robot" not in data:
-        raise InputError(SourceLocation(str(path)), "a JSON without a robot",
+    if not isinstance(data, dict) or not isinstance(data.get("robot"), str):
+        raise InputError(SourceLocation(str(path)), "a JSON without a robot name",
                          "an aer-brep/1 plan")
-    robot = data.get("meta", {}).get("robot_config") or data["robot"]
-    return BRep.from_json(data, load_skeleton(str(robot)))
+    meta = data.get("meta")
+    robot = (meta.get("robot_config") if isinstance(meta, dict) else None) or data["robot"]
+    try:
+        skeleton = load_skeleton(str(robot))
+    except InputError as exc:
+        if exc.location.path not in ("--robot", str(robot)):
+            raise
+        raise InputError(SourceLocation(str(path)), f"a plan for robot {robot!r}",
+                         exc.expected, suggestion=exc.suggestion) from None
+    return BRep.from_json(data, skeleton, str(path))
 
 
 def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
@@ -565,7 +576,18 @@ def _live(args: argparse.Namespace, stop: Any) -> int:
             if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
                 raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, "
                                f"the bus config for {hw.robot!r}")
-            bus_output = BusOutput(hw, args.port, rate_hz=rate, out=_say)
+            from hardware.perform import PerformOptions, SteppedClock
+
+            if not 0 < args.watchdog <= 2.54:
+                raise InputError(SourceLocation("--watchdog"), f"--watchdog {args.watchdog:g}",
+                                 "a time in (0, 2.54] s (the servos' Bus Watchdog range)")
+            if args.reply_timeout is not None and not args.reply_timeout > 0:
+                raise InputError(SourceLocation("--reply-timeout"),
+                                 f"--reply-timeout {args.reply_timeout:g}", "a time > 0 s")
+            bus_output = BusOutput(hw, args.port, rate_hz=rate, out=_say,
+                                   options=PerformOptions(watchdog_s=args.watchdog,
+                                                          reply_timeout_s=args.reply_timeout),
+                                   clock=SteppedClock() if args.lockstep else None)
             stream_stop: str | None = None
             try:
                 run_live(args.scene, bus_output, clock=bus_output.clock, **common)
