@@ -634,6 +634,8 @@ def _live_report(args: argparse.Namespace, session: Any, stop: Any,
         _say("")  # end the status line
     if getattr(args, "json", False):
         _say(json.dumps(summary))
+        for p in problems:
+            _say(f"error: {p}", err=True)
         return code
     if session is not None:
         st = session.stats

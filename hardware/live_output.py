@@ -27,12 +27,12 @@ register mapping or the checks is re-implemented here:
 - **request_stop** (a signal, through the session, while ``start`` runs): the soft start
   ends at its next row and leaves through the soft stop (:class:`StreamStopped`).
 
-Bus watchdog trips (issue 17): a servo whose watchdog tripped holds where it is and refuses
-goals, so the stream would go on commanding a robot that no longer follows. Whenever the
-host was silent on the bus for longer than the watchdog's timeout (on the wall clock, as
-the servos' own timer), and once more at ``stop`` before the watchdog is disarmed, every X
-servo's Bus Watchdog register is read: -1 means tripped. A trip during the stream stops it
-(``stop_reason`` names the IDs); :attr:`BusOutput.watchdog_tripped` lists them, and
+Bus watchdog trips (issue 17): the Performer's cycle guards the watchdog (its Bus Watchdog
+register read periodically and at once after a host silence; a trip is a
+``watchdog_tripped`` stop, hardware/perform.py). Here the stream stops on it like on any
+watch stop, the trip is cleared and the soft stop runs from the measured pose (as
+``Performer.run``); the register is read once more at ``stop``, so a trip in the last
+moments is not missed. :attr:`BusOutput.watchdog_tripped` lists the tripped IDs and
 :attr:`BusOutput.skipped` counts the rows skipped because they were late: ``aer live``
 reports both and exits non-zero.
 
@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -55,8 +54,7 @@ from numpy.typing import NDArray
 
 from aer_robot.live.session import CommandBlock, Measured
 from hardware.client import Bus, StreamBus, Telemetry
-from hardware.control_table import Family, Reg
-from hardware.errors import CommError, HardwareError, ServoError
+from hardware.errors import HardwareError
 from hardware.layout import servo_layout
 from hardware.mapping import RegisterPlan, drives_for, map_to_registers
 from hardware.perform import (
@@ -128,6 +126,8 @@ class _LivePerformer(Performer):
         dur = max(self.opt.soft_start_s, 1.875 * dq / max(self.opt.soft_speed_rad_s, 1e-3))
         q_ss, regs_ss = self._ramp_plan(q0, p.plan_rad[0], self.opt.soft_tension_fraction
                                         * t_plan0, t_plan0, dur, p.damping[0], tension_up=True)
+        if self._stop_requested:  # asked to stop (a signal) before torque went on
+            return self._stop_reason or "stop requested"
         self._fill(q0, regs_ss, 0)  # goals = where it is, before torque on
         st.send(self.arrays)
         self.torque_on = True  # from here on, every exit path switches it off
@@ -156,7 +156,10 @@ class _LivePerformer(Performer):
         errors: list[str] = []
         try:
             if soft and self.torque_on:
-                self._soft_stop(max(self.t, self.clock.now()))
+                # after a bus watchdog trip: cleared first, the soft stop from the measured
+                # pose (Performer.run does the same); if it cannot be cleared, torque off
+                if not self._tripped() or self._recover_from_trip():
+                    self._soft_stop(max(self.t, self.clock.now()))
                 self._finish_pending()
         except Exception as exc:  # the bus may be what failed: torque off regardless
             errors.append(f"soft stop failed: {exc!r}")
@@ -232,7 +235,6 @@ class BusOutput:
         #: IDs of the servos whose bus watchdog tripped (see the module docstring)
         self.watchdog_tripped: list[int] = []
         self._stop_request: str | None = None
-        self._last_io_wall: float | None = None  # time.monotonic() after the last cycle
         self._t_ss_end = 0.0
         self._hold_since: float | None = None
         self._held: tuple[FloatArray, FloatArray, RegisterPlan, int] | None = None
@@ -293,7 +295,6 @@ class BusOutput:
             if self._stop_request is not None:
                 self.performer.request_stop(self._stop_request)
             stopped = self.performer.begin(self._g)
-            self._last_io_wall = time.monotonic()
             self._t_ss_end = self.performer.t
             self.clock.origin = self._t_ss_end
             self._held = (regs.setpoint_rad[0], q[0], regs, 0)
@@ -327,30 +328,22 @@ class BusOutput:
             self.performer.request_stop(reason)
 
     def check_watchdogs(self) -> list[int]:
-        """Read every X servo's Bus Watchdog; the IDs that read -1 (tripped) are added to
-        :attr:`watchdog_tripped` and returned (a servo that does not answer is skipped:
-        the telemetry watch reports lost servos)."""
+        """Read every X servo's Bus Watchdog (between cycles); the IDs that read -1
+        (tripped) and were not known yet are added to :attr:`watchdog_tripped` (and to the
+        Performer's findings, so its soft stop clears the trip first) and returned."""
         perf = self.performer
         if perf is None or not perf.torque_on:
             return []
-        st = perf.stream
-        new: list[int] = []
-        for sid, m in zip(st.ids, st.models, strict=True):
-            if m.family is not Family.X or sid in self.watchdog_tripped:
-                continue
-            try:
-                if st.bus.read(sid, Reg.BUS_WATCHDOG) < 0:
-                    new.append(int(sid))
-            except (CommError, ServoError):
-                continue
+        state = perf.stream.watchdog_state()
+        new = [int(sid) for sid, v in state.items()
+               if v == -1 and sid not in self.watchdog_tripped]
         if new:
             self.watchdog_tripped += new
-            self.out(f"error: the bus watchdog tripped on IDs {new}: those servos stopped "
-                     "following (the host was silent longer than the watchdog timeout)")
-            if self.writer is not None:
-                with contextlib.suppress(Exception):
-                    self.writer.event("watchdog_tripped", action="stop", servo_ids=new,
-                                      message="bus watchdog tripped", cycle=perf.cycle)
+            f = Finding("watchdog_tripped", "stop", tuple(new),
+                        f"bus watchdog tripped on IDs {new} (found at the end of the stream: "
+                        "those servos stopped following)")
+            perf.findings.append(f)
+            perf._announce(f, math.nan)
         return new
 
     def stop(self) -> None:
@@ -393,18 +386,7 @@ class BusOutput:
                 perf.p.tension[0] = block.tension[i]
                 perf.p.damping[0] = block.damping[i]
             perf.t = deadline
-            early: list[Finding] = []
-            if self._last_io_wall is not None and \
-                    time.monotonic() - self._last_io_wall > self.options.watchdog_s:
-                # the servos heard nothing for longer than their watchdog: did it trip?
-                # (the last cycle's telemetry is watched first: the bus must be idle)
-                early = perf._finish_pending()
-                tripped = self.check_watchdogs()
-                if tripped:
-                    self._stop_now(f"bus watchdog tripped on IDs {tripped}")
-            found = early + perf._step(sp, plan_rad, r, k, phase, float(block.times_s[i]),
-                                       deadline)
-            self._last_io_wall = time.monotonic()
+            found = perf._step(sp, plan_rad, r, k, phase, float(block.times_s[i]), deadline)
             if phase == PHASE_PLAN:
                 self._held = (perf.last_cmd.copy(), plan_rad, r, k)
             self.steps += 1

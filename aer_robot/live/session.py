@@ -333,13 +333,14 @@ class LiveSession:
         except Exception as exc:
             self.stats.errors.append(f"advance: {exc!r}")
             self.log(f"error splicing: {exc!r}")
+        first = self.pushed < 0  # the first block holds steps 0..lookahead
         block = self._sample(self.pushed + 1, target)
         self.output.push(block)
         self._check_latency(block)
         self.pushed = target
         self.stats.steps = self.pushed + 1
         self.stats.blocks += 1
-        self.stats.late_rows += block.n - 1
+        self.stats.late_rows += max(0, block.n - (self.lookahead + 1 if first else 1))
         try:  # after the push: the planner's work ahead (solving ahead) never delays it
             self.planner.background()
         except Exception as exc:
@@ -476,6 +477,15 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
                         "./live-take)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="end the session after S seconds")
+    p.add_argument("--watchdog", type=float, default=0.1, metavar="S",
+                   help="--port: the servos' bus watchdog (default 0.1 s; at most 2.54): a "
+                        "servo that hears nothing for S stops where it is")
+    p.add_argument("--reply-timeout", type=float, default=None, metavar="S",
+                   help="--port: how long past its wire time a servo's reply may come "
+                        "(default the SDK's 34 ms)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="--port: step the session as fast as the bus answers (an emulated "
+                        "bus in lockstep, `aer bus serve`), not on the wall clock")
     p.add_argument("--json", action="store_true",
                    help="print the summary as JSON (steps, late and skipped rows, watchdog "
                         "trips, every input's counters, the exit code)")
