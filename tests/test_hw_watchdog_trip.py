@@ -19,12 +19,12 @@ from aer_robot.clocks import LockstepClock
 from hardware.client import Bus, StreamBus
 from hardware.control_table import Reg
 from hardware.emulator import Emulator, emulated_bus
-from hardware.perform import PerformOptions, Performer, PerformResult, prepare
+from hardware.perform import Performer, PerformOptions, PerformResult, prepare
 from hardware.robot import load_robot_hardware
 from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
 from hardware.testing import plan_without_solver, write_rig
 
-OPTS = dict(soft_start_s=0.5, soft_stop_s=0.3)
+OPTS: dict[str, float] = {"soft_start_s": 0.5, "soft_stop_s": 0.3}
 
 
 class PausingClock(LockstepClock):
@@ -73,9 +73,11 @@ def run_rig(tmp_path: Path, *, at_s: float = 1.2, pause_s: float = 0.15,
                                direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
             with TelemetryWriter(log, robot=hw.robot, joints=hw.skeleton.dof_names,
                                  ids=hw.ids, rate_hz=prepared.rate_hz) as writer:
-                performer = Performer(prepared, stream, options=PerformOptions(
-                    **{**OPTS, **opts}), clock=clock, writer=writer, out=lines.append,
-                    wall_clock=clock.wall)
+                o = PerformOptions()
+                for key, val in {**OPTS, **opts}.items():
+                    setattr(o, key, val)
+                performer = Performer(prepared, stream, options=o, clock=clock,
+                                      writer=writer, out=lines.append, wall_clock=clock.wall)
                 res = performer.run()
         torque = [bool(x) for x in emu.bank.torque_on]
         watchdog = [s.get(Reg.BUS_WATCHDOG) for s in emu.servos]
@@ -142,13 +144,14 @@ def test_comm_lost_names_only_the_servo_that_failed(tmp_path: Path) -> None:
     robot, scene = write_rig(tmp_path, hold_s=1.0)
     hw = load_robot_hardware(robot)
     prepared = prepare(plan_without_solver(scene, robot), hw)
-    with emulated_bus(robot, faults=["no_answer:servo=2,at=1.0",
-                                     "drop_reply:servo=1,at=1.0,p=0.5"], seed=3) as h:
-        with Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
-            stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
-                               direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
-            res = Performer(prepared, stream, options=PerformOptions(**OPTS),
-                            clock=LockstepClock(), out=lambda _s: None).run()
+    faults = ["no_answer:servo=2,at=1.0", "drop_reply:servo=1,at=1.0,p=0.5"]
+    with emulated_bus(robot, faults=faults, seed=3) as h, \
+            Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+        stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                           direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
+        res = Performer(prepared, stream, options=PerformOptions(soft_start_s=0.5,
+                                                                 soft_stop_s=0.3),
+                        clock=LockstepClock(), out=lambda _s: None).run()
     lost = [f for f in res.findings if f.kind == "comm_lost"]
     assert lost, res.findings
     assert all(f.servo_ids == (2,) for f in lost), lost
