@@ -28,7 +28,7 @@ def _f(x: ArrayLike) -> FloatArray:
 
 def _check_direction(direction: ArrayLike) -> FloatArray:
     d = _f(direction)
-    if not np.all((d == 1.0) | (d == -1.0)):
+    if not (d * d == 1.0).all():  # +1 or -1 (cheap: the streamer converts every cycle)
         raise ControlTableError(f"direction must be +1 or -1, got {direction!r}")
     return d
 
