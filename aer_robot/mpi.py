@@ -29,8 +29,15 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from aer_robot.actions import Node, Script, ScriptEntry, add_dof_node, instantiate
-from aer_robot.brep import SPACER_TRACK, BRep, Provenance, TransitionElement
-from aer_robot.errors import PlanError
+from aer_robot.brep import (
+    MAX_PLAN_DURATION_S,
+    MAX_PLAN_ELEMENTS,
+    SPACER_TRACK,
+    BRep,
+    Provenance,
+    TransitionElement,
+)
+from aer_robot.errors import InputError, PlanError, SourceLocation
 from aer_robot.labels import Label, LabelPattern
 from aer_robot.properties.base import (
     Category,
@@ -199,7 +206,9 @@ class Planner:
                         raise PlanError(f"generator {att.prop.name} has no generate()")
                     gen(ctx, att.pattern)
 
-        # Instantiate the script's actions.
+        # Instantiate the script's actions, after checking the plan they make fits the
+        # limits (before the memory is spent: a <Cycle> 1000000 stops here at once).
+        check_script_size(script)
         for i, entry in enumerate(script.entries()):
             self._report_missing(ctx, entry)
             root = instantiate(entry, i)
@@ -245,6 +254,7 @@ class Planner:
 
         # F: time planner, then the joint-limit filter.
         ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
+        _check_plan_duration(ctx, script)
         _limit_filter(ctx)
         ctx.brep.validate()
         ctx.brep.warnings = list(ctx.warnings)
@@ -410,6 +420,50 @@ class Planner:
 # ---------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------
+
+
+def script_elements(entry: ScriptEntry) -> int:
+    """The transition elements an action instance lays out: one per DOF entry of every
+    pose of every repetition (an empty pose: one spacer)."""
+    return sum(c.repetitions * sum(max(1, len(p.dofs)) for p in c.poses)
+               for c in entry.action.cycles)
+
+
+def check_script_size(script: Script) -> None:
+    """Refuse a script whose plan would pass :data:`~aer_robot.brep.MAX_PLAN_ELEMENTS`
+    elements or start an action past :data:`~aer_robot.brep.MAX_PLAN_DURATION_S`, at the
+    script entry (the scene's line) and naming the biggest cycle, before any is laid out."""
+    total = 0
+    for entry in script.entries():
+        if not 0.0 <= entry.start_s <= MAX_PLAN_DURATION_S:
+            raise InputError(entry.loc, f"{entry.name} starting at {entry.start_s:g} s",
+                             f"a start time in [0, {MAX_PLAN_DURATION_S:g}] s (the longest "
+                             "plan; docs/formats.md, Limits)")
+        n = script_elements(entry)
+        total += n
+        if total > MAX_PLAN_ELEMENTS:
+            big = max(entry.action.cycles,
+                      key=lambda c: c.repetitions * sum(max(1, len(p.dofs)) for p in c.poses))
+            raise InputError(entry.loc, f"{entry.name}: a plan of {total} or more transition "
+                             f"elements ({n} from this action; its cycle at {big.loc} repeats "
+                             f"{big.repetitions} times)",
+                             f"at most {MAX_PLAN_ELEMENTS} in one plan (docs/formats.md, Limits)")
+
+
+def _check_plan_duration(ctx: PlanContext, script: Script) -> None:
+    """After timing: no plan longer than MAX_PLAN_DURATION_S (reported at the script entry
+    of the action that ends last)."""
+    worst: TransitionElement | None = None
+    for e in ctx.brep.all_elements(include_spacers=True):
+        if worst is None or e.end_s > worst.end_s:
+            worst = e
+    if worst is None or worst.end_s <= MAX_PLAN_DURATION_S:
+        return
+    entries = script.entries()
+    loc = entries[worst.action_id].loc if 0 <= worst.action_id < len(entries) else None
+    raise InputError(loc or SourceLocation("<script>"),
+                     f"a plan of {worst.end_s:g} s ({worst.label} ends last)",
+                     f"at most {MAX_PLAN_DURATION_S:g} s (docs/formats.md, Limits)")
 
 
 def _nodes_at(root: Node, pattern: LabelPattern) -> Iterable[Node]:

@@ -16,7 +16,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from aer_robot.actions import Node, ScriptEntry
-from aer_robot.brep import Provenance, TransitionElement
+from aer_robot.brep import (
+    MAX_OFFSET_AMPLITUDE,
+    MAX_OFFSET_FREQUENCY_HZ,
+    MAX_PLAN_DURATION_S,
+    MAX_PLAN_TENSION_NM_PER_RAD,
+    Provenance,
+    TransitionElement,
+)
 from aer_robot.curves import DEFAULT_CURVE, PRESETS, Hermite2D, OffsetCurve
 from aer_robot.errors import CurveError, InputError, SourceLocation
 from aer_robot.formats.ast import Token
@@ -54,6 +61,29 @@ def _note(e: TransitionElement, attr: str, p: Property) -> None:
 def _tension_unit(p: Property, ctx: PlanContext) -> float:
     """N.m/rad per written unit: thesis units unless the line says ``nm``."""
     return 1.0 if p.values.get("unit") == "nm" else ctx.skeleton.thesis_tension_unit_nm_per_rad
+
+
+def _refuse_negative(prop: Property, key: str, what: str) -> None:
+    """A line asking for a negative absolute value or a negative factor of a quantity that
+    cannot be negative (a duration, a hold, a tension, a damping) is an error at its line
+    (issue 17, point 5), never clamped to zero."""
+    for src in prop.sources or [prop]:
+        v = src.values.get(key)
+        if isinstance(v, (int, float)) and v < 0 and src.combine in (Combine.ABS, Combine.REL):
+            kind = "factor" if src.combine is Combine.REL else what
+            raise InputError(src.origin.loc, f"{src.name} {src.combine.value} {v:g}",
+                             f"a {kind} >= 0")
+
+
+def _refuse_result(prop: Property, value: float, what: str, high: float, unit: str,
+                   label: object) -> None:
+    """The merged value of a line (and the lines it merged with) out of [0, high]."""
+    if 0.0 <= value <= high:
+        return
+    lines = ", ".join(str(s.origin.loc) for s in (prop.sources or [prop]))
+    raise InputError(prop.origin.loc, f"{prop.name} giving {what} {value:g} {unit} at "
+                     f"{label} (merged from {lines})",
+                     f"a {what} in [0, {high:g}] {unit} (docs/formats.md, Limits)")
 
 
 _UNIT = Param("unit", "choice", choices=("thesis", "nm"), default="thesis", optional=True,
@@ -115,7 +145,10 @@ class _TimeLength(Property):
         e = ctx.element(node)
         if e is None:
             return
-        new = max(0.0, self.effect("value", self.default_s))
+        what = "duration" if self.attr == "duration_s" else "hold"
+        _refuse_negative(self, "value", f"{what} in seconds")
+        new = self.effect("value", self.default_s)
+        _refuse_result(self, new, what, MAX_PLAN_DURATION_S, "s", e.label)
         setattr(e, self.attr, new)
         _note(e, self.attr, self)
         if self.values.get("mode") == "local":
@@ -336,6 +369,9 @@ class _TensionBase(Property):
         if e is None or ctx.skeleton.is_signal(node.track):
             return
         sk = ctx.skeleton
+        what = "tension" if default_of == "tension" else "damping"
+        for key in dict.fromkeys((start_key, end_key)):
+            _refuse_negative(self, key, what)
         for key, attr in zip((start_key, end_key), attrs, strict=True):
             current = getattr(e, attr)
             if current is None:
@@ -355,7 +391,10 @@ class _TensionBase(Property):
                     continue
                 scale = 1.0 if src.combine is Combine.REL else _tension_unit(src, ctx)
                 m = m.then(src.combine, float(v) * scale)
-            setattr(e, attr, max(0.0, m(float(current))))
+            value = m(float(current))
+            _refuse_result(self, value, what, MAX_PLAN_TENSION_NM_PER_RAD,
+                           "N.m/rad" if what == "tension" else "N.m.s/rad", e.label)
+            setattr(e, attr, value)
             _note(e, attr, self)
 
 
@@ -415,6 +454,12 @@ class _OffsetBase(Property):
         if e is None:
             return
         c = self.curve()
+        if not (abs(c.amplitude) <= MAX_OFFSET_AMPLITUDE
+                and c.frequency_hz <= MAX_OFFSET_FREQUENCY_HZ and abs(c.phase_rad) <= 1e6):
+            raise InputError(self.origin.loc, f"{self.name} amplitude {c.amplitude:g}, "
+                             f"frequency {c.frequency_hz:g} Hz, phase {c.phase_rad:g}",
+                             f"an amplitude within +-{MAX_OFFSET_AMPLITUDE:g}, a frequency in "
+                             f"[0, {MAX_OFFSET_FREQUENCY_HZ:g}] Hz (docs/formats.md, Limits)")
         e.offsets = (c,) if self.combine is Combine.ABS else (*e.offsets, c)
         _note(e, "offsets", self)
 
