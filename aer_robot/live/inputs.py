@@ -369,7 +369,11 @@ class OscInput:
                 self.stats.received += 1
                 self.stats.malformed += 1
                 continue
-            if n > budget.left():  # a bundle larger than what is left of the bound
+            if n > self.gate.bound.messages:  # a bundle larger than any poll's bound:
+                budget.drop(n)  # dropped whole; its pre-scan costs a message's share
+                budget.take()
+                continue
+            if n > budget.left():  # more than what is left of this poll's bound
                 budget.drop(n)
                 break
             budget.take(max(n, 1))
