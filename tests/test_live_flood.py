@@ -24,8 +24,8 @@ from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.live.inputs import (
-    Gate,
     GamepadInput,
+    Gate,
     InputStats,
     KeyboardInput,
     MidiInput,
