@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import json
+import math
+import os
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -25,6 +28,11 @@ from aer_robot.brep import BRep, TransitionElement
 from aer_robot.errors import AerError, InputError, PlanError, SourceLocation
 
 EXIT_OK, EXIT_CHECK, EXIT_INPUT, EXIT_PLAN, EXIT_ERROR = 0, 1, 2, 3, 4
+#: ``aer sample`` bounds: the rate and the rows of one CSV (docs/formats.md, Limits)
+MAX_SAMPLE_RATE_HZ = 10_000.0
+MAX_SAMPLE_ROWS = 10_000_000
+#: ``aer shape --target``: coordinates within this many metres of the origin
+MAX_TARGET_M = 100.0
 
 EPILOG = """examples:
   aer plan greeting -o plan.json                 plan a shipped demo scene
@@ -467,7 +475,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_shape(args: argparse.Namespace) -> int:
     from sim.shape.refine import posture_text
+    from sim.shape.shapesets import ShapeSetError, load_shape_set
 
+    if not 0.0 <= args.intensity <= 1.0:  # also refuses nan
+        raise InputError(SourceLocation("--intensity"), f"--intensity {args.intensity:g}",
+                         "an intensity in [0, 1] (0 neutral, 1 the full shape set)")
+    if args.target is not None and not all(abs(x) <= MAX_TARGET_M for x in args.target):
+        raise InputError(SourceLocation("--target"), f"--target {args.target}",
+                         f"three finite coordinates within {MAX_TARGET_M:g} m")
+    try:
+        load_shape_set(args.shape_set)
+    except ShapeSetError as exc:
+        raise InputError(SourceLocation(args.shape_set), str(exc),
+                         "a shipped shape set name or a shape-set TOML file") from None
     text = posture_text(args.shape_set, args.intensity, args.target, robot=args.robot,
                         frame=args.frame)
     if args.json:
@@ -669,7 +689,15 @@ def cmd_tension_scale(args: argparse.Namespace) -> int:
 
 
 def cmd_sample(args: argparse.Namespace) -> int:
+    if not 0.0 < args.rate <= MAX_SAMPLE_RATE_HZ:  # also refuses nan
+        raise InputError(SourceLocation("--rate"), f"--rate {args.rate:g}",
+                         f"a rate in (0, {MAX_SAMPLE_RATE_HZ:g}] Hz")
     brep = load_plan(args.plan)
+    rows = brep.duration_s * args.rate
+    if rows > MAX_SAMPLE_ROWS:
+        raise InputError(SourceLocation("--rate"), f"{rows:.0f} samples ({brep.duration_s:g} s "
+                         f"at {args.rate:g} Hz)", f"at most {MAX_SAMPLE_ROWS} rows: a lower "
+                         "--rate")
     s = brep.sample_rate(args.rate)
     n = len(brep.skeleton.track_names) if args.signals else s.n_dofs
     cols = ["t", *s.tracks[:n]]
@@ -695,6 +723,8 @@ def _explain_element(brep: BRep, e: TransitionElement) -> dict[str, Any]:
 
 
 def cmd_explain(args: argparse.Namespace) -> int:
+    if args.at is not None and not math.isfinite(args.at):
+        raise InputError(SourceLocation("--at"), f"--at {args.at}", "a time in seconds")
     brep = load_plan(args.plan)
     if args.dof not in brep.tracks:
         raise InputError(SourceLocation("--dof"), f"track {args.dof!r}",
@@ -794,13 +824,32 @@ COMMANDS = {"plan": cmd_plan, "sample": cmd_sample, "explain": cmd_explain,
             "shape": cmd_shape, "live": cmd_live}
 
 
+def _quiet_broken_pipe() -> int:
+    """The reader of our output went away (``aer ... | head``): stop quietly. Standard
+    output is pointed at /dev/null so the interpreter's last flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, io.UnsupportedOperation):  # stdout without a descriptor
+        pass
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         func = getattr(args, "func", None)
-        if func is not None:
-            return int(func(args))
-        return COMMANDS[args.command](args)
+        result = int(func(args)) if func is not None else COMMANDS[args.command](args)
+        sys.stdout.flush()
+        return result
+    except BrokenPipeError:
+        return _quiet_broken_pipe()
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        # a file the user named cannot be written or read (a missing folder, no permission)
+        print(f"error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT

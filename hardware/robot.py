@@ -31,7 +31,6 @@ from aer_robot.skeleton import (
 from hardware.control_table import ServoModel, servo_model
 from hardware.errors import ControlTableError
 
-
 #: ``[bus]`` bounds (docs/formats.md "Limits"): the Dynamixel baud rates span 9600 bit/s to
 #: 10.5 Mbit/s; the Return Delay Time register holds at most 254 x 2 us; a host loop faster
 #: than 1 kHz is beyond any bus of servos
