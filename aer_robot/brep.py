@@ -489,7 +489,7 @@ class _PlanCheck:
         return InputError(SourceLocation(self.source), f"{where} = {shown}", expected)
 
     def kind(self, where: str, value: Any, typ: type | tuple[type, ...], expected: str) -> Any:
-        if isinstance(value, bool) and typ is not bool or not isinstance(value, typ):
+        if (isinstance(value, bool) and typ is not bool) or not isinstance(value, typ):
             raise self.fail(where, value, expected)
         return value
 
