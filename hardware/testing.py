@@ -4,14 +4,45 @@ A rig is a handful of servos on a bench (no MuJoCo model, fixed base): enough to
 the streamer, the faults and Protocol 1 quickly. :func:`write_rig` writes
 ``NAME.toml`` (docs/formats.md "Robot configs"), ``NAME.act`` (one action, ``swing``, that
 moves every joint out and back to zero) and ``NAME.scene`` into a directory.
+
+Tests on the emulated bus must hold on a loaded machine, where the test process (and the
+bus, its thread or its own process) can be descheduled for hundreds of milliseconds at any
+point: :data:`TEST_REPLY_TIMEOUT_S` and :data:`TEST_WATCHDOG_S` are far above such pauses,
+and :func:`emulated_bus_options` gives the streamer's options with both (docs/hardware.md,
+"Tests on a loaded machine").
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
 
 from aer_robot.brep import BRep
+
+if TYPE_CHECKING:
+    from hardware.perform import PerformOptions
+
+#: how long past its wire time a reply may come in tests (``Bus(reply_timeout_s=...)``):
+#: seconds, where the SDK allows 34 ms. A reply on its way is never lost to a pause of the
+#: host or the bus; a reply the emulator drops costs this long, so a test that loses
+#: replies on purpose keeps the SDK's timeout and asserts only what extra losses cannot
+#: change.
+TEST_REPLY_TIMEOUT_S: Final = 2.0
+#: the bus watchdog of tests that are not about it: the longest a servo allows
+#: (127 x 20 ms). It runs on the wall clock, and the streamer's 0.1 s trips whenever the
+#: test process is descheduled for longer.
+TEST_WATCHDOG_S: Final = 2.54
+
+
+def emulated_bus_options(**kw: Any) -> PerformOptions:
+    """:class:`~hardware.perform.PerformOptions` for a test on the emulated bus: ``kw``,
+    with :data:`TEST_WATCHDOG_S` and :data:`TEST_REPLY_TIMEOUT_S` unless given."""
+    from hardware.perform import PerformOptions
+
+    kw.setdefault("watchdog_s", TEST_WATCHDOG_S)
+    kw.setdefault("reply_timeout_s", TEST_REPLY_TIMEOUT_S)
+    return PerformOptions(**kw)
 
 
 def write_rig(directory: Path, models: Sequence[str] = ("XM430-W350", "XM430-W350",
@@ -96,4 +127,5 @@ def has_mjcf(robot: str | Path) -> bool:
     return bool(data.get("robot", {}).get("mjcf"))
 
 
-__all__ = ["has_mjcf", "plan_without_solver", "write_rig"]
+__all__ = ["TEST_REPLY_TIMEOUT_S", "TEST_WATCHDOG_S", "emulated_bus_options", "has_mjcf",
+           "plan_without_solver", "write_rig"]

@@ -16,6 +16,7 @@ from hardware.client import Bus
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.perform import SteppedClock
 from hardware.robot import load_robot_hardware
+from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 JOINTS = ["r_shoulder_roll", "r_elbow_pitch"]
 
@@ -34,7 +35,8 @@ def test_capture_keys_to_action_file_the_planner_reads(tmp_path: Path) -> None:
     hw = load_robot_hardware("aer_torso")
     poses = [{"r_shoulder_roll": -1.0, "r_elbow_pitch": -1.2},
              {"r_shoulder_roll": -0.4, "r_elbow_pitch": -0.3}]
-    with emulated_bus("aer_torso") as h, Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+    with emulated_bus("aer_torso") as h, Bus(h.port, baud_bps=hw.bus.baud_bps,
+                                             reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         got = capture(bus, hw, joints=JOINTS, keys=moves(h, poses), clock=SteppedClock(),
                       out=lambda s: None)
         emu = h.emulator
@@ -60,7 +62,8 @@ def test_capture_keys_to_action_file_the_planner_reads(tmp_path: Path) -> None:
 
 def test_capture_continuous(tmp_path: Path) -> None:
     hw = load_robot_hardware("aer_torso")
-    with emulated_bus("aer_torso") as h, Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+    with emulated_bus("aer_torso") as h, Bus(h.port, baud_bps=hw.bus.baud_bps,
+                                             reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         h.request(cmd="hold", joint="r_elbow_pitch", angle_rad=-0.8)
         got = capture(bus, hw, joints=["r_elbow_pitch"], continuous=True, rate_hz=50,
                       duration_s=0.2, clock=SteppedClock(), out=lambda s: None)

@@ -16,8 +16,10 @@ from pathlib import Path
 import dynamixel_sdk as sdk
 import pytest
 
+from hardware.client import Bus
 from hardware.control_table import HW_OVERHEATING, MODELS, Reg, servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 P2_MODELS = [m for m in MODELS.values() if m.protocol == 2]
 P1_MODELS = [m for m in MODELS.values() if m.protocol == 1]
@@ -42,10 +44,13 @@ def p1_bus() -> Iterator[BusHandle]:
 
 
 def _open(port: str, protocol: float) -> tuple[sdk.PortHandler, sdk.PacketHandler]:
-    ph = sdk.PortHandler(port)
-    assert ph.openPort()
-    assert ph.setBaudRate(BAUD)
-    return ph, sdk.PacketHandler(protocol)
+    """The SDK's port and packet handler at :data:`BAUD`; the port is the SDK's own with a
+    reply timeout far above any pause of a loaded machine (``Bus(reply_timeout_s=...)``;
+    the SDK allows 34 ms). Each reply a test expects *not* to come costs that long."""
+    bus = Bus(port, protocol=int(protocol), baud_bps=BAUD,
+              reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
+    assert isinstance(bus.port, sdk.PortHandler)
+    return bus.port, sdk.PacketHandler(protocol)
 
 
 @pytest.fixture
@@ -329,7 +334,14 @@ def test_p2_bus_watchdog(p2_bus: BusHandle, p2: tuple[sdk.PortHandler, sdk.Packe
         m[Reg.GOAL_POSITION].address
     assert pk.write1ByteTxRx(port, 1, te, 1) == (0, 0)
     assert pk.write1ByteTxRx(port, 1, wd, 2) == (0, 0)  # 40 ms
-    time.sleep(0.25)
+    # the host falls silent: wait for the trip (the emulator checks on the wall clock; a
+    # packet would feed the watchdog, so watch the emulator itself), up to far longer than
+    # any pause of a loaded machine; how soon it trips is no test's business
+    emu = p2_bus.emulator
+    assert emu is not None
+    deadline = time.monotonic() + 20.0
+    while not emu.bank.watchdog_tripped[0] and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert pk.read1ByteTxRx(port, 1, wd)[0] == 0xFF  # -1: tripped
     assert pk.write4ByteTxRx(port, 1, gp, 2048)[1] == 4  # goals refused: Data Range
     assert pk.write1ByteTxRx(port, 1, wd, 0) == (0, 0)  # clears the error

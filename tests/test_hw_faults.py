@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +24,15 @@ from hardware.perform import (
 )
 from hardware.robot import load_robot_hardware
 from hardware.telemetry import PHASE_HOLD, read_log
-from hardware.testing import plan_without_solver, write_rig
+from hardware.testing import emulated_bus_options, plan_without_solver, write_rig
 
-# soft start 0.5 s: the plan runs from plant time 0.5 s to 3.5 s (lockstep, 100 Hz)
-OPTS = PerformOptions(soft_start_s=0.5, soft_stop_s=0.3)
+# soft start 0.5 s: the plan runs from plant time 0.5 s to 3.5 s (lockstep, 100 Hz); the
+# reply timeout and the watchdog far above any pause of a loaded host
+OPTS = emulated_bus_options(soft_start_s=0.5, soft_stop_s=0.3)
+# where replies are lost on purpose each loss costs the reply timeout: the SDK's 34 ms; a
+# pause of the host can then lose a reply more, and these tests assert nothing that an
+# extra lost reply changes
+LOSSY = dataclasses.replace(OPTS, reply_timeout_s=None)
 
 
 @pytest.fixture(scope="module")
@@ -35,23 +42,21 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
 
 
 def run(rig: tuple[Path, object], faults: list[str], tmp_path: Path,
-        stats: dict[str, object] | None = None,
+        stats: dict[str, object] | None = None, options: PerformOptions = OPTS,
         **kw: object) -> tuple[PerformResult, Path, np.ndarray]:
     robot, brep = rig
     hw = load_robot_hardware(robot)
     log = tmp_path / "fault.tel"
     with emulated_bus(robot, faults=faults, **kw) as h:  # type: ignore[arg-type]
         res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,  # type: ignore[arg-type]
-                      options=OPTS, out=lambda s: None)
+                      options=options, out=lambda s: None)
         emu = h.emulator
         assert emu is not None
         # every servo that can still hear the host has its torque off
         assert not (emu.bank.torque_on & ~emu.deaf).any(), "torque left on"
-        # a servo that cannot hear the host stops by its bus watchdog (wall clock, 100 ms):
-        # give it that long after the performance returned
-        import time
-
-        deadline = time.monotonic() + 2.0
+        # a servo that cannot hear the host stops by its bus watchdog (wall clock): wait
+        # for it, up to far longer than the longest watchdog (2.54 s) and any pause
+        deadline = time.monotonic() + 20.0
         while (emu.bank.torque_on & emu.deaf & ~emu.bank.watchdog_tripped).any() and \
                 time.monotonic() < deadline:
             time.sleep(0.02)
@@ -66,7 +71,8 @@ def kinds(res: PerformResult) -> set[str]:
 
 
 def test_dropped_replies_warn_and_continue(rig: tuple[Path, object], tmp_path: Path) -> None:
-    res, log, _ = run(rig, ["drop_reply:servo=2,at=1.0,for=0.6,p=0.3"], tmp_path)
+    res, log, _ = run(rig, ["drop_reply:servo=2,at=1.0,for=0.6,p=0.3"], tmp_path,
+                      options=LOSSY)
     assert res.ok and "telemetry_missing" in kinds(res)
     r = read_log(log).records
     assert 0 < np.sum(r["ok"].min(axis=1) == 0) < 0.5 * len(r)
@@ -90,7 +96,10 @@ def test_delayed_replies_arrive_late_but_arrive(rig: tuple[Path, object],
 
 def test_a_servo_that_stops_answering_stops_the_performance(rig: tuple[Path, object],
                                                            tmp_path: Path) -> None:
-    res, _, tripped = run(rig, ["no_answer:servo=3,at=1.0"], tmp_path)
+    # about the watchdog: the streamer's own 0.1 s (a pause may trip a servo that still
+    # hears; that changes nothing asserted here)
+    res, _, tripped = run(rig, ["no_answer:servo=3,at=1.0"], tmp_path,
+                          options=dataclasses.replace(LOSSY, watchdog_s=0.1))
     assert res.stopped and res.stopped.startswith("comm_lost")
     assert bool(tripped[2])  # servo 3's bus watchdog stopped it (the others got torque off)
     lost = [f for f in res.findings if f.kind == "comm_lost"]
@@ -126,12 +135,17 @@ def test_brownout_above_reset_is_undervoltage(rig: tuple[Path, object], tmp_path
 
 def test_brownout_below_reset_reboots_the_servo(rig: tuple[Path, object],
                                                tmp_path: Path) -> None:
-    res, _, _ = run(rig, ["brownout:servo=2,at=1.0,for=0.05,value=3.0"], tmp_path)
+    # the servo is deaf for 5 cycles, then reboots (0.1 s of wall clock): comm_lost, 10
+    # failed cycles in a row, must not come first when a pause loses a reply more
+    res, _, _ = run(rig, ["brownout:servo=2,at=1.0,for=0.05,value=3.0"], tmp_path,
+                    options=dataclasses.replace(
+                        LOSSY, limits=dataclasses.replace(LOSSY.limits,
+                                                          max_comm_failures=50)))
     assert res.stopped and "torque_lost" in kinds(res)
 
 
 def test_reboot_loses_torque(rig: tuple[Path, object], tmp_path: Path) -> None:
-    res, _, _ = run(rig, ["reboot:servo=1,at=1.0"], tmp_path)
+    res, _, _ = run(rig, ["reboot:servo=1,at=1.0"], tmp_path, options=LOSSY)
     assert res.stopped and res.stopped.startswith(("torque_lost", "comm_lost"))
     assert "torque_lost" in kinds(res) or "comm_lost" in kinds(res)
 

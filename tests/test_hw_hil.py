@@ -31,10 +31,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S
+
 ROBOT = "aer_torso"
 AER = [sys.executable, "-m", "aer_robot.cli"]
 #: the log's measured angles may differ from the servo rehearsal's by this much RMS per joint
 MAX_AGREEMENT_RMS_RAD = 0.01
+#: lockstep on the host (no sleeping between cycles); the reply timeout and the bus watchdog,
+#: which run on the wall clock, far above any pause of the two processes on a loaded machine
+#: (hardware.testing)
+LOCKSTEP = ["--lockstep", "--reply-timeout", str(TEST_REPLY_TIMEOUT_S),
+            "--watchdog", str(TEST_WATCHDOG_S)]
 
 
 def _env(store: Path) -> dict[str, str]:
@@ -104,8 +111,7 @@ def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
     hw = load_robot_hardware(ROBOT)
 
     # no verdict yet: the gate refuses
-    res = _run(["perform", "greeting", "--robot", ROBOT, "--port", str(link), "--lockstep"],
-               env)
+    res = _run(["perform", "greeting", "--robot", ROBOT, "--port", str(link), *LOCKSTEP], env)
     assert res.returncode == 1 and "refused" in res.stdout, res.stdout + res.stderr
 
     # rehearse: the dynamic verdict (torques, balance) and the servo-mode one
@@ -127,7 +133,7 @@ def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
 
     # perform without --force: the gate lets it through
     log = tmp_path / "greeting.tel"
-    res = _run(["perform", "greeting", "--robot", ROBOT, "--port", str(link), "--lockstep",
+    res = _run(["perform", "greeting", "--robot", ROBOT, "--port", str(link), *LOCKSTEP,
                 "--telemetry", str(log)], env)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "validation record found" in res.stdout
@@ -139,13 +145,11 @@ def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
     assert not [e for e in tel.events if e.get("action") == "stop"], tel.events
     plan = tel.records[tel.records["phase"] == PHASE_PLAN]
     assert len(plan) == n_plan
-    # lockstep has no deadline, but the client's read has a timeout: on a loaded machine a
-    # descheduled emulator can miss one now and then (measured: 0 unloaded, 2-6 of 1221 with
-    # two busy loops on two cores, with the SDK path and the fast path alike); such cycles
-    # keep the last measurement and are left out of the comparison
+    # lockstep, and a reply timeout far above any pause of either process: every cycle
+    # has its telemetry (with the SDK's 34 ms, 2-6 of 1221 went missing with two busy
+    # loops on the two cores)
     missing = int(np.sum(~np.all(plan["ok"] == 1, axis=1)))
-    print(f"plan cycles without complete telemetry: {missing}")
-    assert missing <= 0.02 * n_plan
+    assert missing == 0, f"plan cycles without complete telemetry: {missing}"
     # it tracks the plan: every joint the plan moves follows most of its range
     moving = np.ptp(plan["plan_rad"], axis=0) > 0.3
     assert moving.sum() >= 5

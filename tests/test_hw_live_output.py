@@ -18,11 +18,12 @@ from hardware.control_table import Reg
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.errors import HardwareError
 from hardware.live_output import BusOutput, StreamStopped
-from hardware.perform import PerformOptions, SteppedClock
+from hardware.perform import SteppedClock
 from hardware.robot import RobotHardware, load_robot_hardware
-from hardware.testing import write_rig
+from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options, write_rig
 
-FAST = PerformOptions(soft_start_s=0.3, soft_stop_s=0.2)
+# the reply timeout and the watchdog far above any pause of a loaded host
+FAST = emulated_bus_options(soft_start_s=0.3, soft_stop_s=0.2)
 RATE = 100.0
 
 
@@ -36,7 +37,8 @@ def block(step0: int, q: np.ndarray, tension: float = 6.0, damping: float = 0.5
 
 def torque_and_watchdog(h: BusHandle, hw: RobotHardware) -> list[tuple[int, int]]:
     """Torque Enable and Bus Watchdog of every servo, read back through the SDK."""
-    with Bus(h.port, protocol=hw.bus.protocol, baud_bps=hw.bus.baud_bps) as bus:
+    with Bus(h.port, protocol=hw.bus.protocol, baud_bps=hw.bus.baud_bps,
+             reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         return [(bus.read(sid, Reg.TORQUE_ENABLE), bus.read(sid, Reg.BUS_WATCHDOG))
                 for sid in hw.ids]
 

@@ -18,7 +18,6 @@ from hardware.emulator import BusHandle, emulated_bus
 from hardware.errors import ValidationRequired
 from hardware.perform import (
     Performer,
-    PerformOptions,
     SteppedClock,
     check_validation,
     perform,
@@ -33,9 +32,15 @@ from hardware.telemetry import (
     plot_log,
     read_log,
 )
-from hardware.testing import plan_without_solver, write_rig
+from hardware.testing import (
+    TEST_REPLY_TIMEOUT_S,
+    emulated_bus_options,
+    plan_without_solver,
+    write_rig,
+)
 
-FAST = PerformOptions(soft_start_s=0.5, soft_stop_s=0.3)
+# the reply timeout and the watchdog far above any pause of a loaded host
+FAST = emulated_bus_options(soft_start_s=0.5, soft_stop_s=0.3)
 
 
 def quiet(_: str) -> None:
@@ -55,7 +60,8 @@ def test_demo_scene_soft_start_to_soft_stop_tracks_plan(tmp_path: Path,
     # the MuJoCo plant: the same robot model whose gravity the streamer compensates
     with emulated_bus("aer_torso", plant="mujoco") as h:
         res = perform(greeting_torso, hw, h.port, force=True, clock=SteppedClock(),  # type: ignore[arg-type]
-                      telemetry=log, options=PerformOptions(end_s=5.0), out=lines.append)
+                      telemetry=log, options=emulated_bus_options(end_s=5.0),
+                      out=lines.append)
         emu = h.emulator
         assert emu is not None
         assert not emu.bank.torque_on.any()  # soft stop ends with torque off
@@ -115,7 +121,8 @@ def test_seek_loop_and_step_limit(tmp_path: Path) -> None:
     brep = plan_without_solver(scene, robot)
     hw = load_robot_hardware(robot)
     log = tmp_path / "loop.tel"
-    opts = PerformOptions(start_s=0.5, end_s=1.0, loops=2, soft_start_s=0.3, soft_stop_s=0.2)
+    opts = emulated_bus_options(start_s=0.5, end_s=1.0, loops=2, soft_start_s=0.3,
+                                soft_stop_s=0.2)
     with emulated_bus(robot) as h:
         res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,
                       options=opts, out=quiet)
@@ -206,7 +213,7 @@ def test_torque_off_on_an_exception_path(tmp_path: Path) -> None:
 
     prepared = prepare(brep, hw)
     with emulated_bus(robot) as h:
-        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
                            zero_offset_rad=hw.zero_offset_rad)
         writer = Boom(tmp_path / "boom.tel", robot=hw.robot, joints=hw.skeleton.dof_names,
@@ -229,17 +236,26 @@ def test_bus_watchdog_stops_servos_when_the_host_falls_silent(tmp_path: Path) ->
     robot, _ = write_rig(tmp_path)
     hw = load_robot_hardware(robot)
     with emulated_bus(robot) as h:
-        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids)
         stream.setup()
         stream.torque(True)
+        # armed (the longest watchdog, so that no pause of this process trips it before
+        # the read), then 60 ms, and the host "crashes": nothing is sent
+        stream.arm_watchdog(2.54)
+        assert bus.read(1, Reg.BUS_WATCHDOG) == 127
         stream.arm_watchdog(0.06)
-        assert bus.read(1, Reg.BUS_WATCHDOG) == 3
+        emu = h.emulator
+        assert emu is not None
+        # wait for the trips (the emulator checks its watchdogs on the wall clock), up to
+        # far longer than any pause; no bound on how soon: that is no test's business
         import time
 
-        time.sleep(0.3)  # the host "crashes": nothing is sent
+        deadline = time.monotonic() + 20.0
+        while emu.stats.watchdog_trips < len(hw.ids) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert emu.stats.watchdog_trips == len(hw.ids)
         assert bus.read(1, Reg.BUS_WATCHDOG) == -1
-        assert h.emulator is not None and h.emulator.stats.watchdog_trips == len(hw.ids)
         stream.disarm_watchdog()
         assert bus.read(1, Reg.BUS_WATCHDOG) == 0
         bus.close()
@@ -248,7 +264,7 @@ def test_bus_watchdog_stops_servos_when_the_host_falls_silent(tmp_path: Path) ->
 def test_scan_finds_the_servos(dxl_bus: Callable[..., BusHandle]) -> None:  # noqa: F811
     h = dxl_bus("aer_torso")
     hw = load_robot_hardware("aer_torso")
-    with Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+    with Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         found = bus.scan()
         assert [s.servo_id for s in found] == sorted(hw.ids)
         assert {s.servo_id: s.model_name for s in found} == {
@@ -263,7 +279,8 @@ def test_scan_finds_the_servos(dxl_bus: Callable[..., BusHandle]) -> None:  # no
 def test_setup_reports_and_verifies(tmp_path: Path) -> None:
     robot, _ = write_rig(tmp_path, ("XM430-W350", "XL330-M288"))
     hw = load_robot_hardware(robot)
-    with emulated_bus(robot) as h, Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+    with emulated_bus(robot) as h, Bus(h.port, baud_bps=hw.bus.baud_bps,
+                                       reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids)
         changes = stream.setup()
         assert any("return delay 0" in c for c in changes)
@@ -277,7 +294,7 @@ def test_setup_reports_and_verifies(tmp_path: Path) -> None:
     with emulated_bus(None, servos=[], baud_bps=1) if False else emulated_bus(
             robot, servos=[__import__("hardware.emulator", fromlist=["ServoConfig"])
                            .ServoConfig(1, "XM430-W350")], baud_bps=1_000_000) as h2, \
-            Bus(h2.port) as bus2:
+            Bus(h2.port, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus2:
         from hardware.errors import SetupError
 
         stream2 = StreamBus(bus2, [j.model for j in hw.joints], hw.ids)

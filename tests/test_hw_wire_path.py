@@ -21,7 +21,9 @@ from hypothesis import strategies as st
 from hardware import protocol as P
 from hardware.client import Bus, PacketTable, StreamBus
 from hardware.emulator import emulated_bus
+from hardware.errors import ControlTableError
 from hardware.robot import load_robot_hardware
+from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options
 
 
 @settings(max_examples=200, deadline=None)
@@ -122,7 +124,7 @@ def test_replies_decode_as_the_sdk_decodes() -> None:
     gives identical telemetry."""
     hw = load_robot_hardware("aer_humanoid")
     with emulated_bus("aer_humanoid") as h:
-        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
         models = [j.model for j in hw.joints]
         fast = StreamBus(bus, models, hw.ids, direction=hw.direction,
                          zero_offset_rad=hw.zero_offset_rad)
@@ -144,7 +146,7 @@ def test_a_late_reply_of_another_group_is_skipped() -> None:
     """A stale reply of group 0 in the buffer ahead of group 1's reply is passed over."""
     hw = load_robot_hardware("aer_humanoid")
     with emulated_bus("aer_humanoid") as h:
-        bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
         stream = _stream(bus)
         stream.setup()
         io0, io1 = stream._io
@@ -156,7 +158,10 @@ def test_a_late_reply_of_another_group_is_skipped() -> None:
 
         time.sleep(0.05)
         bus.port.writePort(io1.wire.read_request)
-        stream._deadline_s = time.monotonic() + 0.2
+        # the emulator answers in order, so group 0's reply is always ahead of group 1's
+        # (the sleep only makes it likely that it is already there): a deadline far above
+        # any pause, reached only if the skip is broken
+        stream._deadline_s = time.monotonic() + TEST_REPLY_TIMEOUT_S
         rec, result = stream._receive(io1)
         bus.close()
     assert result == sdk.COMM_SUCCESS and rec is not None
@@ -197,7 +202,7 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
     and through the SDK's groups (every cycle filled and clipped): the same commands,
     bit for bit, and the same measured angles."""
     from aer_robot.cli import plan_scene
-    from hardware.perform import Performer, PerformOptions, SteppedClock, prepare
+    from hardware.perform import Performer, SteppedClock, prepare
     from hardware.telemetry import TelemetryWriter, read_log
 
     hw = load_robot_hardware("aer_torso")
@@ -206,14 +211,15 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
     for wire in (True, False):
         log = tmp_path / f"wire_{wire}.tel"
         with emulated_bus("aer_torso") as h:
-            bus = Bus(h.port, baud_bps=hw.bus.baud_bps).open()
+            bus = Bus(h.port, baud_bps=hw.bus.baud_bps,
+                      reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
             stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
                                direction=hw.direction, zero_offset_rad=hw.zero_offset_rad,
                                wire=wire)
             writer = TelemetryWriter(log, robot=hw.robot, joints=hw.skeleton.dof_names,
                                      ids=hw.ids, rate_hz=prepared.rate_hz)
             perf = Performer(prepared, stream, clock=SteppedClock(), writer=writer,
-                             options=PerformOptions(end_s=3.0), out=lambda s: None)
+                             options=emulated_bus_options(end_s=3.0), out=lambda s: None)
             assert (perf._plan_packets is not None) == wire
             res = perf.run()
             writer.close()
@@ -225,3 +231,36 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
     np.testing.assert_array_equal(a["cmd_rad"], b["cmd_rad"])
     np.testing.assert_array_equal(a["phase"], b["phase"])
     np.testing.assert_allclose(a["meas_rad"], b["meas_rad"], atol=1e-6)
+
+
+def test_the_reply_timeout_is_the_buss() -> None:
+    """``Bus(reply_timeout_s=...)``: the SDK's transactions and the wire path both wait that
+    long past a reply's wire time (by default the SDK's 34 ms), so a reply the emulated bus
+    holds back 0.2 s arrives, and reads the same as one that came at once."""
+    port = sdk.PortHandler("/dev/null")  # never opened: the timeout arithmetic only
+    port.tx_time_per_byte = 0.01
+    port.setPacketTimeout(20)
+    default = Bus("/dev/null")
+    default.port.tx_time_per_byte = 0.01
+    default.port.setPacketTimeout(20)
+    assert default.port.packet_timeout == pytest.approx(port.packet_timeout)  # the SDK's
+    assert default.reply_timeout_s == pytest.approx(0.034)
+    patient = Bus("/dev/null", reply_timeout_s=TEST_REPLY_TIMEOUT_S)
+    patient.port.tx_time_per_byte = 0.01
+    patient.port.setPacketTimeout(20)
+    assert patient.port.packet_timeout == pytest.approx(0.2 + 1e3 * TEST_REPLY_TIMEOUT_S)
+    with pytest.raises(ControlTableError):
+        Bus("/dev/null", reply_timeout_s=0.0)
+
+    hw = load_robot_hardware("aer_torso")
+    with emulated_bus("aer_torso", faults=["delay_reply:servo=1,at=0,delay=0.2"]) as h:
+        bus = Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S)
+        with bus:
+            assert bus.read(1, "model_number") == 1020  # the SDK's readTxRx
+            for wire in (True, False):
+                stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                                   direction=hw.direction,
+                                   zero_offset_rad=hw.zero_offset_rad, wire=wire)
+                tel = stream.read()
+                assert tel.ok.all(), (wire, tel.failed_groups)
+        assert h.emulator is not None and h.emulator.stats.delayed_replies >= 3

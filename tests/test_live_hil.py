@@ -4,9 +4,10 @@ streamer, the register mapping, the real dynamixel-sdk on a pty) and the MuJoCo 
 aer_torso behind the emulated bus, in lockstep (the session clock, the streamer's clock and
 the plant all advance one control period per cycle, so the run is deterministic and
 independent of wall-clock time). The emulator runs in its own process (``python -m
-hardware.emulator``), so its replies never wait for this interpreter (the SDK's reply
-timeout is on the wall clock). The session is played by OSC datagrams over real UDP
-loopback and by mido messages fed through the MIDI input's handler (no ALSA sequencer
+hardware.emulator``); the reply timeout and the bus watchdog, which are on the wall clock,
+are far above any pause of either process on a loaded machine
+(:func:`hardware.testing.emulated_bus_options`). The session is played by OSC datagrams
+over real UDP loopback and by mido messages fed through the MIDI input's handler (no ALSA sequencer
 here for a virtual port); an external torque is put on a joint through the emulator's
 control socket.
 
@@ -46,17 +47,18 @@ from aer_robot.live.timeline import Instance
 from aer_robot.skeleton import Skeleton
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.live_output import BusOutput
-from hardware.perform import PerformOptions, SteppedClock
+from hardware.perform import SteppedClock
 from hardware.telemetry import PHASE_PLAN, read_log
+from hardware.testing import emulated_bus_options
 
 ROBOT = "aer_torso"
 RATE = 100.0
 DT = 1.0 / RATE
 PUSH_JOINT = "l_shoulder_yaw"  # vertical axis of the hanging arm: no gravity stiffness
 PUSH_NM = 0.25
-# the servos' bus watchdog runs on the wall clock: 1 s (not 0.1 s) so a loaded machine
-# pausing the lockstep loop cannot trip it (what is tested here does not depend on it)
-OPTIONS = PerformOptions(soft_start_s=0.5, soft_stop_s=0.3, watchdog_s=1.0)
+# the servos' bus watchdog and the reply timeout run on the wall clock: both far above any
+# pause of a loaded machine (what is tested here does not depend on them)
+OPTIONS = emulated_bus_options(soft_start_s=0.5, soft_stop_s=0.3)
 
 # The performance: at the step (session time = step / RATE) the event takes effect.
 WAVE = 20  # OSC /aer/trigger wave
