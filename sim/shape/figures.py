@@ -14,7 +14,7 @@ import numpy as np
 
 from aer_robot.posture import load_posture
 from aer_robot.properties.shape import posture_values
-from aer_robot.scene import configs_dir
+from aer_robot.shipped import configs_dir
 from sim.shape.render import FRONT, SIDE, THREE_QUARTER, Frame, View, contact_sheet
 from sim.shape.solver import THESIS_HEIGHT_M, BodyShapeSolver, ShapeSpec
 
