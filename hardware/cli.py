@@ -286,18 +286,41 @@ def cmd_budget(args: argparse.Namespace, out: Out = _print) -> int:
 # ---------------------------------------------------------------------------------------
 
 def _parse_ids(text: str | None) -> list[int] | None:
+    """``1-30,40``: servo IDs 0-253; an InputError at --ids otherwise."""
+    from aer_robot.errors import InputError, SourceLocation
+
     if not text:
         return None
     ids: list[int] = []
     for part in text.split(","):
-        a, _, b = part.partition("-")
-        ids += list(range(int(a), int(b) + 1)) if b else [int(a)]
+        a, _, b = part.strip().partition("-")
+        if not a.isdigit() or (b and not b.isdigit()) or not 0 <= int(a) <= int(b or a) <= 253:
+            raise InputError(SourceLocation("--ids"), f"{part!r} in --ids {text!r}",
+                             "IDs or ranges of IDs 0-253, e.g. 1-30,40")
+        ids += list(range(int(a), int(b or a) + 1))
     return ids
+
+
+def _check_port_options(args: argparse.Namespace) -> None:
+    """``scan`` and ``servo``: bad options are reported before the port is opened."""
+    from aer_robot.errors import InputError, SourceLocation
+
+    bauds = args.baud if isinstance(args.baud, list) else [args.baud]
+    for b in bauds:
+        if b is not None and not 9600 <= b <= 10_500_000:
+            raise InputError(SourceLocation("--baud"), f"--baud {b}",
+                             "a baud rate in bit/s, 9600-10500000")
+    sid = getattr(args, "id", None)
+    if sid is not None and not 0 <= sid <= (252 if args.protocol == 2 else 253):
+        raise InputError(SourceLocation("--id"), f"--id {sid}",
+                         f"a servo ID 0-{252 if args.protocol == 2 else 253}")
 
 
 def cmd_scan(args: argparse.Namespace, out: Out = _print) -> int:
     from hardware.client import Bus
 
+    _check_port_options(args)
+    ids: Sequence[int] | None = _parse_ids(args.ids)
     bauds = args.baud or [1_000_000]
     if args.all_bauds:
         bauds = [9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000]
@@ -305,7 +328,6 @@ def cmd_scan(args: argparse.Namespace, out: Out = _print) -> int:
     for protocol in [args.protocol or 2]:
         for baud in bauds:
             with Bus(args.port, protocol=protocol, baud_bps=baud) as bus:
-                ids: Sequence[int] | None = _parse_ids(args.ids)
                 if protocol == 1 and ids is None:
                     ids = range(0, 254)
                 found = bus.scan(ids)
@@ -350,12 +372,32 @@ def cmd_servo(args: argparse.Namespace, out: Out = _print) -> int:
 
 
 def _servo(args: argparse.Namespace, out: Out) -> int:
+    from aer_robot.errors import InputError, SourceLocation
     from hardware.client import Bus
     from hardware.control_table import servo_model
+    from hardware.errors import ControlTableError
 
+    _check_port_options(args)
+    value: int | None = None
+    if args.servo_command == "set":
+        if args.value is None:
+            raise InputError(SourceLocation("aer servo set"), "no VALUE",
+                             "aer servo set REGISTER VALUE (a whole number: 512, 0x200)")
+        try:
+            value = int(args.value, 0)
+        except ValueError:
+            raise InputError(SourceLocation("VALUE"), f"{args.value!r}",
+                             "a whole number for the register (512, 0x200, -100)") from None
+    preset = None
+    if args.model:
+        try:
+            preset = servo_model(args.model)
+        except ControlTableError as exc:
+            raise InputError(SourceLocation("--model"), str(exc), "a known servo model"
+                             ) from None
     with Bus(args.port, protocol=args.protocol, baud_bps=args.baud) as bus:
-        if args.model:
-            bus.models[args.id] = servo_model(args.model)
+        if preset is not None:
+            bus.models[args.id] = preset
         model = bus.model_of(args.id)
         if args.register in ("table", "all"):
             for r in model.registers:
@@ -372,10 +414,12 @@ def _servo(args: argparse.Namespace, out: Out) -> int:
             out(f"ID {args.id} {model.name} {reg.name} @ {reg.address}: {value}"
                 f"{' ' + reg.unit if reg.unit else ''}{si}")
             return EXIT_OK
-        if args.value is None:
-            out("error: servo set needs a VALUE")
-            return EXIT_INPUT
-        bus.write(args.id, reg.name, int(args.value, 0))
+        assert value is not None
+        try:
+            bus.write(args.id, reg.name, value)
+        except ControlTableError as exc:  # read-only, or outside the register's range
+            raise InputError(SourceLocation("VALUE"), str(exc),
+                             f"a value {model.name}'s {reg.name} accepts") from None
         out(f"ID {args.id} {reg.name} := {bus.read(args.id, reg.name)}")
     return EXIT_OK
 
@@ -486,9 +530,19 @@ def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: _Signa
 def cmd_telemetry(args: argparse.Namespace, out: Out = _print) -> int:
     import json
 
+    from aer_robot.errors import InputError, SourceLocation
     from hardware.telemetry import plot_log, read_log
 
+    if args.plot is not None and not args.plot.parent.is_dir():
+        raise InputError(SourceLocation("--plot"), f"{str(args.plot)!r}, whose folder "
+                         f"{str(args.plot.parent)!r} does not exist",
+                         "a PNG path in an existing folder")
     log = read_log(args.log)
+    if args.joints:
+        unknown = [j for j in args.joints.split(",") if j not in log.joints]
+        if unknown:
+            raise InputError(SourceLocation("--joints"), f"joint {unknown[0]!r}",
+                             f"joints of the log: {', '.join(log.joints)}")
     s = log.summary()
     agree = None
     if args.compare_servo_rehearsal:

@@ -177,14 +177,30 @@ class TelemetryLog:
 
 def read_log(path: Path) -> TelemetryLog:
     """Read a log; a trailing partial record (a crash mid-write) is dropped."""
+    from aer_robot.errors import InputError, SourceLocation
+
     path = Path(path)
-    raw = path.read_bytes()
+    where = SourceLocation(str(path))
+    expected = f"an {FORMAT} log written by 'aer perform --telemetry'"
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(where, f"unreadable log ({exc.strerror})", expected) from None
     nl = raw.find(b"\n")
     if nl < 0:
-        raise HardwareError(f"{path}: no telemetry header")
-    header = json.loads(raw[:nl])
-    if header.get("format") != FORMAT:
-        raise HardwareError(f"{path}: not an {FORMAT} log")
+        raise InputError(where, "no telemetry header line", expected)
+    try:
+        header = json.loads(raw[:nl])
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        header = None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise InputError(SourceLocation(str(path), 1), "a first line that is not an "
+                         f"{FORMAT} header", expected)
+    joints = header.get("joints")
+    if not isinstance(joints, list) or not joints or len(joints) > 254 or not all(
+            isinstance(j, str) for j in joints):
+        raise InputError(SourceLocation(str(path), 1), f"joints = {str(joints)[:60]}",
+                         "a header with the list of joint names")
     dtype = record_dtype(len(header["joints"]))
     body = raw[nl + 1:]
     whole = len(body) // dtype.itemsize * dtype.itemsize
@@ -192,12 +208,15 @@ def read_log(path: Path) -> TelemetryLog:
     events: list[dict[str, Any]] = []
     ep = TelemetryWriter.events_path(path)
     if ep.is_file():
-        for line in ep.read_text(encoding="utf-8").splitlines():
+        for line in ep.read_text(encoding="utf-8", errors="replace").splitlines():
             if line.strip():
                 try:
                     events.append(json.loads(line))
                 except json.JSONDecodeError:
                     break  # a line cut by a crash
+                if not isinstance(events[-1], dict):
+                    raise InputError(SourceLocation(str(ep)), "an event that is not a JSON "
+                                     "object", "one JSON object per line")
     return TelemetryLog(path, header, records, events)
 
 
