@@ -518,6 +518,8 @@ def _say(text: str, *, err: bool = False) -> None:
     """Print, never raising: after a SIGHUP the terminal may be gone, and the clean-up
     (soft stop, torque off, the take) must not fail on a print."""
     with contextlib.suppress(OSError, ValueError):
+        if sys.stdout.isatty():  # over the status line, not after it
+            sys.stdout.write("\r\x1b[K")
         print(text, file=sys.stderr if err else sys.stdout, flush=True)
 
 
