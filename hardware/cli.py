@@ -173,37 +173,92 @@ def serve_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_serve_args(args: argparse.Namespace) -> tuple[list[Any], list[Any], dict[str, Any]]:
+    """Validate ``aer bus serve``'s arguments before anything is opened or created: the
+    faults, the servo list and the emulator keywords; bad input raises
+    :class:`~aer_robot.errors.InputError` naming the option (and file and line)."""
+    import math
+
+    from aer_robot.errors import InputError, SourceLocation
+    from hardware.control_table import servo_model
+    from hardware.emulator import (
+        baud_rates_text,
+        baud_value_near,
+        parse_servo_list,
+        servos_from_robot,
+    )
+    from hardware.faults import faults_from
+    from hardware.robot import load_robot_hardware
+
+    if args.robot is None and args.servos is None:
+        raise InputError(SourceLocation("aer bus serve"), "neither --robot nor --servos",
+                         "--robot NAME or --servos ID:MODEL,...")
+    if args.plant == "mujoco" and args.robot is None:
+        raise InputError(SourceLocation("--plant"), "mujoco without --robot",
+                         "--robot (the MuJoCo model to drive)")
+    faults = faults_from(args.fault, args.faults)
+    servos = parse_servo_list(args.servos) if args.servos is not None else []
+    kw: dict[str, Any] = {}
+    rate = 100.0
+    if args.robot is not None:
+        rate = load_robot_hardware(args.robot).bus.control_rate_hz
+    if args.lockstep_step is not None and not 0 < args.lockstep_step < math.inf:
+        raise InputError(SourceLocation("--lockstep-step"), f"{args.lockstep_step:g}",
+                         "plant seconds per cycle > 0")
+    kw["lockstep_step_s"] = args.lockstep_step if args.lockstep_step else 1.0 / rate
+    if args.pace_baud is not None and args.pace_baud <= 0:
+        raise InputError(SourceLocation("--pace-baud"), str(args.pace_baud), "bit/s > 0")
+    bus = servos or (servos_from_robot(args.robot)[0] if args.robot is not None else [])
+    if args.baud is not None:
+        for c in bus:
+            m = servo_model(c.model)
+            if args.baud <= 0 or baud_value_near(m, args.baud) is None:
+                raise InputError(SourceLocation("--baud"), f"{args.baud} bit/s, which "
+                                 f"{m.name} (ID {c.servo_id}) cannot run at",
+                                 baud_rates_text(m))
+        kw["baud_bps"] = args.baud
+    ids = {c.servo_id for c in bus}
+    for f in faults:
+        if f.servo_id is not None and f.servo_id not in ids:
+            raise InputError(SourceLocation("--fault/--faults"), f"fault {f.to_text()!r} on "
+                             f"servo {f.servo_id}, which is not on the bus",
+                             f"one of the bus's IDs {sorted(ids)}")
+    for path, option in ((args.log, "--log"), (args.state, "--state")):
+        if path is None or str(path) == "-":
+            continue
+        if path.is_dir():
+            raise InputError(SourceLocation(option), f"{str(path)!r}, a folder", "a file path")
+        if not path.parent.is_dir():
+            raise InputError(SourceLocation(option), f"{str(path)!r}, whose folder "
+                             f"{str(path.parent)!r} does not exist",
+                             "a path in an existing folder")
+    return faults, servos, kw
+
+
 def serve(args: argparse.Namespace, out: Out = _print) -> int:
     """``aer bus serve``: print the pty path (and link, control socket), then serve until
     SIGINT/SIGTERM or a ``quit`` on the control channel."""
     import os
 
-    from hardware.emulator import build_emulator, parse_servo_list
-    from hardware.faults import faults_from
-    from hardware.robot import load_robot_hardware
+    from hardware.emulator import build_emulator
 
-    if args.robot is None and args.servos is None:
-        out("error: give --robot or --servos")
-        return EXIT_INPUT
-    faults = faults_from(args.fault, args.faults)
-    kw: dict[str, Any] = {}
-    rate = 100.0
-    if args.robot is not None:
-        rate = load_robot_hardware(args.robot).bus.control_rate_hz
-    kw["lockstep_step_s"] = args.lockstep_step if args.lockstep_step else 1.0 / rate
-    if args.baud:
-        kw["baud_bps"] = args.baud
-    log_stream = None
-    if args.log is not None:
-        log_stream = sys.stdout if str(args.log) == "-" else args.log.open("w", encoding="utf-8")
-    servos = parse_servo_list(args.servos) if args.servos else ()
-    emu = build_emulator(args.robot, servos=servos, plant=args.plant, realtime=args.realtime,
-                         pace_baud=args.pace_baud, faults=faults, log=log_stream,
-                         state_path=args.state, seed=args.seed, plant_base=args.base, **kw)
+    faults, servos, kw = _check_serve_args(args)
     control = args.control
     if control is None:
         control = Path(f"{args.link}.ctl") if args.link else Path(f"/tmp/aer-bus-{os.getpid()}.ctl")
-    port = emu.open(link=args.link, control=control)
+    log_stream = None
+    if args.log is not None:
+        log_stream = sys.stdout if str(args.log) == "-" else args.log.open("w", encoding="utf-8")
+    try:
+        emu = build_emulator(args.robot, servos=servos, plant=args.plant,
+                             realtime=args.realtime, pace_baud=args.pace_baud, faults=faults,
+                             log=log_stream, state_path=args.state, seed=args.seed,
+                             plant_base=args.base, **kw)
+        port = emu.open(link=args.link, control=control)
+    except BaseException:
+        if log_stream is not None and log_stream is not sys.stdout:
+            log_stream.close()
+        raise
     out(f"PORT {port}")
     if args.link:
         out(f"LINK {args.link}")

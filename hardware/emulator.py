@@ -64,6 +64,7 @@ from typing import IO, Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.errors import AerError, InputError, SourceLocation, did_you_mean
 from hardware import protocol as P
 from hardware.control_table import HW_OVERLOAD, Family, Reg, ServoModel, servo_model
 from hardware.errors import HardwareError
@@ -74,11 +75,37 @@ from hardware.servo import EmulatedServo, Fault
 
 FloatArray = NDArray[np.float64]
 
+P2_MAX_ID: Final = 252  # Protocol 2.0 IDs 0-252 (253 reserved, 254 broadcast)
+P1_MAX_ID: Final = 253  # Protocol 1.0 IDs 0-253 (254 broadcast)
+
 #: termios speed constants -> bits per second
 _TERMIOS_BAUD: Final = {getattr(termios, f"B{b}"): b for b in (
     9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000,
     1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000) if hasattr(termios, f"B{b}")}
 WATCHDOG_CHECK_S: Final = 0.002
+#: how far a servo's baud rate may be from the host's and still be heard (UART framing
+#: tolerates a few percent: Protocol 1 value 34 is 57143 bit/s, which hears a 57600 host)
+BAUD_TOLERANCE: Final = 0.03
+
+
+def baud_value_near(model: ServoModel, bps: int) -> int | None:
+    """The model's Baud Rate register value nearest ``bps`` within :data:`BAUD_TOLERANCE`
+    (None: the model cannot run at that rate)."""
+    best = min(model.baud_table.items(), key=lambda vb: abs(vb[1] - bps))
+    return best[0] if abs(best[1] - bps) <= BAUD_TOLERANCE * bps else None
+
+
+def bauds_match(servo_bps: int, host_bps: int) -> bool:
+    return abs(servo_bps - host_bps) <= BAUD_TOLERANCE * host_bps
+
+
+def baud_rates_text(model: ServoModel) -> str:
+    """The rates a model runs at, short enough for an error message."""
+    rates = sorted(set(model.baud_table.values()))
+    if len(rates) <= 12:
+        return f"one of {rates}"
+    return (f"2000000/(value+1) bit/s, {rates[0]}-{rates[-1]} (within "
+            f"{BAUD_TOLERANCE:.0%}: 57600, 115200, 1000000 work)")
 
 
 @dataclass(frozen=True)
@@ -170,12 +197,36 @@ def servos_from_robot(robot: str | Path) -> tuple[list[ServoConfig], int, int]:
     return servos, hw.bus.protocol, hw.bus.baud_bps
 
 
-def parse_servo_list(text: str) -> list[ServoConfig]:
-    """``1:XM430-W350,2:AX-12A`` (id:model, comma separated) -> servo configs."""
-    out = []
+def parse_servo_list(text: str, where: SourceLocation | None = None) -> list[ServoConfig]:
+    """``1:XM430-W350,2:AX-12A`` (id:model, comma separated) -> servo configs; bad input
+    raises :class:`~aer_robot.errors.InputError` at ``where`` (default ``--servos``)."""
+    from hardware.control_table import MODELS
+
+    where = where or SourceLocation("--servos")
+    out: list[ServoConfig] = []
     for k, part in enumerate(filter(None, (p.strip() for p in text.split(",")))):
-        sid, _, model = part.partition(":")
-        out.append(ServoConfig(servo_id=int(sid), model=servo_model(model).name, joint=k))
+        sid_text, colon, model_name = (x.strip() for x in part.partition(":"))
+        if not colon or not sid_text or not model_name:
+            raise InputError(where, repr(part), "ID:MODEL (e.g. 1:XM430-W350), comma "
+                             "separated")
+        try:
+            model = servo_model(model_name)
+        except HardwareError:
+            raise InputError(where, f"servo model {model_name!r}", f"one of {sorted(MODELS)}",
+                             suggestion=did_you_mean(model_name, MODELS)) from None
+        top = P2_MAX_ID if model.protocol == 2 else P1_MAX_ID
+        try:
+            sid = int(sid_text)
+        except ValueError:
+            sid = -1
+        if not 0 <= sid <= top:
+            raise InputError(where, f"servo ID {sid_text!r} in {part!r}",
+                             f"an ID 0-{top} (Protocol {model.protocol})")
+        if any(c.servo_id == sid for c in out):
+            raise InputError(where, f"servo ID {sid} twice", "each ID once")
+        out.append(ServoConfig(servo_id=sid, model=model.name, joint=k))
+    if not out:
+        raise InputError(where, repr(text), "at least one ID:MODEL")
     return out
 
 
@@ -239,15 +290,16 @@ class Emulator:
         self._sync_shaft()
         for k, (cfg, model) in enumerate(zip(servos, self.models, strict=True)):
             baud = cfg.baud_bps or baud_bps
-            baud_value = None
-            with contextlib.suppress(Exception):
-                baud_value = model.baud_value(baud)
+            baud_value = baud_value_near(model, baud)
+            if baud_value is None:
+                raise HardwareError(f"servo {cfg.servo_id} ({model.name}) cannot run at "
+                                    f"{baud} bit/s; it runs at {baud_rates_text(model)}")
             rd = None if cfg.return_delay_us is None else round(cfg.return_delay_us / 2)
             self.servos.append(EmulatedServo(
                 model, self.bank, k, servo_id=cfg.servo_id,
                 firmware_version=cfg.firmware_version, baud_value=baud_value,
                 return_delay_units=rd, eeprom=eeproms.get(cfg.servo_id)))
-        self._by_id: dict[tuple[int, int], int] | None = None
+        self._by_id: dict[tuple[int, int], tuple[int, ...]] | None = None
         self._bauds: list[int] = []
         self._last_tx_s = 0.0
         for s in self.servos:
@@ -304,12 +356,36 @@ class Emulator:
         raise HardwareError(f"plant {plant!r}: expected 'simple' or 'mujoco'")
 
     def _load_state(self) -> dict[int, bytes]:
+        """The EEPROM images of a state file (written by :meth:`save_state`); a file that is
+        not one raises :class:`~aer_robot.errors.InputError`."""
         if self.state_path is None or not self.state_path.is_file():
             return {}
-        data = json.loads(self.state_path.read_text(encoding="utf-8"))
+        path = str(self.state_path)
+        try:
+            data = json.loads(self.state_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise InputError(SourceLocation(path, exc.lineno, exc.colno), exc.msg,
+                             "an aer-bus-state/1 JSON file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(SourceLocation(path), f"an unreadable file ({exc})",
+                             "an aer-bus-state/1 JSON file") from None
+        eeprom = data.get("eeprom") if isinstance(data, dict) else None
+        if not isinstance(eeprom, dict):
+            raise InputError(SourceLocation(path), "no 'eeprom' table",
+                             "an aer-bus-state/1 JSON file")
+        sizes = {c.servo_id: m.eeprom_end for c, m in zip(self.configs, self.models,
+                                                           strict=True)}
         out = {}
-        for key, hexs in data.get("eeprom", {}).items():
-            out[int(key)] = bytes.fromhex(hexs)
+        for key, hexs in eeprom.items():
+            try:
+                sid, image = int(key), bytes.fromhex(str(hexs))
+            except ValueError:
+                raise InputError(SourceLocation(path), f"eeprom entry {key!r}",
+                                 "servo ID: hex EEPROM image") from None
+            if sid in sizes and len(image) != sizes[sid]:
+                raise InputError(SourceLocation(path), f"an EEPROM image of {len(image)} "
+                                 f"bytes for servo {sid}", f"{sizes[sid]} bytes (its model)")
+            out[sid] = image
         return out
 
     def save_state(self) -> None:
@@ -424,7 +500,7 @@ class Emulator:
             return True
         if self._by_id is None:
             self._servo_table()
-        return self._bauds[i] == self.host_baud
+        return bauds_match(self._bauds[i], self.host_baud)
 
     def _identity_changed(self) -> None:
         self._by_id = None
@@ -816,18 +892,35 @@ class Emulator:
         """Create the pseudo-terminal; returns the slave path the host opens."""
         if self._master >= 0:
             return self.port
+        link = None if link is None else Path(link)
+        control = None if control is None else Path(control)
+        # check the paths before creating anything (and never replace a file that is not
+        # ours: only an old symlink or socket is removed)
+        for path, option, kind in ((link, "--link", "a symlink"),
+                                   (control, "--control", "a socket")):
+            if path is None:
+                continue
+            if not path.parent.is_dir():
+                raise InputError(SourceLocation(option), f"{str(path)!r}, whose folder "
+                                 f"{str(path.parent)!r} does not exist",
+                                 "a path in an existing folder")
+            if path.exists() or path.is_symlink():
+                ok = path.is_symlink() if option == "--link" else path.is_socket()
+                if not ok:
+                    raise InputError(SourceLocation(option), f"{str(path)!r}, an existing "
+                                     f"file that is not {kind}",
+                                     "a new path (or an old link/socket to replace)")
         self._master, self._slave = pty.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
         self.port = os.ttyname(self._slave)
         if link is not None:
-            link = Path(link)
             with contextlib.suppress(FileNotFoundError):
                 link.unlink()
             link.symlink_to(self.port)
             self.link = link
         if control is not None:
-            self._open_control(Path(control))
+            self._open_control(control)
         return self.port
 
     def _open_control(self, path: Path) -> None:
@@ -1265,10 +1358,17 @@ def emulated_port(robot: str | Path | None = "aer_torso", **kw: Any) -> Iterator
 
 def main(argv: Sequence[str] | None = None,
          out: Callable[[str], None] = lambda s: print(s, flush=True)) -> int:
-    from hardware.cli import serve, serve_parser
+    from hardware.cli import EXIT_ERROR, EXIT_INPUT, serve, serve_parser
 
     args = serve_parser().parse_args(argv)
-    return serve(args, out=out)
+    try:
+        return serve(args, out=out)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except AerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":

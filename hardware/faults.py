@@ -25,6 +25,7 @@ and ``tests/test_hw_faults.py``.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -32,6 +33,9 @@ from enum import StrEnum
 from pathlib import Path
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
+
+#: the highest servo ID (Protocol 1 allows 253; 254 is broadcast on both protocols)
+MAX_SERVO_ID = 253
 
 
 class FaultKind(StrEnum):
@@ -59,10 +63,24 @@ class FaultSpec:
     value: float | None = None
 
     def __post_init__(self) -> None:
+        # NaN compares false with everything: each check is written so that NaN fails it
         if not 0.0 <= self.probability <= 1.0:
-            raise ValueError(f"fault {self.kind}: probability {self.probability} not in 0..1")
-        if self.at_s < 0 or self.for_s <= 0 or self.delay_s < 0:
-            raise ValueError(f"fault {self.kind}: at >= 0, for > 0, delay >= 0 required")
+            raise ValueError(f"fault {self.kind}: p = {self.probability:g}, expected 0..1")
+        if not 0.0 <= self.at_s < math.inf:
+            raise ValueError(f"fault {self.kind}: at = {self.at_s:g}, expected a finite "
+                             "time >= 0 (s)")
+        if not self.for_s > 0:
+            raise ValueError(f"fault {self.kind}: for = {self.for_s:g}, expected a duration "
+                             "> 0 (s; inf: to the end)")
+        if not 0.0 <= self.delay_s < math.inf:
+            raise ValueError(f"fault {self.kind}: delay = {self.delay_s:g}, expected a "
+                             "finite delay >= 0 (s)")
+        if self.value is not None and not math.isfinite(self.value):
+            raise ValueError(f"fault {self.kind}: value = {self.value:g}, expected a finite "
+                             "number")
+        if self.servo_id is not None and not 0 <= self.servo_id <= MAX_SERVO_ID:
+            raise ValueError(f"fault {self.kind}: servo = {self.servo_id}, expected an ID "
+                             f"0-{MAX_SERVO_ID}")
         if self.kind is FaultKind.BROWNOUT and self.value is None:
             raise ValueError("fault brownout needs value = the sagged voltage (V)")
 
@@ -107,44 +125,76 @@ def _build(kind_text: str, fields: dict[str, object], where: SourceLocation) -> 
         if key not in _KEYS:
             raise InputError(where, f"fault key {key!r}", f"one of {sorted(_KEYS)}",
                              suggestion=did_you_mean(key, _KEYS))
+        integer = _KEYS[key] == "servo_id"
         try:
-            kw[_KEYS[key]] = int(str(val)) if _KEYS[key] == "servo_id" else float(str(val))
+            if isinstance(val, bool):
+                raise ValueError(val)
+            kw[_KEYS[key]] = int(str(val)) if integer else float(str(val))
         except ValueError:
-            raise InputError(where, f"{key} = {val!r}", "a number") from None
+            raise InputError(where, f"{key} = {val!r}",
+                             "an integer servo ID" if integer else "a number") from None
     try:
         return FaultSpec(kind=kind, **kw)  # type: ignore[arg-type]
     except ValueError as exc:
-        raise InputError(where, str(exc), "a consistent fault") from None
+        found, _, expected = str(exc).partition(", expected ")
+        raise InputError(where, found, expected or "a consistent fault") from None
 
 
-def parse_fault(text: str) -> FaultSpec:
-    """``kind:servo=3,at=1.5,for=2,p=0.5`` -> a :class:`FaultSpec`."""
+def parse_fault(text: str, where: SourceLocation | None = None) -> FaultSpec:
+    """``kind:servo=3,at=1.5,for=2,p=0.5`` -> a :class:`FaultSpec` (``where``: the file
+    and line it came from; default the ``--fault`` option)."""
+    where = where or SourceLocation("--fault")
     kind, _, rest = text.strip().partition(":")
     fields: dict[str, object] = {}
     for part in filter(None, (p.strip() for p in rest.split(","))):
         key, eq, val = part.partition("=")
         if not eq:
-            raise InputError(SourceLocation("--fault"), repr(part), "key=value")
+            raise InputError(where, repr(part), "key=value")
         fields[key.strip()] = val.strip()
-    return _build(kind.strip(), fields, SourceLocation("--fault"))
+    return _build(kind.strip(), fields, where)
+
+
+_TOML_AT = re.compile(r"\(at line (\d+), column (\d+)\)")
+_FAULT_TABLE = re.compile(r"^\s*\[\[\s*fault\s*\]\]")
 
 
 def load_faults(path: Path) -> list[FaultSpec]:
     """``[[fault]]`` tables of a TOML file, or one compact fault per line of a text file."""
-    text = path.read_text(encoding="utf-8")
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(SourceLocation(str(path)), "no such file",
+                         "a faults file (TOML [[fault]] tables or one fault per line)"
+                         ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise InputError(SourceLocation(str(path)), f"an unreadable file ({reason})",
+                         "a readable faults file") from None
     if path.suffix != ".toml":
-        return [parse_fault(line) for line in text.splitlines()
+        return [parse_fault(line, SourceLocation(str(path), n))
+                for n, line in enumerate(text.splitlines(), start=1)
                 if line.strip() and not line.lstrip().startswith("#")]
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(SourceLocation(str(path)), str(exc), "valid TOML") from None
+        m = _TOML_AT.search(str(exc))
+        where = SourceLocation(str(path), int(m.group(1)), int(m.group(2))) if m else \
+            SourceLocation(str(path))
+        raise InputError(where, _TOML_AT.sub("", str(exc)).strip(), "valid TOML") from None
+    # tomllib keeps no positions: the k-th [[fault]] header is the k-th table's line
+    lines = [n for n, line in enumerate(text.splitlines(), start=1)
+             if _FAULT_TABLE.match(line)]
+    entries = data.get("fault", [])
+    if not isinstance(entries, list):
+        raise InputError(SourceLocation(str(path)), "'fault' that is not an array of tables",
+                         "[[fault]] tables")
     out = []
-    for k, entry in enumerate(data.get("fault", []), start=1):
+    for k, entry in enumerate(entries, start=1):
+        where = SourceLocation(str(path), lines[k - 1] if k <= len(lines) else 0)
         if not isinstance(entry, dict) or "kind" not in entry:
-            raise InputError(SourceLocation(str(path)), f"fault #{k} without a kind",
-                             "[[fault]] kind = ...")
-        out.append(_build(str(entry["kind"]), entry, SourceLocation(str(path))))
+            raise InputError(where, f"fault #{k} without a kind", "[[fault]] kind = ...")
+        out.append(_build(str(entry["kind"]), entry, where))
     return out
 
 
@@ -155,4 +205,5 @@ def faults_from(specs: Iterable[str | FaultSpec], files: Iterable[Path] = ()) ->
     return out
 
 
-__all__ = ["FaultKind", "FaultSpec", "faults_from", "load_faults", "parse_fault"]
+__all__ = ["MAX_SERVO_ID", "FaultKind", "FaultSpec", "faults_from", "load_faults",
+           "parse_fault"]

@@ -12,8 +12,11 @@ broadcast refreshes the bus watchdog only of the servos that hear it.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import dynamixel_sdk as sdk
 import pytest
@@ -205,3 +208,126 @@ def test_broadcast_at_another_baud_does_not_feed_the_watchdog() -> None:
             assert not emu.bank.watchdog_tripped[1]
         finally:
             port.closePort()
+
+
+# ----- `aer bus serve` at its boundary (issue 17, points 6 and 7) --------------------------
+
+def _serve(args: list[str], cwd: Path) -> tuple[int | None, str, str]:
+    """Run ``python -m hardware.emulator`` (what ``aer bus serve`` runs); returns (exit
+    code, stdout, stderr), exit code None when it started serving (bad input accepted)."""
+    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", *args], cwd=cwd,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    out = []
+    for line in proc.stdout:
+        out.append(line)
+        if line.startswith("READY"):
+            proc.terminate()
+            _, err = proc.communicate(timeout=60)
+            return None, "".join(out), err
+    _, err = proc.communicate(timeout=60)
+    return proc.returncode, "".join(out), err
+
+
+def _write(path: Path, text: str) -> str:
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+BAD_SERVE: list[tuple[list[str], str]] = [
+    (["--servos", "1:AX-12A", "--faults", "nosuch.toml"], "nosuch.toml: found no such file"),
+    (["--servos", "garbage"], "--servos: found 'garbage', expected ID:MODEL"),
+    (["--servos", "300:XM430-W350"], "--servos: found servo ID '300'"),
+    (["--servos", "253:XM430-W350"], "expected an ID 0-252 (Protocol 2)"),
+    (["--servos", "254:AX-12A"], "expected an ID 0-253 (Protocol 1)"),
+    (["--servos", "1:XM430W350"], "did you mean 'XM430-W350'"),
+    (["--servos", "1:AX-12A,1:MX-28"], "--servos: found servo ID 1 twice"),
+    (["--servos", ","], "--servos: found ',', expected at least one ID:MODEL"),
+    (["--servos", "1:AX-12A", "--fault", "drop_reply:at=nan"],
+     "--fault: found fault drop_reply: at = nan, expected a finite time"),
+    (["--servos", "1:AX-12A", "--fault", "delay_reply:delay=inf"], "--fault: found"),
+    (["--servos", "1:AX-12A", "--fault", "drop_reply:p=nan"], "expected 0..1"),
+    (["--servos", "1:AX-12A", "--fault", "drop_reply:servo=9"],
+     "servo 9, which is not on the bus"),
+    (["--servos", "1:AX-12A", "--link", "no/such/folder/dxl"],
+     "--link: found 'no/such/folder/dxl', whose folder 'no/such/folder' does not exist"),
+    (["--servos", "1:AX-12A", "--control", "no/such/folder/c.sock"], "--control: found"),
+    (["--servos", "1:AX-12A", "--log", "no/such/folder/x.log"], "--log: found"),
+    (["--servos", "1:AX-12A", "--state", "no/such/folder/s.json"], "--state: found"),
+    (["--servos", "1:XM430-W350", "--baud", "12345"], "--baud: found 12345 bit/s"),
+    (["--servos", "1:AX-12A", "--baud", "0"], "--baud: found 0 bit/s"),
+    (["--servos", "1:AX-12A", "--pace-baud", "-5"], "--pace-baud: found -5"),
+    (["--servos", "1:AX-12A", "--lockstep-step", "nan"], "--lockstep-step: found nan"),
+    (["--servos", "1:AX-12A", "--lockstep-step", "0"], "--lockstep-step: found 0"),
+    (["--servos", "1:AX-12A", "--plant", "mujoco"], "--plant: found mujoco without --robot"),
+    ([], "neither --robot nor --servos"),
+]
+
+
+@pytest.mark.parametrize(("args", "message"), BAD_SERVE,
+                         ids=[" ".join(c[0]) or "no-args" for c in BAD_SERVE])
+def test_serve_rejects_bad_arguments(args: list[str], message: str, tmp_path: Path) -> None:
+    code, out, err = _serve(args, tmp_path)
+    assert code == 2, f"exit {code}; stdout {out!r}; stderr {err!r}"
+    assert "Traceback" not in err
+    assert err.startswith("error: ") and message in err
+    assert list(tmp_path.iterdir()) == []  # nothing created
+
+
+def test_serve_rejects_bad_files_with_their_line(tmp_path: Path) -> None:
+    toml = _write(tmp_path / "f.toml", '[[fault]]\nkind = "drop_reply"\nservo = 1\n\n'
+                  '[[fault]]\nkind = "delay_reply"\ndelay = "soon"\n')
+    text = _write(tmp_path / "f.txt", "drop_reply:servo=1\n# a comment\n"
+                  "corrupt_crc:at=nan\n")
+    broken = _write(tmp_path / "b.toml", "[[fault]\nkind = 1\n")
+    state = _write(tmp_path / "s.json", "{\n  \"eeprom\": \n")
+    for args, message in [
+        (["--faults", toml], f"{toml}:5: found delay = 'soon', expected a number"),
+        (["--faults", text], f"{text}:3: found fault corrupt_crc: at = nan"),
+        (["--faults", broken], f"{broken}:1:"),
+        (["--faults", str(tmp_path)], "unreadable file"),
+        (["--state", state], f"{state}:3:1: found"),
+    ]:
+        code, _, err = _serve(["--servos", "1:AX-12A", *args], tmp_path)
+        assert code == 2 and "Traceback" not in err, err
+        assert message in err, err
+
+
+def test_serve_never_replaces_a_file_that_is_not_its_own(tmp_path: Path) -> None:
+    keep = tmp_path / "notes.txt"
+    keep.write_text("mine", encoding="utf-8")
+    for option in ("--link", "--control"):
+        code, _, err = _serve(["--servos", "1:AX-12A", option, str(keep)], tmp_path)
+        assert code == 2 and f"{option}: found" in err and "not a" in err, err
+        assert keep.read_text(encoding="utf-8") == "mine" and not keep.is_symlink()
+
+
+def test_serve_accepts_good_arguments(tmp_path: Path) -> None:
+    """The checks refuse only bad input: a P1 servo list with a trailing comma, a rate
+    Protocol 1 reaches within 3 % (57600 is 2 Mbit/s / 35, and the servos answer the SDK
+    there), a faults file, a link."""
+    faults = _write(tmp_path / "f.toml", '[[fault]]\nkind = "drop_reply"\nservo = 2\n'
+                    'p = 0.5\n')
+    link = tmp_path / "dxl"
+    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--servos",
+                             "1:AX-12A,2:MX-28,", "--baud", "57600", "--faults", faults,
+                             "--link", str(link)], cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if line.startswith("READY"):
+                break
+        assert "SERVOS 1:AX-12A, 2:MX-28\n" in lines, lines
+        port = sdk.PortHandler(str(link))
+        assert port.openPort() and port.setBaudRate(57600)
+        pk = sdk.PacketHandler(1.0)
+        try:
+            assert pk.ping(port, 1)[:2] == (servo_model("AX-12A").model_number, 0)
+        finally:
+            port.closePort()
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=60)
