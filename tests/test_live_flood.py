@@ -241,3 +241,22 @@ def test_a_session_under_an_osc_flood_produces_every_control_row(tmp_path: Path)
     assert triggered_at is not None
     swing = [i for i in s.planner.timeline.instances if i.entry.action.name == "swing"]
     assert swing and swing[0].start_s >= triggered_at / 100.0
+
+
+def test_the_mapping_sets_the_bound(tmp_path: Path) -> None:
+    from aer_robot.errors import InputError
+    from aer_robot.live.inputs import gate_for
+
+    good = tmp_path / "good.toml"
+    good.write_text("[limits]\nmessages_per_cycle = 4\npoll_ms = 0.5\ndiscard_per_cycle = 2\n")
+    assert gate_for(load_mapping(good), ACTIONS).bound == PollBound(4, 0.0005, 2)
+    # the shipped mapping: 32 messages, 2 ms, 256 dropped at most, per poll
+    assert gate_for(load_mapping(), ACTIONS).bound == PollBound(32, 0.002, 256)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[limits]\nmessages_per_s = 10.0\nmessages_per_cycle = 0\n")
+    try:
+        load_mapping(bad)
+    except InputError as exc:
+        assert f"{bad}:3" in str(exc) and "an integer >= 1" in str(exc)
+    else:
+        raise AssertionError("messages_per_cycle = 0 accepted")

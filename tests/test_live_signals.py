@@ -140,14 +140,15 @@ def test_a_signal_ends_the_session_through_the_soft_stop(served: Served, tmp_pat
     assert f"({summary['steps'] / 100:.2f} s)" in scene
 
 
-def test_a_signal_during_the_soft_start_still_ends_with_torque_off(served: Served,
-                                                                   tmp_path: Path) -> None:
-    """Sent as soon as OSC listens: before the soft start, during it or just after, the
-    process must end the same clean way (the soft start is cut short by the request)."""
+@pytest.mark.parametrize("when", ["OSC listening", "latency timer"])
+def test_a_signal_while_starting_still_ends_with_torque_off(served: Served, tmp_path: Path,
+                                                            when: str) -> None:
+    """Sent as soon as OSC listens (the planner is being built: nothing is switched on) or
+    as soon as the bus output reports the latency timer (just before its soft start: the
+    request cuts the soft start short): wherever it lands, the same clean end."""
     live = Live(served, tmp_path / "take", "--watchdog", "2.5")
     for _ in range(2400):
-        if any(x.startswith("OSC listening") for x in live.lines) or \
-                live.proc.poll() is not None:
+        if any(when in x for x in live.lines) or live.proc.poll() is not None:
             break
         live.streaming.wait(0.05)
     live.proc.send_signal(signal.SIGTERM)
