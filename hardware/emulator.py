@@ -896,6 +896,10 @@ class Emulator:
         control = None if control is None else Path(control)
         # check the paths before creating anything (and never replace a file that is not
         # ours: only an old symlink or socket is removed)
+        if link is not None and control is not None and \
+                os.path.abspath(link) == os.path.abspath(control):
+            raise InputError(SourceLocation("--control"), f"{str(control)!r}, the same path "
+                             "as --link", "a path of its own")
         for path, option, kind in ((link, "--link", "a symlink"),
                                    (control, "--control", "a socket")):
             if path is None:
