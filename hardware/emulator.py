@@ -918,20 +918,39 @@ class Emulator:
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
         self.port = os.ttyname(self._slave)
-        if link is not None:
-            with contextlib.suppress(FileNotFoundError):
-                link.unlink()
-            link.symlink_to(self.port)
-            self.link = link
-        if control is not None:
-            self._open_control(control)
+        option = "--link"
+        try:
+            if link is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    link.unlink()
+                link.symlink_to(self.port)
+                self.link = link
+            option = "--control"
+            if control is not None:
+                self._open_control(control)
+        except OSError as exc:  # e.g. a folder we may not write to
+            where = link if option == "--link" else control
+            for fd in (self._master, self._slave):
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+            self._master = self._slave = -1
+            if self.link is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    self.link.unlink()
+                self.link = None
+            raise InputError(SourceLocation(option), f"{str(where)!r} ({exc.strerror or exc})",
+                             "a path this process can create") from None
         return self.port
 
     def _open_control(self, path: Path) -> None:
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        sock.bind(str(path))
+        try:
+            sock.bind(str(path))
+        except OSError:
+            sock.close()
+            raise
         sock.listen(4)
         sock.setblocking(False)
         self._ctl = sock

@@ -253,6 +253,7 @@ BAD_SERVE: list[tuple[list[str], str]] = [
      "--link: found 'no/such/folder/dxl', whose folder 'no/such/folder' does not exist"),
     (["--servos", "1:AX-12A", "--control", "no/such/folder/c.sock"], "--control: found"),
     (["--servos", "1:AX-12A", "--link", "x", "--control", "x"], "the same path as --link"),
+    (["--servos", "1:AX-12A", "--link", "dxl", "--control", "c" * 120], "path too long"),
     (["--servos", "1:AX-12A", "--log", "no/such/folder/x.log"], "--log: found"),
     (["--servos", "1:AX-12A", "--state", "no/such/folder/s.json"], "--state: found"),
     (["--servos", "1:XM430-W350", "--baud", "12345"], "--baud: found 12345 bit/s"),
