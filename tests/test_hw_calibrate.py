@@ -13,13 +13,14 @@ from hardware.client import Bus
 from hardware.emulator import emulated_bus
 from hardware.perform import SteppedClock, load_calibration
 from hardware.robot import load_robot_hardware
+from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 
 def test_calibrate_against_the_emulator(tmp_path: Path) -> None:
     hw = load_robot_hardware("aer_torso")
     joints = ["l_shoulder_pitch"]
     with emulated_bus("aer_torso", plant="mujoco") as h, \
-            Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+            Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         cal = calibrate(bus, hw, joints=joints, gains=(300, 800), settle_s=0.6,
                         clock=SteppedClock(), out=lambda s: None)
     assert set(cal.joints) == set(joints)

@@ -96,10 +96,10 @@ def test_delayed_replies_arrive_late_but_arrive(rig: tuple[Path, object],
 
 def test_a_servo_that_stops_answering_stops_the_performance(rig: tuple[Path, object],
                                                            tmp_path: Path) -> None:
-    # about the watchdog: the streamer's own 0.1 s (a pause may trip a servo that still
-    # hears; that changes nothing asserted here)
-    res, _, tripped = run(rig, ["no_answer:servo=3,at=1.0"], tmp_path,
-                          options=dataclasses.replace(LOSSY, watchdog_s=0.1))
+    # the watchdog stays far above any pause (a healthy servo tripped by one would stop
+    # the performance for another reason): the deaf servo trips it 2.54 s after it last
+    # heard the host, which run() waits for
+    res, _, tripped = run(rig, ["no_answer:servo=3,at=1.0"], tmp_path, options=LOSSY)
     assert res.stopped and res.stopped.startswith("comm_lost")
     assert bool(tripped[2])  # servo 3's bus watchdog stopped it (the others got torque off)
     lost = [f for f in res.findings if f.kind == "comm_lost"]

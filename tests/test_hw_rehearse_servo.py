@@ -12,6 +12,7 @@ from hardware.control_table import Reg
 from hardware.emulator import emulated_bus
 from hardware.rehearse_servo import rehearse_servo
 from hardware.robot import load_robot_hardware
+from hardware.testing import TEST_REPLY_TIMEOUT_S
 from hardware.units import pulses_to_rad, rad_to_pulses
 
 
@@ -19,7 +20,7 @@ def test_sdk_commands_move_the_mujoco_robot() -> None:
     hw = load_robot_hardware("aer_torso")
     j = hw.by_name("l_shoulder_pitch")
     with emulated_bus("aer_torso", plant="mujoco") as h, \
-            Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+            Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         sid = j.servo_id
         bus.write(sid, Reg.POSITION_P_GAIN, 800)
         bus.write(sid, Reg.TORQUE_ENABLE, 1)
@@ -66,6 +67,17 @@ def test_realtime_plant_follows_the_wall_clock() -> None:
 
     with emulated_bus("aer_torso", plant="mujoco", realtime=True) as h:
         t0 = h.request(cmd="state")["time_s"]
-        time.sleep(0.3)
-        t1 = h.request(cmd="state")["time_s"]
-    assert 0.1 < t1 - t0 < 1.0  # loose: the machine may be busy
+        # no host, no packets: the plant moves on by itself (in lockstep it would not),
+        # waited for up to far longer than any pause of a loaded machine
+        deadline = time.monotonic() + 20.0
+        t1 = t0
+        while t1 - t0 < 0.2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+            t1 = h.request(cmd="state")["time_s"]
+        wall1 = time.monotonic()
+        emu = h.emulator
+        assert emu is not None
+        served_s = wall1 - emu._t0  # wall time since the emulator began serving
+    assert t1 - t0 >= 0.2
+    # and never ahead of the wall clock (behind it only by what a busy machine costs)
+    assert t1 <= served_s + emu.plant.dt_s
