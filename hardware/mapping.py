@@ -10,14 +10,15 @@ docs/hardware.md, "Tension as compliance", has the models and their sources.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from aer_robot.actuator import equilibrium_setpoint
+from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
+from aer_robot.brep import BRep
 from hardware.control_table import (
     MODE_CURRENT_BASED_POSITION,
     Family,
@@ -147,9 +148,19 @@ def map_to_registers(
     value_rad: ArrayLike, tension: ArrayLike, damping: ArrayLike, drives: Sequence[JointDrive],
     theta_low_rad: ArrayLike, theta_high_rad: ArrayLike, *,
     external_torque_nm: ArrayLike = 0.0, effort_span_rad: float = EFFORT_SPAN_RAD,
+    setpoint_rad: ArrayLike | None = None, damping_over_back_emf: bool = False,
 ) -> RegisterPlan:
     """Map a plan (arrays (n_t, n_joints): angle rad, tension N.m/rad, damping N.m.s/rad;
-    external torque N.m broadcastable) to registers, vectorised (see the module doc)."""
+    external torque N.m broadcastable) to registers, vectorised (see the module doc).
+
+    By default the goal is the isoangle set point of ``value_rad`` at every cycle (a hold,
+    or a move whose tension does not change). ``setpoint_rad`` gives the goal instead (the
+    PD equivalent of a gain path, :func:`rehearsal_pd_path`; ``tension`` is then its K).
+    ``damping_over_back_emf``: ``damping`` comes on top of the motor's back-EMF damping,
+    as in the dynamic rehearsal's position mode, whose joint damping holds the back-EMF
+    (the D gain then adds back what a current-based servo's loop removes); by default the
+    back-EMF is part of ``damping`` (the D gain supplies only what it lacks).
+    """
     v = np.atleast_2d(np.asarray(value_rad, dtype=np.float64))
     n_t, n = v.shape
     if len(drives) != n:
@@ -159,7 +170,11 @@ def map_to_registers(
     tau = np.broadcast_to(np.asarray(external_torque_nm, dtype=np.float64), (n_t, n))
     lo = np.broadcast_to(np.asarray(theta_low_rad, dtype=np.float64), (n,))
     hi = np.broadcast_to(np.asarray(theta_high_rad, dtype=np.float64), (n,))
-    _, _, stiffness, sp = equilibrium_setpoint(v, tens, lo, hi, tau)
+    if setpoint_rad is None:
+        _, _, stiffness, sp = equilibrium_setpoint(v, tens, lo, hi, tau)
+    else:
+        stiffness = np.array(tens)
+        sp = np.array(np.broadcast_to(np.asarray(setpoint_rad, dtype=np.float64), (n_t, n)))
 
     goal = np.zeros((n_t, n), dtype=np.int64)
     p_gain = np.zeros((n_t, n), dtype=np.int64)
@@ -216,7 +231,11 @@ def map_to_registers(
         clamps[:, j] |= np.where((p == 0) & (k > 0), CLAMP_P_LOW, 0).astype(np.uint8)
         p_gain[:, j] = p
         achieved[:, j] = p * per_p
-        d_need = np.maximum(damp[:, j] - dr.inherent_damping(), 0.0)
+        # the D gain supplies what the servo's own damping (back-EMF, unless the current
+        # loop removes it) lacks of the damping wanted
+        want_d = damp[:, j] + (m.motor.back_emf_damping_nm_s_per_rad
+                               if damping_over_back_emf else 0.0)
+        d_need = np.maximum(want_d - dr.inherent_damping(), 0.0)
         d_raw = d_need / dr.damping_per_gain()
         d_top = GAIN_MAX if m.family is Family.X else 254
         d_gain[:, j] = np.clip(np.rint(d_raw), 0, d_top).astype(np.int64)
@@ -235,6 +254,97 @@ def map_to_registers(
                         punch=punch, setpoint_rad=sp, stiffness_nm_per_rad=stiffness,
                         achieved_nm_per_rad=achieved, damping_nm_s_per_rad=np.array(damp),
                         effort_nm=effort_nm, clamps=clamps)
+
+
+@dataclass(frozen=True)
+class PdPath:
+    """The dynamic rehearsal's actuator commands as the PD law they equal (eqs 6.26-6.28),
+    per control cycle and joint, arrays (n_t, n_joints): K = kL + kH (N.m/rad), the
+    antagonistic equilibrium (kL thL + kH thH) / K (rad) and kd (N.m.s/rad)."""
+
+    stiffness_nm_per_rad: FloatArray
+    setpoint_rad: FloatArray
+    damping_nm_s_per_rad: FloatArray
+
+
+def rehearsal_pd_path(brep: BRep, times_s: FloatArray, torque_planned_nm: FloatArray,
+                      gravity_nm: Callable[[FloatArray], FloatArray]) -> PdPath:
+    """The gains and set points the dynamic rehearsal applies at ``times_s``, as a PD law.
+
+    The rehearsal's own command generator (:func:`sim.control.generate_commands`) with the
+    predictive compensation on every joint (6.2.7): each transition's gains move on the
+    straight line in (kL, kH) space between the isoangle points of its start and its end,
+    each under the gravity torque of its planned pose there (6.2.2), so a tension change
+    warps the motion (6.3.1); holds are on the isoangle line of the planned angle under the
+    planned pose's gravity. ``torque_planned_nm`` is that gravity at every time (n_t, n);
+    ``gravity_nm`` maps joint angles (m, n) to it (for the transitions' ends). A PD servo
+    with this K and goal applies the antagonistic pair's torque at every state.
+    """
+    from sim.actuators import Compensation
+    from sim.control import generate_commands, plan_schedule
+
+    sk = brep.skeleton
+    sched = plan_schedule(brep, np.asarray(times_s, dtype=np.float64))
+    n = len(sk.dofs)
+
+    def torque_at(t: FloatArray) -> FloatArray:
+        q = np.clip(brep.sample(np.asarray(t)).value[:, :n], sk.lower_rad, sk.upper_rad)
+        return np.asarray(gravity_nm(q), dtype=np.float64)
+
+    cmd = generate_commands(sched, sk, (Compensation.PREDICTIVE,) * n,
+                            np.asarray(torque_planned_nm, dtype=np.float64), torque_at,
+                            control_params=brep.control_params)
+    stiffness, sp = pd_equivalent(cmd.k_low, cmd.k_high, cmd.theta_low_rad,
+                                  cmd.theta_high_rad)
+    return PdPath(stiffness_nm_per_rad=stiffness, setpoint_rad=sp,
+                  damping_nm_s_per_rad=np.array(cmd.k_damping))
+
+
+#: a limit hit on fewer than this fraction of the cycles is not reported
+FOLLOW_MIN_FRACTION: Final = 0.01
+
+
+def cannot_follow(regs: RegisterPlan, path: PdPath, drives: Sequence[JointDrive],
+                  names: Sequence[str], rate_hz: float, *,
+                  external_torque_nm: ArrayLike = 0.0) -> dict[str, list[str]]:
+    """Per joint, where its servo cannot do what the rehearsal's gain path asks: ``rate``
+    (the goal moves faster than the servo's no-load speed at its supply), ``torque``
+    (gravity alone needs more than the servo's maximum torque; what the motion needs
+    beyond it shows in the servo-mode rehearsal), ``gain`` (the stiffness or damping is outside the gain registers' range, or
+    the AX slope step is more than 25 % off). Each reason says on what fraction of the
+    cycles; joints that can follow are left out."""
+    sp = np.asarray(path.setpoint_rad)
+    n_t = sp.shape[0]
+    tau = np.broadcast_to(np.asarray(external_torque_nm, dtype=np.float64), sp.shape)
+    out: dict[str, list[str]] = {}
+    for j, (dr, name) in enumerate(zip(drives, names, strict=True)):
+        reasons: list[str] = []
+        m = dr.model
+        top = m.motor.no_load_speed_rad_s * dr.voltage / m.motor.rated_voltage_v
+        if n_t > 1:
+            speed = np.abs(np.diff(sp[:, j])) * rate_hz
+            fast = float(np.mean(speed > top))
+            if fast >= FOLLOW_MIN_FRACTION:
+                reasons.append(f"rate: the goal moves at up to {float(speed.max()):.2f} rad/s, "
+                               f"above the no-load speed {top:.2f} rad/s, on {100 * fast:.0f} "
+                               "% of the cycles")
+        tmax = dr.max_torque_nm()
+        heavy = float(np.mean(np.abs(tau[:, j]) > tmax))
+        if heavy >= FOLLOW_MIN_FRACTION:
+            reasons.append(f"torque: gravity needs up to {float(np.abs(tau[:, j]).max()):.2f} "
+                           f"N.m, above the servo's {tmax:.2f} N.m, on {100 * heavy:.0f} % of "
+                           "the cycles")
+        c = regs.clamps[:, j]
+        for bit, what in ((CLAMP_P_HIGH, "the stiffness is above the P gain range"),
+                          (CLAMP_P_LOW, "the stiffness rounds to P = 0"),
+                          (CLAMP_D, "the damping is above the D gain range"),
+                          (CLAMP_SLOPE, "the AX slope step is more than 25 % off")):
+            frac = float(np.mean((c & bit) > 0))
+            if frac >= FOLLOW_MIN_FRACTION:
+                reasons.append(f"gain: {what} on {100 * frac:.0f} % of the cycles")
+        if reasons:
+            out[name] = reasons
+    return out
 
 
 def drives_for(models: Sequence[ServoModel], layouts: Sequence[ServoLayout],
@@ -265,5 +375,6 @@ def clamp_text(mask: int) -> str:
 __all__ = [
     "CLAMP_D", "CLAMP_EFFORT", "CLAMP_GOAL", "CLAMP_NAMES", "CLAMP_P_HIGH", "CLAMP_P_LOW",
     "CLAMP_SLOPE", "EFFORT_FLOOR", "EFFORT_SPAN_RAD", "GAIN_MAX", "JointDrive",
-    "RegisterPlan", "clamp_text", "drives_for", "map_to_registers",
+    "PdPath", "RegisterPlan", "clamp_text", "drives_for", "map_to_registers",
+    "rehearsal_pd_path", "cannot_follow", "FOLLOW_MIN_FRACTION",
 ]

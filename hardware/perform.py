@@ -59,7 +59,14 @@ from hardware.control_table import (
 )
 from hardware.errors import HardwareError, ValidationRequired
 from hardware.layout import servo_layout
-from hardware.mapping import JointDrive, RegisterPlan, drives_for, map_to_registers
+from hardware.mapping import (
+    JointDrive,
+    RegisterPlan,
+    cannot_follow,
+    drives_for,
+    map_to_registers,
+    rehearsal_pd_path,
+)
 from hardware.robot import RobotHardware
 from hardware.telemetry import (
     PHASE_HOLD,
@@ -121,6 +128,9 @@ class Prepared:
     drives: list[JointDrive]
     plan_hash: str
     warnings: list[str] = field(default_factory=list)
+    #: per joint, why its servo cannot follow the rehearsed gain path
+    #: (:func:`hardware.mapping.cannot_follow`); absent joints can
+    cannot_follow: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def n_steps(self) -> int:
@@ -206,12 +216,19 @@ def prepare(brep: BRep, hw: RobotHardware, *, rate_hz: float | None = None,
     layouts = [servo_layout(j.model) for j in hw.joints]
     drives = drives_for([j.model for j in hw.joints], layouts, hw.direction, hw.zero_offset_rad,
                         calibration=calibration, names=[j.name for j in hw.joints])
-    regs = map_to_registers(value, s.tension, s.damping, drives, sk.theta_low_rad,
-                            sk.theta_high_rad, external_torque_nm=tau)
+    # the goals and gains of the rehearsal that validated (its gain path, as a PD law)
+    path = rehearsal_pd_path(brep, times, tau, g.torque if g is not None else np.zeros_like)
+    regs = map_to_registers(value, path.stiffness_nm_per_rad, path.damping_nm_s_per_rad,
+                            drives, sk.theta_low_rad, sk.theta_high_rad, external_torque_nm=tau,
+                            setpoint_rad=path.setpoint_rad, damping_over_back_emf=True)
+    follow = cannot_follow(regs, path, drives, [j.name for j in hw.joints], rate,
+                           external_torque_nm=tau)
+    warnings += [f"{name} cannot follow the rehearsed motion: {'; '.join(why)}"
+                 for name, why in follow.items()]
     return Prepared(hw=hw, rate_hz=rate, times_s=times, plan_rad=value,
                     tension=np.array(s.tension), damping=np.array(s.damping),
                     external_torque_nm=tau, registers=regs, drives=drives,
-                    plan_hash=brep.plan_hash(), warnings=warnings)
+                    plan_hash=brep.plan_hash(), warnings=warnings, cannot_follow=follow)
 
 
 def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,

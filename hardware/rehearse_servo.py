@@ -25,7 +25,7 @@ from hardware.client import command_dtype
 from hardware.control_table import Family, Reg
 from hardware.emulator import Emulator, servos_from_robot
 from hardware.layout import plan_groups
-from hardware.mapping import clamp_text
+from hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
 from hardware.perform import fill_commands, load_calibration, prepare
 from hardware.robot import load_robot_hardware
 from hardware.units import JointPulses, rad_to_pulses
@@ -61,6 +61,14 @@ class ServoRehearsal:
     #: unknown, then the compliant response is the plan itself)
     tension_nm_per_rad: FloatArray | None = None
     damping_nm_s_per_rad: FloatArray | None = None
+    #: the motion the servo is judged against, (n_t, n_joints) rad: the dynamic
+    #: rehearsal's simulated angles at these times (None: the plan's compliant response)
+    reference_rad: FloatArray | None = None
+    #: the effort limit written per cycle and joint (N.m; None: unknown)
+    effort_limit_nm: FloatArray | None = None
+    #: per joint, why the servo cannot follow the rehearsed gain path, found at plan time
+    #: (:func:`hardware.mapping.cannot_follow`)
+    plan_limits: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def tracking_rms_rad(self) -> FloatArray:
@@ -68,8 +76,19 @@ class ServoRehearsal:
         return np.asarray(np.sqrt(np.mean((self.q_rad - self.q_plan_rad) ** 2, axis=0)))
 
     @property
+    def reference_name(self) -> str:
+        """What :attr:`response_rad` is, for messages."""
+        if self.reference_rad is not None:
+            return "the dynamic rehearsal's motion"
+        return "the plan's compliant response"
+
+    @property
     def response_rad(self) -> FloatArray:
-        """The plan's compliant response (:func:`compliant_response`), (n_t, n_joints)."""
+        """The motion the servo should perform, (n_t, n_joints): the dynamic rehearsal's
+        (:attr:`reference_rad`) when known, else the plan's compliant response
+        (:func:`compliant_response`)."""
+        if self.reference_rad is not None:
+            return self.reference_rad
         if self.tension_nm_per_rad is None or self.damping_nm_s_per_rad is None:
             return self.q_plan_rad
         return compliant_response(self.q_plan_rad, self.tension_nm_per_rad,
@@ -78,8 +97,8 @@ class ServoRehearsal:
 
     @property
     def response_rms_rad(self) -> FloatArray:
-        """Per joint RMS of measured - the plan's compliant response (rad): what the servo
-        adds to the plan's designed lag."""
+        """Per joint RMS of measured - :attr:`response_rad` (rad): what the servo adds to
+        the rehearsed motion (or to the plan's designed lag)."""
         return np.asarray(np.sqrt(np.mean((self.q_rad - self.response_rad) ** 2, axis=0)))
 
     @property
@@ -98,10 +117,30 @@ class ServoRehearsal:
         return np.asarray(np.mean(np.abs(self.torque_nm) >= 0.97 * self.stall_torque_nm,
                                   axis=0))
 
+    def cannot_follow(self, *, min_fraction: float = FOLLOW_MIN_FRACTION
+                      ) -> dict[str, list[str]]:
+        """Per joint, where its servo could not do what the rehearsed gain path asks: the
+        plan-time findings (rate, gravity torque, gain range) and, from this run, the
+        torque held at the written effort limit or at stall (``torque``)."""
+        out = {k: list(v) for k, v in self.plan_limits.items()}
+        tau = np.abs(self.torque_nm)
+        at_stall = tau >= 0.97 * self.stall_torque_nm
+        at_effort = (tau >= 0.97 * self.effort_limit_nm) & ~at_stall \
+            if self.effort_limit_nm is not None else np.zeros_like(at_stall)
+        for j, name in enumerate(self.dof_names):
+            for flags, what in ((at_stall[:, j], "at stall"),
+                                (at_effort[:, j], "at the effort limit")):
+                frac = float(np.mean(flags)) if flags.size else 0.0
+                if frac >= min_fraction:
+                    out.setdefault(name, []).append(
+                        f"torque: {what} on {100 * frac:.0f} % of the cycles")
+        return out
+
     def report(self, *, max_rms_rad: float = 0.1, max_saturation: float = 0.05
                ) -> dict[str, Any]:
         """A validation report: fails on hardware errors, on a joint straying from the
-        plan's compliant response by more than ``max_rms_rad`` RMS, or torque saturated
+        motion it should perform (:attr:`response_rad`: the dynamic rehearsal's, or the
+        plan's compliant response) by more than ``max_rms_rad`` RMS, or torque saturated
         more than ``max_saturation`` of the time. Tracking RMS against the planned angles
         above ``max_rms_rad`` only warns, naming the plan's designed lag (see the module
         doc)."""
@@ -116,13 +155,13 @@ class ServoRehearsal:
             if errs[j]:
                 problems.append(f"{name}: hardware error status {int(errs[j]):#04x}")
             if resp[j] > max_rms_rad:
-                problems.append(f"{name}: strays from the plan's compliant response by RMS "
+                problems.append(f"{name}: strays from {self.reference_name} by RMS "
                                 f"{resp[j]:.3f} rad > {max_rms_rad} (tracking RMS "
                                 f"{rms[j]:.3f} rad)")
             elif rms[j] > max_rms_rad:
                 warnings.append(f"{name}: tracking RMS {rms[j]:.3f} rad > {max_rms_rad}: the "
                                 f"plan's damping over its tension lags by design (kd/K = "
-                                f"{lag[j]:.2f} s); the servo follows that compliant response "
+                                f"{lag[j]:.2f} s); the servo follows {self.reference_name} "
                                 f"within {resp[j]:.3f} rad RMS")
             if sat[j] > max_saturation:
                 problems.append(f"{name}: torque saturated {100 * sat[j]:.0f} % of the time")
@@ -134,10 +173,12 @@ class ServoRehearsal:
             "max_rms_rad": max_rms_rad,
             "tracking_rms_rad": {n: float(v) for n, v in zip(names, rms, strict=True)},
             "response_rms_rad": {n: float(v) for n, v in zip(names, resp, strict=True)},
+            "reference": "dynamic" if self.reference_rad is not None else "compliant",
             "lag_s": {n: float(v) for n, v in zip(names, lag, strict=True)},
             "max_temperature_c": float(np.max(self.temperature_c)),
             "clamps": {n: clamp_text(int(c)) for n, c in zip(names, clamped,
                                                              strict=True) if c},
+            "cannot_follow": self.cannot_follow(),
             "warnings": warnings, "wall_time_s": self.wall_time_s,
         }
 
@@ -170,7 +211,7 @@ def compliant_response(plan_rad: FloatArray, tension_nm_per_rad: FloatArray,
 def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
                    rate_hz: float | None = None, calibration: Path | None = None,
                    plant_base: str = "stand", settle_s: float = 0.3,
-                   end_s: float | None = None) -> ServoRehearsal:
+                   end_s: float | None = None, reference: str = "dynamic") -> ServoRehearsal:
     """Rehearse ``brep`` on ``robot`` through the servo firmware model (see the module doc).
 
     Args:
@@ -181,7 +222,12 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
         plant_base: ``"stand"`` (a floating base welded where it stands) or ``"floor"``.
         settle_s: time at the first pose before the plan starts.
         end_s: stop the rehearsal here (default: the plan's end).
+        reference: what the servo is judged against: ``"dynamic"`` (the dynamic
+            rehearsal of the same plan, the motion that validates: its angles at the
+            control cycles) or ``"compliant"`` (the plan's compliant response, no physics).
     """
+    if reference not in ("dynamic", "compliant"):
+        raise ValueError(f"reference {reference!r}: expected 'dynamic' or 'compliant'")
     wall0 = time.perf_counter()
     hw = load_robot_hardware(robot)
     prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))
@@ -253,6 +299,10 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
         err[k] = b.hw_error
     from sim.validation_store import robot_config_hash
 
+    ref: FloatArray | None = None
+    if reference == "dynamic":
+        ref = dynamic_reference(brep, robot, prepared.times_s[:n_t], hw.skeleton.dof_names)
+
     mp = emu.plant
     rh = robot_config_hash(hw.config_path, mp.robot.mjcf_path) if hasattr(mp, "robot") else ""
     return ServoRehearsal(
@@ -265,7 +315,22 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
         plan_hash=prepared.plan_hash, robot_hash=rh,
         wall_time_s=time.perf_counter() - wall0, warnings=tuple(prepared.warnings),
         tension_nm_per_rad=prepared.tension[:n_t, :n],
-        damping_nm_s_per_rad=prepared.damping[:n_t, :n])
+        damping_nm_s_per_rad=prepared.damping[:n_t, :n],
+        effort_limit_nm=regs.effort_nm[:n_t], plan_limits=dict(prepared.cannot_follow),
+        reference_rad=ref)
+
+
+def dynamic_reference(brep: BRep, robot: str | Path, times_s: FloatArray,
+                      dof_names: Sequence[str]) -> FloatArray:
+    """The dynamic rehearsal's simulated angles (position-mode servos, the defaults of
+    ``aer rehearse``) at ``times_s``, columns in ``dof_names`` order (rad)."""
+    from sim.simulate import rehearse
+
+    end = float(times_s[-1]) if len(times_s) else 0.0
+    dyn = rehearse(brep, robot, "dynamic", analyse_gains=False,
+                   end_s=end if 0.0 < end < brep.duration_s else None)
+    cols = [dyn.dof_names.index(n) for n in dof_names]
+    return np.stack([np.interp(times_s, dyn.t_s, dyn.q_rad[:, c]) for c in cols], axis=1)
 
 
 def series_names() -> Sequence[str]:
