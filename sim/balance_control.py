@@ -1,26 +1,37 @@
-"""The kinematic balance controller as a reactive controller of the rehearsal (5.3, 7.5).
+"""The rehearsal's balance controllers, reactive controllers of 7.5 (thesis 5.3, 7.5.1, 7.7).
 
-Each control step it asks :class:`sim.shape.balance.KinematicBalanceController` for the
-lower-body angles that keep the COM projection at the plan's balance point
-(``balance_x_m``, ``balance_y_m``, ``dominant_foot``) and returns them as ControlParams
-(7.5). In dynamic mode it keeps the plan's stiffness and gravity compensation and only moves
-the equilibrium (docs/rehearsal.md, "Lower body, balance and sticky ground").
+Two, as in the thesis (7.5.1):
+
+- :class:`FeedbackBalance`, the first dynamic controller of 7.5.1 (eqs 7.3-7.4), for the
+  plain floor: the error between the planned and the actual projection of the centre of
+  mass, and the projection's velocity, give offsets to the stance ankles' set points
+  (offset = kp (X_D - X) - kd Xdot, per horizontal axis); the stance hips take the opposite
+  offsets so that the legs sway as a parallelogram with the pelvis upright. The robot falls
+  if it fails: this is the honest rehearsal (the default of ``aer rehearse``).
+- :class:`BalanceReactive`, the kinematic balance of 5.3 run as a reactive controller; like
+  the thesis's second dynamic controller it leans on the sticky ground (7.7).
+
+Both keep the plan's stiffness and gravity compensation and only move the equilibrium
+(docs/rehearsal.md, "Lower body, balance and the ground").
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep, ControlParam
+from sim.errors import bad_argument
 from sim.models import RobotModel
 from sim.rehearsal import SimState
 from sim.shape.balance import KinematicBalanceController
+from sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
 SIGNALS = ("balance_x_m", "balance_y_m", "dominant_foot")
@@ -92,13 +103,178 @@ class BalanceReactive:
         return out
 
 
-def balance_controllers(brep: BRep, robot: Any, mode: str = "dynamic"
-                        ) -> list[BalanceReactive]:
+#: the sway joints of a leg: (ankle pitch, ankle roll), (hip pitch, hip roll)
+SWAY_JOINTS: Final = (("ankle_pitch", "ankle_roll"), ("hip_pitch", "hip_roll"))
+#: the largest ankle offset the feedback controller commands, rad
+MAX_OFFSET_RAD: Final = 0.3
+
+
+class FeedbackBalance:
+    """The feedback balance controller of 7.5.1 (eqs 7.3-7.4) for a plain floor.
+
+    Every ``1 / rate_hz`` s (the rehearsal holds its overrides in between) it takes the
+    centre of mass's projection X (``subtree_com`` of the base) and its velocity (the
+    difference since the last update), the desired projection X_D (the centre of the stance
+    feet's sole sites plus the plan's ``balance_x_m`` forward and ``balance_y_m`` left, in
+    the feet's heading; the ``dominant_foot`` signal picks one foot), and forms the
+    correction of eqs 7.3-7.4 in the stance frame, as a shift of the pelvis:
+
+        shift = kp (X_D - X) - kd Xdot      (m; kp dimensionless, kd in s)
+
+    clipped to ``max_shift_m``. The ankle offsets (pitch, roll) that sway the stance legs'
+    parallelogram by that shift (from the joints' world axes and the hip-ankle vector at
+    this instant) are added to both stance ankles' set points, and their negatives to the
+    stance hips' pitch and roll, so the pelvis keeps its orientation (exact for level
+    pelvis and flat feet, hip yaw 0). Each override keeps the plan's stiffness K and its
+    gravity compensation u0 and moves the equilibrium: u0' = u0 + K offset (eqs 6.8-6.11).
+
+    The thesis gives no gains; ours are measured on aer_humanoid (docs/rehearsal.md): kp
+    0.4, kd 0.1 s at 100 Hz.
+    """
+
+    def __init__(self, brep: BRep, robot: str | Path | RobotModel | SimModel, *,
+                 kp_per_s: float = 4.0, kd: float = 1.0, rate_hz: float = 100.0,
+                 max_shift_m: float = 0.04) -> None:
+        for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m)):
+            if not (math.isfinite(v) and v >= 0):
+                raise bad_argument(name, v, "a finite number >= 0")
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise bad_argument("rate_hz", rate_hz, "a positive rate (Hz)")
+        sim = robot if isinstance(robot, SimModel) else build_sim_model(robot)
+        m = sim.model
+        sk = brep.skeleton
+        if not (sim.floating_base and sim.foot_sites.size == 2):
+            raise bad_argument("robot", sim.robot.name, "a floating-base robot with two feet")
+        self.brep = brep
+        self.kp, self.kd, self.max_shift_m = float(kp_per_s), float(kd), float(max_shift_m)
+        #: the rehearsal calls :meth:`before_step` at this rate and holds the result
+        self.rate_hz = float(rate_hz)
+        self.root_body = int(sim.root_body)
+        self.foot_sites = np.asarray(sim.foot_sites, dtype=np.intp)
+        sides = ("l", "r")
+        self.dof: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
+        self.jid: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
+        for s in sides:
+            (a_p, a_r), (h_p, h_r) = ((f"{s}_{a}", f"{s}_{b}") for a, b in SWAY_JOINTS)
+            missing = [n for n in (a_p, a_r, h_p, h_r) if n not in sk.dof_index_map]
+            if missing:
+                raise bad_argument("robot", sim.robot.name,
+                                   f"a robot with the sway joints (missing {missing})")
+            ix = sk.dof_index_map
+            self.dof[s] = ((ix[a_p], ix[a_r]), (ix[h_p], ix[h_r]))
+            self.jid[s] = ((int(m.joint(a_p).id), int(m.joint(a_r).id)),
+                           (int(m.joint(h_p).id), int(m.joint(h_r).id)))
+        self.names = sk.dof_names
+        #: the rehearsal uses the predictive gravity estimate on these (sim.dynamic): the
+        #: sampling estimate would integrate the offsets away
+        self.predictive_dofs = tuple(d.name for d in sk.dofs if d.zone == "lower_body")
+        self._lo = sk.theta_low_rad
+        self._hi = sk.theta_high_rad
+        self.dt_s = 1.0 / self.rate_hz
+        sig_rate = 100.0
+        n = int(np.ceil(brep.duration_s * sig_rate)) + 2
+        t = np.arange(n) / sig_rate
+        smp = brep.sample(t)
+        self._sig_rate = sig_rate
+        self._sig = {name: (smp.column(name) if name in smp.tracks else np.zeros(n))
+                     for name in SIGNALS}
+        self._q = smp.value[:, : smp.n_dofs]
+        self.reset()
+
+    def reset(self) -> None:
+        self._last_t: float | None = None
+        self._last_com = np.zeros(2)
+        #: the last update's error X_D - X and velocity in the stance frame (m, m/s)
+        self.last_error_m = np.zeros(2)
+        self.last_velocity_m_s = np.zeros(2)
+        self.last_shift_m = np.zeros(2)
+
+    def _signal(self, name: str, t_s: float) -> float:
+        v = self._sig[name]
+        return float(v[int(min(max(round(t_s * self._sig_rate), 0), v.size - 1))])
+
+    def before_step(self, t_s: float, state: SimState) -> Mapping[str, ControlParam] | None:
+        d = state.data
+        feet = np.asarray(d.site_xpos[self.foot_sites])
+        # the plan's stance (dominant_foot: +1 left, -1 right, 0 both), not the contacts of
+        # the moment: a foot a shove lifts is still meant to stand, so X_D stays put
+        dominant = self._signal("dominant_foot", t_s)
+        stance = [0] if dominant >= 0.5 else [1] if dominant <= -0.5 else [0, 1]
+        mats = np.asarray(d.site_xmat[self.foot_sites]).reshape(2, 3, 3)
+        fwd = mats[stance, :, 0].sum(axis=0)
+        yaw = math.atan2(float(fwd[1]), float(fwd[0]))
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        centre = feet[stance, :2].mean(axis=0)
+        bx, by = self._signal("balance_x_m", t_s), self._signal("balance_y_m", t_s)
+        target = centre + np.array([cy * bx - sy * by, sy * bx + cy * by])
+        com = np.array(d.subtree_com[self.root_body][:2])
+        if self._last_t is None or t_s <= self._last_t:
+            vel_w = np.zeros(2)
+        else:
+            vel_w = (com - self._last_com) / (t_s - self._last_t)
+        self._last_t, self._last_com = t_s, com
+        rot = np.array([[cy, sy], [-sy, cy]])  # world -> stance frame
+        err = rot @ (target - com)
+        vel = rot @ vel_w
+        # eqs 7.3-7.4: the offset accumulates, per second here (rate-independent gains)
+        shift = self.last_shift_m + self.dt_s * (self.kp * err - self.kd * vel)
+        norm = float(np.linalg.norm(shift))
+        if norm > self.max_shift_m:
+            shift *= self.max_shift_m / norm
+        self.last_error_m, self.last_velocity_m_s, self.last_shift_m = err, vel, shift
+        # the pelvis moves by J @ offsets when both ankles turn by +offset and the hips by
+        # -offset (the foot fixed, the shank turns by -offset about the ankle's axis)
+        jac = np.zeros((2, 2))
+        for i in stance:
+            (ap, ar), (hp, _) = self.jid["lr"[i]]
+            hip = np.asarray(d.xanchor[hp])
+            for c, j in enumerate((ap, ar)):
+                lever = hip - np.asarray(d.xanchor[j])
+                jac[:, c] += -np.cross(np.asarray(d.xaxis[j]), lever)[:2]
+        jac /= len(stance)
+        try:
+            offset = np.linalg.solve(jac, rot.T @ shift)
+        except np.linalg.LinAlgError:
+            offset = np.full(2, np.nan)
+        if not np.all(np.isfinite(offset)):  # the legs are folded flat: no sway possible
+            return None
+        offset = np.clip(offset, -MAX_OFFSET_RAD, MAX_OFFSET_RAD)
+        planned = state.planned_ctrl
+        if planned is None:  # the kinematic simulator: the plan's poses are balanced (5.3)
+            return None
+        n_d = len(self.names)
+        row = int(min(max(round(t_s * self._sig_rate), 0), self._q.shape[0] - 1))
+        out: dict[str, ControlParam] = {}
+        for i in stance:
+            (ap, ar), (hp, hr) = self.dof["lr"[i]]
+            for j, off in ((ap, offset[0]), (ar, offset[1]), (hp, -offset[0]),
+                           (hr, -offset[1])):
+                lo, hi = float(self._lo[j]), float(self._hi[j])
+                u0 = float(planned[j])
+                big_k = -float(planned[n_d + j])
+                kd = -float(planned[2 * n_d + j])
+                u_new = u0 + big_k * float(off)
+                k_high = float(np.clip((u_new - big_k * lo) / (hi - lo), 0.0, big_k))
+                q_set = min(max(float(self._q[row, j]) + float(off), lo), hi)
+                out[self.names[j]] = ControlParam(q_set, big_k - k_high, k_high, kd, lo, hi)
+        return out
+
+
+def balance_controllers(brep: BRep, robot: Any, mode: str = "dynamic",
+                        ground: str = "floor") -> list[BalanceReactive | FeedbackBalance]:
     """The balance controller for a dynamic rehearsal of a robot with legs and balance
-    signals, else none. (The kinematic simulator replays the plan, whose poses the shape
-    solver already balanced by direct search, 5.3.)"""
+    signals, else none: on the plain floor the feedback controller of 7.5.1 (eqs 7.3-7.4),
+    on sticky ground the kinematic balance (5.3) that leans on it (7.5.1, 7.7). (The
+    kinematic simulator replays the plan, whose poses the shape solver already balanced by
+    direct search, 5.3.)"""
     sk = brep.skeleton
     if mode != "dynamic" or "balance_x_m" not in sk.signal_names or not any(
             d.zone == "lower_body" for d in sk.dofs):
         return []
-    return [BalanceReactive(brep, robot)]
+    if ground == "sticky":
+        return [BalanceReactive(brep, robot)]
+    return [FeedbackBalance(brep, robot)]
+
+
+__all__ = ["MAX_OFFSET_RAD", "SIGNALS", "SWAY_JOINTS", "BalanceReactive", "FeedbackBalance",
+           "balance_controllers"]

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
-from aer_robot.brep import BRep
+from aer_robot.brep import BRep, ControlParam
 from sim.actuators import (
     Compensation,
     GainSpace,
@@ -95,6 +95,14 @@ class DynamicRehearsal:
         sched = plan_schedule(self.brep, self.t)
         methods = resolve_compensation(sk, self.compensation,
                                        floating_base=sim.floating_base and sim.has_feet)
+        # a controller that sets these DOFs' equilibrium itself (the feedback balance of
+        # 7.5.1) needs the predictive estimate there: the sampling one re-solves the gains
+        # for the planned angle, an integrator that fights the controller's offsets
+        forced = {n for c in self.controllers for n in getattr(c, "predictive_dofs", ())}
+        if forced:
+            methods = tuple(Compensation.PREDICTIVE
+                            if name in forced and mth == Compensation.SAMPLING else mth
+                            for name, mth in zip(sk.dof_names, methods, strict=True))
         self.methods = methods
         grid_idx = np.unique(np.append(np.arange(0, self.n, self.grid_every), self.n - 1))
         placed = plant_feet(sim, sched.value_rad[grid_idx])
@@ -265,8 +273,21 @@ class DynamicRehearsal:
         for k in (*weld_events, *shove_start, *shove_stop):
             if 0 <= k < n:
                 event[k] = True
-        if self.controllers:
+        # a controller with a ``rate_hz`` runs at its own rate and its overrides are held
+        # until its next call (7.5: the balance loop is far slower than the control loop);
+        # one without runs before every control step
+        ctl_every = [max(1, round(self.rate / float(r)))
+                     if (r := getattr(c, "rate_hz", None)) else 1 for c in self.controllers]
+        if any(e == 1 for e in ctl_every):
             event = [True] * n
+        else:
+            for e in set(ctl_every):
+                for k in range(0, n, e):
+                    event[k] = True
+        held: list[dict[int, ControlParam]] = [{} for _ in self.controllers]
+        held_from = [0] * len(self.controllers)
+        held_cols = np.zeros(0, dtype=np.intp)
+        held_vals = np.zeros(0)
         frame = [False] * n
         frame_steps = list(range(0, n, self.frame_every))
         for k in frame_steps:
@@ -299,10 +320,15 @@ class DynamicRehearsal:
                     d.xfrc_applied[s.body] = 0.0
                 active.extend(shove_start.get(k, ()))
                 if self.controllers:
-                    self._react(k, d, cmd, ctrl, qadr, vadr)
+                    changed = self._react(k, d, cmd, ctrl, qadr, vadr, ctl_every, held,
+                                          held_from)
+                    if changed:
+                        held_cols, held_vals = _held_arrays(held, n_d)
             qpos_rec[k] = qpos_v
             qvel_rec[k] = qvel_v
             ctrl_v[:] = ctrl[k]
+            if held_cols.size:
+                ctrl_v[held_cols] = held_vals
             for s in active:
                 self._push(d, s)
             step(m, d, n_sub)
@@ -320,6 +346,8 @@ class DynamicRehearsal:
                 if f % 25 == 0:
                     self._check_warnings(d, float(self.t[k]))
         self._check_warnings(d, float(self.t[-1]))
+        for i, h in enumerate(held):
+            _flush_held(cmd, h, held_from[i], n)
         if bar is not None:
             bar.update(n - bar.n)
             bar.close()
@@ -346,22 +374,37 @@ class DynamicRehearsal:
             d.xfrc_applied[s.body, 3:] = np.cross(lever, s.force_n)
 
     def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray, qadr: IntArray,
-               vadr: IntArray) -> None:
+               vadr: IntArray, every: list[int], held: list[dict[int, ControlParam]],
+               held_from: list[int]) -> bool:
+        """Call the controllers due at step ``k``: an every-step controller's overrides go
+        into this step's row; a rated one's replace its held overrides (the previous ones
+        are written into the record up to here). Returns whether the held set changed."""
         n_d = self.sim.n_dofs
         state = SimState(t_s=float(self.t[k]), step=k, q_rad=np.array(d.qpos[qadr]),
                          qdot_rad_s=np.array(d.qvel[vadr]), qpos=np.array(d.qpos),
                          qvel=np.array(d.qvel), data=d, planned_ctrl=np.array(ctrl[k]))
         index = self.brep.skeleton.dof_index_map
-        for c in self.controllers:
+        changed = False
+        for i, c in enumerate(self.controllers):
+            if k % every[i]:
+                continue
             overrides = c.before_step(state.t_s, state)
+            by_dof: dict[int, ControlParam] = {}
             for name, cp in (overrides or {}).items():
                 if name not in index:
                     raise SimError(self.brep.skeleton.unknown_track_message(name))
-                j = index[name]
+                by_dof[index[name]] = cp
+            if every[i] > 1:
+                _flush_held(cmd, held[i], held_from[i], k)
+                held[i], held_from[i] = by_dof, k
+                changed = True
+                continue
+            for j, cp in by_dof.items():
                 cmd.set_override(k, j, cp)
                 ctrl[k, j] = cp.k_low * cp.theta_low + cp.k_high * cp.theta_high
                 ctrl[k, n_d + j] = -(cp.k_low + cp.k_high)
                 ctrl[k, 2 * n_d + j] = -cp.k_damping
+        return changed
 
     @staticmethod
     def _check_warnings(d: Any, t_s: float) -> None:
@@ -416,6 +459,34 @@ class DynamicRehearsal:
                   "compensation_rate_hz": self.rate / self.grid_every,
                   "shoves": list(self.brep.meta.get("shoves", []) or [])},
         )
+
+
+def _held_arrays(held: list[dict[int, ControlParam]], n_d: int
+                 ) -> tuple[IntArray, FloatArray]:
+    """The control columns and values of the held overrides (later controllers win)."""
+    merged: dict[int, ControlParam] = {}
+    for h in held:
+        merged.update(h)
+    cols: list[int] = []
+    vals: list[float] = []
+    for j, cp in merged.items():
+        cols += [j, n_d + j, 2 * n_d + j]
+        vals += [cp.k_low * cp.theta_low + cp.k_high * cp.theta_high,
+                 -(cp.k_low + cp.k_high), -cp.k_damping]
+    return np.array(cols, dtype=np.intp), np.array(vals, dtype=np.float64)
+
+
+def _flush_held(cmd: Commands, held: Mapping[int, ControlParam], a: int, z: int) -> None:
+    """Write held overrides into the record's rows [a, z)."""
+    if z <= a:
+        return
+    for j, cp in held.items():
+        cmd.k_low[a:z, j] = cp.k_low
+        cmd.k_high[a:z, j] = cp.k_high
+        cmd.k_damping[a:z, j] = cp.k_damping
+        cmd.theta_low_rad[a:z, j] = cp.theta_low
+        cmd.theta_high_rad[a:z, j] = cp.theta_high
+        cmd.overridden[a:z, j] = True
 
 
 def _interp_rows(xp: FloatArray, fp: FloatArray, x: FloatArray) -> FloatArray:
