@@ -61,14 +61,18 @@ def _add_rehearsal_options(p: argparse.ArgumentParser) -> None:
                    help="physics with antagonistic actuators (default), kinematic playback, or "
                         "servo: the servos' own firmware model driven by the register values "
                         "the streamer would send (predicts the real robot)")
-    p.add_argument("--ground", choices=("sticky", "floor"), default="sticky",
-                   help="sticky ground holds the feet where they stand (7.7); floor is plain")
+    p.add_argument("--ground", choices=("floor", "sticky"), default="floor",
+                   help="floor (default): the plain floor with the robot config's friction "
+                        "and the thesis's feedback balance (7.5.1), the only verdict aer "
+                        "perform accepts; sticky welds the feet where they stand (7.7), for "
+                        "exploration only")
     p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic")
     p.add_argument("--servo-mode", choices=("position", "current"), default="position",
                    help="servo model: position mode (back-EMF damping, the default) or "
                         "current mode (back-EMF compensated: loose joints sway)")
     p.add_argument("--no-balance", action="store_true",
-                   help="dynamic mode: no kinematic balance controller on the legs (5.3)")
+                   help="dynamic mode: no balance controller on the legs (7.5.1 on the "
+                        "floor, 5.3 on sticky ground)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -291,7 +295,8 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
     from sim.validation_store import record_verdict
 
     robot = brep.meta.get("robot_config") or brep.skeleton.robot
-    controllers = [] if args.no_balance else balance_controllers(brep, robot, args.mode)
+    controllers = [] if args.no_balance else balance_controllers(brep, robot, args.mode,
+                                                                 args.ground)
     rehearsal = rehearse(brep, robot, args.mode, ground=args.ground, actuator=args.actuator,
                          servo_mode=args.servo_mode, controllers=controllers,
                          progress=not args.no_progress and sys.stderr.isatty())

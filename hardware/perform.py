@@ -248,12 +248,16 @@ def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,
     # the dynamic rehearsal must have passed, and no other stored mode (servo) failed
     failed_modes = sorted(mode for mode, rep in (record or {}).get("reports", {}).items()
                           if isinstance(rep, dict) and not rep.get("validated"))
-    if record is not None and record.get("validated") and not failed_modes:
+    # and on the plain floor: a sticky-ground rehearsal welds the feet (7.7), no verdict
+    floor = record is not None and record.get("ground") == "floor"
+    if record is not None and record.get("validated") and floor and not failed_modes:
         modes = "+".join(sorted(record.get("reports", {})))
         return (f"validation record found: plan {brep.plan_hash()[:12]} passed on this robot "
                 f"({modes})")
     what = "no validation record" if record is None else (
-        f"the validation record failed ({', '.join(failed_modes) or 'dynamic'} rehearsal)")
+        f"the validation record failed ({', '.join(failed_modes) or 'dynamic'} rehearsal)"
+        if floor or failed_modes else "no plain-floor dynamic rehearsal in the validation "
+        "record (sticky ground is for exploration; rehearse with --ground floor)")
     if force:
         return f"{what} for this plan on this robot configuration (--force given)"
     raise ValidationRequired(

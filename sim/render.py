@@ -14,12 +14,16 @@ with time stamps, and plots of what the validation measures:
 - :func:`plot_tracking` (planned vs simulated angle of every DOF that moves),
   :func:`plot_gains` (tension and kL/kH over time), :func:`plot_balance` (COM against the
   support polygon, and the margin over time).
-- :func:`write_report_dir`: report.json, summary.txt, plots/*.png, contact_sheet.png and
-  rehearsal.mp4 in one directory.
+- :func:`write_trajectory_csv`: the rehearsal as data, one row per frame: ``t_s``, each
+  joint's simulated and planned angle (``<joint>``, ``<joint>_plan``, rad), the centre of
+  mass (``com_x_m``, ``com_y_m``, ``com_z_m``) and the balance margin (``balance_margin_m``).
+- :func:`write_report_dir`: report.json, summary.txt, trajectory.csv, plots/*.png,
+  contact_sheet.png and rehearsal.mp4 in one directory.
 """
 
 from __future__ import annotations
 
+import csv
 import math
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -229,10 +233,45 @@ def plot_balance(rehearsal: Rehearsal, path: Path) -> Path:
     return _save(fig, path)
 
 
+TRAJECTORY_COLUMNS_TAIL: Final = ("com_x_m", "com_y_m", "com_z_m", "balance_margin_m")
+
+
+def write_trajectory_csv(rehearsal: Rehearsal, path: Path | str) -> Path:
+    """The rehearsal's trajectory as CSV, one row per frame (docs/rehearsal.md).
+
+    Columns: ``t_s``; for each joint (DOF order) ``<joint>`` (simulated angle, rad) and
+    ``<joint>_plan`` (planned angle, rad); ``com_x_m``, ``com_y_m``, ``com_z_m`` (the centre
+    of mass, world, m); ``balance_margin_m`` (signed distance of the COM projection from the
+    support polygon, positive inside; ``-inf`` with no support, ``nan`` on a fixed base).
+    """
+    r = rehearsal
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = np.asarray(r.frame_index)
+    q, q_plan = r.q_rad[rows], r.q_plan_rad[rows]
+    legged = r.sim.floating_base and r.sim.has_feet
+    header = ["t_s"]
+    for name in r.dof_names:
+        header += [name, f"{name}_plan"]
+    header += list(TRAJECTORY_COLUMNS_TAIL)
+    with out.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for i in range(rows.size):
+            margin = (support_margin(r.com_m[i, :2], r.support_polygons[i]) if legged
+                      else math.nan)
+            row = [repr(float(r.frame_t_s[i]))]
+            for j in range(len(r.dof_names)):
+                row += [repr(float(q[i, j])), repr(float(q_plan[i, j]))]
+            row += [repr(float(v)) for v in r.com_m[i]] + [repr(float(margin))]
+            w.writerow(row)
+    return out
+
+
 def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Path, *,
                      video: bool = True, camera: str = AUTO_CAMERA) -> dict[str, Path]:
-    """Write report.json, summary.txt, plots/*.png, contact_sheet.png and (with ``video``)
-    rehearsal.mp4 into ``out_dir``; returns the paths by name."""
+    """Write report.json, summary.txt, trajectory.csv, plots/*.png, contact_sheet.png and
+    (with ``video``) rehearsal.mp4 into ``out_dir``; returns the paths by name."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
@@ -240,6 +279,7 @@ def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Pa
     paths["report"].write_text(report.dumps(), encoding="utf-8")
     paths["summary"] = out / "summary.txt"
     paths["summary"].write_text(report.summary(), encoding="utf-8")
+    paths["trajectory"] = write_trajectory_csv(rehearsal, out / "trajectory.csv")
     plots = out / "plots"
     paths["tracking"] = plot_tracking(rehearsal, plots / "tracking.png")
     paths["gains"] = plot_gains(rehearsal, plots / "gains.png")
@@ -253,4 +293,4 @@ def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Pa
 
 
 __all__ = ["moving_dofs", "plot_balance", "plot_gains", "plot_tracking", "render_frames",
-           "write_contact_sheet", "write_report_dir", "write_video"]
+           "write_contact_sheet", "write_report_dir", "write_trajectory_csv", "write_video"]

@@ -148,6 +148,15 @@ def write_report_html(out_dir: Path, report: dict[str, Any], brep: BRep,
                f"{html.escape(str(report.get('mode')))}, {m.get('sim_duration_s', 0):.2f} s "
                f"simulated at {m.get('realtime_factor', 0):.0f}x real time; plan "
                f"<code>{html.escape(str(report.get('plan_hash', ''))[:12])}</code>")
+    ground = m.get("ground") if report.get("mode") == "dynamic" else None
+    if ground is not None:
+        summary += f"; ground <code>{html.escape(str(ground))}</code>"
+    if ground == "sticky":
+        summary += (" <b class='warn'>(sticky ground welds the feet, 7.7: a rehearsal "
+                    "shortcut for exploration, not a verdict for the streamer; rehearse "
+                    "with --ground floor)</b>")
+    if "trajectory" in rel:
+        summary += f"; <a href='{html.escape(rel['trajectory'])}'>trajectory.csv</a>"
     data = json.dumps(plan_page_data(brep), separators=(",", ":")).replace("</", "<\\/")
     page = _PAGE.format(
         title=html.escape(str(brep.meta.get("scene", brep.skeleton.robot))),

@@ -9,6 +9,9 @@ Named robots are compiled once per process and copied per use (docs/rehearsal.md
 from __future__ import annotations
 
 import copy
+import math
+import re
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -17,6 +20,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.errors import InputError, SourceLocation
 from aer_robot.skeleton import find_robot_config
 from sim.errors import SimError, bad_argument
 from sim.models import RobotModel, apply_joint_limits, load_robot_model
@@ -27,6 +31,8 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 SERVO_MODES: Final = ("position", "current")
+#: the robot TOML's table and key of the floor's sliding friction (7.7 PlaneGround)
+FRICTION_KEY: Final = ("ground", "friction")
 FOOT_SITES: Final = ("l_foot", "r_foot")
 
 
@@ -109,6 +115,42 @@ def build_sim_model(robot: str | Path | RobotModel, *, servo_mode: str = "positi
     return sim.copy()
 
 
+def floor_friction(config_path: Path) -> float | None:
+    """The robot TOML's ``[ground] friction`` (sliding coefficient of foot on floor), or None
+    when it has none (the MJCF's floor friction stays). Not finite or not > 0: an
+    :class:`~aer_robot.errors.InputError` naming the file, line and key."""
+    table, key = FRICTION_KEY
+    text = Path(config_path).read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    section = data.get(table)
+    if section is None:
+        return None
+    line = _key_line(text, table, key)
+    where = SourceLocation(str(config_path), line)
+    if not isinstance(section, dict):
+        raise InputError(where, f"{table} = {section!r}", f"a [{table}] table")
+    if key not in section:
+        return None
+    value = section[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value > 0):
+        raise InputError(where, f"[{table}] {key} = {value!r}",
+                         "a finite number > 0 (the floor's sliding friction coefficient)")
+    return float(value)
+
+
+def _key_line(text: str, table: str, key: str) -> int:
+    """1-based line of ``key`` in ``[table]`` (0 if not found)."""
+    inside = False
+    for i, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if line.startswith("["):
+            inside = re.match(rf"^\[\s*{re.escape(table)}\s*\]", line) is not None
+        elif inside and re.match(rf"^{re.escape(key)}\s*=", line):
+            return i
+    return 0
+
+
 def _build(rm: RobotModel, servo_mode: str) -> SimModel:
     spec = mujoco.MjSpec.from_file(str(rm.mjcf_path))
     for act in list(spec.actuators):
@@ -154,6 +196,14 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
     foot_sites = np.array([model.site(f).id for f in present_feet], dtype=np.intp)
     floor = [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0
              and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    friction = floor_friction(rm.config_path)
+    if friction is not None and floor:
+        # the floor's friction decides every foot-floor contact (a higher geom priority wins
+        # MuJoCo's friction mixing, which otherwise takes the larger of the two)
+        top = int(np.max(model.geom_priority)) + 1
+        for g in floor:
+            model.geom_friction[g, 0] = friction
+            model.geom_priority[g] = top
     root = int(model.jnt_bodyid[rm.root_joint_id]) if rm.floating_base else -1
     return SimModel(
         robot=rm, model=model, servo_mode=servo_mode,
@@ -173,5 +223,5 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
 
 
 __all__ = [
-    "FOOT_SITES", "SERVO_MODES", "SimModel", "build_sim_model",
+    "FOOT_SITES", "FRICTION_KEY", "SERVO_MODES", "SimModel", "build_sim_model", "floor_friction",
 ]

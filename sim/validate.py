@@ -104,11 +104,24 @@ class ValidationReport:
                 return c
         raise KeyError(f"no check {name!r}; checks: {[c.name for c in self.checks]}")
 
+    @property
+    def ground(self) -> str | None:
+        """The ground of a dynamic rehearsal (``floor`` or ``sticky``), else None."""
+        g = self.metrics.get("ground") if self.mode == "dynamic" else None
+        return None if g is None else str(g)
+
+    @property
+    def for_streamer(self) -> bool:
+        """Whether this verdict lets the streamer perform the plan: a validated dynamic
+        rehearsal on the plain floor (sticky ground welds the feet, 7.7: exploration only)."""
+        return self.validated and self.mode == "dynamic" and self.ground == "floor"
+
     def to_json(self) -> dict[str, Any]:
         """The ``report.json`` content."""
         out: dict[str, Any] = _jsonable({
             "format": FORMAT, "validated": self.validated, "plan_hash": self.plan_hash,
             "robot": self.robot, "robot_hash": self.robot_hash, "mode": self.mode,
+            "ground": self.ground, "for_streamer": self.for_streamer,
             "metrics": dict(self.metrics), "checks": [c.to_json() for c in self.checks],
             "warnings": list(self.warnings),
         })
@@ -124,6 +137,12 @@ class ValidationReport:
             f"rehearsal of plan {self.plan_hash[:12]} on {self.robot} ({self.mode}, "
             f"ground {m.get('ground')}, actuator {m.get('actuator')}): "
             + ("VALIDATED" if self.validated else "NOT VALIDATED"),
+        ]
+        if self.ground == "sticky":
+            lines.append("  sticky ground: the feet were welded where they stood (7.7), a "
+                         "rehearsal shortcut; not a verdict for the streamer (rehearse with "
+                         "--ground floor)")
+        lines += [
             f"  {m.get('sim_duration_s', 0):.2f} s simulated in {m.get('wall_time_s', 0):.3f} s "
             f"({m.get('realtime_factor', 0):.0f}x real time)",
         ]

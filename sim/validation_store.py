@@ -8,7 +8,10 @@ plan or the robot (its TOML or MJCF) invalidates it.
 - :func:`record_verdict` writes ``<dir>/<sha256(plan_hash:robot_hash)>.json`` atomically.
   A record keeps the latest report of each rehearsal mode; its top-level ``validated`` is
   the *dynamic* report's verdict, because only a dynamic rehearsal checks torques, balance
-  and slip (a kinematic rehearsal alone never validates a plan for a robot).
+  and slip (a kinematic rehearsal alone never validates a plan for a robot), and only one
+  made on the plain floor: a dynamic report on sticky ground (7.7, welded feet, a rehearsal
+  shortcut) is kept apart under ``exploration`` and never validates. ``ground`` says which
+  ground the dynamic verdict was made on.
 - :func:`find_verdict` returns the record, or None when the plan was never rehearsed on that
   robot configuration.
 
@@ -73,9 +76,15 @@ def record_verdict(plan_hash: str, robot_hash: str, report: Mapping[str, Any], *
     path.parent.mkdir(parents=True, exist_ok=True)
     record = _read(path) or {"format": FORMAT, "plan_hash": plan_hash,
                              "robot_hash": robot_hash, "reports": {}}
-    record["reports"][mode] = dict(report)
+    ground = report_ground(report)
+    if mode == "dynamic" and ground != "floor":
+        # sticky ground holds the feet: exploration only, never the streamer's verdict
+        record.setdefault("exploration", {})[f"{mode}:{ground}"] = dict(report)
+    else:
+        record["reports"][mode] = dict(report)
     dyn = record["reports"].get("dynamic")
-    record["validated"] = bool(dyn and dyn.get("validated"))
+    record["ground"] = report_ground(dyn) if dyn else None
+    record["validated"] = bool(dyn and dyn.get("validated") and record["ground"] == "floor")
     record["recorded_at"] = datetime.now(UTC).isoformat(timespec="seconds")
     text = json.dumps(record, sort_keys=True, indent=1, allow_nan=False)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".verdict-", suffix=".json")
@@ -87,6 +96,14 @@ def record_verdict(plan_hash: str, robot_hash: str, report: Mapping[str, Any], *
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def report_ground(report: Mapping[str, Any]) -> str | None:
+    """The ground a report was made on (``ground``, else ``metrics.ground``), or None."""
+    g = report.get("ground")
+    if g is None and isinstance(report.get("metrics"), Mapping):
+        g = report["metrics"].get("ground")
+    return None if g is None else str(g)
 
 
 def _read(path: Path) -> dict[str, Any] | None:
@@ -105,8 +122,10 @@ def find_verdict(plan_hash: str, robot_hash: str, *, directory: Path | None = No
                  ) -> dict[str, Any] | None:
     """The stored record for (plan, robot configuration), or None if there is none.
 
-    Keys: ``plan_hash``, ``robot_hash``, ``validated`` (the dynamic verdict),
-    ``recorded_at``, ``reports`` (mode -> report JSON).
+    Keys: ``plan_hash``, ``robot_hash``, ``validated`` (the plain-floor dynamic verdict),
+    ``ground`` (of the dynamic report; ``"floor"`` for a verdict the streamer accepts),
+    ``recorded_at``, ``reports`` (mode -> report JSON), ``exploration`` (sticky-ground
+    reports, ``"dynamic:sticky"`` -> report JSON; never a verdict).
     """
     path = verdict_path(plan_hash, robot_hash, directory)
     data = _read(path)
@@ -117,5 +136,5 @@ def find_verdict(plan_hash: str, robot_hash: str, *, directory: Path | None = No
     return data
 
 
-__all__ = ["ENV_DIR", "find_verdict", "record_verdict", "robot_config_hash", "validation_dir",
-           "verdict_path"]
+__all__ = ["ENV_DIR", "find_verdict", "record_verdict", "report_ground", "robot_config_hash",
+           "validation_dir", "verdict_path"]
