@@ -139,7 +139,7 @@ class _PortHandler(sdk.PortHandler):  # type: ignore[misc]
         super().__init__(port_name)
         self.reply_timeout_ms = reply_timeout_ms
 
-    def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802 (the SDK's name)
+    def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's method name
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + self.reply_timeout_ms
 
