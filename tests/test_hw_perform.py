@@ -13,7 +13,7 @@ import pytest
 
 from aer_robot.cli import plan_scene
 from hardware.client import Bus, StreamBus
-from hardware.control_table import Reg
+from hardware.dynamixel.control_table import Reg
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.errors import ValidationRequired
 from hardware.perform import (
@@ -21,6 +21,7 @@ from hardware.perform import (
     SteppedClock,
     check_validation,
     perform,
+    plan_without_solver,
 )
 from hardware.pytest_plugin import dxl_bus  # noqa: F401  (the fixture)
 from hardware.robot import load_robot_hardware
@@ -35,7 +36,6 @@ from hardware.telemetry import (
 from hardware.testing import (
     TEST_REPLY_TIMEOUT_S,
     emulated_bus_options,
-    plan_without_solver,
     write_rig,
 )
 
@@ -153,10 +153,17 @@ def test_validation_gate(tmp_path: Path, greeting_torso: object) -> None:
     rm = load_robot_model("aer_torso")
     rh = robot_config_hash(rm.config_path, rm.mjcf_path)
     plan_hash = greeting_torso.plan_hash()  # type: ignore[attr-defined]
-    record_verdict(plan_hash, rh, {"mode": "dynamic", "validated": False}, directory=tmp_path)
+    record_verdict(plan_hash, rh, {"mode": "dynamic", "validated": False, "ground": "floor"},
+                   directory=tmp_path)
     with pytest.raises(ValidationRequired, match="failed"):
         check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
-    record_verdict(plan_hash, rh, {"mode": "dynamic", "validated": True}, directory=tmp_path)
+    # a passing dynamic rehearsal on sticky ground is no verdict (issue 13)
+    record_verdict(plan_hash, rh, {"mode": "dynamic", "validated": True, "ground": "sticky"},
+                   directory=tmp_path)
+    with pytest.raises(ValidationRequired, match="failed"):
+        check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
+    record_verdict(plan_hash, rh, {"mode": "dynamic", "validated": True, "ground": "floor"},
+                   directory=tmp_path)
     assert "passed" in check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
     # a failing servo-mode verdict stops it, a passing one joins the dynamic one
     record_verdict(plan_hash, rh, {"mode": "servo", "validated": False}, directory=tmp_path)

@@ -104,12 +104,18 @@ def test_verdict_store_round_trips(dynamic: Rehearsal, dynamic_report: Validatio
     robot_hash = robot_config_hash(rm.config_path, rm.mjcf_path)
     assert robot_hash == dynamic.robot_hash
     assert find_verdict(dynamic.plan_hash, robot_hash) is None
+    # the fixture rehearses on sticky ground: kept for exploration, never validated
     path = record_verdict(dynamic.plan_hash, robot_hash, dynamic_report.to_json())
     assert path.parent == tmp_path / "verdicts"
+    sticky = find_verdict(dynamic.plan_hash, robot_hash)
+    assert sticky is not None and sticky["validated"] is False
+    assert sticky["exploration"]["dynamic:sticky"] == json.loads(dynamic_report.dumps())
+    floor = dict(dynamic_report.to_json(), ground="floor")
+    record_verdict(dynamic.plan_hash, robot_hash, floor)
     found = find_verdict(dynamic.plan_hash, robot_hash)
     assert found is not None
-    assert found["validated"] is True
-    assert found["reports"]["dynamic"] == json.loads(dynamic_report.dumps())
+    assert found["validated"] is True and found["ground"] == "floor"
+    assert found["reports"]["dynamic"] == json.loads(json.dumps(floor))
     # a kinematic report joins the record without changing the (dynamic) verdict
     kin = dict(dynamic_report.to_json(), mode="kinematic", validated=False)
     record_verdict(dynamic.plan_hash, robot_hash, kin)
