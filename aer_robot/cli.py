@@ -869,6 +869,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except _device_errors() as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+def _device_errors() -> type[Exception]:
+    """The root of the Dynamixel device layer's errors (that layer imports nothing of AER, so
+    they are no AerError), imported only when an exception gets this far."""
+    from hardware.dynamixel.errors import DeviceError
+
+    return DeviceError
 
 
 if __name__ == "__main__":

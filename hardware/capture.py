@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hardware.client import Bus, StreamBus
-from hardware.control_table import Family, Reg
+from hardware.dynamixel.control_table import Family, Reg
 from hardware.errors import HardwareError
 from hardware.layout import servo_layout
 from hardware.mapping import drives_for

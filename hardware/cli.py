@@ -180,7 +180,7 @@ def _check_serve_args(args: argparse.Namespace) -> tuple[list[Any], list[Any], d
     import math
 
     from aer_robot.errors import InputError, SourceLocation
-    from hardware.control_table import servo_model
+    from hardware.dynamixel.models import servo_model
     from hardware.emulator import (
         baud_rates_text,
         baud_value_near,
@@ -429,8 +429,8 @@ def cmd_servo(args: argparse.Namespace, out: Out = _print) -> int:
 def _servo(args: argparse.Namespace, out: Out) -> int:
     from aer_robot.errors import InputError, SourceLocation
     from hardware.client import Bus
-    from hardware.control_table import servo_model
-    from hardware.errors import ControlTableError
+    from hardware.dynamixel.errors import ControlTableError
+    from hardware.dynamixel.models import servo_model
 
     _check_port_options(args)
     value: int | None = None
@@ -634,7 +634,7 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = _print) -> int:
 
 def _no_watchdog(hw: Any) -> bool:
     """Whether a servo of the robot has no bus watchdog (Protocol 1): then a guardian."""
-    from hardware.control_table import Family
+    from hardware.dynamixel.control_table import Family
 
     return any(j.model.family is not Family.X for j in hw.joints)
 
@@ -865,6 +865,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """A stand-alone entry point with the hardware commands only (``python -m
     hardware.cli``), mirroring how ``aer`` dispatches them."""
     from aer_robot.errors import AerError, InputError
+    from hardware.dynamixel.errors import DeviceError
 
     ap = argparse.ArgumentParser(prog="aer-hw")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -875,7 +876,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except AerError as exc:
+    except (AerError, DeviceError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     return result

@@ -38,12 +38,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hardware import protocol as P
-from hardware.control_table import (
-    Family,
-    Reg,
-    ServoModel,
-    model_by_number,
-)
+from hardware.dynamixel.control_table import Family, Reg, ServoModel
+from hardware.dynamixel.models import model_by_number
+from hardware.dynamixel import errors as device
 from hardware.errors import CommError, ControlTableError, ServoError, SetupError
 from hardware.layout import ServoLayout, SyncGroup, plan_groups
 from hardware.protocol import ERROR_NAMES
@@ -223,7 +220,7 @@ class Bus:
         number, result, error = self.ph.ping(self.port, servo_id)
         self._check(result, error & 0x7F if self.protocol == 2 else 0, servo_id, "ping")
         model = None
-        with contextlib.suppress(ControlTableError):
+        with contextlib.suppress(device.ControlTableError):
             model = model_by_number(number)
         fw = 0
         if model is not None:
@@ -247,7 +244,7 @@ class Bus:
             for sid in sorted(data or {}):
                 number, fw = data[sid]
                 model = None
-                with contextlib.suppress(ControlTableError):
+                with contextlib.suppress(device.ControlTableError):
                     model = model_by_number(number)
                 if model is not None:
                     self.models[sid] = model

@@ -66,7 +66,9 @@ from numpy.typing import NDArray
 
 from aer_robot.errors import AerError, InputError, SourceLocation, did_you_mean
 from hardware import protocol as P
-from hardware.control_table import HW_OVERLOAD, Family, Reg, ServoModel, servo_model
+from hardware.dynamixel.control_table import HW_OVERLOAD, Family, Reg, ServoModel
+from hardware.dynamixel.models import servo_model
+from hardware.dynamixel.errors import DeviceError
 from hardware.errors import HardwareError
 from hardware.faults import FaultKind, FaultSpec
 from hardware.firmware import FirmwareBank
@@ -200,7 +202,7 @@ def servos_from_robot(robot: str | Path) -> tuple[list[ServoConfig], int, int]:
 def parse_servo_list(text: str, where: SourceLocation | None = None) -> list[ServoConfig]:
     """``1:XM430-W350,2:AX-12A`` (id:model, comma separated) -> servo configs; bad input
     raises :class:`~aer_robot.errors.InputError` at ``where`` (default ``--servos``)."""
-    from hardware.control_table import MODELS
+    from hardware.dynamixel.models import MODELS
 
     where = where or SourceLocation("--servos")
     out: list[ServoConfig] = []
@@ -211,7 +213,7 @@ def parse_servo_list(text: str, where: SourceLocation | None = None) -> list[Ser
                              "separated")
         try:
             model = servo_model(model_name)
-        except HardwareError:
+        except DeviceError:
             raise InputError(where, f"servo model {model_name!r}", f"one of {sorted(MODELS)}",
                              suggestion=did_you_mean(model_name, MODELS)) from None
         top = P2_MAX_ID if model.protocol == 2 else P1_MAX_ID
@@ -1389,7 +1391,7 @@ def main(argv: Sequence[str] | None = None,
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except AerError as exc:
+    except (AerError, DeviceError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_ERROR
 

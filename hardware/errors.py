@@ -11,18 +11,21 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from aer_robot.errors import AerError
+from hardware.dynamixel import errors as device
 
 
 class HardwareError(AerError):
     """Root of the hardware layer's errors."""
 
 
-class ControlTableError(HardwareError):
-    """An unknown model or register, or a value outside a register's range."""
+class ControlTableError(HardwareError, device.ControlTableError):
+    """An unknown model or register, or a value outside a register's range, found by the
+    hardware layer (the device layer raises its base, which catches both)."""
 
 
-class CodecError(HardwareError):
-    """A packet that cannot be encoded or decoded (bad length, CRC, checksum, header)."""
+class CodecError(HardwareError, device.CodecError):
+    """A packet that cannot be encoded or decoded (bad length, CRC, checksum, header), found
+    by the hardware layer (the device layer raises its base, which catches both)."""
 
 
 class CommError(HardwareError):

@@ -58,7 +58,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.control_table import (
+from hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,
     HW_OVERLOAD,

@@ -32,7 +32,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Final
 
-from hardware.control_table import (
+from hardware.dynamixel.control_table import (
     MODE_CURRENT_BASED_POSITION,
     MODE_POSITION,
     Family,

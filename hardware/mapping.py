@@ -19,12 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
 from aer_robot.brep import BRep
-from hardware.control_table import (
-    MODE_CURRENT_BASED_POSITION,
-    Family,
-    Reg,
-    ServoModel,
-)
+from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, Family, Reg, ServoModel
 from hardware.firmware import (
     AX_SLOPE_STEPS,
     FIRMWARE_TICK_S,

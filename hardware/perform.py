@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from aer_robot.brep import BRep
 from aer_robot.clocks import Clock, LockstepClock
 from hardware.client import PacketTable, StreamBus, Telemetry
-from hardware.control_table import (
+from hardware.dynamixel.control_table import (
     HW_ELECTRICAL_SHOCK,
     HW_ENCODER,
     HW_INPUT_VOLTAGE,

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from aer_robot.brep import BRep
 from hardware import protocol as P
 from hardware.client import command_dtype
-from hardware.control_table import Family, Reg
+from hardware.dynamixel.control_table import Family, Reg
 from hardware.emulator import Emulator, servos_from_robot
 from hardware.layout import plan_groups
 from hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text

@@ -28,7 +28,9 @@ from aer_robot.skeleton import (
     load_toml,
     locate,
 )
-from hardware.control_table import ServoModel, servo_model
+from hardware.dynamixel.control_table import ServoModel
+from hardware.dynamixel.models import servo_model
+from hardware.dynamixel import errors as device
 from hardware.errors import ControlTableError
 
 #: ``[bus]`` bounds (docs/formats.md "Limits"): the Dynamixel baud rates span 9600 bit/s to
@@ -146,7 +148,7 @@ def load_robot_hardware(robot: str | Path) -> RobotHardware:
         seen[sid] = dof.name
         try:
             model = servo_model(str(j.get("servo_model", "")))
-        except ControlTableError as exc:
+        except device.ControlTableError as exc:
             raise fail("servo_model", str(exc), "a known servo model", anchor) from None
         if model.protocol != bus.protocol:
             raise fail("servo_model", f"{model.name} (Protocol {model.protocol}) on a "

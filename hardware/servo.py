@@ -43,7 +43,7 @@ from enum import IntEnum
 from typing import Final
 
 from hardware import protocol as P
-from hardware.control_table import (
+from hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,
     HW_OVERLOAD,

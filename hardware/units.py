@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.control_table import RPM_TO_RAD_S, ServoModel
+from hardware.dynamixel.control_table import RPM_TO_RAD_S, ServoModel
 from hardware.errors import ControlTableError
 
 FloatArray = NDArray[np.float64]

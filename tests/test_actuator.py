@@ -17,7 +17,7 @@ from aer_robot.actuator import (
     pd_equivalent,
     pd_torque,
 )
-from hardware.control_table import servo_model
+from hardware.dynamixel.models import servo_model
 from hardware.layout import servo_layout
 from hardware.mapping import JointDrive, map_to_registers
 from sim.actuators import GainSpace, transition_gains

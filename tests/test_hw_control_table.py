@@ -7,17 +7,9 @@ import math
 
 import pytest
 
-from hardware.control_table import (
-    MODELS,
-    MODELS_BY_NUMBER,
-    Access,
-    Area,
-    Family,
-    Reg,
-    model_by_number,
-    servo_model,
-)
-from hardware.errors import ControlTableError
+from hardware.dynamixel.control_table import Access, Area, Family, Reg
+from hardware.dynamixel.models import MODELS, MODELS_BY_NUMBER, model_by_number, servo_model
+from hardware.dynamixel.errors import ControlTableError
 
 
 def test_every_model_is_consistent() -> None:

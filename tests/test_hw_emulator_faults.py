@@ -22,7 +22,8 @@ import dynamixel_sdk as sdk
 import pytest
 
 from hardware import protocol as P
-from hardware.control_table import Reg, servo_model
+from hardware.dynamixel.control_table import Reg
+from hardware.dynamixel.models import servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
 from hardware.faults import parse_fault
 

@@ -17,7 +17,8 @@ import dynamixel_sdk as sdk
 import pytest
 
 from hardware.client import Bus
-from hardware.control_table import HW_OVERHEATING, MODELS, Reg, servo_model
+from hardware.dynamixel.control_table import HW_OVERHEATING, Reg
+from hardware.dynamixel.models import MODELS, servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
 from hardware.testing import TEST_REPLY_TIMEOUT_S
 

@@ -9,14 +9,14 @@ import math
 import numpy as np
 import pytest
 
-from hardware.control_table import (
+from hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,
     MODE_CURRENT_BASED_POSITION,
     MODE_PWM,
     Reg,
-    servo_model,
 )
+from hardware.dynamixel.models import servo_model
 from hardware.emulator import Emulator, ServoConfig
 from hardware.faults import parse_fault
 from hardware.firmware import x_stiffness_nm_per_rad

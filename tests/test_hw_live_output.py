@@ -14,7 +14,7 @@ import pytest
 from aer_robot.live.events import Trigger
 from aer_robot.live.session import CommandBlock, LiveSession, build_planner
 from hardware.client import Bus
-from hardware.control_table import Reg
+from hardware.dynamixel.control_table import Reg
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.errors import HardwareError
 from hardware.live_output import BusOutput, StreamStopped

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
-from hardware.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION, servo_model
+from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
+from hardware.dynamixel.models import servo_model
 from hardware.firmware import (
     AX_SLOPE_STEPS,
     ax_slope_step,

@@ -8,7 +8,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hardware import protocol as P
-from hardware.errors import CodecError
+from hardware.dynamixel.errors import CodecError
 
 H = P.parse_hex
 

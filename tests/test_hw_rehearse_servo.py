@@ -8,7 +8,7 @@ import pytest
 
 from aer_robot.cli import plan_scene
 from hardware.client import Bus
-from hardware.control_table import Reg
+from hardware.dynamixel.control_table import Reg
 from hardware.emulator import emulated_bus
 from hardware.rehearse_servo import rehearse_servo
 from hardware.robot import load_robot_hardware

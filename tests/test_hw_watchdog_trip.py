@@ -17,7 +17,7 @@ import numpy as np
 
 from aer_robot.clocks import LockstepClock
 from hardware.client import Bus, StreamBus
-from hardware.control_table import Reg
+from hardware.dynamixel.control_table import Reg
 from hardware.emulator import Emulator, emulated_bus
 from hardware.perform import Performer, PerformOptions, PerformResult, prepare
 from hardware.robot import load_robot_hardware

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from hardware import protocol as P
 from hardware.client import Bus, PacketTable, StreamBus
 from hardware.emulator import emulated_bus
-from hardware.errors import ControlTableError
+from hardware.dynamixel.errors import ControlTableError
 from hardware.robot import load_robot_hardware
 from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options
 
