@@ -144,6 +144,7 @@ def map_to_registers(
     theta_low_rad: ArrayLike, theta_high_rad: ArrayLike, *,
     external_torque_nm: ArrayLike = 0.0, effort_span_rad: float = EFFORT_SPAN_RAD,
     setpoint_rad: ArrayLike | None = None, damping_over_back_emf: bool = False,
+    path_rate_hz: float | None = None,
 ) -> RegisterPlan:
     """Map a plan (arrays (n_t, n_joints): angle rad, tension N.m/rad, damping N.m.s/rad;
     external torque N.m broadcastable) to registers, vectorised (see the module doc).
@@ -155,6 +156,10 @@ def map_to_registers(
     as in the dynamic rehearsal's position mode, whose joint damping holds the back-EMF
     (the D gain then adds back what a current-based servo's loop removes); by default the
     back-EMF is part of ``damping`` (the D gain supplies only what it lacks).
+    ``path_rate_hz`` (with ``setpoint_rad``, the rows' rate): the effort limit also covers
+    the gain path's expected lag and, where the effort register caps the PWM (a voltage),
+    the back-EMF at the expected speed (:func:`expected_lag`), so the limit does not hold
+    back the motion the rehearsal performed.
     """
     v = np.atleast_2d(np.asarray(value_rad, dtype=np.float64))
     n_t, n = v.shape
@@ -170,6 +175,12 @@ def map_to_registers(
     else:
         stiffness = np.array(tens)
         sp = np.array(np.broadcast_to(np.asarray(setpoint_rad, dtype=np.float64), (n_t, n)))
+    lag = np.zeros((n_t, n))
+    speed = np.zeros((n_t, n))
+    if setpoint_rad is not None and path_rate_hz is not None:
+        emf = np.array([d.model.motor.back_emf_damping_nm_s_per_rad for d in drives])
+        lag, speed = expected_lag(sp, stiffness, damp + (emf if damping_over_back_emf else 0.0),
+                                  tau, path_rate_hz)
 
     goal = np.zeros((n_t, n), dtype=np.int64)
     p_gain = np.zeros((n_t, n), dtype=np.int64)
@@ -192,10 +203,13 @@ def map_to_registers(
         goal[:, j] = np.clip(pulses, plo, phi)
         clamps[:, j] |= np.where(goal[:, j] != pulses, CLAMP_GOAL, 0).astype(np.uint8)
         tmax = dr.max_torque_nm()
-        want = np.abs(tau[:, j]) + k * effort_span_rad
+        want = np.abs(tau[:, j]) + k * (effort_span_rad + lag[:, j])
         eff = np.clip(want, EFFORT_FLOOR * tmax, tmax)
         clamps[:, j] |= np.where(want > tmax, CLAMP_EFFORT, 0).astype(np.uint8)
         effort_nm[:, j] = eff
+        # a PWM cap is a voltage: at speed w the back-EMF takes emf x w of it
+        pwm_eff = eff if dr.inherent_damping() == 0.0 else np.minimum(
+            eff + m.motor.back_emf_damping_nm_s_per_rad * speed[:, j], tmax)
         if m.family is Family.AX:
             tl = np.rint(eff / tmax * 1023).astype(np.int64)
             punch_frac = 32 / 1023
@@ -242,13 +256,40 @@ def map_to_registers(
                 lim = m[Reg.CURRENT_LIMIT].default or 0
                 effort[:, j] = np.clip(np.rint(amps / m.current_unit_a), 0, lim)
             else:
-                effort[:, j] = np.clip(np.rint(eff / tmax * PWM_FULL), 0, PWM_FULL)
+                effort[:, j] = np.clip(np.rint(pwm_eff / tmax * PWM_FULL), 0, PWM_FULL)
         else:
-            effort[:, j] = np.clip(np.rint(eff / tmax * 1023), 0, 1023)
+            effort[:, j] = np.clip(np.rint(pwm_eff / tmax * 1023), 0, 1023)
     return RegisterPlan(goal=goal, p_gain=p_gain, d_gain=d_gain, effort=effort, margin=margin,
                         punch=punch, setpoint_rad=sp, stiffness_nm_per_rad=stiffness,
                         achieved_nm_per_rad=achieved, damping_nm_s_per_rad=np.array(damp),
                         effort_nm=effort_nm, clamps=clamps)
+
+
+def expected_lag(setpoint_rad: FloatArray, stiffness_nm_per_rad: FloatArray,
+                 damping_nm_s_per_rad: FloatArray, external_torque_nm: FloatArray,
+                 rate_hz: float) -> tuple[FloatArray, FloatArray]:
+    """The lag (rad) and speed (rad/s) a joint is expected to have on a gain path, arrays
+    (n_t, n): the first-order response ``kd qdot = K (q_eq - q)`` to the path's equilibrium
+    ``q_eq = set point + tau_ext / K`` held over each period (inertia left out; where K = 0
+    the joint stays). For the effort limit of :func:`map_to_registers`."""
+    k = np.asarray(stiffness_nm_per_rad, dtype=np.float64)
+    kd = np.asarray(damping_nm_s_per_rad, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        eq = np.where(k > 0, setpoint_rad + external_torque_nm / np.where(k > 0, k, 1.0),
+                      np.nan)
+        decay = np.where(k > 0, np.where(kd > 0, np.exp(-k / (kd * rate_hz)), 0.0), 1.0)
+    lag = np.zeros(k.shape)
+    speed = np.zeros(k.shape)
+    if not k.shape[0]:
+        return lag, speed
+    q = np.where(np.isnan(eq[0]), 0.0, eq[0])
+    for i in range(1, k.shape[0]):
+        target = np.where(np.isnan(eq[i]), q, eq[i])
+        q_new = target + (q - target) * decay[i]
+        speed[i] = np.abs(q_new - q) * rate_hz
+        lag[i] = np.abs(target - q_new)
+        q = q_new
+    return lag, speed
 
 
 @dataclass(frozen=True)
@@ -371,5 +412,5 @@ __all__ = [
     "CLAMP_D", "CLAMP_EFFORT", "CLAMP_GOAL", "CLAMP_NAMES", "CLAMP_P_HIGH", "CLAMP_P_LOW",
     "CLAMP_SLOPE", "EFFORT_FLOOR", "EFFORT_SPAN_RAD", "GAIN_MAX", "JointDrive",
     "PdPath", "RegisterPlan", "clamp_text", "drives_for", "map_to_registers",
-    "rehearsal_pd_path", "cannot_follow", "FOLLOW_MIN_FRACTION",
+    "rehearsal_pd_path", "cannot_follow", "expected_lag", "FOLLOW_MIN_FRACTION",
 ]
