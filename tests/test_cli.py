@@ -123,18 +123,22 @@ def test_watch_replans_on_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     th = threading.Thread(target=watch, args=(args,),
                           kwargs={"on_event": events.append, "should_stop": stop.is_set})
     th.start()
-    try:
-        deadline = time.monotonic() + 60
-        while not events and time.monotonic() < deadline:
+
+    def wait_for(n: int) -> None:
+        # each rehearsal may take long on a loaded machine: a bound far above it
+        deadline = time.monotonic() + 300
+        while len(events) < n and time.monotonic() < deadline:
             time.sleep(0.02)
+        assert len(events) >= n, f"{len(events)} of {n} watch events"
+
+    try:
+        wait_for(1)
         first = events[0]
         time.sleep(0.05)
         edits.write_text("SetDuration {*} REL 2.0\n")  # slower: a longer performance
-        while len(events) < 2 and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_for(2)
         edits.write_text("SetDuraton {*} REL 2.0\n")  # a typo is reported, watching goes on
-        while len(events) < 3 and time.monotonic() < deadline:
-            time.sleep(0.02)
+        wait_for(3)
     finally:
         stop.set()
         th.join(timeout=30)
