@@ -38,9 +38,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hardware import protocol as P
+from hardware.dynamixel import errors as device
 from hardware.dynamixel.control_table import Family, Reg, ServoModel
 from hardware.dynamixel.models import model_by_number
-from hardware.dynamixel import errors as device
 from hardware.errors import CommError, ControlTableError, ServoError, SetupError
 from hardware.layout import ServoLayout, SyncGroup, plan_groups
 from hardware.protocol import ERROR_NAMES

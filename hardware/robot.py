@@ -28,9 +28,9 @@ from aer_robot.skeleton import (
     load_toml,
     locate,
 )
+from hardware.dynamixel import errors as device
 from hardware.dynamixel.control_table import ServoModel
 from hardware.dynamixel.models import servo_model
-from hardware.dynamixel import errors as device
 from hardware.errors import ControlTableError
 
 #: ``[bus]`` bounds (docs/formats.md "Limits"): the Dynamixel baud rates span 9600 bit/s to

@@ -1,5 +1,5 @@
-"""Control tables as typed data (hardware.control_table): e-Manual addresses and defaults,
-layout rules, lookups, and agreement with sim/servos.py's motor figures."""
+"""Control tables as typed data (hardware.dynamixel): e-Manual addresses and defaults,
+layout rules, lookups, and the motor figures sim/servos.py reads from them."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import pytest
 
 from hardware.dynamixel.control_table import Access, Area, Family, Reg
-from hardware.dynamixel.models import MODELS, MODELS_BY_NUMBER, model_by_number, servo_model
 from hardware.dynamixel.errors import ControlTableError
+from hardware.dynamixel.models import MODELS, MODELS_BY_NUMBER, model_by_number, servo_model
 
 
 def test_every_model_is_consistent() -> None:
@@ -101,15 +101,20 @@ def test_lookups_with_suggestions() -> None:
     assert model_by_number(1020).name == "XM430-W350"
 
 
-def test_motor_figures_agree_with_sim_servos() -> None:
-    from sim.servos import SERVOS
+def test_rehearsal_reads_the_device_motor_figures() -> None:
+    """The motor figures live once, here; sim.servos hands out these very objects."""
+    from sim.errors import SimError
+    from sim.servos import REHEARSED_MODELS, SERVOS, servo_spec
 
-    for name, spec in SERVOS.items():
+    assert set(SERVOS) == set(REHEARSED_MODELS) and set(SERVOS) <= set(MODELS)
+    for name in SERVOS:
         m = servo_model(name).motor
-        assert math.isclose(m.stall_torque_nm, spec.stall_torque_nm)
-        assert math.isclose(m.no_load_speed_rad_s, spec.no_load_speed_rad_s)
-        assert math.isclose(m.back_emf_damping_nm_s_per_rad,
-                            spec.back_emf_damping_nm_s_per_rad)
+        assert servo_spec(name) is m
+        assert m.back_emf_damping_nm_s_per_rad == m.stall_torque_nm / m.no_load_speed_rad_s
+    assert servo_spec("XM430-W350").stall_torque_nm == 4.1
+    assert math.isclose(servo_spec("XM430-W350").no_load_speed_rad_s, 46.0 * 2 * math.pi / 60)
+    with pytest.raises(SimError, match="did you mean 'AX-12A'"):
+        servo_spec("AX-12")
 
 
 def test_thermal_model_trips_at_stall() -> None:

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hardware import units as U
-from hardware.dynamixel.models import servo_model
 from hardware.dynamixel.errors import ControlTableError
+from hardware.dynamixel.models import servo_model
 
 XM = servo_model("XM430-W350")
 AX = servo_model("AX-12A")
