@@ -41,12 +41,12 @@ from numpy.typing import NDArray
 
 from hardware.client import Bus, StreamBus
 from hardware.dynamixel.control_table import Family
+from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.errors import HardwareError
 from hardware.layout import servo_layout
 from hardware.mapping import drives_for
 from hardware.perform import Clock, GravityModel, MonotonicClock
 from hardware.robot import RobotHardware
-from hardware.units import JointPulses, rad_to_pulses
 
 FORMAT: Final = "aer-calibration/1"
 FloatArray = NDArray[np.float64]

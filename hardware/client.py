@@ -41,14 +41,10 @@ from hardware import protocol as P
 from hardware.dynamixel import errors as device
 from hardware.dynamixel.control_table import Family, Reg, ServoModel
 from hardware.dynamixel.models import model_by_number
+from hardware.dynamixel.units import p1_signed_to_int, pulses_to_rad, velocity_units_to_rad_s
 from hardware.errors import CommError, ControlTableError, ServoError, SetupError
 from hardware.layout import ServoLayout, SyncGroup, plan_groups
 from hardware.protocol import ERROR_NAMES
-from hardware.units import (
-    p1_signed_to_int,
-    pulses_to_rad,
-    velocity_units_to_rad_s,
-)
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS
@@ -629,7 +625,7 @@ class StreamBus:
         the indirect address table; profile velocity/acceleration 0 (the host plans the
         motion). EEPROM items are written only when they differ.
         """
-        from hardware.units import rad_to_pulses
+        from hardware.dynamixel.units import rad_to_pulses
 
         b = self.bus
         changes: list[str] = []
@@ -685,7 +681,7 @@ class StreamBus:
 
     def arm_watchdog(self, timeout_s: float) -> None:
         """Bus Watchdog on every X servo (they stop if the host falls silent)."""
-        from hardware.units import watchdog_s_to_units
+        from hardware.dynamixel.units import watchdog_s_to_units
 
         units = watchdog_s_to_units(timeout_s)
         for sid, m in zip(self.ids, self.models, strict=True):

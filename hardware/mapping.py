@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
 from aer_robot.brep import BRep
 from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, Family, Reg, ServoModel
+from hardware.dynamixel.units import rad_to_pulses
 from hardware.firmware import (
     AX_SLOPE_STEPS,
     FIRMWARE_TICK_S,
@@ -27,7 +28,6 @@ from hardware.firmware import (
     PWM_FULL,
 )
 from hardware.layout import ServoLayout
-from hardware.units import rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -57,6 +57,7 @@ from hardware.dynamixel.control_table import (
     Family,
     Reg,
 )
+from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.errors import HardwareError, ValidationRequired
 from hardware.layout import servo_layout
 from hardware.mapping import (
@@ -75,7 +76,6 @@ from hardware.telemetry import (
     PHASE_SOFT_STOP,
     TelemetryWriter,
 )
-from hardware.units import JointPulses, rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 Out = Callable[[str], None]

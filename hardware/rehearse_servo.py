@@ -23,12 +23,12 @@ from aer_robot.brep import BRep
 from hardware import protocol as P
 from hardware.client import command_dtype
 from hardware.dynamixel.control_table import Family, Reg
+from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.emulator import Emulator, servos_from_robot
 from hardware.layout import plan_groups
 from hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
 from hardware.perform import fill_commands, load_calibration, prepare
 from hardware.robot import load_robot_hardware
-from hardware.units import JointPulses, rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 

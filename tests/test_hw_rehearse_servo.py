@@ -9,11 +9,11 @@ import pytest
 from aer_robot.cli import plan_scene
 from hardware.client import Bus
 from hardware.dynamixel.control_table import Reg
+from hardware.dynamixel.units import pulses_to_rad, rad_to_pulses
 from hardware.emulator import emulated_bus
 from hardware.rehearse_servo import rehearse_servo
 from hardware.robot import load_robot_hardware
 from hardware.testing import TEST_REPLY_TIMEOUT_S
-from hardware.units import pulses_to_rad, rad_to_pulses
 
 
 def test_sdk_commands_move_the_mujoco_robot() -> None:

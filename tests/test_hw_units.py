@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hardware import units as U
+from hardware.dynamixel import units as U
 from hardware.dynamixel.errors import ControlTableError
 from hardware.dynamixel.models import servo_model
 

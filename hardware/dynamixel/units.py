@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hardware.dynamixel.control_table import RPM_TO_RAD_S, ServoModel
-from hardware.errors import ControlTableError
+from hardware.dynamixel.errors import ControlTableError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
