@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from hardware import protocol as P
 from hardware.client import Bus, StreamBus, command_dtype
+from hardware.dynamixel import protocol as P
 from hardware.emulator import build_emulator, emulated_bus
 from hardware.layout import budget, plan_groups
 from hardware.robot import load_robot_hardware

@@ -37,14 +37,14 @@ import dynamixel_sdk as sdk
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware import protocol as P
 from hardware.dynamixel import errors as device
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import Family, Reg, ServoModel
 from hardware.dynamixel.models import model_by_number
+from hardware.dynamixel.protocol import ERROR_NAMES
 from hardware.dynamixel.units import p1_signed_to_int, pulses_to_rad, velocity_units_to_rad_s
 from hardware.errors import CommError, ControlTableError, ServoError, SetupError
 from hardware.layout import ServoLayout, SyncGroup, plan_groups
-from hardware.protocol import ERROR_NAMES
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS

@@ -62,18 +62,18 @@ from pathlib import Path
 from typing import IO, Any, Final
 
 import numpy as np
+from hardware.faults import FaultKind, FaultSpec
+from hardware.plant import MujocoPlant, Plant, SimplePlant
+from hardware.servo import EmulatedServo, Fault
 from numpy.typing import NDArray
 
 from aer_robot.errors import AerError, InputError, SourceLocation, did_you_mean
-from hardware import protocol as P
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import HW_OVERLOAD, Family, Reg, ServoModel
-from hardware.dynamixel.models import servo_model
 from hardware.dynamixel.errors import DeviceError
+from hardware.dynamixel.models import servo_model
 from hardware.errors import HardwareError
-from hardware.faults import FaultKind, FaultSpec
 from hardware.firmware import FirmwareBank
-from hardware.plant import MujocoPlant, Plant, SimplePlant
-from hardware.servo import EmulatedServo, Fault
 
 FloatArray = NDArray[np.float64]
 

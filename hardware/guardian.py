@@ -28,7 +28,7 @@ import time
 from collections.abc import Iterator, Sequence
 from typing import IO, Final, TextIO
 
-from hardware import protocol as P
+from hardware.dynamixel import protocol as P
 from hardware.errors import HardwareError
 
 #: Torque Enable: address 24 on Protocol 1 tables, 64 on Protocol 2 (X series)

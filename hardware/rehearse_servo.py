@@ -20,8 +20,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
-from hardware import protocol as P
 from hardware.client import command_dtype
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import Family, Reg
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.emulator import Emulator, servos_from_robot

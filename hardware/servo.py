@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Final
 
-from hardware import protocol as P
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,

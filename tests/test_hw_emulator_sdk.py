@@ -188,7 +188,7 @@ def test_p2_errors(p2: tuple[sdk.PortHandler, sdk.PacketHandler]) -> None:
 
 def test_p2_crc_error_answer(p2_bus: BusHandle,
                              p2: tuple[sdk.PortHandler, sdk.PacketHandler]) -> None:
-    from hardware import protocol as P
+    from hardware.dynamixel import protocol as P
 
     port, pk = p2
     bad = bytearray(P.encode_p2(1, P.READ, bytes([0, 0, 2, 0])))
@@ -367,7 +367,7 @@ def test_return_delay_and_wire_time_when_paced() -> None:
     """With pacing, a reply leaves when its last byte would have arrived: the request's
     and the reply's bytes at 10 bits each, plus the Return Delay Time (checked on the
     emulator's schedule, not with a wall clock)."""
-    from hardware import protocol as P
+    from hardware.dynamixel import protocol as P
     from hardware.emulator import Emulator
 
     emu = Emulator([ServoConfig(1, "XM430-W350"), ServoConfig(2, "XM430-W350")],
@@ -459,7 +459,7 @@ def test_p1_reg_write_action_and_errors(p1: tuple[sdk.PortHandler, sdk.PacketHan
 
 
 def test_p1_checksum_error_answer(p1: tuple[sdk.PortHandler, sdk.PacketHandler]) -> None:
-    from hardware import protocol as P
+    from hardware.dynamixel import protocol as P
 
     port, pk = p1
     bad = bytearray(P.encode_p1(1, P.READ, bytes([43, 1])))

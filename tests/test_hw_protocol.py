@@ -7,7 +7,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from hardware import protocol as P
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.errors import CodecError
 
 H = P.parse_hex

@@ -18,10 +18,10 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hardware import protocol as P
 from hardware.client import Bus, PacketTable, StreamBus
-from hardware.emulator import emulated_bus
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.errors import ControlTableError
+from hardware.emulator import emulated_bus
 from hardware.robot import load_robot_hardware
 from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options
 

@@ -1,24 +1,10 @@
 """The Dynamixel packet codec, Protocol 1.0 and 2.0: pure functions, no I/O (pypot style).
 
-Sources: ROBOTIS e-Manual ``docs/en/dxl/protocol1.md``, ``docs/en/dxl/protocol2.md`` and
-``docs/en/dxl/crc.md`` (ROBOTIS-GIT/emanual); shared/reference/dynamixel.md.
-
-Protocol 2.0 (``FF FF FD 00 | ID | LEN_L LEN_H | INST | params | CRC_L CRC_H``):
-
-- LEN counts INST, params and the CRC (a status packet's ERR is a param).
-- CRC-16/BUYPASS (poly 0x8005, init 0, no reflection, no final XOR), over every byte from
-  the first FF to the last param, *after* byte stuffing: :func:`crc16`.
-- Byte stuffing: wherever ``FF FF FD`` occurs from INST to the end of the params an extra
-  ``FD`` is inserted (:func:`stuff`), then LEN and CRC are computed; a receiver checks the
-  CRC and then removes the stuffing (:func:`unstuff`). Fast Sync/Bulk Read replies are not
-  stuffed; their per-device CRCs are running CRCs (:func:`encode_fast_reply`).
-
-Protocol 1.0 (``FF FF | ID | LEN | INST/ERR | params | CHK``): LEN = params + 2,
-CHK = ~(ID + LEN + INST + sum(params)) & 0xFF (:func:`checksum1`).
-
-:class:`Decoder` turns a byte stream into :class:`Frame` s (instruction or status packets of
-one protocol), resynchronising on garbage and reporting damaged packets with the id they
-claim, so a servo can answer a CRC/checksum error as real firmware does.
+Encoders, CRC-16 (:func:`crc16`), byte stuffing (:func:`stuff` / :func:`unstuff`), the
+Protocol 1 checksum (:func:`checksum1`), fast-read replies, and :class:`Decoder`, which
+turns a byte stream into :class:`Frame` s, resynchronising on garbage. Packet formats and
+sources (e-Manual ``protocol1.md``, ``protocol2.md``, ``crc.md``): docs/hardware.md,
+"The device layer".
 """
 
 from __future__ import annotations
@@ -27,7 +13,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
-from hardware.errors import CodecError
+from hardware.dynamixel.errors import CodecError
 
 HEADER2: Final = b"\xff\xff\xfd\x00"
 HEADER1: Final = b"\xff\xff"
