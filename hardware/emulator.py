@@ -71,9 +71,9 @@ from aer_robot.errors import AerError, InputError, SourceLocation, did_you_mean
 from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import HW_OVERLOAD, Family, Reg, ServoModel
 from hardware.dynamixel.errors import DeviceError
+from hardware.dynamixel.firmware import FirmwareBank
 from hardware.dynamixel.models import servo_model
 from hardware.errors import HardwareError
-from hardware.firmware import FirmwareBank
 
 FloatArray = NDArray[np.float64]
 

@@ -58,7 +58,7 @@ from hardware.dynamixel.control_table import (
     Register,
     ServoModel,
 )
-from hardware.firmware import _FAST_P1, _FAST_X, PWM_FULL, FirmwareBank, Snapshot
+from hardware.dynamixel.firmware import _FAST_P1, _FAST_X, PWM_FULL, FirmwareBank, Snapshot
 
 _GOALS: Final = frozenset({Reg.GOAL_PWM, Reg.GOAL_CURRENT, Reg.GOAL_VELOCITY,
                            Reg.GOAL_POSITION})

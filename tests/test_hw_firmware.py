@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hardware.faults import parse_fault
+from hardware.plant import SimplePlant
 
 from hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
@@ -16,11 +18,9 @@ from hardware.dynamixel.control_table import (
     MODE_PWM,
     Reg,
 )
+from hardware.dynamixel.firmware import x_stiffness_nm_per_rad
 from hardware.dynamixel.models import servo_model
 from hardware.emulator import Emulator, ServoConfig
-from hardware.faults import parse_fault
-from hardware.firmware import x_stiffness_nm_per_rad
-from hardware.plant import SimplePlant
 
 
 def one(model: str, **plant_kw: float) -> Emulator:

@@ -10,13 +10,13 @@ import pytest
 
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
 from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
-from hardware.dynamixel.models import servo_model
-from hardware.firmware import (
+from hardware.dynamixel.firmware import (
     AX_SLOPE_STEPS,
     ax_slope_step,
     ax_stiffness_nm_per_rad,
     x_stiffness_nm_per_rad,
 )
+from hardware.dynamixel.models import servo_model
 from hardware.layout import servo_layout
 from hardware.mapping import (
     CLAMP_EFFORT,

@@ -1,51 +1,11 @@
 """Servo firmware and motor model, vectorised over all servos of a bus (thesis 6.2.4 on a servo).
 
 One :class:`FirmwareBank` holds the run-time state of every emulated servo in numpy arrays
-and advances them together: the emulated bus (:mod:`hardware.emulator`) and the servo-mode
-rehearsal (:mod:`hardware.rehearse_servo`) both drive it, so what a plan does in rehearsal
-and on the emulated bus is the same model. Registers are the source of truth: the bank
-reads its parameters from each servo's memory when a write changes them
-(:meth:`FirmwareBank.refresh`) and writes present values back before a read
-(:meth:`FirmwareBank.publish`).
-
-Position control (e-Manual "Position Controller" of the X series: KPP = P/128,
-KPI = I/65536, KPD = D/16, KFF1 = FF1/4, KFF2 = FF2/4, output in PWM units, 885 = 100 %)::
-
-    e   = trajectory - present            (pulses)
-    u   = KPP e + KPI sum(e dt_ms) + KPD de/dt_ms + KFF1 v_traj + KFF2 a_traj
-    pwm = clip(u, +-min(PWM Limit, |Goal PWM|))                      (modes 3, 4)
-
-In current-based position control (mode 5) ``u`` is read as a current command
-``i = u / 885 * I_stall`` clipped to Goal Current and Current Limit, and an ideal current
-loop drives it (back-EMF compensated) within the supply voltage. The trajectory follows the
-velocity/acceleration profile (Profile Velocity/Acceleration, 0 = step). Velocity (1), PWM
-(16) and current (0) modes are modelled too. The derivative term's time unit (1 ms, the
-firmware's control period) is this model's choice: ROBOTIS publishes the gains' scale, not
-the loop period.
-
-Motor (a DC motor at the output shaft, figures of :class:`~hardware.control_table.MotorSpec`)::
-
-    V = pwm / 885 * V_supply,  I = (V - k_e w) / R,  tau = k_t I
-    R = V_rated / I_stall,  k_t = tau_stall / I_stall,  k_e = V_rated / w_no_load
-
-so at the rated voltage the stall torque and no-load speed are the e-Manual's, and back-EMF
-acts as the damping tau_stall / w_no_load of shared/reference/dynamixel.md.
-
-AX-12A compliance (e-Manual ``ax-12a`` "Compliance"): no output within the margin, then from
-Punch up to the Torque Limit across the slope, whose written value rounds down to one of
-seven steps (2, 4, ..., 128; :func:`ax_slope_step`). MX-28 on Protocol 1: a PID with
-Kp = P/8, Ki = I x 1000/2048, Kd = D x 4/1000 whose output reaches the torque limit at
-``MX1_FULL_SCALE`` = 426.7 (Kp x pulses), which reproduces ROBOTIS's slope <-> P equivalence
-(slope 8, 16, 32, 64, 128 ~ P 128, 64, 32, 16, 8) [model].
-
-Thermal: first order, dT/dt = (I^2 R R_th - (T - T_amb)) / tau (:class:`ThermalSpec`).
-Hardware errors (X Hardware Error Status / Protocol 1 alarm bits): input voltage outside the
-limits, temperature at or above the limit, overload (output saturated for
-``OVERLOAD_TIME_S`` while stalled). An error in the Shutdown mask forces torque off; only a
-reboot clears it.
-
-Stiffness models used by the tension mapping (:mod:`hardware.mapping`) live here too, next
-to the firmware they describe: :func:`x_stiffness_nm_per_rad` and friends.
+and advances them together; the emulated bus (:mod:`hardware.emulator`) and the servo-mode
+rehearsal (:mod:`hardware.rehearse_servo`) both drive it. Registers are the source of truth
+(:meth:`FirmwareBank.refresh` / :meth:`FirmwareBank.publish`). Position loops (X, MX-28,
+AX-12A compliance), the DC motor, the thermal model, hardware errors and the stiffness
+models the tension mapping inverts: the equations are in docs/hardware.md, "The device layer".
 """
 
 from __future__ import annotations
