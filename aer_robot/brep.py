@@ -507,7 +507,7 @@ class _PlanCheck:
 
     def pair(self, where: str, value: Any, high: float, what: str) -> None:
         if not isinstance(value, list) or len(value) != 2:
-            raise self.fail(where, value, f"[start, end]: two {what}s or nulls")
+            raise self.fail(where, value, f"[start, end]: each a {what} or null")
         for i, v in enumerate(value):
             self.number(f"{where}[{i}]", v, 0.0, high, optional=True, what=what)
 
