@@ -23,10 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from hardware.client import Bus, StreamBus, command_dtype
+from hardware.client import Bus, StreamBus
+from hardware.dynamixel.layout import command_dtype
 from hardware.dynamixel import protocol as P
 from hardware.emulator import build_emulator, emulated_bus
-from hardware.layout import budget, plan_groups
+from hardware.dynamixel.layout import budget, plan_groups
 from hardware.robot import load_robot_hardware
 
 ROBOT = "aer_humanoid"

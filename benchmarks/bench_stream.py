@@ -10,7 +10,7 @@ the loop rate against the bus budget when the emulator paces bytes at the wire r
    decoding them to joint units, the watch checks and the telemetry record. Also printed:
    a cycle off the plan (soft start and stop, holds, live), whose commands are filled and
    whose packets are built in the cycle. Printed with its ratio to
-   the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.layout.budget`).
+   the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.dynamixel.layout.budget`).
 2. **Loop rate vs budget** (floor: >= 90 %). The streamer (``hardware.perform.Performer``,
    free-running: no sleep between cycles) against ``python -m hardware.emulator
    --pace-baud B`` (lockstep at the loop's period; every byte held for its wire time;
@@ -36,7 +36,7 @@ import numpy as np
 from aer_robot.cli import plan_scene
 from hardware.client import Bus, StreamBus
 from hardware.emulator import emulated_bus
-from hardware.layout import budget, plan_groups
+from hardware.dynamixel.layout import budget, plan_groups
 from hardware.perform import (
     Performer,
     PerformOptions,

@@ -43,7 +43,7 @@ from hardware.client import Bus, StreamBus
 from hardware.dynamixel.control_table import Family
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.errors import HardwareError
-from hardware.layout import servo_layout
+from hardware.dynamixel.layout import servo_layout
 from hardware.mapping import drives_for
 from hardware.perform import Clock, GravityModel, MonotonicClock
 from hardware.robot import RobotHardware

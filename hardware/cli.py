@@ -298,7 +298,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def budget_report(robot: str, baud_bps: int | None = None,
                   return_delay_us: float | None = None) -> dict[str, Any]:
     """Bytes per cycle and the maximum loop rate of a robot's streaming layout."""
-    from hardware.layout import budget, plan_groups
+    from hardware.dynamixel.layout import budget, plan_groups
     from hardware.robot import load_robot_hardware
 
     hw = load_robot_hardware(robot)

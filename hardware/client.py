@@ -9,11 +9,11 @@ SDK result code) and :class:`~hardware.errors.ServoError` (id, error byte, regis
 
 :class:`StreamBus` is the per-cycle path: it sets the servos up for streaming
 (:meth:`StreamBus.setup`: torque off, Return Delay 0, Status Return Level, Operating
-Mode, position limits, the indirect address table of :mod:`hardware.layout`, watchdog
+Mode, position limits, the indirect address table of :mod:`hardware.dynamixel.layout`, watchdog
 cleared, RAM gains written and read back, since gains live in RAM and are lost at power-on,
 pypot/dynamixel-workbench #158) and then, each cycle, sends one Sync Write and does one
 Fast Sync Read per layout group. On Protocol 2 those packets go through the direct wire path
-(:class:`_WirePath`: built and parsed with numpy on the SDK's ``PortHandler``, byte for byte
+(:class:`~hardware.dynamixel.layout.GroupPackets`: built and parsed with numpy on the SDK's ``PortHandler``, byte for byte
 the SDK's packets, the CRC vectorised, replies awaited in ``select``; docs/hardware.md says
 why); ``wire=False``, Protocol 1 (``GroupSyncWrite`` and ``GroupBulkRead`` on MX, per-servo
 reads on AX) and firmware without Fast Sync Read use the SDK's groups. Telemetry is decoded
@@ -40,11 +40,19 @@ from numpy.typing import ArrayLike, NDArray
 from hardware.dynamixel import errors as device
 from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import Family, Reg, ServoModel
+from hardware.dynamixel.layout import (
+    GroupPackets,
+    PacketTable,
+    ServoLayout,
+    SyncGroup,
+    command_dtype,
+    plan_groups,
+    telemetry_dtype,
+)
 from hardware.dynamixel.models import model_by_number
 from hardware.dynamixel.protocol import ERROR_NAMES
 from hardware.dynamixel.units import p1_signed_to_int, pulses_to_rad, velocity_units_to_rad_s
 from hardware.errors import CommError, ControlTableError, ServoError, SetupError
-from hardware.layout import ServoLayout, SyncGroup, plan_groups
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS
@@ -396,117 +404,7 @@ class _GroupIO:
     load_scale: FloatArray = field(default_factory=lambda: np.zeros(0))
     members: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     # the direct wire path (see StreamBus's docstring); None: through the SDK's groups
-    wire: _WirePath | None = None
-
-
-class _WirePath:
-    """One Protocol 2 group's cycle packets, built and parsed with numpy.
-
-    The Sync Write's header (through the block length) is fixed, so a cycle's packet is that
-    header, the entries' bytes and the CRC (:func:`hardware.protocol.crc16`, vectorised);
-    an entry that needs byte stuffing goes through :func:`hardware.protocol.encode_p2`. The
-    Fast Sync Read request is fixed; its reply has a fixed length (8 + N (L + 4)) and is one
-    numpy record array: per device ERR, ID, the telemetry block and the running CRC.
-    """
-
-    def __init__(self, group: SyncGroup, tel_dtype: np.dtype[Any]) -> None:
-        lay = group.layout
-        n = len(group.ids)
-        self.ids = np.array(group.ids, dtype=np.uint8)
-        self.id_bytes = bytes(group.ids)
-        self.sw_params = (lay.command_address.to_bytes(2, "little")
-                          + lay.command.size.to_bytes(2, "little"))
-        length = 1 + len(self.sw_params) + n * (1 + lay.command.size) + 2
-        self.sw_head = (P.HEADER2 + bytes([P.BROADCAST_ID, length & 0xFF, length >> 8,
-                                           P.SYNC_WRITE]) + self.sw_params)
-        self.read_request = P.encode_p2(
-            P.BROADCAST_ID, P.FAST_SYNC_READ,
-            lay.telemetry_address.to_bytes(2, "little")
-            + lay.telemetry.size.to_bytes(2, "little") + bytes(group.ids))
-        self.reply_len = 8 + n * (lay.telemetry.size + 4)
-        self.reply_head = P.HEADER2 + bytes([P.BROADCAST_ID, (self.reply_len - 7) & 0xFF,
-                                             (self.reply_len - 7) >> 8, P.STATUS])
-        self.row_dtype = np.dtype([("err", "u1"), ("id", "u1"), ("tel", tel_dtype),
-                                   ("crc", "<u2")])
-        assert self.row_dtype.itemsize == lay.telemetry.size + 4
-
-    def sync_write(self, entries: NDArray[Any]) -> bytes:
-        body = self.sw_head + entries.tobytes()
-        if b"\xff\xff\xfd" in body[7:]:
-            return P.encode_p2(P.BROADCAST_ID, P.SYNC_WRITE, self.sw_params + body[12:])
-        crc = P.crc16(body)
-        return body + bytes((crc & 0xFF, crc >> 8))
-
-    def parse(self, buf: bytes | bytearray) -> tuple[NDArray[Any] | None, int]:
-        """The telemetry records of a complete reply, or (None, SDK result code)."""
-        if len(buf) != self.reply_len or not buf.startswith(self.reply_head):
-            return None, sdk.COMM_RX_CORRUPT
-        if P.crc16(memoryview(buf)[:-2]) != (buf[-2] | (buf[-1] << 8)):
-            return None, sdk.COMM_RX_CORRUPT
-        if buf[9::self.row_dtype.itemsize] != self.id_bytes:
-            return None, sdk.COMM_RX_CORRUPT
-        rows = np.frombuffer(buf, dtype=self.row_dtype, offset=8)
-        return rows["tel"], COMM_SUCCESS
-
-
-class PacketTable:
-    """Every cycle's Sync Write packets of a performance (:meth:`StreamBus.build_packets`),
-    kept as one uint8 array per group (about the packets' size in memory) with the CRCs
-    computed vectorised, in blocks of cycles; ``table[k]`` is cycle k's bytes. A cycle whose
-    entries need byte stuffing is built by :meth:`_WirePath.sync_write`."""
-
-    BLOCK: Final = 4096  # cycles per vectorised CRC pass (bounds its temporary memory)
-
-    def __init__(self, paths: Sequence[_WirePath], entries: Sequence[NDArray[Any]]) -> None:
-        self.paths = list(paths)
-        self.entries = list(entries)
-        self.n = int(entries[0].shape[0]) if entries else 0
-        self.bodies: list[NDArray[np.uint8]] = []
-        self.stuff: list[NDArray[np.bool_]] = []
-        for w, e in zip(self.paths, self.entries, strict=True):
-            head = len(w.sw_head)
-            body = np.empty((self.n, head + e.dtype.itemsize * e.shape[1] + 2), dtype=np.uint8)
-            body[:, :head] = np.frombuffer(w.sw_head, dtype=np.uint8)
-            body[:, head:-2] = e.view(np.uint8).reshape(self.n, -1)
-            for k0 in range(0, self.n, self.BLOCK):
-                blk = body[k0:k0 + self.BLOCK]
-                crc = P.crc16_rows(blk[:, :-2])
-                blk[:, -2] = crc & 0xFF
-                blk[:, -1] = crc >> 8
-            x = body[:, 7:-2]  # instruction to the last parameter
-            self.stuff.append(((x[:, :-2] == 0xFF) & (x[:, 1:-1] == 0xFF)
-                               & (x[:, 2:] == 0xFD)).any(axis=1))
-            self.bodies.append(body)
-
-    def __len__(self) -> int:
-        return self.n
-
-    def __getitem__(self, k: int) -> bytes:
-        return b"".join(w.sync_write(e[k]) if stuff[k] else body[k].tobytes()
-                        for w, e, body, stuff in zip(self.paths, self.entries, self.bodies,
-                                                     self.stuff, strict=True))
-
-
-def command_dtype(layout: ServoLayout) -> np.dtype[Any]:
-    """numpy structured dtype of one sync-write entry: ID then the command block."""
-    fields: list[tuple[str, str]] = [("id", "u1")]
-    for f in layout.command.fields:
-        code = {1: "i1", 2: "<i2", 4: "<i4"}[f.size] if f.signed else \
-            {1: "u1", 2: "<u2", 4: "<u4"}[f.size]
-        fields.append((f.name, code))
-    return np.dtype(fields)
-
-
-def telemetry_dtype(layout: ServoLayout) -> np.dtype[Any]:
-    fields: list[tuple[str, Any]] = []
-    for f in layout.telemetry.fields:
-        if f.size in (1, 2, 4):
-            code = {1: "i1", 2: "<i2", 4: "<i4"}[f.size] if f.signed else \
-                {1: "u1", 2: "<u2", 4: "<u4"}[f.size]
-            fields.append((f.name, code))
-        else:
-            fields.append((f.name, ("u1", f.size)))
-    return np.dtype(fields)
+    wire: GroupPackets | None = None
 
 
 class StreamBus:
@@ -562,7 +460,7 @@ class StreamBus:
                                       == Reg.PRESENT_CURRENT) else 1e-3)
                 for m, gl in ((self.models[k], g.layouts[j]) for j, k in enumerate(g.members))])
             tel_dtype = telemetry_dtype(lay)
-            direct = (_WirePath(g, tel_dtype) if wire and bus.protocol == 2
+            direct = (GroupPackets(g, tel_dtype) if wire and bus.protocol == 2
                       and g.read == "fast_sync" else None)
             self._io.append(_GroupIO(g, writer, reader, self.direction[members],
                                      self.zero[members], command_dtype(lay),
@@ -857,7 +755,7 @@ class StreamBus:
                     and nxt.wire is not None else None
                 rec = None
                 if got is not None:
-                    rec, result = io.wire.parse(got)
+                    rec, result = _parsed(io.wire, got)
             else:
                 if pending is not None and pending[0] == gi:
                     raw, result = self._finish_group(io, pending[1])
@@ -971,7 +869,7 @@ class StreamBus:
         """:meth:`_receive_raw`, parsed: the telemetry records or None, the result code."""
         assert io.wire is not None
         got, result = self._receive_raw(io)
-        return (None, result) if got is None else io.wire.parse(got)
+        return (None, result) if got is None else _parsed(io.wire, got)
 
     def _finish_group(self, io: _GroupIO, tx_result: int) -> tuple[bytes | None, int]:
         if tx_result != COMM_SUCCESS:
@@ -1078,6 +976,12 @@ class StreamBus:
         return out
 
 
+def _parsed(wire: GroupPackets, got: bytes) -> tuple[NDArray[Any] | None, int]:
+    """A reply's telemetry records and the SDK result code (corrupt when it is damaged)."""
+    rec = wire.parse(got)
+    return (rec, COMM_SUCCESS) if rec is not None else (None, int(sdk.COMM_RX_CORRUPT))
+
+
 @contextlib.contextmanager
 def torque_disabled(bus: Bus, ids: Sequence[int]) -> Iterator[None]:
     """Torque off for the block, restored to on afterwards (LeRobot's pattern)."""
@@ -1097,7 +1001,7 @@ def wait_for_port(path: str, timeout_s: float = 5.0) -> None:
 
 
 __all__ = [
-    "Bus", "LatencyReport", "PacketTable", "ServoInfo", "StreamBus", "Telemetry",
-    "check_latency_timer", "command_dtype", "error_text", "telemetry_dtype", "torque_disabled",
+    "Bus", "LatencyReport", "ServoInfo", "StreamBus", "Telemetry",
+    "check_latency_timer", "error_text", "torque_disabled",
     "wait_for_port",
 ]

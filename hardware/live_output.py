@@ -55,7 +55,7 @@ from numpy.typing import NDArray
 from aer_robot.live.session import CommandBlock, Measured
 from hardware.client import Bus, StreamBus, Telemetry
 from hardware.errors import HardwareError
-from hardware.layout import servo_layout
+from hardware.dynamixel.layout import servo_layout
 from hardware.mapping import RegisterPlan, drives_for, map_to_registers
 from hardware.perform import (
     Clock,

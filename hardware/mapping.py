@@ -22,7 +22,7 @@ from aer_robot.brep import BRep
 from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, Family, Reg, ServoModel
 from hardware.dynamixel.firmware import AX_SLOPE_STEPS, FIRMWARE_TICK_S, MX1_FULL_SCALE, PWM_FULL
 from hardware.dynamixel.units import rad_to_pulses
-from hardware.layout import ServoLayout
+from hardware.dynamixel.layout import ServoLayout
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -47,7 +47,8 @@ from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
 from aer_robot.clocks import Clock, LockstepClock
-from hardware.client import PacketTable, StreamBus, Telemetry
+from hardware.client import StreamBus, Telemetry
+from hardware.dynamixel.layout import PacketTable
 from hardware.dynamixel.control_table import (
     HW_ELECTRICAL_SHOCK,
     HW_ENCODER,
@@ -59,7 +60,7 @@ from hardware.dynamixel.control_table import (
 )
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.errors import HardwareError, ValidationRequired
-from hardware.layout import servo_layout
+from hardware.dynamixel.layout import servo_layout
 from hardware.mapping import (
     JointDrive,
     RegisterPlan,

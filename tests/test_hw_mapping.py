@@ -17,7 +17,7 @@ from hardware.dynamixel.firmware import (
     x_stiffness_nm_per_rad,
 )
 from hardware.dynamixel.models import servo_model
-from hardware.layout import servo_layout
+from hardware.dynamixel.layout import servo_layout
 from hardware.mapping import (
     CLAMP_EFFORT,
     CLAMP_P_HIGH,

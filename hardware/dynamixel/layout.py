@@ -1,37 +1,24 @@
-"""What is streamed each control cycle, where it sits in each servo, and what it costs on the wire.
+"""The wire layout: what is streamed each control cycle, where it sits, its packets and their cost.
 
-Every cycle the streamer sends one command block per servo and reads one telemetry block
-per servo (thesis 7.5's control step, on a Dynamixel bus):
-
-- **command**: Goal Position, Position P and D Gain and an effort limit (Goal Current in
-  current-based position mode, else Goal PWM; both bound the torque a tension may use);
-  Protocol 1: MX-28 D/I/P gains, Goal Position, Moving Speed, Torque Limit (26-35) and
-  AX-12A compliance margins/slopes, Goal Position, Moving Speed, Torque Limit (26-35);
-- **telemetry**: Present Position, Velocity, Current (or Load), Input Voltage,
-  Temperature, Hardware Error Status and Torque Enable (X430: 15 bytes). X330 servos have 20
-  indirect slots, so their telemetry keeps position, the low half of velocity, current,
-  temperature and hardware error (10 bytes); Protocol 1 reads Torque Enable .. Present
-  Temperature (24-43).
-
-On X servos both blocks are made contiguous with indirect addressing (e-Manual
-"Indirect Address"), so each is one Sync Write / (Fast) Sync Read. A sync packet needs the
-same address and length for all its servos, and X330 data sits at 208 where X430 data
-sits at 224, so servos are grouped by layout (:class:`SyncGroup`): one Sync Write and one
-Sync Read per group per cycle (one group on a single-layout robot). Fast Sync Read is used
-when every servo of a group supports it at its firmware version (X430 >= 45, X330 >= 46;
-not MX(2.0)). Protocol 1 uses Sync Write and, on MX, Bulk Read; AX-12A has no bulk read,
-so it is read servo by servo.
-
-:func:`budget` counts the bytes of a cycle (shared/reference/dynamixel.md "Bus timing",
-[derived] byte counts; 10 bits a byte) and the loop rate the wire allows.
+Per servo one command block (Goal Position, gains, an effort limit) and one telemetry block
+(present values, errors), made contiguous with indirect addressing on X servos; servos are
+grouped by layout (:class:`SyncGroup`: one Sync Write and one (Fast) Sync Read per group
+per cycle). :class:`GroupPackets` and :class:`PacketTable` build and parse a group's cycle
+packets with numpy (byte for byte the SDK's); :func:`budget` counts a cycle's bytes and the
+loop rate the wire allows (thesis 7.5's control step on a Dynamixel bus). The blocks per
+model, the grouping and the byte counts: docs/hardware.md, "The device layer".
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
+import numpy as np
+from numpy.typing import NDArray
+
+from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import (
     MODE_CURRENT_BASED_POSITION,
     MODE_POSITION,
@@ -39,7 +26,7 @@ from hardware.dynamixel.control_table import (
     Reg,
     ServoModel,
 )
-from hardware.errors import ControlTableError
+from hardware.dynamixel.errors import ControlTableError
 
 
 @dataclass(frozen=True)
@@ -332,8 +319,128 @@ def budget(groups: Sequence[SyncGroup], baud_bps: int, return_delay_us: float = 
     return Budget(baud_bps, return_delay_us, tuple(group_budget(g) for g in groups))
 
 
+
+# ---------------------------------------------------------------------------------------
+# The cycle's packets
+# ---------------------------------------------------------------------------------------
+
+class GroupPackets:
+    """One Protocol 2 group's cycle packets, built and parsed with numpy.
+
+    The Sync Write's header (through the block length) is fixed, so a cycle's packet is that
+    header, the entries' bytes and the CRC (:func:`~hardware.dynamixel.protocol.crc16`,
+    vectorised); an entry that needs byte stuffing goes through
+    :func:`~hardware.dynamixel.protocol.encode_p2`. The
+    Fast Sync Read request is fixed; its reply has a fixed length (8 + N (L + 4)) and is one
+    numpy record array: per device ERR, ID, the telemetry block and the running CRC.
+    """
+
+    def __init__(self, group: SyncGroup, tel_dtype: np.dtype[Any]) -> None:
+        lay = group.layout
+        n = len(group.ids)
+        self.ids = np.array(group.ids, dtype=np.uint8)
+        self.id_bytes = bytes(group.ids)
+        self.sw_params = (lay.command_address.to_bytes(2, "little")
+                          + lay.command.size.to_bytes(2, "little"))
+        length = 1 + len(self.sw_params) + n * (1 + lay.command.size) + 2
+        self.sw_head = (P.HEADER2 + bytes([P.BROADCAST_ID, length & 0xFF, length >> 8,
+                                           P.SYNC_WRITE]) + self.sw_params)
+        self.read_request = P.encode_p2(
+            P.BROADCAST_ID, P.FAST_SYNC_READ,
+            lay.telemetry_address.to_bytes(2, "little")
+            + lay.telemetry.size.to_bytes(2, "little") + bytes(group.ids))
+        self.reply_len = 8 + n * (lay.telemetry.size + 4)
+        self.reply_head = P.HEADER2 + bytes([P.BROADCAST_ID, (self.reply_len - 7) & 0xFF,
+                                             (self.reply_len - 7) >> 8, P.STATUS])
+        self.row_dtype = np.dtype([("err", "u1"), ("id", "u1"), ("tel", tel_dtype),
+                                   ("crc", "<u2")])
+        assert self.row_dtype.itemsize == lay.telemetry.size + 4
+
+    def sync_write(self, entries: NDArray[Any]) -> bytes:
+        body = self.sw_head + entries.tobytes()
+        if b"\xff\xff\xfd" in body[7:]:
+            return P.encode_p2(P.BROADCAST_ID, P.SYNC_WRITE, self.sw_params + body[12:])
+        crc = P.crc16(body)
+        return body + bytes((crc & 0xFF, crc >> 8))
+
+    def parse(self, buf: bytes | bytearray) -> NDArray[Any] | None:
+        """The telemetry records of a complete reply; None when it is damaged (length,
+        header, CRC or the servos' IDs)."""
+        if len(buf) != self.reply_len or not buf.startswith(self.reply_head):
+            return None
+        if P.crc16(memoryview(buf)[:-2]) != (buf[-2] | (buf[-1] << 8)):
+            return None
+        if buf[9::self.row_dtype.itemsize] != self.id_bytes:
+            return None
+        rows = np.frombuffer(buf, dtype=self.row_dtype, offset=8)
+        return rows["tel"]
+
+
+class PacketTable:
+    """Every cycle's Sync Write packets of a performance
+    (:meth:`hardware.stream_bus.StreamBus.build_packets`), kept as one uint8 array per group
+    (about the packets' size in memory) with the CRCs computed vectorised, in blocks of
+    cycles; ``table[k]`` is cycle k's bytes. A cycle whose entries need byte stuffing is
+    built by :meth:`GroupPackets.sync_write`."""
+
+    BLOCK: Final = 4096  # cycles per vectorised CRC pass (bounds its temporary memory)
+
+    def __init__(self, paths: Sequence[GroupPackets], entries: Sequence[NDArray[Any]]) -> None:
+        self.paths = list(paths)
+        self.entries = list(entries)
+        self.n = int(entries[0].shape[0]) if entries else 0
+        self.bodies: list[NDArray[np.uint8]] = []
+        self.stuff: list[NDArray[np.bool_]] = []
+        for w, e in zip(self.paths, self.entries, strict=True):
+            head = len(w.sw_head)
+            body = np.empty((self.n, head + e.dtype.itemsize * e.shape[1] + 2), dtype=np.uint8)
+            body[:, :head] = np.frombuffer(w.sw_head, dtype=np.uint8)
+            body[:, head:-2] = e.view(np.uint8).reshape(self.n, -1)
+            for k0 in range(0, self.n, self.BLOCK):
+                blk = body[k0:k0 + self.BLOCK]
+                crc = P.crc16_rows(blk[:, :-2])
+                blk[:, -2] = crc & 0xFF
+                blk[:, -1] = crc >> 8
+            x = body[:, 7:-2]  # instruction to the last parameter
+            self.stuff.append(((x[:, :-2] == 0xFF) & (x[:, 1:-1] == 0xFF)
+                               & (x[:, 2:] == 0xFD)).any(axis=1))
+            self.bodies.append(body)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, k: int) -> bytes:
+        return b"".join(w.sync_write(e[k]) if stuff[k] else body[k].tobytes()
+                        for w, e, body, stuff in zip(self.paths, self.entries, self.bodies,
+                                                     self.stuff, strict=True))
+
+
+def command_dtype(layout: ServoLayout) -> np.dtype[Any]:
+    """numpy structured dtype of one sync-write entry: ID then the command block."""
+    fields: list[tuple[str, str]] = [("id", "u1")]
+    for f in layout.command.fields:
+        code = {1: "i1", 2: "<i2", 4: "<i4"}[f.size] if f.signed else \
+            {1: "u1", 2: "<u2", 4: "<u4"}[f.size]
+        fields.append((f.name, code))
+    return np.dtype(fields)
+
+
+def telemetry_dtype(layout: ServoLayout) -> np.dtype[Any]:
+    """numpy structured dtype of one servo's telemetry block (a field of another size than
+    1, 2 or 4 bytes is kept as raw bytes)."""
+    fields: list[tuple[str, Any]] = []
+    for f in layout.telemetry.fields:
+        if f.size in (1, 2, 4):
+            code = {1: "i1", 2: "<i2", 4: "<i4"}[f.size] if f.signed else \
+                {1: "u1", 2: "<u2", 4: "<u4"}[f.size]
+            fields.append((f.name, code))
+        else:
+            fields.append((f.name, ("u1", f.size)))
+    return np.dtype(fields)
+
+
 __all__ = [
     "P1_COMMAND_ADDRESS", "P1_TELEMETRY_ADDRESS", "Block", "Budget", "Field", "GroupBudget",
-    "ServoLayout", "SyncGroup", "budget", "default_mode", "group_budget", "plan_groups",
-    "servo_layout",
+    "GroupPackets", "PacketTable", "ServoLayout", "SyncGroup", "budget", "command_dtype",
+    "default_mode", "group_budget", "plan_groups", "servo_layout", "telemetry_dtype",
 ]
