@@ -60,25 +60,25 @@ def _inside(path: Path, folder: Path) -> bool:
 
 
 def find_shared(kind: str, name: str, suffixes: Sequence[str], here: Path,
-                loc: SourceLocation) -> Path:
-    """A file a shared file (sketch, edits, action, posture or shape-set reference) loads:
-    ``name`` resolves only inside ``here`` (the referring file's own folder, subfolders
-    included) or the shipped ``configs/<kind>``, after following symbolic links. An
-    absolute path or one that leads out of those folders is refused before anything is
-    read, so an error never shows a line of a file outside them (issue 17, point 8)."""
+                loc: SourceLocation, *, folders: bool = False) -> Path:
+    """A file a shared file (a scene, sketch, edits or action file) loads: ``name``
+    resolves only inside ``here`` (the referring file's own folder, subfolders included)
+    or the shipped configs (by name in ``configs/<kind>``), after following symbolic
+    links. An absolute path, or one that leads out of those folders, is refused before
+    anything is read, so an error never shows a line of a file outside them (issue 17,
+    point 8). ``folders``: a folder is a match too (a scene's ``actions``)."""
     shipped = configs_dir() / kind
     what = singular(kind)
     expected = (f"a {what} in the folder of {Path(loc.path).name or 'the file'} or the "
                 f"shipped {kind} (a name or a relative path inside them)")
-    if Path(name).is_absolute() or ".." in Path(name).parts:
+    if Path(name).is_absolute():
         raise InputError(loc, f"{what} {name!r} outside the file's folder", expected)
     for d in (here, shipped):
         for suf in ("", *suffixes):
             cand = d / f"{name}{suf}"
-            if cand.is_file():
-                if not _inside(cand, d):
-                    raise InputError(loc, f"{what} {name!r} linking outside its folder",
-                                     expected)
+            if not _inside(cand, here) and not _inside(cand, configs_dir()):
+                raise InputError(loc, f"{what} {name!r} outside the file's folder", expected)
+            if cand.is_file() or (folders and cand.is_dir()):
                 return cand
     known = sorted({f.stem for d in (here, shipped) if d.is_dir() for f in d.iterdir()
                     if f.suffix in suffixes})

@@ -235,6 +235,15 @@ CASES: list[Case] = [
     Case("scene properties outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
          ("{d}/p.scene:1:16", "outside the file's folder"),
          files={"p.scene": "set properties ../../../../../etc/passwd\ntrack a\n  0 wave\n"}),
+    Case("scene edits outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
+         ("{d}/p.scene:1:7", "outside the file's folder"),
+         files={"p.scene": "edits /etc/passwd\ntrack a\n  0 wave\n"}),
+    Case("scene sketch outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
+         ("{d}/p.scene:1:8", "outside the file's folder"),
+         files={"p.scene": "sketch ../../../../../../etc/passwd\ntrack a\n  0 wave\n"}),
+    Case("scene actions outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
+         ("{d}/p.scene:1:9", "outside the file's folder"),
+         files={"p.scene": "actions /etc/passwd\ntrack a\n  0 wave\n"}),
     Case("posture file not found", ("plan", "wave", "--sketch", "{d}/p.sketch",
                                     *PLAN_NO_SOLVER),
          ("{d}/p.sketch:1:30", "no posture file 'nothere.shp'"),
@@ -247,7 +256,7 @@ CASES: list[Case] = [
          ("{d}/s.scene:1:8", "no sketch 'nosk'"),
          files={"s.scene": "sketch nosk\ntrack a\n  0 wave\n"}),
     Case("scene names missing actions", ("plan", "{d}/s.scene", *PLAN_NO_SOLVER),
-         ("{d}/s.scene:1:9", "no action file or folder"),
+         ("{d}/s.scene:1:9", "no action file 'nodir/'"),
          files={"s.scene": "actions nodir/\ntrack a\n  0 wave\n"}),
     Case("missing sketch", ("plan", "wave", "--sketch", "nosuch", *PLAN_NO_SOLVER),
          ("nosuch", "no sketch 'nosuch'")),
@@ -364,6 +373,7 @@ def test_hostile_input(case: Case, tmp_path: Path, good_plan: dict[str, Any],
     assert rc == case.code, err
     assert "Traceback" not in err
     assert "error: " in err, err
+    assert "root:" not in err  # never a line of a file outside the shared folders (point 8)
     for needle in case.needles:
         assert expand(needle) in err, (expand(needle), err)
 
