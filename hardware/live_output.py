@@ -29,7 +29,7 @@ register mapping or the checks is re-implemented here:
 
 Bus watchdog trips (issue 17): the Performer's cycle guards the watchdog (its Bus Watchdog
 register read periodically and at once after a host silence; a trip is a
-``watchdog_tripped`` stop, hardware/perform.py). Here the stream stops on it like on any
+``watchdog_tripped`` stop, hardware/perform/performer.py). Here the stream stops on it like on any
 watch stop, the trip is cleared and the soft stop runs from the measured pose (as
 ``Performer.run``); the register is read once more at ``stop``, so a trip in the last
 moments is not missed. :attr:`BusOutput.watchdog_tripped` lists the tripped IDs and
@@ -54,22 +54,22 @@ from numpy.typing import NDArray
 
 from aer_robot.live.session import CommandBlock, Measured
 from hardware.client import Bus, StreamBus, Telemetry
-from hardware.errors import HardwareError
 from hardware.dynamixel.layout import servo_layout
+from hardware.errors import HardwareError
 from hardware.mapping import RegisterPlan, drives_for, map_to_registers
 from hardware.perform import (
     Clock,
     Finding,
     GravityModel,
     MonotonicClock,
-    Out,
     Performer,
     PerformOptions,
     Prepared,
     Watch,
-    load_calibration,
 )
+from hardware.perform.performer import Out
 from hardware.robot import RobotHardware, load_robot_hardware
+from hardware.stiffness import load_calibration
 from hardware.telemetry import PHASE_HOLD, PHASE_PLAN, PHASE_SOFT_START, TelemetryWriter
 
 FloatArray = NDArray[np.float64]
@@ -103,15 +103,16 @@ class _LivePerformer(Performer):
 
     def begin(self, gravity: GravityModel | None) -> str | None:
         """What :meth:`Performer.run` does before the plan: set-up, the present pose, the
-        soft start to the first command (``self.p``'s only row). Returns a stop reason if
+        soft start to the first command (``self.prepared``'s only row). Returns a stop reason if
         the watch stopped the soft start."""
-        st, p = self.stream, self.p
+        st, prepared = self.stream, self.prepared
         self._gravity = gravity
         temp_limits, vlims = self._limits_from_servos()
-        self.watch = Watch(self.hw, st, self.opt.limits, p.rate_hz, temp_limits, vlims)
-        if self.opt.setup:
+        self.watch = Watch(self.hw, st, self.options.limits, prepared.rate_hz, temp_limits, vlims)
+        if self.options.setup:
             st.check_servos()
-            limits = [(float(a), float(b)) for a, b in zip(self.lo, self.hi, strict=True)]
+            limits = [(float(a), float(b)) for a, b in zip(self.theta_low_rad,
+                                                           self.theta_high_rad, strict=True)]
             for c in st.setup(position_limits_rad=limits):
                 self.out(f"setup: {c}")
         self.out(st.bus.check_latency().advice())
@@ -121,18 +122,20 @@ class _LivePerformer(Performer):
         q0 = tel.position_rad.copy()
         self.last_cmd = q0.copy()
         self.last_meas = q0.copy()
-        t_plan0 = p.tension[0]
-        dq = float(np.max(np.abs(p.plan_rad[0] - q0)))
-        dur = max(self.opt.soft_start_s, 1.875 * dq / max(self.opt.soft_speed_rad_s, 1e-3))
-        q_ss, regs_ss = self._ramp_plan(q0, p.plan_rad[0], self.opt.soft_tension_fraction
-                                        * t_plan0, t_plan0, dur, p.damping[0], tension_up=True)
+        t_plan0 = prepared.tension[0]
+        dq = float(np.max(np.abs(prepared.plan_rad[0] - q0)))
+        dur = max(self.options.soft_start_s,
+                  1.875 * dq / max(self.options.soft_speed_rad_s, 1e-3))
+        q_ss, regs_ss = self._ramp_plan(q0, prepared.plan_rad[0],
+                                        self.options.soft_tension_fraction * t_plan0, t_plan0,
+                                        dur, prepared.damping[0], tension_up=True)
         if self._stop_requested:  # asked to stop (a signal) before torque went on
             return self._stop_reason or "stop requested"
         self._fill(q0, regs_ss, 0)  # goals = where it is, before torque on
         st.send(self.arrays)
         self.torque_on = True  # from here on, every exit path switches it off
         st.torque(True)
-        st.arm_watchdog(self.opt.watchdog_s)
+        st.arm_watchdog(self.options.watchdog_s)
         self._t_start = self.clock.now()
         self.t = self._t_start
         for k in range(q_ss.shape[0]):
@@ -383,8 +386,8 @@ class BusOutput:
             else:
                 sp, plan_rad, r, k = regs.setpoint_rad[i], q[i], regs, i
                 phase = PHASE_PLAN
-                perf.p.tension[0] = block.tension[i]
-                perf.p.damping[0] = block.damping[i]
+                perf.prepared.tension[0] = block.tension[i]
+                perf.prepared.damping[0] = block.damping[i]
             perf.t = deadline
             found = perf._step(sp, plan_rad, r, k, phase, float(block.times_s[i]), deadline)
             if phase == PHASE_PLAN:

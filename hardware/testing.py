@@ -18,8 +18,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
-from aer_robot.brep import BRep
-
 if TYPE_CHECKING:
     from hardware.perform import PerformOptions
 
@@ -107,25 +105,4 @@ arm = "base"
     return robot, scene
 
 
-def plan_without_solver(scene: str | Path, robot: str | Path | None = None) -> BRep:
-    """Plan a scene with the MPI alone (no body shape solver: a rig has no MuJoCo model)."""
-    from aer_robot.live.takes import plan_inputs
-    from aer_robot.scene import load_scene
-
-    inputs = load_scene(str(scene), sketches=(), edits=(), robot=None if robot is None
-                        else str(robot))
-    if robot is not None:
-        inputs.meta["robot_config"] = str(Path(robot).resolve())
-    return plan_inputs(inputs)
-
-
-def has_mjcf(robot: str | Path) -> bool:
-    """Whether a robot config names a MuJoCo model (``[robot] mjcf``)."""
-    from aer_robot.skeleton import find_robot_config, load_toml
-
-    data, _ = load_toml(find_robot_config(str(robot)))
-    return bool(data.get("robot", {}).get("mjcf"))
-
-
-__all__ = ["TEST_REPLY_TIMEOUT_S", "TEST_WATCHDOG_S", "emulated_bus_options", "has_mjcf",
-           "plan_without_solver", "write_rig"]
+__all__ = ["TEST_REPLY_TIMEOUT_S", "TEST_WATCHDOG_S", "emulated_bus_options", "write_rig"]

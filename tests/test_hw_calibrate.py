@@ -1,4 +1,4 @@
-"""Calibration (hardware.calibrate) against the emulated bus with the MuJoCo plant: the
+"""Calibration (hardware.stiffness) against the emulated bus with the MuJoCo plant: the
 measured stiffness of the position loop agrees with the model the mapping uses, so the
 scales come out near 1; the file round-trips and the mapping applies it."""
 
@@ -8,11 +8,17 @@ from pathlib import Path
 
 import pytest
 
-from hardware.calibrate import Calibration, JointCalibration, calibrate, read_calibration
 from hardware.client import Bus
 from hardware.emulator import emulated_bus
-from hardware.perform import SteppedClock, load_calibration
+from hardware.perform import SteppedClock
 from hardware.robot import load_robot_hardware
+from hardware.stiffness import (
+    Calibration,
+    JointCalibration,
+    calibrate,
+    load_calibration,
+    read_calibration,
+)
 from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 

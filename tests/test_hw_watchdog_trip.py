@@ -19,10 +19,16 @@ from aer_robot.clocks import LockstepClock
 from hardware.client import Bus, StreamBus
 from hardware.dynamixel.control_table import Reg
 from hardware.emulator import Emulator, emulated_bus
-from hardware.perform import Performer, PerformOptions, PerformResult, prepare
+from hardware.perform import (
+    Performer,
+    PerformOptions,
+    PerformResult,
+    plan_without_solver,
+    prepare,
+)
 from hardware.robot import load_robot_hardware
 from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
-from hardware.testing import plan_without_solver, write_rig
+from hardware.testing import write_rig
 
 OPTS: dict[str, float] = {"soft_start_s": 0.5, "soft_stop_s": 0.3}
 

@@ -1,29 +1,9 @@
 """Measuring each joint's stiffness at several gains: the per-robot calibration (thesis 6.3.5).
 
-The tension mapping (:mod:`hardware.mapping`) turns N.m/rad into register units with a model
-of the firmware (PWM scale, supply voltage, stall torque). Real servos differ from it
-(gear friction, supply sag, firmware details), so :func:`calibrate` measures the stiffness a
-P gain actually gives, using the one known external torque a robot on a stand has: gravity.
-
-For each joint: put it where gravity loads it most (the angle of its range where the gravity
-torque on it, from the robot's MuJoCo model with the other joints at rest, is largest), then
-for each P gain command that angle as the set point (no gravity compensation), approach it
-from above and from below (so Coulomb friction cancels in the mean), let it settle, and read
-the equilibrium ``q``. At rest ``K (sp - q) + tau_g(q) = 0``, so ``K = tau_g(q) / (q - sp)``.
-The joint's ``stiffness_scale`` is the least-squares ratio of measured to modelled K.
-
-The result is written as TOML (``aer-calibration/1``)::
-
-    format = "aer-calibration/1"
-    robot = "aer_torso"
-    [joint.l_shoulder_pitch]
-    stiffness_scale = 0.97
-    damping_scale = 1.0
-    samples = [[400, 9.1, 9.4], ...]   # [P gain, measured K, modelled K]
-
-``aer perform --calibration FILE`` applies it. It runs against a real robot or the emulated
-bus with the MuJoCo plant (``aer bus serve --plant mujoco``), whose servos follow the firmware
-model, so there the scales come out near 1.
+Gravity on a stand is the known torque: per joint and P gain, the settled angle at a set point
+gives ``K = tau_g(q) / (q - sp)``; ``stiffness_scale`` is the least-squares ratio of measured
+to modelled K, written as ``aer-calibration/1`` TOML and applied by ``aer perform
+--calibration`` (:func:`load_calibration`). docs/hardware.md, "Calibration", has the method.
 """
 
 from __future__ import annotations
@@ -41,11 +21,12 @@ from numpy.typing import NDArray
 
 from hardware.client import Bus, StreamBus
 from hardware.dynamixel.control_table import Family
+from hardware.dynamixel.layout import servo_layout
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.errors import HardwareError
-from hardware.dynamixel.layout import servo_layout
 from hardware.mapping import drives_for
-from hardware.perform import Clock, GravityModel, MonotonicClock
+from hardware.perform.clocks import Clock, MonotonicClock
+from hardware.perform.prepare import GravityModel
 from hardware.robot import RobotHardware
 
 FORMAT: Final = "aer-calibration/1"
@@ -112,6 +93,13 @@ def read_calibration(path: Path) -> Calibration:
             gravity_nm=float(j.get("gravity_nm", 0.0)))
     return Calibration(robot=str(data.get("robot", "")), joints=joints,
                        method=str(data.get("method", "")), created=str(data.get("created", "")))
+
+
+def load_calibration(path: Path | None) -> dict[str, tuple[float, float]] | None:
+    """The (stiffness, damping) scales per joint of a calibration file (None: no file)."""
+    if path is None:
+        return None
+    return read_calibration(path).scales()
 
 
 def default_calibration_path(robot: str) -> Path:
@@ -268,6 +256,7 @@ __all__ = [
     "JointCalibration",
     "calibrate",
     "default_calibration_path",
+    "load_calibration",
     "loaded_angles",
     "read_calibration",
 ]
