@@ -10,12 +10,12 @@ Modules, in data-path order:
 - :mod:`hardware.layout` - what is streamed per cycle, sync groups, the bus budget
 - :mod:`hardware.mapping` - (angle, tension, damping) -> Goal Position, P/D gains, effort
 - :mod:`hardware.client` - the bus client on the unmodified dynamixel-sdk; set-up; cycles
-- :mod:`hardware.perform` - preparing a plan and the fixed-rate streaming loop with its
-  soft start/stop, limits, watch policy and watchdog
+- :mod:`hardware.perform` - preparing a plan (``prepare``), the watch (``watch``) and the
+  fixed-rate streaming loop (``performer``) with its soft start/stop, limits and watchdog
 - :mod:`hardware.telemetry` - the append-only performance log, its reader and plot
-- :mod:`hardware.calibrate`, :mod:`hardware.capture` - stiffness calibration; pose capture
-- :mod:`hardware.firmware`, :mod:`hardware.servo`, :mod:`hardware.plant`,
-  :mod:`hardware.faults`, :mod:`hardware.emulator` - the emulated bus on a pseudo-terminal
+- :mod:`hardware.stiffness`, :mod:`hardware.capture` - stiffness calibration; pose capture
+- :mod:`hardware.firmware`, :mod:`hardware.emulator` (its ``servo``, ``plant``, ``faults``,
+  ``dispatch``, ``transport``, ...) - the emulated bus on a pseudo-terminal
 - :mod:`hardware.rehearse_servo` - servo-mode rehearsal through the same firmware model
 - :mod:`hardware.cli` - the ``aer`` subcommands; :mod:`hardware.pytest_plugin`,
   :mod:`hardware.testing` - fixtures and bench rigs

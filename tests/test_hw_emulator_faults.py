@@ -20,12 +20,12 @@ from pathlib import Path
 
 import dynamixel_sdk as sdk
 import pytest
-from hardware.faults import parse_fault
 
 from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import Reg
 from hardware.dynamixel.models import servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from hardware.emulator.faults import parse_fault
 
 BAUD = 1_000_000
 XM = servo_model("XM430-W350")

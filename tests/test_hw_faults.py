@@ -13,7 +13,7 @@ import pytest
 from aer_robot.errors import InputError
 from hardware.client import Telemetry
 from hardware.emulator import emulated_bus
-from hardware.faults import FaultKind, FaultSpec, load_faults, parse_fault
+from hardware.emulator.faults import FaultKind, FaultSpec, load_faults, parse_fault
 from hardware.perform import (
     PerformOptions,
     PerformResult,
@@ -21,10 +21,11 @@ from hardware.perform import (
     Watch,
     WatchLimits,
     perform,
+    plan_without_solver,
 )
 from hardware.robot import load_robot_hardware
 from hardware.telemetry import PHASE_HOLD, read_log
-from hardware.testing import emulated_bus_options, plan_without_solver, write_rig
+from hardware.testing import emulated_bus_options, write_rig
 
 # soft start 0.5 s: the plan runs from plant time 0.5 s to 3.5 s (lockstep, 100 Hz); the
 # reply timeout and the watchdog far above any pause of a loaded host

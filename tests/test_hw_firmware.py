@@ -1,4 +1,4 @@
-"""The firmware and plant model (hardware.firmware, hardware.plant) through the emulated
+"""The firmware and plant model (hardware.firmware, hardware.emulator.plant) through the emulated
 servos: stiffness of the position loop against the model the mapping uses, the DC-motor
 curve, AX compliance, the thermal model tripping shutdown, input voltage errors."""
 
@@ -8,8 +8,6 @@ import math
 
 import numpy as np
 import pytest
-from hardware.faults import parse_fault
-from hardware.plant import SimplePlant
 
 from hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
@@ -21,6 +19,8 @@ from hardware.dynamixel.control_table import (
 from hardware.dynamixel.firmware import x_stiffness_nm_per_rad
 from hardware.dynamixel.models import servo_model
 from hardware.emulator import Emulator, ServoConfig
+from hardware.emulator.faults import parse_fault
+from hardware.emulator.plant import SimplePlant
 
 
 def one(model: str, **plant_kw: float) -> Emulator:

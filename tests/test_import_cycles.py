@@ -22,11 +22,11 @@ Graph = dict[str, set[str]]
 
 #: The one known remaining case: the command lines of the two layers import each other
 #: (aer_robot.cli hands the hardware commands to hardware.cli, which builds its parser from
-#: aer_robot.cli's; hardware.emulator's ``serve`` entry imports hardware.cli). Issue 14's
-#: CLI work removes it; then delete these edges here (test_known_cycle_still_exists fails).
+#: aer_robot.cli's). Issue 14's CLI work removes it; then delete this edge here
+#: (test_known_cycle_still_exists fails). (``aer bus serve`` lives in hardware.emulator.cli,
+#: which imports no command line: the emulator -> hardware.cli edge is gone.)
 KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset({
     ("hardware.cli", "aer_robot.cli"),
-    ("hardware.emulator", "hardware.cli"),
 })
 
 

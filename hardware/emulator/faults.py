@@ -1,26 +1,7 @@
-"""Faults the emulated bus plays, by servo and time (issue 6; pypot #27, dynamixel_motor #31).
-
-A :class:`FaultSpec` names a kind, a servo (or every servo), a window of *plant time*
-(seconds of emulated time: wall time since start in real-time mode, simulated time in
-lockstep mode) and the kind's parameter:
-
-| kind | effect while active | parameter |
-|---|---|---|
-| ``drop_reply`` | the servo's status packets are not sent | ``p`` probability |
-| ``corrupt_crc`` | the CRC (checksum) of its replies is wrong | ``p`` probability |
-| ``delay_reply`` | replies leave ``delay`` seconds late | ``delay`` (s) |
-| ``no_answer`` | the servo hears nothing and answers nothing | |
-| ``overload`` | Hardware Error Status Overload bit raised (latched until reboot) | |
-| ``overheat`` | Present Temperature forced to ``value`` (default limit + 1 degC) | ``value`` |
-| ``brownout`` | input voltage ``value`` (V); below the model's reset voltage the |
-|   | servo resets and is deaf until the window ends | ``value`` |
-| ``reboot`` | the servo reboots at ``at`` (RAM lost, torque off) | |
-
-Faults come from a TOML file (``[[fault]]`` tables with keys ``kind servo at for p delay
-value``) or from flags in a compact form: ``kind:servo=3,at=1.5,for=2,p=0.5``
-(:func:`parse_fault`). The streamer's documented reaction to each is in docs/hardware.md
-and ``tests/test_hw_faults.py``.
-"""
+"""Faults the emulated bus plays, by servo and plant time (issue 6; pypot #27,
+dynamixel_motor #31): a :class:`FaultSpec` per fault, from a TOML file (:func:`load_faults`)
+or the compact ``kind:servo=3,at=1.5,for=2,p=0.5`` (:func:`parse_fault`). The table of kinds
+and the streamer's reaction to each are in docs/hardware.md, "Fault kinds"."""
 
 from __future__ import annotations
 

@@ -1,23 +1,8 @@
-"""What the emulated servos move: simple 1-DOF loads, or the robot's MuJoCo model.
-
-A plant takes joint torques (N.m, one per joint) for one time step and returns joint angles
-(rad) and velocities (rad/s). The bus binds each servo to a joint with the robot config's
-``direction`` and ``zero_offset_rad`` (shaft angle = direction x joint angle + zero offset,
-:mod:`hardware.units`), so the client's conversions are exercised both ways.
-
-- :class:`SimplePlant`: per joint an inertia, a pendulum gravity load ``m g r sin(q)``
-  (hanging at q = 0), viscous and Coulomb friction and hard stops at the joint limits;
-  vectorised, semi-implicit Euler with the viscous term implicit. Good for protocol and
-  streaming tests, where the dynamics only need to be plausible.
-- :class:`MujocoPlant`: the robot's MJCF (``sim.models.load_robot_model``), servo torques
-  applied through its per-joint motors, the back-EMF share removed from the joint damping
-  (docs/robots.md: the MJCF's damping includes it, and the firmware model here produces
-  back-EMF itself). A floating-base robot stands on a stand (its root welded where it is,
-  ``base="stand"``, the default: bench testing a humanoid) or on the floor.
-
-Both support the control channel of the emulator: :meth:`push` adds an external torque to
-a joint, :meth:`hold` pins a joint at an angle (a hand holding it; :meth:`release` lets go).
-"""
+"""What the emulated servos move: :class:`SimplePlant` (1-DOF loads: inertia, pendulum
+gravity, friction, hard stops) or :class:`MujocoPlant` (the robot's MJCF, back-EMF taken out of
+the joint damping, a floating base on a stand or the floor). Torques in (N.m per joint),
+angles (rad) and velocities (rad/s) out; ``push``/``hold``/``release`` serve the control
+channel. docs/hardware.md, "The emulated bus", has the details."""
 
 from __future__ import annotations
 

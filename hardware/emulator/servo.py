@@ -1,38 +1,8 @@
-"""One emulated servo's control table and instruction semantics (ROBOTIS e-Manual).
-
-An :class:`EmulatedServo` owns its model's whole control table as bytes (EEPROM and RAM
-with their factory defaults, :mod:`hardware.control_table`), its registered instruction
-and its boot state, and shares the dynamic state with the other servos of the bus through
-a :class:`~hardware.firmware.FirmwareBank`. The bus (:mod:`hardware.emulator`) routes
-packets; this module decides what a servo does with each instruction and which error it
-answers, as the e-Manual describes:
-
-- Read: any range inside the table (reserved bytes read 0); beyond it, Access Error.
-- Write / Reg Write: every byte must belong to a register (else Access Error; Protocol 1
-  firmware skips reserved bytes), writable
-  (read-only: Access Error), EEPROM only with Torque Enable = 0 (Access Error); a
-  multi-byte register must be written whole (Data Length Error, Protocol 2); a value outside
-  the register's range is a Data Range Error, outside the limit registers a Data Limit
-  Error (Goal Position vs Min/Max Position Limit in position mode; Protocol 1: the Angle
-  Limit bit); after a bus-watchdog trip the goal registers answer Data Range Error until 0
-  is written to Bus Watchdog. Nothing of a failed write is applied.
-- Indirect Data bytes write and read their Indirect Address targets (RAM 64-661 on X430,
-  64-227 on X330; Indirect 29-56 only on Protocol 2).
-- Reg Write stores the write and sets Registered Instruction; Action applies it
-  (Instruction Error when none is registered).
-- Factory Reset (0xFF all, 0x01 all but ID, 0x02 all but ID and baud), Reboot (RAM to
-  defaults, hardware errors cleared, torque off), Clear (0x01 + ``44 58 4C 22``: multi-turn
-  reset, Result Fail while moving).
-- Turning torque on makes the servo hold where it is (Goal Position := Present Position)
-  unless the same write sets Goal Position; changing the Operating Mode restores the gains
-  and profiles of the table (reference/dynamixel.md).
-- Status error byte: Protocol 2 error number plus the Alert bit (0x80) while Hardware Error
-  Status is non-zero; Protocol 1 error bits plus the alarm bits (voltage, overheating,
-  overload) on every status packet.
-
-EEPROM persists across reboots (:attr:`EmulatedServo.eeprom`, saved by the emulator's
-``--state`` file); RAM does not.
-"""
+"""One emulated servo: its control table as bytes and what it does with each instruction
+(ROBOTIS e-Manual): reads and writes with their errors, indirect addressing, Reg Write and
+Action, factory reset, reboot, clear, torque on holding the pose, the status error byte.
+EEPROM persists across reboots, RAM does not. docs/hardware.md, "The emulated servo", has
+the rules in full."""
 
 from __future__ import annotations
 
