@@ -27,8 +27,9 @@ from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.emulator import Emulator, servos_from_robot
 from hardware.dynamixel.layout import plan_groups
 from hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
-from hardware.perform import fill_commands, load_calibration, prepare
+from hardware.perform import fill_commands, prepare
 from hardware.robot import load_robot_hardware
+from hardware.stiffness import load_calibration
 
 FloatArray = NDArray[np.float64]
 
