@@ -685,8 +685,14 @@ def _live_report(args: argparse.Namespace, session: Any, stop: Any,
 
 
 def cmd_tension_scale(args: argparse.Namespace) -> int:
+    from aer_robot.skeleton import load_skeleton
     from sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
 
+    sk = load_skeleton(args.robot)
+    for j in args.joints or ():
+        if j not in sk.dof_index_map:
+            raise InputError(SourceLocation("--joints"), f"joint {j!r}",
+                             f"a joint of {sk.robot}", suggestion=_suggest(j, sk.dof_names))
     chart = calibration_chart(args.robot, joints=args.joints)
     path = write_tension_scale(chart, args.output)
     print(f"tension scale for {len(chart.joints)} joints of {chart.robot} -> {path}")

@@ -297,6 +297,9 @@ CASES: list[Case] = [
                               "0", "0"), ("--target", "finite")),
     Case("shape set file broken", ("shape", "{d}/s.toml", "--intensity", "0.5"),
          ("{d}/s.toml", "not valid TOML"), files={"s.toml": "[[[\n"}),
+    Case("tension-scale unknown joint", ("tension-scale", "--robot", "aer_torso", "-o",
+                                         "{d}/s.toml", "--joints", "nope"),
+         ("--joints", "joint 'nope'")),
     # ----- telemetry logs and the bus tools (point 6) -----------------------------------
     Case("telemetry missing", ("telemetry", "{d}/no.log"), ("{d}/no.log", "unreadable log")),
     Case("telemetry garbage", ("telemetry", "{d}/g.log"), ("{d}/g.log:1", "header"),
