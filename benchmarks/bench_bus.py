@@ -8,7 +8,7 @@
    wall time), cycles/s, instruction packets/s, and the CPU time's ratio to the cycle's
    wire time at 1, 2 and 4 Mbps: below 1 the emulator keeps up with the wire it paces.
 2. Through the pseudo-terminal: ``python -m hardware.emulator`` in its own process,
-   unpaced, and a host streaming back-to-back cycles (``hardware.client.StreamBus``: its
+   unpaced, and a host streaming back-to-back cycles (``hardware.stream_bus.StreamBus``: its
    wire path on the unmodified dynamixel-sdk's port, set-up through the SDK). Prints time
    per cycle and packets/s (both directions).
 
@@ -23,12 +23,12 @@ from typing import Any
 
 import numpy as np
 
-from hardware.client import Bus, StreamBus
-from hardware.dynamixel.layout import command_dtype
+from hardware.client import Bus
 from hardware.dynamixel import protocol as P
+from hardware.dynamixel.layout import budget, command_dtype, plan_groups
 from hardware.emulator import build_emulator, emulated_bus
-from hardware.dynamixel.layout import budget, plan_groups
 from hardware.robot import load_robot_hardware
+from hardware.stream_bus import StreamBus
 
 ROBOT = "aer_humanoid"
 

@@ -34,9 +34,9 @@ from tempfile import TemporaryDirectory
 import numpy as np
 
 from aer_robot.cli import plan_scene
-from hardware.client import Bus, StreamBus
-from hardware.emulator import emulated_bus
+from hardware.client import Bus
 from hardware.dynamixel.layout import budget, plan_groups
+from hardware.emulator import emulated_bus
 from hardware.perform import (
     Performer,
     PerformOptions,
@@ -48,6 +48,7 @@ from hardware.perform import (
     prepare,
 )
 from hardware.robot import load_robot_hardware
+from hardware.stream_bus import StreamBus
 from hardware.telemetry import TelemetryWriter
 
 ROBOT = "aer_humanoid"

@@ -5,7 +5,7 @@ so a live session gets the same safety as ``aer perform``; nothing of the bus, t
 register mapping or the checks is re-implemented here:
 
 - **start** (the pose at t = 0): connect (:class:`hardware.client.Bus`), check and set up
-  the servos for streaming (:meth:`hardware.client.StreamBus.setup`, position limits from
+  the servos for streaming (:meth:`hardware.stream_bus.StreamBus.setup`, position limits from
   the antagonistic set points), report the USB latency timer, read the present pose, then
   the Performer's **soft start** (a minimum-jerk move under ``soft_speed_rad_s``, at
   ``soft_tension_fraction`` of the first command's tension ramping up to it) to the first
@@ -53,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.live.session import CommandBlock, Measured
-from hardware.client import Bus, StreamBus, Telemetry
+from hardware.client import Bus
 from hardware.dynamixel.layout import servo_layout
 from hardware.errors import HardwareError
 from hardware.mapping import RegisterPlan, drives_for, map_to_registers
@@ -70,7 +70,9 @@ from hardware.perform import (
 from hardware.perform.performer import Out
 from hardware.robot import RobotHardware, load_robot_hardware
 from hardware.stiffness import load_calibration
+from hardware.stream_bus import StreamBus
 from hardware.telemetry import PHASE_HOLD, PHASE_PLAN, PHASE_SOFT_START, TelemetryWriter
+from hardware.telemetry_decode import Telemetry
 
 FloatArray = NDArray[np.float64]
 

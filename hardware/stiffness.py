@@ -19,7 +19,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.client import Bus, StreamBus
+from hardware.client import Bus
 from hardware.dynamixel.control_table import Family
 from hardware.dynamixel.layout import servo_layout
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
@@ -28,6 +28,7 @@ from hardware.mapping import drives_for
 from hardware.perform.clocks import Clock, MonotonicClock
 from hardware.perform.prepare import GravityModel
 from hardware.robot import RobotHardware
+from hardware.stream_bus import StreamBus
 
 FORMAT: Final = "aer-calibration/1"
 FloatArray = NDArray[np.float64]

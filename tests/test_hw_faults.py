@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from aer_robot.errors import InputError
-from hardware.client import Telemetry
 from hardware.emulator import emulated_bus
 from hardware.emulator.faults import FaultKind, FaultSpec, load_faults, parse_fault
 from hardware.perform import (
@@ -25,6 +24,7 @@ from hardware.perform import (
 )
 from hardware.robot import load_robot_hardware
 from hardware.telemetry import PHASE_HOLD, read_log
+from hardware.telemetry_decode import Telemetry
 from hardware.testing import emulated_bus_options, write_rig
 
 # soft start 0.5 s: the plan runs from plant time 0.5 s to 3.5 s (lockstep, 100 Hz); the

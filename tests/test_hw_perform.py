@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from aer_robot.cli import plan_scene
-from hardware.client import Bus, StreamBus
+from hardware.client import Bus
 from hardware.dynamixel.control_table import Reg
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.errors import ValidationRequired
@@ -25,6 +25,7 @@ from hardware.perform import (
 )
 from hardware.pytest_plugin import dxl_bus  # noqa: F401  (the fixture)
 from hardware.robot import load_robot_hardware
+from hardware.stream_bus import StreamBus
 from hardware.telemetry import (
     PHASE_PLAN,
     PHASE_SOFT_START,

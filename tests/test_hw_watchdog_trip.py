@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from aer_robot.clocks import LockstepClock
-from hardware.client import Bus, StreamBus
+from hardware.client import Bus
 from hardware.dynamixel.control_table import Reg
 from hardware.emulator import Emulator, emulated_bus
 from hardware.perform import (
@@ -27,6 +27,7 @@ from hardware.perform import (
     prepare,
 )
 from hardware.robot import load_robot_hardware
+from hardware.stream_bus import StreamBus
 from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
 from hardware.testing import write_rig
 

@@ -1,4 +1,5 @@
-"""The streamer's direct wire path (hardware.dynamixel.layout.GroupPackets, driven by hardware.client.StreamBus) against the unmodified
+"""The streamer's direct wire path (hardware.dynamixel.layout.GroupPackets, driven by
+hardware.stream_bus.StreamBus) against the unmodified
 dynamixel-sdk: the vectorised CRC agrees with the byte loop and the SDK's updateCRC, the
 cycle packets are byte-for-byte what the SDK's GroupSyncWrite / GroupSyncRead send (except
 where the entries need byte stuffing, which the SDK 4.1.0 leaves out), and replies parse as
@@ -18,12 +19,13 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hardware.client import Bus, StreamBus
-from hardware.dynamixel.layout import PacketTable
+from hardware.client import Bus
 from hardware.dynamixel import protocol as P
 from hardware.dynamixel.errors import ControlTableError
+from hardware.dynamixel.layout import PacketTable
 from hardware.emulator import emulated_bus
 from hardware.robot import load_robot_hardware
+from hardware.stream_bus import StreamBus
 from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options
 
 

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.client import StreamBus
 from hardware.dynamixel.control_table import Family, Reg
 from hardware.dynamixel.layout import PacketTable
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
@@ -24,6 +23,7 @@ from hardware.perform.packets import fill_commands, plan_packets
 from hardware.perform.prepare import GravityModel, Prepared
 from hardware.perform.summary import PerformResult
 from hardware.perform.watch import Finding, Watch, WatchLimits
+from hardware.stream_bus import StreamBus
 from hardware.telemetry import (
     PHASE_HOLD,
     PHASE_PLAN,

@@ -8,13 +8,13 @@ from pathlib import Path
 
 from aer_robot.brep import BRep
 from aer_robot.clocks import Clock
-from hardware.client import StreamBus
 from hardware.dynamixel.control_table import Family
 from hardware.perform.performer import Out, Performer, PerformOptions
 from hardware.perform.prepare import check_validation, prepare
 from hardware.perform.summary import PerformResult
 from hardware.robot import RobotHardware
 from hardware.stiffness import load_calibration
+from hardware.stream_bus import StreamBus
 from hardware.telemetry import TelemetryWriter
 
 

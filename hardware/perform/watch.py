@@ -10,7 +10,6 @@ from typing import Final
 
 import numpy as np
 
-from hardware.client import StreamBus, Telemetry
 from hardware.dynamixel.control_table import (
     HW_ELECTRICAL_SHOCK,
     HW_ENCODER,
@@ -20,6 +19,8 @@ from hardware.dynamixel.control_table import (
     Family,
 )
 from hardware.robot import RobotHardware
+from hardware.stream_bus import StreamBus
+from hardware.telemetry_decode import Telemetry
 
 ACTIONS: Final = ("warn", "hold", "stop")
 
