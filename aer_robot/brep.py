@@ -656,10 +656,10 @@ class Gains:
     end, resolving the BRep's None = carry on (7.2); ``explicit_damping``: the damping is
     a carried or set value rather than the default ratio x tension (6.3.6)."""
 
-    t0: float
-    t1: float
-    d0: float
-    d1: float
+    tension_start_nm_per_rad: float
+    tension_end_nm_per_rad: float
+    damping_start_nm_s_per_rad: float
+    damping_end_nm_s_per_rad: float
     explicit_damping: bool
 
 
@@ -725,7 +725,8 @@ class _Compiled:
                 end_val = value if e.value is None else e.value
                 cid = curves.setdefault(e.curve.as_tuple(), len(curves))
                 rows.append((k, e.start_s, e.duration_s, e.end_s, value, end_val, cid,
-                             g.t0, g.t1, g.d0, g.d1))
+                             g.tension_start_nm_per_rad, g.tension_end_nm_per_rad,
+                             g.damping_start_nm_s_per_rad, g.damping_end_nm_s_per_rad))
                 if e.offsets:
                     offsets.append((len(rows) - 1, e.offsets))
                 value = end_val

@@ -185,12 +185,14 @@ def track_state(brep: BRep, track: str, t: float) -> TrackState:
             velocity = (v1 - v0) * slope_at(e.curve, tau) / e.duration_s
             if g is not None:
                 pc = min(max(p, 0.0), 1.0)
-                tension = g.t0 + (g.t1 - g.t0) * pc
-                damping = g.d0 + (g.d1 - g.d0) * pc
+                t0, t1 = g.tension_start_nm_per_rad, g.tension_end_nm_per_rad
+                d0, d1 = g.damping_start_nm_s_per_rad, g.damping_end_nm_s_per_rad
+                tension = t0 + (t1 - t0) * pc
+                damping = d0 + (d1 - d0) * pc
         else:
             value, velocity = v1, 0.0
             if g is not None:
-                tension, damping = g.t1, g.d1
+                tension, damping = g.tension_end_nm_per_rad, g.damping_end_nm_s_per_rad
         for o in e.offsets:
             if t <= e.end_s + EPS_S:
                 value += float(o.evaluate(np.array([t - e.start_s]), e.span_s)[0])
@@ -264,11 +266,12 @@ def _piece(e: TransitionElement, v0: float, g: Gains | None, tau_a: float, tau_b
         if g is not None:
             def at(x: float, lo: float, hi: float) -> float:
                 return lo + (hi - lo) * min(max(x, 0.0), 1.0)
-            piece.start_tension = at(pa, g.t0, g.t1)
-            piece.end_tension = at(pb, g.t0, g.t1)
+            piece.start_tension = at(pa, g.tension_start_nm_per_rad, g.tension_end_nm_per_rad)
+            piece.end_tension = at(pb, g.tension_start_nm_per_rad, g.tension_end_nm_per_rad)
             if g.explicit_damping:
-                piece.start_damping = at(pa, g.d0, g.d1)
-                piece.end_damping = at(pb, g.d0, g.d1)
+                d0, d1 = g.damping_start_nm_s_per_rad, g.damping_end_nm_s_per_rad
+                piece.start_damping = at(pa, d0, d1)
+                piece.end_damping = at(pb, d0, d1)
         piece.note("duration_s", Provenance("LiveSplice", PROV_CHANNEL, str(e.label), why))
         out.append(piece)
     if out:
@@ -394,7 +397,8 @@ def _ramp_tail(tail: list[TransitionElement], e: TransitionElement, tau: float, 
     progress q = (p - p_split) / (1 - p_split): each piece ends at the tension the tail has
     at that piece's end and starts where the previous ended (None: carry on)."""
     p_split = progress_at(e.curve, tau)
-    t_split = g.t0 + (g.t1 - g.t0) * min(max(p_split, 0.0), 1.0)
+    t0, t1 = g.tension_start_nm_per_rad, g.tension_end_nm_per_rad
+    t_split = t0 + (t1 - t0) * min(max(p_split, 0.0), 1.0)
     rest = 1.0 - p_split
     for p in tail:
         pb = progress_at(e.curve, p.tags["live_piece"][1])
