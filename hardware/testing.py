@@ -1,15 +1,11 @@
-"""Bench rigs: a small robot config, action file and scene written on the fly.
+"""Bench rigs for tests (not imported by production code): a small robot config, action file
+and scene written on the fly, and the streamer's options for a loaded machine.
 
-A rig is a handful of servos on a bench (no MuJoCo model, fixed base): enough to exercise
-the streamer, the faults and Protocol 1 quickly. :func:`write_rig` writes
-``NAME.toml`` (docs/formats.md "Robot configs"), ``NAME.act`` (one action, ``swing``, that
-moves every joint out and back to zero) and ``NAME.scene`` into a directory.
-
-Tests on the emulated bus must hold on a loaded machine, where the test process (and the
-bus, its thread or its own process) can be descheduled for hundreds of milliseconds at any
-point: :data:`TEST_REPLY_TIMEOUT_S` and :data:`TEST_WATCHDOG_S` are far above such pauses,
-and :func:`emulated_bus_options` gives the streamer's options with both (docs/hardware.md,
-"Tests on a loaded machine").
+A rig is a handful of servos on a bench (no MuJoCo model, fixed base). :func:`write_rig`
+writes ``NAME.toml`` (docs/formats.md "Robot configs"), ``NAME.act`` (one action, ``swing``,
+every joint out and back to zero) and ``NAME.scene``. :data:`TEST_REPLY_TIMEOUT_S`,
+:data:`TEST_WATCHDOG_S` and :func:`emulated_bus_options` keep tests on the emulated bus
+far above any host pause (docs/hardware.md, "Tests on a loaded machine").
 """
 
 from __future__ import annotations
