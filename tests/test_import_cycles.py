@@ -210,6 +210,19 @@ def test_known_cycle_still_exists(graph: Graph) -> None:
     assert any("aer_robot.cli" in c and "hardware.cli" in c for c in cycles(graph))
 
 
+def test_the_device_layer_is_at_the_bottom(graph: Graph) -> None:
+    """hardware.dynamixel imports only itself; sim reaches hardware only through it."""
+    device = [m for m in graph if m == "hardware.dynamixel" or m.startswith("hardware.dynamixel.")]
+    assert {"hardware.dynamixel.models", "hardware.dynamixel.layout"} <= set(device)
+    for mod in device:
+        outside = {d for d in graph[mod] if not d.startswith("hardware.dynamixel")}
+        assert not outside, (mod, sorted(outside))
+    for mod in (m for m in graph if m.split(".")[0] == "sim"):
+        hw = {d for d in graph[mod] if d.split(".")[0] == "hardware"}
+        assert all(d.startswith("hardware.dynamixel") for d in hw), (mod, sorted(hw))
+    assert "hardware.dynamixel.models" in graph["sim.servos"]
+
+
 def test_the_core_planner_does_not_import_live(graph: Graph) -> None:
     core = ["aer_robot.mpi", *(m for m in graph if m.startswith("aer_robot.timeplanner"))]
     for mod in core:
