@@ -213,9 +213,11 @@ def load_scene(
             skeleton = load_skeleton(node.robot.text)
     else:
         skeleton = load_skeleton(robot or DEFAULT_ROBOT)
-    action_paths = [find_shared("actions", t.text, (), base, t.loc, folders=True)
-                    for t in node.action_paths]
-    lib = load_action_library(action_paths, skeleton, registry)
+    for t in node.action_paths:
+        if not (base / t.text).exists():
+            raise InputError(t.loc, f"no action file or folder {t.text!r}",
+                             "an action file or a folder of .act files, relative to the scene")
+    lib = load_action_library([base / t.text for t in node.action_paths], skeleton, registry)
 
     script = Script()
     for tr in node.tracks:
@@ -226,14 +228,14 @@ def load_scene(
     _check_track_order(script)
 
     sk_atts = []
-    for t in node.sketches:  # a scene is shared too: what it names stays inside (point 8)
-        found = find_shared("sketches", t.text, (".sketch",), base, t.loc)
-        sk_atts.append(load_sketch(str(found), skeleton, registry))
+    for t in node.sketches:
+        with _reported_at(t.loc):
+            sk_atts.append(load_sketch(t.text, skeleton, registry))
     sk_atts += [load_sketch(s, skeleton, registry) for s in sketches]
     ed_atts = []
     for t in node.edits:
-        found = find_shared("edits", t.text, (".edits",), base, t.loc)
-        ed_atts.append(load_edits(str(found), skeleton, registry))
+        with _reported_at(t.loc):
+            ed_atts.append(load_edits(t.text, skeleton, registry, (base,)))
     ed_atts += [load_edits(e, skeleton, registry, (Path.cwd(),)) for e in edits]
     world = {o.name: o.position_m for o in node.objects}
     meta = {

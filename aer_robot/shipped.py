@@ -69,8 +69,9 @@ def find_shared(kind: str, name: str, suffixes: Sequence[str], here: Path,
     point 8). ``folders``: a folder is a match too (a scene's ``actions``)."""
     shipped = configs_dir() / kind
     what = singular(kind)
-    expected = (f"a {what} in the folder of {Path(loc.path).name or 'the file'} or the "
-                f"shipped {kind} (a name or a relative path inside them)")
+    article = "an" if what[0] in "aeiou" else "a"
+    expected = (f"{article} {what} in the folder of {Path(loc.path).name or 'the file'} or "
+                f"the shipped {kind} (a name or a relative path inside them)")
     if Path(name).is_absolute():
         raise InputError(loc, f"{what} {name!r} outside the file's folder", expected)
     for d in (here, shipped):

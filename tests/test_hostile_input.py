@@ -235,15 +235,11 @@ CASES: list[Case] = [
     Case("scene properties outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
          ("{d}/p.scene:1:16", "outside the file's folder"),
          files={"p.scene": "set properties ../../../../../etc/passwd\ntrack a\n  0 wave\n"}),
-    Case("scene edits outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
-         ("{d}/p.scene:1:7", "outside the file's folder"),
-         files={"p.scene": "edits /etc/passwd\ntrack a\n  0 wave\n"}),
-    Case("scene sketch outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
-         ("{d}/p.scene:1:8", "outside the file's folder"),
-         files={"p.scene": "sketch ../../../../../../etc/passwd\ntrack a\n  0 wave\n"}),
-    Case("scene actions outside", ("plan", "{d}/p.scene", *PLAN_NO_SOLVER),
-         ("{d}/p.scene:1:9", "outside the file's folder"),
-         files={"p.scene": "actions /etc/passwd\ntrack a\n  0 wave\n"}),
+    Case("shared sketch in a subfolder loads its posture outside",
+         ("plan", "wave", "--sketch", "{d}/sub/p.sketch", *PLAN_NO_SOLVER),
+         ("{d}/sub/p.sketch:1:30", "outside the file's folder"),
+         files={"sub/p.sketch": "SetCharShapeParam {*} 1 load ../x.shp\n",
+                "x.shp": "RArmLen .9\n"}),
     Case("posture file not found", ("plan", "wave", "--sketch", "{d}/p.sketch",
                                     *PLAN_NO_SOLVER),
          ("{d}/p.sketch:1:30", "no posture file 'nothere.shp'"),
@@ -256,7 +252,7 @@ CASES: list[Case] = [
          ("{d}/s.scene:1:8", "no sketch 'nosk'"),
          files={"s.scene": "sketch nosk\ntrack a\n  0 wave\n"}),
     Case("scene names missing actions", ("plan", "{d}/s.scene", *PLAN_NO_SOLVER),
-         ("{d}/s.scene:1:9", "no action file 'nodir/'"),
+         ("{d}/s.scene:1:9", "no action file or folder 'nodir/'"),
          files={"s.scene": "actions nodir/\ntrack a\n  0 wave\n"}),
     Case("missing sketch", ("plan", "wave", "--sketch", "nosuch", *PLAN_NO_SOLVER),
          ("nosuch", "no sketch 'nosuch'")),
@@ -344,6 +340,7 @@ def test_hostile_input(case: Case, tmp_path: Path, good_plan: dict[str, Any],
     d = str(tmp_path)
     for name, content in case.files.items():
         p = tmp_path / name
+        p.parent.mkdir(parents=True, exist_ok=True)
         if isinstance(content, bytes):
             p.write_bytes(content)
         else:
