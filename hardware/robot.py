@@ -3,7 +3,7 @@
 ``configs/robots/NAME.toml`` is the one source of truth for a robot (docs/formats.md "Robot
 configs"). The planning core reads its skeleton; this module reads, per ``[[joint]]``,
 ``servo_id``, ``servo_model``, ``direction`` (+1/-1) and ``zero_offset_rad`` (the servo's
-angle from its centre pulse when the joint is at zero, :mod:`hardware.units`), and the
+angle from its centre pulse when the joint is at zero, :mod:`hardware.dynamixel.units`), and the
 ``[bus]`` table (``protocol``, ``baud_bps``, ``return_delay_us``, ``control_rate_hz``).
 Errors carry the file, line and column (``InputError``), as the rest of the project's
 loaders do.

@@ -4,7 +4,7 @@ stores the greeting's verdicts in a temporary validation store; ``aer perform`` 
 greeting to the bus *without* ``--force`` (the validation gate lets it through), logging
 telemetry; the log's measured angles agree with ``rehearse_servo`` of the same plan.
 
-The bound on the agreement: both sides are the same firmware model (``hardware.firmware``)
+The bound on the agreement: both sides are the same firmware model (``hardware.dynamixel.firmware``)
 on the same MuJoCo model driven by the same registers, so they differ only by (a) the state
 at the plan's start (the performance soft-starts from the emulator's rest pose, the
 rehearsal starts settled at the plan's first pose), which the nonlinear parts of the plant

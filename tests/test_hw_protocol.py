@@ -1,4 +1,4 @@
-"""The packet codec (hardware.protocol): e-Manual golden packets, CRC check value, byte
+"""The packet codec (hardware.dynamixel.protocol): e-Manual golden packets, CRC check value, byte
 stuffing and hypothesis round trips of arbitrary packets through encoder and decoder."""
 
 from __future__ import annotations

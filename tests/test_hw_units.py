@@ -1,4 +1,5 @@
-"""Unit conversions as tested pairs (hardware.units): hand-computed values and round trips."""
+"""Unit conversions as tested pairs (hardware.dynamixel.units): hand-computed values and
+round trips."""
 
 from __future__ import annotations
 

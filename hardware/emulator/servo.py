@@ -597,7 +597,7 @@ _NAMES: dict[str, frozenset[str]] = {}
 
 def _present_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
     """Per model, the firmware-maintained registers and how to compute each from a
-    :class:`~hardware.firmware.Snapshot` (cached by model name)."""
+    :class:`~hardware.dynamixel.firmware.Snapshot` (cached by model name)."""
     got = _WRITERS.get(m.name)
     if got is None:
         got = _WRITERS[m.name] = _build_writers(m)
