@@ -1,6 +1,7 @@
 """The firmware and plant model (hardware.dynamixel.firmware, hardware.emulator.plant)
-through the emulated servos: stiffness of the position loop against the model the mapping uses, the DC-motor
-curve, AX compliance, the thermal model tripping shutdown, input voltage errors."""
+through the emulated servos: stiffness of the position loop against the model the mapping
+uses, the DC-motor curve, AX compliance, the thermal model tripping shutdown, input voltage
+errors."""
 
 from __future__ import annotations
 
