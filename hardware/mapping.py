@@ -21,8 +21,8 @@ from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
 from aer_robot.brep import BRep
 from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, Family, Reg, ServoModel
 from hardware.dynamixel.firmware import AX_SLOPE_STEPS, FIRMWARE_TICK_S, MX1_FULL_SCALE, PWM_FULL
-from hardware.dynamixel.units import rad_to_pulses
 from hardware.dynamixel.layout import ServoLayout
+from hardware.dynamixel.units import rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

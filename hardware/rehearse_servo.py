@@ -20,12 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
-from hardware.dynamixel.layout import command_dtype
 from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import Family, Reg
+from hardware.dynamixel.layout import command_dtype, plan_groups
 from hardware.dynamixel.units import JointPulses, rad_to_pulses
 from hardware.emulator import Emulator, servos_from_robot
-from hardware.dynamixel.layout import plan_groups
 from hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
 from hardware.perform import fill_commands, prepare
 from hardware.robot import load_robot_hardware

@@ -17,8 +17,8 @@ from aer_robot.actuator import (
     pd_equivalent,
     pd_torque,
 )
-from hardware.dynamixel.models import servo_model
 from hardware.dynamixel.layout import servo_layout
+from hardware.dynamixel.models import servo_model
 from hardware.mapping import JointDrive, map_to_registers
 from sim.actuators import GainSpace, transition_gains
 

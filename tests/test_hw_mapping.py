@@ -16,8 +16,8 @@ from hardware.dynamixel.firmware import (
     ax_stiffness_nm_per_rad,
     x_stiffness_nm_per_rad,
 )
-from hardware.dynamixel.models import servo_model
 from hardware.dynamixel.layout import servo_layout
+from hardware.dynamixel.models import servo_model
 from hardware.mapping import (
     CLAMP_EFFORT,
     CLAMP_P_HIGH,

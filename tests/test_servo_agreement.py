@@ -18,8 +18,8 @@ from aer_robot.actuator import equilibrium_setpoint
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
 from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
-from hardware.dynamixel.models import servo_model
 from hardware.dynamixel.layout import servo_layout
+from hardware.dynamixel.models import servo_model
 from hardware.mapping import JointDrive, PdPath, cannot_follow, map_to_registers
 from hardware.perform import prepare
 from hardware.rehearse_servo import ServoRehearsal, agreement, rehearse_servo
