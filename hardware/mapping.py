@@ -1,10 +1,13 @@
-"""Tension as compliance: a plan's angle, tension, damping -> servo registers (thesis 6.2.2-6.2.4).
+"""Tension as compliance: a plan's gain path -> servo registers (thesis 6.2.2-6.2.7, 6.3.1).
 
-The gains and their PD equivalent come from :mod:`aer_robot.actuator` (equilibrium-point
-control: the set point ``v - tau_ext / K``, between thL and thH); here they become Goal
+:func:`rehearsal_pd_path` gives the gains the dynamic rehearsal applies (its predictive gain
+path: a tension change warps the motion) as their PD equivalent (:mod:`aer_robot.actuator`,
+eqs 6.26-6.28): K and the goal. :func:`map_to_registers` turns K, goal and damping into Goal
 Position, P/D gains (AX: compliance slope) and an effort limit per servo family under the
-firmware model of :mod:`hardware.firmware`, scaled per joint by ``aer calibrate``. Every
-register is clamped to its range and :class:`RegisterPlan` records what was (``CLAMP_*``).
+firmware model of :mod:`hardware.dynamixel.firmware`, scaled per joint by ``aer calibrate``
+(without a goal it uses the isoangle set point ``v - tau_ext / K`` of the planned angle).
+Every register is clamped to its range and :class:`RegisterPlan` records what was
+(``CLAMP_*``); :func:`cannot_follow` says per joint where a servo cannot follow the path.
 docs/hardware.md, "Tension as compliance", has the models and their sources.
 """
 
@@ -341,9 +344,9 @@ def cannot_follow(regs: RegisterPlan, path: PdPath, drives: Sequence[JointDrive]
     """Per joint, where its servo cannot do what the rehearsal's gain path asks: ``rate``
     (the goal moves faster than the servo's no-load speed at its supply), ``torque``
     (gravity alone needs more than the servo's maximum torque; what the motion needs
-    beyond it shows in the servo-mode rehearsal), ``gain`` (the stiffness or damping is outside the gain registers' range, or
-    the AX slope step is more than 25 % off). Each reason says on what fraction of the
-    cycles; joints that can follow are left out."""
+    beyond it shows in the servo-mode rehearsal), ``gain`` (the stiffness or damping is
+    outside the gain registers' range, or the AX slope step is more than 25 % off). Each
+    reason says on what fraction of the cycles; joints that can follow are left out."""
     sp = np.asarray(path.setpoint_rad)
     n_t = sp.shape[0]
     tau = np.broadcast_to(np.asarray(external_torque_nm, dtype=np.float64), sp.shape)
@@ -404,8 +407,24 @@ def clamp_text(mask: int) -> str:
 
 
 __all__ = [
-    "CLAMP_D", "CLAMP_EFFORT", "CLAMP_GOAL", "CLAMP_NAMES", "CLAMP_P_HIGH", "CLAMP_P_LOW",
-    "CLAMP_SLOPE", "EFFORT_FLOOR", "EFFORT_SPAN_RAD", "GAIN_MAX", "JointDrive",
-    "PdPath", "RegisterPlan", "clamp_text", "drives_for", "map_to_registers",
-    "rehearsal_pd_path", "cannot_follow", "expected_lag", "FOLLOW_MIN_FRACTION",
+    "CLAMP_D",
+    "CLAMP_EFFORT",
+    "CLAMP_GOAL",
+    "CLAMP_NAMES",
+    "CLAMP_P_HIGH",
+    "CLAMP_P_LOW",
+    "CLAMP_SLOPE",
+    "EFFORT_FLOOR",
+    "EFFORT_SPAN_RAD",
+    "FOLLOW_MIN_FRACTION",
+    "GAIN_MAX",
+    "JointDrive",
+    "PdPath",
+    "RegisterPlan",
+    "cannot_follow",
+    "clamp_text",
+    "drives_for",
+    "expected_lag",
+    "map_to_registers",
+    "rehearsal_pd_path",
 ]

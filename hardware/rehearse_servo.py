@@ -4,8 +4,11 @@ The registers of :func:`hardware.perform.prepare`, as the streamer's Sync Write 
 go straight into the emulated servos of :mod:`hardware.emulator` (firmware PID, limits,
 motor, thermal model) on the robot's MuJoCo model, in lockstep with the plan: register
 resolution, clamps, saturation and heating show up. ``aer rehearse --mode servo`` runs
-:func:`rehearse_servo`; its report (``mode = "servo"``) judges the servo against the plan's
-compliant response (:func:`compliant_response`). docs/hardware.md, "Servo-mode rehearsal".
+:func:`rehearse_servo`; its report (``mode = "servo"``) judges the servo against the motion
+that validated, the dynamic rehearsal of the same plan (:func:`dynamic_reference`; or the
+plan's compliant response, :func:`compliant_response`), and says per joint where the servo
+cannot follow. :func:`agreement` measures the two against each other (thesis 6.3: the
+half-way points of the shoulder moves). docs/hardware.md, "Servo-mode rehearsal".
 """
 
 from __future__ import annotations
@@ -322,15 +325,94 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
 
 def dynamic_reference(brep: BRep, robot: str | Path, times_s: FloatArray,
                       dof_names: Sequence[str]) -> FloatArray:
-    """The dynamic rehearsal's simulated angles (position-mode servos, the defaults of
-    ``aer rehearse``) at ``times_s``, columns in ``dof_names`` order (rad)."""
+    """The simulated angles (rad) at ``times_s``, columns in ``dof_names`` order, of the
+    dynamic rehearsal whose verdict ``aer perform`` accepts: what ``aer rehearse`` runs by
+    default (position-mode servos, the plain floor, the feedback balance of 7.5.1 where
+    the robot has legs)."""
+    from sim.balance_control import balance_controllers
     from sim.simulate import rehearse
 
     end = float(times_s[-1]) if len(times_s) else 0.0
-    dyn = rehearse(brep, robot, "dynamic", analyse_gains=False,
+    dyn = rehearse(brep, robot, "dynamic", ground="floor", analyse_gains=False,
+                   controllers=balance_controllers(brep, robot, "dynamic", "floor"),
                    end_s=end if 0.0 < end < brep.duration_s else None)
     cols = [dyn.dof_names.index(n) for n in dof_names]
     return np.stack([np.interp(times_s, dyn.t_s, dyn.q_rad[:, c]) for c in cols], axis=1)
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """How closely a servo-mode rehearsal performs the dynamic rehearsal's motion.
+
+    ``rms_rad`` per joint (servo - dynamic, RMS over the cycles); for every large shoulder
+    move (``moves``: (joint, label)), the fraction of the move's planned duration at which
+    each rehearsal is half-way there (``half_servo``, ``half_dynamic``; NaN: never)."""
+
+    dof_names: tuple[str, ...]
+    rms_rad: FloatArray
+    moves: tuple[tuple[str, str], ...]
+    half_servo: FloatArray
+    half_dynamic: FloatArray
+
+    @property
+    def median_rms_rad(self) -> float:
+        return float(np.median(self.rms_rad))
+
+    @property
+    def worst(self) -> tuple[str, float]:
+        j = int(np.argmax(self.rms_rad))
+        return self.dof_names[j], float(self.rms_rad[j])
+
+    @property
+    def half_median_servo(self) -> float:
+        return float(np.nanmedian(self.half_servo)) if self.moves else float("nan")
+
+    @property
+    def half_median_dynamic(self) -> float:
+        return float(np.nanmedian(self.half_dynamic)) if self.moves else float("nan")
+
+    @property
+    def half_gap(self) -> float:
+        """|median half-way fraction, servo - dynamic| (0 without shoulder moves)."""
+        if not self.moves:
+            return 0.0
+        return abs(self.half_median_servo - self.half_median_dynamic)
+
+
+def agreement(brep: BRep, servo: ServoRehearsal, *, min_move_rad: float = 0.5) -> Agreement:
+    """Compare ``servo`` with its dynamic reference (``rehearse_servo(reference="dynamic")``):
+    per-joint RMS, and the half-way points of the shoulder moves of at least
+    ``min_move_rad`` (thesis 6.3: a move whose tension falls gets there late)."""
+    if servo.reference_rad is None:
+        raise ValueError("the servo rehearsal has no dynamic reference "
+                         "(rehearse_servo(..., reference='dynamic'))")
+    ref = servo.reference_rad
+    rms = np.sqrt(np.mean((servo.q_rad - ref) ** 2, axis=0))
+    t = servo.t_s
+    moves: list[tuple[str, str]] = []
+    half_s: list[float] = []
+    half_d: list[float] = []
+    names = list(servo.dof_names)
+
+    def half(q: FloatArray, q0: float, q1: float, start_s: float, dur_s: float) -> float:
+        idx = np.flatnonzero((t >= start_s) & ((q - q0) / (q1 - q0) >= 0.5))
+        return float((t[idx[0]] - start_s) / dur_s) if idx.size else float("nan")
+
+    for name in names:
+        if "shoulder" not in name:
+            continue
+        j = names.index(name)
+        for e in brep.tracks[name]:
+            if e.value is None or e.duration_s <= 0:
+                continue
+            q0 = brep.start_value(e)
+            if abs(e.value - q0) < min_move_rad or e.start_s > t[-1]:
+                continue
+            moves.append((name, str(e.label)))
+            half_s.append(half(servo.q_rad[:, j], q0, e.value, e.start_s, e.duration_s))
+            half_d.append(half(ref[:, j], q0, e.value, e.start_s, e.duration_s))
+    return Agreement(dof_names=servo.dof_names, rms_rad=np.asarray(rms), moves=tuple(moves),
+                     half_servo=np.array(half_s), half_dynamic=np.array(half_d))
 
 
 def series_names() -> Sequence[str]:
@@ -339,4 +421,5 @@ def series_names() -> Sequence[str]:
             "current_a", "temperature_c")
 
 
-__all__ = ["ServoRehearsal", "compliant_response", "rehearse_servo", "series_names"]
+__all__ = ["Agreement", "ServoRehearsal", "agreement", "compliant_response",
+           "dynamic_reference", "rehearse_servo", "series_names"]

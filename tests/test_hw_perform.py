@@ -73,9 +73,11 @@ def test_demo_scene_soft_start_to_soft_stop_tracks_plan(tmp_path: Path,
     assert phases[0] == PHASE_SOFT_START and phases[-1] == PHASE_SOFT_STOP
     assert np.sum(phases == PHASE_PLAN) == 501
     # the measured angles track the planned ones (after the first half second of the plan)
-    # (the greeting's default tension is 4 N.m/rad: a loose arm lags its fast waves a little)
+    # (the greeting's default tension is 4 N.m/rad: a loose arm lags its fast waves a little,
+    # as much as in the dynamic rehearsal, whose damping the servos reproduce: the plan's kd
+    # plus the back-EMF, issue 13.1)
     rms = t.tracking_error_rad(skip_s=0.5)
-    assert np.nanmax(rms) < 0.15, dict(zip(t.joints, rms, strict=True))
+    assert np.nanmax(rms) < 0.2, dict(zip(t.joints, rms, strict=True))
     plan = t.records["phase"] == PHASE_PLAN
     for j, name in enumerate(t.joints):
         p = t.records["plan_rad"][plan, j]
@@ -98,7 +100,7 @@ def test_stiff_and_loose_give_different_compliance(tmp_path: Path) -> None:
     deflection = {}
     for label, tension in (("stiff", 10.0), ("loose", 1.5)):
         robot, scene = write_rig(tmp_path / label, ("XM430-W350",), tension_nm=tension,
-                                 hold_s=1.0)
+                                 hold_s=3.0)  # loose: K 1.5, kd + back-EMF 1.0: 0.67 s
         brep = plan_without_solver(scene, robot)
         hw = load_robot_hardware(robot)
         log = tmp_path / f"{label}.tel"
