@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from aer_robot.errors import AerError, InputError, SourceLocation
+from hardware.dynamixel.errors import DeviceError
 from hardware.dynamixel.models import servo_model
 from hardware.emulator.config import (
     baud_rates_text,
@@ -182,7 +183,7 @@ def main(argv: Sequence[str] | None = None, out: Out = _print) -> int:
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except AerError as exc:
+    except (AerError, DeviceError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_ERROR
 
