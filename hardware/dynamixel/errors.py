@@ -26,8 +26,9 @@ class CodecError(DeviceError):
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str | None:
     """The closest of ``choices`` to ``word`` (or the one equal to it ignoring case), None
-    when nothing is close."""
-    names = list(choices)
+    when nothing is close; a plain ``str`` (a :class:`~enum.StrEnum` member's value), so a
+    message quoting it with ``!r`` shows the name, not the enum's repr."""
+    names = [str(c) for c in choices]
     close = difflib.get_close_matches(word, names, n=1, cutoff=0.6)
     if close:
         return close[0]
