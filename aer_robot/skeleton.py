@@ -506,6 +506,139 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
         raise InputError(SourceLocation(src), str(exc), "a consistent robot config") from None
 
 
+@dataclass(frozen=True)
+class ModelJoint:
+    """How a robot joint (a role) sits in a model file it was imported from: the model's own
+    joint name and ``role angle = model_sign * (model angle - model_zero_rad)``."""
+
+    name: str
+    model_joint: str
+    model_sign: int
+    model_zero_rad: float
+
+
+@dataclass(frozen=True)
+class ModelSite:
+    """A frame the project expects (``l_foot``, ``head_gaze``, ...) added at load time to a
+    body of an imported model; pose in the body frame (m, unit quaternion w x y z), and for
+    a foot the half sizes (m) of the sole box to add when the model has none."""
+
+    name: str
+    body: str
+    pos: tuple[float, float, float]
+    quat: tuple[float, float, float, float]
+    sole_half_m: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class ModelBinding:
+    """The ``[robot] model`` of an imported robot (docs/formats.md "Robot configs"): the model
+    file (absolute; written relative to the TOML), the ``[model]`` table's root edits, each
+    joint's model name, sign and zero, and the ``[[site]]`` frames to add."""
+
+    path: Path
+    root_body: str
+    add_free_joint: bool
+    root_quat: tuple[float, float, float, float]
+    root_pos: tuple[float, float, float]
+    joints: tuple[ModelJoint, ...]
+    sites: tuple[ModelSite, ...]
+
+
+def _vector(table: Mapping[str, Any], key: str, n: int, fail: Any, anchor: int,
+            default: tuple[float, ...] | None = None) -> tuple[float, ...]:
+    if key not in table and default is not None:
+        return default
+    v = table.get(key)
+    if not isinstance(v, list) or len(v) != n or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            for x in v):
+        raise fail(key, f"{key} = {v!r}", f"a list of {n} finite numbers", anchor)
+    return tuple(float(x) for x in v)
+
+
+def load_model_binding(name_or_path: str | Path) -> ModelBinding | None:
+    """The imported-model keys of a robot config, validated (file:line), or None when the
+    config names a shipped model (``[robot] mjcf``) instead of ``[robot] model``."""
+    path = find_robot_config(str(name_or_path))
+    data, text = load_toml(path)
+    src = str(path)
+
+    def fail(needle: str, found: str, expected: str, start: int = 1) -> InputError:
+        line, col = locate(text, needle, start)
+        return InputError(SourceLocation(src, line, col), found, expected)
+
+    robot = data.get("robot")
+    if not isinstance(robot, dict) or "model" not in robot:
+        return None
+    model = robot["model"]
+    if not isinstance(model, str) or not model:
+        raise fail("model", f"model = {model!r}",
+                   'the robot model file, relative to this TOML: model = "robot.xml"')
+    file = (path.parent / model).resolve()
+    if not file.is_file():
+        raise fail("model", f"model file {model!r} ({file}) that does not exist",
+                   "an MJCF or URDF file, its path relative to this TOML")
+    table = data.get("model", {})
+    if not isinstance(table, dict):
+        raise fail("[model]", f"model = {table!r}", "a [model] table")
+    at = locate(text, "[model]")[0] or 1
+    root_body = table.get("root_body", "")
+    if not isinstance(root_body, str):
+        raise fail("root_body", f"root_body = {root_body!r}", "a body name in quotes", at)
+    add_free = table.get("add_free_joint", False)
+    if not isinstance(add_free, bool):
+        raise fail("add_free_joint", f"add_free_joint = {add_free!r}", "true or false", at)
+    quat = _vector(table, "root_quat", 4, fail, at, (1.0, 0.0, 0.0, 0.0))
+    if not math.isclose(math.sqrt(sum(x * x for x in quat)), 1.0, abs_tol=1e-3):
+        raise fail("root_quat", f"root_quat = {list(quat)}", "a unit quaternion (w x y z)", at)
+    pos = _vector(table, "root_pos", 3, fail, at, (0.0, 0.0, 0.0))
+    joints: list[ModelJoint] = []
+    for j in data.get("joint", []):
+        if not isinstance(j, dict) or "model_joint" not in j:
+            continue
+        name = str(j.get("name"))
+        anchor, _ = locate(text, f'"{name}"')
+        mj = j["model_joint"]
+        if not isinstance(mj, str) or not mj:
+            raise fail("model_joint", f"model_joint = {mj!r}", "the model's joint name", anchor)
+        sign = j.get("model_sign", 1)
+        if isinstance(sign, bool) or sign not in (1, -1):
+            raise fail("model_sign", f"model_sign = {sign!r}", "1 or -1", anchor)
+        zero = config_number(j, "model_zero_rad", fail, default=0.0, low=-MAX_JOINT_ANGLE_RAD,
+                             high=MAX_JOINT_ANGLE_RAD, anchor=anchor, what="an angle in radians")
+        joints.append(ModelJoint(name, mj, int(sign), zero))
+    dup = sorted({m.model_joint for m in joints if [k.model_joint for k in joints].count(
+        m.model_joint) > 1})
+    if dup:
+        raise fail(f'"{dup[0]}"', f"model joint {dup[0]!r} named by two [[joint]] entries",
+                   "each model joint in one [[joint]]")
+    sites: list[ModelSite] = []
+    raw_sites = data.get("site", [])
+    if not isinstance(raw_sites, list) or not all(isinstance(x, dict) for x in raw_sites):
+        raise fail("site", f"site = {raw_sites!r}", "[[site]] tables")
+    for s in raw_sites:
+        sname = s.get("name")
+        body = s.get("body")
+        if not isinstance(sname, str) or not isinstance(body, str):
+            raise fail("[[site]]", f"a [[site]] with name {sname!r} and body {body!r}",
+                       'name = "l_foot" and body = "<a body of the model>"')
+        anchor, _ = locate(text, f'"{sname}"')
+        sq = _vector(s, "quat", 4, fail, anchor, (1.0, 0.0, 0.0, 0.0))
+        sole = _vector(s, "sole_half_m", 3, fail, anchor) if "sole_half_m" in s else None
+        if sole is not None and not all(x > 0 for x in sole):
+            raise fail("sole_half_m", f"sole_half_m = {list(sole)}", "three sizes > 0 (m)",
+                       anchor)
+        p3 = _vector(s, "pos", 3, fail, anchor)
+        sites.append(ModelSite(sname, body, (p3[0], p3[1], p3[2]),
+                               (sq[0], sq[1], sq[2], sq[3]),
+                               None if sole is None else (sole[0], sole[1], sole[2])))
+    return ModelBinding(path=file, root_body=root_body, add_free_joint=add_free,
+                        root_quat=(quat[0], quat[1], quat[2], quat[3]),
+                        root_pos=(pos[0], pos[1], pos[2]), joints=tuple(joints),
+                        sites=tuple(sites))
+
+
 def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, float]]:
     """A normalised tension scale written by ``aer tension-scale`` (sim.calibrate)."""
     data, text = load_toml(path)
@@ -532,6 +665,6 @@ def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, flo
 
 
 __all__ = [
-    "DEFAULT_ROBOT", "ZONES", "DofSpec", "SignalSpec", "Skeleton", "find_robot_config",
-    "load_skeleton", "load_toml", "locate", "robots_dir",
+    "DEFAULT_ROBOT", "ZONES", "DofSpec", "ModelBinding", "ModelJoint", "ModelSite",
+    "SignalSpec", "Skeleton", "find_robot_config", "load_model_binding", "load_skeleton", "load_toml", "locate", "robots_dir",
 ]

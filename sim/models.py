@@ -72,6 +72,10 @@ class RobotModel:
     root_joint_id: int
     config_path: Path
     mjcf_path: Path
+    #: every file the model loads (the model, its includes, meshes, textures): the robot hash
+    model_files: tuple[Path, ...] = ()
+    #: an imported model (``[robot] model``): rebuilt through its load-time edits
+    imported: bool = False
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
@@ -163,12 +167,16 @@ def load_robot_model(robot: str | Path, *, mjcf_dir: Path | None = None) -> Robo
     skeleton = load_skeleton(str(config_path))
     robot_table = data["robot"]  # load_skeleton has checked it is a table with a name
     src = str(config_path)
+    if "model" in robot_table:
+        return _load_imported(config_path, skeleton, text, robot_table)
 
     mjcf = robot_table.get("mjcf")
     if not isinstance(mjcf, str) or not mjcf or Path(mjcf).name != mjcf:
         line, col = locate(text, "mjcf" if "mjcf" in robot_table else "[robot]")
         raise InputError(SourceLocation(src, line, col), f"mjcf = {mjcf!r}",
-                         'a model file name in sim/models, e.g. mjcf = "aer_humanoid.xml"')
+                         'a model file name in sim/models (mjcf = "aer_humanoid.xml"), or '
+                         'model = "path/to/robot.xml" relative to this file (an imported robot, '
+                         "aer robot import)")
     floating = robot_table.get("floating_base", False)
     if not isinstance(floating, bool):
         line, col = locate(text, "floating_base")
@@ -190,12 +198,53 @@ def load_robot_model(robot: str | Path, *, mjcf_dir: Path | None = None) -> Robo
             raise InputError(SourceLocation(str(mjcf_path)), f"a model MuJoCo rejects ({exc})",
                              "an MJCF model that compiles") from None
         path = Path(mjcf_path)
-    return _bind(model, skeleton, text=text, config_path=config_path, mjcf_path=path,
-                 floating_base=floating)
+    from sim.robot_import.source import model_files
+
+    rm = _bind(model, skeleton, text=text, config_path=config_path, mjcf_path=path,
+               floating_base=floating)
+    return RobotModel(**{**rm.__dict__, "model_files": tuple(model_files(path))})
+
+
+def robot_spec(rm: RobotModel) -> Any:
+    """A fresh ``MjSpec`` of a robot's model (with an imported model's load-time edits), for
+    code that adds to the model and recompiles (the rehearsal's actuators, a stand weld)."""
+    if rm.imported:
+        from aer_robot.skeleton import load_model_binding
+        from sim.robot_import.edit import edited_spec
+
+        binding = load_model_binding(rm.config_path)
+        assert binding is not None
+        return edited_spec(binding, str(rm.config_path))[0]
+    return mujoco.MjSpec.from_file(str(rm.mjcf_path))
+
+
+def _load_imported(config_path: Path, skeleton: Skeleton, text: str,
+                   robot_table: Mapping[str, Any]) -> RobotModel:
+    """An imported robot: its model read where it lies and edited at load time."""
+    from aer_robot.skeleton import load_model_binding
+    from sim.robot_import.edit import edited_spec
+
+    binding = load_model_binding(config_path)
+    assert binding is not None
+    floating = robot_table.get("floating_base", False)
+    if not isinstance(floating, bool):
+        line, col = locate(text, "floating_base")
+        raise InputError(SourceLocation(str(config_path), line, col),
+                         f"floating_base = {floating!r}", "true or false")
+    spec, loaded = edited_spec(binding, str(config_path))
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise InputError(SourceLocation(str(binding.path)),
+                         f"a model that does not compile after the load-time edits ({exc})",
+                         "a model that compiles") from None
+    rm = _bind(model, skeleton, text=text, config_path=config_path, mjcf_path=binding.path,
+               floating_base=floating, imported=True)
+    return RobotModel(**{**rm.__dict__, "model_files": tuple(loaded.files), "imported": True})
 
 
 def _bind(model: Any, skeleton: Skeleton, *, text: str, config_path: Path, mjcf_path: Path,
-          floating_base: bool) -> RobotModel:
+          floating_base: bool, imported: bool = False) -> RobotModel:
     mj = mjcf_path.name
     hinges: dict[str, int] = {}
     free: list[int] = []
@@ -214,7 +263,8 @@ def _bind(model: Any, skeleton: Skeleton, *, text: str, config_path: Path, mjcf_
     if floating_base and len(free) != 1:
         raise SkeletonError(
             f"{config_path} says floating_base = true, but {mj} has {len(free)} free joints "
-            "(expected one, on the root body)"
+            "(expected one, on the root body; for an imported URDF set [model] "
+            "add_free_joint = true)"
         )
     if not floating_base and free:
         raise SkeletonError(
@@ -232,6 +282,11 @@ def _bind(model: Any, skeleton: Skeleton, *, text: str, config_path: Path, mjcf_
             suggestion=did_you_mean(missing[0], hinges),
         )
     extra = [n for n in hinges if n not in skeleton.dof_index_map]
+    if extra and imported:
+        raise SkeletonError(
+            f"{mjcf_path}: model joint(s) {extra} have no [[joint]] with model_joint = ... in "
+            f"{config_path}; every model joint needs one (re-run aer robot import)"
+        )
     if extra:
         raise SkeletonError(
             f"{mjcf_path}: hinge joint(s) {extra} have no [[joint]] entry in {config_path}; "
@@ -282,4 +337,4 @@ def _joint_motors(model: Any, names: tuple[str, ...], joint_ids: IndexArray,
     return _frozen(ids)
 
 
-__all__ = ["RobotModel", "apply_joint_limits", "load_robot_model", "models_dir"]
+__all__ = ["RobotModel", "apply_joint_limits", "load_robot_model", "models_dir", "robot_spec"]

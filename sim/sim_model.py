@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.skeleton import find_robot_config
 from sim.errors import SimError, bad_argument
-from sim.models import RobotModel, apply_joint_limits, load_robot_model
+from sim.models import RobotModel, apply_joint_limits, load_robot_model, robot_spec
 from sim.servos import joint_servo_models, servo_spec
 from sim.validation_store import robot_config_hash
 
@@ -90,7 +90,13 @@ def _copy_model(model: Any) -> Any:
     return copy.copy(model)
 
 
-_CACHE: dict[tuple[str, str], tuple[tuple[float, float], SimModel]] = {}
+_CACHE: dict[tuple[str, str], tuple[tuple[float, ...], SimModel]] = {}
+
+
+def _stamps(config: Path, rm: RobotModel) -> tuple[float, ...]:
+    """Modification times of the TOML and every model file (an edited include rebuilds)."""
+    files = [config, rm.mjcf_path, *rm.model_files]
+    return tuple(p.stat().st_mtime if p.exists() else -1.0 for p in files)
 
 
 def build_sim_model(robot: str | Path | RobotModel, *, servo_mode: str = "position") -> SimModel:
@@ -108,10 +114,10 @@ def build_sim_model(robot: str | Path | RobotModel, *, servo_mode: str = "positi
     hit = _CACHE.get(key)
     if hit is not None:
         stamps, sim = hit
-        if stamps == (config.stat().st_mtime, sim.robot.mjcf_path.stat().st_mtime):
+        if stamps == _stamps(config, sim.robot):
             return sim.copy()
     sim = _build(load_robot_model(config), servo_mode)
-    _CACHE[key] = ((config.stat().st_mtime, sim.robot.mjcf_path.stat().st_mtime), sim)
+    _CACHE[key] = (_stamps(config, sim.robot), sim)
     return sim.copy()
 
 
@@ -152,7 +158,7 @@ def _key_line(text: str, table: str, key: str) -> int:
 
 
 def _build(rm: RobotModel, servo_mode: str) -> SimModel:
-    spec = mujoco.MjSpec.from_file(str(rm.mjcf_path))
+    spec = robot_spec(rm)
     for act in list(spec.actuators):
         spec.delete(act)
     names = rm.joint_names
@@ -218,7 +224,7 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
         floor_geoms=np.array(floor, dtype=np.intp),
         geom_is_floor=np.isin(np.arange(model.ngeom), floor), root_body=root,
         stall_torque_nm=np.asarray(stall, dtype=np.float64), servo_models=servo_models,
-        robot_hash=robot_config_hash(rm.config_path, rm.mjcf_path),
+        robot_hash=robot_config_hash(rm.config_path, rm.mjcf_path, rm.model_files),
     )
 
 

@@ -4,7 +4,8 @@ A plan is rehearsed in simulation before a real robot performs it; the streamer 
 verdict up by the plan's hash and the robot's configuration hash, so editing either the
 plan or the robot (its TOML or MJCF) invalidates it.
 
-- :func:`robot_config_hash`: sha256 of the robot TOML's bytes followed by the MJCF's bytes.
+- :func:`robot_config_hash`: sha256 of the robot TOML's bytes, the model file's bytes and
+  those of every file it loads (includes, meshes, textures).
 - :func:`record_verdict` writes ``<dir>/<sha256(plan_hash:robot_hash)>.json`` atomically.
   A record keeps the latest report of each rehearsal mode; its top-level ``validated`` is
   the *dynamic* report's verdict, because only a dynamic rehearsal checks torques, balance
@@ -24,7 +25,7 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Final
@@ -41,11 +42,23 @@ def validation_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "aer-robot" / "validations"
 
 
-def robot_config_hash(config_path: Path, mjcf_path: Path) -> str:
-    """sha256 (hex) of the robot TOML bytes followed by the MJCF bytes."""
+def robot_config_hash(config_path: Path, mjcf_path: Path,
+                      model_files: Sequence[Path] = ()) -> str:
+    """sha256 (hex) of the robot TOML bytes followed by the model file's bytes and then, by
+    name and bytes, every other file the model loads (its includes, meshes, textures): any
+    change to the robot invalidates its verdicts. ``model_files`` is that list when the
+    caller has it (:attr:`sim.models.RobotModel.model_files`); else it is read from the
+    model (:func:`sim.robot_import.source.model_files`)."""
+    from sim.robot_import.source import model_files as files_of
+
     h = hashlib.sha256()
     h.update(Path(config_path).read_bytes())
     h.update(Path(mjcf_path).read_bytes())
+    top = Path(mjcf_path).resolve()
+    files = [Path(f).resolve() for f in model_files] or files_of(top)
+    for f in sorted(set(files) - {top}):
+        h.update(f.name.encode())
+        h.update(f.read_bytes() if f.is_file() else b"<missing>")
     return h.hexdigest()
 
 
