@@ -33,7 +33,7 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 
-from aer_robot.cli import plan_scene
+from aer_robot.planning import plan_scene
 from hardware.client import Bus
 from hardware.dynamixel.layout import budget, plan_groups
 from hardware.emulator import emulated_bus

@@ -17,7 +17,8 @@ import threading
 import time
 from pathlib import Path
 
-from aer_robot.cli import WatchEvent, build_parser, watch
+from aer_robot.cli import build_parser
+from sim.commands.rehearse import WatchEvent, watch
 
 
 def measure(mode: str, changes: int) -> list[float]:

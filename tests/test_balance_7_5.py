@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from aer_robot.brep import BRep
-from aer_robot.cli import plan_scene
 from aer_robot.errors import InputError
+from aer_robot.planning import plan_scene
 from aer_robot.skeleton import find_robot_config
 from sim.balance_control import BalanceReactive, FeedbackBalance, balance_controllers
 from sim.sim_model import build_sim_model, floor_friction

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from aer_robot.cli import main, properties_markdown
+from aer_robot.cli import main
+from aer_robot.cli.properties import properties_markdown
 
 
 def test_plan_sample_explain(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -111,7 +112,8 @@ def test_watch_replans_on_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     import threading
     import time
 
-    from aer_robot.cli import WatchEvent, build_parser, watch
+    from aer_robot.cli import build_parser
+    from sim.commands.rehearse import WatchEvent, watch
 
     monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "verdicts"))
     edits = tmp_path / "live.edits"

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from aer_robot.brep import BRep
-from aer_robot.cli import plan_scene
+from aer_robot.planning import plan_scene
 from sim.rehearsal import Rehearsal
 from sim.simulate import rehearse
 from sim.validate import validate

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aer_robot.cli import plan_scene
 from aer_robot.formats.actions import parse_actions
+from aer_robot.planning import plan_scene
 from hardware.capture import capture, write_action
 from hardware.client import Bus
 from hardware.emulator import BusHandle, emulated_bus

@@ -1,4 +1,4 @@
-"""The hardware commands (hardware.cli) end to end: ``aer bus serve`` as a subprocess with a
+"""The hardware commands (hardware.commands) end to end: ``aer bus serve`` as a subprocess with a
 stable link and its control channel, ``scan``, ``servo get|set``, ``bus budget``,
 ``perform`` (lockstep) and ``telemetry`` on its log."""
 
@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from hardware.cli import budget_report, main
+from aer_robot.cli import main
+from hardware.commands.bus import budget_report
 from hardware.emulator import ControlClient
 from hardware.testing import write_rig
 
@@ -56,7 +57,11 @@ def test_serve_scan_servo_get_set(served: tuple[Path, Path, Path],
     assert "position_p_gain := 900" in capsys.readouterr().out
     assert main(["servo", "get", "--port", str(link), "--id", "2", "table"]) == 0
     assert "goal_position" in capsys.readouterr().out
-    assert main(["servo", "get", "--port", str(link), "--id", "1", "goal_positon"]) == 4
+    # a misspelt register is bad input (2), and the did-you-mean names the register
+    assert main(["servo", "get", "--port", str(link), "--id", "1", "goal_positon"]) == 2
+    err = capsys.readouterr().err
+    assert "REGISTER: found register 'goal_positon'" in err, err
+    assert "(did you mean 'goal_position'?)" in err and "<Reg." not in err, err
     ctl = ControlClient(str(link) + ".ctl")
     state = ctl.request(cmd="state")
     assert [s["model"] for s in state["servos"]] == ["XM430-W350", "XM430-W350", "XL430-W250"]

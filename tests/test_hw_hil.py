@@ -99,7 +99,7 @@ def served_torso(tmp_path: Path) -> Iterator[tuple[Path, dict[str, str]]]:
 
 def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
         served_torso: tuple[Path, dict[str, str]], tmp_path: Path) -> None:
-    from aer_robot.cli import plan_scene
+    from aer_robot.planning import plan_scene
     from hardware.perform import check_validation
     from hardware.rehearse_servo import rehearse_servo
     from hardware.robot import load_robot_hardware

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aer_robot.cli import plan_scene
+from aer_robot.planning import plan_scene
 from hardware.client import Bus
 from hardware.dynamixel.control_table import Reg
 from hardware.emulator import BusHandle, emulated_bus

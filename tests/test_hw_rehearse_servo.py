@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aer_robot.cli import plan_scene
+from aer_robot.planning import plan_scene
 from hardware.client import Bus
 from hardware.dynamixel.control_table import Reg
 from hardware.dynamixel.units import pulses_to_rad, rad_to_pulses

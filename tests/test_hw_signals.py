@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from hardware.cli import main as hw_main
+from aer_robot.cli import main as hw_main
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.telemetry import PHASE_SOFT_STOP, read_log
 from hardware.testing import write_rig

@@ -204,7 +204,7 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
     the performance, the clips skipped where the whole plan's steps are within the limit)
     and through the SDK's groups (every cycle filled and clipped): the same commands,
     bit for bit, and the same measured angles."""
-    from aer_robot.cli import plan_scene
+    from aer_robot.planning import plan_scene
     from hardware.perform import Performer, SteppedClock, prepare
     from hardware.telemetry import TelemetryWriter, read_log
 

@@ -20,14 +20,10 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGES = ("aer_robot", "hardware", "sim")
 Graph = dict[str, set[str]]
 
-#: The one known remaining case: the command lines of the two layers import each other
-#: (aer_robot.cli hands the hardware commands to hardware.cli, which builds its parser from
-#: aer_robot.cli's). Issue 14's CLI work removes it; then delete this edge here
-#: (test_known_cycle_still_exists fails). (``aer bus serve`` lives in hardware.emulator.cli,
-#: which imports no command line: the emulator -> hardware.cli edge is gone.)
-KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset({
-    ("hardware.cli", "aer_robot.cli"),
-})
+#: Cross-layer edges known to close a cycle: none is left. (The last, hardware.cli ->
+#: aer_robot.cli, went with issue 14's command line: each layer registers its commands
+#: through the ``aer_robot.commands`` entry points and no layer below imports aer_robot.cli.)
+KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset()
 
 
 def module_name(root: Path, path: Path) -> str:
@@ -184,7 +180,7 @@ def test_cycles_finds_each_component_once() -> None:
 # ----- the repository --------------------------------------------------------------------
 def test_graph_covers_the_layers(graph: Graph) -> None:
     assert {"aer_robot.mpi", "aer_robot.timeplanner", "aer_robot.live.planner",
-            "hardware.cli", "sim"} <= set(graph)
+            "aer_robot.cli", "hardware.commands.perform", "sim.commands", "sim"} <= set(graph)
     assert "aer_robot.timeplanner.model" in graph["aer_robot.timeplanner.planner"]
 
 
@@ -196,7 +192,7 @@ def test_no_import_cycle_among_aer_robot_modules(graph: Graph) -> None:
         "  " + "; ".join(_edges_in(graph, c)) for c in found)
 
 
-def test_no_cross_layer_cycle_through_aer_robot_but_the_known_one(graph: Graph) -> None:
+def test_no_cross_layer_cycle_through_aer_robot(graph: Graph) -> None:
     cut = {m: {d for d in deps if (m, d) not in KNOWN_CYCLE_EDGES} for m, deps in graph.items()}
     found = [c for c in cycles(cut) if any(m.split(".")[0] == "aer_robot" for m in c)]
     assert not found, "import cycles through aer_robot:\n" + "\n".join(
@@ -204,10 +200,27 @@ def test_no_cross_layer_cycle_through_aer_robot_but_the_known_one(graph: Graph) 
 
 
 def test_known_cycle_still_exists(graph: Graph) -> None:
-    """Keeps KNOWN_CYCLE_EDGES honest: once the CLI work removes an edge, drop it there."""
+    """Keeps KNOWN_CYCLE_EDGES honest: once an edge is no longer imported, drop it there
+    (the list is empty now, and no cross-layer cycle is left at all)."""
     gone = sorted(f"{a} -> {b}" for a, b in KNOWN_CYCLE_EDGES if b not in graph.get(a, set()))
     assert not gone, f"no longer imported, remove from KNOWN_CYCLE_EDGES: {gone}"
-    assert any("aer_robot.cli" in c and "hardware.cli" in c for c in cycles(graph))
+    assert not KNOWN_CYCLE_EDGES
+    across = [c for c in cycles(graph) if len({m.split(".")[0] for m in c}) > 1]
+    assert not across, "import cycles across layers:\n" + "\n".join(
+        "  " + "; ".join(_edges_in(graph, c)) for c in across)
+
+
+def test_no_layer_below_imports_the_command_line(graph: Graph) -> None:
+    """The command line is on top: aer_robot.cli imports no other layer, and only the
+    layers' command modules import it (sim.commands, hardware.commands)."""
+    cli = [m for m in graph if m == "aer_robot.cli" or m.startswith("aer_robot.cli.")]
+    assert {"aer_robot.cli", "aer_robot.cli.common", "aer_robot.cli.plan"} <= set(cli)
+    for mod in cli:
+        assert all(d.split(".")[0] == "aer_robot" for d in graph[mod]), (mod, graph[mod])
+    users = sorted(m for m, deps in graph.items()
+                   if m not in cli and any(d in cli for d in deps))
+    assert users, "nothing registers commands"
+    assert all(m.startswith(("sim.commands", "hardware.commands")) for m in users), users
 
 
 def test_the_device_layer_is_at_the_bottom(graph: Graph) -> None:

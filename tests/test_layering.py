@@ -1,13 +1,12 @@
-"""The planning core imports neither sim nor hardware (ARCHITECTURE.md); only the command
-line wires the layers together. The Dynamixel device package (hardware.dynamixel) sits below
-both: sim may import it and nothing else of hardware, and it imports nothing of AER."""
+"""The planning core imports neither sim nor hardware (ARCHITECTURE.md), its command line
+(aer_robot/cli/) included: each layer adds its commands through entry points. The Dynamixel
+device package (hardware.dynamixel) sits below both: sim may import it and nothing else of
+hardware, and it imports nothing of AER."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
-
-EXEMPT = {"cli.py"}
 
 
 def imported_names(path: Path) -> set[str]:
@@ -38,9 +37,8 @@ def test_core_does_not_import_sim_or_hardware(repo: Path) -> None:
     offenders = []
     files = sorted((repo / "aer_robot").rglob("*.py"))
     assert len(files) > 10
+    assert any(f.parent.name == "cli" for f in files)  # the command line is checked too
     for f in files:
-        if f.name in EXEMPT and f.parent.name == "aer_robot":
-            continue
         bad = imported_modules(f) & {"sim", "hardware", "mujoco", "dynamixel_sdk", "serial"}
         if bad:
             offenders.append(f"{f.relative_to(repo)} imports {sorted(bad)}")

@@ -141,7 +141,7 @@ def test_take_with_intensity_replans_to_the_same_motion(skeleton: Skeleton, regi
     again = replan_take(scene, solver=BodyShapeSolver("aer_humanoid"))
     assert np.abs(_full(again, steps) - final).max() < 1e-9
     # `aer plan TAKE.scene` (a fresh solver plugged in by the command line) agrees too
-    from aer_robot.cli import plan_scene
+    from aer_robot.planning import plan_scene
 
     planned = plan_scene(str(scene), [], [], None)
     assert np.abs(_full(planned, steps) - final).max() < 1e-9

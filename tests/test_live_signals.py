@@ -1,8 +1,8 @@
 """``aer live --port`` ends cleanly on every signal that can be caught (issue 17 point 3):
 a real ``aer live`` process streams to a real ``aer bus serve`` (the emulated bus on a
 pseudo-terminal, in lockstep), gets SIGINT, SIGTERM, SIGHUP or SIGQUIT, and must leave
-through the soft stop with torque off on every servo and the take written, exit 130 and
-say which signal ended it. A host pause (SIGSTOP, then SIGCONT) far longer than the bus
+through the soft stop with torque off on every servo and the take written, exit 128 + the
+signal's number (as ``aer perform``: aer_robot.stop_signals) and say which signal ended it. A host pause (SIGSTOP, then SIGCONT) far longer than the bus
 watchdog trips the servos' watchdogs: the session must report the trip and exit 1, not 0.
 
 Nothing here is timed: the session is known to stream when it prints its first status
@@ -125,7 +125,8 @@ def test_a_signal_ends_the_session_through_the_soft_stop(served: Served, tmp_pat
     assert any(s["torque_on"] for s in served.servos())  # it is streaming with torque on
     live.proc.send_signal(sig)
     code, summary, err = live.finish()
-    assert code == 130, (live.lines, err)
+    assert code == 128 + sig, (live.lines, err)  # 130 SIGINT, 143 SIGTERM, 129, 131
+    assert summary["exit_code"] == code
     assert summary["signal"] == sig.name and summary["stop_reason"] == sig.name
     assert summary["problems"] == [] and summary["steps"] > 100
     assert f"{sig.name}: soft stop, torque off, writing the take" in live.lines
@@ -153,7 +154,7 @@ def test_a_signal_while_starting_still_ends_with_torque_off(served: Served, tmp_
         live.streaming.wait(0.05)
     live.proc.send_signal(signal.SIGTERM)
     code, summary, err = live.finish()
-    assert code == 130, (live.lines, err)
+    assert code == 128 + signal.SIGTERM, (live.lines, err)
     assert summary["signal"] == "SIGTERM" and summary["problems"] == []
     assert [s["torque_on"] for s in served.servos()] == [False] * 3
     assert (tmp_path / "take" / "take.scene").is_file()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from aer_robot.cli import plan_scene
+from aer_robot.planning import plan_scene
 from sim.balance_control import balance_controllers
 from sim.simulate import rehearse
 from sim.validate import validate

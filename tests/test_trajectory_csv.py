@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from aer_robot.cli import main, plan_scene
+from aer_robot.cli import main
+from aer_robot.planning import plan_scene
 from sim.render import write_trajectory_csv
 from sim.simulate import rehearse
 from sim.validate import support_margin

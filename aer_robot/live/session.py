@@ -14,21 +14,20 @@ period per step, as fast as the machine runs) or :class:`WallClock` (real time).
 
 Every input's work per cycle is bounded (``aer_robot.live.inputs.PollBound``), so no input
 can delay a cycle; a block of more than one row (the loop fell behind) is counted
-(``late_rows``). :meth:`LiveSession.request_stop` (what :class:`StopSignals` calls on SIGINT,
-SIGTERM, SIGHUP and SIGQUIT) ends the session at the next cycle through ``Output.stop``
-(the soft stop), or, during ``Output.start``, asks the output to cut its soft start short.
+(``late_rows``). :meth:`LiveSession.request_stop` (what
+:class:`aer_robot.stop_signals.StopSignals` calls on a terminating signal) ends the session
+at the next cycle through ``Output.stop`` (the soft stop), or, during ``Output.start``,
+asks the output to cut its soft start short.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import FrameType
 from typing import Any, Protocol
 
 import numpy as np
@@ -38,6 +37,8 @@ from aer_robot.clocks import Clock, LockstepClock
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
 from aer_robot.mpi import ShapeSolver
+from aer_robot.stop_signals import TERMINATING_SIGNALS as STOP_SIGNALS
+from aer_robot.stop_signals import StopSignals
 
 FloatArray = NDArray[np.float64]
 
@@ -553,52 +554,6 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
     data, _ = load_toml(find_robot_config(robot_name or DEFAULT_ROBOT))
     rate = float(data.get("bus", {}).get("control_rate_hz", 100.0))
     return LiveSetup(planner, m.rate_hz or rate, m.lookahead_steps)
-
-
-#: every way to end the process that can be caught (SIGKILL and SIGSTOP cannot)
-STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
-    getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT") if hasattr(signal, n))
-
-
-class StopSignals:
-    """While active (``with StopSignals() as stop:``), SIGINT, SIGTERM, SIGHUP and SIGQUIT
-    do not end the process: the first sets :attr:`reason` (the signal's name) and asks the
-    attached session to stop (:meth:`LiveSession.request_stop`), so it leaves through the
-    soft stop, torque off, and writes its log and take. A later signal changes nothing (the
-    soft stop in progress is not cut short). The previous handlers come back on exit.
-    Install it before anything is opened (the terminal's mode, sockets, the bus), so no
-    signal can end the process between the opening and the session's own clean-up."""
-
-    def __init__(self, signals: Sequence[signal.Signals] = STOP_SIGNALS) -> None:
-        self.signals = tuple(signals)
-        self.reason: str | None = None
-        self.received: list[str] = []
-        self._session: LiveSession | None = None
-        self._old: dict[signal.Signals, Any] = {}
-
-    def __enter__(self) -> StopSignals:
-        for sig in self.signals:
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old = {}
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        name = signal.Signals(signum).name
-        self.received.append(name)
-        if self.reason is None:
-            self.reason = name
-        if self._session is not None:
-            self._session.request_stop(name)
-
-    def attach(self, session: LiveSession) -> None:
-        """The session a signal stops (one that came before it stops it at once)."""
-        self._session = session
-        if self.reason is not None:
-            session.request_stop(self.reason)
 
 
 def run_live(source: str, output: Output, *, robot: str | None = None,

@@ -1,0 +1,150 @@
+"""``aer calibrate`` and ``aer capture``: measure the servos' stiffness, record poses by hand.
+
+Thesis 6.3.5 on the servos (the calibrated tension scale) and 7.3's actions captured from
+the robot. Both switch torque on: options are checked first (exit 2), a guardian stands in
+for a missing bus watchdog, and a signal interrupts in place (torque off, exit 128 + N).
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+from pathlib import Path
+
+from aer_robot.cli.common import EXIT_CHECK, EXIT_INPUT, EXIT_OK, FORMATTER, SubParsers
+from aer_robot.stop_signals import Interrupted, StopSignals
+from hardware.commands.options import (
+    BadOption,
+    Out,
+    check,
+    no_watchdog,
+    output_file,
+    port_args,
+    positive,
+    print_flush,
+)
+from hardware.commands.report import reported
+
+
+def register(sub: SubParsers) -> None:
+    """Add ``calibrate`` and ``capture`` to ``aer``."""
+    p = sub.add_parser("calibrate", help="measure stiffness per joint; write a calibration",
+                       formatter_class=FORMATTER, epilog="example:\n  aer calibrate --robot "
+                       "aer_torso --port /tmp/dxl -o torso.cal.toml")
+    port_args(p)
+    p.add_argument("--joints", default=None)
+    p.add_argument("--gains", default="200,400,800")
+    p.add_argument("--settle", type=float, default=1.5, metavar="S")
+    p.add_argument("-o", "--output", type=Path, default=None)
+    p.set_defaults(func=reported(cmd_calibrate))
+
+    p = sub.add_parser("capture", help="record poses by hand into an action file",
+                       formatter_class=FORMATTER, epilog="example:\n  aer capture --robot "
+                       "aer_torso --port /tmp/dxl --joints r_elbow_pitch -o wave.act")
+    port_args(p)
+    p.add_argument("--joints", default=None)
+    p.add_argument("-o", "--output", type=Path, required=True)
+    p.add_argument("--name", default="captured")
+    p.add_argument("--continuous", action="store_true")
+    p.add_argument("--rate", type=float, default=None)
+    p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--pose-duration", type=float, default=1.0)
+    p.set_defaults(func=reported(cmd_capture))
+
+
+def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
+    from hardware.client import Bus
+    from hardware.guardian import guarded
+    from hardware.perform import SteppedClock
+    from hardware.robot import load_robot_hardware
+    from hardware.stiffness import calibrate, default_calibration_path
+
+    hw = load_robot_hardware(args.robot)
+    try:
+        try:
+            gains = [int(g) for g in args.gains.split(",")]
+        except ValueError:
+            gains = []
+        check(bool(gains) and all(0 < g <= 16383 for g in gains), "--gains", args.gains,
+               "comma-separated P gains 1..16383, e.g. 200,400,800")
+        positive("--settle", args.settle)
+        check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        output_file("--output", args.output)
+    except BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
+    joints = args.joints.split(",") if args.joints else None
+    with StopSignals() as guard:
+        try:
+            with Bus(args.port, protocol=hw.bus.protocol,
+                     baud_bps=args.baud or hw.bus.baud_bps) as bus, \
+                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw)):
+                cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
+                                clock=SteppedClock() if args.lockstep else None, out=out)
+        except Interrupted as exc:  # calibrate's finally switched torque off
+            out(f"interrupted ({exc}): no calibration written")
+            return guard.exit_code
+    path = args.output or default_calibration_path(hw.robot)
+    cal.write(path)
+    out(f"calibration of {len(cal.joints)} joints -> {path}")
+    return EXIT_OK if cal.joints else EXIT_CHECK
+
+
+def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
+    import queue
+
+    from hardware.capture import capture, write_action
+    from hardware.client import Bus
+    from hardware.guardian import guarded
+    from hardware.perform import SteppedClock
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(args.robot)
+    try:
+        positive("--rate", args.rate)
+        positive("--duration", args.duration)
+        positive("--pose-duration", args.pose_duration)
+        check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        output_file("--output", args.output)
+    except BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
+    joints = args.joints.split(",") if args.joints else None
+    keys: queue.Queue[str] = queue.Queue()
+
+    def reader() -> None:
+        while True:
+            try:
+                line = input()
+            except EOFError:
+                keys.put("q")
+                return
+            keys.put(line.strip())
+            if line.strip().lower().startswith("q"):
+                return
+
+    def poll() -> str | None:
+        try:
+            return keys.get_nowait()
+        except queue.Empty:
+            return None
+
+    if not args.continuous:
+        out("Enter records a pose; q then Enter finishes")
+        threading.Thread(target=reader, daemon=True).start()
+    with StopSignals() as guard:
+        try:
+            with Bus(args.port, protocol=hw.bus.protocol,
+                     baud_bps=args.baud or hw.bus.baud_bps) as bus, \
+                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw)):
+                poses = capture(bus, hw, joints=joints, continuous=args.continuous,
+                                rate_hz=args.rate, duration_s=args.duration,
+                                poll=None if args.continuous else poll,
+                                clock=SteppedClock() if args.lockstep else None, out=out)
+        except Interrupted as exc:  # capture's finally switched torque off
+            out(f"interrupted ({exc}): no action written")
+            return guard.exit_code
+    write_action(args.output, args.name, poses, continuous=args.continuous, robot=hw.robot,
+                 pose_duration_s=args.pose_duration)
+    out(f"{len(poses)} poses -> {args.output} (action {args.name!r})")
+    return EXIT_OK if poses else EXIT_CHECK

@@ -1,0 +1,214 @@
+"""``aer perform`` and ``aer telemetry``: a plan on the servos, and its log read back.
+
+Thesis 7.5 (perform what was rehearsed): a plan (or a scene planned now) streams to the
+servos with a soft start, the bus watchdog armed and torque off at the end; every catchable
+terminating signal soft-stops it (:mod:`aer_robot.stop_signals`, exit 128 + N).
+``telemetry`` summarises, plots and compares a log with the servo-mode rehearsal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+from pathlib import Path
+from typing import Any
+
+from aer_robot.cli.common import EXIT_CHECK, EXIT_INPUT, EXIT_OK, FORMATTER, SubParsers
+from aer_robot.errors import InputError, SourceLocation
+from aer_robot.planning import load_plan, plan_scene
+from aer_robot.stop_signals import Interrupted, StopSignals, signal_exit_code
+from hardware.commands.options import (
+    BadOption,
+    Out,
+    check,
+    check_watchdog,
+    input_file,
+    output_file,
+    port_args,
+    positive,
+    print_flush,
+)
+from hardware.commands.report import reported
+
+
+def register(sub: SubParsers) -> None:
+    """Add ``perform`` and ``telemetry`` to ``aer``."""
+    p = sub.add_parser("perform", help="perform a plan or scene on the servos",
+                       formatter_class=FORMATTER, epilog="example:\n  aer perform greeting --robot "
+                       "aer_torso --port /tmp/dxl --telemetry run.tel")
+    p.add_argument("plan", help="a plan JSON or a scene")
+    p.add_argument("--sketch", action="append", default=[])
+    p.add_argument("--edits", action="append", default=[])
+    port_args(p)
+    p.add_argument("--rate", type=float, default=None, metavar="HZ")
+    p.add_argument("--start", type=float, default=0.0, metavar="S", help="start time code")
+    p.add_argument("--end", type=float, default=None, metavar="S")
+    p.add_argument("--loops", type=int, default=1)
+    p.add_argument("--soft-start", type=float, default=2.0, metavar="S")
+    p.add_argument("--soft-stop", type=float, default=1.0, metavar="S")
+    p.add_argument("--watchdog", type=float, default=0.1, metavar="S")
+    p.add_argument("--reply-timeout", type=float, default=None, metavar="S",
+                   help="how long past its wire time a reply may come (default: the SDK's "
+                   "34 ms; an emulated bus on a busy machine: a few seconds)")
+    p.add_argument("--max-comm-failures", type=int, default=10)
+    p.add_argument("--keep-torque", action="store_true")
+    p.add_argument("--force", action="store_true",
+                   help="perform without a passing validation record")
+    p.add_argument("--telemetry", type=Path, default=None, metavar="LOG")
+    p.add_argument("--calibration", type=Path, default=None)
+    p.set_defaults(func=reported(cmd_perform))
+
+    p = sub.add_parser("telemetry", help="summarise and plot a performance log",
+                       formatter_class=FORMATTER, epilog="example:\n  aer telemetry run.tel "
+                       "--plot run.png")
+    p.add_argument("log", type=Path)
+    p.add_argument("--plot", type=Path, default=None)
+    p.add_argument("--joints", default=None)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--compare-servo-rehearsal", default=None, metavar="PLAN_OR_SCENE",
+                   help="rehearse the log's plan in servo mode (aer rehearse --mode servo) "
+                   "and print how far the measured angles are from it, per joint")
+    p.add_argument("--robot", default=None, help="robot of the comparison (default: the "
+                   "log's)")
+    p.add_argument("--calibration", type=Path, default=None,
+                   help="the calibration the performance used")
+    p.set_defaults(func=reported(cmd_telemetry))
+
+
+def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | None = None,
+                       edits: list[str] | None = None) -> Any:
+    """A plan JSON (``*.json``) or a scene planned now."""
+    from hardware.perform import has_mjcf, plan_without_solver
+
+    if target.endswith(".json") and Path(target).is_file():
+        return load_plan(Path(target))
+    if robot is not None and not has_mjcf(robot) and not sketches and not edits:
+        return plan_without_solver(target, robot)  # a bench rig: no body to solve shapes on
+    return plan_scene(target, sketches or [], edits or [], robot)
+
+
+def cmd_perform(args: argparse.Namespace, out: Out = print_flush) -> int:
+    from hardware.perform import Performer
+    from hardware.robot import load_robot_hardware
+
+    hw = load_robot_hardware(args.robot)
+    try:
+        positive("--rate", args.rate)
+        check(args.rate is None or args.rate <= 1000, "--rate", args.rate, "at most 1000 Hz")
+        check_watchdog(args.watchdog, args.rate or hw.bus.control_rate_hz)
+        positive("--start", args.start, zero=True)
+        positive("--end", args.end)
+        check(args.end is None or args.end > args.start, "--end", args.end,
+               f"a time after --start ({args.start:g} s)")
+        check(args.loops >= 1, "--loops", args.loops, "an integer >= 1")
+        positive("--soft-start", args.soft_start, zero=True)
+        positive("--soft-stop", args.soft_stop, zero=True)
+        check(args.max_comm_failures >= 1, "--max-comm-failures", args.max_comm_failures,
+               "an integer >= 1")
+        check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
+        positive("--reply-timeout", args.reply_timeout)
+        output_file("--telemetry", args.telemetry)
+        input_file("--calibration", args.calibration)
+    except BadOption as exc:
+        out(f"error: {exc.message}")
+        return EXIT_INPUT
+    holder: list[Performer] = []
+
+    def stop(signum: int) -> bool:
+        if not holder:
+            return False  # nothing on the bus yet: end here (Interrupted)
+        out(f"stop requested ({signal.Signals(signum).name}): soft stop")
+        for p in holder:
+            p.request_stop("interrupted")
+        return True
+
+    with StopSignals(stop) as guard:
+        try:
+            return _perform(args, hw, holder, guard, out)
+        except Interrupted as exc:
+            out(f"interrupted ({exc}) before the performance started")
+            return exc.exit_code
+
+
+def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSignals,
+             out: Out) -> int:
+    from hardware.perform import (
+        PerformOptions,
+        SteppedClock,
+        WatchLimits,
+        perform,
+        summarize,
+    )
+
+    brep = load_plan_or_scene(args.plan, args.robot, args.sketch, args.edits)
+    opts = PerformOptions(start_s=args.start, end_s=args.end, loops=args.loops,
+                          soft_start_s=args.soft_start, soft_stop_s=args.soft_stop,
+                          keep_torque=args.keep_torque, watchdog_s=args.watchdog,
+                          reply_timeout_s=args.reply_timeout,
+                          limits=WatchLimits(max_comm_failures=args.max_comm_failures))
+    from hardware.errors import ValidationRequired
+
+    try:
+        result = perform(brep, hw, args.port, baud_bps=args.baud, rate_hz=args.rate,
+                         options=opts, clock=SteppedClock() if args.lockstep else None,
+                         telemetry=args.telemetry, force=args.force,
+                         calibration=args.calibration, out=out, on_performer=holder.append)
+    except ValidationRequired as exc:
+        out(f"refused: {exc}")
+        return EXIT_CHECK
+    summary = summarize(result, args.rate or hw.bus.control_rate_hz)
+    out(f"performed {summary['plan_cycles']} plan cycles ({summary['cycles']} in all), "
+        f"{summary['missed_deadlines']} missed deadlines, late p99 "
+        f"{summary['late_ms_p99']:.2f} ms, host CPU {summary['cpu_ms_mean']:.2f} ms/cycle")
+    if result.stopped:
+        out(f"stopped: {result.stopped}")
+        if result.stopped == "interrupted" and guard.signum is not None:
+            return guard.exit_code
+        return signal_exit_code(signal.SIGINT) if result.stopped == "interrupted" else EXIT_CHECK
+    if guard.signum is not None:  # a signal in the soft stop of a run that had ended
+        return guard.exit_code
+    return EXIT_OK
+
+
+def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
+    from hardware.telemetry import plot_log, read_log
+
+    if args.plot is not None and not args.plot.parent.is_dir():
+        raise InputError(SourceLocation("--plot"), f"{str(args.plot)!r}, whose folder "
+                         f"{str(args.plot.parent)!r} does not exist",
+                         "a PNG path in an existing folder")
+    log = read_log(args.log)
+    if args.joints:
+        unknown = [j for j in args.joints.split(",") if j not in log.joints]
+        if unknown:
+            raise InputError(SourceLocation("--joints"), f"joint {unknown[0]!r}",
+                             f"joints of the log: {', '.join(log.joints)}")
+    s = log.summary()
+    agree = None
+    if args.compare_servo_rehearsal:
+        from hardware.telemetry import compare_servo_rehearsal
+
+        robot = args.robot or str(log.header.get("robot") or "") or None
+        brep = load_plan_or_scene(args.compare_servo_rehearsal, robot)
+        agree = compare_servo_rehearsal(log, brep, robot, calibration=args.calibration)
+        s["servo_rehearsal"] = agree.to_json()
+    if args.json:
+        out(json.dumps(s, indent=1))
+    else:
+        out(f"{args.log}: {s['records']} cycles of {s.get('robot')} at {s.get('rate_hz')} Hz")
+        if s["records"]:
+            out(f"  phases {s['phases']}, late p99 {s['late_ms']['p99']:.2f} ms, host CPU "
+                f"{s['cpu_ms']['mean']:.2f} ms/cycle, missing telemetry {s['missing_telemetry']}")
+            rms = s.get("tracking_rms_rad", {})
+            worst = sorted(rms.items(), key=lambda kv: -kv[1] if kv[1] == kv[1] else 0)[:5]
+            out("  tracking RMS (rad): " + ", ".join(f"{k} {v:.3f}" for k, v in worst))
+            out(f"  max temperature {s['max_temperature_c']:.1f} degC, clamped cycles "
+                f"{s['clamped_cycles']}, events {sorted(set(s['events']))}")
+    if agree is not None and not args.json:
+        out("  " + agree.summary())
+    if args.plot:
+        joints = args.joints.split(",") if args.joints else None
+        plot_log(log, args.plot, joints)
+        out(f"plot -> {args.plot}")
+    return EXIT_OK

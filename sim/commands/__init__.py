@@ -1,0 +1,23 @@
+"""The simulation layer's ``aer`` commands (thesis 7.5: rehearse; 5.5, 6.3.5: shape, tension).
+
+:func:`register` is this layer's ``aer_robot.commands`` entry point (pyproject.toml):
+``rehearse``, ``demo``, ``compare`` (:mod:`sim.commands.rehearse`), ``tension-scale`` and
+``shape`` (:mod:`sim.commands.shape`).
+"""
+
+from __future__ import annotations
+
+from aer_robot.cli.common import SubParsers
+from sim.commands import rehearse, shape
+
+
+def register(sub: SubParsers) -> None:
+    """Add the simulation layer's commands to ``aer``."""
+    rehearse.register(sub)
+    shape.register(sub)
+    from sim.robot_import.cli import add_commands as add_robot_commands
+
+    add_robot_commands(sub)  # robot import|check (sim/robot_import)
+
+
+__all__ = ["register"]
