@@ -666,5 +666,6 @@ def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, flo
 
 __all__ = [
     "DEFAULT_ROBOT", "ZONES", "DofSpec", "ModelBinding", "ModelJoint", "ModelSite",
-    "SignalSpec", "Skeleton", "find_robot_config", "load_model_binding", "load_skeleton", "load_toml", "locate", "robots_dir",
+    "SignalSpec", "Skeleton", "find_robot_config", "load_model_binding", "load_skeleton",
+    "load_toml", "locate", "robots_dir",
 ]

@@ -1,4 +1,4 @@
-"""Load-time edits of an imported robot model (thesis 7.5: the rehearsal body in the project's terms).
+"""Load-time edits of an imported robot model (thesis 7.5: the rehearsal body in our terms).
 
 The robot TOML written by ``aer robot import`` names each joint by its role and records the
 model's own joint name, sign and zero; :func:`edited_spec` reads the model where it lies

@@ -52,14 +52,15 @@ def _servo_for(name: str, warnings: list[str]) -> tuple[str, int]:
                         f"motor figures are taken from {near}")
         return m.name, m.protocol
     except DeviceError:
-        near = NEAREST_SERVO.get(name.upper())
-        if near is None:
+        nearest = NEAREST_SERVO.get(name.upper())
+        if nearest is None:
             raise InputError(SourceLocation("--servos"), f"servo model {name!r}",
                              f"a known servo model: {sorted(REHEARSED_MODELS)}",
                              suggestion=did_you_mean(name, REHEARSED_MODELS)) from None
-        warnings.append(f"servo model {name} is unknown to this project: written as {near} "
-                        "(the nearest it knows); check torque and speed before performing")
-        return near, servo_model(near).protocol
+        warnings.append(f"servo model {name} is unknown to this project: written as "
+                        f"{nearest} (the nearest it knows); check torque and speed before "
+                        "performing")
+        return nearest, servo_model(nearest).protocol
 
 
 def _wrap(a: float) -> float:
