@@ -150,12 +150,13 @@ def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
     # loops on the two cores)
     missing = int(np.sum(~np.all(plan["ok"] == 1, axis=1)))
     assert missing == 0, f"plan cycles without complete telemetry: {missing}"
-    # it tracks the plan: every joint the plan moves follows most of its range
+    # it tracks the plan: every joint the plan moves follows most of its range (with the
+    # lag of the rehearsal it reproduces: the plan's kd plus the back-EMF, issue 13.1)
     moving = np.ptp(plan["plan_rad"], axis=0) > 0.3
     assert moving.sum() >= 5
     span = np.ptp(plan["meas_rad"], axis=0) / np.maximum(np.ptp(plan["plan_rad"], axis=0),
                                                           1e-9)
-    assert np.all(span[moving] > 0.8), dict(zip(tel.joints, span.round(2), strict=True))
+    assert np.all(span[moving] > 0.75), dict(zip(tel.joints, span.round(2), strict=True))
     tracking = tel.tracking_error_rad()
     assert np.all(tracking < 0.15), dict(zip(tel.joints, tracking.round(3), strict=True))
 
