@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.shape.body import ArmSpec, FloatArray, ShapeBody, rx, ry
+from sim.shape.kinematics import HingeReach, PointTask, solve_points
 
 #: reference for the natural elbow direction: down, a little back and out (body frame)
 _ELBOW_DOWN, _ELBOW_BACK, _ELBOW_OUT = 1.0, 0.5, 0.3
@@ -74,17 +75,23 @@ def _violation(body: ShapeBody, joints: tuple[int, ...], vals: list[float]) -> f
 
 def _shoulder_angles(body: ShapeBody, arm: ArmSpec, r_local: FloatArray,
                      v0: FloatArray) -> list[float]:
-    """Shoulder joint angles realising the upper-arm rotation r_local (parent frame)."""
+    """Shoulder joint angles realising the upper-arm rotation r_local (parent frame, relative
+    to the zero pose), for any orthonormal shoulder axes: in the frame of the axes
+    (``arm.basis``) the shoulder is the chain Ry(pitch) Rx(roll) [Rz(yaw)]."""
+    qb = arm.basis
+    rl = qb.T @ r_local @ qb
     if arm.has_yaw:  # R = Ry(p) Rx(r) Rz(y)
-        r = math.asin(max(-1.0, min(1.0, -float(r_local[1, 2]))))
-        p = math.atan2(float(r_local[0, 2]), float(r_local[2, 2]))
-        y = math.atan2(float(r_local[1, 0]), float(r_local[1, 1]))
+        r = math.asin(max(-1.0, min(1.0, -float(rl[1, 2]))))
+        p = math.atan2(float(rl[0, 2]), float(rl[2, 2]))
+        y = math.atan2(float(rl[1, 0]), float(rl[1, 1]))
         alt = [_wrap(p + math.pi), _wrap(math.pi - r), _wrap(y + math.pi)]
-        cands = [[p, r, y], alt]
+        ys = arm.yaw_sign
+        cands = [[p, r, ys * y], [alt[0], alt[1], ys * alt[2]]]
     else:  # R = Ry(p) Rx(r): point v0 along the wanted direction
-        t = r_local @ v0
+        vb = qb.T @ v0
+        t = rl @ vb
         t /= float(np.linalg.norm(t))
-        u = v0 / float(np.linalg.norm(v0))
+        u = vb / float(np.linalg.norm(vb))
         amp = math.hypot(float(u[1]), float(u[2]))
         gamma = math.atan2(float(u[2]), float(u[1]))
         c = max(-1.0, min(1.0, float(t[1]) / max(amp, 1e-9)))
@@ -97,6 +104,39 @@ def _shoulder_angles(body: ShapeBody, arm: ArmSpec, r_local: FloatArray,
     return min(cands, key=lambda c: (_violation(body, arm.shoulder, c), abs(c[0]) + abs(c[1])))
 
 
+def _polish(body: ShapeBody, arm: ArmSpec, vals: list[float], wrist_w: FloatArray,
+            elbow_w: FloatArray | None) -> list[float]:
+    """Damped least squares on the shoulder and elbow (MuJoCo Jacobians) from the closed
+    form's answer: wrist on its point and, with three or more shoulder joints, the elbow on
+    its point. For arms whose shoulder axes do not meet or are not orthonormal."""
+    m, d = body.model, body.data
+    joints = (*arm.shoulder, arm.elbow)
+    ja = np.array(joints, dtype=np.intp)
+    adr = body.qpos_adr[ja]
+    dof = np.array([int(m.jnt_dofadr[body.robot.joint_ids[j]]) for j in joints], dtype=np.intp)
+    d.qpos[adr] = vals
+    if arm.wrist_body >= 0:
+        wrist = PointTask(arm.wrist_body, np.zeros(3), wrist_w)
+    else:
+        wrist = PointTask(int(m.site_bodyid[arm.wrist_site]),
+                          np.array(m.site_pos[arm.wrist_site]), wrist_w)
+    tasks = [wrist]
+    if elbow_w is not None and len(arm.shoulder) >= 3:
+        e_jid = int(body.robot.joint_ids[arm.elbow])
+        tasks.append(PointTask(arm.forearm_body, np.array(m.jnt_pos[e_jid]), elbow_w, 0.3))
+    q, _ = solve_points(m, d, adr, dof, body.lower_rad[ja], body.upper_rad[ja], tasks,
+                        tol_m=1e-10)
+    return [float(v) for v in q]
+
+
+def _result(body: ShapeBody, arm: ArmSpec, vals: list[float], short: float) -> ArmResult:
+    joints = (*arm.shoulder, arm.elbow)
+    clamped_vals = [min(max(v, body.lower_rad[j]), body.upper_rad[j])
+                    for j, v in zip(joints, vals, strict=True)]
+    clamped = any(abs(u - v) > 1e-9 for u, v in zip(vals, clamped_vals, strict=True))
+    return ArmResult(dict(zip(joints, clamped_vals, strict=True)), short, clamped)
+
+
 def solve_arm(body: ShapeBody, arm: ArmSpec, *, target: FloatArray | None, length_frac: float,
               angle_rad: float, vertical: bool) -> ArmResult:
     """Angles of the shoulder joints and elbow for the current torso pose in ``body``.
@@ -104,6 +144,7 @@ def solve_arm(body: ShapeBody, arm: ArmSpec, *, target: FloatArray | None, lengt
     ``target`` is the wanted wrist point (world, m) or None; ``length_frac`` the arm length
     without a target (fraction of the straight arm); ``angle_rad`` the swivel with a target
     and the arm-out angle without; ``vertical`` hangs a target-less arm along world -z.
+    The elbow may bend about any axis (its axis and the arm's offsets come from the model).
     """
     parent = body.body_rot(arm.parent_body)
     s_w = body.shoulder_pos(arm)
@@ -114,24 +155,18 @@ def solve_arm(body: ShapeBody, arm: ArmSpec, *, target: FloatArray | None, lengt
         return _hanging_arm(body, arm, parent, length_frac, angle_rad, vertical)
     tgt = np.asarray(target, dtype=np.float64)
     swivel = angle_rad
+    hinge = arm.reach(float(body.lower_rad[arm.elbow]), float(body.upper_rad[arm.elbow]))
     a = arm.upper_m
-    w = arm.wrist_offset_m
-    c = -float(w[2])
-    dy2 = float(w[0] ** 2 + w[1] ** 2)
     d_vec = tgt - s_w
     d = float(np.linalg.norm(d_vec))
     # the elbow's range bounds the reachable distances
-    e_lo = body.lower_rad[arm.elbow]
-    e_hi = body.upper_rad[arm.elbow]
-    d_max = math.sqrt(a * a + c * c + dy2 + 2 * a * c * math.cos(max(e_hi, -math.pi)))
-    d_min = math.sqrt(max(a * a + c * c + dy2 + 2 * a * c * math.cos(e_lo), 1e-12))
+    d_min, d_max = hinge.range_m()
     short = max(0.0, d - d_max) + max(0.0, d_min - d)
     d_use = min(max(d, d_min + 1e-9), d_max - 1e-9)
-    cos_e = (d_use * d_use - a * a - c * c - dy2) / (2 * a * c)
-    e = -math.acos(max(-1.0, min(1.0, cos_e)))
+    e = hinge.best_angle(d_use)
     t_hat = d_vec / max(d, 1e-9)
     # elbow on the circle about the shoulder-to-wrist line
-    b_eff = math.sqrt(c * c + dy2)
+    b_eff = arm.lower_m
     x = (a * a - b_eff * b_eff + d_use * d_use) / (2 * d_use)
     rad = math.sqrt(max(a * a - x * x, 0.0))
     h = -_ELBOW_DOWN * up - _ELBOW_BACK * fwd + _ELBOW_OUT * out_w
@@ -144,35 +179,23 @@ def solve_arm(body: ShapeBody, arm: ArmSpec, *, target: FloatArray | None, lengt
         n1 = -n1
     n = math.cos(swivel) * n0 + math.sin(swivel) * n1
     elbow_w = s_w + x * t_hat + rad * n
-    v0 = arm.elbow_offset_m + ry(e) @ w        # shoulder-to-wrist in the upper-arm frame
+    v0 = hinge.vector(e)                       # shoulder-to-wrist, parent frame, zero pose
     u0 = arm.elbow_offset_m / a
     u1 = (elbow_w - s_w) / max(float(np.linalg.norm(elbow_w - s_w)), 1e-9)
     r_world = _triad(u0, v0 / float(np.linalg.norm(v0)), u1, t_hat)
     r_local = parent.T @ r_world
     sh = _shoulder_angles(body, arm, r_local, v0)
     vals = [*sh, e]
-    joints = (*arm.shoulder, arm.elbow)
-    clamped_vals = [min(max(v, body.lower_rad[j]), body.upper_rad[j])
-                    for j, v in zip(joints, vals, strict=True)]
-    clamped = any(abs(u - v) > 1e-9 for u, v in zip(vals, clamped_vals, strict=True))
-    return ArmResult(dict(zip(joints, clamped_vals, strict=True)), short, clamped)
-
-
-def _elbow_for_length(body: ShapeBody, arm: ArmSpec, length_frac: float) -> float:
-    """Elbow angle (<= 0) giving a shoulder-to-wrist distance of length_frac x the reach."""
-    a, w = arm.upper_m, arm.wrist_offset_m
-    c = -float(w[2])
-    dy2 = float(w[0] ** 2 + w[1] ** 2)
-    d = min(max(length_frac, 0.0), 1.0) * arm.reach_m
-    cos_e = (d * d - a * a - c * c - dy2) / (2 * a * c)
-    e = -math.acos(max(-1.0, min(1.0, cos_e)))
-    return max(e, float(body.lower_rad[arm.elbow]))
+    if not arm.analytic:
+        vals = _polish(body, arm, vals, s_w + d_use * t_hat, elbow_w)
+    return _result(body, arm, vals, short)
 
 
 def _hanging_arm(body: ShapeBody, arm: ArmSpec, parent: FloatArray, length_frac: float,
                  angle_rad: float, vertical: bool) -> ArmResult:
     """No target: the upper arm hangs (along the torso, or the world's vertical), rotated
-    out from the side by the arm angle, and the elbow bends the forearm forward until the
+    out from the side by the arm angle, and the elbow bends the forearm forward (its axis
+    turned across the body, as far as the shoulder's joints can turn it) until the
     shoulder-to-wrist distance is the requested fraction of the arm."""
     side = 1.0 if arm.side == "l" else -1.0
     fwd, left = parent[:, 0], parent[:, 1]
@@ -189,16 +212,32 @@ def _hanging_arm(body: ShapeBody, arm: ArmSpec, parent: FloatArray, length_frac:
     axis = np.cross(u1, fwd)                 # elbow axis: horizontal, across the body
     if float(axis @ left) < 0:
         axis = -axis
-    r_world = _triad(np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]), u1, axis)
-    r_local = parent.T @ r_world
-    e = _elbow_for_length(body, arm, length_frac)
-    sh = _shoulder_angles(body, arm, r_local, arm.elbow_offset_m + ry(e) @ arm.wrist_offset_m)
+    hinge = arm.reach(float(body.lower_rad[arm.elbow]), float(body.upper_rad[arm.elbow]))
+    e = _elbow_for_length(body, arm, hinge, length_frac)
+    v0 = hinge.vector(e)
+    u0 = arm.elbow_offset_m / arm.upper_m
+    bend = v0 - hinge.vector(0.0)            # where the elbow's bend takes the wrist
+    best: tuple[float, FloatArray] | None = None
+    for sense in (1.0, -1.0):                # the elbow axis's sense that bends it forward
+        r_world = _triad(u0, sense * arm.elbow_axis, u1, axis)
+        score = float((r_world @ bend) @ fwd)
+        if best is None or score > best[0] + 1e-12:
+            best = (score, r_world)
+    assert best is not None
+    r_local = parent.T @ best[1]
+    sh = _shoulder_angles(body, arm, r_local, v0)
     vals = [*sh, e]
-    joints = (*arm.shoulder, arm.elbow)
-    clamped_vals = [min(max(v, body.lower_rad[j]), body.upper_rad[j])
-                    for j, v in zip(joints, vals, strict=True)]
-    clamped = any(abs(u - v) > 1e-9 for u, v in zip(vals, clamped_vals, strict=True))
-    return ArmResult(dict(zip(joints, clamped_vals, strict=True)), 0.0, clamped)
+    if not arm.analytic:
+        s_w = body.shoulder_pos(arm)
+        vals = _polish(body, arm, vals, s_w + parent @ (r_local @ v0), None)
+    return _result(body, arm, vals, 0.0)
+
+
+def _elbow_for_length(body: ShapeBody, arm: ArmSpec, hinge: HingeReach,
+                      length_frac: float) -> float:
+    """Elbow angle giving a shoulder-to-wrist distance of length_frac x the reach."""
+    d = min(max(length_frac, 0.0), 1.0) * arm.reach_m
+    return hinge.best_angle(d)
 
 
 # ---------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.errors import SimError
+from sim.shape.kinematics import HingeReach
 from sim.models import RobotModel, load_robot_model
 
 FloatArray = NDArray[np.float64]
@@ -60,7 +61,16 @@ def mat2quat(mat: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True, eq=False)
 class LegSpec:
-    """One leg: DOF indices in :data:`LEG_JOINTS` order, geometry in metres."""
+    """One leg: DOF indices in :data:`LEG_JOINTS` order, geometry in metres, read from the
+    model at the zero pose (any joint axes, hip and ankle joints in one body or several).
+
+    ``knee`` is the hip-centre-to-ankle-centre distance across the knee (its axis and
+    anchors from MuJoCo); ``analytic`` says the leg has the layout the closed form of
+    :func:`sim.shape.lower_body.leg_ik` is exact for (hip axes z, x, y meeting in one point,
+    knee and ankle pitch about y straight below it, ankle roll about x, the foot frame at the
+    ankle centre and aligned with the pelvis at the zero pose); other legs are solved by
+    damped least squares on MuJoCo's Jacobians from the closed form's answer.
+    """
 
     side: str
     joints: tuple[int, ...]
@@ -69,40 +79,74 @@ class LegSpec:
     shank_m: float             # knee axis to ankle centre
     foot_body: int
     foot_site: int
-    sole_m: FloatArray         # (4, 3) sole corners in the foot (ankle) frame
+    sole_m: FloatArray         # (4, 3) sole corners in the foot frame
+    knee: HingeReach | None = None
+    ankle_local_m: FloatArray = field(default_factory=lambda: np.zeros(3))  # in the foot frame
+    analytic: bool = True
+    qpos_adr: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    dof_adr: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
 
     def ankle_hip_distance(self, knee_rad: float) -> float:
-        """Ankle-to-hip distance for a knee bend (the triangle of 5.4.1)."""
+        """Ankle-to-hip distance for a knee bend (the triangle of 5.4.1), any knee axis."""
+        if self.knee is not None:
+            return self.knee.distance(knee_rad)
         a, b = self.thigh_m, self.shank_m
         return float(np.sqrt(max(a * a + b * b + 2 * a * b * np.cos(knee_rad), 1e-12)))
 
 
 @dataclass(eq=False)
 class ArmSpec:
-    """One arm: shoulder DOFs (pitch, roll[, yaw]), elbow, geometry in the zero pose."""
+    """One arm: shoulder DOFs (pitch, roll[, yaw]), elbow, geometry at the zero pose.
+
+    Vectors are in the shoulder's parent frame at the zero pose: ``elbow_offset_m`` from the
+    shoulder centre (the first shoulder joint's anchor) to the elbow's anchor,
+    ``wrist_offset_m`` from there to the wrist point, ``axes`` the shoulder joints' axes
+    (k, 3) and ``elbow`` reach's ``n`` the elbow's axis, whichever way it points.
+    ``analytic``: the shoulder axes are orthonormal and meet in one point, so the shoulder
+    angles have a closed form; otherwise they are polished by damped least squares.
+    """
 
     side: str
     shoulder: tuple[int, ...]
     elbow: int
     parent_body: int           # the body the shoulder joints rotate in (collar or trunk)
-    upper_body: int
+    upper_body: int            # the body of the last shoulder joint (the upper arm)
     forearm_body: int
-    shoulder_offset_m: FloatArray  # upper-arm origin (shoulder centre) in the parent frame
-    elbow_offset_m: FloatArray     # forearm origin in the upper-arm frame
-    wrist_offset_m: FloatArray     # wrist point in the forearm frame (zero wrist angles)
+    shoulder_offset_m: FloatArray  # shoulder centre in the parent frame
+    elbow_offset_m: FloatArray     # shoulder centre to elbow anchor (parent frame, zero pose)
+    wrist_offset_m: FloatArray     # elbow anchor to wrist point (parent frame, zero pose)
     wrist_body: int            # body whose origin is the wrist point, -1: use wrist_site
     wrist_site: int
     shoulder_site: int
+    shoulder_joint: int = -1   # MuJoCo joint id of the first shoulder joint (its anchor)
+    axes: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    elbow_axis: FloatArray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
+    parent_rot0: FloatArray = field(default_factory=lambda: np.eye(3))
+    analytic: bool = True
 
     def __post_init__(self) -> None:
         #: shoulder-to-elbow, elbow-to-wrist and straight-arm shoulder-to-wrist lengths, m
         self.upper_m = float(np.linalg.norm(self.elbow_offset_m))
         self.lower_m = float(np.linalg.norm(self.wrist_offset_m))
         self.reach_m = float(np.linalg.norm(self.elbow_offset_m + self.wrist_offset_m))
+        #: the shoulder's axes as a frame (columns: roll, pitch, their cross product), in
+        #: which the shoulder is the standard pitch-roll[-yaw] chain; the yaw's sign in it
+        self.basis = np.eye(3)
+        self.yaw_sign = 1.0
+        if len(self.axes) >= 2:
+            a1, a2 = self.axes[0], self.axes[1]
+            self.basis = np.column_stack((a2, a1, np.cross(a2, a1)))
+            if len(self.axes) >= 3:
+                self.yaw_sign = 1.0 if float(self.axes[2] @ self.basis[:, 2]) >= 0 else -1.0
 
     @property
     def has_yaw(self) -> bool:
         return len(self.shoulder) == 3
+
+    def reach(self, lo_rad: float, hi_rad: float) -> HingeReach:
+        """Shoulder-to-wrist distance across the elbow, for the elbow's range."""
+        return HingeReach(self.elbow_offset_m, self.wrist_offset_m, self.elbow_axis,
+                          lo_rad, hi_rad)
 
 
 @dataclass(eq=False)
@@ -117,6 +161,10 @@ class ShapeBody:
         m = self.robot.model
         self.model: Any = m
         self.data: Any = mujoco.MjData(m)
+        #: a second MjData for the numerical limb solves (leaves ``data``'s pose alone)
+        self.scratch: Any = mujoco.MjData(m)
+        #: the last numerical solution of each leg (a restart point)
+        self.leg_seeds: dict[str, FloatArray] = {}
         self.skeleton = self.robot.skeleton
         self.n_dofs = self.robot.n_joints
         self.index = self.skeleton.dof_index_map
@@ -151,72 +199,173 @@ class ShapeBody:
         jid = int(self.robot.joint_ids[self.index[dof]])
         return int(self.robot.model.jnt_bodyid[jid])
 
+    def _jid(self, dof: str) -> int:
+        return int(self.robot.joint_ids[self.index[dof]])
+
+    @staticmethod
+    def _clean(v: FloatArray) -> FloatArray:
+        """A zero-pose vector without forward kinematics' rounding (model data are given
+        far coarser than 1e-12 m), so closed forms read exactly the model's numbers."""
+        out: FloatArray = np.round(np.asarray(v, dtype=np.float64), 12) + 0.0
+        return out
+
+    def _zero_pose(self) -> Any:
+        """An MjData at the zero pose (every hinge 0, the base at the world origin)."""
+        m = self.robot.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = 0.0
+        if self.free_adr >= 0:
+            d.qpos[self.free_adr + 3] = 1.0
+        mujoco.mj_kinematics(m, d)
+        return d
+
+    def _roles(self, what: str, side: str, roles: tuple[str, ...],
+               optional: tuple[str, ...] = ()) -> list[str] | None:
+        """The DOF names of a limb's roles; None when the robot has none of them (no such
+        limb); an error naming the missing ones when it has only some."""
+        names = [f"{side}_{r}" for r in roles]
+        have = [n for n in names if n in self.index]
+        extra = [f"{side}_{r}" for r in optional if f"{side}_{r}" in self.index]
+        if not have and not extra:
+            return None
+        missing = [n for n in names if n not in self.index]
+        if missing:
+            raise SimError(f"{self.robot.name}: the {side} {what} has DOFs {have + extra} but "
+                           f"lacks {missing}; expected DOFs {names} (joint names of "
+                           "docs/robots.md)")
+        return names
+
+    def _need_site(self, name: str, what: str) -> int:
+        sid = self._site(name)
+        if sid < 0:
+            raise SimError(f"{self.robot.name}: the {what} needs a site named {name!r} "
+                           "(expected frames: docs/robots.md), the model has none")
+        return sid
+
+    def _chain_dofs(self, body: int, stop: int) -> list[int]:
+        """DOF indices of the hinges on the path from ``body`` up to (not into) ``stop``."""
+        m = self.robot.model
+        by_jid = {int(j): i for i, j in enumerate(self.robot.joint_ids)}
+        out: list[int] = []
+        b = body
+        while b > 0 and b != stop:
+            for j in range(int(m.body_jntadr[b]), int(m.body_jntadr[b]) + int(m.body_jntnum[b])):
+                if j in by_jid:
+                    out.append(by_jid[j])
+            b = int(m.body_parentid[b])
+        return out
+
     def _build_legs(self) -> None:
         m = self.robot.model
+        d = self._zero_pose()
+        p_rot = np.array(d.xmat[self.root_body]).reshape(3, 3)
+        p_pos = np.array(d.xpos[self.root_body])
+
+        def local(v: FloatArray) -> FloatArray:
+            out: FloatArray = p_rot.T @ v
+            return out
+
         for s in SIDES:
-            names = [f"{s}_{j}" for j in LEG_JOINTS]
-            if not all(n in self.index for n in names):
+            names = self._roles("leg", s, LEG_JOINTS)
+            if names is None:
                 continue
-            thigh = self._joint_body(names[0])
-            shank = self._joint_body(names[3])
-            foot = self._joint_body(names[4])
-            knee_off = np.array(m.body_pos[shank])
-            ankle_off = np.array(m.body_pos[foot])
-            for what, off in (("knee", knee_off), ("ankle", ankle_off)):
-                if abs(off[0]) > 1e-9 or abs(off[1]) > 1e-9 or off[2] >= 0:
-                    raise SimError(f"{self.robot.name}: the {s} {what} is not straight below "
-                                   "its parent joint; the lower-body solver needs a leg "
-                                   "hanging along -z at the zero pose")
+            fsite = self._need_site(f"{s}_foot", f"{s} leg")
+            foot = int(m.site_bodyid[fsite])
+            jids = [self._jid(n) for n in names]
+            chain = self._chain_dofs(foot, self.root_body)
+            idx = [self.index[n] for n in names]
+            if sorted(chain) != sorted(idx):
+                other = sorted(self.skeleton.dof_names[i] for i in set(chain) - set(idx))
+                lost = sorted(self.skeleton.dof_names[i] for i in set(idx) - set(chain))
+                raise SimError(f"{self.robot.name}: the {s} leg's chain from the pelvis to the "
+                               f"body of site {s}_foot has DOFs {other} besides the leg's, or "
+                               f"lacks {lost}; expected exactly {names}")
+            anchor = [self._clean(d.xanchor[j]) for j in jids]
+            axis = [self._clean(local(np.array(d.xaxis[j]))) for j in jids]
+            hip = self._clean(local(anchor[2] - p_pos))    # the hip pitch axis's anchor
+            knee_p = self._clean(local(anchor[3] - p_pos))
+            ankle = self._clean(local(anchor[4] - p_pos))  # the ankle pitch axis's anchor
+            f_rot = self._clean(np.array(d.xmat[foot]).reshape(3, 3))
+            f_pos = self._clean(local(np.array(d.xpos[foot]) - p_pos))
+            ankle_local = self._clean(f_rot.T @ (p_rot @ (ankle - f_pos)))
+            knee_range = (float(self.lower_rad[idx[3]]), float(self.upper_rad[idx[3]]))
+            knee = HingeReach(knee_p - hip, ankle - knee_p, axis[3], *knee_range)
+            want = [(0, 0, 1), (1, 0, 0), (0, 1, 0), (0, 1, 0), (0, 1, 0), (1, 0, 0)]
+            straight = (np.allclose((knee_p - hip)[:2], 0, atol=1e-9)
+                        and np.allclose((ankle - knee_p)[:2], 0, atol=1e-9)
+                        and (knee_p - hip)[2] < 0 and (ankle - knee_p)[2] < 0)
+            analytic = bool(
+                all(np.allclose(a, w, atol=1e-9) for a, w in zip(axis, want, strict=True))
+                and all(np.allclose(anchor[k], anchor[2], atol=1e-9) for k in (0, 1))
+                and np.allclose(anchor[5], anchor[4], atol=1e-9) and straight
+                and np.allclose(ankle_local, 0, atol=1e-9)
+                and np.allclose(p_rot.T @ f_rot, np.eye(3), atol=1e-9))
             geoms = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == foot
                      and int(m.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)
                      and int(m.geom_contype[g]) != 0]
             if not geoms:
-                raise SimError(f"{self.robot.name}: foot body of {names[4]} has no colliding "
-                               "box (its sole)")
+                raise SimError(f"{self.robot.name}: the body of site {s}_foot "
+                               f"({m.body(foot).name!r}) has no colliding box; expected the "
+                               "sole as a box geom there")
             g = geoms[0]
             pos, size = np.array(m.geom_pos[g]), np.array(m.geom_size[g])
-            corners = np.array([[sx * size[0], sy * size[1], -size[2]]
-                                for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))]) + pos
+            gq = np.array(m.geom_quat[g])
+            g_rot = np.zeros(9)
+            mujoco.mju_quat2Mat(g_rot, gq)
+            g_rot3 = g_rot.reshape(3, 3)
+            corners = np.array([pos + g_rot3 @ np.array([sx * size[0], sy * size[1], -size[2]])
+                                for sx, sy in ((1, 1), (1, -1), (-1, -1), (-1, 1))])
             self.legs[s] = LegSpec(
-                side=s, joints=tuple(self.index[n] for n in names),
-                hip_offset_m=np.array(m.body_pos[thigh]), thigh_m=float(-knee_off[2]),
-                shank_m=float(-ankle_off[2]), foot_body=foot,
-                foot_site=self._site(f"{s}_foot"), sole_m=corners)
+                side=s, joints=tuple(idx), hip_offset_m=hip,
+                thigh_m=float(np.linalg.norm(knee_p - hip)),
+                shank_m=float(np.linalg.norm(ankle - knee_p)), foot_body=foot,
+                foot_site=fsite, sole_m=corners, knee=knee, ankle_local_m=ankle_local,
+                analytic=analytic,
+                qpos_adr=np.array([int(m.jnt_qposadr[j]) for j in jids], dtype=np.intp),
+                dof_adr=np.array([int(m.jnt_dofadr[j]) for j in jids], dtype=np.intp))
 
     def _build_arms(self) -> None:
         m = self.robot.model
+        d = self._zero_pose()
         for s in SIDES:
+            names = self._roles("arm", s, ("shoulder_pitch", "shoulder_roll", "elbow_pitch"),
+                                optional=("shoulder_yaw",))
+            if names is None:
+                continue
             sh = [f"{s}_shoulder_{j}" for j in ("pitch", "roll", "yaw")]
             sh = [n for n in sh if n in self.index]
             elbow = f"{s}_elbow_pitch"
-            if len(sh) < 2 or elbow not in self.index:
-                continue
-            upper = self._joint_body(sh[0])
+            sh_j = [self._jid(n) for n in sh]
+            first = self._joint_body(sh[0])
+            upper = self._joint_body(sh[-1])
             forearm = self._joint_body(elbow)
+            parent = int(m.body_parentid[first])
             wrist_name = f"{s}_wrist_pitch"
             wrist_site = self._site(f"{s}_hand")
             if wrist_name in self.index:
                 wrist_body = self._joint_body(wrist_name)
-                # wrist point: the wrist body's origin, through any bodies in between
-                off = np.zeros(3)
-                b = wrist_body
-                while b != forearm:
-                    off += np.array(m.body_pos[b])
-                    b = int(m.body_parentid[b])
+                wrist_w = np.array(d.xpos[wrist_body])
             else:
+                wrist_site = self._need_site(f"{s}_hand", f"{s} arm (it has no {wrist_name})")
                 wrist_body = -1
-                off = np.array(m.site_pos[wrist_site])
-                b = int(m.site_bodyid[wrist_site])
-                while b != forearm:
-                    off += np.array(m.body_pos[b])
-                    b = int(m.body_parentid[b])
+                wrist_w = np.array(d.site_xpos[wrist_site])
+            r_par = self._clean(np.array(d.xmat[parent]).reshape(3, 3))
+            centre = np.array(d.xanchor[sh_j[0]])
+            e_jid = self._jid(elbow)
+            e_anchor = np.array(d.xanchor[e_jid])
+            axes = self._clean(np.array([r_par.T @ np.array(d.xaxis[j]) for j in sh_j]))
+            e_axis = self._clean(r_par.T @ np.array(d.xaxis[e_jid]))
+            meet = all(np.allclose(np.array(d.xanchor[j]), centre, atol=1e-9) for j in sh_j)
+            ortho = bool(np.allclose(axes @ axes.T, np.eye(len(sh_j)), atol=1e-9))
             self.arms[s] = ArmSpec(
                 side=s, shoulder=tuple(self.index[n] for n in sh), elbow=self.index[elbow],
-                parent_body=int(m.body_parentid[upper]), upper_body=upper,
-                forearm_body=forearm, shoulder_offset_m=np.array(m.body_pos[upper]),
-                elbow_offset_m=np.array(m.body_pos[forearm]), wrist_offset_m=off,
+                parent_body=parent, upper_body=upper, forearm_body=forearm,
+                shoulder_offset_m=self._clean(r_par.T @ (centre - np.array(d.xpos[parent]))),
+                elbow_offset_m=self._clean(r_par.T @ (e_anchor - centre)),
+                wrist_offset_m=self._clean(r_par.T @ (wrist_w - e_anchor)),
                 wrist_body=wrist_body, wrist_site=wrist_site,
-                shoulder_site=self._site(f"{s}_shoulder"))
+                shoulder_site=self._site(f"{s}_shoulder"), shoulder_joint=sh_j[0],
+                axes=axes, elbow_axis=e_axis, parent_rot0=r_par, analytic=meet and ortho)
 
     def _top_of_body(self) -> float:
         m, d = self.robot.model, self.data
@@ -262,7 +411,8 @@ class ShapeBody:
         return np.array(self.data.site_xpos[arm.wrist_site])
 
     def shoulder_pos(self, arm: ArmSpec) -> FloatArray:
-        return np.array(self.data.xpos[arm.upper_body])
+        """The shoulder centre (world, m): the first shoulder joint's anchor."""
+        return np.array(self.data.xanchor[arm.shoulder_joint])
 
     def qpos(self) -> FloatArray:
         return np.array(self.data.qpos)

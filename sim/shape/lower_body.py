@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.shape.body import FloatArray, LegSpec, ShapeBody, rx, ry, rz
+from sim.shape.body import FloatArray, LegSpec, ShapeBody, mat2quat, rx, ry, rz
+from sim.shape.kinematics import PointTask, solve_points
 
 #: ankle-to-hip vectors within this angle of the plane use the projection of step 2
 _PLANE_EPS = 0.05
@@ -73,10 +74,64 @@ def heading(feet: dict[str, tuple[FloatArray, FloatArray]]) -> float:
 
 
 def leg_ik(leg: LegSpec, pelvis_pos: FloatArray, pelvis_rot: FloatArray,
-           ankle_pos: FloatArray, foot_rot: FloatArray) -> tuple[list[float], float]:
-    """Closed-form leg angles (hip yaw, roll, pitch, knee, ankle pitch, roll) that put the
-    ankle and foot at their pose from this pelvis pose; returns (angles, distance error m)
-    where the error is how far the hip is beyond the leg's reach (0 when reachable)."""
+           ankle_pos: FloatArray, foot_rot: FloatArray, *, body: ShapeBody | None = None,
+           numeric: bool | None = None) -> tuple[list[float], float]:
+    """Leg angles (hip yaw, roll, pitch, knee, ankle pitch, roll) that put the foot (its
+    body's origin, ``ankle_pos``, and rotation) at its pose from this pelvis pose; returns
+    (angles, distance error m) where the error is how far the hip is beyond the leg's reach
+    (0 when reachable).
+
+    A leg of the closed form's layout (``leg.analytic``) is solved in closed form; any other
+    (or ``numeric=True``, which needs ``body``) by damped least squares on MuJoCo's
+    Jacobians of the foot's body, started from the closed form's answer with the knee set
+    from the hip-to-ankle distance (exact for any knee axis)."""
+    closed = _leg_closed_form(leg, pelvis_pos, pelvis_rot, ankle_pos, foot_rot)
+    if (leg.analytic if numeric is None else not numeric):
+        return closed
+    if body is None:
+        raise ValueError(f"leg_ik: the {leg.side} leg needs the numerical solve: pass body=")
+    return _leg_numeric(body, leg, pelvis_pos, pelvis_rot, ankle_pos, foot_rot, closed[0])
+
+
+def _leg_numeric(body: ShapeBody, leg: LegSpec, pelvis_pos: FloatArray, pelvis_rot: FloatArray,
+                 ankle_pos: FloatArray, foot_rot: FloatArray, seed: list[float]
+                 ) -> tuple[list[float], float]:
+    m, d = body.model, body.scratch
+    if body.free_adr >= 0:
+        d.qpos[body.free_adr:body.free_adr + 3] = pelvis_pos
+        d.qpos[body.free_adr + 3:body.free_adr + 7] = mat2quat(pelvis_rot)
+    hip = pelvis_pos + pelvis_rot @ leg.hip_offset_m
+    ankle = ankle_pos + foot_rot @ leg.ankle_local_m
+    dist = float(np.linalg.norm(hip - ankle))
+    q0 = np.array(seed, dtype=np.float64)
+    if leg.knee is not None:
+        lo_m, hi_m = leg.knee.range_m()
+        reach_err = max(0.0, dist - hi_m)
+        q0[3] = leg.knee.best_angle(min(max(dist, lo_m), hi_m))
+    else:
+        reach_err = max(0.0, dist - (leg.thigh_m + leg.shank_m))
+    prev = body.leg_seeds.get(leg.side)
+    d.qpos[leg.qpos_adr] = q0
+    ja = np.array(leg.joints, dtype=np.intp)
+    task = [PointTask(leg.foot_body, np.zeros(3), np.asarray(ankle_pos, dtype=np.float64))]
+    q, err = solve_points(m, d, leg.qpos_adr, leg.dof_adr, body.lower_rad[ja],
+                          body.upper_rad[ja], task, rot_body=leg.foot_body, rot_target=foot_rot,
+                          rot_weight_m=leg.thigh_m, tol_m=1e-11, clamp=False)
+    if err > 1e-6 and prev is not None:  # try again from the last solution of this leg
+        d.qpos[leg.qpos_adr] = prev
+        q2, err2 = solve_points(m, d, leg.qpos_adr, leg.dof_adr, body.lower_rad[ja],
+                                body.upper_rad[ja], task, rot_body=leg.foot_body,
+                                rot_target=foot_rot, rot_weight_m=leg.thigh_m, tol_m=1e-11,
+                                clamp=False)
+        if err2 < err:
+            q, err = q2, err2
+    body.leg_seeds[leg.side] = q.copy()
+    return [float(v) for v in q], reach_err
+
+
+def _leg_closed_form(leg: LegSpec, pelvis_pos: FloatArray, pelvis_rot: FloatArray,
+                     ankle_pos: FloatArray, foot_rot: FloatArray) -> tuple[list[float], float]:
+    """The closed form of a leg with the standard layout (LegSpec doc)."""
     a, b = leg.thigh_m, leg.shank_m
     hip = pelvis_pos + pelvis_rot @ leg.hip_offset_m
     r = foot_rot.T @ (hip - ankle_pos)
@@ -109,7 +164,7 @@ def solve_lower_body(body: ShapeBody, goal: LowerBodyGoal, free_angles: list[flo
     # 1. root hip
     k_r = goal.knee_rad[root]
     up_r = r_r @ (ry(goal.ankle_offset_rad[0]) @ rx(goal.ankle_offset_rad[1]))[:, 2]
-    hip_r = a_r + lr.ankle_hip_distance(k_r) * up_r
+    hip_r = a_r + r_r @ lr.ankle_local_m + lr.ankle_hip_distance(k_r) * up_r
 
     # desired pelvis orientation (twist relative to the ankle line, then coronal, sagittal)
     r_des = (rz(heading(goal.feet) + goal.pelvis_y_rad) @ rx(goal.pelvis_z_rad)
@@ -123,7 +178,7 @@ def solve_lower_body(body: ShapeBody, goal: LowerBodyGoal, free_angles: list[flo
     if goal.free_lifted or free not in goal.feet:
         hip_f = hip_r + width * v
     else:
-        a_f = goal.feet[free][0]
+        a_f = goal.feet[free][0] + goal.feet[free][1] @ lf.ankle_local_m
         line = a_f - hip_r
         dist = float(np.linalg.norm(line))
         axis = line / dist
@@ -170,7 +225,7 @@ def solve_lower_body(body: ShapeBody, goal: LowerBodyGoal, free_angles: list[flo
             vals = free_angles if free_angles is not None else [0.0] * 6
             knees[side] = vals[3]
         else:
-            vals, err = leg_ik(leg, pos, rot, *goal.feet[side])
+            vals, err = leg_ik(leg, pos, rot, *goal.feet[side], body=body)
             if err > 1e-4:
                 notes.append(f"{side} foot {err * 1000:.1f} mm out of the leg's reach")
             knees[side] = vals[3]

@@ -538,9 +538,9 @@ class BodyShapeSolver:
         pmat = tmap.pelvis
         pens = [Penalty(float(x_des[k]), _AMP_SIDES[k], _AMP_SIDES[k]) for k in range(6)]
         active_pens = [pens[k] for k in active]
-        arms = [(b.arms[s].upper_body, t, self._reach_penalty(vals, s), b.arms[s].reach_m)
+        arms = [(b.arms[s].shoulder_joint, t, self._reach_penalty(vals, s), b.arms[s].reach_m)
                 for s, t in reach.items()]
-        xpos = b.data.xpos
+        xanchor = b.data.xanchor  # the shoulder centres: first shoulder joints' anchors
         qq = q.copy()
         p0, r0 = pose
         kappa = self._kappa
@@ -576,8 +576,8 @@ class BodyShapeSolver:
                 c = b.com()
                 sx = (com_target[0] - c[0]) / kappa
                 sy = (com_target[1] - c[1]) / kappa
-            for body_id, target, pen, reach_m in arms:
-                s = xpos[body_id]
+            for jnt_id, target, pen, reach_m in arms:
+                s = xanchor[jnt_id]
                 dx, dy, dz = target[0] - s[0] - sx, target[1] - s[1] - sy, target[2] - s[2]
                 obj += _REACH_WEIGHT * pen(math.sqrt(dx * dx + dy * dy + dz * dz) / reach_m)
             return obj
