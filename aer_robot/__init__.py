@@ -2,7 +2,8 @@
 
 Script, action descriptions, character sketches and animator edits go in; a base
 representation (BRep, thesis 7.2) comes out. This package imports neither ``sim`` nor
-``hardware``; the command line (``aer_robot.cli``) is the one place that wires them up.
+``hardware``, its command line (``aer_robot.cli``) included: those layers add their
+commands through entry points (ARCHITECTURE.md, "The command line").
 """
 
 __version__ = "0.1.0"
