@@ -2,7 +2,8 @@
 
 :func:`register` is this layer's ``aer_robot.commands`` entry point (pyproject.toml):
 ``rehearse``, ``demo``, ``compare`` (:mod:`sim.commands.rehearse`), ``tension-scale`` and
-``shape`` (:mod:`sim.commands.shape`).
+``shape`` (:mod:`sim.commands.shape`). ``aer robot import|check`` registers the same way,
+as the entry point ``robot`` (:func:`sim.robot_import.cli.add_commands`).
 """
 
 from __future__ import annotations
@@ -15,9 +16,6 @@ def register(sub: SubParsers) -> None:
     """Add the simulation layer's commands to ``aer``."""
     rehearse.register(sub)
     shape.register(sub)
-    from sim.robot_import.cli import add_commands as add_robot_commands
-
-    add_robot_commands(sub)  # robot import|check (sim/robot_import)
 
 
 __all__ = ["register"]
