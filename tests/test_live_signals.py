@@ -2,8 +2,9 @@
 a real ``aer live`` process streams to a real ``aer bus serve`` (the emulated bus on a
 pseudo-terminal, in lockstep), gets SIGINT, SIGTERM, SIGHUP or SIGQUIT, and must leave
 through the soft stop with torque off on every servo and the take written, exit 128 + the
-signal's number (as ``aer perform``: aer_robot.stop_signals) and say which signal ended it. A host pause (SIGSTOP, then SIGCONT) far longer than the bus
-watchdog trips the servos' watchdogs: the session must report the trip and exit 1, not 0.
+signal's number (as ``aer perform``: aer_robot.stop_signals) and say which signal ended
+it. A host pause (SIGSTOP, then SIGCONT) far longer than the bus watchdog trips the servos'
+watchdogs: the session must report the trip and exit 1, not 0.
 
 Nothing here is timed: the session is known to stream when it prints its first status
 line; the waits are timeouts far above any scheduling delay. The bus watchdog is 2.5 s

@@ -1,4 +1,5 @@
-"""``aer properties``: the property registry (thesis 7.3, Tables 7.7-7.10), listed or as Markdown."""
+"""``aer properties``: the property registry (thesis 7.3, Tables 7.7-7.10), listed or as
+Markdown (docs/properties.md is its output)."""
 
 from __future__ import annotations
 
