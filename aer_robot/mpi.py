@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import gc
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -115,6 +115,9 @@ class PlanInputs:
     #: warn about an edit line that matches nothing (off where a caller plans part of a
     #: script with all its edits, as a live take does action by action)
     warn_unmatched_edits: bool = True
+    #: plan a scene of which the robot performs less than half of the DOF entries (else
+    #: that is an InputError naming the missing DOFs; ``aer plan --allow-missing``)
+    allow_missing: bool = False
 
 
 @dataclass
@@ -209,12 +212,15 @@ class Planner:
         # Instantiate the script's actions, after checking the plan they make fits the
         # limits (before the memory is spent: a <Cycle> 1000000 stops here at once).
         check_script_size(script)
+        entries_total, missing_entries = 0, defaultdict(int)
         for i, entry in enumerate(script.entries()):
             self._report_missing(ctx, entry)
             root = instantiate(entry, i)
+            entries_total += _count_missing(ctx, root, missing_entries)
             _drop_missing_dofs(ctx, root)
             ctx.roots.append(root)
             ctx.instances.append(ActionInstance(i, entry.name, entry.track, entry.start_s))
+        _check_coverage(inputs, entries_total, missing_entries)
 
         # alpha: attach sketch and edit properties (composites expand, applicators attach).
         # A sketch is written for any script, so its lines may match nothing here; an edit
@@ -592,6 +598,40 @@ def _merged_signal_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:
                 merged = type(vals[0]).combine_all(sorted(vals, key=lambda p: p.origin.sort_key()))
                 out[n.track] = merged.effect("value", skeleton.rest_value(n.track))
     return out
+
+
+def _count_missing(ctx: PlanContext, root: Node, missing: defaultdict[str, int]) -> int:
+    """The DOF entries of an action instance; those the robot lacks counted into missing."""
+    names = set(ctx.skeleton.track_names)
+    total = 0
+    for pose in root.at_level(Level.POSE):
+        for c in pose.children:
+            total += 1
+            if c.track not in names:
+                missing[c.track] += 1
+    return total
+
+
+#: the smallest share of a scene's DOF entries a robot must perform (else an input error)
+MIN_COVERAGE = 0.5
+
+
+def _check_coverage(inputs: PlanInputs, total: int, missing: Mapping[str, int]) -> None:
+    """A scene the robot performs less than half of is an error that names what it lacks
+    (issue 12.6), unless ``allow_missing``; a partial script (a live take's action by
+    action, ``warn_unmatched_edits`` off) is not checked."""
+    lacking = sum(missing.values())
+    if (inputs.allow_missing or not inputs.warn_unmatched_edits or total == 0
+            or total - lacking >= MIN_COVERAGE * total):
+        return
+    scene = str(inputs.meta.get("scene") or "<scene>")
+    worst = sorted(missing, key=lambda k: (-missing[k], k))
+    raise InputError(
+        SourceLocation(scene),
+        f"a scene of which robot {inputs.skeleton.robot} performs {total - lacking} of "
+        f"{total} DOF entries; it lacks {', '.join(worst)}",
+        f"a robot with at least {MIN_COVERAGE:.0%} of the scene's DOF entries (map those "
+        "roles in the robot config, or plan with --allow-missing)")
 
 
 def _drop_missing_dofs(ctx: PlanContext, root: Node) -> None:

@@ -68,13 +68,16 @@ def load_plan(path: Path) -> BRep:
 
 
 def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
-               robot: str | None, *, shape_solver: bool = True) -> BRep:
-    """Plan a scene with the body shape solver (MuJoCo kinematics) plugged into M2."""
+               robot: str | None, *, shape_solver: bool = True,
+               allow_missing: bool = False) -> BRep:
+    """Plan a scene with the body shape solver (MuJoCo kinematics) plugged into M2;
+    ``allow_missing`` plans a scene the robot performs less than half of."""
     from aer_robot.live.takes import plan_inputs
     from aer_robot.mpi import Planner
     from aer_robot.scene import load_scene
 
     inputs = load_scene(scene, sketches=sketches, edits=edits, robot=robot)
+    inputs.allow_missing = allow_missing
     if robot and (robot.endswith(".toml") or Path(robot).exists()):
         inputs.meta["robot_config"] = str(Path(robot).resolve())
     solver = None

@@ -23,6 +23,8 @@ tracking            warning   RMS simulated - planned error above 0.1 rad or max
                               0.35 rad on some DOF (low tension tracks loosely, 6.3.2)
 low_gain            warning   a DOF's tension is below its gravity stiffness, or it has
                               several equilibria within its range (6.2.6)
+motion              error     the plan moves no joint by 1e-3 rad or more (a scene the
+                              robot performs none of says nothing about the scene)
 ==================  ========  ===========================================================
 
 ``validated`` is true when every error-severity check passes. Checks that do not apply
@@ -314,7 +316,12 @@ def _self_collision(r: Rehearsal, th: Thresholds) -> Check:
 def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:
     threshold = {"margin_m": th.balance_margin_m}
     n_f = r.frame_t_s.size
-    if not (r.sim.floating_base and r.sim.has_feet):
+    if r.sim.floating_base and not r.sim.has_feet:
+        # a free-floating robot that cannot say where it stands cannot be judged balanced
+        return Check("balance", False, "error", threshold, {},
+                     "expected foot sites l_foot and r_foot on a floating-base robot; the "
+                     "model has neither (aer robot import adds them)"), np.full(n_f, np.nan)
+    if not r.sim.floating_base:
         return Check("balance", True, "error", threshold, {},
                      "not applicable: the base is fixed", False), np.full(n_f, np.nan)
     margin = np.array([support_margin(r.com_m[f, :2], r.support_polygons[f])
@@ -416,6 +423,24 @@ def _low_gain(r: Rehearsal) -> Check:
                  msg.strip())
 
 
+#: a plan whose joints all stay within this of their start moves nothing (rad)
+STILL_RAD = 1e-3
+
+
+def _motion(r: Rehearsal) -> Check:
+    """A plan that moves no joint does not validate (issue 12.6: a scene whose actions name
+    no joint of the robot plans to stillness, which says nothing about the scene)."""
+    q = np.asarray(r.q_plan_rad)
+    moved = float(np.max(np.ptp(q, axis=0))) if q.size else 0.0
+    ok = moved >= STILL_RAD
+    msg = (f"the plan moves a joint by up to {moved:.3f} rad" if ok else
+           f"the plan moves no joint (at most {moved:.2g} rad): expected a plan of the "
+           "scene's DOFs; the robot may lack every DOF the scene names (see the plan's "
+           "warnings)")
+    return Check("motion", ok, "error", {"min_motion_rad": STILL_RAD},
+                 {"max_motion_rad": moved}, msg)
+
+
 def validate(rehearsal: Rehearsal, thresholds: Thresholds | None = None) -> ValidationReport:
     """Run every check on a rehearsal (see the module docstring for the table)."""
     th = thresholds or Thresholds()
@@ -423,7 +448,7 @@ def validate(rehearsal: Rehearsal, thresholds: Thresholds | None = None) -> Vali
     balance, margin = _balance(r, th)
     checks: Sequence[Check] = (
         _limits(r, th), _saturation(r, th), _speed(r, th), _self_collision(r, th), balance,
-        _fall(r, th), _slip(r, th), _tracking(r, th), _low_gain(r),
+        _fall(r, th), _slip(r, th), _tracking(r, th), _low_gain(r), _motion(r),
     )
     validated = all(c.ok for c in checks if c.severity == "error")
     metrics = {

@@ -177,7 +177,10 @@ def test_plan_is_deterministic_and_roundtrips(skeleton) -> None:
 
 
 def test_missing_dofs_reported_on_small_robot(tmp_path: Path) -> None:
-    b = plan(write_scene(tmp_path, "track a\n  0 reach\n", robot="aer_small20"))
+    # aer_small20 performs 4 of the reach's 14 DOF entries: planned only when allowed
+    inputs = load_scene(write_scene(tmp_path, "track a\n  0 reach\n", robot="aer_small20"))
+    inputs.allow_missing = True
+    b = Planner().plan(inputs)
     msg = " ".join(b.warnings)
     for dof in ("abdomen_pitch", "chest_pitch", "r_collar_yaw", "r_forearm_yaw"):
         assert dof in msg

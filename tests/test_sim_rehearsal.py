@@ -35,7 +35,7 @@ from sim.validation_store import (
 REPORT_KEYS = {"format", "validated", "plan_hash", "robot", "robot_hash", "mode", "metrics",
                "checks", "warnings"}
 CHECKS = {"joint_limits", "torque_saturation", "joint_speed", "self_collision", "balance",
-          "fall", "foot_slip", "tracking", "low_gain"}
+          "fall", "foot_slip", "tracking", "low_gain", "motion"}
 
 
 @pytest.fixture(scope="module")

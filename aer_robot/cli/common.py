@@ -50,6 +50,9 @@ def add_plan_inputs(p: argparse.ArgumentParser) -> None:
                    help="animator edits file to layer last (repeatable)")
     p.add_argument("--robot", default=None,
                    help="robot name or config TOML (default: the scene's, else aer_humanoid)")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="plan even if the robot performs less than half of the scene's DOF "
+                        "entries (else exit 2 naming the DOFs it lacks)")
 
 
 __all__ = ["EXIT_CHECK", "EXIT_ERROR", "EXIT_INPUT", "EXIT_OK", "EXIT_PLAN", "FORMATTER",

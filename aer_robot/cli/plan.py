@@ -66,7 +66,7 @@ def register(sub: SubParsers) -> None:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     brep = plan_scene(args.scene, args.sketch, args.edits, args.robot,
-                      shape_solver=not args.no_shape_solver)
+                      shape_solver=not args.no_shape_solver, allow_missing=args.allow_missing)
     args.output.write_text(brep.dumps(), encoding="utf-8")
     n = sum(len(t) for t in brep.tracks.values())
     summary = {"plan": str(args.output), "robot": brep.skeleton.robot,
