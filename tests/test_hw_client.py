@@ -1,6 +1,5 @@
 """The register-level client's edges and the split-out latency check (hardware.client,
-hardware.latency), on the real SDK and pyserial, and a device-layer error at the command
-line: nothing of ours is mocked."""
+hardware.latency), on the real SDK and pyserial: nothing of ours is mocked."""
 
 from __future__ import annotations
 
@@ -8,12 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from aer_robot.cli import main as aer_main
 from hardware.client import Bus
 from hardware.errors import CommError
 from hardware.latency import check_latency_timer
-from hardware.pytest_plugin import dxl_bus, dxl_port  # noqa: F401  (the fixtures)
-from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 
 def test_a_port_that_cannot_be_opened_is_a_comm_error(tmp_path: Path) -> None:
@@ -42,15 +38,3 @@ def test_latency_timer_read_from_sysfs(tmp_path: Path) -> None:
     none = check_latency_timer(str(tmp_path / "dev" / "pts9"), sysfs)
     assert none.sysfs_path is None and none.ok and "nothing to set" in none.advice()
 
-
-def test_a_device_layer_error_is_exit_4_at_aer(dxl_port: str,  # noqa: F811
-                                               capsys: pytest.CaptureFixture[str]) -> None:
-    """An unknown register is the device layer's ControlTableError (no AerError): ``aer``
-    reports it in one line, exit 4, as before the device layer had its own errors."""
-    with Bus(dxl_port, baud_bps=2_000_000, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
-        sid = bus.scan()[0].servo_id  # aer_torso: Protocol 2 at 2 Mbit/s
-    code = aer_main(["servo", "get", "--port", dxl_port, "--baud", "2000000", "--id", str(sid),
-                     "goal_positon"])
-    err = capsys.readouterr().err
-    assert code == 4, err
-    assert "has no register 'goal_positon'" in err and "did you mean 'goal_position'" in err

@@ -96,8 +96,9 @@ def test_lookups_with_suggestions() -> None:
     with pytest.raises(ControlTableError, match="did you mean 'XM430-W350'"):
         servo_model("XM430-W35")
     assert servo_model("ax-12") is servo_model("AX-12A")
-    with pytest.raises(ControlTableError, match="goal_position"):
+    with pytest.raises(ControlTableError, match="did you mean 'goal_position'") as err:
         servo_model("XM430-W350").register("goal_positon")
+    assert "Reg." not in str(err.value)  # the register's name, not the enum's repr
     assert model_by_number(1020).name == "XM430-W350"
 
 
