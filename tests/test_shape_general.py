@@ -298,7 +298,8 @@ class _Recording(BodyShapeSolver):
 def _arm_clearance_m(b: ShapeBody, qpos: np.ndarray, sides: list[str]) -> float:
     """Smallest distance between the forearm's (and hand's) colliding geoms of these arms and
     the trunk's and legs' (m, negative: penetration)."""
-    m, d = b.model, b.scratch
+    m = b.model
+    d = mujoco.MjData(m)
     d.qpos[:] = qpos
     mujoco.mj_kinematics(m, d)
     arms = [b.arms[s] for s in sides]
