@@ -393,3 +393,32 @@ def test_a_missing_leg_role_is_named(tmp_path: Path) -> None:
     cut = load_robot_model(tmp_path / "cut.toml", mjcf_dir=tmp_path)
     with pytest.raises(SimError, match=r"lacks \['l_ankle_roll'\]"):
         shape_body(cut)
+
+
+# ---------------------------------------------------------------------------------------
+# gaze
+# ---------------------------------------------------------------------------------------
+
+
+def test_gaze_aims_the_line_of_sight_with_a_tilted_nod_axis() -> None:
+    from sim.shape.arms import head_joints, solve_gaze
+
+    def tilt(spec: mujoco.MjSpec) -> None:
+        a = np.array([0.3, 1.0, 0.2])
+        spec.joint("head_pitch").axis = a / np.linalg.norm(a)
+
+    b = shape_body(variant("aer_small20", tilt))
+    hj = head_joints(b)
+    assert hj is not None
+    for target in (np.array([0.5, 0.3, 0.4]), np.array([0.6, -0.2, 0.2])):
+        q = np.zeros(b.n_dofs)
+        solve_gaze(b, hj, q, target, 1.0, b.stand_pelvis_pos, b.stand_pelvis_rot)
+        b.set_pose(q, b.stand_pelvis_pos, b.stand_pelvis_rot)
+        eye = np.array(b.data.site_xpos[b.gaze_site])
+        sight = np.array(b.data.site_xmat[b.gaze_site]).reshape(3, 3)[:, 0]
+        to_t = (target - eye) / np.linalg.norm(target - eye)
+        assert float(sight @ to_t) > np.cos(np.radians(1.0))
+    # the shipped necks keep the closed form; this one is aimed numerically
+    assert not hj.analytic
+    assert all(head_joints(shape_body(r)).analytic  # type: ignore[union-attr]
+               for r in ("aer_humanoid", "aer_small20"))

@@ -25,9 +25,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
-from sim.shape.body import ArmSpec, FloatArray, ShapeBody, rx, ry
+from sim.shape.body import ArmSpec, FloatArray, ShapeBody, mat2quat, rx, ry
 from sim.shape.kinematics import HingeReach, PointTask, solve_points
 
 #: reference for the natural elbow direction: down, a little back and out (body frame)
@@ -250,6 +251,10 @@ class HeadJoints:
     yaw: int      # turns the head about the vertical (thesis NeckY / HeadY)
     pitch: int    # nods the head (thesis HeadX)
     roll: int     # -1 when the robot has none (thesis HeadZ)
+    #: the neck's layout is the closed form's (yaw about its parent's z, pitch about y of the
+    #: body carrying the ``head_gaze`` site, both at their bodies' origins, frames aligned);
+    #: otherwise the line of sight is aimed by Gauss-Newton on MuJoCo's site Jacobian
+    analytic: bool = True
 
 
 def head_joints(body: ShapeBody) -> HeadJoints | None:
@@ -259,8 +264,53 @@ def head_joints(body: ShapeBody) -> HeadJoints | None:
     if not yaw or not pitch or body.gaze_site < 0:
         return None
     roll = tmap.get(14)
+    m = body.model
+    jy = int(body.robot.joint_ids[body.index[yaw[0]]])
+    jp = int(body.robot.joint_ids[body.index[pitch[0]]])
+    by, bp = int(m.jnt_bodyid[jy]), int(m.jnt_bodyid[jp])
+    ident = np.array([1.0, 0.0, 0.0, 0.0])
+    analytic = bool(
+        np.allclose(m.jnt_axis[jy], [0, 0, 1]) and np.allclose(m.jnt_axis[jp], [0, 1, 0])
+        and np.allclose(m.jnt_pos[jy], 0) and np.allclose(m.jnt_pos[jp], 0)
+        and int(m.site_bodyid[body.gaze_site]) == bp
+        and np.allclose(m.site_quat[body.gaze_site], ident)
+        and all(np.allclose(m.body_quat[b], ident) for b in (by, bp)))
     return HeadJoints(body.index[yaw[0]], body.index[pitch[0]],
-                      body.index[roll[0]] if roll else -1)
+                      body.index[roll[0]] if roll else -1, analytic)
+
+
+def _aim(body: ShapeBody, joints: HeadJoints, q: FloatArray, target: FloatArray,
+         base_pos: FloatArray, base_rot: FloatArray) -> None:
+    """Yaw and pitch that put the ``head_gaze`` site's x axis (the line of sight) through
+    the target: Gauss-Newton on ``mj_jacSite`` from the angles in ``q`` (written back)."""
+    m, d = body.model, body.scratch
+    d.qpos[body.qpos_adr] = q
+    if body.free_adr >= 0:
+        d.qpos[body.free_adr:body.free_adr + 3] = base_pos
+        d.qpos[body.free_adr + 3:body.free_adr + 7] = mat2quat(base_rot)
+    js = np.array([joints.yaw, joints.pitch], dtype=np.intp)
+    adr = body.qpos_adr[js]
+    cols = np.array([int(m.jnt_dofadr[body.robot.joint_ids[j]]) for j in js], dtype=np.intp)
+    jacp = np.zeros((3, int(m.nv)))
+    jacr = np.zeros((3, int(m.nv)))
+    site = body.gaze_site
+    for _ in range(30):
+        mujoco.mj_kinematics(m, d)
+        p = np.array(d.site_xpos[site])
+        x = np.array(d.site_xmat[site]).reshape(3, 3)[:, 0]
+        v = target - p
+        length = float(np.linalg.norm(v))
+        t = v / max(length, 1e-9)
+        e = t - x
+        if float(np.linalg.norm(e)) < 1e-10:
+            break
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jacp, jacr, site)
+        jx = np.cross(jacr[:, cols].T, x).T            # dx = w x x
+        jt = -(np.eye(3) - np.outer(t, t)) @ jacp[:, cols] / max(length, 1e-9)
+        step = np.linalg.lstsq(jt - jx, -e, rcond=None)[0]
+        d.qpos[adr] = d.qpos[adr] + step
+    q[js] = d.qpos[adr]
 
 
 def solve_gaze(body: ShapeBody, joints: HeadJoints, q: FloatArray, target: FloatArray,
@@ -286,6 +336,8 @@ def solve_gaze(body: ShapeBody, joints: HeadJoints, q: FloatArray, target: Float
         rr = math.hypot(float(p[0]), float(p[2]))
         beta = math.atan2(float(p[2]), float(p[0]))
         q[joints.pitch] = math.asin(max(-1.0, min(1.0, float(eye[2]) / max(rr, 1e-6)))) - beta
+    if not joints.analytic:
+        _aim(body, joints, q, np.asarray(target, dtype=np.float64), base_pos, base_rot)
     f = min(max(factor, 0.0), 1.0)
     # the head looks as far as its joints go
     for j in (joints.yaw, joints.pitch):
