@@ -273,7 +273,8 @@ def test_the_elbow_solution_bends_about_the_models_axis(small_sideways: BodyShap
     for side in "lr":
         arm = b.arms[side]
         s = b.shoulder_pos(arm)
-        for t in (s + [0.1, 0.0, -0.08], s + [0.05, 0.03 * (1 if side == "l" else -1), -0.12]):
+        out = 1.0 if side == "l" else -1.0
+        for t in (s + np.array([0.1, 0.0, -0.08]), s + np.array([0.05, 0.03 * out, -0.12])):
             res = solve_arm(b, arm, target=t, length_frac=1.0, angle_rad=0.0, vertical=False)
             assert res.reach_short_m == 0.0
             for j, v in res.angles.items():

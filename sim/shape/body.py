@@ -29,8 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim.errors import SimError
-from sim.shape.kinematics import HingeReach
 from sim.models import RobotModel, load_robot_model
+from sim.shape.kinematics import HingeReach
 
 FloatArray = NDArray[np.float64]
 SIDES: Final = ("l", "r")
@@ -206,8 +206,8 @@ class ShapeBody:
     def _clean(v: FloatArray) -> FloatArray:
         """A zero-pose vector without forward kinematics' rounding (model data are given
         far coarser than 1e-12 m), so closed forms read exactly the model's numbers."""
-        out: FloatArray = np.round(np.asarray(v, dtype=np.float64), 12) + 0.0
-        return out
+        out = np.round(np.asarray(v, dtype=np.float64), 12) + 0.0
+        return np.asarray(out, dtype=np.float64)
 
     def _zero_pose(self) -> Any:
         """An MjData at the zero pose (every hinge 0, the base at the world origin)."""
