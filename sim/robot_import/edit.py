@@ -13,8 +13,8 @@ model's own joint name, sign and zero; :func:`edited_spec` reads the model where
   z up) on the floor, and a URDF's root link gets its free joint;
 - the sites the project expects (``{l,r}_foot``, ``{l,r}_hand``, ``{l,r}_shoulder``,
   ``head_gaze``) are added, with a sole box under a foot that has none;
-- the model's actuators, sensors and keyframes go (the project adds its own actuators); a
-  model without a floor gets one.
+- the model's actuators, sensors and keyframes go (the project adds its own actuators, the
+  joint's ``actuatorfrcrange`` is its servo's stall torque); a model without a floor gets one.
 """
 
 from __future__ import annotations
@@ -104,6 +104,18 @@ def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
         joint.range = np.zeros(2)
         joint.springref = 0.0
         joint.name = mj.name
+    # the servo's stall torque clamps the joint's summed actuator torque (docs/robots.md)
+    from pathlib import Path
+
+    from sim.servos import joint_servo_models, servo_spec
+
+    roles = [mj.name for mj in binding.joints]
+    renamed = {j.name: j for j in spec.joints}
+    for role, model_name in zip(roles, joint_servo_models(Path(config), roles), strict=True):
+        if model_name is not None and role in renamed:
+            stall = servo_spec(model_name).stall_torque_nm
+            renamed[role].actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            renamed[role].actfrcrange = np.array([-stall, stall])
     names = {b.name for b in spec.bodies}
     present = {s.name for s in spec.sites}
     for site in binding.sites:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final
@@ -30,6 +31,8 @@ from sim.servos import REHEARSED_MODELS
 NEAREST_SERVO: Final = {"MX-64": "MX-28", "MX-106": "MX-28", "MX-12": "AX-12A",
                         "AX-18": "AX-12A", "AX-18A": "AX-12A", "XM540-W270": "XM430-W350",
                         "XH430-W350": "XM430-W350", "XL-320": "XL330-M288"}
+#: default tension per N.m of servo stall torque (aer_small20: 10 N.m/rad on 4.1 N.m servos)
+TENSION_PER_STALL: Final = 2.4
 BAUDS: Final = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 
 
@@ -131,6 +134,9 @@ def import_robot(model: Path, out_dir: Path, *, name: str | None = None,
             n = f"model_{n}"
         used.add(n)
         track[d.model_joint] = n
+    stalls = [servo_model(e[1]).motor.stall_torque_nm for e in entries.values() if e[1]]
+    default_tension = round(TENSION_PER_STALL * statistics.median(stalls), 1) if stalls \
+        else 4.0
     present = {d.role for d in a.joints if d.role}
     thesis, unserved = substituted_thesis_dofs(present)
     segments = present_segments(present)
@@ -164,7 +170,8 @@ def import_robot(model: Path, out_dir: Path, *, name: str | None = None,
         "friction = 1.0",
         "",
         "[tension]",
-        "default_tension_nm_per_rad = 4.0",
+        f"default_tension_nm_per_rad = {default_tension:g}   # {TENSION_PER_STALL:g} x the "
+        "servos' stall torque per rad",
         "thesis_tension_unit_nm_per_rad = 0.03",
         "default_damping_ratio = 0.1",
     ]
@@ -239,11 +246,12 @@ def import_robot(model: Path, out_dir: Path, *, name: str | None = None,
     result = ImportResult(config=config, analysis=a, table=_table(a, track, entries),
                           warnings=warnings, missing_roles=missing)
     if tension_scale:
-        _write_scale(config, robot_name, result)
+        _write_scale(config, robot_name, result, default_tension)
     return result
 
 
-def _write_scale(config: Path, robot_name: str, result: ImportResult) -> None:
+def _write_scale(config: Path, robot_name: str, result: ImportResult,
+                 default_tension: float) -> None:
     scale = config.with_name(f"{robot_name}.tension.toml")
     # a first scale of the default levels, so the config loads; 'aer tension-scale' refines it
     from aer_robot.skeleton import TENSION_LEVELS
@@ -255,7 +263,7 @@ def _write_scale(config: Path, robot_name: str, result: ImportResult) -> None:
             continue
         lines.append(f"[joint.{d.role}]")
         for level, mult in TENSION_LEVELS.items():
-            lines.append(f"{level} = {4.0 * mult:g}")
+            lines.append(f"{level} = {default_tension * mult:g}")
         lines.append("")
     scale.write_text("\n".join(lines), encoding="utf-8")
 
