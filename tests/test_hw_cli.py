@@ -115,3 +115,30 @@ def test_in_process_api_yields_a_port() -> None:
     with emulated_port("aer_small20") as port:
         assert Path(port).exists()
     time.sleep(0.01)
+
+
+def test_a_device_error_reaches_aer_as_a_hardware_error() -> None:
+    """The device layer's errors are no AerError (it imports nothing of AER): every hardware
+    command is wrapped so one that escapes is a HardwareError, which ``aer``'s one error
+    map reports as exit 4 without importing the hardware layer; the hardware layer's own
+    errors (AerErrors already) pass unchanged."""
+    import argparse
+
+    from aer_robot.errors import AerError
+    from hardware.commands.report import reported
+    from hardware.dynamixel.errors import CodecError as DeviceCodecError
+    from hardware.errors import ControlTableError, HardwareError
+
+    def device_fault(_args: argparse.Namespace) -> int:
+        raise DeviceCodecError("a reply with a bad CRC")
+
+    with pytest.raises(HardwareError, match="bad CRC") as caught:
+        reported(device_fault)(argparse.Namespace())
+    assert isinstance(caught.value, AerError)
+    assert isinstance(caught.value.__cause__, DeviceCodecError)
+
+    def hardware_fault(_args: argparse.Namespace) -> int:
+        raise ControlTableError("XM430-W350 has no register 'x'")
+
+    with pytest.raises(ControlTableError):
+        reported(hardware_fault)(argparse.Namespace())

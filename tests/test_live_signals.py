@@ -179,3 +179,36 @@ def test_a_tripped_watchdog_is_reported_and_the_exit_is_not_zero(served: Served,
     assert served.trips() >= 3
     assert [s["torque_on"] for s in served.servos()] == [False] * 3
     assert (tmp_path / "take" / "take.scene").is_file()
+
+
+class _Target:
+    def __init__(self) -> None:
+        self.reasons: list[str] = []
+
+    def request_stop(self, reason: str) -> None:
+        self.reasons.append(reason)
+
+
+def test_stop_signals_is_one_rule_for_every_command() -> None:
+    """aer_robot.stop_signals, shared by ``aer live`` and ``aer perform``: the first real
+    signal acts (a controlled stop, or Interrupted where the command was), later ones are
+    only recorded, the exit code is 128 + N, and the old handlers come back."""
+    from aer_robot.stop_signals import Interrupted, StopSignals
+
+    before = signal.getsignal(signal.SIGUSR1)
+    target = _Target()
+    with StopSignals(defer=True) as stop:  # aer live: a signal before the session stops it
+        os.kill(os.getpid(), signal.SIGUSR1)
+        stop.attach(target)
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert target.reasons == ["SIGUSR1"] and stop.received == ["SIGUSR1", "SIGTERM"]
+    assert stop.reason == "SIGUSR1" and stop.exit_code == 128 + signal.SIGUSR1
+    assert signal.getsignal(signal.SIGUSR1) == before
+    with pytest.raises(Interrupted) as caught, StopSignals():  # aer servo, calibrate, capture
+        os.kill(os.getpid(), signal.SIGHUP)
+    assert caught.value.exit_code == 129
+    asked: list[int] = []
+    with StopSignals(lambda signum: asked.append(signum) is None) as stop:  # aer perform
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)
+    assert asked == [signal.SIGINT] and stop.exit_code == 130
