@@ -106,3 +106,35 @@ def test_hash_covers_included_file(tmp_path: Path) -> None:
                                                            'damping="0.5"'), encoding="utf-8")
     after = robot_config_hash(result.config, robot / "scene.xml")
     assert before != after
+
+
+def test_op3_bus_serves_on_its_mujoco_plant(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """``aer bus serve --robot DIR/N.toml --plant mujoco`` builds the plant from the imported
+    model's load-time edits (its meshes are missing: the raw file does not compile)."""
+    import signal
+    import subprocess
+    import sys
+
+    from aer_robot.cli import main
+
+    result = import_robot(OP3, tmp_path, name="op3", servo_model_name="XM430-W350",
+                          baud_bps=2_000_000)
+    link = tmp_path / "dxl"
+    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--robot",
+                             str(result.config), "--plant", "mujoco", "--link", str(link)],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    try:
+        seen = []
+        for line in proc.stdout:
+            seen.append(line)
+            if line.startswith("READY"):
+                break
+        assert seen and seen[-1].startswith("READY"), seen
+        assert main(["scan", "--port", str(link), "--baud", "2000000"]) == 0
+        out = capsys.readouterr().out
+        assert all(f"ID {sid:3d} XM430-W350" in out for sid in range(1, 21)), out
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0

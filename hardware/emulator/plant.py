@@ -126,14 +126,14 @@ class MujocoPlant:
                  back_emf_damping: Sequence[float] | None = None) -> None:
         import mujoco
 
-        from sim.models import apply_joint_limits, load_robot_model
+        from sim.models import apply_joint_limits, load_robot_model, robot_spec
 
         if base not in ("stand", "floor"):
             raise HardwareError(f"MujocoPlant base {base!r}: expected 'stand' or 'floor'")
         rm = load_robot_model(robot)
         self.robot = rm
         if rm.floating_base and base == "stand":
-            spec = mujoco.MjSpec.from_file(str(rm.mjcf_path))
+            spec = robot_spec(rm)  # an imported model with its load-time edits
             root = rm.model.body(int(rm.model.jnt_bodyid[rm.root_joint_id])).name
             spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                               name1=root)
