@@ -214,6 +214,7 @@ def load_scene(
     else:
         skeleton = load_skeleton(robot or DEFAULT_ROBOT)
     for t in node.action_paths:
+        _check_scene_reference(t.text, "actions", t.loc)
         if not (base / t.text).exists():
             raise InputError(t.loc, f"no action file or folder {t.text!r}",
                              "an action file or a folder of .act files, relative to the scene")
@@ -229,13 +230,15 @@ def load_scene(
 
     sk_atts = []
     for t in node.sketches:
-        with _reported_at(t.loc):
-            sk_atts.append(load_sketch(t.text, skeleton, registry))
+        _check_scene_reference(t.text, "sketch", t.loc)
+        with _reported_at(t.loc, base):
+            sk_atts.append(load_sketch(_scene_file(base, t.text), skeleton, registry))
     sk_atts += [load_sketch(s, skeleton, registry) for s in sketches]
     ed_atts = []
     for t in node.edits:
-        with _reported_at(t.loc):
-            ed_atts.append(load_edits(t.text, skeleton, registry, (base,)))
+        _check_scene_reference(t.text, "edits", t.loc)
+        with _reported_at(t.loc, base):
+            ed_atts.append(load_edits(_scene_file(base, t.text), skeleton, registry, (base,)))
     ed_atts += [load_edits(e, skeleton, registry, (Path.cwd(),)) for e in edits]
     world = {o.name: o.position_m for o in node.objects}
     meta = {
@@ -267,18 +270,51 @@ def _attachment_files(channels: Sequence[tuple[str, list[Attachment]]]) -> list[
     return out
 
 
+def _scene_file(base: Path, text: str) -> str:
+    """A file a scene names: a path is relative to the scene's folder (not to the working
+    directory); a bare name may also be a shipped one."""
+    p = base / text
+    return str(p) if p.is_file() or Path(text).name != text else text
+
+
+def _check_scene_reference(text: str, what: str, loc: SourceLocation) -> None:
+    """A scene is shared between people too: the files it names are relative to its folder
+    (a live take names its session's files with ``..``) or shipped names, never absolute."""
+    if Path(text).is_absolute():
+        raise InputError(loc, f"{what} {text!r}, an absolute path",
+                         "a shipped name or a path relative to the scene's folder")
+
+
 @contextmanager
-def _reported_at(loc: SourceLocation) -> Iterator[None]:
+def _reported_at(loc: SourceLocation, base: Path | None = None) -> Iterator[None]:
     """Re-raise a lookup error that has no line of its own (a robot, sketch or edits file
-    that is not found) at the scene line that named it."""
+    that is not found) at the scene line that named it. An error inside a file outside the
+    scene's folder (``base``) and the shipped configs shows where it is, never its content
+    (issue 17, point 8)."""
     try:
         yield
     except InputError as exc:
         if exc.location.line > 0:
-            raise
+            if base is None or _shown(Path(exc.location.path), base):
+                raise
+            raise InputError(loc, f"a malformed file {exc.location.path!r} (line "
+                             f"{exc.location.line}; its content is not shown: it lies "
+                             "outside the scene's folder)", exc.expected) from None
         where = exc.location.path
         found = exc.found if where in exc.found or where == "--robot" else f"{exc.found} ({where})"
         raise InputError(loc, found, exc.expected, suggestion=exc.suggestion) from None
+
+
+def _shown(path: Path, base: Path) -> bool:
+    """Whether an error may quote ``path``'s content: inside the scene's folder or the
+    shipped configs."""
+    for folder in (base, configs_dir()):
+        try:
+            path.resolve().relative_to(folder.resolve())
+        except ValueError:
+            continue
+        return True
+    return False
 
 
 def _check_track_order(script: Script) -> None:
