@@ -218,14 +218,12 @@ def _hanging_arm(body: ShapeBody, arm: ArmSpec, parent: FloatArray, length_frac:
     v0 = hinge.vector(e)
     u0 = arm.elbow_offset_m / arm.upper_m
     bend = v0 - hinge.vector(0.0)            # where the elbow's bend takes the wrist
-    best: tuple[float, FloatArray] | None = None
-    for sense in (1.0, -1.0):                # the elbow axis's sense that bends it forward
-        r_world = _triad(u0, sense * arm.elbow_axis, u1, axis)
-        score = float((r_world @ bend) @ fwd)
-        if best is None or score > best[0] + 1e-12:
-            best = (score, r_world)
-    assert best is not None
-    r_local = parent.T @ best[1]
+    # the elbow axis's sense that bends the forearm forward (the other sense turns the arm
+    # half a turn about its hanging line, which sends the bend backward)
+    r_world = _triad(u0, arm.elbow_axis, u1, axis)
+    if float((r_world @ bend) @ fwd) < -1e-12:
+        r_world = _triad(u0, -arm.elbow_axis, u1, axis)
+    r_local = parent.T @ r_world
     sh = _shoulder_angles(body, arm, r_local, v0)
     vals = [*sh, e]
     if not arm.analytic:

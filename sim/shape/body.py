@@ -129,6 +129,7 @@ class ArmSpec:
         self.upper_m = float(np.linalg.norm(self.elbow_offset_m))
         self.lower_m = float(np.linalg.norm(self.wrist_offset_m))
         self.reach_m = float(np.linalg.norm(self.elbow_offset_m + self.wrist_offset_m))
+        self._hinge: HingeReach | None = None
         #: the shoulder's axes as a frame (columns: roll, pitch, their cross product), in
         #: which the shoulder is the standard pitch-roll[-yaw] chain; the yaw's sign in it
         self.basis = np.eye(3)
@@ -144,9 +145,12 @@ class ArmSpec:
         return len(self.shoulder) == 3
 
     def reach(self, lo_rad: float, hi_rad: float) -> HingeReach:
-        """Shoulder-to-wrist distance across the elbow, for the elbow's range."""
-        return HingeReach(self.elbow_offset_m, self.wrist_offset_m, self.elbow_axis,
-                          lo_rad, hi_rad)
+        """Shoulder-to-wrist distance across the elbow, for the elbow's range (kept)."""
+        h = self._hinge
+        if h is None or h.lo != lo_rad or h.hi != hi_rad:
+            h = self._hinge = HingeReach(self.elbow_offset_m, self.wrist_offset_m,
+                                         self.elbow_axis, lo_rad, hi_rad)
+        return h
 
 
 @dataclass(eq=False)

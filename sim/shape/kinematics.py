@@ -54,13 +54,25 @@ class HingeReach:
     lo: float
     hi: float
 
-    def _coefficients(self) -> tuple[float, float, float, float]:
+    def __post_init__(self) -> None:
         un, nw = float(self.u @ self.n), float(self.n @ self.w)
         a0 = un * nw
         b = float(self.u @ self.w) - a0
         c = float(self.u @ np.cross(self.n, self.w))
         k = float(self.u @ self.u + self.w @ self.w) + 2.0 * a0
-        return k, b, c, a0
+        object.__setattr__(self, "_coef", (k, b, c, a0))
+        lo, hi = max(self.lo, -math.pi), min(self.hi, math.pi)
+        qs = [lo, hi]
+        phi = math.atan2(c, b)
+        for cand in (phi, phi + math.pi, phi - math.pi):
+            if lo <= cand <= hi:
+                qs.append(cand)
+        ds = [self.distance(q) for q in qs]
+        object.__setattr__(self, "_range", (min(ds), max(ds)))
+
+    def _coefficients(self) -> tuple[float, float, float, float]:
+        out: tuple[float, float, float, float] = self._coef  # type: ignore[attr-defined]
+        return out
 
     def vector(self, q_rad: float) -> FloatArray:
         """``u + R_n(q) w``: first point to last point at hinge angle q."""
@@ -73,15 +85,8 @@ class HingeReach:
 
     def range_m(self) -> tuple[float, float]:
         """Smallest and largest distance the hinge's range allows."""
-        lo, hi = max(self.lo, -math.pi), min(self.hi, math.pi)
-        _, b, c, _ = self._coefficients()
-        qs = [lo, hi]
-        phi = math.atan2(c, b)
-        for cand in (phi, phi + math.pi, phi - math.pi):
-            if lo <= cand <= hi:
-                qs.append(cand)
-        ds = [self.distance(q) for q in qs]
-        return min(ds), max(ds)
+        out: tuple[float, float] = self._range  # type: ignore[attr-defined]
+        return out
 
     def angles_for(self, d_m: float) -> list[float]:
         """Hinge angles (in [-pi, pi]) giving distance d: both branches, clamped to what the
