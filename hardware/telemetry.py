@@ -20,7 +20,8 @@ per joint: ``plan_rad`` (planned angle), ``cmd_rad`` (commanded set point),
 :func:`compare_with_rehearsal` sets a log's measured angles against a rehearsal's, aligned on
 the plan's time code (hardware in the loop: a performance on the emulated bus against
 ``aer rehearse --mode servo`` of the same plan); :func:`compare_servo_rehearsal` runs that
-servo-mode rehearsal for the log's plan and compares.
+servo-mode rehearsal for the log's plan and compares. :func:`export_log` writes a log as
+MCAP (Foxglove) or CSV.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, Final
@@ -349,6 +350,110 @@ def plot_log(log: TelemetryLog, out: Path, joints: Sequence[str] | None = None) 
     return out
 
 
+#: per-joint fields of a record as they are exported (field -> description with unit)
+JOINT_FIELDS: Final = {
+    "plan_rad": "planned angle (rad)", "cmd_rad": "commanded set point (rad)",
+    "meas_rad": "measured angle (rad)", "meas_rad_s": "measured speed (rad/s)",
+    "load": "load: current (A) or load fraction, as the servo reports it",
+    "voltage_v": "input voltage (V)", "temperature_c": "temperature (degC)",
+    "stiffness": "commanded stiffness K (N.m/rad)", "hw_error": "hardware error status bits",
+    "clamps": "clamp bit mask (hardware.mapping)", "ok": "1 if telemetry arrived this cycle",
+}
+#: per-cycle fields as exported
+CYCLE_FIELDS: Final = {
+    "plan_t_s": "the plan's time code (s)", "cycle": "control cycle number",
+    "phase": "0 soft start, 1 plan, 2 hold, 3 soft stop", "late_s": "start past its "
+    "deadline (s)", "cpu_s": "host time of the cycle (s)",
+}
+
+
+def export_log(log: TelemetryLog, path: Path | str) -> Path:
+    """Write ``log`` as MCAP (``.mcap``) or CSV (``.csv``), chosen by the file's suffix
+    (docs/hardware.md, "Export"). MCAP: channel ``/cycle`` (the per-cycle fields), one
+    channel ``/joints/<joint>`` per joint (:data:`JOINT_FIELDS`) and ``/events``, JSON with
+    JSON schemas, log time the record's ``t_s`` (the performance's monotonic clock, ns);
+    NaN is written as null. CSV: one row per record, ``t_s``, the cycle fields, then
+    ``<joint>.<field>`` for every joint and field."""
+    out = Path(path)
+    suffix = out.suffix.lower()
+    if suffix == ".mcap":
+        return _export_mcap(log, out)
+    if suffix == ".csv":
+        return _export_csv(log, out)
+    from aer_robot.errors import InputError, SourceLocation
+
+    raise InputError(SourceLocation("--export"), f"{str(out)!r}",
+                     "a file name ending in .mcap or .csv")
+
+
+def _cycle_message(r: NDArray[Any], i: int) -> dict[str, Any]:
+    return {"plan_t_s": _num(r["plan_t_s"][i]), "cycle": int(r["cycle"][i]),
+            "phase": int(r["phase"][i]), "late_s": _num(r["late_s"][i]),
+            "cpu_s": _num(r["cpu_s"][i])}
+
+
+def _num(x: Any) -> float | None:
+    from aer_robot.export import json_number
+
+    return json_number(float(x))
+
+
+def _export_mcap(log: TelemetryLog, out: Path) -> Path:
+    from aer_robot.export import Channel, number_schema, seconds_to_ns, write_mcap
+
+    r = log.records
+    t_ns = [seconds_to_ns(t) for t in r["t_s"]]
+    as_float = {f: r[f].astype(np.float64) for f in JOINT_FIELDS}
+    channels = [Channel("/cycle", "aer.telemetry.Cycle",
+                        number_schema("one control cycle", CYCLE_FIELDS),
+                        ((t_ns[i], _cycle_message(r, i)) for i in range(len(r))))]
+    for j, name in enumerate(log.joints):
+        channels.append(Channel(
+            f"/joints/{name}", "aer.telemetry.Joint",
+            number_schema(f"joint {name} in one control cycle", JOINT_FIELDS),
+            _joint_messages(t_ns, as_float, j)))
+    started = float(log.header.get("started_unix_s") or 0.0)
+    # events carry wall-clock stamps: placed on the log's clock by the header's start time
+    events = [(seconds_to_ns(float(e.get("t_unix_s", started)) - started), e)
+              for e in log.events]
+    events.sort(key=lambda te: te[0])
+    channels.append(Channel("/events", "aer.telemetry.Event",
+                            {"title": "a streamer event (warning, policy action, fault)",
+                             "type": "object", "properties": {"kind": {"type": "string"}},
+                             "required": ["kind"]},
+                            ((t, json.loads(json.dumps(e, default=str)))
+                             for t, e in events)))
+    meta = {"aer-telemetry": {k: json.dumps(log.header.get(k)) for k in
+                              ("format", "robot", "joints", "ids", "rate_hz", "plan_hash",
+                               "started_unix_s", "meta")}}
+    return write_mcap(out, channels, profile="", metadata=meta)
+
+
+def _joint_messages(t_ns: list[int], columns: dict[str, NDArray[np.float64]], j: int
+                    ) -> Iterator[tuple[int, dict[str, float | None]]]:
+    for i, t in enumerate(t_ns):
+        yield t, {f: _num(columns[f][i, j]) for f in JOINT_FIELDS}
+
+
+def _export_csv(log: TelemetryLog, out: Path) -> Path:
+    import csv
+
+    r = log.records
+    out.parent.mkdir(parents=True, exist_ok=True)
+    header = ["t_s", *CYCLE_FIELDS] + [f"{j}.{f}" for j in log.joints for f in JOINT_FIELDS]
+    with out.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for i in range(len(r)):
+            row = [repr(float(r["t_s"][i]))] + [repr(float(r[f][i])) if r[f].dtype.kind == "f"
+                                               else str(int(r[f][i])) for f in CYCLE_FIELDS]
+            for j in range(len(log.joints)):
+                row += [repr(float(r[f][i, j])) if r[f].dtype.kind == "f"
+                        else str(int(r[f][i, j])) for f in JOINT_FIELDS]
+            w.writerow(row)
+    return out
+
+
 def _most_active(log: TelemetryLog, k: int) -> list[str]:
     r = log.records
     if not len(r):
@@ -360,6 +465,7 @@ def _most_active(log: TelemetryLog, k: int) -> list[str]:
 
 __all__ = [
     "FORMAT", "PHASES", "PHASE_HOLD", "PHASE_PLAN", "PHASE_SOFT_START", "PHASE_SOFT_STOP",
-    "Agreement", "TelemetryLog", "TelemetryWriter", "compare_servo_rehearsal",
-    "compare_with_rehearsal", "plot_log", "read_log", "record_dtype",
+    "CYCLE_FIELDS", "JOINT_FIELDS", "Agreement", "TelemetryLog", "TelemetryWriter",
+    "compare_servo_rehearsal", "compare_with_rehearsal", "export_log", "plot_log", "read_log",
+    "record_dtype",
 ]

@@ -3,7 +3,8 @@
 Thesis 7.5 (perform what was rehearsed): a plan (or a scene planned now) streams to the
 servos with a soft start, the bus watchdog armed and torque off at the end; every catchable
 terminating signal soft-stops it (:mod:`aer_robot.stop_signals`, exit 128 + N).
-``telemetry`` summarises, plots and compares a log with the servo-mode rehearsal.
+``telemetry`` summarises, plots, exports (MCAP, CSV) and compares a log with the servo-mode
+rehearsal.
 """
 
 from __future__ import annotations
@@ -66,6 +67,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--plot", type=Path, default=None)
     p.add_argument("--joints", default=None)
     p.add_argument("--json", action="store_true")
+    p.add_argument("--export", type=Path, default=None, metavar="FILE.mcap|FILE.csv",
+                   help="write the log as MCAP (Foxglove: a channel per joint, /cycle, "
+                   "/events) or CSV (a row per cycle), chosen by the suffix")
     p.add_argument("--compare-servo-rehearsal", default=None, metavar="PLAN_OR_SCENE",
                    help="rehearse the log's plan in servo mode (aer rehearse --mode servo) "
                    "and print how far the measured angles are from it, per joint")
@@ -178,6 +182,14 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
         raise InputError(SourceLocation("--plot"), f"{str(args.plot)!r}, whose folder "
                          f"{str(args.plot.parent)!r} does not exist",
                          "a PNG path in an existing folder")
+    if args.export is not None:
+        if args.export.suffix.lower() not in (".mcap", ".csv"):
+            raise InputError(SourceLocation("--export"), f"{str(args.export)!r}",
+                             "a file name ending in .mcap or .csv")
+        if args.export.is_dir() or not (args.export.parent if str(args.export.parent)
+                                        else Path(".")).is_dir():
+            raise InputError(SourceLocation("--export"), f"{str(args.export)!r}",
+                             "a file in an existing folder")
     log = read_log(args.log)
     if args.joints:
         unknown = [j for j in args.joints.split(",") if j not in log.joints]
@@ -211,4 +223,9 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
         joints = args.joints.split(",") if args.joints else None
         plot_log(log, args.plot, joints)
         out(f"plot -> {args.plot}")
+    if args.export:
+        from hardware.telemetry import export_log
+
+        export_log(log, args.export)
+        out(f"export -> {args.export}")
     return EXIT_OK
