@@ -138,3 +138,25 @@ def test_op3_bus_serves_on_its_mujoco_plant(tmp_path: Path,
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
+
+
+def test_robot_check_names_a_wrong_sign_and_draws_the_sheet(tmp_path: Path) -> None:
+    """aer robot check: a flipped model_sign on the OP3's right elbow is named with its fix;
+    the shipped humanoid has no problem; the sheet is a picture of every joint."""
+    from sim.robot_import.check import check_robot
+
+    result = import_robot(OP3, tmp_path, name="op3", servo_model_name="XM430-W350")
+    assert check_robot(str(result.config)) == []
+    text = result.config.read_text(encoding="utf-8")
+    at = text.index('model_joint = "r_el"')
+    sign_at = text.index("model_sign = ", at)
+    line_end = text.index("\n", sign_at)
+    old = int(text[sign_at + len("model_sign = "):line_end])
+    result.config.write_text(text[:sign_at] + f"model_sign = {-old}" + text[line_end:],
+                             encoding="utf-8")
+    problems = check_robot(str(result.config))
+    assert any("r_elbow_pitch" in p and "flip its model_sign" in p for p in problems), problems
+    assert check_robot("aer_humanoid") == []
+    sheet = tmp_path / "sheet.png"
+    check_robot("aer_small20", sheet=sheet)
+    assert sheet.stat().st_size > 10_000

@@ -87,6 +87,9 @@ def test_sideways_elbow_mjcf(tmp_path: Path) -> None:
     assert by["left_elbow"].sign == -by["right_elbow"].sign   # both bend inward
     assert by["waist"].role == "abdomen_yaw"
     assert by["nod"].role == "head_pitch"
+    from sim.robot_import.check import check_robot
+
+    assert check_robot(str(result.config)) == []   # every probed sign moves its limb right
     moved = _greeting_moves(result.config)
     big = [n for n, r in moved.items() if r >= 0.1 and any(w in n for w in ARMS_HEAD)]
     assert len(big) >= 5, moved

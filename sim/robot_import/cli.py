@@ -56,9 +56,14 @@ def _cmd_import(args: argparse.Namespace) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from sim.robot_import.check import check_robot
 
-    problems = check_robot(args.robot, sheet=args.sheet)
+    notes: list[str] = []
+    problems = check_robot(args.robot, sheet=args.sheet, notes=notes)
+    for n in notes:
+        print(f"note: {n}")
     for p in problems:
         print(p)
+    if args.sheet is not None:
+        print(f"wrote {args.sheet}")
     if not problems:
         print(f"{args.robot}: no problems found")
     return 1 if problems else 0
