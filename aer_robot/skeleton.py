@@ -367,6 +367,11 @@ def load_skeleton(name_or_path: str = DEFAULT_ROBOT) -> Skeleton:
     """Read the skeleton of a robot config (name of a shipped robot or a path)."""
     path = find_robot_config(name_or_path)
     data, text = load_toml(path)
+    return skeleton_from_toml(path, data, text)
+
+
+def skeleton_from_toml(path: Path, data: Mapping[str, Any], text: str) -> Skeleton:
+    """The skeleton of a robot config already read (``load_toml``); errors at ``path``."""
     src = str(path)
 
     def fail(needle: str, found: str, expected: str, start: int = 1, hint: str | None = None
@@ -562,6 +567,12 @@ def load_model_binding(name_or_path: str | Path) -> ModelBinding | None:
     config names a shipped model (``[robot] mjcf``) instead of ``[robot] model``."""
     path = find_robot_config(str(name_or_path))
     data, text = load_toml(path)
+    return model_binding_from_toml(path, data, text)
+
+
+def model_binding_from_toml(path: Path, data: Mapping[str, Any], text: str
+                            ) -> ModelBinding | None:
+    """:func:`load_model_binding` of a robot config already read (``load_toml``)."""
     src = str(path)
 
     def fail(needle: str, found: str, expected: str, start: int = 1) -> InputError:
@@ -667,5 +678,5 @@ def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, flo
 __all__ = [
     "DEFAULT_ROBOT", "ZONES", "DofSpec", "ModelBinding", "ModelJoint", "ModelSite",
     "SignalSpec", "Skeleton", "find_robot_config", "load_model_binding", "load_skeleton",
-    "load_toml", "locate", "robots_dir",
+    "load_toml", "locate", "model_binding_from_toml", "robots_dir", "skeleton_from_toml",
 ]
