@@ -212,7 +212,8 @@ class Planner:
         # Instantiate the script's actions, after checking the plan they make fits the
         # limits (before the memory is spent: a <Cycle> 1000000 stops here at once).
         check_script_size(script)
-        entries_total, missing_entries = 0, defaultdict(int)
+        entries_total = 0
+        missing_entries: defaultdict[str, int] = defaultdict(int)
         for i, entry in enumerate(script.entries()):
             self._report_missing(ctx, entry)
             root = instantiate(entry, i)
