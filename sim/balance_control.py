@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Final
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -144,7 +145,13 @@ class FeedbackBalance:
         m = sim.model
         sk = brep.skeleton
         if not (sim.floating_base and sim.foot_sites.size == 2):
-            raise bad_argument("robot", sim.robot.name, "a floating-base robot with two feet")
+            lacking = [f for f in ("l_foot", "r_foot")
+                       if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f) < 0]
+            raise bad_argument(
+                "robot", sim.robot.name,
+                "a floating-base robot with two feet (" + (
+                    f"it lacks the foot sites {', '.join(lacking)}; aer robot import adds them"
+                    if lacking else "its base is fixed") + ")")
         self.brep = brep
         self.kp, self.kd, self.max_shift_m = float(kp_per_s), float(kd), float(max_shift_m)
         #: the rehearsal calls :meth:`before_step` at this rate and holds the result
@@ -170,6 +177,8 @@ class FeedbackBalance:
         self.predictive_dofs = tuple(d.name for d in sk.dofs if d.zone == "lower_body")
         self._lo = sk.theta_low_rad
         self._hi = sk.theta_high_rad
+        self._lo_f = [float(v) for v in self._lo]
+        self._hi_f = [float(v) for v in self._hi]
         self.dt_s = 1.0 / self.rate_hz
         sig_rate = 100.0
         n = int(np.ceil(brep.duration_s * sig_rate)) + 2
@@ -223,39 +232,49 @@ class FeedbackBalance:
             shift *= self.max_shift_m / norm
         self.last_error_m, self.last_velocity_m_s, self.last_shift_m = err, vel, shift
         # the pelvis moves by J @ offsets when both ankles turn by +offset and the hips by
-        # -offset (the foot fixed, the shank turns by -offset about the ankle's axis)
-        jac = np.zeros((2, 2))
+        # -offset (the foot fixed, the shank turns by -offset about the ankle's axis); the
+        # cross products in plain floats (the same operations as np.cross, a tenth the cost)
+        anchor, axis = d.xanchor, d.xaxis
+        j00 = j01 = j10 = j11 = 0.0
         for i in stance:
             (ap, ar), (hp, _) = self.jid["lr"[i]]
-            hip = np.asarray(d.xanchor[hp])
+            hx, hy, hz = (float(v) for v in anchor[hp])
             for c, j in enumerate((ap, ar)):
-                lever = hip - np.asarray(d.xanchor[j])
-                jac[:, c] += -np.cross(np.asarray(d.xaxis[j]), lever)[:2]
-        jac /= len(stance)
+                ax, ay, az = (float(v) for v in axis[j])
+                px, py, pz = (float(v) for v in anchor[j])
+                lx, ly, lz = hx - px, hy - py, hz - pz
+                cx, cy_ = -(ay * lz - az * ly), -(az * lx - ax * lz)
+                if c == 0:
+                    j00, j10 = j00 + cx, j10 + cy_
+                else:
+                    j01, j11 = j01 + cx, j11 + cy_
+        n_st = len(stance)
+        jac = np.array([[j00 / n_st, j01 / n_st], [j10 / n_st, j11 / n_st]])
         try:
             offset = np.linalg.solve(jac, rot.T @ shift)
         except np.linalg.LinAlgError:
             offset = np.full(2, np.nan)
         if not np.all(np.isfinite(offset)):  # the legs are folded flat: no sway possible
             return None
-        offset = np.clip(offset, -MAX_OFFSET_RAD, MAX_OFFSET_RAD)
+        off_p = min(max(float(offset[0]), -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
+        off_r = min(max(float(offset[1]), -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
         planned = state.planned_ctrl
         if planned is None:  # the kinematic simulator: the plan's poses are balanced (5.3)
             return None
         n_d = len(self.names)
         row = int(min(max(round(t_s * self._sig_rate), 0), self._q.shape[0] - 1))
+        q_row = self._q[row]
         out: dict[str, ControlParam] = {}
         for i in stance:
             (ap, ar), (hp, hr) = self.dof["lr"[i]]
-            for j, off in ((ap, offset[0]), (ar, offset[1]), (hp, -offset[0]),
-                           (hr, -offset[1])):
-                lo, hi = float(self._lo[j]), float(self._hi[j])
+            for j, off in ((ap, off_p), (ar, off_r), (hp, -off_p), (hr, -off_r)):
+                lo, hi = self._lo_f[j], self._hi_f[j]
                 u0 = float(planned[j])
                 big_k = -float(planned[n_d + j])
                 kd = -float(planned[2 * n_d + j])
-                u_new = u0 + big_k * float(off)
-                k_high = float(np.clip((u_new - big_k * lo) / (hi - lo), 0.0, big_k))
-                q_set = min(max(float(self._q[row, j]) + float(off), lo), hi)
+                u_new = u0 + big_k * off
+                k_high = min(max((u_new - big_k * lo) / (hi - lo), 0.0), big_k)
+                q_set = min(max(float(q_row[j]) + off, lo), hi)
                 out[self.names[j]] = ControlParam(q_set, big_k - k_high, k_high, kd, lo, hi)
         return out
 

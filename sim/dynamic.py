@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import mujoco
 import numpy as np
@@ -284,8 +284,11 @@ class DynamicRehearsal:
             for e in set(ctl_every):
                 for k in range(0, n, e):
                     event[k] = True
-        held: list[dict[int, ControlParam]] = [{} for _ in self.controllers]
+        held: list[_Held] = [_NO_HELD for _ in self.controllers]
         held_from = [0] * len(self.controllers)
+        #: the held overrides' spans, written into the record after the loop (in call order,
+        #: so later writes win as they did when each span was written at its end)
+        spans: list[tuple[int, int, _Held]] = []
         held_cols = np.zeros(0, dtype=np.intp)
         held_vals = np.zeros(0)
         frame = [False] * n
@@ -321,7 +324,7 @@ class DynamicRehearsal:
                 active.extend(shove_start.get(k, ()))
                 if self.controllers:
                     changed = self._react(k, d, cmd, ctrl, qadr, vadr, ctl_every, held,
-                                          held_from)
+                                          held_from, spans)
                     if changed:
                         held_cols, held_vals = _held_arrays(held, n_d)
             qpos_rec[k] = qpos_v
@@ -347,7 +350,8 @@ class DynamicRehearsal:
                     self._check_warnings(d, float(self.t[k]))
         self._check_warnings(d, float(self.t[-1]))
         for i, h in enumerate(held):
-            _flush_held(cmd, h, held_from[i], n)
+            spans.append((held_from[i], n, h))
+        _write_held(cmd, spans)
         if bar is not None:
             bar.update(n - bar.n)
             bar.close()
@@ -374,11 +378,11 @@ class DynamicRehearsal:
             d.xfrc_applied[s.body, 3:] = np.cross(lever, s.force_n)
 
     def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray, qadr: IntArray,
-               vadr: IntArray, every: list[int], held: list[dict[int, ControlParam]],
-               held_from: list[int]) -> bool:
+               vadr: IntArray, every: list[int], held: list[_Held], held_from: list[int],
+               spans: list[tuple[int, int, _Held]]) -> bool:
         """Call the controllers due at step ``k``: an every-step controller's overrides go
-        into this step's row; a rated one's replace its held overrides (the previous ones
-        are written into the record up to here). Returns whether the held set changed."""
+        into this step's row; a rated one's replace its held overrides (the previous ones'
+        span up to here is queued for the record). Returns whether the held set changed."""
         n_d = self.sim.n_dofs
         state = SimState(t_s=float(self.t[k]), step=k, q_rad=np.array(d.qpos[qadr]),
                          qdot_rad_s=np.array(d.qvel[vadr]), qpos=np.array(d.qpos),
@@ -395,8 +399,8 @@ class DynamicRehearsal:
                     raise SimError(self.brep.skeleton.unknown_track_message(name))
                 by_dof[index[name]] = cp
             if every[i] > 1:
-                _flush_held(cmd, held[i], held_from[i], k)
-                held[i], held_from[i] = by_dof, k
+                spans.append((held_from[i], k, held[i]))
+                held[i], held_from[i] = _held(by_dof), k
                 changed = True
                 continue
             for j, cp in by_dof.items():
@@ -461,31 +465,56 @@ class DynamicRehearsal:
         )
 
 
-def _held_arrays(held: list[dict[int, ControlParam]], n_d: int
-                 ) -> tuple[IntArray, FloatArray]:
+@dataclass(frozen=True)
+class _Held:
+    """A rated controller's overrides held until its next call: DOF indices ``dofs`` and
+    per DOF (kL, kH, kd, thL, thH) in ``params`` (n, 5)."""
+
+    dofs: IntArray
+    params: FloatArray
+
+
+_NO_HELD: Final = _Held(np.zeros(0, dtype=np.intp), np.zeros((0, 5)))
+
+
+def _held(by_dof: Mapping[int, ControlParam]) -> _Held:
+    if not by_dof:
+        return _NO_HELD
+    return _Held(np.fromiter(by_dof, dtype=np.intp, count=len(by_dof)),
+                 np.array([(cp.k_low, cp.k_high, cp.k_damping, cp.theta_low, cp.theta_high)
+                           for cp in by_dof.values()], dtype=np.float64))
+
+
+def _held_arrays(held: list[_Held], n_d: int) -> tuple[IntArray, FloatArray]:
     """The control columns and values of the held overrides (later controllers win)."""
-    merged: dict[int, ControlParam] = {}
-    for h in held:
-        merged.update(h)
-    cols: list[int] = []
-    vals: list[float] = []
-    for j, cp in merged.items():
-        cols += [j, n_d + j, 2 * n_d + j]
-        vals += [cp.k_low * cp.theta_low + cp.k_high * cp.theta_high,
-                 -(cp.k_low + cp.k_high), -cp.k_damping]
-    return np.array(cols, dtype=np.intp), np.array(vals, dtype=np.float64)
+    live = [h for h in held if h.dofs.size]
+    if not live:
+        return np.zeros(0, dtype=np.intp), np.zeros(0)
+    if len(live) == 1:
+        dofs, p = live[0].dofs, live[0].params
+    else:
+        merged: dict[int, FloatArray] = {}
+        for h in live:
+            merged.update(zip(h.dofs.tolist(), h.params, strict=True))
+        dofs = np.fromiter(merged, dtype=np.intp, count=len(merged))
+        p = np.array(list(merged.values()))
+    # u0 = kL thL + kH thH, -K, -kd (the same float operations as per ControlParam)
+    vals = np.concatenate([p[:, 0] * p[:, 3] + p[:, 1] * p[:, 4], -(p[:, 0] + p[:, 1]),
+                           -p[:, 2]])
+    return np.concatenate([dofs, n_d + dofs, 2 * n_d + dofs]), vals
 
 
-def _flush_held(cmd: Commands, held: Mapping[int, ControlParam], a: int, z: int) -> None:
-    """Write held overrides into the record's rows [a, z)."""
-    if z <= a:
-        return
-    for j, cp in held.items():
-        cmd.k_low[a:z, j] = cp.k_low
-        cmd.k_high[a:z, j] = cp.k_high
-        cmd.k_damping[a:z, j] = cp.k_damping
-        cmd.theta_low_rad[a:z, j] = cp.theta_low
-        cmd.theta_high_rad[a:z, j] = cp.theta_high
+def _write_held(cmd: Commands, spans: list[tuple[int, int, _Held]]) -> None:
+    """Write held overrides into the record's rows [a, z), span by span in order."""
+    for a, z, h in spans:
+        if z <= a or not h.dofs.size:
+            continue
+        j, p = h.dofs, h.params
+        cmd.k_low[a:z, j] = p[:, 0]
+        cmd.k_high[a:z, j] = p[:, 1]
+        cmd.k_damping[a:z, j] = p[:, 2]
+        cmd.theta_low_rad[a:z, j] = p[:, 3]
+        cmd.theta_high_rad[a:z, j] = p[:, 4]
         cmd.overridden[a:z, j] = True
 
 
