@@ -18,9 +18,19 @@ import sys
 from collections.abc import Sequence
 from importlib.metadata import EntryPoint, entry_points
 
+from aer_robot import __version__
+from aer_robot.cli import listing as listing_commands
 from aer_robot.cli import plan as plan_commands
 from aer_robot.cli import properties as properties_commands
-from aer_robot.cli.common import EXIT_ERROR, EXIT_INPUT, EXIT_OK, EXIT_PLAN, Register
+from aer_robot.cli.common import (
+    EXIT_ERROR,
+    EXIT_INPUT,
+    EXIT_OK,
+    EXIT_PLAN,
+    Formatter,
+    Parser,
+    Register,
+)
 from aer_robot.errors import AerError, InputError, PlanError
 from aer_robot.stop_signals import Interrupted, signal_exit_code
 
@@ -36,7 +46,10 @@ EPILOG = """examples:
   aer sample plan.json --rate 100 -o traj.csv    joint angles (rad) at 100 Hz
   aer explain plan.json --dof r_elbow_pitch --at 2.5
   aer properties                                 every property with its parameters
-  aer rehearse greeting --report out/            simulate, validate, plots and video
+  aer properties SetShake                        one property: parameters, defaults, meaning
+  aer list scenes                                shipped scenes (actions, sketches, robots,
+                                                 shapesets likewise)
+  aer rehearse greeting -o out/                  simulate, validate, plots and video
   aer demo                                       the built-in demo, end to end
 """
 
@@ -53,16 +66,20 @@ def registrations() -> list[EntryPoint]:
 
 def build_parser() -> argparse.ArgumentParser:
     """``aer``'s parser: the core's commands and every installed layer's."""
-    ap = argparse.ArgumentParser(
+    ap = Parser(
         prog="aer", description="Expressive, character-driven movement for servo robots "
         "(Neff's AER system): plan, rehearse and perform.",
-        formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG)
-    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+        formatter_class=Formatter, epilog=EPILOG)
+    ap.add_argument("--version", action="version", version=f"aer {__version__}",
+                    help="print the version and exit")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                            parser_class=Parser)
     plan_commands.register(sub)
     for ep in registrations():
         register: Register = ep.load()
         register(sub)
     properties_commands.register(sub)  # the registry reference last, as before
+    listing_commands.register(sub)
     return ap
 
 
