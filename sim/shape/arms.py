@@ -10,14 +10,20 @@ forward until the shoulder-to-wrist distance is the arm length (``RArmLen``, a f
 the straight arm); with ``ArmsVertical`` the upper arm hangs along the world's vertical
 instead of the torso's, so a hunched character's arms still hang down.
 
-The shoulder's orientation is built from two vectors (upper arm to the elbow, shoulder to the
-wrist) and converted to the robot's shoulder joints: pitch-roll-yaw (closed form, both Euler
-branches tried against the joint limits) or, on a robot without a shoulder yaw, pitch-roll
-pointing (the arm plane then follows from the two joints).
+The elbow may bend about any axis: the arm triangle's distances are across the elbow's own
+axis (:class:`~sim.shape.kinematics.HingeReach`). The shoulder's orientation is built from two
+vectors (upper arm to the elbow, shoulder to the wrist, as the model has them) and converted
+to the robot's shoulder joints in the frame of their axes: pitch-roll-yaw (closed form, both
+Euler branches tried against the joint limits) or, on a robot without a shoulder yaw,
+pitch-roll pointing (the arm plane then follows from the two joints). A shoulder whose axes
+do not meet or are not orthonormal is finished by damped least squares on MuJoCo's
+Jacobians. A hanging arm's elbow axis is turned across the body with the sense that bends the
+forearm forward.
 
 Head. The gaze solution turns the neck's yaw joint toward the target and pitches the head so
-that the line of sight from the ``head_gaze`` site passes through it; ``GazeFactor`` blends
-from the shape's own head angles (0) to full alignment (1).
+that the line of sight from the ``head_gaze`` site passes through it (closed form for a neck
+with yaw about z and nod about y; Gauss-Newton on ``mj_jacSite`` for any other);
+``GazeFactor`` blends from the shape's own head angles (0) to full alignment (1).
 """
 
 from __future__ import annotations

@@ -18,9 +18,12 @@ tilt). The algorithm, as in the thesis:
    free knee, or too close) the free knee is the one that gives way, and the caller is told.
 3. **Pelvis.** The hip vector gives the pelvis's lateral axis; the desired up vector (the
    pelvic X rotation) projected perpendicular to it gives the remaining rotation about it.
-4. **Legs.** Each leg of the robot (hip yaw, roll, pitch; knee; ankle pitch, roll, with
-   intersecting hip and ankle axes) is then solved in closed form from the pelvis pose and its
-   foot pose (:func:`leg_ik`), which keeps the foot orientations.
+4. **Legs.** Each leg of the robot (hip yaw, roll, pitch; knee; ankle pitch, roll) is then
+   solved from the pelvis pose and its foot pose (:func:`leg_ik`), which keeps the foot
+   orientations: in closed form when the leg has its layout (intersecting hip and ankle axes
+   on the body axes, :class:`~sim.shape.body.LegSpec`), else by damped least squares on
+   MuJoCo's Jacobians started from the closed form's answer. The knee's distances (steps 1-2)
+   are across the knee's own axis, read from the model.
 
 A lifted free foot (single support) is not solved for: it keeps the leg's given angles.
 Stance width, knee bends, pelvic twist and crouch are all these inputs: a crouch is both
