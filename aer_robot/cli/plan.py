@@ -8,8 +8,10 @@ joint's transition elements (the provenance of the MPI's merge, 7.4).
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +22,11 @@ from aer_robot.cli.common import (
     EXIT_OK,
     FORMATTER,
     SubParsers,
+    add_out,
     add_plan_inputs,
+    is_stdout,
     suggest,
+    write_text_out,
 )
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.planning import load_plan, plan_scene
@@ -37,7 +42,8 @@ def register(sub: SubParsers) -> None:
                        formatter_class=FORMATTER,
                        epilog="example:\n  aer plan greeting --sketch old_man -o plan.json")
     add_plan_inputs(p)
-    p.add_argument("-o", "--output", type=Path, required=True, help="plan JSON to write")
+    add_out(p, "plan JSON to write", required=True, old=("--output",), metavar="PLAN.json",
+            stdout=True)
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-shape-solver", action="store_true",
                    help="plan without the body shape solver (postures and reach not solved)")
@@ -46,39 +52,42 @@ def register(sub: SubParsers) -> None:
     p = sub.add_parser("sample", help="sample a plan into a CSV trajectory",
                        formatter_class=FORMATTER,
                        epilog="example:\n  aer sample plan.json --rate 100 -o traj.csv")
-    p.add_argument("plan", type=Path)
-    p.add_argument("--rate", type=float, required=True, metavar="HZ")
-    p.add_argument("-o", "--output", type=Path, required=True, help="CSV: t, then one column "
-                   "per DOF in radians")
+    p.add_argument("plan", type=Path, help="a plan JSON (aer plan)")
+    p.add_argument("--rate", type=float, required=True, metavar="HZ",
+                   help=f"samples per second, at most {MAX_SAMPLE_RATE_HZ:g}")
+    add_out(p, "CSV: t, then one column per DOF in radians", required=True,
+            old=("--output",), metavar="TRAJ.csv", stdout=True)
     p.add_argument("--signals", action="store_true", help="also write the signal tracks")
     p.set_defaults(func=cmd_sample)
 
     p = sub.add_parser("explain", help="why a joint does what it does at a time",
                        formatter_class=FORMATTER,
                        epilog="example:\n  aer explain plan.json --dof l_elbow_pitch --at 3.2")
-    p.add_argument("plan", type=Path)
+    p.add_argument("plan", type=Path, help="a plan JSON (aer plan)")
     p.add_argument("--dof", required=True, help="DOF or signal name")
     p.add_argument("--at", type=float, default=None, metavar="SECONDS",
                    help="time to explain (default: every element of the track)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="the elements and provenance as JSON")
     p.set_defaults(func=cmd_explain)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     brep = plan_scene(args.scene, args.sketch, args.edits, args.robot,
                       shape_solver=not args.no_shape_solver, allow_missing=args.allow_missing)
-    args.output.write_text(brep.dumps(), encoding="utf-8")
+    where = write_text_out(args.out, brep.dumps())
+    # with -o - the plan is standard output: the summary goes to standard error
+    to = sys.stderr if is_stdout(args.out) else sys.stdout
     n = sum(len(t) for t in brep.tracks.values())
-    summary = {"plan": str(args.output), "robot": brep.skeleton.robot,
+    summary = {"plan": where, "robot": brep.skeleton.robot,
                "duration_s": brep.duration_s, "elements": n, "plan_hash": brep.plan_hash(),
                "warnings": brep.warnings}
     if args.json:
-        print(json.dumps(summary, indent=1))
+        print(json.dumps(summary, indent=1), file=to)
     else:
         print(f"planned {args.scene} on {brep.skeleton.robot}: {brep.duration_s:.2f} s, "
-              f"{n} transition elements -> {args.output}")
+              f"{n} transition elements -> {where}", file=to)
         for w in brep.warnings:
-            print(f"warning: {w}")
+            print(f"warning: {w}", file=to)
     return EXIT_OK
 
 
@@ -96,10 +105,12 @@ def cmd_sample(args: argparse.Namespace) -> int:
     n = len(brep.skeleton.track_names) if args.signals else s.n_dofs
     cols = ["t", *s.tracks[:n]]
     data = np.column_stack([s.times_s, s.value[:, :n]])
-    with args.output.open("w", encoding="utf-8") as f:
-        f.write(",".join(cols) + "\n")
-        np.savetxt(f, data, delimiter=",", fmt="%.9g")
-    print(f"{len(s.times_s)} samples x {n} tracks at {args.rate:g} Hz -> {args.output}")
+    text = io.StringIO()
+    text.write(",".join(cols) + "\n")
+    np.savetxt(text, data, delimiter=",", fmt="%.9g")
+    where = write_text_out(args.out, text.getvalue())
+    print(f"{len(s.times_s)} samples x {n} tracks at {args.rate:g} Hz -> {where}",
+          file=sys.stderr if is_stdout(args.out) else sys.stdout)
     return EXIT_OK
 
 
