@@ -2,20 +2,22 @@
 
 :func:`register` is this layer's ``aer_robot.commands`` entry point (pyproject.toml):
 ``rehearse``, ``demo``, ``compare`` (:mod:`sim.commands.rehearse`), ``tension-scale`` and
-``shape`` (:mod:`sim.commands.shape`). ``aer robot import|check`` registers the same way,
-as the entry point ``robot`` (:func:`sim.robot_import.cli.add_commands`).
+``shape`` (:mod:`sim.commands.shape`), ``explore`` (:mod:`sim.explore.command`). ``aer
+robot import|check`` registers the same way, as the entry point ``robot`` (:func:`sim.robot_import.cli.add_commands`).
 """
 
 from __future__ import annotations
 
 from aer_robot.cli.common import SubParsers
 from sim.commands import rehearse, shape
+from sim.explore import command as explore_command
 
 
 def register(sub: SubParsers) -> None:
     """Add the simulation layer's commands to ``aer``."""
     rehearse.register(sub)
     shape.register(sub)
+    explore_command.register(sub)
 
 
 __all__ = ["register"]

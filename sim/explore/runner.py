@@ -1,0 +1,141 @@
+"""Running the variants in parallel: on this machine's cores or on a Ray cluster (9.3).
+
+Workers are processes (the GIL): each imports the rehearsal once (:func:`warm_up`) and
+runs many variants. :func:`run_local` uses a process pool (``spawn``: no GL context or
+thread is inherited); :func:`run_ray` one Ray actor per worker on the cluster at an
+address (the optional extra ``aer-robot[cluster]``). Both call ``on_result`` in this
+process as each variant finishes, in the order they finish, so the results table grows as
+they do. A variant whose worker fails (it died, Ray lost it) is a failed row, never the
+end of the run. On Ctrl-C the workers are stopped and the interrupt goes on to the caller.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from aer_robot.errors import AerError
+from sim.explore.variants import Variant
+from sim.explore.worker import Settings, VariantResult, failed, run_variant, warm_up
+
+OnResult = Callable[[Variant, VariantResult], None]
+#: what a worker's failure can raise in the caller besides our own errors: a worker that
+#: died (BrokenProcessPool is a RuntimeError), an error MuJoCo or numpy raised in it
+WORKER_FAILURES: tuple[type[BaseException], ...] = (
+    AerError, RuntimeError, ValueError, ArithmeticError, LookupError, TypeError, OSError,
+    MemoryError,
+)
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _init_worker() -> None:
+    # Ctrl-C in a terminal reaches the whole process group: the parent decides, the
+    # workers are stopped by it (and would print a traceback each otherwise)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm_up()
+
+
+def run_local(variants: Sequence[Variant], settings: Settings, workers: int,
+              on_result: OnResult) -> None:
+    """Run the variants on ``workers`` processes of this machine."""
+    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(variants))),
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_init_worker)
+    pending: dict[Future[VariantResult], Variant] = {
+        pool.submit(run_variant, v, settings): v for v in variants}
+    try:
+        while pending:
+            done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            for fut in done:
+                variant = pending.pop(fut)
+                try:
+                    result = fut.result()
+                except WORKER_FAILURES as exc:
+                    result = failed(variant, f"worker failed: {type(exc).__name__}: {exc}")
+                on_result(variant, result)
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: cancel what has not started and end the running workers (3.11's
+    ProcessPoolExecutor has no public way to; 3.14 adds ``terminate_workers``)."""
+    processes: dict[int, Any] = dict(getattr(pool, "_processes", None) or {})
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes.values():
+        if proc.is_alive():
+            proc.terminate()
+    for proc in processes.values():
+        proc.join(timeout=5.0)
+
+
+def run_ray(variants: Sequence[Variant], settings: Settings, address: str,
+            workers: int | None, on_result: OnResult) -> None:
+    """Run the variants on the Ray cluster at ``address`` (``HOST:PORT`` of its head, or
+    ``auto``), one actor per worker (default: one per CPU of the cluster). The scene and
+    any sketch or edits file given by path must be readable at that path on every node
+    (shipped names always are); what the variants write comes back to this process."""
+    try:
+        import ray
+    except ImportError:
+        raise AerError("--cluster needs Ray: pip install \"aer-robot[cluster]\"") from None
+    from ray.exceptions import RayError
+
+    try:
+        ray.init(address=address, logging_level="ERROR", log_to_driver=False)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise AerError(f"cannot reach the Ray cluster at {address!r}: {exc}") from None
+    try:
+        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        actor_cls = ray.remote(num_cpus=1)(_RayWorker)
+        actors = [actor_cls.remote() for _ in range(max(1, min(n, len(variants))))]
+        queue = list(variants)
+        running: dict[Any, tuple[Any, Variant]] = {}
+
+        def feed(actor: Any) -> None:
+            if queue:
+                v = queue.pop(0)
+                running[actor.run.remote(v, settings)] = (actor, v)
+
+        for actor in actors:
+            feed(actor)
+        while running:
+            done, _ = ray.wait(list(running), num_returns=1, timeout=0.5)
+            for ref in done:
+                actor, variant = running.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except RayError as exc:
+                    result = failed(variant, f"worker failed: {type(exc).__name__}: "
+                                             f"{str(exc).splitlines()[0]}")
+                    actor = actor_cls.remote()  # the actor may be gone: a fresh one
+                on_result(variant, result)
+                feed(actor)
+    finally:
+        ray.shutdown()
+
+
+class _RayWorker:
+    """A Ray actor: imports the rehearsal once, then runs variant after variant."""
+
+    def __init__(self) -> None:
+        warm_up()
+
+    def run(self, variant: Variant, settings: Settings) -> VariantResult:
+        return run_variant(variant, settings)
+
+
+__all__ = ["WORKER_FAILURES", "default_workers", "run_local", "run_ray"]

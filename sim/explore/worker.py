@@ -1,0 +1,190 @@
+"""One variant, planned, rehearsed and validated in a worker process (thesis 7.5, 9.3).
+
+:func:`run_variant` is what a worker of either runner (the local process pool, a Ray
+actor) calls: it writes the variant's ``ID.edits``, plans the scene with it and the
+variant's sketch (``plan.json``), rehearses and validates the plan (``report.json``, and
+with ``report`` the report directory of ``aer rehearse --report``: plots, contact sheet,
+``report.html``, the video with ``video``) and renders the row of the contact grid
+(``strip.png``). Everything is written into a scratch folder and returned as bytes with
+the results row, so a worker on another machine of a Ray cluster needs no shared folder;
+the caller writes them under ``OUT/variants/ID/``. A variant that cannot be planned or
+rehearsed comes back as a row with its error.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aer_robot.errors import AerError
+from sim.explore.variants import NONE, Variant
+
+#: the metrics columns of results.csv, in order (units in the names)
+METRICS: tuple[str, ...] = (
+    "plan_duration_s", "duration_s", "range_mean_rad", "range_max_rad", "peak_speed_rad_s",
+    "peak_torque_nm", "mean_tension_nm_per_rad", "min_balance_margin_m", "tracking_rms_rad",
+    "tracking_max_rad", "wall_time_s",
+)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How every variant of one exploration is rehearsed and what is written for it."""
+
+    scene: str
+    out_dir: str = "."  # the --out folder as given: error messages name files in it
+    robot: str | None = None
+    mode: str = "dynamic"
+    ground: str = "floor"
+    actuator: str = "antagonistic"
+    balance: bool = True
+    end_s: float | None = None
+    report: bool = True
+    video: bool = True
+    grid: bool = True
+    grid_columns: int = 6
+    thumb_width: int = 160
+    thumb_height: int = 200
+
+
+@dataclass(frozen=True)
+class VariantResult:
+    """A finished variant: its results row and its files (path under its folder -> bytes)."""
+
+    row: dict[str, Any]
+    files: dict[str, bytes]
+
+
+def base_row(variant: Variant) -> dict[str, Any]:
+    """The columns that say which variant a row is."""
+    return {
+        "variant": variant.id,
+        "sketch": Path(variant.sketch).stem if variant.sketch and Path(variant.sketch).is_file()
+        else (variant.sketch or NONE),
+        "edits": Path(variant.edits).name if variant.edits else NONE,
+        "vary": "; ".join(v.line(val) for v, val in variant.vary),
+        **{f"vary{i + 1}": val for i, (_, val) in enumerate(variant.vary)},
+    }
+
+
+def failed(variant: Variant, error: str) -> VariantResult:
+    """The row of a variant that failed (planning, rehearsal or its worker)."""
+    row = {**base_row(variant), "status": "failed", "validated": "", "error": error}
+    return VariantResult(row, {variant.edits_name: variant.edits_text.encode("utf-8")})
+
+
+def warm_up() -> None:
+    """Import what every variant needs, once per worker process."""
+    import sim.balance_control
+    import sim.render
+    import sim.report_html
+    import sim.simulate
+    import sim.validate  # noqa: F401
+
+
+def run_variant(variant: Variant, settings: Settings) -> VariantResult:
+    """Plan, rehearse and validate one variant (an error of our own is a failed row)."""
+    with tempfile.TemporaryDirectory(prefix=f"aer-explore-{variant.id}-") as tmp:
+        folder = Path(tmp)
+        try:
+            row = _run(variant, settings, folder)
+        except AerError as exc:  # name the file as it will be kept, not the scratch copy
+            kept = Path(settings.out_dir) / "variants" / variant.id
+            return failed(variant, f"error: {str(exc).replace(str(folder), str(kept))}")
+        files = {p.relative_to(folder).as_posix(): p.read_bytes()
+                 for p in sorted(folder.rglob("*")) if p.is_file()}
+    return VariantResult(row, files)
+
+
+def _run(variant: Variant, s: Settings, folder: Path) -> dict[str, Any]:
+    from aer_robot.planning import plan_scene
+    from sim.balance_control import balance_controllers
+    from sim.simulate import rehearse
+    from sim.validate import validate
+
+    edits = folder / variant.edits_name
+    edits.write_text(variant.edits_text, encoding="utf-8")
+    t0 = time.perf_counter()
+    brep = plan_scene(s.scene, [variant.sketch] if variant.sketch else [], [str(edits)],
+                      s.robot)
+    (folder / "plan.json").write_text(brep.dumps(), encoding="utf-8")
+    robot = brep.meta.get("robot_config") or brep.skeleton.robot
+    controllers = balance_controllers(brep, robot, s.mode, s.ground) if s.balance else []
+    end_s = None if s.end_s is None else min(s.end_s, brep.duration_s)
+    rehearsal = rehearse(brep, robot, s.mode, ground=s.ground, actuator=s.actuator,
+                         controllers=controllers, end_s=end_s)
+    report = validate(rehearsal)
+    (folder / "report.json").write_text(report.dumps(), encoding="utf-8")
+    if s.report:
+        from sim.render import write_report_dir
+        from sim.report_html import write_report_html
+
+        paths = write_report_dir(rehearsal, report, folder, video=s.video)
+        write_report_html(folder, report.to_json(), brep, paths)
+    elif s.video:
+        from sim.render import write_video
+
+        write_video(rehearsal, folder / "rehearsal.mp4")
+    if s.grid:
+        _write_strip(rehearsal, s, folder / "strip.png")
+    worst, detail = _worst(report)
+    return {**base_row(variant), "status": "ok", "validated": report.validated,
+            "worst_check": worst, "worst_detail": detail, "plan_hash": report.plan_hash,
+            **metrics(rehearsal, report, brep.duration_s, time.perf_counter() - t0),
+            "error": ""}
+
+
+def _worst(report: Any) -> tuple[str, str]:
+    """The failing error check, else the first warning, else ``none``."""
+    bad = [c for c in report.checks if c.applicable and not c.ok]
+    bad.sort(key=lambda c: c.severity != "error")
+    return (bad[0].name, bad[0].message) if bad else (NONE, "")
+
+
+def metrics(r: Any, report: Any, plan_duration_s: float, wall_s: float) -> dict[str, Any]:
+    """The metrics of a rehearsal over the joints its plan moves (results.csv)."""
+    moving = np.nonzero(np.ptp(r.q_plan_rad, axis=0) > 1e-3)[0]
+    q = np.asarray(r.q_rad)[:, moving]
+    err = q - np.asarray(r.q_plan_rad)[:, moving]
+    dt = np.diff(r.t_s)
+    speed = np.abs(np.diff(q, axis=0)) / np.where(dt > 0, dt, 1.0)[:, None]
+    torque = np.abs(np.asarray(r.torque_applied_nm)[:, moving])
+    rng = q.max(axis=0) - q.min(axis=0) if q.size else np.zeros(1)
+    margin = report.metrics.get("min_balance_margin_m")
+    return {
+        "plan_duration_s": plan_duration_s, "duration_s": r.duration_s,
+        "range_mean_rad": float(np.mean(rng)), "range_max_rad": float(np.max(rng)),
+        "peak_speed_rad_s": float(speed.max()) if speed.size else 0.0,
+        "peak_torque_nm": float(np.nanmax(torque)) if np.isfinite(torque).any() else None,
+        "mean_tension_nm_per_rad": float(np.mean(r.tension[:, moving])) if q.size else 0.0,
+        "min_balance_margin_m": margin,
+        "tracking_rms_rad": float(np.sqrt(np.mean(err**2))) if err.size else 0.0,
+        "tracking_max_rad": float(np.max(np.abs(err))) if err.size else 0.0,
+        "wall_time_s": wall_s,
+    }
+
+
+def strip_times(r: Any, columns: int) -> list[int]:
+    """The frames of the contact grid: the same fractions of each variant's length, so the
+    same action lines up when a sketch stretches the timing (as ``aer compare``)."""
+    n = int(r.frame_t_s.size)
+    return [round(float(f) * (n - 1)) for f in np.linspace(0.0, 1.0, columns)]
+
+
+def _write_strip(r: Any, s: Settings, path: Path) -> None:
+    import imageio.v2 as imageio
+
+    from sim.render import render_frames
+
+    frames = list(render_frames(r, width=s.thumb_width, height=s.thumb_height,
+                                frames=strip_times(r, s.grid_columns)))
+    imageio.imwrite(path, np.hstack(frames))
+
+
+__all__ = ["METRICS", "Settings", "VariantResult", "base_row", "failed", "metrics",
+           "run_variant", "strip_times", "warm_up"]
