@@ -158,6 +158,7 @@ class FeedbackBalance:
         self.rate_hz = float(rate_hz)
         self.root_body = int(sim.root_body)
         self.foot_sites = np.asarray(sim.foot_sites, dtype=np.intp)
+        self._foot_site = [int(v) for v in self.foot_sites]
         sides = ("l", "r")
         self.dof: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
         self.jid: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
@@ -204,26 +205,37 @@ class FeedbackBalance:
 
     def before_step(self, t_s: float, state: SimState) -> Mapping[str, ControlParam] | None:
         d = state.data
-        feet = np.asarray(d.site_xpos[self.foot_sites])
         # the plan's stance (dominant_foot: +1 left, -1 right, 0 both), not the contacts of
         # the moment: a foot a shove lifts is still meant to stand, so X_D stays put
         dominant = self._signal("dominant_foot", t_s)
         stance = [0] if dominant >= 0.5 else [1] if dominant <= -0.5 else [0, 1]
-        mats = np.asarray(d.site_xmat[self.foot_sites]).reshape(2, 3, 3)
-        fwd = mats[stance, :, 0].sum(axis=0)
-        yaw = math.atan2(float(fwd[1]), float(fwd[0]))
+        # plain floats (the same operations as numpy's sum and mean over the stance feet)
+        site_xpos, site_xmat = d.site_xpos, d.site_xmat
+        fx = fy = px = py = 0.0
+        for n_i, i in enumerate(stance):
+            site = self._foot_site[i]
+            mat, pos = site_xmat[site], site_xpos[site]
+            if n_i == 0:
+                fx, fy, px, py = float(mat[0]), float(mat[3]), float(pos[0]), float(pos[1])
+            else:
+                fx, fy = fx + float(mat[0]), fy + float(mat[3])
+                px, py = px + float(pos[0]), py + float(pos[1])
+        yaw = math.atan2(fy, fx)
         cy, sy = math.cos(yaw), math.sin(yaw)
-        centre = feet[stance, :2].mean(axis=0)
+        n_st = len(stance)
         bx, by = self._signal("balance_x_m", t_s), self._signal("balance_y_m", t_s)
-        target = centre + np.array([cy * bx - sy * by, sy * bx + cy * by])
-        com = np.array(d.subtree_com[self.root_body][:2])
+        root_com = d.subtree_com[self.root_body]
+        com_x, com_y = float(root_com[0]), float(root_com[1])
+        com = np.array((com_x, com_y))
+        delta = np.array((px / n_st + (cy * bx - sy * by) - com_x,
+                          py / n_st + (sy * bx + cy * by) - com_y))
         if self._last_t is None or t_s <= self._last_t:
             vel_w = np.zeros(2)
         else:
             vel_w = (com - self._last_com) / (t_s - self._last_t)
         self._last_t, self._last_com = t_s, com
         rot = np.array([[cy, sy], [-sy, cy]])  # world -> stance frame
-        err = rot @ (target - com)
+        err = rot @ delta
         vel = rot @ vel_w
         # eqs 7.3-7.4: the offset accumulates, per second here (rate-independent gains)
         shift = self.last_shift_m + self.dt_s * (self.kp * err - self.kd * vel)
@@ -248,7 +260,6 @@ class FeedbackBalance:
                     j00, j10 = j00 + cx, j10 + cy_
                 else:
                     j01, j11 = j01 + cx, j11 + cy_
-        n_st = len(stance)
         jac = np.array([[j00 / n_st, j01 / n_st], [j10 / n_st, j11 / n_st]])
         try:
             offset = np.linalg.solve(jac, rot.T @ shift)

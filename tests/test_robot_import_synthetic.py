@@ -135,3 +135,23 @@ def test_bad_model_path_names_the_line(tmp_path: Path) -> None:
     with pytest.raises(InputError) as exc:
         load_model_binding(cfg)
     assert exc.value.location.line == 3 and "nowhere.xml" in str(exc.value)
+
+
+def test_floating_robot_without_feet_names_the_sites(tmp_path: Path) -> None:
+    """Balance on a free-floating robot without foot sites names the sites it expects,
+    instead of 'not applicable: the base is fixed'."""
+    import re
+
+    from sim.balance_control import FeedbackBalance
+    from sim.errors import SimError
+
+    model = write_sideways_mjcf(tmp_path / "sideways.xml")
+    config = import_robot(model, tmp_path / "cfg", servo_model_name="XM430-W350").config
+    text = config.read_text(encoding="utf-8")
+    blocks = text.split("\n\n")
+    text = "\n\n".join(b for b in blocks if not re.match(r'\[\[site\]\]\nname = "[lr]_foot"', b))
+    config.write_text(text, encoding="utf-8")
+    brep = Planner().plan(load_scene("greeting", robot=str(config)))
+    with pytest.raises(SimError) as exc:
+        FeedbackBalance(brep, str(config))
+    assert "l_foot" in str(exc.value) and "r_foot" in str(exc.value)

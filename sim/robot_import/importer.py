@@ -93,7 +93,12 @@ def import_robot(model: Path, out_dir: Path, *, name: str | None = None,
     limits = {k: v.limits_rad for k, v in table.items() if v.limits_rad is not None}
     a = analyse(model, servo_limits=limits)
     warnings = list(a.warnings)
-    robot_name = name or model.stem.lower().replace(" ", "_").replace("-", "_")
+    stem = model.stem
+    if stem.lower() in ("scene", "model", "robot", "main") and len(a.loaded.files) > 1:
+        # a scene file: the robot is the file it includes
+        stem = next((f.stem for f in a.loaded.files if f.suffix == ".xml"
+                     and f != a.loaded.path), stem)
+    robot_name = name or stem.lower().replace(" ", "_").replace("-", "_")
     if not robot_name.replace("_", "").isalnum():
         raise InputError(SourceLocation("--name"), f"name {robot_name!r}",
                          "letters, digits and underscores")
