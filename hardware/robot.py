@@ -1,7 +1,8 @@
 """The hardware half of a robot config: servo IDs, models, mounting and bus settings.
 
 ``configs/robots/NAME.toml`` is the one source of truth for a robot (docs/formats.md "Robot
-configs"). The planning core reads its skeleton; this module reads, per ``[[joint]]``,
+configs"), read once into a :class:`~aer_robot.robot_config.RobotConfig`. The planning core
+uses its skeleton; this module validates, per ``[[joint]]``,
 ``servo_id``, ``servo_model``, ``direction`` (+1/-1) and ``zero_offset_rad`` (the servo's
 angle from its centre pulse when the joint is at zero, :mod:`hardware.dynamixel.units`), and the
 ``[bus]`` table (``protocol``, ``baud_bps``, ``return_delay_us``, ``control_rate_hz``).
@@ -19,15 +20,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.errors import InputError, SourceLocation
-from aer_robot.skeleton import (
-    Skeleton,
-    config_number,
-    find_robot_config,
-    load_skeleton,
-    load_toml,
-    locate,
-)
+from aer_robot.robot_config import RobotConfig, load_robot_config
+from aer_robot.skeleton import Skeleton, config_number, locate
 from hardware.dynamixel import errors as device
 from hardware.dynamixel.control_table import ServoModel
 from hardware.dynamixel.models import servo_model
@@ -74,6 +68,8 @@ class RobotHardware:
     skeleton: Skeleton
     joints: tuple[JointServo, ...]
     bus: BusSettings
+    #: the robot config it was read from (the one object every layer is passed)
+    config: RobotConfig
 
     @property
     def ids(self) -> tuple[int, ...]:
@@ -104,18 +100,14 @@ class RobotHardware:
         return np.array([j.zero_offset_rad for j in self.joints])
 
 
-def load_robot_hardware(robot: str | Path) -> RobotHardware:
-    """Read a robot config's servos and bus (a shipped robot name or a TOML path)."""
-    path = find_robot_config(str(robot))
-    data, text = load_toml(path)
-    skeleton = load_skeleton(str(path))
-    src = str(path)
+def load_robot_hardware(robot: RobotConfig | str | Path) -> RobotHardware:
+    """The servos and bus of a robot config (a :class:`RobotConfig`; a shipped robot name or
+    a TOML path is read once through :func:`~aer_robot.robot_config.load_robot_config`)."""
+    config = load_robot_config(robot)
+    skeleton = config.skeleton
+    fail = config.fail
 
-    def fail(needle: str, found: str, expected: str, start: int = 1) -> InputError:
-        line, col = locate(text, needle, start)
-        return InputError(SourceLocation(src, line, col), found, expected)
-
-    bus_raw = data.get("bus", {})
+    bus_raw = config.bus_table
     if not isinstance(bus_raw, dict):
         raise fail("[bus]", "a bus entry that is not a table", "[bus] protocol = 2 ...")
     protocol = bus_raw.get("protocol", 2)
@@ -133,10 +125,8 @@ def load_robot_hardware(robot: str | Path) -> RobotHardware:
                                       what="a loop rate in Hz"))
     joints: list[JointServo] = []
     seen: dict[int, str] = {}
-    by_name = {j.get("name"): j for j in data.get("joint", [])}
-    for k, dof in enumerate(skeleton.dofs):
-        j = by_name[dof.name]
-        anchor, _ = locate(text, f'"{dof.name}"')
+    for k, (dof, j) in enumerate(zip(skeleton.dofs, config.joints, strict=True)):
+        anchor, _ = locate(config.text, f'"{dof.name}"')
         sid = j.get("servo_id")
         if isinstance(sid, bool) or not isinstance(sid, int) or not 0 <= sid <= (
                 252 if bus.protocol == 2 else 253):
@@ -163,8 +153,8 @@ def load_robot_hardware(robot: str | Path) -> RobotHardware:
                                  direction=int(direction), zero_offset_rad=zero,
                                  lower_rad=dof.lower_rad, upper_rad=dof.upper_rad,
                                  rest_rad=dof.rest_rad))
-    return RobotHardware(robot=skeleton.robot, config_path=path, skeleton=skeleton,
-                         joints=tuple(joints), bus=bus)
+    return RobotHardware(robot=skeleton.robot, config_path=config.path, skeleton=skeleton,
+                         joints=tuple(joints), bus=bus, config=config)
 
 
 __all__ = ["BusSettings", "JointServo", "RobotHardware", "load_robot_hardware"]

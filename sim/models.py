@@ -19,6 +19,7 @@ instance after adding actuators through ``mujoco.MjSpec``) calls it again.
 from __future__ import annotations
 
 from collections.abc import Mapping
+import weakref
 from dataclasses import dataclass
 from importlib import resources
 from importlib.resources.abc import Traversable
@@ -30,7 +31,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from aer_robot.errors import InputError, SkeletonError, SourceLocation, did_you_mean
-from aer_robot.skeleton import Skeleton, find_robot_config, load_skeleton, load_toml, locate
+from aer_robot.robot_config import RobotConfig, load_robot_config
+from aer_robot.skeleton import Skeleton, locate
 
 IndexArray = NDArray[np.intp]
 
@@ -76,6 +78,8 @@ class RobotModel:
     model_files: tuple[Path, ...] = ()
     #: an imported model (``[robot] model``): rebuilt through its load-time edits
     imported: bool = False
+    #: the robot config it was loaded from (None for a model bound by hand)
+    config: RobotConfig | None = None
 
     def __post_init__(self) -> None:
         n = len(self.joint_names)
@@ -147,11 +151,26 @@ def apply_joint_limits(
     model.jnt_limited[ids] = 1
 
 
-def load_robot_model(robot: str | Path, *, mjcf_dir: Path | None = None) -> RobotModel:
+_MODELS: weakref.WeakKeyDictionary[RobotConfig, tuple[tuple[float, ...], RobotModel]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _model_stamps(rm: RobotModel) -> tuple[float, ...]:
+    return tuple(p.stat().st_mtime if p.exists() else -1.0
+                 for p in (rm.mjcf_path, *rm.model_files))
+
+
+def load_robot_model(robot: RobotConfig | str | Path, *, mjcf_dir: Path | None = None
+                     ) -> RobotModel:
     """Compile a robot's MJCF and bind it to its robot config.
 
+    One robot config has one RobotModel (the shape solver, the balance controller and the
+    simulator share it; its MjModel is not to be edited, copy it first), compiled again
+    only when a model file changes. With ``mjcf_dir`` the model is compiled afresh.
+
     Args:
-        robot: a shipped robot name (``"aer_humanoid"``) or a path to a robot TOML.
+        robot: a :class:`~aer_robot.robot_config.RobotConfig`, or a shipped robot name
+            (``"aer_humanoid"``) or a path to a robot TOML (read once, ``load_robot_config``).
         mjcf_dir: where to look for the TOML's ``mjcf`` file; default this package's
             ``models`` directory (tests point it elsewhere).
 
@@ -162,13 +181,24 @@ def load_robot_model(robot: str | Path, *, mjcf_dir: Path | None = None) -> Robo
             free joint that disagrees with ``floating_base``, a joint range of its own, or
             motors that do not match the joints.
     """
-    config_path = find_robot_config(str(robot))
-    data, text = load_toml(config_path)
-    skeleton = load_skeleton(str(config_path))
-    robot_table = data["robot"]  # load_skeleton has checked it is a table with a name
+    config = load_robot_config(robot)
+    if mjcf_dir is None:
+        hit = _MODELS.get(config)
+        if hit is not None and hit[0] == _model_stamps(hit[1]):
+            return hit[1]
+    rm = _compile(config, mjcf_dir)
+    rm = RobotModel(**{**rm.__dict__, "config": config})
+    if mjcf_dir is None:
+        _MODELS[config] = (_model_stamps(rm), rm)
+    return rm
+
+
+def _compile(config: RobotConfig, mjcf_dir: Path | None) -> RobotModel:
+    config_path, text, skeleton = config.path, config.text, config.skeleton
+    robot_table = config.robot_table
     src = str(config_path)
     if "model" in robot_table:
-        return _load_imported(config_path, skeleton, text, robot_table)
+        return _load_imported(config, skeleton, text, robot_table)
 
     mjcf = robot_table.get("mjcf")
     if not isinstance(mjcf, str) or not mjcf or Path(mjcf).name != mjcf:
@@ -209,22 +239,21 @@ def robot_spec(rm: RobotModel) -> Any:
     """A fresh ``MjSpec`` of a robot's model (with an imported model's load-time edits), for
     code that adds to the model and recompiles (the rehearsal's actuators, a stand weld)."""
     if rm.imported:
-        from aer_robot.skeleton import load_model_binding
         from sim.robot_import.edit import edited_spec
 
-        binding = load_model_binding(rm.config_path)
+        binding = (rm.config or load_robot_config(rm.config_path)).model_binding
         assert binding is not None
         return edited_spec(binding, str(rm.config_path))[0]
     return mujoco.MjSpec.from_file(str(rm.mjcf_path))
 
 
-def _load_imported(config_path: Path, skeleton: Skeleton, text: str,
+def _load_imported(config: RobotConfig, skeleton: Skeleton, text: str,
                    robot_table: Mapping[str, Any]) -> RobotModel:
     """An imported robot: its model read where it lies and edited at load time."""
-    from aer_robot.skeleton import load_model_binding
     from sim.robot_import.edit import edited_spec
 
-    binding = load_model_binding(config_path)
+    config_path = config.path
+    binding = config.model_binding
     assert binding is not None
     floating = robot_table.get("floating_base", False)
     if not isinstance(floating, bool):

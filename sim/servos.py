@@ -8,12 +8,12 @@ this module only says which models a rehearsal accepts.
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Final
 
 from aer_robot.errors import did_you_mean
+from aer_robot.robot_config import RobotConfig, load_robot_config
 from hardware.dynamixel.control_table import MotorSpec
 from hardware.dynamixel.models import MODELS
 from sim.errors import SimError
@@ -36,17 +36,17 @@ def servo_spec(model: str) -> MotorSpec:
         ) from None
 
 
-def joint_servo_models(config_path: Path, joint_names: Sequence[str]) -> tuple[str | None, ...]:
-    """Per joint (in ``joint_names`` order) the ``servo_model`` of the robot TOML, None where
-    a joint names none (test rigs). A model name not in :data:`SERVOS` raises."""
-    with config_path.open("rb") as f:
-        data = tomllib.load(f)
+def joint_servo_models(config: RobotConfig | Path, joint_names: Sequence[str]
+                       ) -> tuple[str | None, ...]:
+    """Per joint (in ``joint_names`` order) the ``servo_model`` of the robot config (a path
+    is read once, :func:`~aer_robot.robot_config.load_robot_config`), None where a joint
+    names none (test rigs). A model name not in :data:`SERVOS` raises."""
     by_name: dict[str, str | None] = {}
-    for j in data.get("joint", []):
+    for name, j in load_robot_config(config).joint_tables.items():
         model = j.get("servo_model")
         if model is not None:
             servo_spec(str(model))
-        by_name[str(j.get("name"))] = None if model is None else str(model)
+        by_name[name] = None if model is None else str(model)
     return tuple(by_name.get(n) for n in joint_names)
 
 

@@ -9,9 +9,6 @@ Named robots are compiled once per process and copied per use (docs/rehearsal.md
 from __future__ import annotations
 
 import copy
-import math
-import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -20,8 +17,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.errors import InputError, SourceLocation
-from aer_robot.skeleton import find_robot_config
+from aer_robot.robot_config import RobotConfig, load_robot_config
 from sim.errors import SimError, bad_argument
 from sim.models import RobotModel, apply_joint_limits, load_robot_model, robot_spec
 from sim.servos import joint_servo_models, servo_spec
@@ -99,8 +95,10 @@ def _stamps(config: Path, rm: RobotModel) -> tuple[float, ...]:
     return tuple(p.stat().st_mtime if p.exists() else -1.0 for p in files)
 
 
-def build_sim_model(robot: str | Path | RobotModel, *, servo_mode: str = "position") -> SimModel:
-    """The rehearsal model of a robot (a shipped name, a TOML path or a loaded RobotModel).
+def build_sim_model(robot: RobotConfig | str | Path | RobotModel, *,
+                    servo_mode: str = "position") -> SimModel:
+    """The rehearsal model of a robot (its RobotConfig, a shipped name, a TOML path or a
+    loaded RobotModel).
 
     Named robots are compiled once per process (rebuilt when the TOML or MJCF changes) and
     copied per call.
@@ -109,52 +107,25 @@ def build_sim_model(robot: str | Path | RobotModel, *, servo_mode: str = "positi
         raise bad_argument("servo_mode", servo_mode, f"one of {SERVO_MODES}")
     if isinstance(robot, RobotModel):
         return _build(robot, servo_mode)
-    config = find_robot_config(str(robot)).resolve()
+    rc = load_robot_config(robot)
+    config = rc.path.resolve()
     key = (str(config), servo_mode)
     hit = _CACHE.get(key)
     if hit is not None:
         stamps, sim = hit
         if stamps == _stamps(config, sim.robot):
             return sim.copy()
-    sim = _build(load_robot_model(config), servo_mode)
+    sim = _build(load_robot_model(rc), servo_mode)
     _CACHE[key] = (_stamps(config, sim.robot), sim)
     return sim.copy()
 
 
-def floor_friction(config_path: Path) -> float | None:
-    """The robot TOML's ``[ground] friction`` (sliding coefficient of foot on floor), or None
-    when it has none (the MJCF's floor friction stays). Not finite or not > 0: an
-    :class:`~aer_robot.errors.InputError` naming the file, line and key."""
-    table, key = FRICTION_KEY
-    text = Path(config_path).read_text(encoding="utf-8")
-    data = tomllib.loads(text)
-    section = data.get(table)
-    if section is None:
-        return None
-    line = _key_line(text, table, key)
-    where = SourceLocation(str(config_path), line)
-    if not isinstance(section, dict):
-        raise InputError(where, f"{table} = {section!r}", f"a [{table}] table")
-    if key not in section:
-        return None
-    value = section[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-            math.isfinite(value) and value > 0):
-        raise InputError(where, f"[{table}] {key} = {value!r}",
-                         "a finite number > 0 (the floor's sliding friction coefficient)")
-    return float(value)
-
-
-def _key_line(text: str, table: str, key: str) -> int:
-    """1-based line of ``key`` in ``[table]`` (0 if not found)."""
-    inside = False
-    for i, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if line.startswith("["):
-            inside = re.match(rf"^\[\s*{re.escape(table)}\s*\]", line) is not None
-        elif inside and re.match(rf"^{re.escape(key)}\s*=", line):
-            return i
-    return 0
+def floor_friction(config: RobotConfig | Path) -> float | None:
+    """The robot config's ``[ground] friction`` (sliding coefficient of foot on floor), or
+    None when it has none (the MJCF's floor friction stays). Not finite or not > 0: an
+    :class:`~aer_robot.errors.InputError` naming the file, line and key
+    (:meth:`~aer_robot.robot_config.RobotConfig.ground_friction`)."""
+    return load_robot_config(config).ground_friction()
 
 
 def _build(rm: RobotModel, servo_mode: str) -> SimModel:
@@ -190,7 +161,8 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
         raise SimError(f"{rm.mjcf_path}: joint ids changed when the actuators were replaced")
     apply_joint_limits(model, ids, rm.skeleton.lower_rad, rm.skeleton.upper_rad)
     n_joints = len(names)
-    servo_models = joint_servo_models(rm.config_path, names)
+    rc = rm.config or load_robot_config(rm.config_path)
+    servo_models = joint_servo_models(rc, names)
     dof_adr = np.asarray(rm.dof_adr)
     if servo_mode == "current":
         for j, sm in enumerate(servo_models):
@@ -202,7 +174,7 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
     foot_sites = np.array([model.site(f).id for f in present_feet], dtype=np.intp)
     floor = [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0
              and (model.geom_contype[g] or model.geom_conaffinity[g])]
-    friction = floor_friction(rm.config_path)
+    friction = floor_friction(rc)
     if friction is not None and floor:
         # the floor's friction decides every foot-floor contact (a higher geom priority wins
         # MuJoCo's friction mixing, which otherwise takes the larger of the two)
@@ -224,7 +196,7 @@ def _build(rm: RobotModel, servo_mode: str) -> SimModel:
         floor_geoms=np.array(floor, dtype=np.intp),
         geom_is_floor=np.isin(np.arange(model.ngeom), floor), root_body=root,
         stall_torque_nm=np.asarray(stall, dtype=np.float64), servo_models=servo_models,
-        robot_hash=robot_config_hash(rm.config_path, rm.mjcf_path, rm.model_files),
+        robot_hash=robot_config_hash(rc, rm.mjcf_path, rm.model_files),
     )
 
 

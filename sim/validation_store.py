@@ -30,6 +30,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Final
 
+from aer_robot.robot_config import RobotConfig
 from sim.errors import SimError
 
 ENV_DIR: Final = "AER_VALIDATION_DIR"
@@ -42,7 +43,7 @@ def validation_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "aer-robot" / "validations"
 
 
-def robot_config_hash(config_path: Path, mjcf_path: Path,
+def robot_config_hash(config: RobotConfig | Path, mjcf_path: Path,
                       model_files: Sequence[Path] = ()) -> str:
     """sha256 (hex) of the robot TOML bytes followed by the model file's bytes and then, by
     name and bytes, every other file the model loads (its includes, meshes, textures): any
@@ -52,7 +53,9 @@ def robot_config_hash(config_path: Path, mjcf_path: Path,
     from sim.robot_import.source import model_files as files_of
 
     h = hashlib.sha256()
-    h.update(Path(config_path).read_bytes())
+    # a RobotConfig's text is the file's bytes decoded (UTF-8 round-trips): no second read
+    h.update(config.text.encode("utf-8") if isinstance(config, RobotConfig)
+             else Path(config).read_bytes())
     h.update(Path(mjcf_path).read_bytes())
     top = Path(mjcf_path).resolve()
     files = [Path(f).resolve() for f in model_files] or files_of(top)

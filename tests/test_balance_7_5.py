@@ -119,7 +119,9 @@ def test_friction_comes_from_the_robot_config(tmp_path: Path) -> None:
     assert sim.model.geom_friction[sim.floor_geoms, 0] == pytest.approx(0.25)
     for k, bad in enumerate(("0.0", "-1", "nan", "inf", '"rough"', "true")):
         broken = tmp_path / f"bad{k}.toml"
-        broken.write_text(text.replace("friction = 1.0", f"friction = {bad}"), encoding="utf-8")
+        broken.write_text(text.replace("friction = 1.0", f"friction = {bad}")
+                          .replace('scale_file = "', f'scale_file = "{src.parent.as_posix()}/'),
+                          encoding="utf-8")
         line = next(i for i, s in enumerate(broken.read_text().splitlines(), 1)
                     if s.startswith("friction ="))
         with pytest.raises(InputError, match=rf"bad{k}.toml:{line}: .*\[ground\] friction"):
