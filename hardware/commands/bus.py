@@ -39,36 +39,90 @@ def register(sub: SubParsers) -> None:
     p = bus_sub.add_parser("budget", help="bytes per cycle and the maximum loop rate",
                            formatter_class=FORMATTER, epilog="example:\n  aer bus budget --robot "
                            "aer_humanoid --baud 4000000")
-    p.add_argument("--robot", required=True)
-    p.add_argument("--baud", type=int, default=None)
-    p.add_argument("--return-delay-us", type=float, default=None)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--robot", required=True, metavar="NAME_OR_TOML",
+                   help="robot name (aer list robots) or config TOML")
+    p.add_argument("--baud", type=int, default=None, help="bit/s (default: the robot's)")
+    p.add_argument("--return-delay-us", type=float, default=None, metavar="US",
+                   help="the servos' return delay (default: the robot config's)")
+    p.add_argument("--json", action="store_true", help="print the budget as JSON")
     p.set_defaults(func=reported(cmd_budget))
 
     p = sub.add_parser("scan", help="find the servos on a port", formatter_class=FORMATTER,
-                       epilog="example:\n  aer scan --port /dev/ttyUSB0 --baud 2000000")
-    p.add_argument("--port", required=True)
-    p.add_argument("--protocol", type=int, choices=(1, 2), default=2,
-                   help="2 (broadcast ping) or 1 (each ID pinged: ~34 ms per missing ID)")
+                       epilog="examples:\n  aer scan --port /dev/ttyUSB0 --robot aer_humanoid"
+                              "\n  aer scan --port /dev/ttyUSB0 --baud 2000000\n"
+                              "  aer scan --port /dev/ttyUSB0 --all-bauds")
+    p.add_argument("--port", required=True, help=PORT_HELP)
+    p.add_argument("--robot", default=None, metavar="NAME_OR_TOML",
+                   help="scan with this robot's protocol and baud (aer list robots)")
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=None,
+                   help="2 (broadcast ping) or 1 (each ID pinged: ~34 ms per missing ID) "
+                        "(default: the robot's, else 2)")
     p.add_argument("--baud", type=int, action="append", default=None,
-                   help="bit/s to try (repeatable; default 1000000)")
-    p.add_argument("--all-bauds", action="store_true")
-    p.add_argument("--ids", default=None, help="ID range for Protocol 1 (e.g. 1-30)")
+                   help=f"bit/s to try (repeatable; default: the robot's, else "
+                        f"{DEFAULT_BAUD_BPS})")
+    p.add_argument("--all-bauds", action="store_true",
+                   help="try the common rates: " + ", ".join(map(str, COMMON_BAUDS_BPS)))
+    p.add_argument("--ids", default=None,
+                   help="ID range for Protocol 1, e.g. 1-30 (default: the robot's IDs, "
+                        "else 0-253)")
+    p.add_argument("--json", action="store_true",
+                   help="print the servos found and the rates tried as JSON")
     p.set_defaults(func=reported(cmd_scan))
 
     p = sub.add_parser("servo", help="read or write one register of one servo",
                        formatter_class=FORMATTER, epilog="examples:\n  aer servo get --port P "
                        "--id 3 present_temperature\n  aer servo set --port P --id 3 led 1\n"
                        "  aer servo get --port P --id 3 table")
-    p.add_argument("servo_command", choices=("get", "set"))
+    p.add_argument("servo_command", choices=("get", "set"), help="read or write")
     p.add_argument("register", help="register name (e.g. goal_position), or 'table'")
-    p.add_argument("value", nargs="?", default=None)
-    p.add_argument("--port", required=True)
-    p.add_argument("--id", type=int, required=True)
-    p.add_argument("--protocol", type=int, choices=(1, 2), default=2)
-    p.add_argument("--baud", type=int, default=1_000_000)
+    p.add_argument("value", nargs="?", default=None,
+                   help="set: the raw value to write (512, 0x200, -100)")
+    p.add_argument("--port", required=True, help=PORT_HELP)
+    p.add_argument("--id", type=int, required=True, help="servo ID")
+    p.add_argument("--robot", default=None, metavar="NAME_OR_TOML",
+                   help="use this robot's protocol and baud (aer list robots)")
+    p.add_argument("--protocol", type=int, choices=(1, 2), default=None,
+                   help="the bus protocol (default: the robot's, else 2)")
+    p.add_argument("--baud", type=int, default=None,
+                   help=f"bit/s (default: the robot's, else {DEFAULT_BAUD_BPS})")
     p.add_argument("--model", default=None, help="skip the ping: the servo's model")
     p.set_defaults(func=reported(cmd_servo))
+
+
+#: the rate a Dynamixel X servo ships at, and what scan and servo assume without --robot
+DEFAULT_BAUD_BPS = 1_000_000
+#: ``aer scan --all-bauds``: the rates Dynamixel servos are commonly set to
+COMMON_BAUDS_BPS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+PORT_HELP = "serial port: /dev/ttyUSB0, or the emulator's pty / --link"
+
+
+def bus_settings(args: argparse.Namespace) -> tuple[int, list[int], list[int] | None]:
+    """Protocol, bauds and (Protocol 1) IDs of ``scan``/``servo``: the options', else the
+    ``--robot``'s, else Protocol 2 at :data:`DEFAULT_BAUD_BPS`. ``args.protocol`` and
+    ``args.baud`` are filled in."""
+    protocol, baud, ids = 2, DEFAULT_BAUD_BPS, None
+    if args.robot is not None:
+        from hardware.robot import load_robot_hardware
+
+        hw = load_robot_hardware(args.robot)
+        protocol, baud, ids = hw.bus.protocol, hw.bus.baud_bps, [int(i) for i in hw.ids]
+    if args.protocol is None:
+        args.protocol = protocol
+    bauds = args.baud if isinstance(args.baud, list) else [args.baud]
+    bauds = [b for b in bauds if b is not None] or [baud]
+    args.baud = bauds if hasattr(args, "all_bauds") else bauds[0]  # scan: a list
+    return args.protocol, bauds, ids
+
+
+def wrong_rate_hint(tried: Sequence[int], protocol: int, *, all_bauds: bool) -> str:
+    """What to try when no servo answered: the rates tried, and how to try others."""
+    rates = ", ".join(map(str, tried))
+    if all_bauds:
+        return (f"tried Protocol {protocol} at {rates} bit/s; check the power, the cable, "
+                f"the port, or --protocol {3 - protocol}")
+    return (f"tried Protocol {protocol} at {rates} bit/s; the servos may run at another "
+            "rate: --robot NAME (its protocol and baud), --baud B, or --all-bauds (tries "
+            + ", ".join(map(str, COMMON_BAUDS_BPS)) + ")")
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
@@ -119,33 +173,43 @@ def cmd_budget(args: argparse.Namespace, out: Out = print_flush) -> int:
 def cmd_scan(args: argparse.Namespace, out: Out = print_flush) -> int:
     from hardware.client import Bus
 
+    given_ids = parse_ids(args.ids)
+    protocol, bauds, robot_ids = bus_settings(args)
     check_port_options(args)
-    ids: Sequence[int] | None = parse_ids(args.ids)
-    bauds = args.baud or [1_000_000]
     if args.all_bauds:
-        bauds = [9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000]
-    total = 0
-    for protocol in [args.protocol or 2]:
-        for baud in bauds:
-            with Bus(args.port, protocol=protocol, baud_bps=baud) as bus:
-                if protocol == 1 and ids is None:
-                    ids = range(0, 254)
-                found = bus.scan(ids)
-                for s in found:
+        bauds = [*COMMON_BAUDS_BPS, *(b for b in bauds if b not in COMMON_BAUDS_BPS)]
+    ids: Sequence[int] | None = given_ids
+    if protocol == 1 and ids is None:
+        ids = robot_ids or range(0, 254)
+    rows: list[dict[str, Any]] = []
+    advice: list[str] = []
+    for baud in bauds:
+        with Bus(args.port, protocol=protocol, baud_bps=baud) as bus:
+            found = bus.scan(ids)
+            for s in found:
+                rows.append({"protocol": protocol, "baud_bps": baud, "id": s.servo_id,
+                             "model": s.model_name, "model_number": s.model_number,
+                             "firmware": s.firmware})
+                if not args.json:
                     out(f"Protocol {protocol} {baud} bit/s: ID {s.servo_id:3d} "
                         f"{s.model_name} (model {s.model_number}, firmware {s.firmware})")
-                total += len(found)
-                if protocol == 2:
-                    rep = bus.check_latency()
-                    if not rep.ok:
+            if protocol == 2:
+                rep = bus.check_latency()
+                if not rep.ok:
+                    advice.append(rep.advice())
+                    if not args.json:
                         out(rep.advice())
-    if not total:
-        out(f"no servos found on {args.port}")
-        return EXIT_CHECK
-    return EXIT_OK
+    hint = None if rows else wrong_rate_hint(bauds, protocol, all_bauds=args.all_bauds)
+    if args.json:
+        out(json.dumps({"port": str(args.port), "protocol": protocol, "bauds_tried": bauds,
+                        "servos": rows, "advice": advice, "hint": hint}, indent=1))
+    elif hint is not None:
+        out(f"no servos found on {args.port}: {hint}")
+    return EXIT_OK if rows else EXIT_CHECK
 
 
 def cmd_servo(args: argparse.Namespace, out: Out = print_flush) -> int:
+    bus_settings(args)
     try:
         check(0 <= args.id <= 253, "--id", args.id, "a servo ID 0..253")
         check(args.baud > 0, "--baud", args.baud, "bit/s > 0")
@@ -175,6 +239,7 @@ def _servo(args: argparse.Namespace, out: Out) -> int:
     from hardware.client import Bus
     from hardware.dynamixel.errors import ControlTableError
     from hardware.dynamixel.models import servo_model
+    from hardware.errors import CommError
 
     check_port_options(args)
     value: int | None = None
@@ -197,7 +262,13 @@ def _servo(args: argparse.Namespace, out: Out) -> int:
     with Bus(args.port, protocol=args.protocol, baud_bps=args.baud) as bus:
         if preset is not None:
             bus.models[args.id] = preset
-        model = bus.model_of(args.id)
+        try:
+            model = bus.model_of(args.id)
+        except CommError as exc:  # no answer: most often the wrong rate or protocol
+            raise CommError(f"ID {args.id} on {args.port}: {exc}; "
+                            + wrong_rate_hint([args.baud], args.protocol, all_bauds=False)
+                            .replace("--all-bauds", "aer scan --all-bauds"),
+                            result=exc.result) from exc
         if args.register in ("table", "all"):
             for r in model.registers:
                 if r.name.startswith("indirect_"):
