@@ -173,7 +173,42 @@ class TelemetryLog:
                     np.isfinite(rms)) else None
             out["max_temperature_c"] = float(np.nanmax(r["temperature_c"]))
             out["clamped_cycles"] = int(np.sum(np.any(r["clamps"] != 0, axis=1)))
+            out["clamps"] = clamp_breakdown(r["clamps"], self.joints)
         return out
+
+
+def clamp_breakdown(clamps: NDArray[np.uint8], joints: Sequence[str]
+                    ) -> dict[str, dict[str, int]]:
+    """Cycles clamped per joint and reason (``hardware.mapping.CLAMP_NAMES``): ``{joint:
+    {reason: cycles}}``, joints never clamped left out."""
+    from hardware.mapping import CLAMP_NAMES
+
+    out: dict[str, dict[str, int]] = {}
+    for j, name in enumerate(joints):
+        col = clamps[:, j]
+        counts = {reason: int(np.sum((col & bit) != 0)) for bit, reason in CLAMP_NAMES.items()}
+        counts = {k: v for k, v in counts.items() if v}
+        if counts:
+            out[name] = counts
+    return out
+
+
+def clamp_lines(summary: dict[str, Any], *, top: int = 8) -> list[str]:
+    """The clamp summary as text: clamped cycles of all, then per joint and reason (the
+    ``top`` joints most clamped; the rest counted)."""
+    n, total = summary.get("clamped_cycles", 0), summary.get("records", 0)
+    by_joint: dict[str, dict[str, int]] = summary.get("clamps", {})
+    if not n:
+        return [f"clamped cycles 0 of {total}"]
+    lines = [f"clamped cycles {n} of {total} (a register held at its range; per joint and "
+             "reason, cycles):"]
+    ranked = sorted(by_joint.items(), key=lambda kv: (-max(kv[1].values()), kv[0]))
+    for joint, reasons in ranked[:top]:
+        lines.append(f"  {joint}: " + ", ".join(f"{r} {c}" for r, c in sorted(
+            reasons.items(), key=lambda rc: -rc[1])))
+    if len(ranked) > top:
+        lines.append(f"  ... and {len(ranked) - top} more joints (--json lists all)")
+    return lines
 
 
 def read_log(path: Path) -> TelemetryLog:
