@@ -72,14 +72,15 @@ STDOUT = "-"
 
 def add_out(p: argparse.ArgumentParser, help: str, *, required: bool = False,
             old: Sequence[str] = (), metavar: str = "FILE", default: Any = None,
-            stdout: bool = False) -> argparse.Action:
+            stdout: bool = False, dest: str = "out") -> argparse.Action:
     """The command's output file or folder, ``-o/--out`` on every command. ``old`` are the
     names it had (``--output``, ``--report``, ...), still accepted for one release but not
-    listed; ``stdout``: ``-o -`` writes the (text) output to standard output."""
+    listed; ``stdout``: ``-o -`` writes the (text) output to standard output; ``dest``: the
+    attribute it sets (``out``)."""
     text = help + (" ('-': standard output)" if stdout else "")
     if old:
         text += f"; formerly {'/'.join(old)}, still accepted until the next release"
-    a = p.add_argument("-o", "--out", *old, dest="out", required=required, metavar=metavar,
+    a = p.add_argument("-o", "--out", *old, dest=dest, required=required, metavar=metavar,
                        default=default, help=text, type=str if stdout else Path)
     setattr(a, HIDDEN_ALIASES, tuple(old))
     return a

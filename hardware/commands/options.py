@@ -98,7 +98,9 @@ def check_port_options(args: argparse.Namespace) -> None:
 
 def port_args(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
     if robot:
-        p.add_argument("--robot", required=True, help="robot name or config TOML")
+        p.add_argument("--robot", required=True, metavar="NAME_OR_TOML",
+                       help="robot name (aer list robots) or config TOML: its servos, "
+                            "protocol, baud and control rate")
     p.add_argument("--port", required=True, help="serial port: /dev/ttyUSB0, or the "
                    "emulator's pty / --link")
     p.add_argument("--baud", type=int, default=None, help="bit/s (default: the robot's)")

@@ -15,7 +15,15 @@ import signal
 from pathlib import Path
 from typing import Any
 
-from aer_robot.cli.common import EXIT_CHECK, EXIT_INPUT, EXIT_OK, FORMATTER, SubParsers
+from aer_robot.cli.common import (
+    EXIT_CHECK,
+    EXIT_INPUT,
+    EXIT_OK,
+    FORMATTER,
+    SubParsers,
+    add_out,
+    say,
+)
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.planning import load_plan, plan_scene
 from aer_robot.stop_signals import Interrupted, StopSignals, signal_exit_code
@@ -37,36 +45,58 @@ def register(sub: SubParsers) -> None:
     """Add ``perform`` and ``telemetry`` to ``aer``."""
     p = sub.add_parser("perform", help="perform a plan or scene on the servos",
                        formatter_class=FORMATTER, epilog="example:\n  aer perform greeting --robot "
-                       "aer_torso --port /tmp/dxl --telemetry run.tel")
-    p.add_argument("plan", help="a plan JSON or a scene")
-    p.add_argument("--sketch", action="append", default=[])
-    p.add_argument("--edits", action="append", default=[])
+                       "aer_torso --port /tmp/dxl -o run.tel")
+    p.add_argument("plan", help="a plan JSON or a scene (aer list scenes)")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH",
+                   help="a scene: character sketch to layer (repeatable; aer list sketches; "
+                        "default: none)")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH",
+                   help="a scene: animator edits file to layer last (repeatable; default: "
+                        "none)")
     port_args(p)
-    p.add_argument("--rate", type=float, default=None, metavar="HZ")
-    p.add_argument("--start", type=float, default=0.0, metavar="S", help="start time code")
-    p.add_argument("--end", type=float, default=None, metavar="S")
-    p.add_argument("--loops", type=int, default=1)
-    p.add_argument("--soft-start", type=float, default=2.0, metavar="S")
-    p.add_argument("--soft-stop", type=float, default=1.0, metavar="S")
-    p.add_argument("--watchdog", type=float, default=0.1, metavar="S")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="control rate, at most 1000 (default: the robot's control_rate_hz)")
+    p.add_argument("--start", type=float, default=0.0, metavar="S",
+                   help="start at this time code of the plan")
+    p.add_argument("--end", type=float, default=None, metavar="S",
+                   help="end at this time code (default: the plan's end)")
+    p.add_argument("--loops", type=int, default=1, help="play [start, end) this many times")
+    p.add_argument("--soft-start", type=float, default=2.0, metavar="S",
+                   help="seconds to ease from the present pose to the plan's first")
+    p.add_argument("--soft-stop", type=float, default=1.0, metavar="S",
+                   help="seconds to ease to rest at the end or on a stop")
+    p.add_argument("--watchdog", type=float, default=0.1, metavar="S",
+                   help="the servos' bus watchdog (20 ms units, 3 control periods..2.54 s): "
+                        "a servo that hears nothing for S stops")
     p.add_argument("--reply-timeout", type=float, default=None, metavar="S",
                    help="how long past its wire time a reply may come (default: the SDK's "
                    "34 ms; an emulated bus on a busy machine: a few seconds)")
-    p.add_argument("--max-comm-failures", type=int, default=10)
-    p.add_argument("--keep-torque", action="store_true")
+    p.add_argument("--max-comm-failures", type=int, default=10, metavar="N",
+                   help="stop (soft stop, torque off) after N failed cycles in a row")
+    p.add_argument("--keep-torque", action="store_true",
+                   help="leave torque on at the end (the servos hold the rest pose)")
     p.add_argument("--force", action="store_true",
                    help="perform without a passing validation record")
-    p.add_argument("--telemetry", type=Path, default=None, metavar="LOG")
-    p.add_argument("--calibration", type=Path, default=None)
+    add_out(p, "write the telemetry log (aer telemetry reads it)", old=("--telemetry",),
+            metavar="LOG", dest="telemetry")
+    p.add_argument("--calibration", type=Path, default=None, metavar="TOML",
+                   help="a stiffness calibration (aer calibrate; default: the robot's, if "
+                        "written)")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="list every register the set-up changes (else one summary line)")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as JSON (the other lines go to standard error)")
     p.set_defaults(func=reported(cmd_perform))
 
     p = sub.add_parser("telemetry", help="summarise and plot a performance log",
                        formatter_class=FORMATTER, epilog="example:\n  aer telemetry run.tel "
                        "--plot run.png")
-    p.add_argument("log", type=Path)
-    p.add_argument("--plot", type=Path, default=None)
-    p.add_argument("--joints", default=None)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("log", type=Path, help="a telemetry log (aer perform -o LOG)")
+    p.add_argument("--plot", type=Path, default=None, metavar="PNG",
+                   help="write a plot of the joints' planned and measured angles")
+    p.add_argument("--joints", default=None, metavar="J1,J2",
+                   help="joints to plot (default: the most active)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--export", type=Path, default=None, metavar="FILE.mcap|FILE.csv",
                    help="write the log as MCAP (Foxglove: a channel per joint, /cycle, "
                    "/events) or CSV (a row per cycle), chosen by the suffix")
@@ -112,7 +142,7 @@ def cmd_perform(args: argparse.Namespace, out: Out = print_flush) -> int:
                "an integer >= 1")
         check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
         positive("--reply-timeout", args.reply_timeout)
-        output_file("--telemetry", args.telemetry)
+        output_file("-o", args.telemetry)
         input_file("--calibration", args.calibration)
     except BadOption as exc:
         out(f"error: {exc.message}")
@@ -127,12 +157,67 @@ def cmd_perform(args: argparse.Namespace, out: Out = print_flush) -> int:
             p.request_stop("interrupted")
         return True
 
+    if args.json and out is print_flush:  # standard output is the JSON summary alone
+        out = err_flush
+    log = SetupLines(out, verbose=args.verbose)
     with StopSignals(stop) as guard:
         try:
-            return _perform(args, hw, holder, guard, out)
+            return _perform(args, hw, holder, guard, log)
         except Interrupted as exc:
-            out(f"interrupted ({exc}) before the performance started")
+            log(f"interrupted ({exc}) before the performance started")
             return exc.exit_code
+        finally:
+            log.flush()
+
+
+def err_flush(s: str) -> None:
+    say(s, err=True)
+
+
+class SetupLines:
+    """An :data:`Out` that collapses the set-up's ``setup: ID n: ...`` lines (one per
+    register changed, ~150 on a humanoid) into one summary line, unless ``verbose``."""
+
+    def __init__(self, out: Out, *, verbose: bool = False) -> None:
+        self.out = out
+        self.verbose = verbose
+        self.changes: list[str] = []
+
+    def __call__(self, line: str) -> None:
+        if line.startswith("setup: ") and not self.verbose:
+            self.changes.append(line.removeprefix("setup: "))
+            return
+        self.flush()
+        self.out(line)
+
+    def flush(self) -> None:
+        if self.changes:
+            self.out(setup_summary(self.changes))
+            self.changes = []
+
+
+def setup_summary(changes: list[str]) -> str:
+    """``setup: 60 registers changed on 20 servos (return delay 0 x20, ...); -v lists
+    them`` from the set-up's ``ID n: what [value]`` lines."""
+    servos: set[str] = set()
+    kinds: dict[str, int] = {}
+    for c in changes:
+        sid, _, what = c.partition(": ")
+        servos.add(sid)
+        words = what.split()
+        kind = " ".join(words[:-1]) if len(words) > 1 and _number(words[-1]) else what
+        kinds[kind] = kinds.get(kind, 0) + 1
+    parts = ", ".join(f"{k} x{n}" for k, n in kinds.items())
+    return (f"setup: {len(changes)} register{'s' if len(changes) != 1 else ''} changed on "
+            f"{len(servos)} servo{'s' if len(servos) != 1 else ''} ({parts}); -v lists them")
+
+
+def _number(word: str) -> bool:
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
 
 
 def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSignals,
@@ -162,11 +247,26 @@ def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSi
         out(f"refused: {exc}")
         return EXIT_CHECK
     summary = summarize(result, args.rate or hw.bus.control_rate_hz)
+    if args.json:
+        code = _perform_code(result, guard)
+        print(json.dumps({**summary, "stopped": result.stopped, "exit_code": code,
+                          "telemetry": None if args.telemetry is None else str(args.telemetry)},
+                         indent=1, default=str), flush=True)
+        return code
     out(f"performed {summary['plan_cycles']} plan cycles ({summary['cycles']} in all), "
         f"{summary['missed_deadlines']} missed deadlines, late p99 "
         f"{summary['late_ms_p99']:.2f} ms, host CPU {summary['cpu_ms_mean']:.2f} ms/cycle")
     if result.stopped:
         out(f"stopped: {result.stopped}")
+    if args.telemetry is not None:
+        out(f"wrote {args.telemetry}")
+    return _perform_code(result, guard)
+
+
+def _perform_code(result: Any, guard: StopSignals) -> int:
+    """The exit code of a performance: 128 + N when signal N stopped it, 1 when the watch
+    stopped it, else 0."""
+    if result.stopped:
         if result.stopped == "interrupted" and guard.signum is not None:
             return guard.exit_code
         return signal_exit_code(signal.SIGINT) if result.stopped == "interrupted" else EXIT_CHECK
@@ -176,7 +276,7 @@ def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSi
 
 
 def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
-    from hardware.telemetry import plot_log, read_log
+    from hardware.telemetry import clamp_lines, plot_log, read_log
 
     if args.plot is not None and not args.plot.parent.is_dir():
         raise InputError(SourceLocation("--plot"), f"{str(args.plot)!r}, whose folder "
@@ -215,17 +315,20 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
             rms = s.get("tracking_rms_rad", {})
             worst = sorted(rms.items(), key=lambda kv: -kv[1] if kv[1] == kv[1] else 0)[:5]
             out("  tracking RMS (rad): " + ", ".join(f"{k} {v:.3f}" for k, v in worst))
-            out(f"  max temperature {s['max_temperature_c']:.1f} degC, clamped cycles "
-                f"{s['clamped_cycles']}, events {sorted(set(s['events']))}")
+            out(f"  max temperature {s['max_temperature_c']:.1f} degC, events "
+                f"{sorted(set(s['events']))}")
+            for line in clamp_lines(s):
+                out("  " + line)
     if agree is not None and not args.json:
         out("  " + agree.summary())
     if args.plot:
         joints = args.joints.split(",") if args.joints else None
+        out(f"plotting {args.plot} ...")
         plot_log(log, args.plot, joints)
-        out(f"plot -> {args.plot}")
+        out(f"wrote {args.plot}")
     if args.export:
         from hardware.telemetry import export_log
 
         export_log(log, args.export)
-        out(f"export -> {args.export}")
+        out(f"wrote {args.export}")
     return EXIT_OK
