@@ -1,20 +1,23 @@
 """Planning and sampling speed (issue: the AER planning core).
 
-Plans a 60-second scene of 5 script tracks and 40 actions on the default robot with a
-character sketch and an edit file, then samples the whole BRep at 1 kHz. Prints the
-planning CPU time per second of performance and the sampling time, as figures and as
-ratios to the floors (plan < 0.1 s CPU per 60 s of performance; 1 kHz sampling of the
-whole performance < 50 ms). Shape solving is excluded (no solver is plugged in).
+Parses and binds a 60-second scene of 5 script tracks and 40 actions on the default robot
+with a character sketch and an edit file, plans it, then samples the whole BRep at 1 kHz.
+Prints CPU times (process time: the machine is shared) per 60 s of performance against the
+floors (issue 16.3): parse and bind plus plan under 50 ms together; 1 kHz sampling under
+25 ms. Each figure is the median of ``--repeat`` runs. Shape solving is excluded (no solver
+is plugged in). Exit status 1 when a floor is missed, unless ``--no-check``.
 
-    python benchmarks/bench_planning.py [--repeat N]
+    python benchmarks/bench_planning.py [--repeat N] [--no-check]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from aer_robot.mpi import Planner
@@ -73,48 +76,103 @@ def write_scene(tmp: Path, per_track: int = 8, length_s: float = 75.0) -> Path:
     return scene
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5)
-    args = ap.parse_args()
+#: floors per 60 s of performance (issue 16.3): parse and bind the scene's files plus plan
+#: under 50 ms CPU together; sample the whole BRep at 1 kHz under 25 ms CPU
+LOAD_PLAN_FLOOR_S = 0.050
+SAMPLE_FLOOR_S = 0.025
+#: the earlier floors (plan alone under 0.1 s, sampling under 50 ms), still printed
+PLAN_FLOOR_S = 0.1
+
+
+@dataclass(frozen=True)
+class PlanningFigures:
+    """Medians of ``repeat`` runs, CPU seconds (process time) unless named wall."""
+
+    actions: int
+    tracks: int
+    elements: int
+    performance_s: float
+    load_cpu_s: float
+    plan_cpu_s: float
+    sample_cpu_s: float
+    sample_wall_s: float
+    sample_shape: tuple[int, int]
+
+    def per_60(self, seconds: float) -> float:
+        return seconds / self.performance_s * 60.0
+
+    @property
+    def load_plan_ok(self) -> bool:
+        return self.per_60(self.load_cpu_s + self.plan_cpu_s) < LOAD_PLAN_FLOOR_S
+
+    @property
+    def sample_ok(self) -> bool:
+        return self.per_60(self.sample_cpu_s) < SAMPLE_FLOOR_S
+
+    def lines(self) -> list[str]:
+        load_plan = self.per_60(self.load_cpu_s + self.plan_cpu_s)
+        samp = self.per_60(self.sample_cpu_s)
+        n_val = self.sample_shape[0] * self.sample_shape[1]
+        return [
+            f"scene: {self.actions} actions on {self.tracks} tracks, {self.elements} "
+            f"transition elements, performance {self.performance_s:.1f} s (energetic sketch "
+            "+ edits)",
+            f"parse+bind scene files: {self.load_cpu_s * 1e3:.1f} ms CPU; plan: "
+            f"{self.plan_cpu_s * 1e3:.1f} ms CPU ({self.per_60(self.plan_cpu_s) / PLAN_FLOOR_S:.2f}"
+            " x the old 0.1 s floor for planning alone)",
+            f"parse+bind+plan: {load_plan * 1e3:.1f} ms CPU per 60 s of performance "
+            f"(floor {LOAD_PLAN_FLOOR_S * 1e3:.0f} ms: {load_plan / LOAD_PLAN_FLOOR_S:.2f} x) "
+            f"{'ok' if self.load_plan_ok else 'ABOVE FLOOR'}",
+            f"sample at 1 kHz: {self.sample_shape[0]} x {self.sample_shape[1]} values (+ "
+            f"tension, damping, kL, kH per DOF) in {self.sample_cpu_s * 1e3:.1f} ms CPU, "
+            f"{self.sample_wall_s * 1e3:.1f} ms wall = {samp * 1e3:.1f} ms CPU per 60 s (floor "
+            f"{SAMPLE_FLOOR_S * 1e3:.0f} ms: {samp / SAMPLE_FLOOR_S:.2f} x; "
+            f"{n_val / self.sample_cpu_s / 1e6:.1f} M values/s) "
+            f"{'ok' if self.sample_ok else 'ABOVE FLOOR'}",
+        ]
+
+
+def measure(repeat: int = 5) -> PlanningFigures:
+    """Parse and bind, plan and sample the benchmark scene ``repeat`` times each."""
     with tempfile.TemporaryDirectory() as d:
         scene = write_scene(Path(d))
-        inputs = load_scene(scene)
+        load_cpu = []
+        for _ in range(repeat):
+            c0 = time.process_time()
+            inputs = load_scene(scene)
+            load_cpu.append(time.process_time() - c0)
         planner = Planner()
         plan_cpu = []
-        for _ in range(args.repeat):
-            t0 = time.process_time()
+        for _ in range(repeat):
+            c0 = time.process_time()
             brep = planner.plan(inputs)
-            plan_cpu.append(time.process_time() - t0)
-        load_cpu = time.process_time()
-        load_scene(scene)
-        load_cpu = time.process_time() - load_cpu
-    n_el = sum(len(t) for t in brep.tracks.values())
-    perf_s = brep.duration_s
+            plan_cpu.append(time.process_time() - c0)
     sample_wall = []
     sample_cpu = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         brep.touched()  # include building the sampling arrays
         t0, c0 = time.perf_counter(), time.process_time()
         s = brep.sample_rate(1000.0)
         sample_wall.append(time.perf_counter() - t0)
         sample_cpu.append(time.process_time() - c0)
-    plan_med = statistics.median(plan_cpu)
-    per_60 = plan_med / perf_s * 60.0
-    samp = statistics.median(sample_cpu)
-    samp_wall = statistics.median(sample_wall)
-    print(f"scene: {len(inputs.script.entries())} actions on {len(inputs.script.tracks)} tracks, "
-          f"{n_el} transition elements, performance {perf_s:.1f} s (energetic sketch + edits)")
-    print(f"parse+bind scene files: {load_cpu * 1e3:.1f} ms CPU")
-    print(f"plan: {plan_med * 1e3:.1f} ms CPU median of {args.repeat} = "
-          f"{per_60 * 1e3:.1f} ms per 60 s of performance "
-          f"({per_60 / 0.1:.2f} x the 0.1 s floor)")
-    floor = 0.05 * perf_s / 60.0
-    print(f"sample at 1 kHz: {s.value.shape[0]} x {s.value.shape[1]} values (+ tension, "
-          f"damping, kL, kH per DOF) in {samp * 1e3:.1f} ms CPU median, {samp_wall * 1e3:.1f}"
-          f" ms wall ({samp / floor:.2f} x the floor of 50 ms per 60 s; "
-          f"{s.value.size / samp / 1e6:.1f} M values/s)")
+    return PlanningFigures(
+        actions=len(inputs.script.entries()), tracks=len(inputs.script.tracks),
+        elements=sum(len(t) for t in brep.tracks.values()), performance_s=brep.duration_s,
+        load_cpu_s=statistics.median(load_cpu), plan_cpu_s=statistics.median(plan_cpu),
+        sample_cpu_s=statistics.median(sample_cpu), sample_wall_s=statistics.median(sample_wall),
+        sample_shape=(int(s.value.shape[0]), int(s.value.shape[1])))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-check", action="store_true", help="do not fail above the floors")
+    args = ap.parse_args(argv)
+    fig = measure(args.repeat)
+    print("\n".join(fig.lines()))
+    ok = fig.load_plan_ok and fig.sample_ok
+    return 0 if ok or args.no_check else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -9,12 +9,23 @@ every performance. This benchmark plans the greeting scene once, then times:
 - the kinematic rehearsal (50 Hz frames, feet planted, self-collision detection):
   floor 1000x real time.
 
+Then, side by side (issue 16.2), bare MuJoCo against what ``aer rehearse``/``aer demo``
+run by default (dynamic on the plain floor with the 7.5.1 feedback balance controller,
+sim.balance_control.FeedbackBalance, its construction included): bare is one
+``mj_step(m, d, n)`` call on the same rehearsal model for the same number of 2 ms steps
+(settling included) from the rehearsal's first recorded state, its controls held at the
+first control row (the robot stands). The two are interleaved, in alternating order,
+``--pairs`` times, each timed by CPU time of the process (``time.process_time``) and wall
+time; the figure is the median over pairs of bare/default (floor 0.7). The machine is
+shared: CPU time is the figure that counts, wall time is printed beside it. Last, the
+planning and sampling figures of benchmarks/bench_planning.py against their floors.
+
 Each mode runs once to warm up (model compilation is cached per process) and then
 ``--repeat`` times; the median is reported. BLAS threads are pinned to one so the figure is
 a one-core figure (MuJoCo itself steps on one thread). Exit status 1 when a floor is
 missed, unless ``--no-check``.
 
-    python benchmarks/bench_rehearsal.py [--repeat 5] [--no-check]
+    python benchmarks/bench_rehearsal.py [--repeat 5] [--pairs 7] [--no-check]
 """
 
 from __future__ import annotations
@@ -28,13 +39,84 @@ import argparse  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
 
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from aer_robot.brep import BRep  # noqa: E402
 from aer_robot.mpi import Planner  # noqa: E402
 from aer_robot.scene import load_scene  # noqa: E402
+from sim.balance_control import balance_controllers  # noqa: E402
+from sim.rehearsal import Rehearsal  # noqa: E402
+from sim.sim_model import build_sim_model  # noqa: E402
 from sim.simulate import rehearse  # noqa: E402
 from sim.validate import validate  # noqa: E402
 
 FLOORS = {"dynamic": 20.0, "kinematic": 1000.0}
+#: aer rehearse's default against bare mj_step on the same model (issue 16.2)
+RATIO_FLOOR = 0.7
+
+
+def _cli_default(plan: BRep, robot: str) -> Rehearsal:
+    """What ``aer rehearse`` runs by default (before validation and the report)."""
+    controllers = balance_controllers(plan, robot, "dynamic", "floor")
+    return rehearse(plan, robot, "dynamic", ground="floor", controllers=controllers)
+
+
+def side_by_side(plan: BRep, robot: str, pairs: int) -> tuple[float, float, list[str]]:
+    """Median bare/default ratios (CPU, wall) over interleaved pairs, and report lines."""
+    ref = _cli_default(plan, robot)  # warm-up, and the state bare MuJoCo starts from
+    n_steps = ref.t_s.size + round(float(ref.meta["settle_s"]) * ref.control_rate_hz)
+    n_sub = round(1.0 / (ref.control_rate_hz * ref.timestep_s))
+    sim = build_sim_model(robot)
+    m = sim.model
+    m.opt.timestep = ref.timestep_s
+    d = mujoco.MjData(m)
+    k0 = ref.k_low[0] + ref.k_high[0]
+    u0 = ref.torque_nm[0] + k0 * ref.q_rad[0] + ref.k_damping[0] * ref.qdot_rad_s[0]
+    ctrl0 = np.concatenate([u0, -k0, -ref.k_damping[0]])
+
+    def bare() -> None:
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = ref.frame_qpos[0]
+        d.ctrl[:] = ctrl0
+        mujoco.mj_step(m, d, n_steps * n_sub)
+
+    def default() -> None:
+        _cli_default(plan, robot)
+
+    def timed(fn: Callable[[], None]) -> tuple[float, float]:
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        return time.process_time() - c0, time.perf_counter() - t0
+
+    bare_t: list[tuple[float, float]] = []
+    default_t: list[tuple[float, float]] = []
+    for i in range(pairs):
+        if i % 2:
+            default_t.append(timed(default))
+            bare_t.append(timed(bare))
+        else:
+            bare_t.append(timed(bare))
+            default_t.append(timed(default))
+    r_cpu = statistics.median(b[0] / a[0] for b, a in zip(bare_t, default_t, strict=True))
+    r_wall = statistics.median(b[1] / a[1] for b, a in zip(bare_t, default_t, strict=True))
+    dur = ref.duration_s
+    lines = [
+        f"side by side, {pairs} interleaved pairs, {n_steps * n_sub} steps of "
+        f"{ref.timestep_s * 1e3:.0f} ms ({dur:.2f} s + {ref.meta['settle_s']:.1f} s settling):",
+        f"  bare mj_step:          CPU median {statistics.median(b[0] for b in bare_t) * 1e3:6.1f}"
+        f" ms ({dur / statistics.median(b[0] for b in bare_t):.0f}x real time), wall "
+        f"{statistics.median(b[1] for b in bare_t) * 1e3:6.1f} ms",
+        f"  aer rehearse default:  CPU median {statistics.median(a[0] for a in default_t) * 1e3:6.1f}"
+        f" ms ({dur / statistics.median(a[0] for a in default_t):.0f}x real time), wall "
+        f"{statistics.median(a[1] for a in default_t) * 1e3:6.1f} ms",
+        "  per-pair bare/default (CPU): "
+        + " ".join(f"{b[0] / a[0]:.2f}" for b, a in zip(bare_t, default_t, strict=True)),
+    ]
+    return r_cpu, r_wall, lines
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=5, help="timed runs per mode")
     parser.add_argument("--scene", default="greeting")
     parser.add_argument("--robot", default="aer_humanoid")
+    parser.add_argument("--pairs", type=int, default=7,
+                        help="interleaved bare/default measurements")
     parser.add_argument("--no-check", action="store_true", help="do not fail below the floors")
     args = parser.parse_args(argv)
     if hasattr(os, "sched_getaffinity"):
@@ -65,14 +149,18 @@ def main(argv: list[str] | None = None) -> int:
               f"(min {min(walls) * 1e3:.1f}, max {max(walls) * 1e3:.1f}) over {args.repeat} runs, "
               f"{steps} steps -> {rtf:.0f}x real time (floor {FLOORS[mode]:.0f}x) "
               f"{'ok' if ok else 'BELOW FLOOR'}; validated={report.validated}")
-    # what `aer rehearse`/`aer demo` run by default: dynamic with the balance controller
-    from sim.balance_control import balance_controllers
+    ratio_cpu, ratio_wall, lines = side_by_side(plan, args.robot, args.pairs)
+    print("\n".join(lines))
+    ok = ratio_cpu >= RATIO_FLOOR
+    failed |= not ok
+    print(f"aer rehearse's default at {ratio_cpu:.2f} of bare mj_step (CPU time; wall "
+          f"{ratio_wall:.2f}), floor {RATIO_FLOOR:.2f}: {'ok' if ok else 'BELOW FLOOR'}")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_planning import measure
 
-    runs = [rehearse(plan, args.robot, "dynamic",
-                     controllers=balance_controllers(plan, args.robot)) for _ in range(3)]
-    wall = statistics.median(r.wall_time_s for r in runs)
-    print(f"dynamic + kinematic balance controller (50 Hz): {runs[0].duration_s / wall:.0f}x "
-          "real time (the CLI's default; no floor)")
+    fig = measure(args.repeat)
+    print("\n".join(fig.lines()))
+    failed |= not (fig.load_plan_ok and fig.sample_ok)
     return 1 if failed and not args.no_check else 0
 
 

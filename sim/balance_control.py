@@ -250,44 +250,61 @@ class FeedbackBalance:
         j00 = j01 = j10 = j11 = 0.0
         for i in stance:
             (ap, ar), (hp, _) = self.jid["lr"[i]]
-            hx, hy, hz = (float(v) for v in anchor[hp])
+            hx, hy, hz = anchor[hp].tolist()
             for c, j in enumerate((ap, ar)):
-                ax, ay, az = (float(v) for v in axis[j])
-                px, py, pz = (float(v) for v in anchor[j])
+                ax, ay, az = axis[j].tolist()
+                px, py, pz = anchor[j].tolist()
                 lx, ly, lz = hx - px, hy - py, hz - pz
                 cx, cy_ = -(ay * lz - az * ly), -(az * lx - ax * lz)
                 if c == 0:
                     j00, j10 = j00 + cx, j10 + cy_
                 else:
                     j01, j11 = j01 + cx, j11 + cy_
-        jac = np.array([[j00 / n_st, j01 / n_st], [j10 / n_st, j11 / n_st]])
-        try:
-            offset = np.linalg.solve(jac, rot.T @ shift)
-        except np.linalg.LinAlgError:
-            offset = np.full(2, np.nan)
-        if not np.all(np.isfinite(offset)):  # the legs are folded flat: no sway possible
+        b0, b1 = (rot.T @ shift).tolist()
+        solved = _solve2(j00 / n_st, j01 / n_st, j10 / n_st, j11 / n_st, b0, b1)
+        if solved is None:  # the legs are folded flat: no sway possible
             return None
-        off_p = min(max(float(offset[0]), -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
-        off_r = min(max(float(offset[1]), -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
-        planned = state.planned_ctrl
-        if planned is None:  # the kinematic simulator: the plan's poses are balanced (5.3)
-            return None
+        off_p = min(max(solved[0], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
+        off_r = min(max(solved[1], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
+        if state.planned_ctrl is None:  # the kinematic simulator: the plan's poses are
+            return None                 # balanced (5.3)
+        planned = state.planned_ctrl.tolist()
         n_d = len(self.names)
         row = int(min(max(round(t_s * self._sig_rate), 0), self._q.shape[0] - 1))
-        q_row = self._q[row]
+        q_row = self._q[row].tolist()
         out: dict[str, ControlParam] = {}
         for i in stance:
             (ap, ar), (hp, hr) = self.dof["lr"[i]]
             for j, off in ((ap, off_p), (ar, off_r), (hp, -off_p), (hr, -off_r)):
                 lo, hi = self._lo_f[j], self._hi_f[j]
-                u0 = float(planned[j])
-                big_k = -float(planned[n_d + j])
-                kd = -float(planned[2 * n_d + j])
+                u0 = planned[j]
+                big_k = -planned[n_d + j]
+                kd = -planned[2 * n_d + j]
                 u_new = u0 + big_k * off
                 k_high = min(max((u_new - big_k * lo) / (hi - lo), 0.0), big_k)
-                q_set = min(max(float(q_row[j]) + off, lo), hi)
+                q_set = min(max(q_row[j] + off, lo), hi)
                 out[self.names[j]] = ControlParam(q_set, big_k - k_high, k_high, kd, lo, hi)
         return out
+
+
+def _solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float
+            ) -> tuple[float, float] | None:
+    """x with [[a00, a01], [a10, a11]] x = [b0, b1] by LU with partial pivoting in the
+    order of operations of LAPACK's getrf/getrs (what np.linalg.solve runs; the same
+    result at a twentieth of the cost for a 2 x 2); None if singular or not finite."""
+    if abs(a10) > abs(a00):
+        a00, a01, a10, a11, b0, b1 = a10, a11, a00, a01, b1, b0
+    if a00 == 0.0:
+        return None
+    lower = a10 * (1.0 / a00)
+    u11 = a11 - lower * a01
+    if u11 == 0.0:
+        return None
+    x1 = (b1 - lower * b0) / u11
+    x0 = (b0 - a01 * x1) / a00
+    if not (math.isfinite(x0) and math.isfinite(x1)):
+        return None
+    return x0, x1
 
 
 def balance_controllers(brep: BRep, robot: Any, mode: str = "dynamic",
