@@ -9,9 +9,15 @@ from __future__ import annotations
 
 import argparse
 import threading
-from pathlib import Path
 
-from aer_robot.cli.common import EXIT_CHECK, EXIT_INPUT, EXIT_OK, FORMATTER, SubParsers
+from aer_robot.cli.common import (
+    EXIT_CHECK,
+    EXIT_INPUT,
+    EXIT_OK,
+    FORMATTER,
+    SubParsers,
+    add_out,
+)
 from aer_robot.stop_signals import Interrupted, StopSignals
 from hardware.commands.options import (
     BadOption,
@@ -32,23 +38,33 @@ def register(sub: SubParsers) -> None:
                        formatter_class=FORMATTER, epilog="example:\n  aer calibrate --robot "
                        "aer_torso --port /tmp/dxl -o torso.cal.toml")
     port_args(p)
-    p.add_argument("--joints", default=None)
-    p.add_argument("--gains", default="200,400,800")
-    p.add_argument("--settle", type=float, default=1.5, metavar="S")
-    p.add_argument("-o", "--output", type=Path, default=None)
+    p.add_argument("--joints", default=None, metavar="J1,J2",
+                   help="joints to measure (default: every joint)")
+    p.add_argument("--gains", default="200,400,800", metavar="P1,P2",
+                   help="P gains to measure each joint's stiffness at")
+    p.add_argument("--settle", type=float, default=1.5, metavar="S",
+                   help="seconds to let a joint settle before measuring")
+    add_out(p, "calibration TOML to write (default: the robot's calibration file, which "
+            "aer perform then uses)", old=("--output",), metavar="TOML")
     p.set_defaults(func=reported(cmd_calibrate))
 
     p = sub.add_parser("capture", help="record poses by hand into an action file",
                        formatter_class=FORMATTER, epilog="example:\n  aer capture --robot "
                        "aer_torso --port /tmp/dxl --joints r_elbow_pitch -o wave.act")
     port_args(p)
-    p.add_argument("--joints", default=None)
-    p.add_argument("-o", "--output", type=Path, required=True)
-    p.add_argument("--name", default="captured")
-    p.add_argument("--continuous", action="store_true")
-    p.add_argument("--rate", type=float, default=None)
-    p.add_argument("--duration", type=float, default=None)
-    p.add_argument("--pose-duration", type=float, default=1.0)
+    p.add_argument("--joints", default=None, metavar="J1,J2",
+                   help="joints to record; the others hold (default: every joint)")
+    add_out(p, "action file to write", required=True, old=("--output",), metavar="FILE.act")
+    p.add_argument("--name", default="captured", help="the action's name in the file")
+    p.add_argument("--continuous", action="store_true",
+                   help="record continuously at --rate instead of a pose per Enter")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="--continuous: samples per second (default: the robot's control "
+                        "rate)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="--continuous: stop after S seconds (default: until q and Enter)")
+    p.add_argument("--pose-duration", type=float, default=1.0, metavar="S",
+                   help="each recorded pose's transition time in the action")
     p.set_defaults(func=reported(cmd_capture))
 
 
@@ -69,7 +85,7 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
                "comma-separated P gains 1..16383, e.g. 200,400,800")
         positive("--settle", args.settle)
         check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
-        output_file("--output", args.output)
+        output_file("-o", args.out)
     except BadOption as exc:
         out(f"error: {exc.message}")
         return EXIT_INPUT
@@ -84,7 +100,7 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
         except Interrupted as exc:  # calibrate's finally switched torque off
             out(f"interrupted ({exc}): no calibration written")
             return guard.exit_code
-    path = args.output or default_calibration_path(hw.robot)
+    path = args.out or default_calibration_path(hw.robot)
     cal.write(path)
     out(f"calibration of {len(cal.joints)} joints -> {path}")
     return EXIT_OK if cal.joints else EXIT_CHECK
@@ -105,7 +121,7 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
         positive("--duration", args.duration)
         positive("--pose-duration", args.pose_duration)
         check(args.baud is None or args.baud > 0, "--baud", args.baud, "bit/s > 0")
-        output_file("--output", args.output)
+        output_file("-o", args.out)
     except BadOption as exc:
         out(f"error: {exc.message}")
         return EXIT_INPUT
@@ -144,7 +160,7 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
         except Interrupted as exc:  # capture's finally switched torque off
             out(f"interrupted ({exc}): no action written")
             return guard.exit_code
-    write_action(args.output, args.name, poses, continuous=args.continuous, robot=hw.robot,
+    write_action(args.out, args.name, poses, continuous=args.continuous, robot=hw.robot,
                  pose_duration_s=args.pose_duration)
-    out(f"{len(poses)} poses -> {args.output} (action {args.name!r})")
+    out(f"{len(poses)} poses -> {args.out} (action {args.name!r})")
     return EXIT_OK if poses else EXIT_CHECK
