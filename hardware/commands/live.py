@@ -35,6 +35,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--view", action="store_true",
                    help="show the live simulation in the MuJoCo viewer, synced every control "
                         "step (the --sim output; needs a display)")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="--port: list every register the set-up changes (else one summary "
+                        "line)")
     p.set_defaults(func=reported(cmd_live))
 
 
@@ -135,7 +138,10 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
             if args.reply_timeout is not None and not args.reply_timeout > 0:
                 raise InputError(SourceLocation("--reply-timeout"),
                                  f"--reply-timeout {args.reply_timeout:g}", "a time > 0 s")
-            bus_output = BusOutput(hw, args.port, rate_hz=rate, out=say,
+            from hardware.commands.perform import SetupLines
+
+            bus_log = SetupLines(say, verbose=getattr(args, "verbose", False))
+            bus_output = BusOutput(hw, args.port, rate_hz=rate, out=bus_log,
                                    options=PerformOptions(watchdog_s=args.watchdog,
                                                           reply_timeout_s=args.reply_timeout),
                                    clock=SteppedClock() if args.lockstep else None)
