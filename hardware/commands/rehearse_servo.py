@@ -80,7 +80,7 @@ def servo_summary(report: dict[str, Any], *, top: int = 5) -> str:
     other = [p for p in problems if not any(
         w in p for w in ("hardware error", "strays from", "saturated"))]
     lines += [f"  [FAIL] {p}" for p in other]
-    warnings = [w for w in report.get("warnings", []) 
+    warnings = [w for w in report.get("warnings", [])
                 if "tracking RMS" not in w and "cannot follow the rehearsed" not in w]
     if warnings:
         lines.append("  warnings:")
