@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from sim.shape.body import ArmSpec, FloatArray, ShapeBody, mat2quat, rx, ry
-from sim.shape.kinematics import HingeReach, PointTask, solve_points
+from sim.shape.kinematics import HingeReach, PointTask, cross3, solve_points
 
 #: reference for the natural elbow direction: down, a little back and out (body frame)
 _ELBOW_DOWN, _ELBOW_BACK, _ELBOW_OUT = 1.0, 0.5, 0.3
@@ -64,7 +64,7 @@ def _triad(a0: FloatArray, b0: FloatArray, a1: FloatArray, b1: FloatArray) -> Fl
                 n = _perp(np.array([0.0, 1.0, 0.0]), a)
             nn = float(np.linalg.norm(n))
         n = n / nn
-        return np.column_stack((a, n, np.cross(a, n)))
+        return np.column_stack((a, n, cross3(a, n)))
     out: FloatArray = frame(a1, b1) @ frame(a0, b0).T
     return out
 
@@ -181,7 +181,7 @@ def solve_arm(body: ShapeBody, arm: ArmSpec, *, target: FloatArray | None, lengt
     if float(np.linalg.norm(n0)) < 1e-6:
         n0 = _perp(-fwd, t_hat)
     n0 /= float(np.linalg.norm(n0))
-    n1 = np.cross(t_hat, n0)
+    n1 = cross3(t_hat, n0)
     if float(n1 @ out_w) < 0:
         n1 = -n1
     n = math.cos(swivel) * n0 + math.sin(swivel) * n1
@@ -211,19 +211,19 @@ def _hanging_arm(body: ShapeBody, arm: ArmSpec, parent: FloatArray, length_frac:
         down = np.array([0.0, 0.0, -1.0])
         fwd = _perp(fwd, down)
         fwd /= max(float(np.linalg.norm(fwd)), 1e-9)
-        left = np.cross(-down, fwd)
+        left = cross3(-down, fwd)
     lateral = _perp(left, down)
     lateral /= max(float(np.linalg.norm(lateral)), 1e-9)
     # out from the side: rotate the hanging direction toward this side's lateral direction
     u1 = math.cos(angle_rad) * down + math.sin(angle_rad) * side * lateral
-    axis = np.cross(u1, fwd)                 # elbow axis: horizontal, across the body
+    axis = cross3(u1, fwd)                 # elbow axis: horizontal, across the body
     if float(axis @ left) < 0:
         axis = -axis
     hinge = arm.reach(float(body.lower_rad[arm.elbow]), float(body.upper_rad[arm.elbow]))
     e = _elbow_for_length(body, arm, hinge, length_frac)
     v0 = hinge.vector(e)
     u0 = arm.elbow_offset_m / arm.upper_m
-    bend = v0 - hinge.vector(0.0)            # where the elbow's bend takes the wrist
+    bend = v0 - arm.elbow_offset_m - arm.wrist_offset_m  # where the bend takes the wrist
     # the elbow axis's sense that bends the forearm forward (the other sense turns the arm
     # half a turn about its hanging line, which sends the bend backward)
     r_world = _triad(u0, arm.elbow_axis, u1, axis)

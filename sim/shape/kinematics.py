@@ -29,6 +29,14 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product of two 3-vectors, as ``np.cross`` computes it (which costs ~50 us a
+    call on small arrays: the limb solvers call it in their inner loops)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def axis_rot(axis: FloatArray, angle_rad: float) -> FloatArray:
     """Rotation matrix (3, 3) about a unit axis by an angle (Rodrigues)."""
     x, y, z = (float(v) for v in axis)
@@ -91,27 +99,27 @@ class HingeReach:
     def angles_for(self, d_m: float) -> list[float]:
         """Hinge angles (in [-pi, pi]) giving distance d: both branches, clamped to what the
         axis can do (the nearest extreme when d is out of its reach)."""
-        k, b, c, _ = self._coefficients()
+        k, b, c, _ = self._coef  # type: ignore[attr-defined]
         rho = math.hypot(b, c)
-        phi = math.atan2(c, b)
         if rho < 1e-12:
             return [0.0]
-        cos_beta = max(-1.0, min(1.0, (d_m * d_m - k) / (2.0 * rho)))
-        beta = math.acos(cos_beta)
-        out = []
-        for q in (phi - beta, phi + beta):
-            out.append((q + math.pi) % (2 * math.pi) - math.pi)
-        return out
+        phi = math.atan2(c, b)
+        beta = math.acos(max(-1.0, min(1.0, (d_m * d_m - k) / (2.0 * rho))))
+        two_pi = 2 * math.pi
+        return [(phi - beta + math.pi) % two_pi - math.pi,
+                (phi + beta + math.pi) % two_pi - math.pi]
 
     def best_angle(self, d_m: float) -> float:
         """The branch for distance d inside the range (or least outside it); on a tie the
         smaller angle (a forward-bending elbow's and a backward-bending knee's own branch
         when the range does not decide)."""
-        def violation(q: float) -> float:
-            return max(0.0, self.lo - q) + max(0.0, q - self.hi)
-        cands = self.angles_for(d_m)
-        q = min(cands, key=lambda v: (round(violation(v), 12), v))
-        return min(max(q, self.lo), self.hi)
+        lo, hi = self.lo, self.hi
+        best_q, best_v = 0.0, math.inf
+        for q in self.angles_for(d_m):
+            v = round(max(0.0, lo - q) + max(0.0, q - hi), 12)
+            if v < best_v or (v == best_v and q < best_q):
+                best_q, best_v = q, v
+        return min(max(best_q, lo), hi)
 
 
 @dataclass(frozen=True)
@@ -199,4 +207,4 @@ def solve_points(model: Any, data: Any, qpos_adr: NDArray[np.intp], dof_adr: NDA
     return q, err
 
 
-__all__ = ["HingeReach", "PointTask", "axis_rot", "solve_points"]
+__all__ = ["HingeReach", "PointTask", "axis_rot", "cross3", "solve_points"]

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim.shape.body import FloatArray, LegSpec, ShapeBody, mat2quat, rx, ry, rz
-from sim.shape.kinematics import PointTask, solve_points
+from sim.shape.kinematics import PointTask, cross3, solve_points
 
 #: ankle-to-hip vectors within this angle of the plane use the projection of step 2
 _PLANE_EPS = 0.05
@@ -216,7 +216,7 @@ def solve_lower_body(body: ShapeBody, goal: LowerBodyGoal, free_angles: list[flo
     up = r_des[:, 2]
     z_axis = up - float(up @ y_axis) * y_axis
     z_axis /= float(np.linalg.norm(z_axis))
-    x_axis = np.cross(y_axis, z_axis)
+    x_axis = cross3(y_axis, z_axis)
     rot = np.column_stack((x_axis, y_axis, z_axis))
     pos = hip_r - rot @ lr.hip_offset_m
 
