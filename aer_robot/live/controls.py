@@ -40,12 +40,19 @@ def tension_at(skeleton: Skeleton, dof: str, knob: float) -> float:
     return lo + (hi - lo) * f
 
 
-def number_text(x: float) -> str:
-    """Shortest round-trip text of a float, as the formats read numbers (no nan/inf)."""
+#: significant digits a number keeps in a take's text (edit lines, the scene's start
+#: times): far below a servo's resolution (~1e-3 rad) or a control period, far above the
+#: last bits of a float sum (77.60000000000001 is written 77.6)
+TEXT_DIGITS = 12
+
+
+def number_text(x: float, digits: int = TEXT_DIGITS) -> str:
+    """The shortest text of ``x`` at ``digits`` significant digits that reads back as that
+    rounded value, as the formats read numbers (no nan/inf): float noise such as
+    ``77.60000000000001`` is written ``77.6``."""
     if not math.isfinite(x):
         raise ValueError(f"not a finite number: {x}")
-    text = repr(float(x))
-    return text
+    return repr(float(f"{float(x):.{digits}g}"))
 
 
 def _word(v: object) -> str:
