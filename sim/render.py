@@ -9,14 +9,18 @@ with time stamps, and plots of what the validation measures:
   the environment says otherwise); shadows and reflections are off for speed (about 4x).
   The default camera, ``"auto"``, is a free camera that frames the robot and follows its
   centre of mass; any camera of the model can be named instead.
-- :func:`write_contact_sheet`: a grid of frames with their times (numpy tiling, matplotlib
-  for the labels).
+  Each frame carries its timecode and the names of the actions playing (Pillow, which
+  matplotlib depends on, with matplotlib's DejaVu Sans Mono).
+- :func:`write_contact_sheet`: a grid of frames with their times under a title naming the
+  scene and sketches (numpy tiling, matplotlib for the labels).
 - :func:`plot_tracking` (planned vs simulated angle of every DOF that moves),
   :func:`plot_gains` (tension and kL/kH over time), :func:`plot_balance` (COM against the
   support polygon, and the margin over time).
 - :func:`write_trajectory_csv`: the rehearsal as data, one row per frame: ``t_s``, each
   joint's simulated and planned angle (``<joint>``, ``<joint>_plan``, rad), the centre of
   mass (``com_x_m``, ``com_y_m``, ``com_z_m``) and the balance margin (``balance_margin_m``).
+- :func:`export_trajectory`: the same as MCAP (a channel per joint, ``/com``,
+  ``/balance``, ``/actions``; Foxglove) or CSV.
 - :func:`write_report_dir`: report.json, summary.txt, trajectory.csv, plots/*.png,
   contact_sheet.png and rehearsal.mp4 in one directory.
 """
@@ -27,7 +31,7 @@ import csv
 import math
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import matplotlib
 
@@ -40,7 +44,11 @@ from numpy.typing import NDArray
 
 from sim.errors import SimError
 from sim.rehearsal import Rehearsal
+from sim.report_html import ActionSpan, action_spans, playing, variant_title
 from sim.validate import ValidationReport, support_margin
+
+if TYPE_CHECKING:
+    from aer_robot.brep import BRep
 
 Image = NDArray[np.uint8]
 AUTO_CAMERA: Final = "auto"
@@ -56,9 +64,12 @@ def _camera(rehearsal: Rehearsal, camera: str) -> Any:
     m = rehearsal.model
     if camera != AUTO_CAMERA:
         if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            from aer_robot.errors import InputError, SourceLocation
+
             names = [m.camera(i).name for i in range(m.ncam)]
-            raise SimError(f"robot {rehearsal.robot} has no camera {camera!r}; it has "
-                           f"{names} (or use {AUTO_CAMERA!r})")
+            raise InputError(SourceLocation("--camera"), f"camera {camera!r}, which robot "
+                             f"{rehearsal.robot} lacks", "one of its cameras "
+                             f"{names} or {AUTO_CAMERA!r}")
         return camera
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -67,6 +78,11 @@ def _camera(rehearsal: Rehearsal, camera: str) -> Any:
     cam.azimuth = 160.0
     cam.elevation = -12.0
     return cam
+
+
+def check_camera(rehearsal: Rehearsal, camera: str) -> None:
+    """Refuse (exit 2, naming ``--camera``) a camera the rehearsal's model lacks."""
+    _camera(rehearsal, camera)
 
 
 def render_frames(rehearsal: Rehearsal, *, width: int = 640, height: int = 480,
@@ -97,9 +113,46 @@ def render_frames(rehearsal: Rehearsal, *, width: int = 640, height: int = 480,
         renderer.close()
 
 
+def _overlay_font(size_px: int) -> Any:
+    from PIL import ImageFont
+
+    font = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSansMono.ttf"
+    return ImageFont.truetype(str(font), size_px)
+
+
+def overlay_text(img: Image, lines: Sequence[str], font: Any) -> Image:
+    """``img`` with ``lines`` burnt in at its top left, white on a dark band."""
+    from PIL import Image as PILImage
+    from PIL import ImageDraw
+
+    pic = PILImage.fromarray(img)
+    draw = ImageDraw.Draw(pic, "RGBA")
+    pad = max(2, font.size // 4)
+    y = pad
+    for line in lines:
+        if not line:
+            continue
+        box = draw.textbbox((pad, y), line, font=font)
+        draw.rectangle((box[0] - pad, box[1] - pad // 2, box[2] + pad, box[3] + pad // 2),
+                       fill=(0, 0, 0, 150))
+        draw.text((pad, y), line, font=font, fill=(255, 255, 255, 255))
+        y = box[3] + pad
+    return np.asarray(pic, dtype=np.uint8)
+
+
+def frame_caption(t_s: float, spans: Sequence[ActionSpan]) -> list[str]:
+    """The burnt-in caption at plan time ``t_s``: the timecode, the actions playing."""
+    minutes, seconds = divmod(max(0.0, t_s), 60.0)
+    names = playing(spans, t_s)
+    return [f"{int(minutes):02d}:{seconds:05.2f}", ", ".join(names)]
+
+
 def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: int = 640,
-                height: int = 480, camera: str = AUTO_CAMERA) -> Path:
-    """Render the rehearsal to an MP4 at about ``fps`` frames per second (real time)."""
+                height: int = 480, camera: str = AUTO_CAMERA,
+                brep: BRep | None = None, caption: bool = True) -> Path:
+    """Render the rehearsal to an MP4 at about ``fps`` frames per second (real time): video
+    time t shows plan time ``frame_t_s[0] + t``. With ``caption`` each frame carries its
+    timecode (mm:ss.ss, plan time) and the names of the actions of ``brep`` playing."""
     try:
         import imageio.v2 as imageio
     except ImportError:
@@ -109,12 +162,17 @@ def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: i
     actual = rehearsal.frame_rate_hz / stride
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    spans = action_spans(brep) if brep is not None else []
+    font = _overlay_font(max(9, height // 24)) if caption else None
     writer = imageio.get_writer(str(path), fps=actual, codec="libx264", quality=7,
-                                macro_block_size=8)
+                                macro_block_size=2)
     try:
         frames = range(0, rehearsal.frame_t_s.size, stride)
-        for img in render_frames(rehearsal, width=width, height=height, camera=camera,
-                                 frames=frames):
+        for f, img in zip(frames, render_frames(rehearsal, width=width, height=height,
+                                                camera=camera, frames=frames), strict=True):
+            if font is not None:
+                img = overlay_text(img, frame_caption(float(rehearsal.frame_t_s[f]), spans),
+                                   font)
             writer.append_data(img)
     finally:
         writer.close()
@@ -123,8 +181,9 @@ def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: i
 
 def write_contact_sheet(rehearsal: Rehearsal, path: Path, *, n_frames: int = 12,
                         columns: int = 4, width: int = 320, height: int = 240,
-                        camera: str = AUTO_CAMERA) -> Path:
-    """A grid of ``n_frames`` evenly spaced frames, each labelled with its time."""
+                        camera: str = AUTO_CAMERA, title: str | None = None) -> Path:
+    """A grid of ``n_frames`` evenly spaced frames, each labelled with its time; ``title``
+    (default: robot and mode) heads it, e.g. :func:`sim.report_html.variant_title`."""
     n_all = rehearsal.frame_t_s.size
     picks = np.unique(np.linspace(0, n_all - 1, min(n_frames, n_all)).round().astype(int))
     images = list(render_frames(rehearsal, width=width, height=height, camera=camera,
@@ -137,7 +196,7 @@ def write_contact_sheet(rehearsal: Rehearsal, path: Path, *, n_frames: int = 12,
     for ax, img, f in zip(axes.ravel(), images, picks, strict=False):
         ax.imshow(img)
         ax.set_title(f"t = {rehearsal.frame_t_s[f]:.2f} s", fontsize=8)
-    fig.suptitle(f"{rehearsal.robot} - {rehearsal.mode} rehearsal", fontsize=10)
+    fig.suptitle(title or f"{rehearsal.robot} - {rehearsal.mode} rehearsal", fontsize=10)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
     return _save(fig, path)
 
@@ -268,10 +327,76 @@ def write_trajectory_csv(rehearsal: Rehearsal, path: Path | str) -> Path:
     return out
 
 
+def trajectory_channels(rehearsal: Rehearsal, brep: BRep | None = None) -> list[Any]:
+    """The rehearsal as MCAP channels (:mod:`aer_robot.export`), one message per frame at
+    its plan time: ``/joints/<joint>`` (``angle_rad`` simulated, ``plan_rad`` planned),
+    ``/com`` (``x_m``, ``y_m``, ``z_m``), ``/balance`` (``margin_m``: null on a fixed base
+    or with no support), ``/actions`` (``playing``: the names of ``brep``'s actions)."""
+    from aer_robot.export import Channel, json_number, number_schema, seconds_to_ns
+
+    r = rehearsal
+    rows = np.asarray(r.frame_index)
+    t_ns = [seconds_to_ns(t) for t in r.frame_t_s]
+    q, q_plan, com = r.q_rad[rows], r.q_plan_rad[rows], r.com_m
+    margin = _margins(r)
+    joint_schema = number_schema("one joint in one frame", {
+        "angle_rad": "simulated angle (rad)", "plan_rad": "planned angle (rad)"})
+
+    def joint(j: int) -> Iterator[tuple[int, dict[str, Any]]]:
+        for i, t in enumerate(t_ns):
+            yield t, {"angle_rad": json_number(q[i, j]), "plan_rad": json_number(q_plan[i, j])}
+
+    channels = [Channel(f"/joints/{name}", "aer.rehearsal.Joint", joint_schema, joint(j))
+                for j, name in enumerate(r.dof_names)]
+    channels.append(Channel("/com", "aer.rehearsal.Com", number_schema(
+        "centre of mass (world)", {"x_m": "x (m)", "y_m": "y (m)", "z_m": "z (m)"}),
+        ((t, {"x_m": json_number(com[i, 0]), "y_m": json_number(com[i, 1]),
+              "z_m": json_number(com[i, 2])}) for i, t in enumerate(t_ns))))
+    channels.append(Channel("/balance", "aer.rehearsal.Balance", number_schema(
+        "balance", {"margin_m": "COM projection's distance inside the support polygon (m)"}),
+        ((t, {"margin_m": json_number(margin[i])}) for i, t in enumerate(t_ns))))
+    spans = action_spans(brep) if brep is not None else []
+    channels.append(Channel("/actions", "aer.rehearsal.Actions", {
+        "title": "the actions playing", "type": "object", "required": ["playing"],
+        "properties": {"playing": {"type": "array", "items": {"type": "string"}}}},
+        ((t, {"playing": playing(spans, float(r.frame_t_s[i]))})
+         for i, t in enumerate(t_ns))))
+    return channels
+
+
+def _margins(r: Rehearsal) -> NDArray[np.float64]:
+    legged = r.sim.floating_base and r.sim.has_feet
+    return np.array([support_margin(r.com_m[i, :2], r.support_polygons[i]) if legged
+                     else math.nan for i in range(r.frame_t_s.size)], dtype=np.float64)
+
+
+def export_trajectory(rehearsal: Rehearsal, path: Path | str, *,
+                      brep: BRep | None = None) -> Path:
+    """The trajectory as ``.mcap`` (:func:`trajectory_channels`; log time the plan time in
+    ns) or ``.csv`` (:func:`write_trajectory_csv`), chosen by the suffix."""
+    from aer_robot.export import write_mcap
+
+    out = Path(path)
+    if out.suffix.lower() == ".csv":
+        return write_trajectory_csv(rehearsal, out)
+    if out.suffix.lower() != ".mcap":
+        raise SimError(f"{out}: expected a file name ending in .mcap or .csv")
+    r = rehearsal
+    meta = {"aer-rehearsal": {"robot": r.robot, "mode": r.mode, "ground": r.ground,
+                              "plan_hash": r.plan_hash,
+                              "dof_names": ",".join(r.dof_names)}}
+    if brep is not None:
+        meta["aer-rehearsal"]["title"] = variant_title(brep, r.mode)
+    return write_mcap(out, trajectory_channels(r, brep), metadata=meta)
+
+
 def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Path, *,
-                     video: bool = True, camera: str = AUTO_CAMERA) -> dict[str, Path]:
+                     video: bool = True, camera: str = AUTO_CAMERA, brep: BRep | None = None,
+                     width: int = 640, height: int = 480) -> dict[str, Path]:
     """Write report.json, summary.txt, trajectory.csv, plots/*.png, contact_sheet.png and
-    (with ``video``) rehearsal.mp4 into ``out_dir``; returns the paths by name."""
+    (with ``video``) rehearsal.mp4 (``width`` x ``height``, captioned with ``brep``'s
+    actions) into ``out_dir``; returns the paths by name. With ``brep`` the contact sheet's
+    title names the scene, sketches and edits."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
@@ -285,12 +410,17 @@ def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Pa
     paths["gains"] = plot_gains(rehearsal, plots / "gains.png")
     if rehearsal.sim.floating_base and rehearsal.sim.has_feet:
         paths["balance"] = plot_balance(rehearsal, plots / "balance.png")
+    title = (f"{variant_title(brep, rehearsal.mode)} on {rehearsal.robot}" if brep is not None
+             else None)
     paths["contact_sheet"] = write_contact_sheet(rehearsal, out / "contact_sheet.png",
-                                                 camera=camera)
+                                                 camera=camera, title=title)
     if video:
-        paths["video"] = write_video(rehearsal, out / "rehearsal.mp4", camera=camera)
+        paths["video"] = write_video(rehearsal, out / "rehearsal.mp4", camera=camera,
+                                     brep=brep, width=width, height=height)
     return paths
 
 
-__all__ = ["moving_dofs", "plot_balance", "plot_gains", "plot_tracking", "render_frames",
-           "write_contact_sheet", "write_report_dir", "write_trajectory_csv", "write_video"]
+__all__ = ["check_camera", "export_trajectory", "frame_caption", "moving_dofs", "overlay_text",
+           "plot_balance", "plot_gains", "plot_tracking", "render_frames",
+           "trajectory_channels", "write_contact_sheet", "write_report_dir",
+           "write_trajectory_csv", "write_video"]

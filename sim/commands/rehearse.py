@@ -48,6 +48,27 @@ def add_rehearsal_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def video_size(text: str) -> tuple[int, int]:
+    """``--size WIDTHxHEIGHT``: even pixel counts from 16 to 4096 (H.264's 4:2:0)."""
+    w, sep, h = text.lower().partition("x")
+    if sep and w.isdigit() and h.isdigit():
+        width, height = int(w), int(h)
+        if all(16 <= v <= 4096 and v % 2 == 0 for v in (width, height)):
+            return width, height
+    raise argparse.ArgumentTypeError(
+        f"found {text!r}, expected WIDTHxHEIGHT in pixels, each even and from 16 to 4096 "
+        "(e.g. 640x480)")
+
+
+def add_video_options(p: argparse.ArgumentParser) -> None:
+    """The video's camera and size (``--render``, ``--report``, ``aer demo``)."""
+    p.add_argument("--camera", default="auto", metavar="NAME",
+                   help="a camera of the robot's model, or auto (default: a free camera "
+                        "that frames the robot and follows its centre of mass)")
+    p.add_argument("--size", type=video_size, default=(640, 480), metavar="WxH",
+                   help="video size in pixels (default 640x480)")
+
+
 def register(sub: SubParsers) -> None:
     """Add ``rehearse``, ``demo`` and ``compare`` to ``aer``."""
     p = sub.add_parser(
@@ -61,9 +82,17 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--robot", default=None)
     add_rehearsal_options(p)
     p.add_argument("--render", type=Path, default=None, metavar="OUT.mp4",
-                   help="write a video of the rehearsal (offscreen, MUJOCO_GL=egl)")
+                   help="write a video of the rehearsal (offscreen, MUJOCO_GL=egl) with its "
+                        "timecode and the actions playing")
     p.add_argument("--report", type=Path, default=None, metavar="DIR",
-                   help="write report.json, summary.txt, plots, contact sheet (and video)")
+                   help="write report.html, report.json, summary.txt, trajectory.csv, "
+                        "plots, contact sheet and video (rehearsal.mp4, or the --render "
+                        "file; none with --no-video)")
+    add_video_options(p)
+    p.add_argument("--no-video", action="store_true", help="--report without the video")
+    p.add_argument("--export", type=Path, default=None, metavar="FILE.mcap|FILE.csv",
+                   help="write the trajectory as MCAP (Foxglove: a channel per joint, "
+                        "/com, /balance, /actions) or CSV, chosen by the suffix")
     p.add_argument("--json", action="store_true", help="print report.json instead of a summary")
     p.add_argument("--view", action="store_true",
                    help="replay the rehearsal in the MuJoCo viewer (needs a display)")
@@ -83,6 +112,7 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default ./aer-demo/NAME)")
     add_rehearsal_options(p)
+    add_video_options(p)
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
     p.add_argument("--json", action="store_true", help="print the report and paths as JSON")
     p.set_defaults(func=cmd_demo)
@@ -122,13 +152,25 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
     record_verdict(report.plan_hash, report.robot_hash, report.to_json())
     from sim.report_html import write_report_html
 
+    camera = getattr(args, "camera", "auto")
+    width, height = getattr(args, "size", (640, 480))
+    if out_dir is not None or video is not False:
+        from sim.render import check_camera
+
+        check_camera(rehearsal, camera)  # before any file is written
     paths: dict[str, Path] = {}
     if out_dir is not None:
-        paths = write_report_dir(rehearsal, report, out_dir, video=video is True)
+        paths = write_report_dir(rehearsal, report, out_dir, video=video is True,
+                                 camera=camera, brep=brep, width=width, height=height)
     if isinstance(video, Path):
-        paths["video"] = write_video(rehearsal, video)
+        paths["video"] = write_video(rehearsal, video, camera=camera, brep=brep, width=width,
+                                     height=height)
+    if getattr(args, "export", None) is not None:
+        from sim.render import export_trajectory
+
+        paths["export"] = export_trajectory(rehearsal, args.export, brep=brep)
     if out_dir is not None:
-        paths["page"] = write_report_html(out_dir, report.to_json(), brep, paths)
+        paths["page"] = write_report_html(out_dir, report.to_json(), brep, paths, rehearsal)
     return rehearsal, report, paths
 
 
@@ -211,9 +253,14 @@ def cmd_rehearse(args: argparse.Namespace) -> int:
             return watch(args, on_event=_print_event)
         except KeyboardInterrupt:
             return EXIT_OK
+    if args.export is not None and args.export.suffix.lower() not in (".mcap", ".csv"):
+        raise InputError(SourceLocation("--export"), f"{str(args.export)!r}",
+                         "a file name ending in .mcap or .csv")
     brep = plan_or_load(args.scene, args.sketch, args.edits, args.robot)
-    rehearsal, report, paths = _rehearse_and_report(brep, args, args.report,
-                                                    args.render if args.render else False)
+    # --report includes the video: the --render file when given, else rehearsal.mp4
+    video: Path | bool = args.render if args.render else (
+        args.report is not None and not args.no_video)
+    rehearsal, report, paths = _rehearse_and_report(brep, args, args.report, video)
     if args.json:
         print(json.dumps(report.to_json(), indent=1, sort_keys=True))
     else:
