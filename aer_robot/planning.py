@@ -17,6 +17,8 @@ from typing import Any
 from aer_robot.brep import BRep
 from aer_robot.errors import AerError, InputError, SourceLocation
 from aer_robot.mpi import ShapeSolver
+from aer_robot.robot_config import RobotConfig, load_robot_config
+from aer_robot.skeleton import robots_dir
 
 #: the entry-point group of body shape solver factories: ``(robot, script=...) -> solver``
 SHAPE_SOLVER_GROUP = "aer_robot.shape_solvers"
@@ -24,8 +26,9 @@ SHAPE_SOLVER_GROUP = "aer_robot.shape_solvers"
 BODY_SHAPE_SOLVER = "body"
 
 
-def body_shape_solver(robot: str | Path, *, script: Any = None) -> ShapeSolver:
-    """The installed body shape solver (``sim.shape.BodyShapeSolver``) for ``robot``."""
+def body_shape_solver(robot: RobotConfig | str | Path, *, script: Any = None) -> ShapeSolver:
+    """The installed body shape solver (``sim.shape.BodyShapeSolver``) for ``robot`` (its
+    RobotConfig; a name or path is read once, :func:`load_robot_config`)."""
     found = [ep for ep in entry_points(group=SHAPE_SOLVER_GROUP) if ep.name == BODY_SHAPE_SOLVER]
     if not found:
         raise AerError(f"no body shape solver is installed (entry point {BODY_SHAPE_SOLVER!r} "
@@ -33,14 +36,12 @@ def body_shape_solver(robot: str | Path, *, script: Any = None) -> ShapeSolver:
                        "--no-shape-solver")
     factory = found[0].load()
     kwargs: dict[str, Any] = {} if script is None else {"script": script}
-    solver: ShapeSolver = factory(robot, **kwargs)
+    solver: ShapeSolver = factory(load_robot_config(robot), **kwargs)
     return solver
 
 
 def load_plan(path: Path) -> BRep:
     """The plan an aer-brep/1 JSON file holds, on the robot it names."""
-    from aer_robot.skeleton import load_skeleton
-
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
@@ -58,7 +59,7 @@ def load_plan(path: Path) -> BRep:
     meta = data.get("meta")
     robot = (meta.get("robot_config") if isinstance(meta, dict) else None) or data["robot"]
     try:
-        skeleton = load_skeleton(str(robot))
+        skeleton = load_robot_config(str(robot)).skeleton
     except InputError as exc:
         if exc.location.path not in ("--robot", str(robot)):
             raise
@@ -68,26 +69,34 @@ def load_plan(path: Path) -> BRep:
 
 
 def plan_scene(scene: str, sketches: Sequence[str], edits: Sequence[str],
-               robot: str | None, *, shape_solver: bool = True,
+               robot: RobotConfig | str | None, *, shape_solver: bool = True,
                allow_missing: bool = False) -> BRep:
     """Plan a scene with the body shape solver (MuJoCo kinematics) plugged into M2;
-    ``allow_missing`` plans a scene the robot performs less than half of."""
+    ``allow_missing`` plans a scene the robot performs less than half of. ``robot``: its
+    RobotConfig, or a name or TOML path (read once), None for the scene's or the default
+    robot. A robot given by path (or a RobotConfig not shipped) is recorded in the plan's
+    ``meta.robot_config``."""
     from aer_robot.live.takes import plan_inputs
     from aer_robot.mpi import Planner
     from aer_robot.scene import load_scene
 
     inputs = load_scene(scene, sketches=sketches, edits=edits, robot=robot)
     inputs.allow_missing = allow_missing
-    if robot and (robot.endswith(".toml") or Path(robot).exists()):
+    if isinstance(robot, RobotConfig):
+        if robot.path.resolve().parent != robots_dir().resolve():
+            inputs.meta["robot_config"] = str(robot.path.resolve())
+    elif robot and (robot.endswith(".toml") or Path(robot).exists()):
         inputs.meta["robot_config"] = str(Path(robot).resolve())
     solver = None
     if shape_solver:
-        solver = body_shape_solver(robot or inputs.skeleton.robot, script=inputs.script)
+        # the config load_scene read (a cache hit, not a second read)
+        config = load_robot_config(robot or inputs.skeleton.robot)
+        solver = body_shape_solver(config, script=inputs.script)
     return plan_inputs(inputs, Planner(solver=solver))
 
 
 def plan_or_load(scene: str, sketches: Sequence[str], edits: Sequence[str],
-                 robot: str | None) -> BRep:
+                 robot: RobotConfig | str | None) -> BRep:
     """A plan JSON (``*.json``, read) or a scene (planned now)."""
     if scene.endswith(".json"):
         if sketches or edits:

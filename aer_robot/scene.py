@@ -32,8 +32,9 @@ from aer_robot.properties import default_registry
 from aer_robot.properties import shape as _shape  # noqa: F401
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
 from aer_robot.properties.composite import load_composites
+from aer_robot.robot_config import RobotConfig, load_robot_config
 from aer_robot.shipped import configs_dir, find_named, find_shared
-from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, load_skeleton, shipped_robots
+from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, shipped_robots
 
 
 @cache
@@ -43,7 +44,7 @@ def known_track_names() -> frozenset[str]:
     names: set[str] = set()
     for p in shipped_robots():
         try:
-            names.update(load_skeleton(str(p)).track_names)
+            names.update(load_robot_config(p).skeleton.track_names)
         except InputError:
             continue
     return frozenset(names)
@@ -191,7 +192,7 @@ def load_scene(
     *,
     sketches: Sequence[str] = (),
     edits: Sequence[str] = (),
-    robot: str | None = None,
+    robot: RobotConfig | str | None = None,
     registry: Registry | None = None,
 ) -> PlanInputs:
     """A scene file (path or shipped name) with extra sketches/edits from the command line.
@@ -210,9 +211,9 @@ def load_scene(
     if robot is None and node.robot is not None:
         # a robot the scene names is reported at the scene's line, not at --robot
         with _reported_at(node.robot.loc):
-            skeleton = load_skeleton(node.robot.text)
+            skeleton = load_robot_config(node.robot.text).skeleton
     else:
-        skeleton = load_skeleton(robot or DEFAULT_ROBOT)
+        skeleton = load_robot_config(robot or DEFAULT_ROBOT).skeleton
     for t in node.action_paths:
         _check_scene_reference(t.text, "actions", t.loc)
         if not (base / t.text).exists():

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.robot_config import RobotConfig
 from sim.actuators import external_torque_rne, gravity_lever
 from sim.errors import SimError, bad_argument
 from sim.sim_model import SimModel, build_sim_model
@@ -144,7 +145,8 @@ def _push_point(sim: SimModel, d: Any, joint: str) -> _Push:
 
 
 def calibration_chart(
-    robot: str | Path | SimModel = "aer_torso", *, joints: Sequence[str] | None = None,
+    robot: RobotConfig | str | Path | SimModel = "aer_torso", *,
+    joints: Sequence[str] | None = None,
     tensions: Sequence[float] = DEFAULT_TENSIONS, force_n: float = DEFAULT_FORCE_N,
     push_s: float = 0.3, settle_s: float = 0.3, after_s: float = 0.4,
     stiff_tension: float = STIFF_TENSION, timestep_s: float = 0.002,

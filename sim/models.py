@@ -18,8 +18,8 @@ instance after adding actuators through ``mujoco.MjSpec``) calls it again.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 import weakref
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from importlib.resources.abc import Traversable

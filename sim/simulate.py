@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Final
 
 from aer_robot.brep import BRep
+from aer_robot.robot_config import RobotConfig
 from sim.actuators import Compensation, GainSpace
 from sim.dynamic import DynamicRehearsal
 from sim.errors import SimError, bad_argument
@@ -32,7 +33,7 @@ LOWER_BODY: Final = ("hold", "plan")
 
 def rehearse(
     brep: BRep,
-    robot: str | Path | RobotModel | SimModel = "aer_humanoid",
+    robot: RobotConfig | str | Path | RobotModel | SimModel = "aer_humanoid",
     mode: str = "dynamic",
     *,
     ground: str = "sticky",

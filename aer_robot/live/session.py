@@ -516,6 +516,7 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
     separate process after each intensity change (:class:`LivePlanner`)."""
     from aer_robot.formats.scene import read_scene
     from aer_robot.live.mapping import load_mapping
+    from aer_robot.robot_config import load_robot_config
     from aer_robot.scene import (
         find_scene,
         load_action_library,
@@ -523,7 +524,7 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
         load_sketch,
         shipped_registry,
     )
-    from aer_robot.skeleton import DEFAULT_ROBOT, find_robot_config, load_skeleton, load_toml
+    from aer_robot.skeleton import DEFAULT_ROBOT
 
     registry = shipped_registry()
     m = load_mapping(mapping)
@@ -543,7 +544,8 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
         edit_paths = [str(scene_path.parent / t.text) for t in node.edits] + edit_paths
         robot_name = robot or (node.robot.text if node.robot else None)
         world = {o.name: o.position_m for o in node.objects}
-    sk = load_skeleton(robot_name or DEFAULT_ROBOT)
+    config = load_robot_config(robot_name or DEFAULT_ROBOT)  # read once
+    sk = config.skeleton
     lib = load_action_library(action_paths, sk, registry)
     sk_atts = [load_sketch(s, sk, registry) for s in sketch_names]
     ed_atts = [load_edits(e, sk, registry, (Path.cwd(),)) for e in edit_paths]
@@ -551,8 +553,8 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
                           options=m.options, sketch_names=sketch_names, edit_paths=edit_paths,
                           action_paths=[str(p) for p in action_paths], solver=solver,
                           world=world, warm=warm, presolve=presolve)
-    data, _ = load_toml(find_robot_config(robot_name or DEFAULT_ROBOT))
-    rate = float(data.get("bus", {}).get("control_rate_hz", 100.0))
+    bus = config.bus_table
+    rate = float(bus.get("control_rate_hz", 100.0) if isinstance(bus, dict) else 100.0)
     return LiveSetup(planner, m.rate_hz or rate, m.lookahead_steps)
 
 

@@ -39,7 +39,6 @@ a word instead of the numbers names a world object of the scene (same frame).
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +67,7 @@ from aer_robot.properties.core import (
     _dof_sequences,
     _note,
 )
+from aer_robot.robot_config import load_robot_config
 
 if TYPE_CHECKING:
     from aer_robot.actions import Node
@@ -584,18 +584,16 @@ class CreateRecoil(CompositeProperty):
 
 
 def arm_lengths_m(skeleton: Skeleton) -> tuple[float, float]:
-    """(shoulder-to-elbow, elbow-to-wrist) lengths from the robot config's optional
-    ``[arm]`` table (``upper_arm_m``, ``forearm_m``); equal segments (1, 1) without one
-    (the extent edit only needs their ratio)."""
-    try:
-        data = tomllib.loads(Path(skeleton.source).read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
+    """(shoulder-to-elbow, elbow-to-wrist) lengths of the skeleton's robot config
+    (:attr:`~aer_robot.robot_config.RobotConfig.arm_lengths_m`, the ``[arm]`` table, the
+    config the skeleton was read with: no second read); equal segments (1, 1) without one
+    or for a skeleton built in memory (the extent edit only needs their ratio)."""
+    if not Path(skeleton.source).is_file():
         return 1.0, 1.0
-    arm = data.get("arm", {})
-    a, c = arm.get("upper_arm_m"), arm.get("forearm_m")
-    if isinstance(a, (int, float)) and isinstance(c, (int, float)) and a > 0 and c > 0:
-        return float(a), float(c)
-    return 1.0, 1.0
+    try:
+        return load_robot_config(Path(skeleton.source)).arm_lengths_m
+    except InputError:
+        return 1.0, 1.0
 
 
 def _ry(a: float) -> np.ndarray:

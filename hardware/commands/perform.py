@@ -123,10 +123,13 @@ def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | Non
 
 
 def cmd_perform(args: argparse.Namespace, out: Out = print_flush) -> int:
+    from aer_robot.robot_config import load_robot_config
     from hardware.perform import Performer
     from hardware.robot import load_robot_hardware
 
-    hw = load_robot_hardware(args.robot)
+    # --robot read once: the servos, the plan's skeleton and the model all come from it (the
+    # plan is given the name as typed, which a plan records when it is a path)
+    hw = load_robot_hardware(load_robot_config(args.robot))
     try:
         positive("--rate", args.rate)
         check(args.rate is None or args.rate <= 1000, "--rate", args.rate, "at most 1000 Hz")

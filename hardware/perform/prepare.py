@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
 from aer_robot.errors import AerError
+from aer_robot.robot_config import RobotConfig, load_robot_config
 from hardware.dynamixel.layout import servo_layout
 from hardware.errors import HardwareError, ValidationRequired
 from hardware.mapping import (
@@ -66,7 +67,7 @@ class GravityModel:
             from sim.actuators import external_torque_rne
             from sim.models import load_robot_model
 
-            rm = load_robot_model(hw.config_path)
+            rm = load_robot_model(hw.config)  # the config's one RobotModel
         except (ImportError, AerError, OSError):
             # no MuJoCo, or a robot config without a (loadable) model: zero gravity
             return
@@ -153,7 +154,7 @@ def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,
             return "no MuJoCo model for this robot: no validation possible (--force given)"
         raise ValidationRequired(f"robot {hw.robot} has no MuJoCo model, so no plan can be "
                                  "validated for it; use --force to perform anyway")
-    rh = robot_config_hash(hw.config_path, g.mjcf_path)
+    rh = robot_config_hash(hw.config, g.mjcf_path)
     record = find_verdict(brep.plan_hash(), rh, directory=directory)
     # the dynamic rehearsal must have passed, and no other stored mode (servo) failed
     failed_modes = sorted(mode for mode, rep in (record or {}).get("reports", {}).items()
@@ -175,24 +176,23 @@ def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,
         f"{rh[:12]}): rehearse it first (aer rehearse PLAN --robot {hw.robot}) or use --force")
 
 
-def plan_without_solver(scene: str | Path, robot: str | Path | None = None) -> BRep:
+def plan_without_solver(scene: str | Path, robot: RobotConfig | str | Path | None = None
+                        ) -> BRep:
     """Plan a scene with the MPI alone (no body shape solver: a rig has no MuJoCo model)."""
     from aer_robot.live.takes import plan_inputs
     from aer_robot.scene import load_scene
 
-    inputs = load_scene(str(scene), sketches=(), edits=(), robot=None if robot is None
-                        else str(robot))
+    config = None if robot is None else load_robot_config(robot)
+    inputs = load_scene(str(scene), sketches=(), edits=(), robot=config)
     if robot is not None:
-        inputs.meta["robot_config"] = str(Path(robot).resolve())
+        where = robot.path if isinstance(robot, RobotConfig) else Path(robot)
+        inputs.meta["robot_config"] = str(where.resolve())
     return plan_inputs(inputs)
 
 
-def has_mjcf(robot: str | Path) -> bool:
+def has_mjcf(robot: RobotConfig | str | Path) -> bool:
     """Whether a robot config names a MuJoCo model (``[robot] mjcf``)."""
-    from aer_robot.skeleton import find_robot_config, load_toml
-
-    data, _ = load_toml(find_robot_config(str(robot)))
-    return bool(data.get("robot", {}).get("mjcf"))
+    return load_robot_config(robot).has_mjcf
 
 
 __all__ = ["GravityModel", "Prepared", "check_validation", "has_mjcf", "plan_without_solver",

@@ -47,15 +47,16 @@ def register(sub: SubParsers) -> None:
 
 
 def cmd_tension_scale(args: argparse.Namespace) -> int:
-    from aer_robot.skeleton import load_skeleton
+    from aer_robot.robot_config import load_robot_config
     from sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
 
-    sk = load_skeleton(args.robot)
+    config = load_robot_config(args.robot)  # --robot read once, the object passed on
+    sk = config.skeleton
     for j in args.joints or ():
         if j not in sk.dof_index_map:
             raise InputError(SourceLocation("--joints"), f"joint {j!r}",
                              f"a joint of {sk.robot}", suggestion=suggest(j, sk.dof_names))
-    chart = calibration_chart(args.robot, joints=args.joints)
+    chart = calibration_chart(config, joints=args.joints)
     path = write_tension_scale(chart, args.output)
     print(f"tension scale for {len(chart.joints)} joints of {chart.robot} -> {path}")
     if args.plot:

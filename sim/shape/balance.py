@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from aer_robot.robot_config import RobotConfig
 from sim.errors import bad_argument
 from sim.models import RobotModel
 from sim.shape.body import FloatArray, ShapeBody, convex_hull, rz, shape_body
@@ -204,7 +205,7 @@ class KinematicBalanceController:
     alone. :meth:`reset` clears the integral (call it when a rehearsal starts).
     """
 
-    def __init__(self, robot: str | Path | RobotModel, *, gain_per_s: float = 6.0,
+    def __init__(self, robot: RobotConfig | str | Path | RobotModel, *, gain_per_s: float = 6.0,
                  max_offset_rad: float = 0.3) -> None:
         if gain_per_s < 0:
             raise bad_argument("gain_per_s", gain_per_s, "a gain >= 0 (1/s)")

@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.robot_config import RobotConfig
 from sim.errors import SimError
 from sim.models import RobotModel, load_robot_model
 from sim.shape.kinematics import HingeReach
@@ -475,8 +476,9 @@ def inside_margin_m(polygon: FloatArray, point: FloatArray) -> float:
     return float(best)
 
 
-def shape_body(robot: str | Path | RobotModel) -> ShapeBody:
-    """A fresh :class:`ShapeBody` (its own MjData) for a robot name, config path or model."""
+def shape_body(robot: RobotConfig | str | Path | RobotModel) -> ShapeBody:
+    """A fresh :class:`ShapeBody` (its own MjData) for a robot config (a name or path is
+    read once) or a loaded model; a config's RobotModel is shared (:func:`load_robot_model`)."""
     rm = robot if isinstance(robot, RobotModel) else load_robot_model(robot)
     return ShapeBody(rm)
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from aer_robot.posture import KEYS as POSTURE_KEYS
+from aer_robot.robot_config import RobotConfig
 from sim.models import RobotModel
 from sim.shape.params import BY_NAME, ShapeValues
 from sim.shape.solver import BodyShapeSolver, PoseSolution
@@ -62,7 +63,8 @@ def solution_posture(sol: PoseSolution) -> ShapeValues:
 
 def posture_text(shape_set: str, intensity: float,
                  target: Sequence[float] | np.ndarray | None = None,
-                 *, robot: str | Path | RobotModel = "aer_humanoid", frame: str = "robot",
+                 *, robot: RobotConfig | str | Path | RobotModel = "aer_humanoid",
+                 frame: str = "robot",
                  solver: BodyShapeSolver | None = None) -> str:
     """Solve ``shape_set`` at ``intensity`` (and ``target``: metres in the robot's world
     frame, or the thesis frame with ``frame="thesis"``) and return the solved low-level

@@ -43,6 +43,7 @@ from scipy.optimize import minimize
 from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Affine, Level, Property
 from aer_robot.properties.shape import ShapeSetCall
+from aer_robot.robot_config import RobotConfig
 from sim.errors import SimError
 from sim.models import RobotModel
 from sim.shape.arms import head_joints, solve_arm, solve_gaze
@@ -141,7 +142,7 @@ class BodyShapeSolver:
         cache_size: solutions kept for poses with identical shape data (0: none).
     """
 
-    def __init__(self, robot: str | Path | RobotModel = "aer_humanoid", *,
+    def __init__(self, robot: RobotConfig | str | Path | RobotModel = "aer_humanoid", *,
                  script: Any = None, max_iterations: int = 12, cache_size: int = 256) -> None:
         self.body: ShapeBody = shape_body(robot)
         self.skeleton = self.body.skeleton
