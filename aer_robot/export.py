@@ -77,7 +77,7 @@ def write_mcap(path: Path | str, channels: Sequence[Channel], *, profile: str = 
                                           separators=(",", ":")).encode())
         for name, data in (metadata or {}).items():
             w.add_metadata(name, {k: str(v) for k, v in data.items()})
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]  # mcap 1.6 leaves it unannotated
     return out
 
 
