@@ -10,7 +10,7 @@ extent (joint range actually performed), speed and tension.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -65,14 +65,21 @@ def metrics(label: str, r: Rehearsal, moving: np.ndarray) -> VariantMetrics:
 
 def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = None,
             mode: str = "kinematic", video: bool = True, columns: int = 6,
-            width: int = 320, height: int = 400, fps: float = 20.0) -> dict[str, Any]:
-    """Rehearse each variant; write compare.mp4, compare_sheet.png and compare.json/.md."""
+            width: int = 320, height: int = 400, fps: float = 20.0,
+            on_progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Rehearse each variant; write compare.mp4, compare_sheet.png and compare.json/.md.
+    ``on_progress`` hears a line before each rehearsal and rendering and each file's path
+    as it is written."""
+    say = on_progress or (lambda _text: None)
     if len(variants) < 2:
         raise SimError("compare needs at least two variants (e.g. two --sketch options)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rehearsals = [rehearse(v.brep, robot or v.brep.skeleton.robot, mode, progress=False)
-                  for v in variants]
+    rehearsals = []
+    for k, v in enumerate(variants, 1):
+        say(f"rehearsing variant {k}/{len(variants)} ({mode}): {v.label} ...")
+        rehearsals.append(rehearse(v.brep, robot or v.brep.skeleton.robot, mode,
+                                   progress=False))
     base_q = rehearsals[0].q_plan_rad
     moving = np.nonzero(np.ptp(base_q, axis=0) > 1e-3)[0]
     for r in rehearsals[1:]:
@@ -86,6 +93,7 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    say("rendering the contact sheet ...")
     fracs = np.linspace(0.0, 1.0, columns)
     fig, axes = plt.subplots(len(variants), columns,
                              figsize=(columns * 1.9, len(variants) * 2.5), squeeze=False)
@@ -105,10 +113,12 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
     paths["contact_sheet"] = out / "compare_sheet.png"
     fig.savefig(paths["contact_sheet"], dpi=90)
     plt.close(fig)
+    say(f"wrote {paths['contact_sheet']}")
 
     if video:
         import imageio.v2 as imageio
 
+        say(f"rendering the side-by-side video of {len(variants)} variants ...")
         total = max(r.duration_s for r in rehearsals)
         times = np.arange(0.0, total + 1e-9, 1.0 / fps)
         streams = []
@@ -124,6 +134,7 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
                 writer.append_data(np.hstack([s[k] for s in streams]))
         finally:
             writer.close()
+        say(f"wrote {paths['video']}")
 
     md = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     md += ["| " + " | ".join(m.row()) + " |" for m in table]
@@ -133,4 +144,6 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
             "moving_joints": [rehearsals[0].dof_names[i] for i in moving]}
     paths["json"] = out / "compare.json"
     paths["json"].write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    say(f"wrote {paths['table']}")
+    say(f"wrote {paths['json']}")
     return {"table": table, "paths": paths, "markdown": "\n".join(md)}

@@ -18,7 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from aer_robot.brep import BRep
-from aer_robot.cli.common import EXIT_CHECK, EXIT_OK, FORMATTER, SubParsers
+from aer_robot.cli.common import (
+    EXIT_CHECK,
+    EXIT_OK,
+    FORMATTER,
+    HIDDEN_ALIASES,
+    SubParsers,
+    add_out,
+)
 from aer_robot.errors import AerError, InputError, SourceLocation
 from aer_robot.planning import plan_or_load, plan_scene
 
@@ -27,9 +34,24 @@ from aer_robot.planning import plan_or_load, plan_scene
 REHEARSAL_MODES_GROUP = "aer_robot.rehearsal_modes"
 
 
+#: the rehearsal mode of ``rehearse``, ``demo`` and ``compare`` when none is given
+REHEARSAL_MODE = "dynamic"
+
+
+def add_variant_options(p: argparse.ArgumentParser, each: str = "") -> None:
+    """``--sketch`` and ``--edits``, as ``aer plan`` takes them."""
+    more = f"; {each}" if each else ""
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH",
+                   help=f"character sketch to layer (repeatable{more}; aer list sketches): "
+                        "old_man, energetic, dejected or a .sketch file (default: none)")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH",
+                   help=f"animator edits file to layer last (repeatable{more}; default: "
+                        "none)")
+
+
 def add_rehearsal_options(p: argparse.ArgumentParser) -> None:
     """The options of ``rehearse`` and ``demo``: mode, ground, actuator, balance."""
-    p.add_argument("--mode", choices=("dynamic", "kinematic", "servo"), default="dynamic",
+    p.add_argument("--mode", choices=("dynamic", "kinematic", "servo"), default=REHEARSAL_MODE,
                    help="physics with antagonistic actuators (default), kinematic playback, or "
                         "servo: the servos' own firmware model driven by the register values "
                         "the streamer would send (predicts the real robot)")
@@ -38,14 +60,17 @@ def add_rehearsal_options(p: argparse.ArgumentParser) -> None:
                         "and the thesis's feedback balance (7.5.1), the only verdict aer "
                         "perform accepts; sticky welds the feet where they stand (7.7), for "
                         "exploration only")
-    p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic")
+    p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic",
+                   help="dynamic mode's joint actuator: the thesis's antagonistic springs "
+                        "(6.3) or a plain PD servo")
     p.add_argument("--servo-mode", choices=("position", "current"), default="position",
                    help="servo model: position mode (back-EMF damping, the default) or "
                         "current mode (back-EMF compensated: loose joints sway)")
     p.add_argument("--no-balance", action="store_true",
                    help="dynamic mode: no balance controller on the legs (7.5.1 on the "
                         "floor, 5.3 on sticky ground)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress lines (they go to standard error)")
 
 
 def video_size(text: str) -> tuple[int, int]:
@@ -74,22 +99,25 @@ def register(sub: SubParsers) -> None:
     p = sub.add_parser(
         "rehearse", help="rehearse a scene or plan in MuJoCo and validate it",
         formatter_class=FORMATTER,
-        epilog="examples:\n  aer rehearse greeting --sketch dejected --report out/\n"
-               "  aer rehearse plan.json --mode kinematic --render out.mp4")
-    p.add_argument("scene", help="scene file or shipped scene name, or a plan JSON")
-    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
-    p.add_argument("--edits", action="append", default=[], metavar="PATH")
-    p.add_argument("--robot", default=None)
+        epilog="examples:\n  aer rehearse greeting --sketch dejected -o out/\n"
+               "  aer rehearse plan.json --mode kinematic --video out.mp4")
+    p.add_argument("scene", help="scene file or shipped scene name (aer list scenes), or a "
+                   "plan JSON")
+    add_variant_options(p)
+    p.add_argument("--robot", default=None, metavar="NAME_OR_TOML",
+                   help="robot name (aer list robots) or config TOML (default: the scene's, "
+                        "else aer_humanoid)")
     add_rehearsal_options(p)
-    p.add_argument("--render", type=Path, default=None, metavar="OUT.mp4",
-                   help="write a video of the rehearsal (offscreen, MUJOCO_GL=egl) with its "
-                        "timecode and the actions playing")
-    p.add_argument("--report", type=Path, default=None, metavar="DIR",
-                   help="write report.html, report.json, summary.txt, trajectory.csv, "
-                        "plots, contact sheet and video (rehearsal.mp4, or the --render "
-                        "file; none with --no-video)")
+    video = p.add_argument("--video", "--render", dest="render", type=Path, default=None,
+                           metavar="OUT.mp4", help="write a video of the rehearsal (offscreen, "
+                           "MUJOCO_GL=egl) with its timecode and the actions playing; "
+                           "formerly --render, still accepted until the next release")
+    setattr(video, HIDDEN_ALIASES, ("--render",))
+    add_out(p, "write report.html, report.json, summary.txt, trajectory.csv, plots, contact "
+            "sheet and video (rehearsal.mp4, or the --video file; none with --no-video) "
+            "into DIR", old=("--report",), metavar="DIR", dest="report")
     add_video_options(p)
-    p.add_argument("--no-video", action="store_true", help="--report without the video")
+    p.add_argument("--no-video", action="store_true", help="-o DIR without the video")
     p.add_argument("--export", type=Path, default=None, metavar="FILE.mcap|FILE.csv",
                    help="write the trajectory as MCAP (Foxglove: a channel per joint, "
                         "/com, /balance, /actions) or CSV, chosen by the suffix")
@@ -106,11 +134,13 @@ def register(sub: SubParsers) -> None:
         "demo", help="rehearse a shipped demo scene and write video, plots and report",
         formatter_class=FORMATTER,
         epilog="examples:\n  aer demo                   the greeting on aer_humanoid\n"
-               "  aer demo greeting --sketch old_man --out demo-old-man")
-    p.add_argument("name", nargs="?", default="greeting", help="shipped scene (default greeting)")
-    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output folder (default ./aer-demo/NAME)")
+               "  aer demo greeting --sketch old_man -o demo-old-man")
+    p.add_argument("name", nargs="?", default="greeting",
+                   help="shipped scene (aer list scenes; default greeting)")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH",
+                   help="character sketch to layer (repeatable; aer list sketches; default: "
+                        "none)")
+    add_out(p, "output folder (default ./aer-demo/NAME)", metavar="DIR")
     add_rehearsal_options(p)
     add_video_options(p)
     p.add_argument("--no-video", action="store_true", help="skip the MP4")
@@ -121,16 +151,20 @@ def register(sub: SubParsers) -> None:
         "compare", help="one scene under several sketches or edit sets, side by side",
         formatter_class=FORMATTER,
         epilog="example:\n  aer compare greeting --sketch old_man --sketch energetic "
-               "--out cmp/\n\nEach --sketch and each --edits is one variant; the plain "
+               "-o cmp/\n\nEach --sketch and each --edits is one variant; the plain "
                "scene is the first\nunless --no-base.")
-    p.add_argument("scene")
-    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
-    p.add_argument("--edits", action="append", default=[], metavar="PATH")
+    p.add_argument("scene", help="scene file or shipped scene name (aer list scenes)")
+    add_variant_options(p, each="each is one variant")
     p.add_argument("--no-base", action="store_true", help="leave out the plain scene")
-    p.add_argument("--mode", choices=("dynamic", "kinematic"), default="kinematic")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR")
-    p.add_argument("--no-video", action="store_true")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--mode", choices=("dynamic", "kinematic"), default=REHEARSAL_MODE,
+                   help="rehearsal mode of every variant, as aer rehearse's (kinematic "
+                        "playback follows the plan exactly: its tracking column is 0)")
+    add_out(p, "folder for compare.mp4, compare_sheet.png, compare.json and compare.md",
+            required=True, metavar="DIR")
+    p.add_argument("--no-video", action="store_true", help="skip compare.mp4")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress lines (they go to standard error)")
+    p.add_argument("--json", action="store_true", help="print the table and paths as JSON")
     p.set_defaults(func=cmd_compare)
 
 
@@ -233,6 +267,13 @@ def _print_event(ev: WatchEvent) -> None:
     print(ev.text, end="" if ev.text.endswith("\n") else "\n", flush=True)
 
 
+def _progress(args: argparse.Namespace, text: str) -> None:
+    """A progress line on standard error (the result stays alone on standard output);
+    none with ``--no-progress`` or ``--json``."""
+    if not getattr(args, "no_progress", False) and not getattr(args, "json", False):
+        print(text, file=sys.stderr, flush=True)
+
+
 def _rehearse_servo(brep: BRep, args: argparse.Namespace) -> int:
     """``--mode servo``: the servo firmware model, which the hardware layer provides."""
     found = [ep for ep in entry_points(group=REHEARSAL_MODES_GROUP) if ep.name == "servo"]
@@ -260,6 +301,9 @@ def cmd_rehearse(args: argparse.Namespace) -> int:
     # --report includes the video: the --render file when given, else rehearsal.mp4
     video: Path | bool = args.render if args.render else (
         args.report is not None and not args.no_video)
+    _progress(args, f"rehearsing {args.scene} ({args.mode})"
+              + (f", then the report into {args.report}" if args.report else "")
+              + (f", then rendering {video}" if isinstance(video, Path) else "") + " ...")
     rehearsal, report, paths = _rehearse_and_report(brep, args, args.report, video)
     if args.json:
         print(json.dumps(report.to_json(), indent=1, sort_keys=True))
@@ -279,7 +323,7 @@ def _view(rehearsal: Any) -> None:
 
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise InputError(SourceLocation("--view"), "no display (DISPLAY is not set)",
-                         "a desktop session; use --render OUT.mp4 or --report DIR here")
+                         "a desktop session; use --video OUT.mp4 or -o DIR here")
     import mujoco
     import mujoco.viewer
 
@@ -302,8 +346,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "plan.json").write_text(brep.dumps(), encoding="utf-8")
     if not args.json:
+        print(f"wrote {out / 'plan.json'}", flush=True)
         print(f"planned {args.name} on {brep.skeleton.robot}: {brep.duration_s:.1f} s; "
-              f"rehearsing ({args.mode}) ...", flush=True)
+              f"rehearsing ({args.mode}), then the report"
+              f"{'' if args.no_video else ' and video'} into {out} ...", flush=True)
     _, report, paths = _rehearse_and_report(brep, args, out, not args.no_video)
     paths = {"plan": out / "plan.json", **paths}
     if args.json:
@@ -324,8 +370,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
         specs.append(("base", [], []))
     specs += [(f"sketch {Path(s).stem}", [s], []) for s in args.sketch]
     specs += [(f"edits {Path(e).name}", [], [e]) for e in args.edits]
-    variants = [Variant(label, plan_scene(args.scene, sk, ed, None)) for label, sk, ed in specs]
-    result = compare(variants, args.out, mode=args.mode, video=not args.no_video)
+    variants = []
+    for k, (label, sk, ed) in enumerate(specs, 1):
+        _progress(args, f"planning variant {k}/{len(specs)}: {label} ...")
+        variants.append(Variant(label, plan_scene(args.scene, sk, ed, None)))
+    result = compare(variants, args.out, mode=args.mode, video=not args.no_video,
+                     on_progress=lambda text: _progress(args, text))
     if args.json:
         print(json.dumps({"variants": [m.__dict__ for m in result["table"]],
                           "paths": {k: str(v) for k, v in result["paths"].items()}}, indent=1))
