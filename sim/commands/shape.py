@@ -8,7 +8,15 @@ import argparse
 import json
 from pathlib import Path
 
-from aer_robot.cli.common import EXIT_OK, FORMATTER, SubParsers, suggest
+from aer_robot.cli.common import (
+    EXIT_OK,
+    FORMATTER,
+    SubParsers,
+    add_out,
+    is_stdout,
+    suggest,
+    write_text_out,
+)
 from aer_robot.errors import InputError, SourceLocation
 
 #: ``aer shape --target``: coordinates within this many metres of the origin
@@ -23,10 +31,12 @@ def register(sub: SubParsers) -> None:
         epilog="example:\n  aer tension-scale --robot aer_torso -o aer_torso.tension.toml "
                "--plot chart.png\n\nPoint a robot config's [tension] scale_file at the "
                "result to use\nlevels (very_loose ... very_tense) in SetTension lines.")
-    p.add_argument("--robot", default="aer_torso",
+    p.add_argument("--robot", default="aer_torso", metavar="NAME_OR_TOML",
                    help="a fixed-base robot (the thesis calibrates its torso skeleton)")
-    p.add_argument("-o", "--output", type=Path, required=True, help="tension scale TOML")
-    p.add_argument("--plot", type=Path, default=None, help="calibration chart PNG")
+    add_out(p, "tension scale TOML to write", required=True, old=("--output",),
+            metavar="TOML", dest="output")
+    p.add_argument("--plot", type=Path, default=None, metavar="PNG",
+                   help="calibration chart PNG")
     p.add_argument("--joints", nargs="*", default=None, help="joints (default: upper body)")
     p.set_defaults(func=cmd_tension_scale)
 
@@ -36,12 +46,16 @@ def register(sub: SubParsers) -> None:
         epilog="example:\n  aer shape keen_reach --intensity 0.7 --target 0.3 -0.2 0.9 "
                "> keen.shp\n\nThe output is a posture file: copy it into a sketch's "
                "default posture or a\nSetPosture and fine-tune the low-level values.")
-    p.add_argument("shape_set", help="shape set name (configs/shapesets) or file")
-    p.add_argument("--intensity", type=float, required=True)
-    p.add_argument("--target", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"))
+    p.add_argument("shape_set", help="shape set name (aer list shapesets) or file")
+    p.add_argument("--intensity", type=float, required=True,
+                   help="0 neutral .. 1 the full shape set")
+    p.add_argument("--target", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                   help="the reach or gaze target, m (default: the shape set's own)")
     p.add_argument("--frame", choices=("robot", "thesis"), default="robot",
                    help="target in the robot's world frame (m) or the thesis's frame")
-    p.add_argument("--robot", default="aer_humanoid")
+    p.add_argument("--robot", default="aer_humanoid", metavar="NAME_OR_TOML",
+                   help="robot name (aer list robots) or config TOML")
+    add_out(p, "posture file to write", metavar="FILE.shp", default="-", stdout=True)
     p.add_argument("--json", action="store_true", help="the posture text inside JSON")
     p.set_defaults(func=cmd_shape)
 
@@ -60,7 +74,8 @@ def cmd_tension_scale(args: argparse.Namespace) -> int:
     path = write_tension_scale(chart, args.output)
     print(f"tension scale for {len(chart.joints)} joints of {chart.robot} -> {path}")
     if args.plot:
-        print(f"calibration chart -> {plot_calibration(chart, args.plot)}")
+        print(f"plotting the calibration chart {args.plot} ...", flush=True)
+        print(f"wrote {plot_calibration(chart, args.plot)}")
     return EXIT_OK
 
 
@@ -82,8 +97,9 @@ def cmd_shape(args: argparse.Namespace) -> int:
     text = posture_text(args.shape_set, args.intensity, args.target, robot=args.robot,
                         frame=args.frame)
     if args.json:
-        print(json.dumps({"shape_set": args.shape_set, "intensity": args.intensity,
-                          "target": args.target, "robot": args.robot, "posture": text}))
-    else:
-        print(text, end="")
+        text = json.dumps({"shape_set": args.shape_set, "intensity": args.intensity,
+                           "target": args.target, "robot": args.robot, "posture": text}) + "\n"
+    where = write_text_out(args.out, text)
+    if not is_stdout(args.out):
+        print(f"wrote {where}")
     return EXIT_OK
