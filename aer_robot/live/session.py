@@ -450,8 +450,11 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
                      help="stream to the servos on this serial port (hardware streamer)")
     out.add_argument("--sim", action="store_true",
                      help="drive the MuJoCo plant in real time (the default output)")
-    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH")
-    p.add_argument("--edits", action="append", default=[], metavar="PATH")
+    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH",
+                   help="character sketch to layer (repeatable; aer list sketches; default: "
+                        "the scene's)")
+    p.add_argument("--edits", action="append", default=[], metavar="PATH",
+                   help="animator edits file to layer (repeatable; default: the scene's)")
     p.add_argument("--mapping", type=Path, default=None, metavar="TOML",
                    help="input mapping (default configs/live/default.toml)")
     p.add_argument("--midi", default=None, metavar="PORT", help="MIDI input port to open")
@@ -473,9 +476,13 @@ def add_live_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-gamepad", action="store_true", help="ignore any gamepad")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="control rate (default: the robot's bus control_rate_hz)")
-    p.add_argument("--record", type=Path, default=Path("live-take"), metavar="DIR",
-                   help="where the take is written when the session ends (default "
-                        "./live-take)")
+    record = p.add_argument("-o", "--out", "--record", dest="record", type=Path,
+                            default=Path("live-take"), metavar="DIR",
+                            help="where the take is written when the session ends (default "
+                                 "./live-take); formerly --record, still accepted until the "
+                                 "next release")
+    # aer's help (aer_robot.cli.common.Formatter) leaves the old name out of the listing
+    record.aer_hidden_aliases = ("--record",)  # type: ignore[attr-defined]
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="end the session after S seconds")
     p.add_argument("--watchdog", type=float, default=0.1, metavar="S",

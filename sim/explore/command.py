@@ -49,10 +49,14 @@ def register(sub: SubParsers) -> None:
                    help="a choice of the edits axis (repeatable; none: no edits file)")
     p.add_argument("--vary", action="append", default=[], metavar="'LINE'",
                    help="an edit line with one [v1, v2, ...] list: one axis (repeatable)")
-    p.add_argument("--robot", default=None)
-    p.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic")
-    p.add_argument("--ground", choices=("floor", "sticky"), default="floor")
-    p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic")
+    p.add_argument("--robot", default=None, metavar="NAME_OR_TOML",
+                   help="robot name (aer list robots) or config TOML (default: the scene's)")
+    p.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic",
+                   help="rehearsal mode of every variant (as aer rehearse)")
+    p.add_argument("--ground", choices=("floor", "sticky"), default="floor",
+                   help="ground of every variant (as aer rehearse)")
+    p.add_argument("--actuator", choices=("antagonistic", "pd"), default="antagonistic",
+                   help="actuator of every variant (as aer rehearse)")
     p.add_argument("--no-balance", action="store_true",
                    help="dynamic mode: no balance controller")
     p.add_argument("--end", type=float, default=None, metavar="S",
@@ -62,7 +66,8 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--cluster", default=None, metavar="ADDRESS",
                    help="run on the Ray cluster whose head is at ADDRESS (HOST:PORT, or "
                         "auto); pip install \"aer-robot[cluster]\"")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="the exploration's folder (results.csv, variants, gallery)")
     p.add_argument("--no-video", action="store_true", help="no video per variant")
     p.add_argument("--no-report", action="store_true",
                    help="no report folder per variant (plots, contact sheet, report.html)")

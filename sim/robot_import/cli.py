@@ -22,7 +22,10 @@ def add_commands(sub: Any) -> None:
         epilog="example:\n  aer robot import op3/scene.xml -o myrobots --name op3 "
                "--servo-model XM430-W350 --baud 2000000")
     q.add_argument("model", type=Path, help="MJCF (with its includes; a scene is fine) or URDF")
-    q.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    out = q.add_argument("-o", "--out", "--output", dest="output", type=Path, required=True,
+                         metavar="DIR", help="folder to write the robot config into; "
+                         "formerly --output, still accepted until the next release")
+    out.aer_hidden_aliases = ("--output",)  # type: ignore[attr-defined]  # aer's help omits it
     q.add_argument("--name", default=None, help="robot name (default: the model file's)")
     g = q.add_mutually_exclusive_group()
     g.add_argument("--servos", type=Path, default=None, metavar="FILE",
@@ -30,8 +33,10 @@ def add_commands(sub: Any) -> None:
                         "angle_limit), or a TOML/CSV of joint id model")
     g.add_argument("--servo-model", default=None, metavar="M",
                    help="every joint is servo model M, IDs 1.. in joint order")
-    q.add_argument("--protocol", type=int, choices=(1, 2), default=None)
-    q.add_argument("--baud", type=int, default=None, metavar="B")
+    q.add_argument("--protocol", type=int, choices=(1, 2), default=None,
+                   help="the servos' protocol (default: their models' if they agree, else 2)")
+    q.add_argument("--baud", type=int, default=None, metavar="B",
+                   help="the bus's bit/s (default: 1000000)")
     q.set_defaults(func=_cmd_import)
     c = rsub.add_parser("check", help="check a robot config against its model; a picture sheet")
     c.add_argument("robot", help="robot config TOML (or a shipped robot name)")
