@@ -144,7 +144,7 @@ def test_rehearse_export_mcap_and_csv(tmp_path: Path, monkeypatch: pytest.Monkey
                                   r.q_plan_rad[r.frame_index, j])
     assert np.ptp([m["plan_rad"] for _, m in got]) > 0.1  # the wave moves the elbow
     acts = [m["playing"] for _, m in msgs["/actions"]]
-    assert any("wave" in a for a in acts)
+    assert any(a == ["greet_wave"] for a in acts) and acts[-1] in ([], ["greet_wave"])
     assert all(m["margin_m"] is None or math.isfinite(m["margin_m"])
                for _, m in msgs["/balance"])
     csv_out = tmp_path / "wave.csv"
