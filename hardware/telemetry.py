@@ -499,8 +499,8 @@ def _most_active(log: TelemetryLog, k: int) -> list[str]:
 
 
 __all__ = [
-    "FORMAT", "PHASES", "PHASE_HOLD", "PHASE_PLAN", "PHASE_SOFT_START", "PHASE_SOFT_STOP",
-    "CYCLE_FIELDS", "JOINT_FIELDS", "Agreement", "TelemetryLog", "TelemetryWriter",
+    "CYCLE_FIELDS", "FORMAT", "JOINT_FIELDS", "PHASES", "PHASE_HOLD", "PHASE_PLAN",
+    "PHASE_SOFT_START", "PHASE_SOFT_STOP", "Agreement", "TelemetryLog", "TelemetryWriter",
     "compare_servo_rehearsal", "compare_with_rehearsal", "export_log", "plot_log", "read_log",
     "record_dtype",
 ]
