@@ -188,7 +188,19 @@ class FeedbackBalance:
         self._sig_rate = sig_rate
         self._sig = {name: (smp.column(name) if name in smp.tracks else np.zeros(n))
                      for name in SIGNALS}
+        self._dominant = self._sig["dominant_foot"].tolist()
+        self._bx = self._sig["balance_x_m"].tolist()
+        self._by = self._sig["balance_y_m"].tolist()
         self._q = smp.value[:, : smp.n_dofs]
+        self._n_rows = int(self._q.shape[0])
+        # the overridden DOFs and offset signs (+ankles, -hips) per stance: [one foot][foot]
+        # (left or right alone) and [both][0] (the left leg's four, then the right's)
+        legs = [np.array([ap, ar, hp, hr], dtype=np.intp)
+                for (ap, ar), (hp, hr) in (self.dof["l"], self.dof["r"])]
+        sign = np.array([1.0, 1.0, -1.0, -1.0])
+        one = [(legs[0], sign), (legs[1], sign)]
+        both = (np.concatenate(legs), np.concatenate([sign, sign]))
+        self._stance_dofs = (one, [both, both])
         self.reset()
 
     def reset(self) -> None:
@@ -199,33 +211,42 @@ class FeedbackBalance:
         self.last_velocity_m_s = np.zeros(2)
         self.last_shift_m = np.zeros(2)
 
-    def _signal(self, name: str, t_s: float) -> float:
-        v = self._sig[name]
-        return float(v[int(min(max(round(t_s * self._sig_rate), 0), v.size - 1))])
-
     def before_step(self, t_s: float, state: SimState) -> Mapping[str, ControlParam] | None:
+        upd = self.control_arrays(t_s, state)
+        if upd is None:
+            return None
+        dofs, value, params = upd
+        return {self.names[j]: ControlParam(v, *p)
+                for j, v, p in zip(dofs.tolist(), value.tolist(), params.tolist(), strict=True)}
+
+    def control_arrays(self, t_s: float, state: SimState
+               ) -> tuple[NDArray[np.intp], FloatArray, FloatArray] | None:
+        """One update as arrays: the overridden DOFs, their set points (rad) and per DOF
+        (kL, kH, kd, thL, thH); None for no override. :meth:`before_step` wraps it in
+        ControlParams; the dynamic rehearsal takes the arrays (sim.dynamic)."""
         d = state.data
+        # one row of the plan's signals and angles at this time
+        row = int(min(max(round(t_s * self._sig_rate), 0), self._n_rows - 1))
         # the plan's stance (dominant_foot: +1 left, -1 right, 0 both), not the contacts of
         # the moment: a foot a shove lifts is still meant to stand, so X_D stays put
-        dominant = self._signal("dominant_foot", t_s)
+        dominant = self._dominant[row]
         stance = [0] if dominant >= 0.5 else [1] if dominant <= -0.5 else [0, 1]
         # plain floats (the same operations as numpy's sum and mean over the stance feet)
         site_xpos, site_xmat = d.site_xpos, d.site_xmat
         fx = fy = px = py = 0.0
         for n_i, i in enumerate(stance):
             site = self._foot_site[i]
-            mat, pos = site_xmat[site], site_xpos[site]
+            m0, _, _, m3 = site_xmat[site, :4].tolist()
+            p0, p1 = site_xpos[site, :2].tolist()
             if n_i == 0:
-                fx, fy, px, py = float(mat[0]), float(mat[3]), float(pos[0]), float(pos[1])
+                fx, fy, px, py = m0, m3, p0, p1
             else:
-                fx, fy = fx + float(mat[0]), fy + float(mat[3])
-                px, py = px + float(pos[0]), py + float(pos[1])
+                fx, fy, px, py = fx + m0, fy + m3, px + p0, py + p1
         yaw = math.atan2(fy, fx)
         cy, sy = math.cos(yaw), math.sin(yaw)
         n_st = len(stance)
-        bx, by = self._signal("balance_x_m", t_s), self._signal("balance_y_m", t_s)
-        root_com = d.subtree_com[self.root_body]
-        com_x, com_y = float(root_com[0]), float(root_com[1])
+        bx, by = self._bx[row], self._by[row]
+        com_x, com_y = d.subtree_com[self.root_body, :2].tolist()
         com = np.array((com_x, com_y))
         delta = np.array((px / n_st + (cy * bx - sy * by) - com_x,
                           py / n_st + (sy * bx + cy * by) - com_y))
@@ -239,7 +260,7 @@ class FeedbackBalance:
         vel = rot @ vel_w
         # eqs 7.3-7.4: the offset accumulates, per second here (rate-independent gains)
         shift = self.last_shift_m + self.dt_s * (self.kp * err - self.kd * vel)
-        norm = float(np.linalg.norm(shift))
+        norm = math.sqrt(float(shift.dot(shift)))  # np.linalg.norm's own operations
         if norm > self.max_shift_m:
             shift *= self.max_shift_m / norm
         self.last_error_m, self.last_velocity_m_s, self.last_shift_m = err, vel, shift
@@ -253,8 +274,8 @@ class FeedbackBalance:
             hx, hy, hz = anchor[hp].tolist()
             for c, j in enumerate((ap, ar)):
                 ax, ay, az = axis[j].tolist()
-                px, py, pz = anchor[j].tolist()
-                lx, ly, lz = hx - px, hy - py, hz - pz
+                qx, qy, qz = anchor[j].tolist()
+                lx, ly, lz = hx - qx, hy - qy, hz - qz
                 cx, cy_ = -(ay * lz - az * ly), -(az * lx - ax * lz)
                 if c == 0:
                     j00, j10 = j00 + cx, j10 + cy_
@@ -266,25 +287,25 @@ class FeedbackBalance:
             return None
         off_p = min(max(solved[0], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
         off_r = min(max(solved[1], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
-        if state.planned_ctrl is None:  # the kinematic simulator: the plan's poses are
-            return None                 # balanced (5.3)
-        planned = state.planned_ctrl.tolist()
+        planned = state.planned_ctrl
+        if planned is None:  # the kinematic simulator: the plan's poses are balanced (5.3)
+            return None
+        # both stance legs' (ankle pitch, ankle roll, hip pitch, hip roll) at once; numpy's
+        # elementwise operations and minimum/maximum give what the per-joint floats gave
+        dofs, sign = self._stance_dofs[n_st == 2][stance[0]]
+        off = sign * np.array((off_p, off_r) * (2 * n_st))[: dofs.size]
         n_d = len(self.names)
-        row = int(min(max(round(t_s * self._sig_rate), 0), self._q.shape[0] - 1))
-        q_row = self._q[row].tolist()
-        out: dict[str, ControlParam] = {}
-        for i in stance:
-            (ap, ar), (hp, hr) = self.dof["lr"[i]]
-            for j, off in ((ap, off_p), (ar, off_r), (hp, -off_p), (hr, -off_r)):
-                lo, hi = self._lo_f[j], self._hi_f[j]
-                u0 = planned[j]
-                big_k = -planned[n_d + j]
-                kd = -planned[2 * n_d + j]
-                u_new = u0 + big_k * off
-                k_high = min(max((u_new - big_k * lo) / (hi - lo), 0.0), big_k)
-                q_set = min(max(q_row[j] + off, lo), hi)
-                out[self.names[j]] = ControlParam(q_set, big_k - k_high, k_high, kd, lo, hi)
-        return out
+        lo, hi = self._lo[dofs], self._hi[dofs]
+        big_k = -planned[n_d + dofs]
+        kd = -planned[2 * n_d + dofs]
+        u_new = planned[dofs] + big_k * off
+        k_high = np.minimum(np.maximum((u_new - big_k * lo) / (hi - lo), 0.0), big_k)
+        q_set = np.minimum(np.maximum(self._q[row, dofs] + off, lo), hi)
+        params = np.array((big_k - k_high, k_high, kd, lo, hi)).T
+        if not ((params[:, :3] >= 0).all() and ((lo < q_set) & (q_set < hi)).all()):
+            for j, v, prm in zip(dofs.tolist(), q_set.tolist(), params.tolist(), strict=True):
+                ControlParam(v, *prm)  # raises the ControlParam's own error (7.2)
+        return dofs, q_set, params
 
 
 def _solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float

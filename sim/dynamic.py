@@ -384,13 +384,25 @@ class DynamicRehearsal:
         into this step's row; a rated one's replace its held overrides (the previous ones'
         span up to here is queued for the record). Returns whether the held set changed."""
         n_d = self.sim.n_dofs
-        state = SimState(t_s=float(self.t[k]), step=k, q_rad=np.array(d.qpos[qadr]),
-                         qdot_rad_s=np.array(d.qvel[vadr]), qpos=np.array(d.qpos),
-                         qvel=np.array(d.qvel), data=d, planned_ctrl=np.array(ctrl[k]))
+        # (fancy indexing and copy() make the copies the state must own)
+        state = SimState(t_s=float(self.t[k]), step=k, q_rad=d.qpos[qadr],
+                         qdot_rad_s=d.qvel[vadr], qpos=d.qpos.copy(), qvel=d.qvel.copy(),
+                         data=d, planned_ctrl=ctrl[k].copy())
         index = self.brep.skeleton.dof_index_map
         changed = False
         for i, c in enumerate(self.controllers):
             if k % every[i]:
+                continue
+            arrays = getattr(c, "control_arrays", None) if every[i] > 1 else None
+            if arrays is not None:
+                # a rated controller that gives its overrides as arrays (FeedbackBalance):
+                # (DOF indices, set points, (kL, kH, kd, thL, thH) rows), held as they are
+                upd = arrays(state.t_s, state)
+                spans.append((held_from[i], k, held[i]))
+                held[i] = _NO_HELD if upd is None else _Held(np.asarray(upd[0], dtype=np.intp),
+                                                             np.asarray(upd[2]))
+                held_from[i] = k
+                changed = True
                 continue
             overrides = c.before_step(state.t_s, state)
             by_dof: dict[int, ControlParam] = {}

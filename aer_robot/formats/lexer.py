@@ -73,7 +73,44 @@ class Lexed:
     eof: SourceLocation
 
 
+#: a maximal run of non-whitespace (``\s`` is ``str.isspace``'s set for str patterns)
+_WORD_RE: Final = re.compile(r"\S+")
+
+
+def _lex_plain(raw: str, number: int, path: str) -> tuple[list[Token], int]:
+    """The tokens of a line without braces, and where its comment starts: the same rules
+    as the character loop of :func:`_lex_line` (a token is a maximal run of non-whitespace;
+    ``#`` starts a comment where a token starts), by one regex scan."""
+    tokens: list[Token] = []
+    for m in _WORD_RE.finditer(raw):
+        text = m.group()
+        if text[0] == "#":
+            return tokens, m.start()
+        tokens.append(Token(text, SourceLocation(path, number, m.start() + 1)))
+    return tokens, len(raw)
+
+
 def _lex_line(raw: str, number: int, path: str, braces: bool) -> Line | None:
+    if not braces or ("{" not in raw and "}" not in raw):
+        tokens, stop = _lex_plain(raw, number, path)
+    else:
+        tokens, stop = _lex_braces(raw, number, path)
+    if not tokens:
+        return None
+    body = raw[:stop].rstrip()
+    indent = len(body) - len(body.lstrip())
+    return Line(
+        number=number,
+        tokens=tuple(tokens),
+        text=body.strip(),
+        indent=indent,
+        end=SourceLocation(path, number, len(body) + 1),
+    )
+
+
+def _lex_braces(raw: str, number: int, path: str) -> tuple[list[Token], int]:
+    """The tokens of a line with braces (label patterns), character by character."""
+    braces = True
     tokens: list[Token] = []
     n = len(raw)
     stop = n
@@ -112,17 +149,7 @@ def _lex_line(raw: str, number: int, path: str, braces: bool) -> Line | None:
             j += 1
         tokens.append(Token(raw[i:j], loc))
         i = j
-    if not tokens:
-        return None
-    body = raw[:stop].rstrip()
-    indent = len(body) - len(body.lstrip())
-    return Line(
-        number=number,
-        tokens=tuple(tokens),
-        text=body.strip(),
-        indent=indent,
-        end=SourceLocation(path, number, len(body) + 1),
-    )
+    return tokens, stop
 
 
 def lex(text: str, path: str, *, braces: bool = True) -> Lexed:
