@@ -174,7 +174,7 @@ function drawPlot(p) {
           s.name;
       }
     });
-    el("text", {x: L, y: 10}, svg).textContent = p.title;
+    el("text", {x: L + 4, y: 10}, svg).textContent = p.title;
   } else {
     const ys = p.series.flatMap(s => s.y).filter(v => v !== null);
     let lo = Math.min(...ys), hi = Math.max(...ys);
@@ -202,10 +202,10 @@ function drawPlot(p) {
                   "stroke-dasharray": s.dash ? "4 2" : "none", class: "series",
                   "data-series": s.label}, svg);
     });
-    el("text", {x: L, y: 10}, svg).textContent = p.title + " (" + p.unit + ")";
+    el("text", {x: L + 4, y: 10}, svg).textContent = p.title + " (" + p.unit + ")";
     el("text", {x: 2, y: T + 8}, svg).textContent = hi.toPrecision(3);
     el("text", {x: 2, y: H - B}, svg).textContent = lo.toPrecision(3);
-    el("text", {x: L, y: H - 4}, svg).textContent = t0.toFixed(1) + " s";
+    el("text", {x: L + 4, y: H - 4}, svg).textContent = t0.toFixed(1) + " s";
     el("text", {x: W - R - 30, y: H - 4}, svg).textContent = t1.toFixed(1) + " s";
   }
   const c = el("line", {x1: xOf(t0), x2: xOf(t0), y1: 0, y2: h, class: "cursor",
