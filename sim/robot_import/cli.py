@@ -25,7 +25,7 @@ def add_commands(sub: Any) -> None:
     out = q.add_argument("-o", "--out", "--output", dest="output", type=Path, required=True,
                          metavar="DIR", help="folder to write the robot config into; "
                          "formerly --output, still accepted until the next release")
-    out.aer_hidden_aliases = ("--output",)  # type: ignore[attr-defined]  # aer's help omits it
+    out.aer_hidden_aliases = ("--output",)  # aer's help leaves the old name out
     q.add_argument("--name", default=None, help="robot name (default: the model file's)")
     g = q.add_mutually_exclusive_group()
     g.add_argument("--servos", type=Path, default=None, metavar="FILE",
