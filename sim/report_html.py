@@ -429,7 +429,7 @@ def write_report_html(out_dir: Path, report: dict[str, Any], brep: BRep,
                        for k, v in rel.items() if k in ("tracking", "gains", "balance"))
     video = (f"<video id='video' src='{html.escape(rel['video'])}' controls loop muted "
              "autoplay playsinline preload='auto'></video>" if "video" in rel else
-             "<p>(no video: rehearse with --report, or without --no-video, to see it "
+             "<p>(no video: rehearse with -o DIR and without --no-video to see it "
              "here)</p>")
     m = report.get("metrics", {})
     summary = (f"{m.get('sim_duration_s', 0):.2f} s simulated at "

@@ -127,7 +127,7 @@ def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     mp = pytest.MonkeyPatch()
     mp.setenv("AER_VALIDATION_DIR", str(out / "v"))
     try:
-        rc = main(["rehearse", "wave", "--mode", "kinematic", "--report", str(out / "r"),
+        rc = main(["rehearse", "wave", "--mode", "kinematic", "-o", str(out / "r"),
                    "--no-progress", "--size", "160x120"])
     finally:
         mp.undo()
@@ -270,7 +270,7 @@ def test_header_and_title_name_the_sketch(tmp_path: Path,
 def test_video_carries_timecode_and_camera_size(tmp_path: Path,
                                                 monkeypatch: pytest.MonkeyPatch,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    """``--render`` with ``--size``: the MP4 is that size and its frames carry a caption
+    """``--video`` with ``--size``: the MP4 is that size and its frames carry a caption
     (the top-left band differs from the uncaptioned render of the same frame)."""
     import imageio.v2 as imageio
 
@@ -280,7 +280,7 @@ def test_video_carries_timecode_and_camera_size(tmp_path: Path,
 
     monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "v"))
     mp4 = tmp_path / "wave.mp4"
-    assert main(["rehearse", "wave", "--mode", "kinematic", "--render", str(mp4),
+    assert main(["rehearse", "wave", "--mode", "kinematic", "--video", str(mp4),
                  "--size", "160x96", "--no-progress"]) in (0, 1)
     reader = imageio.get_reader(str(mp4))
     try:
@@ -295,9 +295,9 @@ def test_video_carries_timecode_and_camera_size(tmp_path: Path,
     assert np.abs(frame[band].astype(int) - plain[band].astype(int)).mean() > 20
     assert np.abs(frame[60:, 60:].astype(int) - plain[60:, 60:].astype(int)).mean() < 10
     # a camera the model lacks is bad input, named
-    assert main(["rehearse", "wave", "--mode", "kinematic", "--render", str(mp4),
+    assert main(["rehearse", "wave", "--mode", "kinematic", "--video", str(mp4),
                  "--camera", "nosuch", "--no-progress"]) == 2
     assert "--camera" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
-        main(["rehearse", "wave", "--render", str(mp4), "--size", "161x96"])
+        main(["rehearse", "wave", "--video", str(mp4), "--size", "161x96"])
     assert exc.value.code == 2

@@ -86,7 +86,7 @@ def video_size(text: str) -> tuple[int, int]:
 
 
 def add_video_options(p: argparse.ArgumentParser) -> None:
-    """The video's camera and size (``--render``, ``--report``, ``aer demo``)."""
+    """The video's camera and size (``--video``, ``-o DIR``, ``aer demo``)."""
     p.add_argument("--camera", default="auto", metavar="NAME",
                    help="a camera of the robot's model, or auto (default: a free camera "
                         "that frames the robot and follows its centre of mass)")
