@@ -35,6 +35,9 @@ from sim.shape.balance import KinematicBalanceController
 from sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
+#: one stance's overridden DOFs, offset signs, (u0, -K, -kd) control columns, thL, thH, span
+_StanceCfg = tuple[NDArray[np.intp], list[float], NDArray[np.intp], list[float], list[float],
+                   list[float]]
 SIGNALS = ("balance_x_m", "balance_y_m", "dominant_foot")
 
 
@@ -198,8 +201,15 @@ class FeedbackBalance:
         legs = [np.array([ap, ar, hp, hr], dtype=np.intp)
                 for (ap, ar), (hp, hr) in (self.dof["l"], self.dof["r"])]
         sign = np.array([1.0, 1.0, -1.0, -1.0])
-        one = [(legs[0], sign), (legs[1], sign)]
-        both = (np.concatenate(legs), np.concatenate([sign, sign]))
+        n_d = len(sk.dofs)
+
+        def cfg(dofs: NDArray[np.intp], sgn: FloatArray) -> _StanceCfg:
+            lo, hi = self._lo[dofs], self._hi[dofs]
+            return (dofs, sgn.tolist(), np.stack([dofs, n_d + dofs, 2 * n_d + dofs]),
+                    lo.tolist(), hi.tolist(), (hi - lo).tolist())
+
+        one = [cfg(legs[0], sign), cfg(legs[1], sign)]
+        both = cfg(np.concatenate(legs), np.concatenate([sign, sign]))
         self._stance_dofs = (one, [both, both])
         self.reset()
 
@@ -210,6 +220,7 @@ class FeedbackBalance:
         self.last_error_m = np.zeros(2)
         self.last_velocity_m_s = np.zeros(2)
         self.last_shift_m = np.zeros(2)
+        self._last_shift = (0.0, 0.0)
 
     def before_step(self, t_s: float, state: SimState) -> Mapping[str, ControlParam] | None:
         upd = self.control_arrays(t_s, state)
@@ -258,11 +269,19 @@ class FeedbackBalance:
         rot = np.array([[cy, sy], [-sy, cy]])  # world -> stance frame
         err = rot @ delta
         vel = rot @ vel_w
-        # eqs 7.3-7.4: the offset accumulates, per second here (rate-independent gains)
-        shift = self.last_shift_m + self.dt_s * (self.kp * err - self.kd * vel)
-        norm = math.sqrt(float(shift.dot(shift)))  # np.linalg.norm's own operations
+        # eqs 7.3-7.4: the offset accumulates, per second here (rate-independent gains);
+        # in plain floats, the same elementwise operations (and np.linalg.norm's a a + b b)
+        (e0, e1), (v0, v1) = err.tolist(), vel.tolist()
+        ls0, ls1 = self._last_shift
+        kp, kd_s, dt = self.kp, self.kd, self.dt_s
+        s0 = ls0 + dt * (kp * e0 - kd_s * v0)
+        s1 = ls1 + dt * (kp * e1 - kd_s * v1)
+        norm = math.sqrt(s0 * s0 + s1 * s1)
         if norm > self.max_shift_m:
-            shift *= self.max_shift_m / norm
+            scale = self.max_shift_m / norm
+            s0, s1 = s0 * scale, s1 * scale
+        self._last_shift = (s0, s1)
+        shift = np.array((s0, s1))
         self.last_error_m, self.last_velocity_m_s, self.last_shift_m = err, vel, shift
         # the pelvis moves by J @ offsets when both ankles turn by +offset and the hips by
         # -offset (the foot fixed, the shank turns by -offset about the ankle's axis); the
@@ -290,22 +309,29 @@ class FeedbackBalance:
         planned = state.planned_ctrl
         if planned is None:  # the kinematic simulator: the plan's poses are balanced (5.3)
             return None
-        # both stance legs' (ankle pitch, ankle roll, hip pitch, hip roll) at once; numpy's
-        # elementwise operations and minimum/maximum give what the per-joint floats gave
-        dofs, sign = self._stance_dofs[n_st == 2][stance[0]]
-        off = sign * np.array((off_p, off_r) * (2 * n_st))[: dofs.size]
-        n_d = len(self.names)
-        lo, hi = self._lo[dofs], self._hi[dofs]
-        big_k = -planned[n_d + dofs]
-        kd = -planned[2 * n_d + dofs]
-        u_new = planned[dofs] + big_k * off
-        k_high = np.minimum(np.maximum((u_new - big_k * lo) / (hi - lo), 0.0), big_k)
-        q_set = np.minimum(np.maximum(self._q[row, dofs] + off, lo), hi)
-        params = np.array((big_k - k_high, k_high, kd, lo, hi)).T
-        if not ((params[:, :3] >= 0).all() and ((lo < q_set) & (q_set < hi)).all()):
-            for j, v, prm in zip(dofs.tolist(), q_set.tolist(), params.tolist(), strict=True):
+        # both stance legs' (ankle pitch, ankle roll, hip pitch, hip roll), in plain floats
+        # (what numpy's elementwise operations and minimum/maximum gave, a third the cost)
+        dofs, sign, cols, lo_a, hi_a, span_a = self._stance_dofs[n_st == 2][stance[0]]
+        u0s, ks, kds = planned[cols].tolist()  # (u0, -K, -kd) of these DOFs
+        q_plan = self._q[row, dofs].tolist()
+        rows: list[tuple[float, float, float, float, float]] = []
+        values: list[float] = []
+        ok = True
+        for i, (sgn, lo, hi, span) in enumerate(zip(sign, lo_a, hi_a, span_a, strict=True)):
+            off = sgn * (off_p if i % 2 == 0 else off_r)
+            big_k, kd = -ks[i], -kds[i]
+            u_new = u0s[i] + big_k * off
+            k_high = min(max((u_new - big_k * lo) / span, 0.0), big_k)
+            q_set = min(max(q_plan[i] + off, lo), hi)
+            k_low = big_k - k_high
+            ok = ok and k_low >= 0 and k_high >= 0 and kd >= 0 and lo < q_set < hi
+            rows.append((k_low, k_high, kd, lo, hi))
+            values.append(q_set)
+        if not ok:
+            for v, prm in zip(values, rows, strict=True):
                 ControlParam(v, *prm)  # raises the ControlParam's own error (7.2)
-        return dofs, q_set, params
+        q_set_a, params = np.array(values), np.array(rows)
+        return dofs, q_set_a, params
 
 
 def _solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float

@@ -351,7 +351,7 @@ class DynamicRehearsal:
         self._check_warnings(d, float(self.t[-1]))
         for i, h in enumerate(held):
             spans.append((held_from[i], n, h))
-        _write_held(cmd, spans)
+        _write_held(cmd, spans, disjoint=sum(e > 1 for e in ctl_every) == 1)
         if bar is not None:
             bar.update(n - bar.n)
             bar.close()
@@ -516,11 +516,31 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IntArray, FloatArray]:
     return np.concatenate([dofs, n_d + dofs, 2 * n_d + dofs]), vals
 
 
-def _write_held(cmd: Commands, spans: list[tuple[int, int, _Held]]) -> None:
-    """Write held overrides into the record's rows [a, z), span by span in order."""
-    for a, z, h in spans:
-        if z <= a or not h.dofs.size:
-            continue
+def _write_held(cmd: Commands, spans: list[tuple[int, int, _Held]], *,
+                disjoint: bool = False) -> None:
+    """Write held overrides into the record's rows [a, z), span by span in order; with
+    ``disjoint`` (one controller's spans: no two share a row) spans over the same DOFs are
+    written at once."""
+    live = [(a, z, h) for a, z, h in spans if z > a and h.dofs.size]
+    if disjoint:
+        groups: dict[bytes, list[tuple[int, int, _Held]]] = {}
+        for span in live:
+            groups.setdefault(span[2].dofs.tobytes(), []).append(span)
+        for group in groups.values():
+            j = group[0][2].dofs
+            lengths = np.array([z - a for a, z, _ in group])
+            rows = np.repeat(np.array([a for a, _, _ in group]) - np.cumsum(lengths) + lengths,
+                             lengths) + np.arange(int(lengths.sum()))
+            p = np.repeat(np.stack([h.params for _, _, h in group]), lengths, axis=0)
+            r = rows[:, None]
+            cmd.k_low[r, j] = p[:, :, 0]
+            cmd.k_high[r, j] = p[:, :, 1]
+            cmd.k_damping[r, j] = p[:, :, 2]
+            cmd.theta_low_rad[r, j] = p[:, :, 3]
+            cmd.theta_high_rad[r, j] = p[:, :, 4]
+            cmd.overridden[r, j] = True
+        return
+    for a, z, h in live:
         j, p = h.dofs, h.params
         cmd.k_low[a:z, j] = p[:, 0]
         cmd.k_high[a:z, j] = p[:, 1]
