@@ -31,7 +31,7 @@ def dump_dom(url: str, profile: Path) -> str:
 def report_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("page")
     rc = main(["rehearse", "greeting", "--mode", "kinematic", "--report", str(out),
-               "--no-progress", "--sketch", "old_man"])
+               "--no-progress", "--sketch", "old_man", "--size", "160x120"])
     assert rc in (0, 1)
     return out
 

@@ -46,7 +46,7 @@ def test_rehearse_report_writes_trajectory_csv(tmp_path: Path, monkeypatch: obje
     mp.setenv("AER_VALIDATION_DIR", str(tmp_path / "v"))
     try:
         code = main(["rehearse", "wave", "--mode", "kinematic", "--report",
-                     str(tmp_path / "out"), "--no-progress"])
+                     str(tmp_path / "out"), "--no-progress", "--no-video"])
     finally:
         mp.undo()
     assert code in (0, 1)
