@@ -19,7 +19,11 @@ from hardware.dynamixel.models import MODELS
 from sim.errors import SimError
 
 #: the servo models a robot TOML may name for a rehearsal
-REHEARSED_MODELS: Final = ("XM430-W350", "XL430-W250", "XL330-M288", "AX-12A", "MX-28")
+REHEARSED_MODELS: Final = ("XM430-W350", "XL430-W250", "XL330-M288", "AX-12A", "MX-28",
+                           # the humanoids' servos of issue 12
+                           "XM540-W270", "XM540-W150", "XH430-W350", "XH430-W210",
+                           "XH540-W270", "MX-64", "MX-64(2.0)", "MX-106", "MX-106(2.0)",
+                           "AX-18A", "XL-320")
 #: their motor figures at the rated supply voltage (the device layer's objects)
 SERVOS: Final[Mapping[str, MotorSpec]] = {name: MODELS[name].motor for name in REHEARSED_MODELS}
 

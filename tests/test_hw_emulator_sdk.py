@@ -17,12 +17,13 @@ import dynamixel_sdk as sdk
 import pytest
 
 from hardware.client import Bus
-from hardware.dynamixel.control_table import HW_OVERHEATING, Reg
+from hardware.dynamixel.control_table import HW_OVERHEATING, Family, Reg
 from hardware.dynamixel.models import MODELS, servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
 from hardware.testing import TEST_REPLY_TIMEOUT_S
 
-P2_MODELS = [m for m in MODELS.values() if m.protocol == 2]
+# the X-layout models (the XL-320, Protocol 2 with its own table: tests/test_servo_specs.py)
+P2_MODELS = [m for m in MODELS.values() if m.protocol == 2 and m.family is Family.X]
 P1_MODELS = [m for m in MODELS.values() if m.protocol == 1]
 BAUD = 1_000_000
 

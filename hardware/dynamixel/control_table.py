@@ -35,7 +35,7 @@ class Family(StrEnum):
     """Which firmware behaviour a model has (position loop, units, protocol)."""
 
     X = "X"  # Protocol 2 X series and MX(2.0): PID in PWM units, indirect addressing
-    MX1 = "MX1"  # MX series on Protocol 1: P/I/D gains, torque limit, bulk read
+    MX1 = "MX1"  # P/I/D gains, torque limit: MX series on Protocol 1 (bulk read), XL-320 (P2)
     AX = "AX"  # AX series: compliance margin / slope / punch
 
 
@@ -123,6 +123,20 @@ class Reg(StrEnum):
     LOCK = "lock"
     PUNCH = "punch"
     GOAL_ACCELERATION = "goal_acceleration"
+    # MX-64 / MX-106 on Protocol 1
+    CURRENT = "current"
+    TORQUE_CTRL_MODE_ENABLE = "torque_ctrl_mode_enable"
+    GOAL_TORQUE = "goal_torque"
+    # XL-320
+    CONTROL_MODE = "control_mode"
+    # X540, older X430 and MX(2.0) pages
+    ACCELERATION_LIMIT = "acceleration_limit"
+    EXTERNAL_PORT_MODE_1 = "external_port_mode_1"
+    EXTERNAL_PORT_MODE_2 = "external_port_mode_2"
+    EXTERNAL_PORT_MODE_3 = "external_port_mode_3"
+    EXTERNAL_PORT_DATA_1 = "external_port_data_1"
+    EXTERNAL_PORT_DATA_2 = "external_port_data_2"
+    EXTERNAL_PORT_DATA_3 = "external_port_data_3"
 
 
 @dataclass(frozen=True)

@@ -605,7 +605,8 @@ def _decode(m: ServoModel, mem: bytearray | bytes) -> _Params:
         profile_velocity=0.0, profile_acceleration=0.0,
         temperature_limit=get(Reg.TEMPERATURE_LIMIT, 80),
         min_voltage=get(Reg.MIN_VOLTAGE_LIMIT) * 0.1,
-        max_voltage=get(Reg.MAX_VOLTAGE_LIMIT) * 0.1, shutdown_mask=_p1_shutdown_mask(
+        max_voltage=get(Reg.MAX_VOLTAGE_LIMIT) * 0.1,
+        shutdown_mask=(xl320_shutdown_mask if is_xl320_style(m) else _p1_shutdown_mask)(
             int(get(Reg.SHUTDOWN))),
         torque_limit=min(get(Reg.TORQUE_LIMIT), get(Reg.MAX_TORQUE)) / 1023.0,
         margin_cw=get(Reg.CW_COMPLIANCE_MARGIN) if ax else 0.0,
@@ -622,9 +623,30 @@ def _p1_shutdown_mask(p1_bits: int) -> int:
     return p1_bits & (HW_INPUT_VOLTAGE | HW_OVERHEATING | HW_OVERLOAD)
 
 
+#: XL-320 Shutdown (18) / Hardware Error Status (50) bit -> the bank's X-style bit
+#: (e-Manual xl320 "Shutdown(18)": bit 0 overload, bit 1 overheating, bit 2 input voltage)
+_XL320_BITS: Final = ((0x01, HW_OVERLOAD), (0x02, HW_OVERHEATING), (0x04, HW_INPUT_VOLTAGE))
+
+
+def is_xl320_style(m: ServoModel) -> bool:
+    """A P/I/D-gain (MX1 family) model on Protocol 2 firmware: the XL-320."""
+    return m.family is Family.MX1 and m.protocol == 2
+
+
+def xl320_shutdown_mask(bits: int) -> int:
+    """XL-320 Shutdown bits -> the X-style hardware error bits the bank raises."""
+    return sum(x for b, x in _XL320_BITS if bits & b)
+
+
+def xl320_error_bits(hw_error: int) -> int:
+    """The bank's X-style hardware error bits -> XL-320 Hardware Error Status (50)."""
+    return sum(b for b, x in _XL320_BITS if hw_error & x)
+
+
 __all__ = [
     "AX_SLOPE_STEPS", "FIRMWARE_TICK_S", "MX1_FULL_SCALE", "OVERLOAD_TIME_S", "PWM_FULL",
     "FirmwareBank", "Snapshot", "ax_slope_step", "ax_stiffness_nm_per_rad",
-    "mx1_stiffness_nm_per_rad",
-    "x_damping_nm_s_per_rad", "x_stiffness_nm_per_rad",
+    "is_xl320_style", "mx1_stiffness_nm_per_rad",
+    "x_damping_nm_s_per_rad", "x_stiffness_nm_per_rad", "xl320_error_bits",
+    "xl320_shutdown_mask",
 ]

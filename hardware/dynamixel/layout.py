@@ -163,6 +163,29 @@ def _p1_blocks(model: ServoModel) -> tuple[Block, Block]:
     return command, telemetry
 
 
+XL320_COMMAND_ADDRESS: Final = 27
+
+
+def _xl320_blocks() -> tuple[Block, Block]:
+    """XL-320 (Protocol 2, its own table): D/I/P (27-29), Goal Position, Moving Speed; no
+    Torque Limit, which sits past the reserved byte 34 that a Protocol 2 write may not span.
+    Telemetry from Torque Enable (24) to Present Temperature (46), reserved 43-44 read."""
+    command = Block((Field("d_gain", Reg.D_GAIN, 1, signed=False),
+                     Field("i_gain", Reg.I_GAIN, 1, signed=False),
+                     Field("p_gain", Reg.P_GAIN, 1, signed=False),
+                     Field("goal_position", Reg.GOAL_POSITION, 2, signed=False),
+                     Field("moving_speed", Reg.MOVING_SPEED, 2, signed=False)))
+    telemetry = Block((Field("torque_enable", Reg.TORQUE_ENABLE, 1, signed=False),
+                       Field("skip", Reg.LED, 12, signed=False),
+                       Field("position", Reg.PRESENT_POSITION, 2, signed=False),
+                       Field("speed_p1", Reg.PRESENT_SPEED, 2, signed=False),
+                       Field("load_p1", Reg.PRESENT_LOAD, 2, signed=False),
+                       Field("skip2", Reg.PRESENT_LOAD, 2, offset=2, signed=False),
+                       Field("voltage", Reg.PRESENT_VOLTAGE, 1, signed=False),
+                       Field("temperature", Reg.PRESENT_TEMPERATURE, 1, signed=False)))
+    return command, telemetry
+
+
 def default_mode(model: ServoModel) -> int:
     """Current-based position control where the model has current sensing (the effort
     limit is then a current: torque-limited, compliant), else position control."""
@@ -187,6 +210,11 @@ def servo_layout(model: ServoModel, mode: int | None = None) -> ServoLayout:
                            telemetry_address=bank.data_start + command.size,
                            command_slot=bank.first, telemetry_slot=bank.first + command.size,
                            effort_register=effort)
+    if model.family is Family.MX1 and model.protocol == 2:
+        command, telemetry = _xl320_blocks()
+        return ServoLayout(model=model, mode=MODE_POSITION, command=command,
+                           telemetry=telemetry, command_address=XL320_COMMAND_ADDRESS,
+                           telemetry_address=P1_TELEMETRY_ADDRESS)
     command, telemetry = _p1_blocks(model)
     return ServoLayout(model=model, mode=MODE_POSITION, command=command, telemetry=telemetry,
                        command_address=P1_COMMAND_ADDRESS,

@@ -67,8 +67,14 @@ def _x_table(
     velocity_limit: tuple[int, int], velocity_i: int, velocity_p: int, position_d: int,
     position_i: int, position_p: int, shutdown: int, pwm_slope: bool, protocol_hi: int,
     indirect: tuple[IndirectBank, ...], load_instead_of_current: bool,
+    startup_config: bool = True, backup_ready: bool = True,
+    acceleration_limit: int | None = None, external_ports: bool = False,
 ) -> list[Register]:
-    """The X-series (and MX(2.0)) control table of ``_includes/en/dxl/control_table_x.md``."""
+    """The X-series (and MX(2.0)) control table of ``_includes/en/dxl/control_table_x.md``.
+
+    The pages differ in a few rows: Startup Configuration (60) and Backup Ready (147) are on
+    the newer pages only, Acceleration Limit (40) on the MX(2.0) and older X430 pages, the
+    External Ports (56-58, 152-156) on the X540 pages."""
     rad_s = 0.229 * RPM_TO_RAD_S
     s = source
     regs = [
@@ -100,6 +106,11 @@ def _x_table(
         regs.append(Register(Reg.CURRENT_LIMIT, 38, 2, _RW, _EE, default=current_limit, lo=0,
                              hi=current_limit, unit=current_unit, scale=current_scale,
                              source=s))
+    if acceleration_limit is not None:
+        regs.append(Register(Reg.ACCELERATION_LIMIT, 40, 4, _RW, _EE,
+                             default=acceleration_limit, lo=0, hi=acceleration_limit,
+                             unit="214.577 rev/min^2", scale=214.577 * TWO_PI / 3600.0,
+                             source=s))
     regs += [
         Register(Reg.VELOCITY_LIMIT, 44, 4, _RW, _EE, default=velocity_limit[0], lo=0,
                  hi=velocity_limit[1], unit="0.229 rpm", scale=rad_s, source=s),
@@ -107,8 +118,13 @@ def _x_table(
                  unit="pulse", scale=_PULSE_RAD, source=s),
         Register(Reg.MIN_POSITION_LIMIT, 52, 4, _RW, _EE, default=0, lo=0, hi=4095,
                  unit="pulse", scale=_PULSE_RAD, source=s),
-        Register(Reg.STARTUP_CONFIGURATION, 60, 1, _RW, _EE, default=0, lo=0, hi=3, source=s),
     ]
+    if external_ports:
+        regs += [Register(f"external_port_mode_{k + 1}", 56 + k, 1, _RW, _EE, default=3,
+                          lo=0, hi=3, source=s) for k in range(3)]
+    if startup_config:
+        regs.append(Register(Reg.STARTUP_CONFIGURATION, 60, 1, _RW, _EE, default=0, lo=0,
+                             hi=3, source=s))
     if pwm_slope:
         regs.append(Register(Reg.PWM_SLOPE, 62, 1, _RW, _EE, default=140, lo=1, hi=255,
                              unit="1.977 mV/ms", source=s))
@@ -181,8 +197,12 @@ def _x_table(
                  scale=0.1, source=s),
         Register(Reg.PRESENT_TEMPERATURE, 146, 1, _R, _RAM, default=None, unit="degC",
                  scale=1.0, source=s),
-        Register(Reg.BACKUP_READY, 147, 1, _R, _RAM, default=0, source=s),
     ]
+    if backup_ready:
+        regs.append(Register(Reg.BACKUP_READY, 147, 1, _R, _RAM, default=0, source=s))
+    if external_ports:
+        regs += [Register(f"external_port_data_{k + 1}", 152 + 2 * k, 2, _RW, _RAM,
+                          default=0, source=s) for k in range(3)]
     for bank in indirect:
         regs += _indirect_registers(bank, s)
     return regs
@@ -199,8 +219,13 @@ def _x330_indirect() -> tuple[IndirectBank, ...]:
 
 def _p1_table(*, source: str, model_number: int, position_hi: int, baud_default: int,
               temperature_limit: int, voltage: tuple[int, int, int, int],
-              ax: bool) -> list[Register]:
-    """Protocol 1 tables of the MX-28 and AX-12A pages (EEPROM 0-23, RAM 24-)."""
+              ax: bool, max_torque: int = 1023, dual_drive_mode: bool = False,
+              current_sensing: bool = False) -> list[Register]:
+    """Protocol 1 tables of the MX-28 and AX-12A pages (EEPROM 0-23, RAM 24-).
+
+    ``dual_drive_mode``: Drive Mode (10) of the MX-106 page; ``current_sensing``: the
+    MX-64 / MX-106 rows Realtime Tick (50), Current (68, 4.5 mA from 2048), Torque Ctrl
+    Mode Enable (70) and Goal Torque (71, 4.5 mA, bit 10 = CW)."""
     s = source
     pos_scale = (TWO_PI / 4096.0) if not ax else math.radians(300.0) / 1024.0
     speed_rpm = 0.111 if ax else 0.114
@@ -215,13 +240,18 @@ def _p1_table(*, source: str, model_number: int, position_hi: int, baud_default:
                  unit="pulse", scale=pos_scale, source=s),
         Register(Reg.CCW_ANGLE_LIMIT, 8, 2, _RW, _EE, default=position_hi, lo=0,
                  hi=position_hi, unit="pulse", scale=pos_scale, source=s),
+    ]
+    if dual_drive_mode:
+        regs.append(Register(Reg.DRIVE_MODE, 10, 1, _RW, _EE, default=0, lo=0, hi=3,
+                             source=s))
+    regs += [
         Register(Reg.TEMPERATURE_LIMIT, 11, 1, _RW, _EE, default=temperature_limit, lo=0,
                  hi=99, unit="degC", scale=1.0, source=s),
         Register(Reg.MIN_VOLTAGE_LIMIT, 12, 1, _RW, _EE, default=voltage[0], lo=voltage[2],
                  hi=voltage[3], unit="0.1 V", scale=0.1, source=s),
         Register(Reg.MAX_VOLTAGE_LIMIT, 13, 1, _RW, _EE, default=voltage[1], lo=voltage[2],
                  hi=voltage[3], unit="0.1 V", scale=0.1, source=s),
-        Register(Reg.MAX_TORQUE, 14, 2, _RW, _EE, default=1023, lo=0, hi=1023,
+        Register(Reg.MAX_TORQUE, 14, 2, _RW, _EE, default=max_torque, lo=0, hi=1023,
                  unit="0.1 %", scale=1 / 1023, source=s),
         Register(Reg.STATUS_RETURN_LEVEL, 16, 1, _RW, _EE, default=2, lo=0, hi=2, source=s),
         Register(Reg.ALARM_LED, 17, 1, _RW, _EE, default=36, lo=0, hi=127, source=s),
@@ -279,10 +309,80 @@ def _p1_table(*, source: str, model_number: int, position_hi: int, baud_default:
         Register(Reg.PUNCH, 48, 2, _RW, _RAM, default=32 if ax else 0, lo=0, hi=1023,
                  unit="0.1 %", scale=1 / 1023, source=s),
     ]
+    if current_sensing:
+        regs += [
+            Register(Reg.REALTIME_TICK, 50, 2, _R, _RAM, default=0, unit="ms", scale=1e-3,
+                     source=s),
+            Register(Reg.CURRENT, 68, 2, _RW, _RAM, default=0, unit="4.5 mA from 2048",
+                     scale=4.5e-3, source=s),
+            Register(Reg.TORQUE_CTRL_MODE_ENABLE, 70, 1, _RW, _RAM, default=0, lo=0, hi=1,
+                     source=s),
+            Register(Reg.GOAL_TORQUE, 71, 2, _RW, _RAM, default=0, lo=0, hi=2047,
+                     unit="4.5 mA, bit 10 = CW", scale=4.5e-3, source=s),
+        ]
     if not ax:
         regs.append(Register(Reg.GOAL_ACCELERATION, 73, 1, _RW, _RAM, default=0, lo=0, hi=254,
                              unit="8.583 deg/s^2", scale=math.radians(8.583), source=s))
     return regs
+
+
+def _xl320_table(source: str) -> list[Register]:
+    """The XL-320 table (Protocol 2 firmware, its own small layout: EEPROM 0-18, RAM 24-52;
+    PID gains like MX on Protocol 1, Control Mode instead of the wheel-mode angle limits, no
+    Bus Watchdog, no Lock, no indirect addressing)."""
+    s = source
+    pos_scale = math.radians(300.0) / 1024.0
+    speed = 0.111 * RPM_TO_RAD_S
+    return [
+        Register(Reg.MODEL_NUMBER, 0, 2, _R, _EE, default=350, source=s),
+        Register(Reg.FIRMWARE_VERSION, 2, 1, _R, _EE, default=None, source=s),
+        Register(Reg.ID, 3, 1, _RW, _EE, default=1, lo=0, hi=252, source=s),
+        Register(Reg.BAUD_RATE, 4, 1, _RW, _EE, default=3, lo=0, hi=3, source=s),
+        Register(Reg.RETURN_DELAY_TIME, 5, 1, _RW, _EE, default=250, lo=0, hi=254,
+                 unit="2 us", scale=2e-6, source=s),
+        Register(Reg.CW_ANGLE_LIMIT, 6, 2, _RW, _EE, default=0, lo=0, hi=1023, unit="pulse",
+                 scale=pos_scale, source=s),
+        Register(Reg.CCW_ANGLE_LIMIT, 8, 2, _RW, _EE, default=1023, lo=0, hi=1023,
+                 unit="pulse", scale=pos_scale, source=s),
+        Register(Reg.CONTROL_MODE, 11, 1, _RW, _EE, default=2, lo=1, hi=2, source=s),
+        Register(Reg.TEMPERATURE_LIMIT, 12, 1, _RW, _EE, default=65, lo=0, hi=150,
+                 unit="degC", scale=1.0, source=s),
+        Register(Reg.MIN_VOLTAGE_LIMIT, 13, 1, _RW, _EE, default=60, lo=50, hi=250,
+                 unit="0.1 V", scale=0.1, source=s),
+        Register(Reg.MAX_VOLTAGE_LIMIT, 14, 1, _RW, _EE, default=90, lo=50, hi=250,
+                 unit="0.1 V", scale=0.1, source=s),
+        Register(Reg.MAX_TORQUE, 15, 2, _RW, _EE, default=1023, lo=0, hi=1023,
+                 unit="0.1 %", scale=1 / 1023, source=s),
+        Register(Reg.STATUS_RETURN_LEVEL, 17, 1, _RW, _EE, default=2, lo=0, hi=2, source=s),
+        Register(Reg.SHUTDOWN, 18, 1, _RW, _EE, default=3, lo=0, hi=7, source=s),
+        Register(Reg.TORQUE_ENABLE, 24, 1, _RW, _RAM, default=0, lo=0, hi=1, source=s),
+        Register(Reg.LED, 25, 1, _RW, _RAM, default=0, lo=0, hi=7, source=s),
+        Register(Reg.D_GAIN, 27, 1, _RW, _RAM, default=0, lo=0, hi=254, source=s),
+        Register(Reg.I_GAIN, 28, 1, _RW, _RAM, default=0, lo=0, hi=254, source=s),
+        Register(Reg.P_GAIN, 29, 1, _RW, _RAM, default=32, lo=0, hi=254, source=s),
+        Register(Reg.GOAL_POSITION, 30, 2, _RW, _RAM, default=None, lo=0, hi=1023,
+                 unit="pulse", scale=pos_scale, limit_lo="cw_angle_limit",
+                 limit_hi="ccw_angle_limit", source=s),
+        Register(Reg.MOVING_SPEED, 32, 2, _RW, _RAM, default=0, lo=0, hi=2047,
+                 unit="0.111 rpm", scale=speed, source=s),
+        Register(Reg.TORQUE_LIMIT, 35, 2, _RW, _RAM, default=None, lo=0, hi=1023,
+                 unit="0.1 %", scale=1 / 1023, source=s),
+        Register(Reg.PRESENT_POSITION, 37, 2, _R, _RAM, default=None, unit="pulse",
+                 scale=pos_scale, source=s),
+        Register(Reg.PRESENT_SPEED, 39, 2, _R, _RAM, default=None,
+                 unit="0.111 rpm, bit 10 = CW", scale=speed, source=s),
+        Register(Reg.PRESENT_LOAD, 41, 2, _R, _RAM, default=None, unit="0.1 %, bit 10 = CW",
+                 scale=0.001, source=s),
+        Register(Reg.PRESENT_VOLTAGE, 45, 1, _R, _RAM, default=None, unit="0.1 V", scale=0.1,
+                 source=s),
+        Register(Reg.PRESENT_TEMPERATURE, 46, 1, _R, _RAM, default=None, unit="degC",
+                 scale=1.0, source=s),
+        Register(Reg.REGISTERED_INSTRUCTION, 47, 1, _R, _RAM, default=0, source=s),
+        Register(Reg.MOVING, 49, 1, _R, _RAM, default=0, source=s),
+        Register(Reg.HARDWARE_ERROR_STATUS, 50, 1, _R, _RAM, default=0, source=s),
+        Register(Reg.PUNCH, 51, 2, _RW, _RAM, default=32, lo=0, hi=1023, unit="0.1 %",
+                 scale=1 / 1023, source=s),
+    ]
 
 
 def _thermal_for(motor: MotorSpec, limit_c: float, tau_s: float) -> ThermalSpec:
@@ -401,7 +501,119 @@ def _build_models() -> dict[str, ServoModel]:
         pulses_per_rev=1024 * 360.0 / 300.0, center_pulse=512, velocity_unit_rpm=0.111,
         current_unit_a=None, operating_modes=(), eeprom_end=24, reset_voltage_v=6.0,
         source=src, aliases=("AX-12", "AX-12+", "AX-12W"))
+
+    _add_issue12_models(out)
     return out
+
+
+def _add_issue12_models(out: dict[str, ServoModel]) -> None:
+    """The servos of the humanoids people bring (issue 12): X540, XH430, MX-64 / MX-106 on
+    both firmwares, AX-18A and XL-320. Figures at the page's rated (bold) voltage."""
+    # X series (Protocol 2): (name, number, current limit, velocity limit, P gain, motor,
+    # page flags: startup configuration + backup ready, acceleration limit, external ports,
+    # drive mode max)
+    x_rows: tuple[tuple[str, int, int, int, int, MotorSpec, bool, int | None, bool, int],
+                  ...] = (
+        ("XM540-W270", 1120, 2047, 128, 800,
+         MotorSpec(10.6, 4.4, 30.0 * RPM_TO_RAD_S, 12.0, 272.5), True, None, True, 5),
+        ("XM540-W150", 1130, 2047, 230, 800,
+         MotorSpec(7.3, 4.4, 53.0 * RPM_TO_RAD_S, 12.0, 152.3), False, None, True, 2),
+        ("XH430-W350", 1000, 648, 130, 900,
+         MotorSpec(3.4, 1.3, 30.0 * RPM_TO_RAD_S, 12.0, 353.5), True, None, False, 5),
+        ("XH430-W210", 1010, 648, 360, 900,
+         MotorSpec(2.5, 1.3, 50.0 * RPM_TO_RAD_S, 12.0, 212.6), False, 32767, False, 5),
+        ("XH540-W270", 1100, 2047, 167, 800,
+         MotorSpec(9.9, 4.9, 39.0 * RPM_TO_RAD_S, 12.0, 272.5), True, None, True, 5),
+    )
+    for name, number, cur_lim, vel_lim, p_gain, motor, newer, acc, ports, dm in x_rows:
+        src = _EM + f"docs/en/dxl/x/{name.lower()}.md"
+        motor = MotorSpec(motor.stall_torque_nm, motor.stall_current_a,
+                          motor.no_load_speed_rad_s, motor.rated_voltage_v, motor.gear_ratio,
+                          source=_EM + "_data/dxl_x_info.yml " + name.lower())
+        out[name] = ServoModel(
+            name=name, model_number=number, protocol=2, family=Family.X,
+            registers=tuple(_x_table(
+                source=src, model_number=number, baud_max=7, drive_mode_max=dm,
+                temperature_limit=80, max_voltage=(160, 95, 160), min_voltage=(95, 95, 160),
+                current_limit=cur_lim, current_unit="2.69 mA", current_scale=2.69e-3,
+                velocity_limit=(vel_lim, 1023), velocity_i=1920, velocity_p=100,
+                position_d=0, position_i=0, position_p=p_gain, shutdown=52, pwm_slope=False,
+                protocol_hi=2, indirect=_x430_indirect(), load_instead_of_current=False,
+                startup_config=newer, backup_ready=newer, acceleration_limit=acc,
+                external_ports=ports)),
+            table_size=662, firmware_version=48, motor=motor,
+            thermal=_thermal_for(motor, 80, 120.0), baud_table=_X_BAUD, pulses_per_rev=4096,
+            center_pulse=2048, velocity_unit_rpm=0.229, current_unit_a=2.69e-3,
+            operating_modes=(0, 1, 3, 4, 5, 16), indirect=_x430_indirect(),
+            fast_read_min_firmware=45, reset_voltage_v=6.0, source=src,
+            aliases=(name + "-T", name + "-R"))
+
+    # MX-64 / MX-106: Protocol 2 firmware ("(2.0)" pages) and Protocol 1 firmware
+    mx_rows = (("MX-64", 310, 311, 1941, 435, (60, 240, 50, 250), False,
+                MotorSpec(6.0, 4.1, 63.0 * RPM_TO_RAD_S, 12.0, 200.0,
+                          source=_EM + "_data/dxl_mx_info.yml mx-64")),
+               ("MX-106", 320, 321, 2047, 360, (60, 160, 50, 250), True,
+                MotorSpec(8.4, 5.2, 45.0 * RPM_TO_RAD_S, 12.0, 225.0,
+                          source=_EM + "_data/dxl_mx_info.yml mx-106")))
+    for name, p1_number, p2_number, cur_lim, vel_lim, volt, dual, motor in mx_rows:
+        page = name.lower()
+        src = _EM + f"docs/en/dxl/mx/{page}-2.md"
+        p2_name = f"{name}(2.0)"
+        out[p2_name] = ServoModel(
+            name=p2_name, model_number=p2_number, protocol=2, family=Family.X,
+            registers=tuple(_x_table(
+                source=src, model_number=p2_number, baud_max=7, drive_mode_max=5,
+                temperature_limit=80, max_voltage=(160, 95, 160), min_voltage=(95, 95, 160),
+                current_limit=cur_lim, current_unit="3.36 mA", current_scale=3.36e-3,
+                velocity_limit=(vel_lim, 1023), velocity_i=1920, velocity_p=100,
+                position_d=0, position_i=0, position_p=850, shutdown=52, pwm_slope=False,
+                protocol_hi=2, indirect=_x430_indirect(), load_instead_of_current=False,
+                startup_config=False, backup_ready=False, acceleration_limit=32767)),
+            table_size=662, firmware_version=46, motor=motor,
+            thermal=_thermal_for(motor, 80, 120.0), baud_table=_X_BAUD, pulses_per_rev=4096,
+            center_pulse=2048, velocity_unit_rpm=0.229, current_unit_a=3.36e-3,
+            operating_modes=(0, 1, 3, 4, 5, 16), indirect=_x430_indirect(),
+            fast_read_min_firmware=None, reset_voltage_v=6.0, source=src,
+            aliases=(f"{name}-2", f"{name}(2)", f"{name}-P2"))
+        src = _EM + f"docs/en/dxl/mx/{page}.md"
+        out[name] = ServoModel(
+            name=name, model_number=p1_number, protocol=1, family=Family.MX1,
+            registers=tuple(_p1_table(source=src, model_number=p1_number, position_hi=4095,
+                                      baud_default=34, temperature_limit=80, voltage=volt,
+                                      ax=False, dual_drive_mode=dual, current_sensing=True)),
+            table_size=74, firmware_version=41, motor=motor,
+            thermal=_thermal_for(motor, 80, 120.0),
+            baud_table=_p1_baud({250: 2_250_000, 251: 2_500_000, 252: 3_000_000}),
+            pulses_per_rev=4096, center_pulse=2048, velocity_unit_rpm=0.114,
+            current_unit_a=None, operating_modes=(), eeprom_end=24, reset_voltage_v=6.0,
+            source=src, aliases=(f"{name}T", f"{name}R", f"{name}AT", f"{name}AR",
+                                 f"{name}-P1"))
+
+    ax18_motor = MotorSpec(1.8, 2.2, 97.0 * RPM_TO_RAD_S, 12.0, 254.0,
+                           source=_EM + "docs/en/dxl/ax/ax-18a.md")
+    src = _EM + "docs/en/dxl/ax/ax-18a.md"
+    out["AX-18A"] = ServoModel(
+        name="AX-18A", model_number=18, protocol=1, family=Family.AX,
+        registers=tuple(_p1_table(source=src, model_number=18, position_hi=1023,
+                                  baud_default=1, temperature_limit=75,
+                                  voltage=(60, 140, 50, 250), ax=True, max_torque=983)),
+        table_size=50, firmware_version=24, motor=ax18_motor,
+        thermal=_thermal_for(ax18_motor, 75, 120.0), baud_table=_p1_baud({}),
+        pulses_per_rev=1024 * 360.0 / 300.0, center_pulse=512, velocity_unit_rpm=0.111,
+        current_unit_a=None, operating_modes=(), eeprom_end=24, reset_voltage_v=6.0,
+        source=src, aliases=("AX-18", "AX-18F"))
+
+    xl320_motor = MotorSpec(0.39, 1.1, 114.0 * RPM_TO_RAD_S, 7.4, 238.0,
+                            source=_EM + "docs/en/dxl/x/xl320.md")
+    src = _EM + "docs/en/dxl/x/xl320.md"
+    out["XL-320"] = ServoModel(
+        name="XL-320", model_number=350, protocol=2, family=Family.MX1,
+        registers=tuple(_xl320_table(src)), table_size=53, firmware_version=22,
+        motor=xl320_motor, thermal=_thermal_for(xl320_motor, 65, 60.0),
+        baud_table={0: 9600, 1: 57600, 2: 115200, 3: 1_000_000},
+        pulses_per_rev=1024 * 360.0 / 300.0, center_pulse=512, velocity_unit_rpm=0.111,
+        current_unit_a=None, operating_modes=(), eeprom_end=24, reset_voltage_v=5.0,
+        source=src, aliases=("XL320",))
 
 
 #: every supported model by its e-Manual name

@@ -28,7 +28,14 @@ from hardware.dynamixel.control_table import (
     Register,
     ServoModel,
 )
-from hardware.dynamixel.firmware import _FAST_P1, _FAST_X, PWM_FULL, FirmwareBank, Snapshot
+from hardware.dynamixel.firmware import (
+    _FAST_P1,
+    _FAST_X,
+    PWM_FULL,
+    FirmwareBank,
+    Snapshot,
+    xl320_error_bits,
+)
 
 _GOALS: Final = frozenset({Reg.GOAL_PWM, Reg.GOAL_CURRENT, Reg.GOAL_VELOCITY,
                            Reg.GOAL_POSITION})
@@ -337,8 +344,13 @@ class EmulatedServo:
         if plan.eeprom:
             if m.family is Family.X and self.torque_enabled:
                 return Fault.ACCESS, {}
-            if m.family is not Family.X and self.get(Reg.LOCK) == 1:
-                return Fault.ACCESS, {}
+            if m.family is not Family.X:
+                # Lock (47) guards the EEPROM of Protocol 1 models; the XL-320 has none and,
+                # like the other Protocol 2 firmware, refuses EEPROM writes with torque on
+                if m.has(Reg.LOCK) and self.get(Reg.LOCK) == 1:
+                    return Fault.ACCESS, {}
+                if not m.has(Reg.LOCK) and self.torque_enabled:
+                    return Fault.ACCESS, {}
         staged = {plan.targets[k]: data[k] for k in plan.keep}
         b, i = self.bank, self.index
         mem = self.mem
@@ -661,9 +673,18 @@ def _build_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
             (Reg.PRESENT_TEMPERATURE, lambda s, i, _: int(s.temperature[i])),
             (Reg.MOVING, lambda s, i, _: int(s.moving[i])),
             (Reg.REGISTERED, lambda s, i, sv: 1 if sv.registered else 0),
+            (Reg.REGISTERED_INSTRUCTION, lambda s, i, sv: 1 if sv.registered else 0),
             (Reg.TORQUE_ENABLE, lambda s, i, sv: 0 if s.torque_off[i]
              else sv.get(Reg.TORQUE_ENABLE)),
+            # XL-320: its own bit order (bit 0 overload, 1 overheating, 2 input voltage)
+            (Reg.HARDWARE_ERROR_STATUS, lambda s, i, _: xl320_error_bits(int(s.hw_error[i]))),
+            # MX-64 / MX-106 Current (68): 2048 + I / 4.5 mA
+            (Reg.CURRENT, lambda s, i, _: max(0, min(4095, 2048 + round(
+                float(s.current_a[i]) / 4.5e-3)))),
+            (Reg.REALTIME_TICK, lambda s, i, _: s.tick_ms),
         ]
+        # the rows a model lacks (XL-320: no Registered; AX / MX-28: no Current)
+        w = [(name, fn) for name, fn in w if m.has(name)]
     return tuple(w)
 
 
