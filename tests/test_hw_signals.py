@@ -22,7 +22,7 @@ import pytest
 from aer_robot.cli import main as hw_main
 from hardware.emulator import BusHandle, emulated_bus
 from hardware.telemetry import PHASE_SOFT_STOP, read_log
-from hardware.testing import write_rig
+from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
 
 AER = [sys.executable, "-m", "aer_robot.cli"]
 TIMEOUT_S = 120.0
@@ -47,8 +47,12 @@ def torque(h: BusHandle) -> list[bool]:
 
 
 def start_perform(robot: Path, scene: Path, port: str, log: Path) -> subprocess.Popen[str]:
+    """``aer perform`` with the bus watchdog and reply timeout of tests (hardware.testing):
+    the 0.1 s default trips whenever this loaded machine stalls the process that long."""
     return subprocess.Popen([*AER, "perform", str(scene), "--robot", str(robot), "--port",
-                             port, "--force", "--telemetry", str(log)],
+                             port, "--force", "--telemetry", str(log),
+                             "--watchdog", str(TEST_WATCHDOG_S),
+                             "--reply-timeout", str(TEST_REPLY_TIMEOUT_S)],
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
 

@@ -6,6 +6,9 @@ clock with one pause in it. At the chosen cycle the host's wall clock (what the 
 measures its silence on) jumps by the pause, and the emulator's watchdogs are checked at
 "now + the pause" (:meth:`hardware.emulator.Emulator.check_watchdogs`, the code its serve
 loop runs), which is what a host that really stalled that long looks like to the servos.
+The emulator's watchdog runs on its lockstep time (``watchdog_clock="plant"``) and replies
+may come 2 s late (``TEST_REPLY_TIMEOUT_S``), so no pause of a loaded machine trips a
+servo or loses a reply: only the pause the clock plays does.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from hardware.perform import (
 from hardware.robot import load_robot_hardware
 from hardware.stream_bus import StreamBus
 from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
-from hardware.testing import write_rig
+from hardware.testing import TEST_REPLY_TIMEOUT_S, write_rig
 
 OPTS: dict[str, float] = {"soft_start_s": 0.5, "soft_stop_s": 0.3}
 
@@ -59,7 +62,7 @@ class PausingClock(LockstepClock):
                 self.offset_s += self.pause_s
                 self.t += self.pause_s
             if self.trip:
-                self.emulator.check_watchdogs(time.monotonic() + self.pause_s)
+                self.emulator.check_watchdogs(self.emulator.watchdog_now() + self.pause_s)
         super().sleep_until(t_s)
 
 
@@ -71,11 +74,11 @@ def run_rig(tmp_path: Path, *, at_s: float = 1.2, pause_s: float = 0.15,
     prepared = prepare(plan_without_solver(scene, robot), hw)
     log = tmp_path / "trip.tel"
     lines: list[str] = []
-    with emulated_bus(robot) as h:
+    with emulated_bus(robot, watchdog_clock="plant") as h:
         emu = h.emulator
         assert emu is not None
         clock = PausingClock(emu, at_s, pause_s, host_gap=host_gap, trip=trip)
-        with Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+        with Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
             stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
                                direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
             with TelemetryWriter(log, robot=hw.robot, joints=hw.skeleton.dof_names,
@@ -152,7 +155,7 @@ def test_comm_lost_names_only_the_servo_that_failed(tmp_path: Path) -> None:
     hw = load_robot_hardware(robot)
     prepared = prepare(plan_without_solver(scene, robot), hw)
     faults = ["no_answer:servo=2,at=1.0", "drop_reply:servo=1,at=1.0,p=0.5"]
-    with emulated_bus(robot, faults=faults, seed=3) as h, \
+    with emulated_bus(robot, faults=faults, seed=3, watchdog_clock="plant") as h, \
             Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
                            direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)

@@ -45,6 +45,10 @@ class BusCore:
         faults: faults to play.
         log: a text stream for the packet log.
         state_path: JSON file of EEPROM images, loaded at start and saved by :meth:`close`.
+        watchdog_clock: what the bus watchdog runs on: ``"wall"`` (the monotonic clock, as
+            on a real servo) or ``"plant"`` (emulated time: in lockstep only the host's
+            cycles advance it, so no pause of a loaded machine trips it; a test trips it
+            on purpose with :meth:`check_watchdogs` at a later time).
     """
 
     def __init__(
@@ -54,8 +58,12 @@ class BusCore:
         faults: Sequence[FaultSpec] = (), seed: int = 0, log: IO[str] | None = None,
         interbyte_timeout_s: float = 0.05, state_path: Path | None = None,
         plant_base: str = "stand", supply_v: Sequence[float] | None = None,
-        reboot_time_s: float = 0.1, ambient_c: float = 25.0,
+        reboot_time_s: float = 0.1, ambient_c: float = 25.0, watchdog_clock: str = "wall",
     ) -> None:
+        if watchdog_clock not in ("wall", "plant"):
+            raise HardwareError(f"watchdog_clock {watchdog_clock!r}: expected 'wall' or "
+                                "'plant'")
+        self.watchdog_clock = watchdog_clock
         if not servos:
             raise HardwareError("an emulated bus needs at least one servo")
         ids = [s.servo_id for s in servos]
@@ -107,7 +115,7 @@ class BusCore:
             s.on_identity_change = self._identity_changed
         self.protocols = sorted({m.protocol for m in self.models})
         self.decoders = {p: P.Decoder(p) for p in self.protocols}
-        self.last_heard_s = np.full(len(self.servos), time.monotonic())
+        self.last_heard_s = np.full(len(self.servos), self.watchdog_now())
         self.deaf = np.zeros(len(self.servos), dtype=bool)
         self._fault_state: dict[int, bool] = {}
         self.outbox: list[tuple[float, bytes]] = []
@@ -311,17 +319,26 @@ class BusCore:
     def _touch_watchdog(self, frame: P.Frame, proto: int, now: float) -> None:
         """A packet refreshes the bus watchdog of the servos it reaches: every servo that
         hears it (protocol, baud, not deaf) for a broadcast, else those with its ID."""
+        heard_s = self.watchdog_now(now)
         if frame.packet_id == P.BROADCAST_ID:
             for i in range(len(self.servos)):
                 if self._hears(i, proto, now):
-                    self.last_heard_s[i] = now
+                    self.last_heard_s[i] = heard_s
             return
         for i in self._servos_with(frame.packet_id, proto, now):
-            self.last_heard_s[i] = now
+            self.last_heard_s[i] = heard_s
+
+    def watchdog_now(self, wall_s: float | None = None) -> float:
+        """The bus watchdog's time now (``watchdog_clock``): the plant's time, or the wall
+        clock (``wall_s``, else :func:`time.monotonic`)."""
+        if self.watchdog_clock == "plant":
+            return self.bank.time_s
+        return time.monotonic() if wall_s is None else wall_s
 
     def check_watchdogs(self, now_s: float | None = None) -> None:
-        """Trip the bus watchdog of every servo that has not heard a packet in time."""
-        now = time.monotonic() if now_s is None else now_s
+        """Trip the bus watchdog of every servo that has not heard a packet in time, at
+        ``now_s`` on the watchdog's clock (:meth:`watchdog_now` if None)."""
+        now = self.watchdog_now() if now_s is None else now_s
         b = self.bank
         with self._lock:
             for i, s in enumerate(self.servos):

@@ -128,7 +128,7 @@ class Emulator(ControlledBus):
                 # take them first, so a descheduled emulator does not trip watchdogs
                 if select.select([self._master], [], [], 0)[0]:
                     self._read_master()
-                self.check_watchdogs(time.monotonic())
+                self.check_watchdogs(self.watchdog_now(time.monotonic()))
                 last_wd = now
             timeout = 0.01
             if self.outbox:
