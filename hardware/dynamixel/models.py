@@ -363,7 +363,7 @@ def _xl320_table(source: str) -> list[Register]:
         Register(Reg.GOAL_POSITION, 30, 2, _RW, _RAM, default=None, lo=0, hi=1023,
                  unit="pulse", scale=pos_scale, limit_lo="cw_angle_limit",
                  limit_hi="ccw_angle_limit", source=s),
-        Register(Reg.MOVING_SPEED, 32, 2, _RW, _RAM, default=0, lo=0, hi=2047,
+        Register(Reg.MOVING_SPEED, 32, 2, _RW, _RAM, default=None, lo=0, hi=2047,
                  unit="0.111 rpm", scale=speed, source=s),
         Register(Reg.TORQUE_LIMIT, 35, 2, _RW, _RAM, default=None, lo=0, hi=1023,
                  unit="0.1 %", scale=1 / 1023, source=s),
