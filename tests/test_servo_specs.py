@@ -313,7 +313,7 @@ def test_sdk_ping_read_write(name: str, buses: dict[int, BusHandle]) -> None:
         assert err == (sdk.ERRNUM_DATA_RANGE if m.protocol == 2 else 0x08)
         # the goal position outside the angle / position limits is refused
         gp = m[Reg.GOAL_POSITION]
-        lo, hi = m.position_register_range
+        hi = m.position_register_range[1]
         if m.family is not Family.X:
             ccw = m[Reg.CCW_ANGLE_LIMIT]
             assert pk.write2ByteTxRx(port, sid, ccw.address, hi // 2)[1] == 0
@@ -330,14 +330,26 @@ def test_sdk_ping_read_write(name: str, buses: dict[int, BusHandle]) -> None:
 
 
 def test_sdk_mx_protocol1_current_register(buses: dict[int, BusHandle]) -> None:
-    """MX-64 / MX-106 Current (68): 2048 at no current; 4.5 mA a unit above it while the
-    servo holds against its own gravity-free goal error."""
-    port, pk = _open(buses[1].port, 1)
+    """MX-64 / MX-106 Current (68): 2048 at no current, above it (4.5 mA a unit) while the
+    servo drives toward a goal counter-clockwise of it, back to 2048 with torque off."""
+    h = buses[1]
+    emu = h.emulator
+    assert emu is not None
+    port, pk = _open(h.port, 1)
     try:
         for name in ("MX-64", "MX-106"):
+            m = servo_model(name)
             sid = _sid(name)
-            cur = servo_model(name)[Reg.CURRENT].address
+            cur = m[Reg.CURRENT].address
             assert pk.read2ByteTxRx(port, sid, cur)[:2] == (2048, 0)
+            pos = pk.read2ByteTxRx(port, sid, m[Reg.PRESENT_POSITION].address)[0]
+            assert pk.write1ByteTxRx(port, sid, m[Reg.TORQUE_ENABLE].address, 1)[1] == 0
+            assert pk.write2ByteTxRx(port, sid, m[Reg.GOAL_POSITION].address, pos + 400)[1] == 0
+            emu.advance(0.002)
+            assert pk.read2ByteTxRx(port, sid, cur)[0] > 2048 + 10
+            assert pk.write1ByteTxRx(port, sid, m[Reg.TORQUE_ENABLE].address, 0)[1] == 0
+            emu.advance(0.002)
+            assert pk.read2ByteTxRx(port, sid, cur)[0] == 2048
     finally:
         port.closePort()
 
