@@ -26,6 +26,7 @@ from hardware.dynamixel.control_table import Reg
 from hardware.dynamixel.models import servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
 from hardware.emulator.faults import parse_fault
+from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 BAUD = 1_000_000
 XM = servo_model("XM430-W350")
@@ -33,8 +34,19 @@ GOAL = XM[Reg.GOAL_POSITION].address
 PRESENT = XM[Reg.PRESENT_POSITION].address
 
 
+class _Port(sdk.PortHandler):  # type: ignore[misc]
+    """The SDK's port handler with the reply window of tests (``TEST_REPLY_TIMEOUT_S``, not
+    the SDK's 34 ms): a reply on its way is never lost to a stall of this loaded machine.
+    A reply that never comes (a dropped one, a collision) costs that window."""
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's method name
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + \
+            1e3 * TEST_REPLY_TIMEOUT_S
+
+
 def _open(port: str, baud: int = BAUD) -> tuple[sdk.PortHandler, sdk.PacketHandler]:
-    ph = sdk.PortHandler(port)
+    ph = _Port(port)
     assert ph.openPort()
     assert ph.setBaudRate(baud)
     return ph, sdk.PacketHandler(2.0)
@@ -324,7 +336,7 @@ def test_serve_accepts_good_arguments(tmp_path: Path) -> None:
             if line.startswith("READY"):
                 break
         assert "SERVOS 1:AX-12A, 2:MX-28\n" in lines, lines
-        port = sdk.PortHandler(str(link))
+        port = _Port(str(link))
         assert port.openPort() and port.setBaudRate(57600)
         pk = sdk.PacketHandler(1.0)
         try:

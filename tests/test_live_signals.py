@@ -8,8 +8,10 @@ watchdogs: the session must report the trip and exit 1, not 0.
 
 Nothing here is timed: the session is known to stream when it prints its first status
 line; the waits are timeouts far above any scheduling delay. The bus watchdog is 2.5 s
-(the servos' longest, far above any pause of a loaded machine) except in the trip test,
-where a 1.5 s stop of the process beats a 0.1 s watchdog by a factor of 15.
+(the servos' longest, far above any pause of a loaded machine), in the trip test too: an
+8 s stop of the process trips it for sure (the bus process, whose watchdog runs on the
+wall clock, need only run once in the 5.5 s after the trip is due), where a 0.1 s
+watchdog also tripped on any stall of the loaded machine before the stop.
 """
 
 from __future__ import annotations
@@ -163,11 +165,11 @@ def test_a_signal_while_starting_still_ends_with_torque_off(served: Served, tmp_
 
 def test_a_tripped_watchdog_is_reported_and_the_exit_is_not_zero(served: Served,
                                                                  tmp_path: Path) -> None:
-    live = Live(served, tmp_path / "take", "--watchdog", "0.1")
+    live = Live(served, tmp_path / "take", "--watchdog", "2.5")
     live.wait_streaming()
-    os.kill(live.proc.pid, signal.SIGSTOP)  # the host falls silent 15 x the watchdog
+    os.kill(live.proc.pid, signal.SIGSTOP)  # the host falls silent 3 x the watchdog
     try:
-        threading.Event().wait(1.5)
+        threading.Event().wait(8.0)
     finally:
         os.kill(live.proc.pid, signal.SIGCONT)
     # the streamer finds the trip and stops; a SIGTERM after that changes nothing
