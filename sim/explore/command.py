@@ -99,6 +99,10 @@ def cmd_explore(args: argparse.Namespace) -> int:
     find_scene(scene)
     load_scene(scene, robot=args.robot)  # a bad scene is bad input, before any variant
     grid = variants(scene, args.sketch, args.edits, args.vary)
+    if args.cluster:
+        from sim.explore.runner import check_cluster
+
+        check_cluster(args.cluster)
     return explore(grid, args, scene)
 
 

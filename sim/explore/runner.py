@@ -14,11 +14,12 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import socket
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any
 
-from aer_robot.errors import AerError
+from aer_robot.errors import AerError, InputError, SourceLocation
 from sim.explore.variants import Variant
 from sim.explore.worker import Settings, VariantResult, failed, run_variant, warm_up
 
@@ -94,6 +95,7 @@ def run_ray(variants: Sequence[Variant], settings: Settings, address: str,
         raise AerError("--cluster needs Ray: pip install \"aer-robot[cluster]\"") from None
     from ray.exceptions import RayError
 
+    check_cluster(address)
     try:
         ray.init(address=address, logging_level="ERROR", log_to_driver=False)
     except (ConnectionError, RuntimeError, ValueError) as exc:
@@ -128,6 +130,21 @@ def run_ray(variants: Sequence[Variant], settings: Settings, address: str,
         ray.shutdown()
 
 
+def check_cluster(address: str, timeout_s: float = 10.0) -> None:
+    """Fail fast on a head that is not listening (``ray.init`` retries for minutes)."""
+    if address == "auto" or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise InputError(SourceLocation("--cluster"), repr(address),
+                         "HOST:PORT of a Ray head (e.g. 10.0.0.5:6379), or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise AerError(f"cannot reach the Ray cluster at {address!r}: "
+                       f"{exc.strerror or exc}") from None
+
+
 class _RayWorker:
     """A Ray actor: imports the rehearsal once, then runs variant after variant."""
 
@@ -138,4 +155,4 @@ class _RayWorker:
         return run_variant(variant, settings)
 
 
-__all__ = ["WORKER_FAILURES", "default_workers", "run_local", "run_ray"]
+__all__ = ["WORKER_FAILURES", "check_cluster", "default_workers", "run_local", "run_ray"]

@@ -1,0 +1,57 @@
+"""aer explore's parallel speed-up (issue 16.1): the same grid, 2 sketches x 2 tension
+values of the wave scene (dynamic rehearsals, no video, no report, no grid), run by the
+real ``aer explore`` command on 1 worker and on 2; prints both wall times and the ratio
+against the floor (2 workers at least 1.5 x faster). On a machine whose cores are busy
+with other work the ratio says as much about them as about explore.
+
+    python benchmarks/bench_explore.py [--mode dynamic|kinematic] [--end S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+FLOOR = 1.5
+
+
+def run(workers: int, out: Path, mode: str, end_s: float | None) -> float:
+    cmd = [sys.executable, "-m", "aer_robot.cli", "explore", "wave", "--sketch", "none",
+           "--sketch", "old_man", "--vary", "SetTension {* * * r_shoulder_*} ABS [50, 400]",
+           "--mode", mode, "--workers", str(workers), "--no-video", "--no-report",
+           "--no-grid", "--no-progress", "--out", str(out)]
+    if end_s is not None:
+        cmd += ["--end", str(end_s)]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True,
+                          env={**os.environ, "MUJOCO_GL": "egl"}, check=False)
+    wall = time.perf_counter() - t0
+    if done.returncode not in (0,):
+        raise SystemExit(f"aer explore failed ({done.returncode}):\n{done.stdout}{done.stderr}")
+    return wall
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic")
+    ap.add_argument("--end", type=float, default=None, metavar="S")
+    args = ap.parse_args()
+    cores = len(os.sched_getaffinity(0))
+    with tempfile.TemporaryDirectory() as tmp:
+        one = run(1, Path(tmp) / "one", args.mode, args.end)
+        two = run(2, Path(tmp) / "two", args.mode, args.end)
+    ratio = one / two
+    print(f"aer explore, 4 variants ({args.mode}) on {cores} cores: 1 worker {one:.1f} s, "
+          f"2 workers {two:.1f} s: {ratio:.2f} x")
+    print(f"floor: 2 workers at least {FLOOR:g} x faster: "
+          f"{'met' if ratio >= FLOOR else 'NOT met'}")
+    return 0 if ratio >= FLOOR else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
