@@ -32,9 +32,10 @@ from hardware.perform import (
 from hardware.robot import load_robot_hardware
 from hardware.stream_bus import StreamBus
 from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
-from hardware.testing import TEST_REPLY_TIMEOUT_S, write_rig
+from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
 
 OPTS: dict[str, float] = {"soft_start_s": 0.5, "soft_stop_s": 0.3}
+SEED = 3
 
 
 class PausingClock(LockstepClock):
@@ -147,20 +148,23 @@ def test_a_host_gap_the_servos_survived_is_a_warning(tmp_path: Path) -> None:
 
 
 def test_comm_lost_names_only_the_servo_that_failed(tmp_path: Path) -> None:
-    """Servo 2 stops answering; servo 1 loses half its replies to single reads (what a
-    busy bus process on a loaded machine looks like to a ping) but answers: only 2 is
-    named. The drops come from the emulator's seeded generator, so in lockstep they are
-    the same every run; with one ping per servo (the old diagnosis) this seed names 1 too."""
+    """Servo 2 stops answering (every reply damaged); servo 1 loses half its replies to
+    single reads (what a busy bus process on a loaded machine looks like to a ping) but
+    answers: only 2 is named. The losses come from the emulator's seeded generator, so in
+    lockstep they are the same every run; with one ping per servo (the old diagnosis) this
+    seed names 1 too. Damaged replies fail at once, so every reply may take the tests' 2 s
+    (a dropped one would cost that long): no reply is lost to a stall of the machine, which
+    would shift the generator's sequence (and trip the SDK's 34 ms window)."""
     robot, scene = write_rig(tmp_path, hold_s=1.0)
     hw = load_robot_hardware(robot)
     prepared = prepare(plan_without_solver(scene, robot), hw)
-    faults = ["no_answer:servo=2,at=1.0", "drop_reply:servo=1,at=1.0,p=0.5"]
-    with emulated_bus(robot, faults=faults, seed=3, watchdog_clock="plant") as h, \
-            Bus(h.port, baud_bps=hw.bus.baud_bps) as bus:
+    faults = ["corrupt_crc:servo=2,at=1.0", "corrupt_crc:servo=1,at=1.0,p=0.5"]
+    with emulated_bus(robot, faults=faults, seed=SEED, watchdog_clock="plant") as h, \
+            Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
                            direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
-        res = Performer(prepared, stream, options=PerformOptions(soft_start_s=0.5,
-                                                                 soft_stop_s=0.3),
+        res = Performer(prepared, stream, options=PerformOptions(
+                            soft_start_s=0.5, soft_stop_s=0.3, watchdog_s=TEST_WATCHDOG_S),
                         clock=LockstepClock(), out=lambda _s: None).run()
     lost = [f for f in res.findings if f.kind == "comm_lost"]
     assert lost, res.findings
