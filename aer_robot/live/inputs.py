@@ -187,6 +187,9 @@ class Gate:
     triggers_per_s: float = 20.0
     stats: InputStats = field(default_factory=InputStats)
     bound: PollBound = field(default_factory=PollBound)
+    #: told of every event the gate drops, with the reason (``unknown``, ``out of range``,
+    #: ``rate-limited``): the live screen's feed (``LiveSession.note_dropped``)
+    on_drop: Callable[[str, Event], None] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         self._all = _Bucket(self.messages_per_s)
@@ -198,21 +201,23 @@ class Gate:
 
     def admit(self, now: float, ev: Event) -> Event | None:
         """The event if it passes (counted accepted), else None (counted by reason)."""
-        if not self._all.take(now):
+        reason: str | None = None
+        if not self._all.take(now) or (isinstance(ev, (Trigger, Command))
+                                       and not self._trig.take(now)):
             self.stats.rate_limited += 1
-            return None
-        if isinstance(ev, (Trigger, Command)) and not self._trig.take(now):
-            self.stats.rate_limited += 1
-            return None
-        if isinstance(ev, Trigger) and (ev.action not in self.actions
-                                        or ev.action.startswith("live_")):
+            reason = "rate-limited"
+        elif isinstance(ev, Trigger) and (ev.action not in self.actions
+                                          or ev.action.startswith("live_")):
             self.stats.unknown += 1
-            return None
-        if isinstance(ev, SetControl) and not ev.relative \
-                and not self.in_range(ev.name, ev.value):
-            return None
-        if isinstance(ev, Gaze) and not (self.in_range("gaze_yaw", ev.yaw_rad)
-                                         and self.in_range("gaze_pitch", ev.pitch_rad)):
+            reason = "unknown action"
+        elif (isinstance(ev, SetControl) and not ev.relative
+              and not self.in_range(ev.name, ev.value)) or (
+                isinstance(ev, Gaze) and not (self.in_range("gaze_yaw", ev.yaw_rad)
+                                              and self.in_range("gaze_pitch", ev.pitch_rad))):
+            reason = "out of range"
+        if reason is not None:
+            if self.on_drop is not None:
+                self.on_drop(reason, ev)
             return None
         self.stats.accepted += 1
         return ev

@@ -18,6 +18,12 @@ can delay a cycle; a block of more than one row (the loop fell behind) is counte
 :class:`aer_robot.stop_signals.StopSignals` calls on a terminating signal) ends the session
 at the next cycle through ``Output.stop`` (the soft stop), or, during ``Output.start``,
 asks the output to cut its soft start short.
+
+The live screen (:mod:`aer_robot.live.screen`) reads the session between cycles: every
+handled event and every event an input's gate dropped goes into :attr:`LiveSession.feed`
+(a bounded list), :meth:`LiveSession.snapshot` is the state now (running and queued
+actions, controls, gaze, counters), and ``on_idle`` is called after each cycle with the
+time left before the next one is due, so a caller never draws into a cycle's time.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -168,6 +175,54 @@ class SessionStats:
     latencies: list[tuple[str, float, float]] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class FeedLine:
+    """One line of the event feed: session time (s), where it came from, what it asked
+    for and what became of it (``ok``, ``rejected: ...``, ``error: ...``, or why an input
+    dropped it: ``unknown``, ``out of range``, ``rate-limited``)."""
+
+    t_s: float
+    source: str
+    what: str
+    outcome: str
+
+
+def describe_event(ev: Event) -> str:
+    """An event in a few words (``trigger wave``, ``tension = 0.5``, ``gaze 0.6 0``)."""
+    if isinstance(ev, Trigger):
+        return f"{ev.mode if ev.mode == 'queue' else 'trigger'} {ev.action}"
+    if isinstance(ev, Command):
+        return ev.name.replace("_", " ")
+    if isinstance(ev, SetControl):
+        if ev.relative:
+            return f"{ev.name} {ev.value:+g}"
+        return f"{ev.name} = {ev.value:g}"
+    return f"gaze {ev.yaw_rad:g} {ev.pitch_rad:g}"
+
+
+@dataclass(frozen=True)
+class LiveSnapshot:
+    """The session as it is now, for the live screen: session time (s), steps, the
+    actions running and queued (instance aliases), every control's value (None: never
+    set), gaze (yaw, pitch rad), idle on or off, the session's counters, every input's
+    counters (``InputStats.as_dict``) and the latest feed lines (oldest first)."""
+
+    t_s: float
+    rate_hz: float
+    steps: int
+    running: tuple[str, ...]
+    queued: tuple[str, ...]
+    controls: dict[str, float | None]
+    gaze_rad: tuple[float, float]
+    idle_on: bool
+    events: int
+    rejected: int
+    errors: int
+    late_rows: int
+    inputs: dict[str, dict[str, int]]
+    feed: tuple[FeedLine, ...]
+
+
 class LiveSession:
     """The control loop (module docstring). ``lookahead_steps``: how many control steps
     ahead of the clock commands are pushed (the commit horizon; 1 = the next step)."""
@@ -178,7 +233,9 @@ class LiveSession:
                  measure_latency: bool = False,
                  ranges: dict[str, tuple[float, float]] | None = None,
                  on_status: Callable[[str], None] | None = None,
-                 status_every_s: float = 1.0) -> None:
+                 status_every_s: float = 1.0,
+                 on_idle: Callable[[float], None] | None = None,
+                 feed_lines: int = 200) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"control rate must be > 0 Hz, got {rate_hz}")
         self.planner = planner
@@ -202,6 +259,12 @@ class LiveSession:
         self.on_status = on_status
         self.status_every_s = status_every_s
         self._next_status_s = status_every_s
+        #: called after each cycle with the time (s, on the session clock) left before the
+        #: next cycle is due: the live screen draws only when its drawing fits in it
+        self.on_idle = on_idle
+        #: the latest handled and dropped events (bounded), for the live screen
+        self.feed: deque[FeedLine] = deque(maxlen=max(1, feed_lines))
+        self.gaze_rad = (0.0, 0.0)
         sk = planner.skeleton
         self.n_dofs = len(sk.dofs)
 
@@ -221,7 +284,32 @@ class LiveSession:
             if callable(ask):
                 ask(reason)
 
+    def note_dropped(self, reason: str, ev: Event) -> None:
+        """An input dropped ``ev`` (``reason``: unknown, out of range, rate-limited): it
+        goes into the feed (an input gate's ``on_drop``)."""
+        self.feed.append(FeedLine((self.pushed + 1) * self.dt, ev.source or "?",
+                                  describe_event(ev), reason))
+
     # ----- diagnostics ---------------------------------------------------------------
+    def snapshot(self, running_scan: int = 32) -> LiveSnapshot:
+        """The state now (see :class:`LiveSnapshot`). Bounded work: only the latest
+        ``running_scan`` spliced instances are looked at for what is running."""
+        p = self.planner
+        t = (self.pushed + 1) * self.dt
+        running: list[str] = []
+        instances = p.timeline.instances
+        for inst in instances[max(0, len(instances) - running_scan):]:
+            if inst.kind in ("action", "rest") and inst.cut_s is None \
+                    and inst.start_s <= t + 1e-9 and inst.end_s > t:
+                running.append(inst.alias)
+        queued = tuple(q.planned.entry.name for q in p.pending
+                       if q.planned.kind in ("action", "rest"))
+        st = self.stats
+        return LiveSnapshot(t, self.rate, st.steps, tuple(running), queued, dict(p.controls),
+                            self.gaze_rad, bool(p.idle_on), st.events, st.rejected,
+                            len(st.errors), st.late_rows, self.input_stats(),
+                            tuple(self.feed))
+
     def input_stats(self) -> dict[str, Any]:
         """Per input (by name): its counters (``InputStats.as_dict``)."""
         out: dict[str, Any] = {}
@@ -316,19 +404,25 @@ class LiveSession:
         self.queue = []
         for ev in _coalesce(events):
             self.stats.events += 1
+            outcome = "ok"
             try:
                 before = self._sample(self.pushed + 1, self.pushed + 8) if \
                     self.measure_latency else None
                 self._handle(ev, next_s)
+                if isinstance(ev, Gaze):
+                    self.gaze_rad = (ev.yaw_rad, ev.pitch_rad)
                 if before is not None:
                     self._watch.append((repr(ev), ev.received_wall_s, self.pushed + 1,
                                         before.q_rad))
             except (KeyError, ValueError) as exc:
                 self.stats.rejected += 1
+                outcome = f"rejected: {exc}"
                 self.log(f"rejected {ev!r}: {exc}")
             except Exception as exc:  # planning failed: keep streaming the plan we have
                 self.stats.errors.append(f"{ev!r}: {exc!r}")
+                outcome = f"error: {exc!r}"
                 self.log(f"error handling {ev!r}: {exc!r}")
+            self.feed.append(FeedLine(next_s, ev.source or "api", describe_event(ev), outcome))
         try:
             self.planner.advance(until_s, next_s)
         except Exception as exc:
@@ -383,7 +477,10 @@ class LiveSession:
             self.step()
             if self.stop_reason is not None:
                 break
-            self.clock.sleep_until((self.pushed + 1 - self.lookahead) * self.dt)
+            due_s = (self.pushed + 1 - self.lookahead) * self.dt
+            if self.on_idle is not None and not self.finished:
+                self.on_idle(due_s - self.clock.now())
+            self.clock.sleep_until(due_s)
 
     def close(self) -> None:
         if self.finished:
@@ -573,7 +670,8 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
              on_log: Callable[[str], None] | None = None,
              solver: ShapeSolver | None = None, stop: StopSignals | None = None,
              on_status: Callable[[str], None] | None = None,
-             on_session: Callable[[LiveSession], None] | None = None) -> LiveSession:
+             on_session: Callable[[LiveSession], None] | None = None,
+             on_idle: Callable[[float], None] | None = None) -> LiveSession:
     """Run a live session to its end (stop, ``duration_s``, a signal or Ctrl-C) and write
     the take.
 
@@ -583,7 +681,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
     ``stop``: the active :class:`StopSignals` (a caught signal ends the session cleanly);
     ``on_status``: gets a status line every second of session time; ``on_session``: called
     with the session before it runs (so a caller can still report on it if the output
-    raises).
+    raises); ``on_idle``: called between cycles with the time left (the live screen).
     Returns the finished session (stats, take). An exception from the output (the bus
     stream stopping) propagates after the session is closed and the take written."""
     setup = build_planner(source, robot=robot, sketches=sketches, edits=edits,
@@ -591,7 +689,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
     session = LiveSession(setup.planner, output, rate_hz=rate_hz or setup.rate_hz,
                           clock=clock or WallClock(), inputs=inputs,
                           lookahead_steps=setup.lookahead_steps, on_log=on_log,
-                          on_status=on_status)
+                          on_status=on_status, on_idle=on_idle)
     if on_session is not None:
         on_session(session)
     if stop is not None:
@@ -612,7 +710,8 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
 
 
 __all__ = [
-    "DESCRIPTION", "STOP_SIGNALS", "Clock", "CommandBlock", "Input", "LiveSession",
-    "LockstepClock", "Measured", "Output", "RecordingOutput", "SessionStats", "StopSignals",
-    "WallClock", "add_live_arguments", "build_planner", "run_live",
+    "DESCRIPTION", "STOP_SIGNALS", "Clock", "CommandBlock", "FeedLine", "Input",
+    "LiveSession", "LiveSnapshot", "LockstepClock", "Measured", "Output", "RecordingOutput",
+    "SessionStats", "StopSignals",
+    "WallClock", "add_live_arguments", "build_planner", "describe_event", "run_live",
 ]

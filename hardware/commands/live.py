@@ -35,6 +35,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--view", action="store_true",
                    help="show the live simulation in the MuJoCo viewer, synced every control "
                         "step (the --sim output; needs a display)")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no live screen and no status lines (for scripts); the summary and "
+                        "errors are still printed")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="--port: list every register the set-up changes (else one summary "
                         "line)")
@@ -74,6 +77,19 @@ def _status_printer() -> Callable[[str], None]:
     return show
 
 
+def _screen_for(args: argparse.Namespace, mapping: Any, robot: str) -> Any:
+    """The live screen (aer_robot.live.screen) when stdout is a terminal and not --quiet
+    or --json; else None (then the status lines, or nothing with --quiet)."""
+    if args.quiet or getattr(args, "json", False) or not sys.stdout.isatty():
+        return None
+    from aer_robot.live.screen import LiveScreen
+
+    output = f"servos on {args.port}" if args.port else "MuJoCo" + (" viewer" if args.view
+                                                                     else "")
+    keys = mapping.keyboard if not args.no_keyboard else {}
+    return LiveScreen(keys, title=f"{args.scene} on {robot} -> {output}")
+
+
 def _live(args: argparse.Namespace, stop: StopSignals) -> int:
     from aer_robot.live.inputs import (
         GamepadInput,
@@ -97,6 +113,22 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
     actions = setup.planner.library
     inputs: list[Any] = []
     sessions: list[LiveSession] = []
+    screen = _screen_for(args, mapping, args.robot or setup.planner.skeleton.robot)
+
+    def on_session(session: LiveSession) -> None:
+        sessions.append(session)
+        for src in inputs:  # what an input's gate drops goes into the screen's feed
+            gate = getattr(src, "gate", None)
+            if gate is not None:
+                gate.on_drop = session.note_dropped
+        if screen is not None:
+            screen.attach(session)
+
+    def finish(bus: dict[str, Any]) -> int:
+        if screen is not None:
+            screen.stop()  # the last state stays on the terminal, the summary follows
+        return _live_report(args, sessions[0] if sessions else None, stop, bus)
+
     try:
         if not args.no_keyboard:
             inputs.append(KeyboardInput(gate_for(mapping, actions), mapping))
@@ -120,8 +152,11 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
         common: dict[str, Any] = dict(
             robot=args.robot, sketches=args.sketch, edits=args.edits, mapping=args.mapping,
             inputs=inputs, rate_hz=rate, duration_s=args.duration, record=args.record,
-            on_log=say, solver=solver, stop=stop, on_status=_status_printer(),
-            on_session=sessions.append)
+            on_log=say if screen is None else screen.log, solver=solver, stop=stop,
+            on_status=None if screen is not None or args.quiet else _status_printer(),
+            on_session=on_session, on_idle=None if screen is None else screen.on_idle)
+        if screen is not None:
+            screen.start()
         if args.port:
             from hardware.live_output import BusOutput, StreamStopped
             from hardware.robot import load_robot_hardware
@@ -140,7 +175,8 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
                                  f"--reply-timeout {args.reply_timeout:g}", "a time > 0 s")
             from hardware.commands.perform import SetupLines
 
-            bus_log = SetupLines(say, verbose=getattr(args, "verbose", False))
+            bus_log = SetupLines(say if screen is None else screen.log,
+                                 verbose=getattr(args, "verbose", False))
             bus_output = BusOutput(hw, args.port, rate_hz=rate, out=bus_log,
                                    options=PerformOptions(watchdog_s=args.watchdog,
                                                           reply_timeout_s=args.reply_timeout),
@@ -150,7 +186,7 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
                 run_live(args.scene, bus_output, clock=bus_output.clock, **common)
             except StreamStopped as exc:  # the take is written, torque is off
                 stream_stop = str(exc)
-            return _live_report(args, sessions[0] if sessions else None, stop, {
+            return finish({
                 "skipped_rows": bus_output.skipped,
                 "watchdog_tripped": list(bus_output.watchdog_tripped),
                 "bus_stop_reason": bus_output.stop_reason or stream_stop,
@@ -160,8 +196,10 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
         output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,
                            lockstep=False, view=args.view)
         run_live(args.scene, output, **common)
-        return _live_report(args, sessions[0] if sessions else None, stop, {})
+        return finish({})
     finally:
+        if screen is not None:
+            screen.stop()  # after a failure (else finish stopped it already)
         for src in inputs:  # the session closes them; this covers a failure before it
             with contextlib.suppress(OSError, AerError):
                 src.close()
