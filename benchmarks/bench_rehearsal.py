@@ -104,15 +104,18 @@ def side_by_side(plan: BRep, robot: str, pairs: int) -> tuple[float, float, list
     r_cpu = statistics.median(b[0] / a[0] for b, a in zip(bare_t, default_t, strict=True))
     r_wall = statistics.median(b[1] / a[1] for b, a in zip(bare_t, default_t, strict=True))
     dur = ref.duration_s
+
+    def row(name: str, t: list[tuple[float, float]]) -> str:
+        cpu = statistics.median(x[0] for x in t)
+        wall = statistics.median(x[1] for x in t)
+        return (f"  {name:22s} CPU median {cpu * 1e3:6.1f} ms ({dur / cpu:.0f}x real time), "
+                f"wall {wall * 1e3:6.1f} ms")
+
     lines = [
         f"side by side, {pairs} interleaved pairs, {n_steps * n_sub} steps of "
         f"{ref.timestep_s * 1e3:.0f} ms ({dur:.2f} s + {ref.meta['settle_s']:.1f} s settling):",
-        f"  bare mj_step:          CPU median {statistics.median(b[0] for b in bare_t) * 1e3:6.1f}"
-        f" ms ({dur / statistics.median(b[0] for b in bare_t):.0f}x real time), wall "
-        f"{statistics.median(b[1] for b in bare_t) * 1e3:6.1f} ms",
-        f"  aer rehearse default:  CPU median {statistics.median(a[0] for a in default_t) * 1e3:6.1f}"
-        f" ms ({dur / statistics.median(a[0] for a in default_t):.0f}x real time), wall "
-        f"{statistics.median(a[1] for a in default_t) * 1e3:6.1f} ms",
+        row("bare mj_step:", bare_t),
+        row("aer rehearse default:", default_t),
         "  per-pair bare/default (CPU): "
         + " ".join(f"{b[0] / a[0]:.2f}" for b, a in zip(bare_t, default_t, strict=True)),
     ]
