@@ -23,7 +23,7 @@ import dynamixel_sdk as sdk
 from hardware.dynamixel import errors as device
 from hardware.dynamixel.control_table import Reg, ServoModel
 from hardware.dynamixel.models import model_by_number
-from hardware.dynamixel.protocol import ERROR_NAMES
+from hardware.dynamixel.protocol import ERROR_NAMES, STATUS
 from hardware.errors import CommError, ControlTableError, ServoError
 from hardware.latency import LatencyReport, check_latency_timer
 
@@ -198,14 +198,44 @@ class Bus:
         return found
 
     def _read_txrx(self, servo_id: int, address: int, length: int) -> tuple[Any, int, int]:
-        """The SDK's readTxRx, tried again (up to :attr:`retries` times) when the reply
-        timed out or came damaged: a register read has no side effect."""
+        """One register read (:meth:`_read_once`), tried again (up to :attr:`retries`
+        times) when the reply timed out, came damaged or was not this read's: a register
+        read has no side effect."""
         for _ in range(self.retries):
-            data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+            data, result, error = self._read_once(servo_id, address, length)
             if result not in _RETRY_RESULTS:
-                return data, int(result), int(error)
-        data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
-        return data, int(result), int(error)
+                return data, result, error
+        return self._read_once(servo_id, address, length)
+
+    def _read_once(self, servo_id: int, address: int, length: int) -> tuple[Any, int, int]:
+        """The SDK's readTxRx (its request, then status packets until one comes from
+        ``servo_id``), with the status checked: a status instruction (Protocol 2) that
+        carries ``length`` bytes, or an error status without data. Anything else is the
+        late reply of an earlier transaction (after a timeout, a reply of another length
+        lands in the next read's window, and the SDK would return its bytes and CRC as
+        the data): COMM_RX_CORRUPT, with the port cleared of what follows it."""
+        result = self.ph.readTx(self.port, servo_id, address, length)
+        if result != COMM_SUCCESS:
+            return [], int(result), 0
+        p2 = self.protocol == 2
+        while True:
+            rx, result = self.ph.rxPacket(self.port, False) if p2 else \
+                self.ph.rxPacket(self.port)
+            if result != COMM_SUCCESS or rx[4 if p2 else 2] == servo_id:
+                break
+        if result != COMM_SUCCESS:
+            return [], int(result), 0
+        if p2:  # header 3, reserved, ID, length (2), instruction, error, data, CRC (2)
+            error, first, n_data = rx[8], 9, (rx[5] | rx[6] << 8) - 4
+            ok = rx[7] == STATUS
+        else:  # header 2, ID, length, error, data, checksum
+            error, first, n_data = rx[4], 5, rx[3] - 2
+            ok = True
+        if ok and (n_data == length or (n_data == 0 and error)):
+            return rx[first:first + n_data], COMM_SUCCESS, int(error)
+        with contextlib.suppress(*_PORT_ERRORS):
+            self.port.clearPort()
+        return [], int(sdk.COMM_RX_CORRUPT), 0
 
     def _write_txrx(self, servo_id: int, address: int, data: bytes) -> tuple[int, int]:
         """The SDK's writeTxRx, tried again on a lost or damaged *status*: writing the same

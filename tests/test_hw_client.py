@@ -38,3 +38,50 @@ def test_latency_timer_read_from_sysfs(tmp_path: Path) -> None:
     none = check_latency_timer(str(tmp_path / "dev" / "pts9"), sysfs)
     assert none.sysfs_path is None and none.ok and "nothing to set" in none.advice()
 
+
+
+def test_a_late_reply_of_another_length_is_not_taken_for_the_read() -> None:
+    """A reply that comes after its transaction timed out lands in the next one's window:
+    here a 2-byte read's late status arrives just before the answer to a 20-byte read. The
+    SDK takes the first status from the right ID; the client checks its length, drops it
+    and reads again. The servo is this test's thread on a pseudo-terminal, answering the
+    real SDK with protocol bytes (the late status is sent at once: nothing is timed)."""
+    import os
+    import pty
+    import select
+    import threading
+    import tty
+
+    from hardware.dynamixel import protocol as P
+
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    regs = bytes(range(100, 200))  # the servo's control table, from address 0
+    requests: list[bytes] = []
+    stop = threading.Event()
+
+    def servo() -> None:
+        dec = P.Decoder(2)
+        while not stop.is_set():
+            if not select.select([master], [], [], 0.05)[0]:
+                continue
+            for frame in dec.feed(os.read(master, 4096)):
+                if frame.code != P.READ:
+                    continue
+                requests.append(frame.params)
+                addr, n = frame.params[0] | frame.params[1] << 8, \
+                    frame.params[2] | frame.params[3] << 8
+                late = P.encode_status(2, 1, 0, regs[10:12]) if len(requests) == 1 else b""
+                os.write(master, late + P.encode_status(2, 1, 0, regs[addr:addr + n]))
+
+    t = threading.Thread(target=servo, daemon=True)
+    t.start()
+    try:
+        with Bus(os.ttyname(slave), reply_timeout_s=2.0) as bus:
+            assert bus.read_raw(1, 40, 20) == regs[40:60]
+        assert len(requests) == 2  # the read was sent again
+    finally:
+        stop.set()
+        t.join(5)
+        os.close(master)
+        os.close(slave)
