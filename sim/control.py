@@ -114,17 +114,26 @@ def plan_schedule(brep: BRep, times_s: FloatArray) -> PlanSchedule:
         moves = Moves(dof=dof, start_s=arr[:, 1], end_s=arr[:, 2], value_start_rad=arr[:, 3],
                       value_end_rad=arr[:, 4], tension_start=tension_start,
                       tension_end=tension_end, i0=idx[:, 0], i1=idx[:, 1])
+        # one progress evaluation per distinct curve over all its moves' samples (the
+        # elementwise root of 6.4 gives each sample what a call per move gave)
+        by_curve: dict[tuple[float, float, float, float], list[int]] = {}
         for m, curve in enumerate(curves):
-            a, z = int(moves.i0[m]), int(moves.i1[m])
-            if z <= a:
-                continue
-            j = int(moves.dof[m])
-            dur = moves.end_s[m] - moves.start_s[m]
-            p = curve.progress((t[a:z] - moves.start_s[m]) / dur)
-            move[a:z, j] = m
-            progress[a:z, j] = p
-            base[a:z, j] = moves.value_start_rad[m] + (
-                moves.value_end_rad[m] - moves.value_start_rad[m]) * p
+            if int(moves.i1[m]) > int(moves.i0[m]):
+                by_curve.setdefault(curve.as_tuple(), []).append(m)
+        for ms in by_curve.values():
+            spans = [(int(moves.i0[m]), int(moves.i1[m])) for m in ms]
+            tn = np.concatenate([(t[a:z] - moves.start_s[m]) / (moves.end_s[m] - moves.start_s[m])
+                                 for m, (a, z) in zip(ms, spans, strict=True)])
+            p_all = curves[ms[0]].progress(tn)
+            at_i = 0
+            for m, (a, z) in zip(ms, spans, strict=True):
+                p = p_all[at_i:at_i + z - a]
+                at_i += z - a
+                j = int(moves.dof[m])
+                move[a:z, j] = m
+                progress[a:z, j] = p
+                base[a:z, j] = moves.value_start_rad[m] + (
+                    moves.value_end_rad[m] - moves.value_start_rad[m]) * p
     else:
         empty_f = np.zeros(0)
         empty_i = np.zeros(0, dtype=np.intp)
