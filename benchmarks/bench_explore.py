@@ -1,5 +1,5 @@
 """aer explore's parallel speed-up (issue 16.1): the same grid, 2 sketches x 2 tension
-values of the wave scene (dynamic rehearsals, no video, no report, no grid), run by the
+values of the greeting scene (dynamic rehearsals, no video, no report, no grid), run by the
 real ``aer explore`` command on 1 worker and on 2; prints both wall times and the ratio
 against the floor (2 workers at least 1.5 x faster). On a machine whose cores are busy
 with other work the ratio says as much about them as about explore.
@@ -21,7 +21,7 @@ FLOOR = 1.5
 
 
 def run(workers: int, out: Path, mode: str, end_s: float | None) -> float:
-    cmd = [sys.executable, "-m", "aer_robot.cli", "explore", "wave", "--sketch", "none",
+    cmd = [sys.executable, "-m", "aer_robot.cli", "explore", "greeting", "--sketch", "none",
            "--sketch", "old_man", "--vary", "SetTension {* * * r_shoulder_*} ABS [50, 400]",
            "--mode", mode, "--workers", str(workers), "--no-video", "--no-report",
            "--no-grid", "--no-progress", "--out", str(out)]
@@ -31,7 +31,7 @@ def run(workers: int, out: Path, mode: str, end_s: float | None) -> float:
     done = subprocess.run(cmd, capture_output=True, text=True,
                           env={**os.environ, "MUJOCO_GL": "egl"}, check=False)
     wall = time.perf_counter() - t0
-    if done.returncode not in (0,):
+    if done.returncode != 0:
         raise SystemExit(f"aer explore failed ({done.returncode}):\n{done.stdout}{done.stderr}")
     return wall
 
@@ -42,12 +42,13 @@ def main() -> int:
     ap.add_argument("--end", type=float, default=None, metavar="S")
     args = ap.parse_args()
     cores = len(os.sched_getaffinity(0))
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         one = run(1, Path(tmp) / "one", args.mode, args.end)
         two = run(2, Path(tmp) / "two", args.mode, args.end)
     ratio = one / two
     print(f"aer explore, 4 variants ({args.mode}) on {cores} cores: 1 worker {one:.1f} s, "
-          f"2 workers {two:.1f} s: {ratio:.2f} x")
+          f"2 workers {two:.1f} s: {ratio:.2f} x (load average {load:.1f} before the run)")
     print(f"floor: 2 workers at least {FLOOR:g} x faster: "
           f"{'met' if ratio >= FLOOR else 'NOT met'}")
     return 0 if ratio >= FLOOR else 1

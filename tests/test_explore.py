@@ -112,6 +112,7 @@ def test_the_chosen_edits_file_replans_to_the_variants_plan(
     assert plan == (out / "variants" / "v03" / "plan.json").read_text(encoding="utf-8")
     # under another name only the edits file's label differs (the plan records its name)
     assert main(["explore", "choose", str(out), "v03", "-o", "chosen.edits"]) == 0
+    assert (tmp_path / "chosen.edits").read_bytes() == chosen.read_bytes()
     assert "edits:chosen.edits" in capsys.readouterr().out
     other = plan_scene("wave", ["old_man"], ["chosen.edits"], None).dumps()
     assert other != plan and other.replace("edits:chosen.edits", "edits:v03.edits") == plan
@@ -126,7 +127,7 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path: Path) -> None:
     values = ", ".join(str(50 + 10 * k) for k in range(12))
     cmd = [sys.executable, "-m", "aer_robot.cli", "explore", "wave", "--sketch", "none",
            "--sketch", "old_man", "--vary", f"SetTension {{* * * r_shoulder_*}} ABS [{values}]",
-           "--workers", "1", "--out", str(out), *CHEAP]
+           "--workers", "1", "-o", str(out), *CHEAP]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "MUJOCO_GL": "egl"})
     try:
@@ -137,7 +138,7 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path: Path) -> None:
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
+        _, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -3,7 +3,8 @@
 :func:`register` is this layer's ``aer_robot.commands`` entry point (pyproject.toml):
 ``rehearse``, ``demo``, ``compare`` (:mod:`sim.commands.rehearse`), ``tension-scale`` and
 ``shape`` (:mod:`sim.commands.shape`), ``explore`` (:mod:`sim.explore.command`). ``aer
-robot import|check`` registers the same way, as the entry point ``robot`` (:func:`sim.robot_import.cli.add_commands`).
+robot import|check`` registers the same way, as the entry point ``robot``
+(:func:`sim.robot_import.cli.add_commands`).
 """
 
 from __future__ import annotations

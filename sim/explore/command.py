@@ -14,17 +14,22 @@ import argparse
 import shlex
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from aer_robot.cli.common import EXIT_CHECK, EXIT_OK, FORMATTER, SubParsers, say
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.stop_signals import StopSignals
 
+if TYPE_CHECKING:
+    from sim.explore.variants import Variant
+
 EPILOG = """examples:
   aer explore greeting --sketch none --sketch old_man \\
-      --vary 'SetTension {* * * r_shoulder_*} ABS [50, 150, 400]' --out explore/
-  aer explore wave --edits a.edits --edits b.edits --mode kinematic --workers 2 --out ex/
-  aer explore wave --sketch old_man --sketch energetic --cluster 10.0.0.5:6379 --out ex/
+      --vary 'SetTension {* * * r_shoulder_*} ABS [50, 150, 400]' -o explore/
+  aer explore wave --edits a.edits --edits b.edits --mode kinematic --workers 2 -o ex/
+  aer explore wave --sketch old_man --sketch energetic --cluster 10.0.0.5:6379 -o ex/
   aer explore choose explore/ v04 -o chosen.edits
 
 The variants are the product of the --sketch choices (none: no sketch), the --edits
@@ -38,7 +43,7 @@ def register(sub: SubParsers) -> None:
     p = sub.add_parser(
         "explore", help="a grid of variants of a scene, rehearsed in parallel, to compare "
         "and choose from", formatter_class=FORMATTER, epilog=EPILOG,
-        usage="aer explore SCENE [options] --out DIR\n       aer explore choose DIR VARIANT "
+        usage="aer explore SCENE [options] -o DIR\n       aer explore choose DIR VARIANT "
               "[-o OUT.edits]")
     p.add_argument("scene", help="scene file or shipped scene name (or 'choose')")
     p.add_argument("choose_args", nargs="*", metavar="DIR VARIANT",
@@ -66,15 +71,15 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--cluster", default=None, metavar="ADDRESS",
                    help="run on the Ray cluster whose head is at ADDRESS (HOST:PORT, or "
                         "auto); pip install \"aer-robot[cluster]\"")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="the exploration's folder (results.csv, variants, gallery)")
+    p.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
+                   help="the exploration's folder (results.csv, variants, gallery; "
+                        "required); after 'choose': the edits file to write (default "
+                        "./VARIANT.edits)")
     p.add_argument("--no-video", action="store_true", help="no video per variant")
     p.add_argument("--no-report", action="store_true",
                    help="no report folder per variant (plots, contact sheet, report.html)")
     p.add_argument("--no-grid", action="store_true", help="no contact grid")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("-o", "--output", type=Path, default=None, metavar="OUT.edits",
-                   help="choose: the edits file to write (default ./VARIANT.edits)")
     p.set_defaults(func=cmd_explore)
 
 
@@ -85,7 +90,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
         raise InputError(SourceLocation("aer explore"), f"an extra argument "
                          f"{args.choose_args[0]!r}", "one SCENE (or: choose DIR VARIANT)")
     if args.out is None:
-        raise InputError(SourceLocation("--out"), "no --out", "the folder to write to")
+        raise InputError(SourceLocation("--out"), "no -o/--out DIR", "the folder to write to")
     if args.workers is not None and args.workers < 1:
         raise InputError(SourceLocation("--workers"), str(args.workers), "a number >= 1")
     if args.end is not None and not args.end > 0:
@@ -106,11 +111,11 @@ def cmd_explore(args: argparse.Namespace) -> int:
     return explore(grid, args, scene)
 
 
-def explore(grid: list, args: argparse.Namespace, scene: str) -> int:  # type: ignore[type-arg]
+def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> int:
+    """Run the grid, writing results.csv as variants finish, then the grid and gallery."""
     from sim.explore.gallery import write_contact_grid, write_index
     from sim.explore.results import RESULTS, ResultsWriter
     from sim.explore.runner import default_workers, run_local, run_ray
-    from sim.explore.variants import Variant
     from sim.explore.worker import Settings, VariantResult
 
     out: Path = args.out
@@ -196,7 +201,7 @@ def cmd_choose(args: argparse.Namespace) -> int:
     if not src.is_file():
         raise InputError(SourceLocation(str(src)), "no such file",
                          f"the edits file aer explore wrote for {vid}")
-    dst: Path = args.output or Path(f"{vid}.edits")
+    dst: Path = args.out or Path(f"{vid}.edits")
     dst.write_bytes(src.read_bytes())
     row = rows[ids.index(vid)]
     say(f"wrote {dst} (variant {vid}: sketch {row['sketch']}, edits {row['edits']}"

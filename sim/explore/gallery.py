@@ -97,7 +97,8 @@ def write_index(out: Path, rows: Sequence[dict[str, str]], *, scene: str,
         choose = (f"aer explore choose {_quote(str(folder))} {vid} -o {vid}.edits")
         edits = f"{vdir}/{vid}.edits"
         body.append(
-            f"<tr class='variant' id='{vid}'>{''.join(cells)}<td>{' '.join(media)}<br>{' · '.join(links)}</td>"
+            f"<tr class='variant' id='{vid}'>{''.join(cells)}"
+            f"<td>{' '.join(media)}<br>{' · '.join(links)}</td>"
             f"<td><button onclick='choose(this)' data-cmd='{html.escape(choose)}'>choose"
             f"</button> <a download href='{edits}'>{vid}.edits</a>"
             f"<code class='cmd' hidden></code></td></tr>")

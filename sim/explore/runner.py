@@ -11,6 +11,7 @@ end of the run. On Ctrl-C the workers are stopped and the interrupt goes on to t
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import signal
@@ -97,11 +98,12 @@ def run_ray(variants: Sequence[Variant], settings: Settings, address: str,
 
     check_cluster(address)
     try:
-        ray.init(address=address, logging_level="ERROR", log_to_driver=False)
+        ray.init(address=address, logging_level=logging.ERROR, log_to_driver=False)
     except (ConnectionError, RuntimeError, ValueError) as exc:
         raise AerError(f"cannot reach the Ray cluster at {address!r}: {exc}") from None
     try:
-        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        resources: dict[str, float] = ray.cluster_resources()  # type: ignore[no-untyped-call]
+        n = workers or max(1, int(resources.get("CPU", 1)))
         actor_cls = ray.remote(num_cpus=1)(_RayWorker)
         actors = [actor_cls.remote() for _ in range(max(1, min(n, len(variants))))]
         queue = list(variants)

@@ -155,13 +155,14 @@ def variants(scene: str, sketches: Sequence[str], edits: Sequence[str],
     vary_lines = [parse_vary(v, i + 1) for i, v in enumerate(vary)]
     _no_repeats("--sketch", sketches)
     _no_repeats("--edits", edits)
-    combos = list(itertools.product(sk_axis, ed_axis,
-                                    *[[(v, val) for val in v.values] for v in vary_lines]))
+    combos = [(sk, ed, vals) for sk in sk_axis for ed in ed_axis
+              for vals in itertools.product(*[[(v, val) for val in v.values]
+                                               for v in vary_lines])]
     width = max(2, len(str(len(combos))))
     out = []
-    for k, (sk, ed, *vals) in enumerate(combos, start=1):
+    for k, (sk, ed, vals) in enumerate(combos, start=1):
         vid = f"v{k:0{width}d}"
-        out.append(Variant(vid, sk, ed, tuple(vals), edits_text(scene, vid, sk, ed, vals)))
+        out.append(Variant(vid, sk, ed, vals, edits_text(scene, vid, sk, ed, vals)))
     return out
 
 
