@@ -379,7 +379,7 @@ def detect_beats(clip: AudioClip) -> Beats:
     keep = np.flatnonzero(s > floor)
     if keep.size:
         refined = refined[keep[0]:keep[-1] + 1]
-    times = [t + clip.offset_s for t in refined if t + clip.offset_s >= 0.0]
+    times = [float(t + clip.offset_s) for t in refined if t + clip.offset_s >= 0.0]
     return Beats(tuple(times), 60.0 / (period * hop_s))
 
 

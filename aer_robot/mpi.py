@@ -118,6 +118,8 @@ class PlanInputs:
     #: plan a scene of which the robot performs less than half of the DOF entries (else
     #: that is an InputError naming the missing DOFs; ``aer plan --allow-missing``)
     allow_missing: bool = False
+    #: the beats of the scene's audio in plan time (s; ``SyncToBeats`` locks poses to them)
+    beats_s: tuple[float, ...] = ()
 
 
 @dataclass
@@ -140,6 +142,8 @@ class PlanContext:
     #: merged property per group of identical instances (pushed-down properties are shared
     #: by many DOF entries, so most merges repeat)
     merge_cache: dict[tuple[int, ...], Any] = field(default_factory=dict)
+    #: the beats of the scene's audio (PlanInputs.beats_s)
+    beats_s: tuple[float, ...] = ()
 
     def warn(self, msg: str) -> None:
         if msg not in self.warnings:
@@ -197,7 +201,8 @@ class Planner:
         sk = inputs.skeleton
         script = inputs.script.copy()
         ctx = PlanContext(sk, BRep(sk), script, self.registry, dict(inputs.world),
-                          solver=self.solver, warnings=list(inputs.warnings))
+                          solver=self.solver, warnings=list(inputs.warnings),
+                          beats_s=tuple(inputs.beats_s))
         channels = [*inputs.sketches, *inputs.edits]
 
         # Q: generators.

@@ -241,6 +241,9 @@ def load_scene(
         with _reported_at(t.loc, base):
             ed_atts.append(load_edits(_scene_file(base, t.text), skeleton, registry, (base,)))
     ed_atts += [load_edits(e, skeleton, registry, (Path.cwd(),)) for e in edits]
+    audio_meta, beats_s, audio_files = _scene_audio(node, base)
+    if beats_s is not None and _beat_lock(node):
+        ed_atts.insert(0, _beat_lock_edit(node, skeleton, registry))
     world = {o.name: o.position_m for o in node.objects}
     meta = {
         "scene": path.name,
@@ -253,11 +256,63 @@ def load_scene(
              "duration_s": s.duration_s} for s in node.shoves
         ],
     }
-    files = [path, *lib.files, *_attachment_files([*sk_atts, *ed_atts])]
+    if audio_meta is not None:
+        meta["audio"] = audio_meta
+    files = [path, *lib.files, *_attachment_files([*sk_atts, *ed_atts]), *audio_files]
     if "properties" in node.settings:
         files.append(base / node.settings["properties"].text)
     return PlanInputs(skeleton=skeleton, script=script, sketches=sk_atts, edits=ed_atts,
-                      world=world, meta=meta, files=list(dict.fromkeys(files)))
+                      world=world, meta=meta, files=list(dict.fromkeys(files)),
+                      beats_s=beats_s or ())
+
+
+def _scene_audio(node: SceneNode, base: Path
+                 ) -> tuple[dict[str, object] | None, tuple[float, ...] | None, list[Path]]:
+    """The scene's ``audio`` line: its plan meta (file, resolved path, offset, tempo,
+    beats), its beats in plan time and the file (for --watch); Nones without one."""
+    if node.audio is None:
+        if _beat_lock(node):
+            tok = node.settings["beat_lock"]
+            raise InputError(tok.loc, "set beat_lock on in a scene without audio",
+                             "an 'audio FILE [offset S]' line to find the beats in")
+        return None, None, []
+    from aer_robot.audio import detect_beats, load_audio
+
+    tok = node.audio.file
+    _check_scene_reference(tok.text, "audio", tok.loc)
+    file = base / tok.text
+    if not file.is_file():
+        raise InputError(tok.loc, f"no audio file {tok.text!r}",
+                         "an audio file (WAV, or any format ffmpeg reads), relative to the "
+                         "scene")
+    clip = load_audio(file, node.audio.offset_s, tok.loc)
+    beats = detect_beats(clip)
+    meta: dict[str, object] = {"file": tok.text, "path": str(file.resolve()),
+                               "offset_s": node.audio.offset_s,
+                               "duration_s": round(clip.duration_s, 6), **beats.to_json()}
+    return meta, beats.times_s, [file]
+
+
+def _beat_lock(node: SceneNode) -> bool:
+    tok = node.settings.get("beat_lock")
+    if tok is None:
+        return False
+    if tok.text not in ("on", "off"):
+        raise InputError(tok.loc, f"beat_lock {tok.text!r}", "on or off")
+    return tok.text == "on"
+
+
+def _beat_lock_edit(node: SceneNode, skeleton: Skeleton, registry: Registry
+                    ) -> tuple[str, list[Attachment]]:
+    """``set beat_lock on``: SyncToBeats on every action of the script, as the scene's own
+    edit (after the sketches, before the edits files; its provenance names the line)."""
+    from aer_robot.formats.ast import PropertyCall, Token
+
+    tok = node.settings["beat_lock"]
+    label = f"scene:{Path(node.path).name}"
+    call = PropertyCall(Token("SyncToBeats", tok.loc), None, (), tok.loc)
+    prop = bind(call, Origin(Channel.EDIT, label, Level.ACTION, 0, "{*}", tok.loc), registry)
+    return label, [Attachment(prop, parse_pattern("{*}", skeleton, tok.loc))]
 
 
 def _attachment_files(channels: Sequence[tuple[str, list[Attachment]]]) -> list[Path]:

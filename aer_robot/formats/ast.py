@@ -109,6 +109,16 @@ class ShoveNode:
 
 
 @dataclass(frozen=True)
+class AudioNode:
+    """``audio FILE [offset S]``: the recording a scene plays to (issue 15.4); ``offset_s``
+    is the plan time of the file's first sample."""
+
+    file: Token
+    offset_s: float
+    loc: SourceLocation
+
+
+@dataclass(frozen=True)
 class SceneNode:
     """A scene: robot, where action files live, script tracks, sketches, edits, world."""
 
@@ -121,6 +131,7 @@ class SceneNode:
     objects: tuple[WorldObject, ...]
     shoves: tuple[ShoveNode, ...]
     settings: dict[str, Token] = field(default_factory=dict)
+    audio: AudioNode | None = None
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ character sketches (7.3.5) and animator edits (7.3.4) to layer, world objects an
     object cup 0.30 -0.20 0.90          # name x y z in metres
     shove torso 0 40 0 at 3.0 for 0.2   # body, force x y z (N), start (s), duration (s)
     set duration_scale 1.0              # free-form settings
+    audio music.wav offset 0.5          # at most once: the recording played with the scene
     track arms                          # a script track; its entries follow
       0.0 wave                          # start_s action_name
       3.0 beckon as beckon1             # optional instance alias for label patterns
@@ -35,6 +36,7 @@ from typing import Final
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
 from aer_robot.formats.ast import (
+    AudioNode,
     SceneNode,
     ScriptEntry,
     ScriptTrackNode,
@@ -53,7 +55,9 @@ from aer_robot.formats.lexer import (
     read_text,
 )
 
-DIRECTIVES: Final = ("robot", "actions", "sketch", "edits", "object", "shove", "set", "track")
+DIRECTIVES: Final = ("robot", "actions", "sketch", "edits", "object", "shove", "set", "audio",
+                     "track")
+_AUDIO_FORM: Final = "'audio FILE [offset S]'"
 _SHOVE_FORM: Final = "'shove BODY FX FY FZ at START for DURATION'"
 _ENTRY_FORM: Final = "'START ACTION [as ALIAS]'"
 
@@ -76,6 +80,7 @@ class _Scene:
     objects: list[WorldObject] = field(default_factory=list)
     shoves: list[ShoveNode] = field(default_factory=list)
     settings: dict[str, Token] = field(default_factory=dict)
+    audio: AudioNode | None = None
     aliases: dict[str, SourceLocation] = field(default_factory=dict)
     open_track: _Track | None = None
     closed_by: Token | None = None
@@ -148,6 +153,21 @@ def _directive(scene: _Scene, line: Line, seen: dict[str, dict[str, SourceLocati
             raise InputError(duration.loc, f"duration {duration.text}", "a duration > 0 s")
         scene.shoves.append(ShoveNode(body.text, (force[0], force[1], force[2]),
                                       start_s + 0.0, duration_s, word.loc))
+    elif kind == "audio":
+        file, *rest = _count(line, 1, 3, _AUDIO_FORM)
+        if scene.audio is not None:
+            raise InputError(word.loc, f"a second 'audio' line (the first is at line "
+                                       f"{scene.audio.loc.line})", "at most one 'audio' line")
+        offset_s = 0.0
+        if rest:
+            if rest[0].text != "offset":
+                raise InputError(rest[0].loc, quote(rest[0].text),
+                                 f"'offset' or the end of the line: {_AUDIO_FORM}")
+            if len(rest) == 1:
+                raise InputError(line.end, "the end of the line after 'offset'",
+                                 f"the offset in seconds: {_AUDIO_FORM}")
+            offset_s = parse_number(rest[1], "a number for the offset (s)") + 0.0
+        scene.audio = AudioNode(file, offset_s, word.loc)
     elif kind == "set":
         key, value = _count(line, 2, 2, "'set KEY VALUE'")
         _name(key, "setting name", IDENT_RE, "a setting name (letters, digits and _)")
@@ -234,6 +254,7 @@ def parse_scene(text: str, path: str) -> SceneNode:
         objects=tuple(scene.objects),
         shoves=tuple(scene.shoves),
         settings=dict(scene.settings),
+        audio=scene.audio,
     )
 
 
@@ -254,6 +275,9 @@ def format_scene(scene: SceneNode) -> str:
     out += [f"shove {s.body} {' '.join(repr(v) for v in s.force_n)} at {s.start_s!r} "
             f"for {s.duration_s!r}" for s in scene.shoves]
     out += [f"set {k} {v.text}" for k, v in scene.settings.items()]
+    if scene.audio is not None:
+        out.append(f"audio {scene.audio.file.text}"
+                   + (f" offset {scene.audio.offset_s!r}" if scene.audio.offset_s else ""))
     for track in scene.tracks:
         out.append(f"track {track.name}")
         for e in track.entries:

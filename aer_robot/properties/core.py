@@ -1,7 +1,7 @@
 """The properties of the planning core (Tables 7.8, 9.1-9.6).
 
 Values (5.1): SetDOFValue / SetDOFAngle. Timing (8.1-8.2): SetDuration, SetHoldTime,
-VarySuccession, Synchronize, SetRhythm. Transition (6.1.3-6.1.4, 6.3): SetTransitionFunction,
+VarySuccession, Synchronize, SetRhythm, SyncToBeats (the rhythm of a scene's audio). Transition (6.1.3-6.1.4, 6.3): SetTransitionFunction,
 SetTension, SetTensionValues, SetDamping, SetShake, ApplyOffsetCurve. Post-burn-in (5.6):
 VaryAmplitude, VaryExtent (arms-toward-the-body form). Generator (7.3.3): GenerateWeightShifts.
 Shape-solver properties (5.2-5.5, 9.1-9.2) are declared here so sketches load, and are
@@ -296,6 +296,76 @@ class SetRhythm(Property):
                 pose.attached.append(SetHoldTime(Combine.ABS, {"value": span * hold_frac,
                                                                "mode": "cascade"}, o))
             ctx.syncs.append(TimeSync(root.action_id, beat * beat_s, 2))
+
+
+def beat_time(beats_s: Sequence[float], position: float) -> float:
+    """The time (s) of fractional beat index ``position`` on detected beats ``beats_s``:
+    linear between beats, continued at the median period before the first and after the
+    last (a performance may outlast its music)."""
+    b = np.asarray(beats_s, dtype=np.float64)
+    if b.size == 1:
+        return float(b[0])
+    period = float(np.median(np.diff(b)))
+    if position <= 0:
+        return float(b[0] + position * period)
+    last = b.size - 1
+    if position >= last:
+        return float(b[last] + (position - last) * period)
+    i = int(position)
+    return float(b[i] + (position - i) * (b[i + 1] - b[i]))
+
+
+@register
+class SyncToBeats(SetRhythm):
+    name = "SyncToBeats"
+    params = (Param("pattern", "word", default="1", optional=True,
+                    doc="beats per pose, cycled: e.g. 1,1,2 or 4/4"),
+              Param("hold_fraction", default=0.25, optional=True,
+                    doc="fraction of each pose's beats spent holding"),
+              Param("start_beat", default=-1.0, optional=True,
+                    doc="index of the detected beat the first matched action starts on "
+                        "(-1: the beat nearest its script start)"))
+    doc = ("Locks the matched actions' poses to the beats detected in the scene's audio "
+           "(audio FILE): each action starts on a beat and each pose lasts its pattern's "
+           "beats, however the music's tempo drifts (8.3, on a recording).")
+
+    def attach_to(self, ctx: PlanContext, roots: Sequence[Node]) -> None:
+        from aer_robot.properties.base import Origin
+
+        loc = self.origin.loc
+        beats = ctx.beats_s
+        if len(beats) < 2:
+            raise InputError(loc, f"SyncToBeats with {len(beats)} beat(s) to lock to",
+                             "a scene with 'audio FILE' whose beats can be found (at least "
+                             "two)")
+        pattern = self.beats()
+        hold_frac = float(self.values.get("hold_fraction") or 0.25)
+        if not 0 <= hold_frac < 1:
+            raise InputError(loc, f"hold fraction {hold_frac:g}", "a value in [0, 1)")
+        start_beat = float(self.values.get("start_beat", -1.0))
+        if start_beat >= len(beats):
+            raise InputError(loc, f"start beat {start_beat:g}",
+                             f"an index below the {len(beats)} beats detected")
+        b = np.asarray(beats)
+        for root in roots:
+            inst = ctx.instances[root.action_id]
+            pos = (float(np.argmin(np.abs(b - inst.script_start_s))) if start_beat < 0
+                   else start_beat)
+            start_s = beat_time(beats, pos)
+            if start_s < 0:
+                raise InputError(loc, f"action {inst.name!r} on beat {pos:g}, at "
+                                      f"{start_s:.3f} s", "a beat at or after 0 s")
+            o = Origin(self.origin.channel, self.origin.channel_name, Level.POSE,
+                       self.origin.order, f"{self.origin.pattern} (beats)", loc)
+            for k, pose in enumerate(root.at_level(Level.POSE)):
+                nxt = pos + pattern[k % len(pattern)]
+                span = beat_time(beats, nxt) - beat_time(beats, pos)
+                pos = nxt
+                pose.attached.append(SetDuration(Combine.ABS, {"value": span * (1 - hold_frac),
+                                                               "mode": "cascade"}, o))
+                pose.attached.append(SetHoldTime(Combine.ABS, {"value": span * hold_frac,
+                                                               "mode": "cascade"}, o))
+            ctx.syncs.append(TimeSync(root.action_id, start_s, 2))
 
 
 # ---------------------------------------------------------------------------------------
