@@ -1,13 +1,14 @@
 """The guardian: torque off when the host process dies (issue 17 point 4; thesis 7.5's
 control step must end with the body at rest, whatever ends the host).
 
-Protocol 1 servos (AX-12A, MX-28 1.0) have no bus watchdog: a host killed with ``kill -9``
-(or a crash the interpreter cannot catch) leaves their torque on at the last goal, for as
-long as they have power. :class:`Guardian` is a small child process started next to a
+Protocol 1 servos (AX-12A, MX-28 1.0) and the XL-320 have no bus watchdog: a host killed
+with ``kill -9`` (or a crash the interpreter cannot catch) leaves their torque on at the last
+goal, for as long as they have power. :class:`Guardian` is a small child process started next to a
 streaming command: it opens the same serial port (it reads nothing, so it takes no replies
 away) and waits on a pipe from its parent. The kernel closes that pipe when the parent
 dies, however it dies; the guardian then broadcasts Torque Enable = 0 (a write to ID 0xFE,
-which no servo answers) three times, 60 ms apart (the first may land in a packet the dying
+which no servo answers; on Protocol 2 also a write to each XL-320, whose Torque Enable is
+at 24, not 64) three times, 60 ms apart (the first may land in a packet the dying
 host left half-written: a servo drops that after its own timeout). A parent that ends
 normally says ``release`` first, and the guardian exits without touching the bus (torque is
 already off, or ``--keep-torque`` asked to leave it on). The guardian ignores the terminal's
@@ -25,10 +26,11 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import IO, Final, TextIO
 
 from hardware.dynamixel import protocol as P
+from hardware.dynamixel.control_table import Reg, ServoModel
 from hardware.errors import HardwareError
 
 #: Torque Enable: address 24 on Protocol 1 tables, 64 on Protocol 2 (X series)
@@ -45,6 +47,23 @@ def torque_off_broadcast(protocol: int) -> bytes:
                                 TORQUE_ENABLE_ADDRESS[protocol].to_bytes(2, "little") + b"\0")
 
 
+def off_table_ids(protocol: int, servos: Iterable[tuple[int, ServoModel]]) -> tuple[int, ...]:
+    """The IDs whose Torque Enable is not where the broadcast writes it: on Protocol 2 the
+    XL-320 (Torque Enable at 24, its table ends at 52), written to one by one."""
+    return tuple(sid for sid, m in servos
+                 if m[Reg.TORQUE_ENABLE].address != TORQUE_ENABLE_ADDRESS[protocol])
+
+
+def torque_off_packets(protocol: int, ids: Sequence[int] = ()) -> list[bytes]:
+    """The broadcast, then a Torque Enable = 0 write at 24 to each of ``ids`` (Protocol 2:
+    the XL-320s, whose replies nobody reads)."""
+    out = [torque_off_broadcast(protocol)]
+    for sid in ids:
+        out.append(P.encode_instruction(protocol, sid, P.WRITE,
+                                        (24).to_bytes(2, "little") + b"\0"))
+    return out
+
+
 class Guardian:
     """The parent's handle on a running guardian (see the module docstring)."""
 
@@ -52,9 +71,11 @@ class Guardian:
         self.proc = proc
 
     @classmethod
-    def start(cls, port: str, *, protocol: int, timeout_s: float = 30.0) -> Guardian:
+    def start(cls, port: str, *, protocol: int, timeout_s: float = 30.0,
+              ids: Sequence[int] = ()) -> Guardian:
+        extra = ["--ids", ",".join(str(i) for i in ids)] if ids else []
         proc = subprocess.Popen([sys.executable, "-m", "hardware.guardian", port,
-                                 "--protocol", str(protocol)],
+                                 "--protocol", str(protocol), *extra],
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert proc.stdout is not None
         line = proc.stdout.readline()  # "ready" once it holds the port
@@ -84,20 +105,22 @@ class Guardian:
 
 
 @contextlib.contextmanager
-def guarded(port: str, *, protocol: int, needed: bool = True) -> Iterator[Guardian | None]:
+def guarded(port: str, *, protocol: int, needed: bool = True,
+            ids: Sequence[int] = ()) -> Iterator[Guardian | None]:
     """A guardian for the block (None when not ``needed``), released at its end: only a
-    parent that dies inside the block (``kill -9``) leaves the guardian to act."""
+    parent that dies inside the block (``kill -9``) leaves the guardian to act. ``ids``:
+    :func:`off_table_ids`, also written to one by one."""
     if not needed:
         yield None
         return
-    g = Guardian.start(port, protocol=protocol)
+    g = Guardian.start(port, protocol=protocol, ids=ids)
     try:
         yield g
     finally:
         g.release()
 
 
-def watch(port: str, protocol: int, stdin: TextIO) -> int:
+def watch(port: str, protocol: int, stdin: TextIO, ids: Sequence[int] = ()) -> int:
     """The child: hold the port, wait for the parent's pipe to close, act unless
     released."""
     for s in (signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGTERM, signal.SIGTSTP):
@@ -111,12 +134,13 @@ def watch(port: str, protocol: int, stdin: TextIO) -> int:
     if released:
         os.close(fd)
         return 0
-    packet = torque_off_broadcast(protocol)
+    packets = torque_off_packets(protocol, ids)
     for k in range(REPEATS):
         if k:
             time.sleep(REPEAT_GAP_S)
-        with contextlib.suppress(OSError):
-            os.write(fd, packet)
+        for packet in packets:
+            with contextlib.suppress(OSError):
+                os.write(fd, packet)
     with contextlib.suppress(OSError):
         os.close(fd)
     return 0
@@ -126,8 +150,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hardware.guardian")
     ap.add_argument("port")
     ap.add_argument("--protocol", type=int, choices=(1, 2), default=1)
+    ap.add_argument("--ids", default="", help="IDs also written to at 24 (Protocol 2 XL-320)")
     args = ap.parse_args(argv)
-    return watch(args.port, args.protocol, sys.stdin)
+    ids = tuple(int(x) for x in args.ids.split(",") if x.strip())
+    return watch(args.port, args.protocol, sys.stdin, ids)
 
 
 if __name__ == "__main__":

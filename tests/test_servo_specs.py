@@ -7,8 +7,11 @@ of a two-joint rig of it (thesis 6.2.2: the body's limits are the servos' figure
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import dynamixel_sdk as sdk
@@ -33,11 +36,17 @@ from hardware.dynamixel.firmware import (
 from hardware.dynamixel.layout import servo_layout
 from hardware.dynamixel.models import MODELS, model_by_number, servo_model
 from hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from hardware.guardian import off_table_ids, torque_off_broadcast, torque_off_packets
 from hardware.mapping import JointDrive, map_to_registers
 from hardware.perform import SteppedClock, perform, plan_without_solver
 from hardware.robot import load_robot_hardware
 from hardware.telemetry import read_log
-from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options, write_rig
+from hardware.testing import (
+    TEST_REPLY_TIMEOUT_S,
+    TEST_WATCHDOG_S,
+    emulated_bus_options,
+    write_rig,
+)
 from sim.errors import SimError
 from sim.servos import REHEARSED_MODELS, joint_servo_models, servo_spec
 
@@ -415,3 +424,54 @@ def test_two_joint_rig_performs(name: str, tmp_path: Path) -> None:
     pos = rec["meas_rad"][:, 0]
     assert 0.3 < float(np.max(pos)) < 0.6
     assert abs(float(pos[-1])) < 0.1
+
+
+# ---------------------------------------------------------------------------------------
+# The XL-320 has no bus watchdog: the guardian must reach its Torque Enable (24)
+# ---------------------------------------------------------------------------------------
+
+def test_guardian_packets_reach_the_xl320() -> None:
+    """On Protocol 2 the broadcast writes Torque Enable at 64 (X); the XL-320 has it at 24
+    and its table ends at 52, so the guardian also writes 24 to each XL-320 by ID."""
+    servos = [(1, servo_model("XM430-W350")), (2, servo_model("XL-320")),
+              (3, servo_model("XL-320"))]
+    assert off_table_ids(2, servos) == (2, 3)
+    assert off_table_ids(1, [(1, servo_model("AX-18A")), (2, servo_model("MX-64"))]) == ()
+    packets = torque_off_packets(2, (2, 3))
+    assert packets[0] == torque_off_broadcast(2)
+    # FF FF FD 00 | ID | LEN 5 0 | WRITE | 24 0 | 0 | CRC
+    assert [p[4] for p in packets[1:]] == [2, 3]
+    assert all(p[7] == 0x03 and p[8:11] == b"\x18\x00\x00" for p in packets[1:])
+
+
+def test_kill_9_on_an_xl320_rig_the_guardian_switches_torque_off(tmp_path: Path) -> None:
+    robot, scene = write_rig(tmp_path, ("XL-320", "XL-320"), protocol=2, tension_nm=1.5,
+                             hold_s=20.0)
+    with emulated_bus(robot, in_process=False) as h:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "aer_robot.cli", "perform", str(scene), "--robot",
+             str(robot), "--port", h.port, "--force", "--telemetry", str(tmp_path / "t.tel"),
+             "--watchdog", str(TEST_WATCHDOG_S), "--reply-timeout",
+             str(TEST_REPLY_TIMEOUT_S)],
+            env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"},
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+        def torque() -> list[bool]:
+            return [bool(s["torque_on"]) for s in h.request(cmd="state")["servos"]]
+
+        def wait_for(cond: Callable[[], bool], what: str) -> None:
+            deadline = time.monotonic() + 120.0
+            while not cond():
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"timed out waiting for {what}")
+                time.sleep(0.02)
+
+        try:
+            wait_for(lambda: all(torque()) or proc.poll() is not None, "torque on")
+            assert proc.poll() is None, proc.communicate()[0]
+            proc.kill()  # SIGKILL: only the guardian is left to act
+            proc.wait(timeout=120.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        wait_for(lambda: not any(torque()), "the guardian's torque off")

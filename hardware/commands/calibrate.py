@@ -70,7 +70,7 @@ def register(sub: SubParsers) -> None:
 
 def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
     from hardware.client import Bus
-    from hardware.guardian import guarded
+    from hardware.guardian import guarded, off_table_ids
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
     from hardware.stiffness import calibrate, default_calibration_path
@@ -94,7 +94,9 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
         try:
             with Bus(args.port, protocol=hw.bus.protocol,
                      baud_bps=args.baud or hw.bus.baud_bps) as bus, \
-                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw)):
+                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw),
+                            ids=off_table_ids(hw.bus.protocol,
+                                              [(j.servo_id, j.model) for j in hw.joints])):
                 cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
                                 clock=SteppedClock() if args.lockstep else None, out=out)
         except Interrupted as exc:  # calibrate's finally switched torque off
@@ -111,7 +113,7 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
 
     from hardware.capture import capture, write_action
     from hardware.client import Bus
-    from hardware.guardian import guarded
+    from hardware.guardian import guarded, off_table_ids
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
 
@@ -152,7 +154,9 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
         try:
             with Bus(args.port, protocol=hw.bus.protocol,
                      baud_bps=args.baud or hw.bus.baud_bps) as bus, \
-                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw)):
+                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw),
+                            ids=off_table_ids(hw.bus.protocol,
+                                              [(j.servo_id, j.model) for j in hw.joints])):
                 poses = capture(bus, hw, joints=joints, continuous=args.continuous,
                                 rate_hz=args.rate, duration_s=args.duration,
                                 poll=None if args.continuous else poll,

@@ -31,7 +31,7 @@ def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = 
     process dies, ``kill -9`` included); None: where a servo has no bus watchdog (the
     Protocol 1 models)."""
     from hardware.client import Bus
-    from hardware.guardian import guarded
+    from hardware.guardian import guarded, off_table_ids
 
     out(check_validation(brep, hw, force=force, directory=validation_dir))
     prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))
@@ -41,7 +41,9 @@ def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = 
     if guardian is None:
         guardian = any(j.model.family is not Family.X for j in hw.joints)
     try:
-        guard = guarded(port, protocol=hw.bus.protocol, needed=guardian)
+        guard = guarded(port, protocol=hw.bus.protocol, needed=guardian,
+                        ids=off_table_ids(hw.bus.protocol,
+                                          [(j.servo_id, j.model) for j in hw.joints]))
         guard.__enter__()
     except BaseException:
         bus.close()
