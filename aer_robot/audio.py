@@ -383,5 +383,20 @@ def detect_beats(clip: AudioClip) -> Beats:
     return Beats(tuple(times), 60.0 / (period * hop_s))
 
 
-__all__ = ["AudioClip", "Beats", "detect_beats", "estimate_period", "load_audio",
+__all__ = ["AudioClip", "Beats", "detect_beats", "estimate_period", "load_audio", "plan_audio",
            "onset_envelope", "track_beats", "write_wav"]
+
+
+def plan_audio(meta: dict[str, object], source: str = "<plan>") -> AudioClip | None:
+    """The clip a plan's ``meta["audio"]`` names (written by the scene loader), or None if
+    the plan has none; a file that is gone is an InputError naming it and ``source``."""
+    entry = meta.get("audio")
+    if not isinstance(entry, dict):
+        return None
+    path = str(entry.get("path", ""))
+    offset = entry.get("offset_s", 0.0)
+    if not Path(path).is_file():
+        raise InputError(SourceLocation(source), f"the plan's audio file {path!r} is gone",
+                         "the audio file the scene named (re-plan the scene, or pass "
+                         "--no-audio)")
+    return load_audio(path, float(offset) if isinstance(offset, int | float) else 0.0)

@@ -11,6 +11,8 @@ with time stamps, and plots of what the validation measures:
   centre of mass; any camera of the model can be named instead.
   Each frame carries its timecode and the names of the actions playing (Pillow, which
   matplotlib depends on, with matplotlib's DejaVu Sans Mono).
+  When the plan's scene names audio (``audio FILE [offset S]``) :func:`mux_audio` adds it
+  as an AAC track on the video's time (the same ffmpeg).
 - :func:`write_contact_sheet`: a grid of frames with their times under a title naming the
   scene and sketches (numpy tiling, matplotlib for the labels).
 - :func:`plot_tracking` (planned vs simulated angle of every DOF that moves),
@@ -48,6 +50,7 @@ from sim.report_html import ActionSpan, action_spans, playing, variant_title
 from sim.validate import ValidationReport, support_margin
 
 if TYPE_CHECKING:
+    from aer_robot.audio import AudioClip
     from aer_robot.brep import BRep
 
 Image = NDArray[np.uint8]
@@ -149,10 +152,12 @@ def frame_caption(t_s: float, spans: Sequence[ActionSpan]) -> list[str]:
 
 def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: int = 640,
                 height: int = 480, camera: str = AUTO_CAMERA,
-                brep: BRep | None = None, caption: bool = True) -> Path:
+                brep: BRep | None = None, caption: bool = True, audio: bool = True) -> Path:
     """Render the rehearsal to an MP4 at about ``fps`` frames per second (real time): video
     time t shows plan time ``frame_t_s[0] + t``. With ``caption`` each frame carries its
-    timecode (mm:ss.ss, plan time) and the names of the actions of ``brep`` playing."""
+    timecode (mm:ss.ss, plan time) and the names of the actions of ``brep`` playing. With
+    ``audio`` and a plan whose scene names audio (``meta.audio``), the video carries that
+    sound on the same time (:func:`mux_audio`)."""
     try:
         import imageio.v2 as imageio
     except ImportError:
@@ -176,7 +181,43 @@ def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: i
             writer.append_data(img)
     finally:
         writer.close()
+    if audio and brep is not None:
+        from aer_robot.audio import plan_audio
+
+        clip = plan_audio(brep.meta)
+        if clip is not None:
+            t0 = float(rehearsal.frame_t_s[0]) if rehearsal.frame_t_s.size else 0.0
+            n_frames = len(range(0, rehearsal.frame_t_s.size, stride))
+            mux_audio(path, clip, t0, t0 + n_frames / actual)
     return path
+
+
+def mux_audio(video: Path, clip: AudioClip, start_s: float, end_s: float) -> Path:
+    """Add ``clip``'s sound from plan time ``start_s`` to ``end_s`` to the MP4 ``video``
+    (whose time 0 shows plan time ``start_s``) as an AAC track, in place. The clip's offset
+    is applied by taking its samples of that window (silence where it has none), so the
+    sound lines up however the file and the plan start; the video stream is copied."""
+    import subprocess
+    import tempfile
+
+    import imageio_ffmpeg
+
+    from aer_robot.audio import write_wav
+
+    video = Path(video)
+    with tempfile.TemporaryDirectory(prefix="aer-audio-") as tmp:
+        wav = write_wav(Path(tmp) / "audio.wav", clip.window(start_s, end_s), clip.rate_hz)
+        muxed = Path(tmp) / video.name
+        done = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-loglevel",
+                               "error", "-y", "-i", str(video), "-i", str(wav), "-map", "0:v:0",
+                               "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", "128k",
+                               "-shortest", str(muxed)], capture_output=True, text=True,
+                              check=False)
+        if done.returncode != 0:
+            raise SimError(f"adding the audio {clip.path} to {video} failed: "
+                           f"{done.stderr.strip()[-300:]}")
+        muxed.replace(video)
+    return video
 
 
 def write_contact_sheet(rehearsal: Rehearsal, path: Path, *, n_frames: int = 12,
@@ -420,7 +461,8 @@ def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Pa
     return paths
 
 
-__all__ = ["check_camera", "export_trajectory", "frame_caption", "moving_dofs", "overlay_text",
+__all__ = ["check_camera", "export_trajectory", "frame_caption", "moving_dofs", "mux_audio",
+           "overlay_text",
            "plot_balance", "plot_gains", "plot_tracking", "render_frames",
            "trajectory_channels", "write_contact_sheet", "write_report_dir",
            "write_trajectory_csv", "write_video"]

@@ -5,7 +5,8 @@ them: a header naming scene, sketches, edits, robot and mode; the video; a timel
 plan's actions and, per moving joint, planned vs simulated angle drawn by the page itself
 (inline SVG) on the video's time: a cursor follows playback, a click seeks the video and
 shows that joint's provenance at the clicked time, the spans of the actions that move the
-joint are shaded and named; the contact sheet; the validation table (figures rounded);
+joint are shaded and named; when the scene names audio, its waveform (a downsampled peak
+envelope) with the detected beats as the last row; the contact sheet; the validation table (figures rounded);
 the PNG plots; and the plan's provenance for a selected joint
 (``report.html#dof=r_elbow_pitch`` opens on that joint): which property from which channel
 set each attribute of each of its transition elements. It is a single static file (no
@@ -190,6 +191,8 @@ function drawPlot(p) {
     }
     el("rect", {x: L, y: T, width: W - L - R, height: H - T - B, fill: "none",
                 stroke: "#bbb"}, svg);
+    for (const b of (p.beats_s || [])) el("line", {x1: xOf(b), x2: xOf(b), y1: T,
+      y2: H - B, stroke: "#e377c2", "stroke-width": 0.8, class: "beat", "data-t": b}, svg);
     p.series.forEach((s, si) => {
       let d = "";
       let pen = false;
@@ -344,6 +347,7 @@ def time_page_data(rehearsal: Rehearsal | None, brep: BRep) -> dict[str, Any]:
                                     "lanes": lanes}]
     if rehearsal is None:
         end = max([s.end_s for s in spans] + [brep.duration_s])
+        plots += waveform_plots(brep, 0.0, end)
         return {"t_start_s": 0.0, "t_end_s": end, "spans": [s.to_json() for s in spans],
                 "plots": plots}
     from sim.render import moving_dofs
@@ -372,9 +376,32 @@ def time_page_data(rehearsal: Rehearsal | None, brep: BRep) -> dict[str, Any]:
                       "unit": "mm", "t": t, "actions": [], "series": [
                           {"label": "margin", "y": _series(margin, idx, 1000.0),
                            "colour": "#2ca02c", "dash": False}]})
-    return {"t_start_s": float(r.frame_t_s[0]) if r.frame_t_s.size else 0.0,
-            "t_end_s": float(r.frame_t_s[-1]) if r.frame_t_s.size else 0.0,
+    t_start = float(r.frame_t_s[0]) if r.frame_t_s.size else 0.0
+    t_end = float(r.frame_t_s[-1]) if r.frame_t_s.size else 0.0
+    plots += waveform_plots(brep, t_start, t_end)
+    return {"t_start_s": t_start, "t_end_s": t_end,
             "spans": [s.to_json() for s in spans], "plots": plots}
+
+
+def waveform_plots(brep: BRep, start_s: float, end_s: float) -> list[dict[str, Any]]:
+    """The row under the plots when the plan's scene names audio: its waveform (the peak
+    amplitude per bin, drawn above and below zero) on plan time, the detected beats
+    listed in ``beats_s``; no row without audio."""
+    from aer_robot.audio import plan_audio
+
+    clip = plan_audio(brep.meta)
+    if clip is None or end_s <= start_s:
+        return []
+    t, peak = clip.envelope(start_s, end_s, PAGE_SAMPLES)
+    entry = brep.meta.get("audio", {})
+    beats = [b for b in entry.get("beats_s", []) if start_s <= b <= end_s]
+    up = [round(float(v), 4) for v in peak]
+    return [{"id": "audio", "kind": "line", "title": f"audio {entry.get('file', '')}",
+             "unit": "peak", "t": [round(float(v), 4) for v in t], "actions": [],
+             "beats_s": beats, "series": [
+                 {"label": "peak", "y": up, "colour": "#7f7f7f", "dash": False},
+                 {"label": "-peak", "y": [-v for v in up], "colour": "#7f7f7f",
+                  "dash": False}]}]
 
 
 def _label(lb: dict[str, Any]) -> str:
