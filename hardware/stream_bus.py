@@ -230,15 +230,29 @@ class StreamBus:
                 raise SetupError(f"ID {sid}: {reg} reads {got} after writing {val}")
 
     def arm_watchdog(self, timeout_s: float) -> None:
-        """Bus Watchdog on every X servo (they stop if the host falls silent)."""
+        """Bus Watchdog on every X servo (they stop if the host falls silent), all by the
+        same packets on Protocol 2: a Sync Write of 0 (clears a trip), one of the timeout,
+        then :meth:`watchdog_state` checks them; a servo that does not read armed is
+        written alone. Armed one write and status at a time, the first servos' watchdogs
+        ran while the others were written, and a loaded host took longer over a rig of
+        many servos than the watchdog allows (issue 17)."""
         from hardware.dynamixel.units import watchdog_s_to_units
 
         units = watchdog_s_to_units(timeout_s)
-        for sid, m in zip(self.ids, self.models, strict=True):
-            if m.family is Family.X:
-                self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
-                if units:
-                    self.bus.write(sid, Reg.BUS_WATCHDOG, units)
+        ids = self.watchdog_ids
+        if ids and self.bus.protocol == 2:
+            addr = 98  # Bus Watchdog, the same address on every X-series table
+            for value in (0, units) if units else (0,):
+                w = sdk.GroupSyncWrite(self.bus.port, self.bus.ph, addr, 1)
+                for sid in ids:
+                    w.addParam(sid, [value])
+                w.txPacket()
+            state = self.watchdog_state()
+            ids = [sid for sid in ids if state.get(sid) != units]
+        for sid in ids:
+            self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
+            if units:
+                self.bus.write(sid, Reg.BUS_WATCHDOG, units)
 
     def disarm_watchdog(self) -> None:
         for sid, m in zip(self.ids, self.models, strict=True):

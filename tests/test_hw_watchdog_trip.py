@@ -2,18 +2,18 @@
 the servos that failed (point 11).
 
 The trips are made deterministic, not by sleeping: :class:`PausingClock` is the lockstep
-clock with one pause in it. At the chosen cycle the host's wall clock (what the Performer
-measures its silence on) jumps by the pause, and the emulator's watchdogs are checked at
-"now + the pause" (:meth:`hardware.emulator.Emulator.check_watchdogs`, the code its serve
-loop runs), which is what a host that really stalled that long looks like to the servos.
-The emulator's watchdog runs on its lockstep time (``watchdog_clock="plant"``) and replies
-may come 2 s late (``TEST_REPLY_TIMEOUT_S``), so no pause of a loaded machine trips a
-servo or loses a reply: only the pause the clock plays does.
+clock with one pause in it, and the Performer measures the host's silence on it too
+(``wall_clock``). At the chosen cycle that clock jumps by the pause, and the emulator's
+watchdogs are checked at "now + the pause" (:meth:`hardware.emulator.Emulator.
+check_watchdogs`, the code its serve loop runs): what a host that really stalled that long
+looks like to the servos. The emulator's watchdog runs on its lockstep time
+(``watchdog_clock="plant"``) and replies may come 2 s late (``TEST_REPLY_TIMEOUT_S``), so
+no stall of a loaded machine trips a servo, loses a reply or shows as a host gap: only the
+pause the clock plays does.
 """
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -50,17 +50,17 @@ class PausingClock(LockstepClock):
         self.pause_s = pause_s
         self.host_gap = host_gap
         self.trip = trip
-        self.offset_s = 0.0
         self.paused = False
 
     def wall(self) -> float:
-        return time.monotonic() + self.offset_s
+        """The host's clock, what the Performer measures its silence on: the lockstep
+        time too (the wall clock would show every stall of a loaded machine as a gap)."""
+        return self.t
 
     def sleep_until(self, t_s: float) -> None:
         if not self.paused and t_s >= self.at_s:
             self.paused = True
             if self.host_gap:
-                self.offset_s += self.pause_s
                 self.t += self.pause_s
             if self.trip:
                 self.emulator.check_watchdogs(self.emulator.watchdog_now() + self.pause_s)
@@ -169,3 +169,27 @@ def test_comm_lost_names_only_the_servo_that_failed(tmp_path: Path) -> None:
     lost = [f for f in res.findings if f.kind == "comm_lost"]
     assert lost, res.findings
     assert all(f.servo_ids == (2,) for f in lost), lost
+
+
+def test_every_servo_is_armed_by_the_same_packets(tmp_path: Path) -> None:
+    """The bus watchdog goes on for every servo at once (one Sync Write of 0, one of the
+    timeout, then one Sync Read that checks them): armed servo by servo, each write and
+    its status in turn, the first servos' watchdogs ran while the others were written,
+    and on a loaded machine a rig of many servos (aer_torso) tripped them before the
+    stream's first packet, even with a 2.54 s watchdog (issue 17)."""
+    robot, _scene = write_rig(tmp_path, ("XM430-W350",) * 3 + ("XL430-W250",) * 3)
+    hw = load_robot_hardware(robot)
+    with emulated_bus(robot) as h, \
+            Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
+        emu = h.emulator
+        assert emu is not None
+        stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                           direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
+        stream.torque(True)
+        writes = emu.stats.by_instruction.get("write", 0)
+        stream.arm_watchdog(0.1)
+        assert emu.stats.by_instruction.get("write", 0) == writes  # no servo armed alone
+        assert [s.get(Reg.BUS_WATCHDOG) for s in emu.servos] == [5] * 6
+        assert len(set(emu.last_heard_s.tolist())) == 1  # the same packet, last
+        assert stream.watchdog_state() == dict.fromkeys(hw.ids, 5)
+        stream.torque(False)
