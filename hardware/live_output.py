@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.live.session import CommandBlock, Measured
+from aer_robot.robot_config import RobotConfig
 from hardware.client import Bus
 from hardware.dynamixel.layout import servo_layout
 from hardware.errors import HardwareError
@@ -200,7 +201,7 @@ class BusOutput:
     :class:`hardware.perform.SteppedClock` in lockstep with an emulated bus);
     ``calibration``: an ``aer calibrate`` file; ``telemetry``: an append-only log."""
 
-    def __init__(self, robot: str | Path | RobotHardware, port: str, *,
+    def __init__(self, robot: RobotConfig | str | Path | RobotHardware, port: str, *,
                  baud_bps: int | None = None, rate_hz: float | None = None,
                  options: PerformOptions | None = None, clock: Clock | None = None,
                  calibration: Path | None = None, gravity: bool = True,

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from aer_robot.actuator import isoangle_gains
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.live.session import CommandBlock, Measured
+from aer_robot.robot_config import RobotConfig
 from sim.actuators import external_torque_inverse, external_torque_rne
 from sim.errors import SimError
 from sim.feet import chain_dofs, plant_feet, stance_tension_floor
@@ -120,7 +121,8 @@ class LiveViewer:
 class SimOutput:
     """The MuJoCo plant as a live output (see the module docstring)."""
 
-    def __init__(self, robot: str | Path | SimModel = "aer_humanoid", *, rate_hz: float = 100.0,
+    def __init__(self, robot: RobotConfig | str | Path | SimModel = "aer_humanoid", *,
+                 rate_hz: float = 100.0,
                  timestep_s: float = 0.002, lockstep: bool = True, settle_s: float = 0.3,
                  sampling_every: int = 5, record: bool = True, view: bool = False) -> None:
         if view:

@@ -114,6 +114,17 @@ def test_a_name_and_a_path_are_one_object_and_every_layer_shares_it() -> None:
     assert build_sim_model(config).robot is rm
 
 
+def test_the_balance_controller_shares_the_model_of_a_legged_robot() -> None:
+    from sim.models import load_robot_model
+    from sim.shape.balance import KinematicBalanceController
+    from sim.shape.solver import BodyShapeSolver
+
+    config = load_robot_config("aer_humanoid")
+    rm = load_robot_model(config)
+    assert KinematicBalanceController(config).body.robot is rm
+    assert BodyShapeSolver("aer_humanoid").body.robot is rm
+
+
 def test_an_edited_config_is_read_again(tmp_path: Path) -> None:
     src = find_robot_config("aer_torso")
     copy = tmp_path / "torso.toml"

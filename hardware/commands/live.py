@@ -41,6 +41,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("-v", "--verbose", action="store_true",
                    help="--port: list every register the set-up changes (else one summary "
                         "line)")
+    from hardware.commands.perform import add_audio_option
+
+    add_audio_option(p)
     p.set_defaults(func=reported(cmd_live))
 
 
@@ -101,22 +104,30 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
     )
     from aer_robot.live.mapping import load_mapping
     from aer_robot.live.session import LiveSession, build_planner, run_live
+    from aer_robot.robot_config import load_robot_config
 
     setup = build_planner(args.scene, robot=args.robot, sketches=args.sketch,
                           edits=args.edits, mapping=args.mapping, warm=False)
+    # the robot the planner read (once): the solver, the bus and the simulator get the object
+    config = load_robot_config(args.robot or setup.planner.skeleton.robot)
     solver = None  # the body shape solver, as aer plan plugs it in (shape sets, intensity)
     if not getattr(args, "no_shape_solver", False) and setup.planner.uses_shape_data():
         from sim.shape.solver import BodyShapeSolver
 
-        solver = BodyShapeSolver(args.robot or setup.planner.skeleton.robot)
+        solver = BodyShapeSolver(config)
     mapping = load_mapping(args.mapping)
     actions = setup.planner.library
     inputs: list[Any] = []
     sessions: list[LiveSession] = []
     screen = _screen_for(args, mapping, args.robot or setup.planner.skeleton.robot)
 
+    player = _live_audio(args, screen)
+
     def on_session(session: LiveSession) -> None:
         sessions.append(session)
+        if player is not None:  # the music's start is the session's first cycle, time 0
+            player.clock = session.clock
+            player.schedule(0.0, 0.0)
         for src in inputs:  # what an input's gate drops goes into the screen's feed
             gate = getattr(src, "gate", None)
             if gate is not None:
@@ -161,7 +172,7 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
             from hardware.live_output import BusOutput, StreamStopped
             from hardware.robot import load_robot_hardware
 
-            hw = load_robot_hardware(args.robot or setup.planner.skeleton.robot)
+            hw = load_robot_hardware(config)
             if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
                 raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, "
                                f"the bus config for {hw.robot!r}")
@@ -193,16 +204,39 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
                 "bus_errors": list(bus_output.errors)})
         from sim.live_output import SimOutput
 
-        output = SimOutput(args.robot or setup.planner.skeleton.robot, rate_hz=rate,
+        output = SimOutput(config, rate_hz=rate,
                            lockstep=False, view=args.view)
         run_live(args.scene, output, **common)
         return finish({})
     finally:
+        if player is not None:
+            player.close()
         if screen is not None:
             screen.stop()  # after a failure (else finish stopped it already)
         for src in inputs:  # the session closes them; this covers a failure before it
             with contextlib.suppress(OSError, AerError):
                 src.close()
+
+
+def _live_audio(args: argparse.Namespace, screen: Any) -> Any:
+    """The opened player of the scene's audio (``--audio``, on by default when the scene
+    names one), or None. Session time t plays the audio of time t: with ``--port`` the
+    session clock starts at the end of the soft start, the first cycle."""
+    if args.audio is False:
+        return None
+    from aer_robot.scene import scene_audio
+    from hardware.audio_player import player_for
+
+    clip = scene_audio(args.scene)
+    if clip is None:
+        if args.audio:
+            raise InputError(SourceLocation("--audio"), f"{args.scene}, which names no audio",
+                             "a scene with an 'audio FILE [offset S]' line")
+        return None
+    log = say if screen is None else screen.log
+    end = max(clip.end_s, 0.0) if args.duration is None else args.duration
+    log(f"audio: {clip.path}")
+    return player_for(clip, 0.0, end, 1, None, realtime=not args.lockstep, out=log)
 
 
 def _live_report(args: argparse.Namespace, session: Any, stop: StopSignals,
