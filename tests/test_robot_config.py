@@ -168,3 +168,15 @@ def test_a_bad_hardware_key_is_reported_at_its_line_by_the_hardware_layer(
                 if s.strip().startswith("direction = 2"))
     with pytest.raises(InputError, match=rf"bad.toml:{line}:\d+: .*direction = 2"):
         load_robot_hardware(config)
+
+
+def test_the_robot_hash_from_the_config_is_the_files_hash() -> None:
+    """The validation store's key: hashing the config's text (no second read) gives the
+    hash of the file's bytes, so verdicts recorded before stay found."""
+    from sim.models import load_robot_model
+    from sim.validation_store import robot_config_hash
+
+    config = load_robot_config("aer_torso")
+    rm = load_robot_model(config)
+    assert (robot_config_hash(config, rm.mjcf_path, rm.model_files)
+            == robot_config_hash(config.path, rm.mjcf_path, rm.model_files))
