@@ -282,13 +282,16 @@ def onset_envelope(x: FloatArray, rate_hz: int) -> tuple[FloatArray, float, floa
         before = np.vstack([logmag[:1] if prev is None else prev[None, :], logmag[:-1]])
         envelope[b:b + step] = np.maximum(logmag - before, 0.0).mean(axis=1)
         prev = logmag[-1]
-    # the first frames compare the file with its reflection: no onset there
-    envelope[:2] = envelope[2] if envelope.size > 2 else 0.0
+    # frames that reach past either end compare the file with its reflection: no onset
+    # there (set to the typical level for the baseline below, then to 0)
+    edge = min(envelope.size // 2, n_fft // (2 * hop) + 1)
+    envelope[:edge] = envelope[-edge:] = float(np.median(envelope))
     # a steady noise floor has flux too: keep only what rises above the local mean (0.4 s)
     width = max(3, round(0.4 / (hop / rate_hz)) | 1)
     kernel = np.ones(width) / width
     baseline = np.convolve(np.pad(envelope, width // 2, mode="edge"), kernel, mode="valid")
     envelope = np.maximum(envelope - baseline, 0.0)
+    envelope[:edge] = envelope[-edge:] = 0.0
     return envelope, hop / rate_hz, (n_fft / 4) / rate_hz
 
 
@@ -383,8 +386,17 @@ def detect_beats(clip: AudioClip) -> Beats:
     return Beats(tuple(times), 60.0 / (period * hop_s))
 
 
-__all__ = ["AudioClip", "Beats", "detect_beats", "estimate_period", "load_audio", "plan_audio",
-           "onset_envelope", "track_beats", "write_wav"]
+__all__ = [
+    "AudioClip",
+    "Beats",
+    "detect_beats",
+    "estimate_period",
+    "load_audio",
+    "onset_envelope",
+    "plan_audio",
+    "track_beats",
+    "write_wav",
+]
 
 
 def plan_audio(meta: dict[str, object], source: str = "<plan>") -> AudioClip | None:

@@ -18,11 +18,12 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from aer_robot.actions import ActionDesc, CycleDesc, DofEntryDesc, PoseDesc, Script, ScriptEntry
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
 from aer_robot.formats.actions import read_actions
-from aer_robot.formats.ast import ActionNode, PropertyCall, SceneNode
+from aer_robot.formats.ast import ActionNode, AudioNode, PropertyCall, SceneNode
 from aer_robot.formats.properties import read_property_lines
 from aer_robot.formats.scene import read_scene
 from aer_robot.labels import LabelPattern, parse_pattern
@@ -35,6 +36,9 @@ from aer_robot.properties.composite import load_composites
 from aer_robot.robot_config import RobotConfig, load_robot_config
 from aer_robot.shipped import configs_dir, find_named, find_shared
 from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, shipped_robots
+
+if TYPE_CHECKING:
+    from aer_robot.audio import AudioClip
 
 
 @cache
@@ -276,21 +280,39 @@ def _scene_audio(node: SceneNode, base: Path
             raise InputError(tok.loc, "set beat_lock on in a scene without audio",
                              "an 'audio FILE [offset S]' line to find the beats in")
         return None, None, []
-    from aer_robot.audio import detect_beats, load_audio
+    from aer_robot.audio import detect_beats
 
     tok = node.audio.file
+    file, clip = _audio_clip(node.audio, base)
+    beats = detect_beats(clip)
+    meta: dict[str, object] = {"file": tok.text, "path": str(file.resolve()),
+                               "offset_s": node.audio.offset_s,
+                               "duration_s": round(clip.duration_s, 6), **beats.to_json()}
+    return meta, beats.times_s, [file]
+
+
+def _audio_clip(audio: AudioNode, base: Path) -> tuple[Path, AudioClip]:
+    from aer_robot.audio import load_audio
+
+    tok = audio.file
     _check_scene_reference(tok.text, "audio", tok.loc)
     file = base / tok.text
     if not file.is_file():
         raise InputError(tok.loc, f"no audio file {tok.text!r}",
                          "an audio file (WAV, or any format ffmpeg reads), relative to the "
                          "scene")
-    clip = load_audio(file, node.audio.offset_s, tok.loc)
-    beats = detect_beats(clip)
-    meta: dict[str, object] = {"file": tok.text, "path": str(file.resolve()),
-                               "offset_s": node.audio.offset_s,
-                               "duration_s": round(clip.duration_s, 6), **beats.to_json()}
-    return meta, beats.times_s, [file]
+    return file, load_audio(file, audio.offset_s, tok.loc)
+
+
+def scene_audio(scene: str | Path) -> AudioClip | None:
+    """The audio a scene names (``audio FILE [offset S]``), decoded and placed at its
+    offset; None for a scene without one, or an action file or folder (``aer live``)."""
+    p = Path(scene)
+    if p.suffix == ".act" or p.is_dir():
+        return None
+    path = find_scene(str(scene))
+    node = read_scene(path)
+    return None if node.audio is None else _audio_clip(node.audio, path.parent)[1]
 
 
 def _beat_lock(node: SceneNode) -> bool:
@@ -306,7 +328,7 @@ def _beat_lock_edit(node: SceneNode, skeleton: Skeleton, registry: Registry
                     ) -> tuple[str, list[Attachment]]:
     """``set beat_lock on``: SyncToBeats on every action of the script, as the scene's own
     edit (after the sketches, before the edits files; its provenance names the line)."""
-    from aer_robot.formats.ast import PropertyCall, Token
+    from aer_robot.formats.ast import Token
 
     tok = node.settings["beat_lock"]
     label = f"scene:{Path(node.path).name}"

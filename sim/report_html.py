@@ -6,8 +6,8 @@ plan's actions and, per moving joint, planned vs simulated angle drawn by the pa
 (inline SVG) on the video's time: a cursor follows playback, a click seeks the video and
 shows that joint's provenance at the clicked time, the spans of the actions that move the
 joint are shaded and named; when the scene names audio, its waveform (a downsampled peak
-envelope) with the detected beats as the last row; the contact sheet; the validation table (figures rounded);
-the PNG plots; and the plan's provenance for a selected joint
+envelope) with the detected beats as the last row; the contact sheet; the validation table
+(figures rounded); the PNG plots; and the plan's provenance for a selected joint
 (``report.html#dof=r_elbow_pitch`` opens on that joint): which property from which channel
 set each attribute of each of its transition elements. It is a single static file (no
 server, no network): data is embedded as JSON.

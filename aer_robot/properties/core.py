@@ -1,7 +1,8 @@
 """The properties of the planning core (Tables 7.8, 9.1-9.6).
 
 Values (5.1): SetDOFValue / SetDOFAngle. Timing (8.1-8.2): SetDuration, SetHoldTime,
-VarySuccession, Synchronize, SetRhythm, SyncToBeats (the rhythm of a scene's audio). Transition (6.1.3-6.1.4, 6.3): SetTransitionFunction,
+VarySuccession, Synchronize, SetRhythm, SyncToBeats (8.3 on the beats of a scene's audio).
+Transition (6.1.3-6.1.4, 6.3): SetTransitionFunction,
 SetTension, SetTensionValues, SetDamping, SetShake, ApplyOffsetCurve. Post-burn-in (5.6):
 VaryAmplitude, VaryExtent (arms-toward-the-body form). Generator (7.3.3): GenerateWeightShifts.
 Shape-solver properties (5.2-5.5, 9.1-9.2) are declared here so sketches load, and are
