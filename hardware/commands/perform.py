@@ -86,6 +86,7 @@ def register(sub: SubParsers) -> None:
                    help="list every register the set-up changes (else one summary line)")
     p.add_argument("--json", action="store_true",
                    help="print the summary as JSON (the other lines go to standard error)")
+    add_audio_option(p)
     p.set_defaults(func=reported(cmd_perform))
 
     p = sub.add_parser("telemetry", help="summarise and plot a performance log",
@@ -108,6 +109,36 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--calibration", type=Path, default=None,
                    help="the calibration the performance used")
     p.set_defaults(func=reported(cmd_telemetry))
+
+
+def add_audio_option(p: argparse.ArgumentParser) -> None:
+    """``--audio`` / ``--no-audio`` (aer perform, aer live)."""
+    p.add_argument("--audio", action=argparse.BooleanOptionalAction, default=None,
+                   help="play the scene's audio (audio FILE) in time with the first plan "
+                        "cycle, through sounddevice (default: on when the scene names audio; "
+                        "--no-audio mutes)")
+
+
+def audio_player(brep: Any, wanted: bool | None, source: str, start_s: float,
+                 end_s: float | None, loops: int, clock: Any, out: Out, *,
+                 realtime: bool = True) -> Any:
+    """The opened :class:`hardware.audio_player.AudioPlayer` of the plan's audio, or None
+    (muted, or no audio named; ``--audio`` without audio is bad input)."""
+    from aer_robot.audio import plan_audio
+
+    if wanted is False:
+        return None
+    clip = plan_audio(brep.meta, source)
+    if clip is None:
+        if wanted:
+            raise InputError(SourceLocation("--audio"), f"{source}, which names no audio",
+                             "a scene with an 'audio FILE [offset S]' line (or a plan of one)")
+        return None
+    from hardware.audio_player import player_for
+
+    end = brep.duration_s if end_s is None else min(end_s, brep.duration_s)
+    out(f"audio: {clip.path} from plan time {start_s:g} s")
+    return player_for(clip, start_s, end, loops, clock, realtime=realtime, out=out)
 
 
 def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | None = None,
@@ -232,8 +263,18 @@ def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSi
         perform,
         summarize,
     )
+    from hardware.perform.clocks import MonotonicClock
 
     brep = load_plan_or_scene(args.plan, args.robot, args.sketch, args.edits)
+    clock = SteppedClock() if args.lockstep else MonotonicClock()
+    player = audio_player(brep, args.audio, args.plan, args.start, args.end, args.loops, clock,
+                          out, realtime=not args.lockstep)
+
+    def attach(performer: Any) -> None:
+        holder.append(performer)
+        if player is not None:
+            performer.on_plan_start = player.schedule
+
     opts = PerformOptions(start_s=args.start, end_s=args.end, loops=args.loops,
                           soft_start_s=args.soft_start, soft_stop_s=args.soft_stop,
                           keep_torque=args.keep_torque, watchdog_s=args.watchdog,
@@ -243,12 +284,15 @@ def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSi
 
     try:
         result = perform(brep, hw, args.port, baud_bps=args.baud, rate_hz=args.rate,
-                         options=opts, clock=SteppedClock() if args.lockstep else None,
+                         options=opts, clock=clock,
                          telemetry=args.telemetry, force=args.force,
-                         calibration=args.calibration, out=out, on_performer=holder.append)
+                         calibration=args.calibration, out=out, on_performer=attach)
     except ValidationRequired as exc:
         out(f"refused: {exc}")
         return EXIT_CHECK
+    finally:
+        if player is not None:
+            player.close()
     summary = summarize(result, args.rate or hw.bus.control_rate_hz)
     if args.json:
         code = _perform_code(result, guard)

@@ -125,6 +125,9 @@ class Performer:
         self._wd_check_now = False
         self._gap_check_cycle = -(10 ** 9)
         self.watchdog_checks = 0
+        #: called once with (clock time, plan time) of the first plan cycle's send, before
+        #: it goes out (the audio player starts its sound there: hardware/audio_player.py)
+        self.on_plan_start: Callable[[float, float], None] | None = None
 
     def _precompute(self) -> tuple[FloatArray | None, PacketTable | None]:
         return plan_packets(self.prepared, self.stream)
@@ -440,6 +443,8 @@ class Performer:
             hold_since: float | None = None
             loop_i = 0
             k = i0
+            if stopped is None and self.on_plan_start is not None:
+                self.on_plan_start(t + self.period, float(prepared.times_s[k]))
             while stopped is None and loop_i < self.options.loops:
                 t += self.period
                 now = self.clock.now()
