@@ -17,7 +17,7 @@ import pytest
 from aer_robot.cli import main
 from hardware.commands.bus import budget_report
 from hardware.emulator import ControlClient
-from hardware.testing import write_rig
+from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
 
 
 @pytest.fixture
@@ -79,7 +79,8 @@ def test_perform_and_telemetry_commands(served: tuple[Path, Path, Path], tmp_pat
     assert code == 1 and "refused" in out and "no MuJoCo model" in out
     code = main(["perform", str(scene), "--robot", str(robot), "--port", str(link),
                  "--lockstep", "--soft-start", "0.3", "--soft-stop", "0.2", "--force",
-                 "--telemetry", str(log)])
+                 "--telemetry", str(log), "--watchdog", str(TEST_WATCHDOG_S),
+                 "--reply-timeout", str(TEST_REPLY_TIMEOUT_S)])  # far above any stall
     out = capsys.readouterr().out
     assert code == 0, out
     assert "performed 151 plan cycles" in out

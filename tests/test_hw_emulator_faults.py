@@ -21,6 +21,7 @@ from pathlib import Path
 import dynamixel_sdk as sdk
 import pytest
 
+from hardware.client import Bus
 from hardware.dynamixel import protocol as P
 from hardware.dynamixel.control_table import Reg
 from hardware.dynamixel.models import servo_model
@@ -34,22 +35,13 @@ GOAL = XM[Reg.GOAL_POSITION].address
 PRESENT = XM[Reg.PRESENT_POSITION].address
 
 
-class _Port(sdk.PortHandler):  # type: ignore[misc]
-    """The SDK's port handler with the reply window of tests (``TEST_REPLY_TIMEOUT_S``, not
-    the SDK's 34 ms): a reply on its way is never lost to a stall of this loaded machine.
-    A reply that never comes (a dropped one, a collision) costs that window."""
-
-    def setPacketTimeout(self, packet_length: int) -> None:  # the SDK's method name
-        self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + \
-            1e3 * TEST_REPLY_TIMEOUT_S
-
-
 def _open(port: str, baud: int = BAUD) -> tuple[sdk.PortHandler, sdk.PacketHandler]:
-    ph = _Port(port)
-    assert ph.openPort()
-    assert ph.setBaudRate(baud)
-    return ph, sdk.PacketHandler(2.0)
+    """The SDK's port (through :class:`~hardware.client.Bus`, for its reply timeout: the
+    tests' 2 s, where the SDK allows 34 ms, so no reply on its way is lost to a stall of a
+    loaded machine; a reply that never comes costs that long) and packet handler."""
+    bus = Bus(port, baud_bps=baud, reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
+    assert isinstance(bus.port, sdk.PortHandler)
+    return bus.port, sdk.PacketHandler(2.0)
 
 
 @pytest.fixture
@@ -336,8 +328,8 @@ def test_serve_accepts_good_arguments(tmp_path: Path) -> None:
             if line.startswith("READY"):
                 break
         assert "SERVOS 1:AX-12A, 2:MX-28\n" in lines, lines
-        port = _Port(str(link))
-        assert port.openPort() and port.setBaudRate(57600)
+        port = Bus(str(link), protocol=1, baud_bps=57600,
+                   reply_timeout_s=TEST_REPLY_TIMEOUT_S).open().port
         pk = sdk.PacketHandler(1.0)
         try:
             assert pk.ping(port, 1)[:2] == (servo_model("AX-12A").model_number, 0)
