@@ -74,7 +74,7 @@ class AudioClip:
 
     @property
     def duration_s(self) -> float:
-        return self.samples.shape[0] / self.rate_hz
+        return float(self.samples.shape[0]) / self.rate_hz
 
     @property
     def end_s(self) -> float:
@@ -82,7 +82,8 @@ class AudioClip:
         return self.offset_s + self.duration_s
 
     def mono(self) -> NDArray[np.float64]:
-        return np.asarray(self.samples, dtype=np.float64).mean(axis=1)
+        out: NDArray[np.float64] = np.asarray(self.samples, dtype=np.float64).mean(axis=1)
+        return out
 
     def window(self, start_s: float, end_s: float) -> NDArray[np.float32]:
         """The samples that play from plan time ``start_s`` to ``end_s`` (zeros where the

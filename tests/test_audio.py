@@ -112,7 +112,7 @@ def test_other_formats_decode_through_ffmpeg(tmp_path: Path) -> None:
 def test_bad_audio_files_are_input_errors(tmp_path: Path) -> None:
     junk = tmp_path / "junk.wav"
     junk.write_bytes(b"RIFF\x10\x00\x00\x00WAVEjunk")
-    with pytest.raises(InputError, match="junk.wav.*no 'data' chunk"):
+    with pytest.raises(InputError, match=r"junk\.wav.*no 'data' chunk"):
         load_audio(junk)
     odd = write_raw_wav(tmp_path / "f16.wav", np.zeros((10, 1)), 8000, 3, 32)
     data = bytearray(odd.read_bytes())

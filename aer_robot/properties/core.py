@@ -242,6 +242,23 @@ class Synchronize(Property):
         ctx.links.append(SyncLink(kind, bases[0].action_id, node.action_id, offset))
 
 
+def beat_pattern(pat: str, loc: SourceLocation) -> list[float]:
+    """Beats per pose, cycled, from ``1,1,2`` or a measure ``4/4`` (SetRhythm,
+    SyncToBeats)."""
+    if "/" in pat:
+        num, _, _den = pat.partition("/")
+        if not num.isdigit() or int(num) < 1:
+            raise InputError(loc, f"rhythm {pat!r}", "beats/measure like 4/4 or 3/3")
+        return [1.0] * int(num)
+    try:
+        out = [float(x) for x in pat.split(",")]
+    except ValueError:
+        raise InputError(loc, f"rhythm {pat!r}", "beats per pose like 1,1,2") from None
+    if not out or min(out) <= 0:
+        raise InputError(loc, f"rhythm {pat!r}", "positive beat counts")
+    return out
+
+
 @register
 class SetRhythm(Property):
     name = "SetRhythm"
@@ -258,20 +275,7 @@ class SetRhythm(Property):
            "the tempo and each action starts on a beat (8.3).")
 
     def beats(self) -> list[float]:
-        pat = str(self.values["pattern"])
-        loc = self.origin.loc
-        if "/" in pat:
-            num, _, _den = pat.partition("/")
-            if not num.isdigit() or int(num) < 1:
-                raise InputError(loc, f"rhythm {pat!r}", "beats/measure like 4/4 or 3/3")
-            return [1.0] * int(num)
-        try:
-            out = [float(x) for x in pat.split(",")]
-        except ValueError:
-            raise InputError(loc, f"rhythm {pat!r}", "beats per pose like 1,1,2") from None
-        if not out or min(out) <= 0:
-            raise InputError(loc, f"rhythm {pat!r}", "positive beat counts")
-        return out
+        return beat_pattern(str(self.values["pattern"]), self.origin.loc)
 
     def attach_to(self, ctx: PlanContext, roots: Sequence[Node]) -> None:
         from aer_robot.properties.base import Origin
@@ -317,8 +321,11 @@ def beat_time(beats_s: Sequence[float], position: float) -> float:
 
 
 @register
-class SyncToBeats(SetRhythm):
+class SyncToBeats(Property):
     name = "SyncToBeats"
+    category = Category.APPLICATOR
+    min_level = Level.ACTION
+    combinable = False
     params = (Param("pattern", "word", default="1", optional=True,
                     doc="beats per pose, cycled: e.g. 1,1,2 or 4/4"),
               Param("hold_fraction", default=0.25, optional=True,
@@ -339,7 +346,7 @@ class SyncToBeats(SetRhythm):
             raise InputError(loc, f"SyncToBeats with {len(beats)} beat(s) to lock to",
                              "a scene with 'audio FILE' whose beats can be found (at least "
                              "two)")
-        pattern = self.beats()
+        pattern = beat_pattern(str(self.values.get("pattern") or "1"), loc)
         hold_frac = float(self.values.get("hold_fraction") or 0.25)
         if not 0 <= hold_frac < 1:
             raise InputError(loc, f"hold fraction {hold_frac:g}", "a value in [0, 1)")
