@@ -1,16 +1,19 @@
 """aer explore's parallel speed-up (issue 16.1): the same grid, 2 sketches x 2 tension
-values of the greeting scene (dynamic rehearsals, no video, no report, no grid), run by the
-real ``aer explore`` command on 1 worker and on 2; prints both wall times and the ratio
-against the floor (2 workers at least 1.5 x faster). On a machine whose cores are busy
-with other work the ratio says as much about them as about explore.
+values of the greeting scene (dynamic rehearsals, each with its report and video, and the
+contact grid: the command as it is run), by the real ``aer explore`` command on 1 worker
+and on 2; prints both wall times and the ratio against the floor (2 workers at least
+1.5 x faster). ``--cheap`` drops the video, report and grid: then the start-up (the
+command's and each worker's imports, about 2 s of CPU each) weighs more. On a machine
+whose cores are busy with other work the ratio says as much about them as about explore.
 
-    python benchmarks/bench_explore.py [--mode dynamic|kinematic] [--end S]
+    python benchmarks/bench_explore.py [--mode dynamic|kinematic] [--end S] [--cheap]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -20,35 +23,44 @@ from pathlib import Path
 FLOOR = 1.5
 
 
-def run(workers: int, out: Path, mode: str, end_s: float | None) -> float:
+def run(workers: int, out: Path, mode: str, end_s: float | None, cheap: bool
+        ) -> tuple[float, float]:
+    """Wall and CPU seconds (the command and its workers) of one ``aer explore``."""
     cmd = [sys.executable, "-m", "aer_robot.cli", "explore", "greeting", "--sketch", "none",
            "--sketch", "old_man", "--vary", "SetTension {* * * r_shoulder_*} ABS [50, 400]",
-           "--mode", mode, "--workers", str(workers), "--no-video", "--no-report",
-           "--no-grid", "--no-progress", "--out", str(out)]
+           "--mode", mode, "--workers", str(workers), "--no-progress", "-o", str(out)]
+    if cheap:
+        cmd += ["--no-video", "--no-report", "--no-grid"]
     if end_s is not None:
         cmd += ["--end", str(end_s)]
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True,
                           env={**os.environ, "MUJOCO_GL": "egl"}, check=False)
     wall = time.perf_counter() - t0
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"aer explore failed ({done.returncode}):\n{done.stdout}{done.stderr}")
-    return wall
+    return wall, cpu
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic")
     ap.add_argument("--end", type=float, default=None, metavar="S")
+    ap.add_argument("--cheap", action="store_true", help="no video, report or grid")
     args = ap.parse_args()
     cores = len(os.sched_getaffinity(0))
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        one = run(1, Path(tmp) / "one", args.mode, args.end)
-        two = run(2, Path(tmp) / "two", args.mode, args.end)
+        one, one_cpu = run(1, Path(tmp) / "one", args.mode, args.end, args.cheap)
+        two, two_cpu = run(2, Path(tmp) / "two", args.mode, args.end, args.cheap)
     ratio = one / two
-    print(f"aer explore, 4 variants ({args.mode}) on {cores} cores: 1 worker {one:.1f} s, "
-          f"2 workers {two:.1f} s: {ratio:.2f} x (load average {load:.1f} before the run)")
+    what = "no video or report" if args.cheap else "videos, reports, grid"
+    print(f"aer explore, 4 variants ({args.mode}, {what}) on {cores} cores: 1 worker {one:.1f} s, "
+          f"2 workers {two:.1f} s: {ratio:.2f} x (load average {load:.1f} before the run; "
+          f"CPU {one_cpu:.1f} s and {two_cpu:.1f} s)")
     print(f"floor: 2 workers at least {FLOOR:g} x faster: "
           f"{'met' if ratio >= FLOOR else 'NOT met'}")
     return 0 if ratio >= FLOOR else 1

@@ -155,7 +155,7 @@ def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> in
         else:
             say(line)
 
-    finished = False
+    finished = interrupted = False
     try:
         with StopSignals():
             if args.cluster:
@@ -163,12 +163,15 @@ def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> in
             else:
                 run_local(grid, settings, args.workers or default_workers(), on_result)
         finished = True
+    except KeyboardInterrupt:  # Ctrl-C, or a terminating signal (StopSignals)
+        interrupted = True
+        raise
     finally:
         if bar is not None:
             bar.close()
         writer.close()
         rows = sorted(writer.rows, key=lambda r: r["variant"])
-        if not finished:
+        if interrupted:
             say(f"interrupted: {len(rows)} of {len(grid)} variants finished; "
                 f"{out / RESULTS} has them", err=True)
         if not args.no_grid and finished:
