@@ -276,3 +276,18 @@ def test_mux_keeps_the_offset(tmp_path: Path) -> None:
     pcm = np.frombuffer(back, dtype="<f4")
     onset_s = int(np.argmax(np.abs(pcm) > 0.3)) / 44100
     assert onset_s == pytest.approx(0.7, abs=0.01)
+
+
+def test_a_live_take_leaves_the_beat_lock_out(tmp_path: Path) -> None:
+    """A live take's time is the performance's: SyncToBeats in an edits file, like
+    SetRhythm, is left out with a warning instead of planning against beats the take does
+    not have (``set beat_lock`` is a scene setting, which a live session does not read)."""
+    from aer_robot.live.session import build_planner
+
+    scene, _ = music_scene(tmp_path, lock=False)
+    (tmp_path / "beats.edits").write_text("SyncToBeats {twist_hips}\n", encoding="utf-8")
+    scene.write_text(scene.read_text() + "edits beats.edits\n", encoding="utf-8")
+    setup = build_planner(str(scene), warm=False)
+    setup.planner.trigger("twist_hips", 0.0)
+    warnings = setup.planner.timeline.warnings
+    assert any("SyncToBeats is not part of a take" in w for w in warnings), warnings

@@ -12,7 +12,7 @@ A take is an ordinary script (7.3.1) whose entries carry a sequence number in th
    :class:`~aer_robot.mpi.Planner` (7.4: Q, alpha, M1-M6, the time planner of 8.2 within the
    action, the joint-limit filter) with the sketches and every edit line that addresses it,
    placed at its script start. Generators (7.3.3) and timeline-level timing (Synchronize,
-   SetRhythm, 8.1.3) are left out: a take's time is the performance's.
+   SetRhythm, SyncToBeats, 8.1.3) are left out: a take's time is the performance's.
 2. Its elements are spliced into the take's BRep at that start. An earlier action still
    running there on a track the new one drives is cut (every track of it): the element
    running at the cut ends exactly where it is (:func:`~aer_robot.live.splice.cut_track`),
@@ -62,7 +62,7 @@ GENERATED: Final = (HOLD, STOP, REST, IDLE, GAZE, TENSION)
 KIND_OF: Final[dict[str, str]] = {HOLD: "hold", STOP: "stop", REST: "rest", IDLE: "idle",
                                   GAZE: "gaze", TENSION: "tension"}
 #: timing properties that place actions on the global timeline: not part of a take
-TIMELINE_PROPERTIES: Final = frozenset({"Synchronize", "SetRhythm"})
+TIMELINE_PROPERTIES: Final = frozenset({"Synchronize", "SetRhythm", "SyncToBeats"})
 _ALIAS_SEQ: Final = re.compile(r"\.(\d+)$")
 
 
