@@ -5,7 +5,9 @@ tempo and offset), never committed."""
 from __future__ import annotations
 
 import json
+import os
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -22,6 +24,7 @@ from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene, shipped_registry
 
 TOLERANCE_S = 0.020  # the brief: detected beats within 20 ms of the clicks
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 def click_track(bpm: float, first_s: float, duration_s: float, rate_hz: int,
@@ -224,12 +227,22 @@ def test_missing_audio_file_names_the_scene_line(tmp_path: Path,
 # ---- the video's audio track and the report's waveform ---------------------------------
 
 
-def test_rehearsal_video_carries_the_audio_and_the_page_its_waveform(tmp_path: Path) -> None:
-    scene, clicks = music_scene(tmp_path / "scene")
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def music_report(tmp_path_factory: pytest.TempPathFactory
+                 ) -> tuple[Path, NDArray[np.float64]]:
+    """``aer rehearse -o`` of the click-track dance: (report folder, clicks in plan time)."""
+    tmp = tmp_path_factory.mktemp("music")
+    scene, clicks = music_scene(tmp / "scene")
+    out = tmp / "out"
     rc = main(["rehearse", str(scene), "--mode", "kinematic", "-o", str(out), "--no-progress",
                "--size", "160x120"])
     assert rc in (0, 1)
+    return out, clicks
+
+
+def test_rehearsal_video_carries_the_audio_and_the_page_its_waveform(
+        music_report: tuple[Path, NDArray[np.float64]]) -> None:
+    out, clicks = music_report
     probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i",
                             str(out / "rehearsal.mp4")], capture_output=True, text=True)
     assert "Video: h264" in probe.stderr
@@ -252,6 +265,23 @@ def test_rehearsal_video_carries_the_audio_and_the_page_its_waveform(tmp_path: P
     at_click = peak[(t >= in_view[0]) & (t <= in_view[0] + 0.015)].max()
     between = peak[(t >= in_view[0] + 0.2) & (t <= in_view[0] + 0.3)].max()
     assert at_click > 0.3 and between < 0.1
+
+
+@pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
+                    reason="needs Debian's chromium (.ci/run installs it; in CI this fails)")
+def test_page_draws_the_waveform_row_last(music_report: tuple[Path, NDArray[np.float64]],
+                                          tmp_path: Path) -> None:
+    """In a real browser the page's script draws the audio row under the joints' plots,
+    on their time axis, with a tick per detected beat."""
+    from test_report_page import dump_dom
+
+    out, _ = music_report
+    dom = dump_dom((out / "report.html").as_uri(), tmp_path / "profile")
+    plots = re.findall(r'<svg [^>]*data-plot="([^"]+)"', dom)
+    assert plots[0] == "timeline" and plots[-1] == "audio" and len(plots) > 2, plots
+    audio = dom[dom.index('data-plot="audio"'):]
+    audio = audio[:audio.index("</svg>")]
+    assert audio.count('class="beat"') >= 4 and audio.count('class="series"') == 2
 
 
 def test_mux_keeps_the_offset(tmp_path: Path) -> None:
