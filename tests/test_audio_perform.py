@@ -62,7 +62,7 @@ def test_start_is_the_first_plan_cycle_on_the_streamer_clock(tmp_path: Path) -> 
     assert player.scheduled_start_s == plan["t_s"][0]
     assert player.scheduled_plan_s == pytest.approx(plan["plan_t_s"][0]) == pytest.approx(0.5)
     # after the soft start (at least 0.4 s of cycles), not at the clock's zero
-    assert player.scheduled_start_s >= 0.4
+    assert player.scheduled_start_s is not None and player.scheduled_start_s >= 0.4
 
 
 def test_performance_pcm_is_the_plan_window_at_the_offset() -> None:
@@ -131,3 +131,29 @@ def test_perform_command_audio_options(tmp_path: Path, capsys: pytest.CaptureFix
                  "--port", "/dev/null", "--audio", "--lockstep", "--force"]) == 2
     err = capsys.readouterr()
     assert "--audio" in err.err + err.out and "names no audio" in err.err + err.out
+
+
+def test_live_bus_clock_holds_the_sound_through_the_soft_start() -> None:
+    """aer live --port: the session clock reads 0 until the soft start ends; the sound
+    callback (driven here with PortAudio's time fields as plain numbers) stays silent
+    until then, and afterwards plays the samples of the session's time plus the output
+    latency."""
+    from types import SimpleNamespace
+
+    from hardware.live_output import SessionClock
+
+    inner = LockstepClock()
+    clock = SessionClock(inner)
+    pcm = (np.arange(4000, dtype=np.float32) / 4000.0)[:, None]  # sample k reads k / 4000
+    player = AudioPlayer(pcm, 1000, clock, realtime=True, out=quiet)
+    player.schedule(0.0, 0.0)  # session time 0: the first cycle
+    buf = np.full((64, 1), -1.0, dtype=np.float32)
+    latency = SimpleNamespace(currentTime=50.0, outputBufferDacTime=50.02)  # 20 ms
+    inner.sleep_until(3.0)  # the soft start runs on the inner clock
+    player._callback(buf, 64, latency, None)
+    assert np.all(buf == 0.0)  # the session has not started: silence
+    clock.origin = inner.now()  # the soft start ends: session time 0
+    inner.sleep_until(3.5)  # 0.5 s into the session
+    player._callback(buf, 64, latency, None)
+    # this buffer reaches the DAC at session time 0.52 s: samples 520..583
+    assert buf[0, 0] == pytest.approx(520 / 4000) and buf[-1, 0] == pytest.approx(583 / 4000)
