@@ -2,7 +2,7 @@
 
 :func:`register` is this layer's ``aer_robot.commands`` entry point (pyproject.toml):
 ``rehearse``, ``demo``, ``compare`` (:mod:`sim.commands.rehearse`), ``tension-scale`` and
-``shape`` (:mod:`sim.commands.shape`), ``explore`` (:mod:`sim.explore.command`). ``aer
+``shape`` (:mod:`sim.commands.shape`), ``explore`` (:mod:`sim.commands.explore`). ``aer
 robot import|check`` registers the same way, as the entry point ``robot``
 (:func:`sim.robot_import.cli.add_commands`).
 """
@@ -10,8 +10,8 @@ robot import|check`` registers the same way, as the entry point ``robot``
 from __future__ import annotations
 
 from aer_robot.cli.common import SubParsers
+from sim.commands import explore as explore_command
 from sim.commands import rehearse, shape
-from sim.explore import command as explore_command
 
 
 def register(sub: SubParsers) -> None:

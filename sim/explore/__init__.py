@@ -5,6 +5,6 @@
 :mod:`~sim.explore.worker` (one variant: plan, rehearse, validate, report),
 :mod:`~sim.explore.runner` (a local process pool, or Ray actors on a cluster),
 :mod:`~sim.explore.results` (``results.csv`` as rows finish), :mod:`~sim.explore.gallery`
-(contact grid, ``index.html``), :mod:`~sim.explore.command` (the ``aer`` command).
+(contact grid, ``index.html``), :mod:`sim.commands.explore` (the ``aer`` command).
 docs/explore.md. The package imports nothing itself (``aer`` starts as fast with it).
 """

@@ -1,7 +1,8 @@
 """``aer robot import|check``: bring your own robot (thesis 7.5 on a user's robot).
 
-Registered by :func:`add_commands` from ``aer_robot.cli.build_parser``; each command sets its
-own ``func`` (returns the exit code: 0 ok, 1 a check failed, 2 bad input).
+Registered by :func:`add_commands` through the ``robot`` entry point of
+``aer_robot.commands``; each command sets its own ``func`` (returns the exit code: 0 ok,
+1 a check failed, 2 bad input).
 """
 
 from __future__ import annotations
