@@ -52,8 +52,10 @@ def _env(store: Path) -> dict[str, str]:
     return env
 
 
-def _run(args: list[str], env: dict[str, str], timeout_s: float = 120.0
+def _run(args: list[str], env: dict[str, str], timeout_s: float = 900.0
          ) -> subprocess.CompletedProcess[str]:
+    """Run ``aer ARGS``; ``timeout_s`` only bounds a hung command (a performance of
+    greeting on the MuJoCo bus took over 120 s beside three CPU-bound processes)."""
     return subprocess.run(AER + args, env=env, capture_output=True, text=True,
                           timeout=timeout_s, check=False)
 
@@ -79,7 +81,7 @@ def served_torso(tmp_path: Path) -> Iterator[tuple[Path, dict[str, str]]]:
     seen: list[str] = []
     try:
         while True:
-            line = lines.get(timeout=60)
+            line = lines.get(timeout=300)
             assert line is not None, f"aer bus serve ended early: {seen}"
             seen.append(line)
             if line.startswith("READY"):
@@ -90,7 +92,7 @@ def served_torso(tmp_path: Path) -> Iterator[tuple[Path, dict[str, str]]]:
     finally:
         proc.send_signal(signal.SIGTERM)
         try:
-            assert proc.wait(timeout=20) == 0
+            assert proc.wait(timeout=120) == 0
         finally:
             if proc.poll() is None:
                 proc.kill()
