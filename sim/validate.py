@@ -239,7 +239,8 @@ def _limits(r: Rehearsal, th: Thresholds) -> Check:
     plan_x = excess(r.q_plan_rad)
     sim_v = np.maximum(np.max(sim_x, axis=0), 0.0)
     plan_v = np.maximum(np.max(plan_x, axis=0), 0.0)
-    tol = th.limit_tolerance_rad if r.mode == "dynamic" else 1e-9
+    # kinematic playback is the plan: it gets the plan's tolerance
+    tol = th.limit_tolerance_rad if r.mode == "dynamic" else PLAN_LIMIT_TOLERANCE_RAD
     plan_tol = PLAN_LIMIT_TOLERANCE_RAD
     sim_bad = sim_v > tol
     plan_bad = plan_v > plan_tol
