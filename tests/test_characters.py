@@ -107,8 +107,6 @@ def test_the_old_mans_hanging_arms_clear_the_body() -> None:
     worst = min(clear.closest(d, clear.limb_pairs(mujoco.mj_name2id(
         m, mujoco.mjtObj.mjOBJ_BODY, f"{s}_upper_arm"))).distance_m for s in ("l", "r"))
     assert worst < 0.6 * CLEARANCE_M
-    # neighbours by construction (an upper arm beside the chest) count only when they touch
-    assert clear.neighbours and all(p in clear.pairs for p in clear.neighbours)
 
 
 def _limit_plan(excess: dict[str, float]) -> BRep:
@@ -144,34 +142,3 @@ def test_the_headline_names_the_joint_that_fails() -> None:
     assert c.figures["worst_dof"] == "l_shoulder_pitch"
     assert "l_shoulder_pitch" in c.fix and " s:" in c.fix and "{* * * l_shoulder_pitch}" in c.fix
     assert "fix: l_shoulder_pitch" in rep.summary()
-
-
-def test_moves_are_planned_within_the_servos_speed_margin() -> None:
-    """The energetic sketch's beckon asked aer_humanoid's right elbow for 88 % of its
-    no-load speed (2.97 N.m against a 1.5 N.m stall in the rehearsal); planned with the
-    servo filter every move stays within SPEED_MARGIN of its servo's no-load speed, and the
-    stretched moves say so."""
-    from sim.models import load_robot_model
-    from sim.servos import servo_spec
-    from sim.shape.servo_plan import SPEED_MARGIN, peak_slope
-
-    b = _plan("energetic")
-    cfg = load_robot_model(ROBOT).config
-    assert cfg is not None
-    speeds = {n: servo_spec(m).no_load_speed_rad_s
-              for n, m in zip(b.skeleton.dof_names, cfg.servo_models, strict=False) if m}
-    t = np.linspace(0.0, 1.0, 201)
-    worst = 0.0
-    for name, limit in speeds.items():
-        for e in b.tracks[name]:
-            if e.value is None or e.duration_s <= 0:
-                continue
-            peak = abs(e.value - b.start_value(e)) * peak_slope(e.curve.progress(t))
-            worst = max(worst, peak / e.duration_s / limit)
-    assert worst <= SPEED_MARGIN + 1e-6
-    assert any("r_elbow_pitch planned at" in w and "slowed" in w for w in b.warnings)
-    ctl = balance_controllers(b, ROBOT, "dynamic", "floor")
-    rep = validate(rehearse(b, ROBOT, "dynamic", ground="floor", controllers=ctl))
-    sat = rep.check("torque_saturation")
-    assert sat.ok, sat.message
-    assert sat.figures["peak_to_stall"] < 1.0

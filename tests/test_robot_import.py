@@ -79,7 +79,9 @@ def test_pypot_servo_file(tmp_path: Path) -> None:
     result = import_robot(POPPY, tmp_path / "out", name="poppy", servos=servos, protocol=1)
     text = result.config.read_text(encoding="utf-8")
     assert "servo_id = 44" in text and "servo_id = 23" in text
-    assert any("MX-64" in w for w in result.warnings)   # written as the nearest known model
+    # MX-64 is a known model now (issue 12.8): written as itself, with no substitution warning
+    assert 'servo_model = "MX-64"' in text
+    assert not any("MX-64" in w for w in result.warnings)
 
 
 def test_bad_servo_file_names_line(tmp_path: Path) -> None:

@@ -12,7 +12,6 @@ reaching one) against it: the arm moves off the body by the least angle that cle
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Final
 
@@ -20,7 +19,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.brep import Provenance
 from sim.shape.penalty import Side
 
 IntArray = NDArray[np.intp]
@@ -103,19 +101,7 @@ class Clearance:
 
     def __init__(self, model: Any) -> None:
         self.model = model
-        # pairs already within the clearance in the model's zero pose are neighbours by
-        # construction (an upper arm beside the chest at the shoulder): only their contact
-        # counts, not their closeness
-        data = mujoco.MjData(model)
-        data.qpos[:] = model.qpos0
-        mujoco.mj_kinematics(model, data)
-        fromto = np.zeros(6)
-        self.pairs: list[tuple[int, int]] = []
-        self.neighbours: set[tuple[int, int]] = set()
-        for a, b in collision_pairs(model):
-            self.pairs.append((a, b))
-            if float(mujoco.mj_geomDistance(model, data, a, b, _DISTMAX_M, fromto)) < CLEARANCE_M:
-                self.neighbours.add((a, b))
+        self.pairs = collision_pairs(model)
         self._limb: dict[int, list[tuple[int, int]]] = {}
 
     def limb_pairs(self, root_body: int) -> list[tuple[int, int]]:
@@ -130,14 +116,12 @@ class Clearance:
         return hit
 
     def closest(self, data: Any, pairs: list[tuple[int, int]]) -> Gap:
-        """The smallest distance over ``pairs`` other than the neighbours
-        (``_DISTMAX_M`` and no bodies when all are farther apart)."""
+        """The smallest distance over ``pairs`` (``_DISTMAX_M`` and no bodies when all are
+        farther apart)."""
         best = Gap(_DISTMAX_M, -1, -1)
         fromto = np.zeros(6)
         body = self.model.geom_bodyid
         for a, b in pairs:
-            if (a, b) in self.neighbours:
-                continue
             d = float(mujoco.mj_geomDistance(self.model, data, a, b, _DISTMAX_M, fromto))
             if d < best.distance_m:
                 best = Gap(d, int(body[a]), int(body[b]))
@@ -149,74 +133,9 @@ class Clearance:
         total = 0.0
         for a, b in pairs:
             d = float(mujoco.mj_geomDistance(self.model, data, a, b, _DISTMAX_M, fromto))
-            if (a, b) in self.neighbours:
-                d += CLEARANCE_M  # a neighbour is penalised only when it touches
             total += clearance_penalty(d)
         return total
 
 
-def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
-                     step_rad: float = math.radians(2.0), steps: int = 30) -> list[str]:
-    """The plan filter for the poses the solver does not shape (an action's own joint
-    values over the character's posture): at the end of every arm move the whole plan's
-    pose is checked; an arm closer to the body than :data:`CLEARANCE_M` gets one shoulder
-    joint (roll, the arm-out angle, else pitch) moved by the least multiple of
-    ``step_rad`` that clears it, within the joint's limits, on the element that holds
-    there. Returns one warning per moved element (``body``: a ShapeBody)."""
-    sk = brep.skeleton
-    names = list(sk.dof_names)
-    warnings: list[str] = []
-    for side, arm in sorted(body.arms.items()):
-        pairs = clear.limb_pairs(arm.upper_body)
-        if not pairs:
-            continue
-        arm_tracks = [names[j] for j in (*arm.shoulder, arm.elbow)]
-        ends = sorted({e.start_s + e.duration_s for n in arm_tracks for e in brep.tracks[n]})
-        for t in ends:
-            row = brep.sample(np.array([t + 1e-6]))
-            q = np.array([row.value[0, row.tracks.index(n)] for n in names])
-            body.set_pose(q)
-            if clear.penalty(body.data, pairs) <= 0.0:
-                continue
-            best: tuple[float, int, Any, float] | None = None
-            for joint in (*arm.shoulder[1:2], arm.shoulder[0]):
-                track = names[int(joint)]
-                held = [e for e in brep.tracks[track] if e.start_s <= t + 1e-9]
-                if not held or held[-1].value is None:
-                    continue
-                e = held[-1]
-                lo, hi = sk.limits(track)
-                trial = q.copy()
-                for k in range(1, steps + 1):
-                    if best is not None and k * step_rad >= best[0]:
-                        break
-                    hit = None
-                    for v in (e.value + k * step_rad, e.value - k * step_rad):
-                        if lo <= v <= hi:
-                            trial[int(joint)] = v
-                            body.set_pose(trial)
-                            if clear.penalty(body.data, pairs) <= 0.0:
-                                hit = v
-                                break
-                    if hit is not None:
-                        best = (k * step_rad, int(joint), e, hit)
-                        break
-            if best is None:
-                warnings.append(f"{t:.2f} s: the {'left' if side == 'l' else 'right'} arm "
-                                f"comes within {CLEARANCE_M * 1000:.0f} mm of the body and "
-                                "no shoulder angle within 60 degrees clears it")
-                continue
-            _, joint, e, found = best
-            old = e.value
-            e.value = found
-            brep.touched()
-            e.note("value", Provenance("Clearance", "planner", str(e.label),
-                                       f"{old:.4f} -> {found:.4f}: the arm clear of the body"))
-            warnings.append(f"{e.label}: {names[joint]} {old:.3f} -> {found:.3f} rad so the "
-                            f"{'left' if side == 'l' else 'right'} arm keeps "
-                            f"{CLEARANCE_M * 1000:.0f} mm from the body")
-    return warnings
-
-
-__all__ = ["CLEARANCE_M", "CLEARANCE_SIDE", "Clearance", "Gap", "clear_plan_poses",
-           "clearance_penalty", "collision_pairs"]
+__all__ = ["CLEARANCE_M", "CLEARANCE_SIDE", "Clearance", "Gap", "clearance_penalty",
+           "collision_pairs"]

@@ -40,7 +40,6 @@ from typing import Any, Final
 import numpy as np
 from scipy.optimize import minimize
 
-from aer_robot.brep import BRep
 from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Affine, Level, Property
 from aer_robot.properties.shape import ShapeSetCall
@@ -50,7 +49,7 @@ from sim.models import RobotModel
 from sim.shape.arms import head_joints, solve_arm, solve_gaze
 from sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
 from sim.shape.body import FloatArray, ShapeBody, inside_margin_m, rx, ry, rz, shape_body
-from sim.shape.clearance import Clearance, clear_plan_poses
+from sim.shape.clearance import Clearance
 from sim.shape.lower_body import LowerBodyGoal, heading
 from sim.shape.params import (
     BY_NAME,
@@ -813,23 +812,6 @@ class BodyShapeSolver:
         if len(self._cache) >= self.cache_size:
             self._cache.pop(next(iter(self._cache)))
         self._cache[key] = solution
-
-    def filter_plan(self, brep: BRep) -> list[str]:
-        """The solver's plan filter (F, after timing): arms of the poses it did not shape
-        kept clear of the body (:func:`~sim.shape.clearance.clear_plan_poses`), then moves
-        slowed to what the robot's servos can drive (:mod:`sim.shape.servo_plan`); returns
-        its warnings."""
-        from sim.servos import servo_spec
-        from sim.shape.servo_plan import slow_to_servos
-
-        warnings = clear_plan_poses(brep, self.body, self._clear)
-        cfg = self.body.robot.config
-        if cfg is None:
-            return warnings
-        speeds = {n: servo_spec(m).no_load_speed_rad_s
-                  for n, m in zip(self.skeleton.dof_names, cfg.servo_models, strict=False)
-                  if m is not None}
-        return warnings + slow_to_servos(brep, speeds)
 
     def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
         """M2 (7.4.2): the pose's solved DOF and signal values for its owned tracks."""
