@@ -49,7 +49,6 @@ from sim.models import RobotModel
 from sim.shape.arms import head_joints, solve_arm, solve_gaze
 from sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
 from sim.shape.body import FloatArray, ShapeBody, inside_margin_m, rx, ry, rz, shape_body
-from sim.shape.clearance import Clearance
 from sim.shape.lower_body import LowerBodyGoal, heading
 from sim.shape.params import (
     BY_NAME,
@@ -77,13 +76,6 @@ _AMP_SIDES: Final = (Side(0.25, 0.04, 1.5, 1.0), Side(0.25, 0.04, 1.5, 1.0),
 _REACH_WEIGHT: Final = 6.0
 _LIMIT_WEIGHT: Final = 10.0
 _LIMIT_SCALE_RAD: Final = 0.05
-#: the clearance penalty's weight against the arm-angle penalty (sim.shape.clearance)
-_CLEARANCE_WEIGHT: Final = 4.0
-#: the arm-angle penalty: flat within 3 degrees of the wanted angle, rising over 40
-_ARM_ANGLE_SIDE: Final = Side(math.radians(3.0), 0.02, math.radians(40.0), 1.0)
-#: the clearance search: arm angles tried on each side of the wanted one
-_ARM_ANGLE_STEP_RAD: Final = math.radians(2.0)
-_ARM_ANGLE_STEPS: Final = 30
 #: full extension is not wanted: the reach penalty's desired length stops short of it
 _MAX_ARM_FRACTION: Final = 0.97
 
@@ -172,7 +164,6 @@ class BodyShapeSolver:
         self._cache: dict[str, PoseSolution] = {}
         self.cache_size = cache_size
         self._kappa = self._balance_lever() if b.has_legs else 1.0
-        self._clear = Clearance(b.model)
 
     # ----- geometry helpers ----------------------------------------------------------
     def _tmap(self, st: tuple[str, str, str, str]) -> TorsoMap:
@@ -362,8 +353,10 @@ class BodyShapeSolver:
         def place_arms_and_head(pelvis_pos: FloatArray, pelvis_rot: FloatArray) -> None:
             b.set_pose(q, pelvis_pos, pelvis_rot)
             for side, (target, length, angle, vertical) in arms.items():
-                self._clear_arm(q, pelvis_pos, pelvis_rot, side, target, length, angle,
-                                vertical)
+                res = solve_arm(b, b.arms[side], target=target, length_frac=length,
+                                angle_rad=angle, vertical=vertical)
+                for j, v in res.angles.items():
+                    q[j] = v
             if gaze is not None and self._head is not None:
                 solve_gaze(b, self._head, q, gaze[0], gaze[1], pelvis_pos, pelvis_rot)
             q[fix_idx] = fix_val
@@ -509,41 +502,6 @@ class BodyShapeSolver:
             out[side] = (spec.reach.get(side), number(vals, f"{p}ArmLen"),
                          math.radians(number(vals, f"{p}ArmAngle")), vertical)
         return out
-
-    def _clear_arm(self, q: FloatArray, pelvis_pos: FloatArray, pelvis_rot: FloatArray,
-                   side: str, target: FloatArray | None, length: float, angle_rad: float,
-                   vertical: bool) -> float:
-        """Solve one arm into ``q`` with its limbs clear of the body (:mod:`sim.shape.clearance`):
-        the arm's free angle (arm-out angle, or the elbow swivel with a target) moves off the
-        wanted one by the least that clears it, weighing the clearance penalty against an
-        angle penalty (Fig 5.4) around the wanted angle. Returns the chosen angle."""
-        b = self.body
-        arm = b.arms[side]
-        pairs = self._clear.limb_pairs(arm.upper_body)
-
-        def place(a: float) -> float:
-            res = solve_arm(b, arm, target=target, length_frac=length, angle_rad=a,
-                            vertical=vertical)
-            for j, v in res.angles.items():
-                q[j] = v
-            if not pairs:
-                return 0.0
-            b.set_pose(q, pelvis_pos, pelvis_rot)
-            return self._clear.penalty(b.data, pairs)
-
-        pen = place(angle_rad)
-        if pen <= 0.0:
-            return angle_rad
-        want = Penalty(angle_rad, _ARM_ANGLE_SIDE, _ARM_ANGLE_SIDE)
-        best, best_obj = angle_rad, _CLEARANCE_WEIGHT * pen
-        step = _ARM_ANGLE_STEP_RAD
-        for k in range(1, _ARM_ANGLE_STEPS + 1):
-            for a in (angle_rad + k * step, angle_rad - k * step):
-                obj = want(a) + _CLEARANCE_WEIGHT * place(a)
-                if obj < best_obj - 1e-12:
-                    best, best_obj = a, obj
-        place(best)
-        return best
 
     def _gaze_request(self, vals: ShapeValues, spec: ShapeSpec
                       ) -> tuple[FloatArray, float] | None:
