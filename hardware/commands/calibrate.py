@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import argparse
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
 from aer_robot.cli.common import (
     EXIT_CHECK,
@@ -30,6 +33,10 @@ from hardware.commands.options import (
     print_flush,
 )
 from hardware.commands.report import reported
+
+if TYPE_CHECKING:
+    from hardware.client import Bus
+    from hardware.robot import RobotHardware
 
 
 def register(sub: SubParsers) -> None:
@@ -69,8 +76,6 @@ def register(sub: SubParsers) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
-    from hardware.client import Bus
-    from hardware.guardian import guarded, off_table_ids
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
     from hardware.stiffness import calibrate, default_calibration_path
@@ -92,11 +97,7 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
     joints = args.joints.split(",") if args.joints else None
     with StopSignals() as guard:
         try:
-            with Bus(args.port, protocol=hw.bus.protocol,
-                     baud_bps=args.baud or hw.bus.baud_bps) as bus, \
-                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw),
-                            ids=off_table_ids(hw.bus.protocol,
-                                              [(j.servo_id, j.model) for j in hw.joints])):
+            with _guarded_bus(args, hw) as bus:
                 cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
                                 clock=SteppedClock() if args.lockstep else None, out=out)
         except Interrupted as exc:  # calibrate's finally switched torque off
@@ -112,8 +113,6 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
     import queue
 
     from hardware.capture import capture, write_action
-    from hardware.client import Bus
-    from hardware.guardian import guarded, off_table_ids
     from hardware.perform import SteppedClock
     from hardware.robot import load_robot_hardware
 
@@ -152,11 +151,7 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
         threading.Thread(target=reader, daemon=True).start()
     with StopSignals() as guard:
         try:
-            with Bus(args.port, protocol=hw.bus.protocol,
-                     baud_bps=args.baud or hw.bus.baud_bps) as bus, \
-                    guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw),
-                            ids=off_table_ids(hw.bus.protocol,
-                                              [(j.servo_id, j.model) for j in hw.joints])):
+            with _guarded_bus(args, hw) as bus:
                 poses = capture(bus, hw, joints=joints, continuous=args.continuous,
                                 rate_hz=args.rate, duration_s=args.duration,
                                 poll=None if args.continuous else poll,
@@ -168,3 +163,18 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
                  pose_duration_s=args.pose_duration)
     out(f"{len(poses)} poses -> {args.out} (action {args.name!r})")
     return EXIT_OK if poses else EXIT_CHECK
+
+
+@contextmanager
+def _guarded_bus(args: argparse.Namespace, hw: RobotHardware) -> Iterator[Bus]:
+    """The robot's bus at its protocol and baud (``--baud`` overrides), with the torque-off
+    guardian where a servo has no bus watchdog (calibrate and capture enable torque)."""
+    from hardware.client import Bus
+    from hardware.guardian import guarded, off_table_ids
+
+    with Bus(args.port, protocol=hw.bus.protocol,
+             baud_bps=args.baud or hw.bus.baud_bps) as bus, \
+            guarded(args.port, protocol=hw.bus.protocol, needed=no_watchdog(hw),
+                    ids=off_table_ids(hw.bus.protocol,
+                                      [(j.servo_id, j.model) for j in hw.joints])):
+        yield bus
