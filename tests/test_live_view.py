@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -61,30 +59,6 @@ def test_a_display_that_cannot_be_opened_is_refused(monkeypatch: pytest.MonkeyPa
     with pytest.raises(InputError, match=f"--view: found a display that cannot be opened "
                        f"\\(':{n}'\\)"):
         require_display("--view")
-
-
-@pytest.fixture
-def virtual_display() -> Iterator[str]:
-    xvfb = shutil.which("Xvfb")
-    if xvfb is None:
-        pytest.skip("no Xvfb here: the real viewer needs a display (the no-display paths "
-                    "are tested above)")
-    r, w = os.pipe()
-    proc = subprocess.Popen([xvfb, "-displayfd", str(w), "-screen", "0", "640x480x24",
-                             "-nolisten", "tcp"], pass_fds=(w,), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    os.close(w)
-    try:
-        with os.fdopen(r) as f:
-            number = f.readline().strip()  # Xvfb writes its display number once it is up
-        assert number.isdigit(), "Xvfb did not start"
-        yield f":{number}"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 VIEW_SCRIPT = textwrap.dedent("""
