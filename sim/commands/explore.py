@@ -114,7 +114,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
 def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> int:
     """Run the grid, writing results.csv as variants finish, then the grid and gallery."""
     from sim.explore.gallery import write_contact_grid, write_index
-    from sim.explore.results import RESULTS, ResultsWriter
+    from sim.explore.results import RESULTS, ResultsWriter, read_rows
     from sim.explore.runner import default_workers, run_local, run_ray
     from sim.explore.worker import Settings, VariantResult
 
@@ -170,7 +170,9 @@ def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> in
         if bar is not None:
             bar.close()
         writer.close()
-        rows = sorted(writer.rows, key=lambda r: r["variant"])
+        # the file is the record: a Ctrl-C between a row's write and its bookkeeping must
+        # not leave the gallery one row short of results.csv
+        rows = sorted(read_rows(out), key=lambda r: r["variant"])
         if interrupted:
             say(f"interrupted: {len(rows)} of {len(grid)} variants finished; "
                 f"{out / RESULTS} has them", err=True)
