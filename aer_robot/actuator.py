@@ -1,7 +1,8 @@
 """The antagonistic actuator and its PD equivalent (thesis 6.2.2-6.2.5: eqs 6.8-6.11, 6.26-6.29).
 
 The one home of the control law shared by the planner (``BRep.sample``'s gains), the
-rehearsal (:mod:`sim.actuators`) and the servo register mapping (:mod:`hardware.mapping`).
+rehearsal (:mod:`aer_robot.sim.actuators`) and the servo register mapping
+(:mod:`aer_robot.hardware.mapping`).
 Pure numpy, vectorised, arrays broadcast. At zero tension the PD set point is undefined;
 :func:`pd_equivalent` defines it as the mid set point (docs/thesis-deviations.md).
 """

@@ -1,5 +1,5 @@
 """Clocks of a control loop: the protocol the live session (aer_robot.live.session) and the
-servo streamer (hardware.perform) both run on, and the lockstep clock whose virtual time
+servo streamer (aer_robot.hardware.perform) both run on, and the lockstep clock whose virtual time
 jumps to each deadline (the loop then runs as fast as the simulator or emulated bus
 answers; lateness reads 0)."""
 

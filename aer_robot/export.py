@@ -1,8 +1,8 @@
 """Time series out to standard tools: MCAP (Foxglove, the ``mcap`` readers) and JSON values.
 
 Review (thesis 7.1's perform-review-update loop) happens in whatever tool the animator
-already uses; a performance log (``hardware.telemetry``) and a rehearsal's trajectory
-(``sim.render``) are both written through :func:`write_mcap`: one channel per signal, each
+already uses; a performance log (``aer_robot.hardware.telemetry``) and a rehearsal's trajectory
+(``aer_robot.sim.render``) are both written through :func:`write_mcap`: one channel per signal, each
 message a JSON object described by a JSON schema (``jsonschema`` encoding), stamped with
 its log time in nanoseconds on the source's own clock. JSON has no NaN or infinity, so
 :func:`json_number` writes those as ``null``.

@@ -27,7 +27,7 @@ BODY_SHAPE_SOLVER = "body"
 
 
 def body_shape_solver(robot: RobotConfig | str | Path, *, script: Any = None) -> ShapeSolver:
-    """The installed body shape solver (``sim.shape.BodyShapeSolver``) for ``robot`` (its
+    """The installed body shape solver (``aer_robot.sim.shape.BodyShapeSolver``) for ``robot`` (its
     RobotConfig; a name or path is read once, :func:`load_robot_config`)."""
     found = [ep for ep in entry_points(group=SHAPE_SOLVER_GROUP) if ep.name == BODY_SHAPE_SOLVER]
     if not found:

@@ -9,7 +9,7 @@ need, read from the same text: per joint the servo keys (``servo_id``, ``servo_m
 ``direction``, ``zero_offset_rad``), the ``[bus]`` table, the ``[arm]`` lengths, the model
 (``[robot] mjcf``, or an imported robot's ``[robot] model`` binding), the ``[ground]``
 friction and the tension scale's path. Each layer validates the keys it owns
-(``hardware.robot`` the servos and bus, ``sim`` the model) and reports at the key's line
+(``aer_robot.hardware.robot`` the servos and bus, ``sim`` the model) and reports at the key's line
 through :meth:`RobotConfig.fail`.
 
 A name or path resolves to one object per process: configs are cached by resolved path and
@@ -90,7 +90,7 @@ class RobotConfig:
 
     @property
     def bus_table(self) -> Any:
-        """The raw ``[bus]`` entry ({} without one; ``hardware.robot`` validates it)."""
+        """The raw ``[bus]`` entry ({} without one; ``aer_robot.hardware.robot`` validates it)."""
         return self.data.get("bus", {})
 
     @cached_property

@@ -651,7 +651,7 @@ def model_binding_from_toml(path: Path, data: Mapping[str, Any], text: str
 
 
 def _load_tension_scale(path: Path, joints: set[str]) -> dict[str, dict[str, float]]:
-    """A normalised tension scale written by ``aer tension-scale`` (sim.calibrate)."""
+    """A normalised tension scale written by ``aer tension-scale`` (aer_robot.sim.calibrate)."""
     data, text = load_toml(path)
     out: dict[str, dict[str, float]] = {}
     joints_raw = data.get("joint", {})

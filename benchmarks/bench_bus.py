@@ -7,8 +7,9 @@
    cycle: 5 MuJoCo steps of the firmware and the robot). Prints CPU time per cycle (and
    wall time), cycles/s, instruction packets/s, and the CPU time's ratio to the cycle's
    wire time at 1, 2 and 4 Mbps: below 1 the emulator keeps up with the wire it paces.
-2. Through the pseudo-terminal: ``python -m hardware.emulator`` in its own process,
-   unpaced, and a host streaming back-to-back cycles (``hardware.stream_bus.StreamBus``: its
+2. Through the pseudo-terminal: ``python -m aer_robot.hardware.emulator`` in its own process,
+   unpaced, and a host streaming back-to-back cycles (``aer_robot.hardware.stream_bus.StreamBus``:
+   its
    wire path on the unmodified dynamixel-sdk's port, set-up through the SDK). Prints time
    per cycle and packets/s (both directions).
 
@@ -23,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from hardware.client import Bus
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.layout import budget, command_dtype, plan_groups
-from hardware.emulator import build_emulator, emulated_bus
-from hardware.robot import load_robot_hardware
-from hardware.stream_bus import StreamBus
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.layout import budget, command_dtype, plan_groups
+from aer_robot.hardware.emulator import build_emulator, emulated_bus
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stream_bus import StreamBus
 
 ROBOT = "aer_humanoid"
 

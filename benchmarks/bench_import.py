@@ -20,8 +20,8 @@ MODEL = Path(__file__).resolve().parents[1] / "tests" / "data" / "robots" / "pop
 
 
 def main() -> int:
-    from sim.models import load_robot_model
-    from sim.robot_import.importer import import_robot
+    from aer_robot.sim.models import load_robot_model
+    from aer_robot.sim.robot_import.importer import import_robot
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)

@@ -39,7 +39,7 @@ from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import LivePlanner
 from aer_robot.live.session import LiveSession, LockstepClock, WallClock, build_planner
 from aer_robot.live.timeline import Instance, Planned
-from sim.live_output import SimOutput
+from aer_robot.sim.live_output import SimOutput
 
 
 def _time_splices(planner: LivePlanner) -> tuple[dict[str, list[float]], list[float]]:
@@ -78,7 +78,7 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
     between); without, a tension change follows each trigger."""
     solver = None
     if shapes:
-        from sim.shape.solver import BodyShapeSolver
+        from aer_robot.sim.shape.solver import BodyShapeSolver
 
         solver = BodyShapeSolver("aer_humanoid")
     t0 = time.perf_counter()

@@ -11,7 +11,7 @@ every performance. This benchmark plans the greeting scene once, then times:
 
 Then, side by side (issue 16.2), bare MuJoCo against what ``aer rehearse``/``aer demo``
 run by default (dynamic on the plain floor with the 7.5.1 feedback balance controller,
-sim.balance_control.FeedbackBalance, its construction included): bare is one
+aer_robot.sim.balance_control.FeedbackBalance, its construction included): bare is one
 ``mj_step(m, d, n)`` call on the same rehearsal model for the same number of 2 ms steps
 (settling included) from the rehearsal's first recorded state, its controls held at the
 first control row (the robot stands). The two are interleaved, in alternating order,
@@ -48,11 +48,11 @@ import numpy as np  # noqa: E402
 from aer_robot.brep import BRep  # noqa: E402
 from aer_robot.mpi import Planner  # noqa: E402
 from aer_robot.scene import load_scene  # noqa: E402
-from sim.balance_control import balance_controllers  # noqa: E402
-from sim.rehearsal import Rehearsal  # noqa: E402
-from sim.sim_model import build_sim_model  # noqa: E402
-from sim.simulate import rehearse  # noqa: E402
-from sim.validate import validate  # noqa: E402
+from aer_robot.sim.balance_control import balance_controllers  # noqa: E402
+from aer_robot.sim.rehearsal import Rehearsal  # noqa: E402
+from aer_robot.sim.sim_model import build_sim_model  # noqa: E402
+from aer_robot.sim.simulate import rehearse  # noqa: E402
+from aer_robot.sim.validate import validate  # noqa: E402
 
 FLOORS = {"dynamic": 20.0, "kinematic": 1000.0}
 #: aer rehearse's default against bare mj_step on the same model (issue 16.2)

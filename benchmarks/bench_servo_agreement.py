@@ -3,7 +3,7 @@
 For every demo scene of docs/demos.md under each character sketch (none, old_man,
 energetic, dejected), on aer_humanoid: the servo-mode rehearsal (the registers the
 streamer sends, through the firmware model on MuJoCo) against the dynamic rehearsal of the
-same plan (:func:`hardware.rehearse_servo.agreement`). Printed per row: the per-joint RMS
+same plan (:func:`aer_robot.hardware.rehearse_servo.agreement`). Printed per row: the per-joint RMS
 difference of the simulated angles (median and worst joint), the median half-way point of
 the large shoulder moves in each (as a fraction of the move) and their gap, the joints the
 servos cannot follow (rate, torque, gain range), and the wall time.
@@ -31,9 +31,9 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from aer_robot.hardware.rehearse_servo import agreement, rehearse_servo  # noqa: E402
 from aer_robot.mpi import Planner  # noqa: E402
 from aer_robot.scene import load_scene  # noqa: E402
-from hardware.rehearse_servo import agreement, rehearse_servo  # noqa: E402
 
 ROBOT = "aer_humanoid"
 SKETCHES = ("none", "old_man", "energetic", "dejected")

@@ -27,8 +27,8 @@ def main() -> int:
     from aer_robot.posture import load_posture
     from aer_robot.properties.shape import posture_values
     from aer_robot.scene import configs_dir
-    from sim.shape.figures import grid_targets
-    from sim.shape.solver import BodyShapeSolver, ShapeSpec
+    from aer_robot.sim.shape.figures import grid_targets
+    from aer_robot.sim.shape.solver import BodyShapeSolver, ShapeSpec
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)

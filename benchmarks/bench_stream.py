@@ -10,9 +10,9 @@ the loop rate against the bus budget when the emulator paces bytes at the wire r
    decoding them to joint units, the watch checks and the telemetry record. Also printed:
    a cycle off the plan (soft start and stop, holds, live), whose commands are filled and
    whose packets are built in the cycle. Printed with its ratio to
-   the cycle's wire time at 1, 2 and 4 Mbps (:func:`hardware.dynamixel.layout.budget`).
-2. **Loop rate vs budget** (floor: >= 90 %). The streamer (``hardware.perform.Performer``,
-   free-running: no sleep between cycles) against ``python -m hardware.emulator
+   the cycle's wire time at 1, 2 and 4 Mbps (:func:`aer_robot.hardware.dynamixel.layout.budget`).
+2. **Loop rate vs budget** (floor: >= 90 %). The streamer (``aer_robot.hardware.perform.Performer``,
+   free-running: no sleep between cycles) against ``python -m aer_robot.hardware.emulator
    --pace-baud B`` (lockstep at the loop's period; every byte held for its wire time;
    return delay 0 after set-up), for the given rates: achieved cycles/s (mean over the
    run) over ``budget.max_rate_hz`` at B, and the same for the median cycle; then the
@@ -33,11 +33,10 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 
-from aer_robot.planning import plan_scene
-from hardware.client import Bus
-from hardware.dynamixel.layout import budget, plan_groups
-from hardware.emulator import emulated_bus
-from hardware.perform import (
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.layout import budget, plan_groups
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.perform import (
     Performer,
     PerformOptions,
     SteppedClock,
@@ -47,9 +46,10 @@ from hardware.perform import (
     plan_packets,
     prepare,
 )
-from hardware.robot import load_robot_hardware
-from hardware.stream_bus import StreamBus
-from hardware.telemetry import TelemetryWriter
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry import TelemetryWriter
+from aer_robot.planning import plan_scene
 
 ROBOT = "aer_humanoid"
 PARTS = ("send packet + read request", "replies: receive + parse", "decode", "watch + log")

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from aer_robot.cli import build_parser
-from sim.commands.rehearse import WatchEvent, watch
+from aer_robot.sim.commands.rehearse import WatchEvent, watch
 
 
 def measure(mode: str, changes: int) -> list[float]:

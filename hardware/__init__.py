@@ -6,5 +6,5 @@ layout and packets, firmware model), ``robot``, ``mapping``, ``client`` / ``stre
 ``latency`` / ``telemetry_decode`` (the bus on the dynamixel-sdk), ``perform/``, ``telemetry``,
 ``stiffness``, ``capture``, ``emulator/``, ``rehearse_servo``, ``commands/``; ``testing`` and
 ``pytest_plugin`` for tests (docs/hardware.md, "Modules"). It consumes plans through the
-BRep's public API and may use ``sim``; ``sim`` imports only ``hardware.dynamixel``.
+BRep's public API and may use ``sim``; ``sim`` imports only ``aer_robot.hardware.dynamixel``.
 """

@@ -2,7 +2,7 @@
 
 ``aer perform`` and ``aer live`` play the recording a scene names (``audio FILE [offset
 S]``) so that the sound of plan time t comes out when the streamer sends plan time t. The
-start is scheduled on the streamer's own clock (:mod:`hardware.perform.clocks`): the
+start is scheduled on the streamer's own clock (:mod:`aer_robot.hardware.perform.clocks`): the
 performer reports the clock time of its first plan cycle's send
 (``Performer.on_plan_start``; ``aer live``: session time 0, its first cycle), and the
 player maps each sound buffer's DAC time onto that clock (the clock's now plus PortAudio's

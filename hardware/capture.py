@@ -30,15 +30,15 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.client import Bus
-from hardware.dynamixel.control_table import Family, Reg
-from hardware.dynamixel.layout import servo_layout
-from hardware.dynamixel.units import JointPulses, rad_to_pulses
-from hardware.errors import HardwareError
-from hardware.mapping import drives_for
-from hardware.perform import Clock, MonotonicClock
-from hardware.robot import RobotHardware
-from hardware.stream_bus import StreamBus
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import Family, Reg
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
+from aer_robot.hardware.errors import HardwareError
+from aer_robot.hardware.mapping import drives_for
+from aer_robot.hardware.perform import Clock, MonotonicClock
+from aer_robot.hardware.robot import RobotHardware
+from aer_robot.hardware.stream_bus import StreamBus
 
 FloatArray = NDArray[np.float64]
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")

@@ -3,9 +3,11 @@
 :class:`Bus` opens a port (a USB adapter or the emulator's pseudo-terminal) with the SDK's
 ``PortHandler`` and ``PacketHandler``: ping, scan (broadcast ping on Protocol 2, ID by ID on
 Protocol 1), read/write of registers *by name* through the control tables, reboot, factory
-reset and the latency-timer check (:mod:`hardware.latency`); reads and writes are retried on
-a lost reply. Errors carry data (:class:`~hardware.errors.CommError`,
-:class:`~hardware.errors.ServoError`). The per-cycle path is :mod:`hardware.stream_bus`.
+reset and the latency-timer check (:mod:`aer_robot.hardware.latency`); reads and writes are retried
+on
+a lost reply. Errors carry data (:class:`~aer_robot.hardware.errors.CommError`,
+:class:`~aer_robot.hardware.errors.ServoError`). The per-cycle path is
+:mod:`aer_robot.hardware.stream_bus`.
 """
 
 from __future__ import annotations
@@ -20,12 +22,12 @@ from typing import Any, Final
 
 import dynamixel_sdk as sdk
 
-from hardware.dynamixel import errors as device
-from hardware.dynamixel.control_table import Reg, ServoModel
-from hardware.dynamixel.models import model_by_number
-from hardware.dynamixel.protocol import ERROR_NAMES, STATUS
-from hardware.errors import CommError, ControlTableError, ServoError
-from hardware.latency import LatencyReport, check_latency_timer
+from aer_robot.hardware.dynamixel import errors as device
+from aer_robot.hardware.dynamixel.control_table import Reg, ServoModel
+from aer_robot.hardware.dynamixel.models import model_by_number
+from aer_robot.hardware.dynamixel.protocol import ERROR_NAMES, STATUS
+from aer_robot.hardware.errors import CommError, ControlTableError, ServoError
+from aer_robot.hardware.latency import LatencyReport, check_latency_timer
 
 COMM_SUCCESS: Final = sdk.COMM_SUCCESS
 _RETRY_RESULTS: Final = frozenset({sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT})

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from aer_robot.errors import AerError
-from hardware.dynamixel import errors as device
+from aer_robot.hardware.dynamixel import errors as device
 
 
 class HardwareError(AerError):

@@ -14,7 +14,7 @@ normally says ``release`` first, and the guardian exits without touching the bus
 already off, or ``--keep-torque`` asked to leave it on). The guardian ignores the terminal's
 signals (Ctrl-C reaches the whole process group): its parent handles those.
 
-``python -m hardware.guardian PORT --protocol 1`` is the child.
+``python -m aer_robot.hardware.guardian PORT --protocol 1`` is the child.
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ import time
 from collections.abc import Iterable, Iterator, Sequence
 from typing import IO, Final, TextIO
 
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import Reg, ServoModel
-from hardware.errors import HardwareError
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import Reg, ServoModel
+from aer_robot.hardware.errors import HardwareError
 
 #: Torque Enable: address 24 on Protocol 1 tables, 64 on Protocol 2 (X series)
 TORQUE_ENABLE_ADDRESS: Final = {1: 24, 2: 64}
@@ -74,7 +74,7 @@ class Guardian:
     def start(cls, port: str, *, protocol: int, timeout_s: float = 30.0,
               ids: Sequence[int] = ()) -> Guardian:
         extra = ["--ids", ",".join(str(i) for i in ids)] if ids else []
-        proc = subprocess.Popen([sys.executable, "-m", "hardware.guardian", port,
+        proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.guardian", port,
                                  "--protocol", str(protocol), *extra],
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert proc.stdout is not None
@@ -147,7 +147,7 @@ def watch(port: str, protocol: int, stdin: TextIO, ids: Sequence[int] = ()) -> i
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hardware.guardian")
+    ap = argparse.ArgumentParser(prog="python -m aer_robot.hardware.guardian")
     ap.add_argument("port")
     ap.add_argument("--protocol", type=int, choices=(1, 2), default=1)
     ap.add_argument("--ids", default="", help="IDs also written to at 24 (Protocol 2 XL-320)")

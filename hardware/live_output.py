@@ -1,21 +1,22 @@
 """A live output on the servo bus: ``aer live --port P`` (thesis 7.5's control step, live).
 
-Implements ``aer_robot.live.session.Output`` on the streamer of :mod:`hardware.perform`,
+Implements ``aer_robot.live.session.Output`` on the streamer of :mod:`aer_robot.hardware.perform`,
 so a live session gets the same safety as ``aer perform``; nothing of the bus, the
 register mapping or the checks is re-implemented here:
 
-- **start** (the pose at t = 0): connect (:class:`hardware.client.Bus`), check and set up
-  the servos for streaming (:meth:`hardware.stream_bus.StreamBus.setup`, position limits from
+- **start** (the pose at t = 0): connect (:class:`aer_robot.hardware.client.Bus`), check and set up
+  the servos for streaming (:meth:`aer_robot.hardware.stream_bus.StreamBus.setup`, position limits
+  from
   the antagonistic set points), report the USB latency timer, read the present pose, then
   the Performer's **soft start** (a minimum-jerk move under ``soft_speed_rad_s``, at
   ``soft_tension_fraction`` of the first command's tension ramping up to it) to the first
   command, with the bus watchdog armed before torque goes on;
 - **push** (every control step, in order): each row's angle clipped to the joint limits (as
-  :func:`hardware.perform.prepare` does), the gravity torque at the commanded pose
-  (:class:`hardware.perform.GravityModel`, zero for a robot without a MuJoCo model),
-  :func:`hardware.mapping.map_to_registers`, then the Performer's cycle: set point clamped
+  :func:`aer_robot.hardware.perform.prepare` does), the gravity torque at the commanded pose
+  (:class:`aer_robot.hardware.perform.GravityModel`, zero for a robot without a MuJoCo model),
+  :func:`aer_robot.hardware.mapping.map_to_registers`, then the Performer's cycle: set point clamped
   to thL..thH and to ``max_speed x period`` from the last command, sync write, telemetry
-  read, the :class:`hardware.perform.Watch` checks. Rows are paced on the output's clock:
+  read, the :class:`aer_robot.hardware.perform.Watch` checks. Rows are paced on the output's clock:
   step ``s`` goes out ``s`` periods after the soft start ended (rows more than a period late
   are skipped, the last row of a block never is). ``hold`` keeps sending the last command
   (a live plan cannot freeze its time) until the condition clears or ``hold_timeout_s``
@@ -52,13 +53,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.live.session import CommandBlock, Measured
-from aer_robot.robot_config import RobotConfig
-from hardware.client import Bus
-from hardware.dynamixel.layout import servo_layout
-from hardware.errors import HardwareError
-from hardware.mapping import RegisterPlan, drives_for, map_to_registers
-from hardware.perform import (
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.errors import HardwareError
+from aer_robot.hardware.mapping import RegisterPlan, drives_for, map_to_registers
+from aer_robot.hardware.perform import (
     Clock,
     Finding,
     GravityModel,
@@ -68,12 +67,14 @@ from hardware.perform import (
     Prepared,
     Watch,
 )
-from hardware.perform.performer import Out
-from hardware.robot import RobotHardware, load_robot_hardware
-from hardware.stiffness import load_calibration
-from hardware.stream_bus import StreamBus
-from hardware.telemetry import PHASE_HOLD, PHASE_PLAN, PHASE_SOFT_START, TelemetryWriter
-from hardware.telemetry_decode import Telemetry
+from aer_robot.hardware.perform.performer import Out
+from aer_robot.hardware.robot import RobotHardware, load_robot_hardware
+from aer_robot.hardware.stiffness import load_calibration
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry import PHASE_HOLD, PHASE_PLAN, PHASE_SOFT_START, TelemetryWriter
+from aer_robot.hardware.telemetry_decode import Telemetry
+from aer_robot.live.session import CommandBlock, Measured
+from aer_robot.robot_config import RobotConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -197,8 +198,8 @@ class BusOutput:
     device (or the emulator's pty); ``baud_bps`` and ``rate_hz`` default to the config's
     ``[bus]``; ``options``: the Performer's soft start/stop, speed factor, watchdog and
     watch limits (``start_s``, ``end_s``, ``loops`` and ``keep_torque`` do not apply);
-    ``clock``: the output's clock (:class:`hardware.perform.MonotonicClock`; a
-    :class:`hardware.perform.SteppedClock` in lockstep with an emulated bus);
+    ``clock``: the output's clock (:class:`aer_robot.hardware.perform.MonotonicClock`; a
+    :class:`aer_robot.hardware.perform.SteppedClock` in lockstep with an emulated bus);
     ``calibration``: an ``aer calibrate`` file; ``telemetry``: an append-only log."""
 
     def __init__(self, robot: RobotConfig | str | Path | RobotHardware, port: str, *,

@@ -4,7 +4,8 @@
 path: a tension change warps the motion) as their PD equivalent (:mod:`aer_robot.actuator`,
 eqs 6.26-6.28): K and the goal. :func:`map_to_registers` turns K, goal and damping into Goal
 Position, P/D gains (AX: compliance slope) and an effort limit per servo family under the
-firmware model of :mod:`hardware.dynamixel.firmware`, scaled per joint by ``aer calibrate``
+firmware model of :mod:`aer_robot.hardware.dynamixel.firmware`, scaled per joint by ``aer
+calibrate``
 (without a goal it uses the isoangle set point ``v - tau_ext / K`` of the planned angle).
 Every register is clamped to its range and :class:`RegisterPlan` records what was
 (``CLAMP_*``); :func:`cannot_follow` says per joint where a servo cannot follow the path.
@@ -22,10 +23,20 @@ from numpy.typing import ArrayLike, NDArray
 
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
 from aer_robot.brep import BRep
-from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, Family, Reg, ServoModel
-from hardware.dynamixel.firmware import AX_SLOPE_STEPS, FIRMWARE_TICK_S, MX1_FULL_SCALE, PWM_FULL
-from hardware.dynamixel.layout import ServoLayout
-from hardware.dynamixel.units import rad_to_pulses
+from aer_robot.hardware.dynamixel.control_table import (
+    MODE_CURRENT_BASED_POSITION,
+    Family,
+    Reg,
+    ServoModel,
+)
+from aer_robot.hardware.dynamixel.firmware import (
+    AX_SLOPE_STEPS,
+    FIRMWARE_TICK_S,
+    MX1_FULL_SCALE,
+    PWM_FULL,
+)
+from aer_robot.hardware.dynamixel.layout import ServoLayout
+from aer_robot.hardware.dynamixel.units import rad_to_pulses
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -305,7 +316,7 @@ def rehearsal_pd_path(brep: BRep, times_s: FloatArray, torque_planned_nm: FloatA
                       gravity_nm: Callable[[FloatArray], FloatArray]) -> PdPath:
     """The gains and set points the dynamic rehearsal applies at ``times_s``, as a PD law.
 
-    The rehearsal's own command generator (:func:`sim.control.generate_commands`) with the
+    The rehearsal's own command generator (:func:`aer_robot.sim.control.generate_commands`) with the
     predictive compensation on every joint (6.2.7): each transition's gains move on the
     straight line in (kL, kH) space between the isoangle points of its start and its end,
     each under the gravity torque of its planned pose there (6.2.2), so a tension change
@@ -314,8 +325,8 @@ def rehearsal_pd_path(brep: BRep, times_s: FloatArray, torque_planned_nm: FloatA
     ``gravity_nm`` maps joint angles (m, n) to it (for the transitions' ends). A PD servo
     with this K and goal applies the antagonistic pair's torque at every state.
     """
-    from sim.actuators import Compensation
-    from sim.control import generate_commands, plan_schedule
+    from aer_robot.sim.actuators import Compensation
+    from aer_robot.sim.control import generate_commands, plan_schedule
 
     sk = brep.skeleton
     sched = plan_schedule(brep, np.asarray(times_s, dtype=np.float64))

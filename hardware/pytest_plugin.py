@@ -1,9 +1,10 @@
 """pytest fixtures for the emulated bus (register with ``pytest_plugins =
-["hardware.pytest_plugin"]`` in a conftest, or import the fixtures into a test module).
+["aer_robot.hardware.pytest_plugin"]`` in a conftest, or import the fixtures into a test module).
 
 - ``dxl_bus``: a factory; ``dxl_bus(robot="aer_torso", plant="simple", **kw)`` starts an
   emulated bus (in this process) for the test and returns its
-  :class:`~hardware.emulator.BusHandle` (``.port`` for the SDK, ``.emulator``, ``.request``);
+  :class:`~aer_robot.hardware.emulator.BusHandle` (``.port`` for the SDK, ``.emulator``,
+  ``.request``);
   every bus is closed after the test.
 - ``dxl_port``: the port path of an ``aer_torso`` bus with the simple plant.
 """
@@ -16,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from hardware.emulator import BusHandle, emulated_bus
+from aer_robot.hardware.emulator import BusHandle, emulated_bus
 
 
 @pytest.fixture

@@ -1,7 +1,7 @@
 """Servo-mode rehearsal: the plan through the servo firmware model on MuJoCo (thesis 7.5, 7.7).
 
-The registers of :func:`hardware.perform.prepare`, as the streamer's Sync Write packets,
-go straight into the emulated servos of :mod:`hardware.emulator` (firmware PID, limits,
+The registers of :func:`aer_robot.hardware.perform.prepare`, as the streamer's Sync Write packets,
+go straight into the emulated servos of :mod:`aer_robot.hardware.emulator` (firmware PID, limits,
 motor, thermal model) on the robot's MuJoCo model, in lockstep with the plan: register
 resolution, clamps, saturation and heating show up. ``aer rehearse --mode servo`` runs
 :func:`rehearse_servo`; its report (``mode = "servo"``) judges the servo against the motion
@@ -23,15 +23,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import Family, Reg
-from hardware.dynamixel.layout import command_dtype, plan_groups
-from hardware.dynamixel.units import JointPulses, rad_to_pulses
-from hardware.emulator import Emulator, servos_from_robot
-from hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
-from hardware.perform import fill_commands, prepare
-from hardware.robot import load_robot_hardware
-from hardware.stiffness import load_calibration
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import Family, Reg
+from aer_robot.hardware.dynamixel.layout import command_dtype, plan_groups
+from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
+from aer_robot.hardware.emulator import Emulator, servos_from_robot
+from aer_robot.hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
+from aer_robot.hardware.perform import fill_commands, prepare
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stiffness import load_calibration
 
 FloatArray = NDArray[np.float64]
 
@@ -70,7 +70,7 @@ class ServoRehearsal:
     #: the effort limit written per cycle and joint (N.m; None: unknown)
     effort_limit_nm: FloatArray | None = None
     #: per joint, why the servo cannot follow the rehearsed gain path, found at plan time
-    #: (:func:`hardware.mapping.cannot_follow`)
+    #: (:func:`aer_robot.hardware.mapping.cannot_follow`)
     plan_limits: dict[str, list[str]] = field(default_factory=dict)
 
     @property
@@ -300,7 +300,7 @@ def rehearse_servo(brep: BRep, robot: str | Path = "aer_humanoid", *,
         cur[k] = b.current_a
         temp[k] = b.present_temperature()
         err[k] = b.hw_error
-    from sim.validation_store import robot_config_hash
+    from aer_robot.sim.validation_store import robot_config_hash
 
     ref: FloatArray | None = None
     if reference == "dynamic":
@@ -329,8 +329,8 @@ def dynamic_reference(brep: BRep, robot: str | Path, times_s: FloatArray,
     dynamic rehearsal whose verdict ``aer perform`` accepts: what ``aer rehearse`` runs by
     default (position-mode servos, the plain floor, the feedback balance of 7.5.1 where
     the robot has legs)."""
-    from sim.balance_control import balance_controllers
-    from sim.simulate import rehearse
+    from aer_robot.sim.balance_control import balance_controllers
+    from aer_robot.sim.simulate import rehearse
 
     end = float(times_s[-1]) if len(times_s) else 0.0
     dyn = rehearse(brep, robot, "dynamic", ground="floor", analyse_gains=False,

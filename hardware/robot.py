@@ -4,7 +4,8 @@
 configs"), read once into a :class:`~aer_robot.robot_config.RobotConfig`. The planning core
 uses its skeleton; this module validates, per ``[[joint]]``,
 ``servo_id``, ``servo_model``, ``direction`` (+1/-1) and ``zero_offset_rad`` (the servo's
-angle from its centre pulse when the joint is at zero, :mod:`hardware.dynamixel.units`), and the
+angle from its centre pulse when the joint is at zero, :mod:`aer_robot.hardware.dynamixel.units`),
+and the
 ``[bus]`` table (``protocol``, ``baud_bps``, ``return_delay_us``, ``control_rate_hz``).
 Errors carry the file, line and column (``InputError``), as the rest of the project's
 loaders do.
@@ -20,12 +21,12 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.hardware.dynamixel import errors as device
+from aer_robot.hardware.dynamixel.control_table import ServoModel
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.errors import ControlTableError
 from aer_robot.robot_config import RobotConfig, load_robot_config
 from aer_robot.skeleton import Skeleton, config_number, locate
-from hardware.dynamixel import errors as device
-from hardware.dynamixel.control_table import ServoModel
-from hardware.dynamixel.models import servo_model
-from hardware.errors import ControlTableError
 
 #: ``[bus]`` bounds (docs/formats.md "Limits"): the Dynamixel baud rates span 9600 bit/s to
 #: 10.5 Mbit/s; the Return Delay Time register holds at most 254 x 2 us; a host loop faster

@@ -19,16 +19,16 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.client import Bus
-from hardware.dynamixel.control_table import Family
-from hardware.dynamixel.layout import servo_layout
-from hardware.dynamixel.units import JointPulses, rad_to_pulses
-from hardware.errors import HardwareError
-from hardware.mapping import drives_for
-from hardware.perform.clocks import Clock, MonotonicClock
-from hardware.perform.prepare import GravityModel
-from hardware.robot import RobotHardware
-from hardware.stream_bus import StreamBus
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import Family
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
+from aer_robot.hardware.errors import HardwareError
+from aer_robot.hardware.mapping import drives_for
+from aer_robot.hardware.perform.clocks import Clock, MonotonicClock
+from aer_robot.hardware.perform.prepare import GravityModel
+from aer_robot.hardware.robot import RobotHardware
+from aer_robot.hardware.stream_bus import StreamBus
 
 FORMAT: Final = "aer-calibration/1"
 FloatArray = NDArray[np.float64]

@@ -1,10 +1,11 @@
 """The streaming bus: set-up for streaming and the per-cycle I/O on the dynamixel-sdk (thesis 7.5).
 
 :class:`StreamBus` sets a robot's servos up (torque off, Return Delay 0, modes, position
-limits, the indirect tables of :mod:`hardware.dynamixel.layout`, watchdog cleared, RAM gains
+limits, the indirect tables of :mod:`aer_robot.hardware.dynamixel.layout`, watchdog cleared, RAM
+gains
 written and read back), then each cycle sends one Sync Write and one (Fast) Sync Read per
 layout group: on Protocol 2 on the direct wire path (the layout's
-:class:`~hardware.dynamixel.layout.GroupPackets` on the SDK's ``PortHandler``, replies
+:class:`~aer_robot.hardware.dynamixel.layout.GroupPackets` on the SDK's ``PortHandler``, replies
 awaited in ``select``), else through the SDK's groups. docs/hardware.md, "Streaming" and
 "The cycle's wire path", says how and why.
 """
@@ -24,10 +25,10 @@ import dynamixel_sdk as sdk
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.client import COMM_SUCCESS, Bus
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import Family, Reg, ServoModel
-from hardware.dynamixel.layout import (
+from aer_robot.hardware.client import COMM_SUCCESS, Bus
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import Family, Reg, ServoModel
+from aer_robot.hardware.dynamixel.layout import (
     GroupPackets,
     PacketTable,
     ServoLayout,
@@ -36,8 +37,8 @@ from hardware.dynamixel.layout import (
     plan_groups,
     telemetry_dtype,
 )
-from hardware.errors import CommError, ControlTableError, ServoError, SetupError
-from hardware.telemetry_decode import Telemetry, decode_records
+from aer_robot.hardware.errors import CommError, ControlTableError, ServoError, SetupError
+from aer_robot.hardware.telemetry_decode import Telemetry, decode_records
 
 FloatArray = NDArray[np.float64]
 PTY_SPIN_S: Final = 3e-4  # StreamBus's default polling window on a pseudo-terminal
@@ -175,7 +176,7 @@ class StreamBus:
         the indirect address table; profile velocity/acceleration 0 (the host plans the
         motion). EEPROM items are written only when they differ.
         """
-        from hardware.dynamixel.units import rad_to_pulses
+        from aer_robot.hardware.dynamixel.units import rad_to_pulses
 
         b = self.bus
         changes: list[str] = []
@@ -236,7 +237,7 @@ class StreamBus:
         written alone. Armed one write and status at a time, the first servos' watchdogs
         ran while the others were written, and a loaded host took longer over a rig of
         many servos than the watchdog allows (issue 17)."""
-        from hardware.dynamixel.units import watchdog_s_to_units
+        from aer_robot.hardware.dynamixel.units import watchdog_s_to_units
 
         units = watchdog_s_to_units(timeout_s)
         ids = self.watchdog_ids

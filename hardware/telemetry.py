@@ -15,7 +15,7 @@ time code), ``cycle``, ``phase`` (0 soft start, 1 plan, 2 hold, 3 soft stop), ``
 per joint: ``plan_rad`` (planned angle), ``cmd_rad`` (commanded set point),
 ``meas_rad`` / ``meas_rad_s`` (measured), ``load``, ``voltage_v``, ``temperature_c``,
 ``stiffness`` (commanded K, N.m/rad), ``hw_error``, ``clamps`` (bit mask of
-:mod:`hardware.mapping`), ``ok`` (telemetry arrived).
+:mod:`aer_robot.hardware.mapping`), ``ok`` (telemetry arrived).
 
 :func:`compare_with_rehearsal` sets a log's measured angles against a rehearsal's, aligned on
 the plan's time code (hardware in the loop: a performance on the emulated bus against
@@ -37,7 +37,7 @@ from typing import IO, TYPE_CHECKING, Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.errors import HardwareError
+from aer_robot.hardware.errors import HardwareError
 
 if TYPE_CHECKING:
     from aer_robot.brep import BRep
@@ -179,9 +179,9 @@ class TelemetryLog:
 
 def clamp_breakdown(clamps: NDArray[np.uint8], joints: Sequence[str]
                     ) -> dict[str, dict[str, int]]:
-    """Cycles clamped per joint and reason (``hardware.mapping.CLAMP_NAMES``): ``{joint:
+    """Cycles clamped per joint and reason (``aer_robot.hardware.mapping.CLAMP_NAMES``): ``{joint:
     {reason: cycles}}``, joints never clamped left out."""
-    from hardware.mapping import CLAMP_NAMES
+    from aer_robot.hardware.mapping import CLAMP_NAMES
 
     out: dict[str, dict[str, int]] = {}
     for j, name in enumerate(joints):
@@ -299,7 +299,7 @@ def compare_with_rehearsal(log: TelemetryLog, q_rad: NDArray[Any], *, joints: Se
                            rate_hz: float, q_plan_rad: NDArray[Any] | None = None,
                            skip_s: float = 0.0) -> Agreement:
     """Measured angles of ``log`` against a rehearsal's ``q_rad`` ((n_t, n_joints), row k at
-    plan time k / ``rate_hz``, e.g. :class:`hardware.rehearse_servo.ServoRehearsal`), per
+    plan time k / ``rate_hz``, e.g. :class:`aer_robot.hardware.rehearse_servo.ServoRehearsal`), per
     joint of ``joints`` (matched by name), over the plan phase: each record is aligned on its
     plan time code (so seeks, holds and skipped cycles line up), cycles without telemetry
     are left out, and so are the first ``skip_s`` of plan time. ``q_plan_rad`` (the
@@ -336,11 +336,12 @@ def compare_with_rehearsal(log: TelemetryLog, q_rad: NDArray[Any], *, joints: Se
 def compare_servo_rehearsal(log: TelemetryLog, brep: BRep, robot: str | Path | None = None,
                             *, calibration: Path | None = None, skip_s: float = 0.0
                             ) -> Agreement:
-    """Rehearse ``brep`` in servo mode (:func:`hardware.rehearse_servo.rehearse_servo`, at the
+    """Rehearse ``brep`` in servo mode (:func:`aer_robot.hardware.rehearse_servo.rehearse_servo`,
+    at the
     log's control rate, on ``robot``: default the log's) and compare the log with it
     (:func:`compare_with_rehearsal`). The plan must be the log's (its hash is checked when
     the log has one); ``calibration``: the one the performance used."""
-    from hardware.rehearse_servo import rehearse_servo
+    from aer_robot.hardware.rehearse_servo import rehearse_servo
 
     logged = str(log.header.get("plan_hash") or "")
     if logged and logged != brep.plan_hash():
@@ -392,7 +393,8 @@ JOINT_FIELDS: Final = {
     "load": "load: current (A) or load fraction, as the servo reports it",
     "voltage_v": "input voltage (V)", "temperature_c": "temperature (degC)",
     "stiffness": "commanded stiffness K (N.m/rad)", "hw_error": "hardware error status bits",
-    "clamps": "clamp bit mask (hardware.mapping)", "ok": "1 if telemetry arrived this cycle",
+    "clamps": "clamp bit mask (aer_robot.hardware.mapping)",
+    "ok": "1 if telemetry arrived this cycle",
 }
 #: per-cycle fields as exported
 CYCLE_FIELDS: Final = {

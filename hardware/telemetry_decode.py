@@ -13,9 +13,13 @@ import dynamixel_sdk as sdk
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.dynamixel.control_table import Family
-from hardware.dynamixel.layout import ServoLayout
-from hardware.dynamixel.units import p1_signed_to_int, pulses_to_rad, velocity_units_to_rad_s
+from aer_robot.hardware.dynamixel.control_table import Family
+from aer_robot.hardware.dynamixel.layout import ServoLayout
+from aer_robot.hardware.dynamixel.units import (
+    p1_signed_to_int,
+    pulses_to_rad,
+    velocity_units_to_rad_s,
+)
 
 FloatArray = NDArray[np.float64]
 COMM_SUCCESS: int = sdk.COMM_SUCCESS
@@ -50,7 +54,7 @@ def decode_records(tel: Telemetry, lay: ServoLayout, rec: NDArray[Any],
                    members: NDArray[np.intp], direction: FloatArray, zero_offset_rad: FloatArray,
                    load_scale: FloatArray) -> None:
     """Write one sync group's telemetry records ``rec`` (of
-    :func:`~hardware.dynamixel.layout.telemetry_dtype`) into ``tel`` at the joints
+    :func:`~aer_robot.hardware.dynamixel.layout.telemetry_dtype`) into ``tel`` at the joints
     ``members``, in joint units; ``direction`` (+1/-1, checked by the caller),
     ``zero_offset_rad`` and ``load_scale`` (A or 1/1000 per load unit) per member."""
     m = lay.model

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 if TYPE_CHECKING:
-    from hardware.perform import PerformOptions
+    from aer_robot.hardware.perform import PerformOptions
 
 #: how long past its wire time a reply may come in tests (``Bus(reply_timeout_s=...)``):
 #: seconds, where the SDK allows 34 ms. A reply on its way is never lost to a pause of the
@@ -30,9 +30,9 @@ TEST_WATCHDOG_S: Final = 2.54
 
 
 def emulated_bus_options(**kw: Any) -> PerformOptions:
-    """:class:`~hardware.perform.PerformOptions` for a test on the emulated bus: ``kw``,
+    """:class:`~aer_robot.hardware.perform.PerformOptions` for a test on the emulated bus: ``kw``,
     with :data:`TEST_WATCHDOG_S` and :data:`TEST_REPLY_TIMEOUT_S` unless given."""
-    from hardware.perform import PerformOptions
+    from aer_robot.hardware.perform import PerformOptions
 
     kw.setdefault("watchdog_s", TEST_WATCHDOG_S)
     kw.setdefault("reply_timeout_s", TEST_REPLY_TIMEOUT_S)
@@ -63,7 +63,7 @@ servo_model = "{model}"
 direction = {1 if k % 2 == 0 else -1}
 zero_offset_rad = {0.05 * k:.2f}
 """)
-    toml = f"""# a bench rig of {len(models)} servos (hardware.testing.write_rig)
+    toml = f"""# a bench rig of {len(models)} servos (aer_robot.hardware.testing.write_rig)
 [robot]
 name = "{name}"
 floating_base = false

@@ -28,11 +28,11 @@ from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep, ControlParam
-from sim.errors import bad_argument
-from sim.models import RobotModel
-from sim.rehearsal import SimState
-from sim.shape.balance import KinematicBalanceController
-from sim.sim_model import SimModel, build_sim_model
+from aer_robot.sim.errors import bad_argument
+from aer_robot.sim.models import RobotModel
+from aer_robot.sim.rehearsal import SimState
+from aer_robot.sim.shape.balance import KinematicBalanceController
+from aer_robot.sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
 #: one stance's overridden DOFs, offset signs, (u0, -K, -kd) control columns, thL, thH, span
@@ -176,7 +176,7 @@ class FeedbackBalance:
             self.jid[s] = ((int(m.joint(a_p).id), int(m.joint(a_r).id)),
                            (int(m.joint(h_p).id), int(m.joint(h_r).id)))
         self.names = sk.dof_names
-        #: the rehearsal uses the predictive gravity estimate on these (sim.dynamic): the
+        #: the rehearsal uses the predictive gravity estimate on these (aer_robot.sim.dynamic): the
         #: sampling estimate would integrate the offsets away
         self.predictive_dofs = tuple(d.name for d in sk.dofs if d.zone == "lower_body")
         self._lo = sk.theta_low_rad
@@ -234,7 +234,7 @@ class FeedbackBalance:
                ) -> tuple[NDArray[np.intp], FloatArray, FloatArray] | None:
         """One update as arrays: the overridden DOFs, their set points (rad) and per DOF
         (kL, kH, kd, thL, thH); None for no override. :meth:`before_step` wraps it in
-        ControlParams; the dynamic rehearsal takes the arrays (sim.dynamic)."""
+        ControlParams; the dynamic rehearsal takes the arrays (aer_robot.sim.dynamic)."""
         d = state.data
         # one row of the plan's signals and angles at this time
         row = int(min(max(round(t_s * self._sig_rate), 0), self._n_rows - 1))

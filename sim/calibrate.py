@@ -48,9 +48,9 @@ from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
 from aer_robot.robot_config import RobotConfig
-from sim.actuators import external_torque_rne, gravity_lever
-from sim.errors import SimError, bad_argument
-from sim.sim_model import SimModel, build_sim_model
+from aer_robot.sim.actuators import external_torque_rne, gravity_lever
+from aer_robot.sim.errors import SimError, bad_argument
+from aer_robot.sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
 
@@ -282,7 +282,7 @@ def write_tension_scale(chart: CalibrationChart, path: Path, *,
     lines = [
         "# Normalised tension scale (thesis 6.3.5 calibration charts, chapter 10 future work):",
         "# per joint, the tension T = kL + kH in N.m/rad at which a firm push deflects it by",
-        "# the level's angle. Written by sim.calibrate; see docs/rehearsal.md.",
+        "# the level's angle. Written by aer_robot.sim.calibrate; see docs/rehearsal.md.",
         "",
         "[calibration]",
         f'robot = "{chart.robot}"',

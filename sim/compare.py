@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 
 from aer_robot.brep import BRep
-from sim.errors import SimError
-from sim.rehearsal import Rehearsal
-from sim.render import render_frames
-from sim.simulate import rehearse
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.render import render_frames
+from aer_robot.sim.simulate import rehearse
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.feet import chain_dofs
-from sim.sim_model import SimModel
+from aer_robot.sim.feet import chain_dofs
+from aer_robot.sim.sim_model import SimModel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

@@ -3,7 +3,7 @@
 Fig 7.3's step for the whole plan at once, vectorised, before the physics loop:
 :func:`plan_schedule` samples the BRep at every control step with each transition's ends
 and progress, :func:`generate_commands` solves the gains per DOF and compensation method
-(:mod:`sim.actuators`) and applies ControlParam overrides, and :class:`Commands` holds kL,
+(:mod:`aer_robot.sim.actuators`) and applies ControlParam overrides, and :class:`Commands` holds kL,
 kH, kd and the PD terms the MuJoCo actuators take (eq 6.28). docs/rehearsal.md has more.
 """
 
@@ -17,9 +17,9 @@ from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep, ControlParam, Samples
+from aer_robot.sim.actuators import Compensation, GainSpace, transition_gains
+from aer_robot.sim.errors import SimError, bad_argument
 from aer_robot.skeleton import Skeleton
-from sim.actuators import Compensation, GainSpace, transition_gains
-from sim.errors import SimError, bad_argument
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -225,7 +225,8 @@ def generate_commands(
         skeleton: the plan's skeleton (set points, DOF order).
         methods: per DOF compensation (:func:`resolve_compensation`).
         torque_planned_nm: external torque at the planned configuration per step,
-            (n_steps, n_dofs) N.m (:func:`sim.actuators.external_torque_rne` along the plan).
+            (n_steps, n_dofs) N.m (:func:`aer_robot.sim.actuators.external_torque_rne` along the
+            plan).
         torque_at: the same external torque at arbitrary times, ``(m,) -> (m, n_dofs)``, for
             the start and end of each transition (predictive method).
         space: where transitions interpolate (6.2.5).

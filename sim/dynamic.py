@@ -1,6 +1,6 @@
 """The dynamic rehearsal: antagonistic actuators on MuJoCo physics (thesis 6.2.7-6.2.8, 7.5, 7.7).
 
-Commands for the whole plan are precomputed (:mod:`sim.control`, gravity on a grid by
+Commands for the whole plan are precomputed (:mod:`aer_robot.sim.control`, gravity on a grid by
 ``mj_rne``); the robot settles, then the loop copies one control row per step and records
 the state, doing Python work only at events: sampled external torques (6.2.7), sticky-ground
 weld toggles, shoves, frames and reactive controllers (7.5). docs/rehearsal.md has details.
@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep, ControlParam
-from sim.actuators import (
+from aer_robot.sim.actuators import (
     Compensation,
     GainSpace,
     LowGainWarning,
@@ -28,18 +28,24 @@ from sim.actuators import (
     external_torque_rne,
     gravity_lever_from,
 )
-from sim.contacts import ContactLog, HullCache, RawContacts, contact_log, raw_contacts
-from sim.control import (
+from aer_robot.sim.contacts import ContactLog, HullCache, RawContacts, contact_log, raw_contacts
+from aer_robot.sim.control import (
     Commands,
     PlanSchedule,
     generate_commands,
     plan_schedule,
     resolve_compensation,
 )
-from sim.errors import SimError, bad_argument
-from sim.feet import chain_dofs, mat2quat, plant_feet, scan_low_gains, stance_tension_floor
-from sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
-from sim.sim_model import SimModel
+from aer_robot.sim.errors import SimError, bad_argument
+from aer_robot.sim.feet import (
+    chain_dofs,
+    mat2quat,
+    plant_feet,
+    scan_low_gains,
+    stance_tension_floor,
+)
+from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
+from aer_robot.sim.sim_model import SimModel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

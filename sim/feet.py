@@ -17,8 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
-from sim.actuators import GravityLever, LowGainWarning, low_gain_scan
-from sim.sim_model import SimModel
+from aer_robot.sim.actuators import GravityLever, LowGainWarning, low_gain_scan
+from aer_robot.sim.sim_model import SimModel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

@@ -1,7 +1,7 @@
 """The kinematic rehearsal: DOF values set directly, feet planted (thesis 7.5, 7.7).
 
 The plan (with ControlParam values and reactive-controller overrides) sampled at the frame
-rate, the floating base placed by :func:`sim.feet.plant_feet`, then kinematics and
+rate, the floating base placed by :func:`aer_robot.sim.feet.plant_feet`, then kinematics and
 collision detection per frame for self-contacts, COM and the planted support polygon; the
 low-gain scan (6.2.6) from the subtree gravity at each frame.
 """
@@ -16,12 +16,12 @@ from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
 from aer_robot.brep import BRep
-from sim.actuators import LowGainWarning, gravity_lever_from
-from sim.contacts import RawContacts, contact_log, planted_support, raw_contacts
-from sim.errors import SimError
-from sim.feet import plant_feet, scan_low_gains
-from sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
-from sim.sim_model import SimModel
+from aer_robot.sim.actuators import LowGainWarning, gravity_lever_from
+from aer_robot.sim.contacts import RawContacts, contact_log, planted_support, raw_contacts
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.feet import plant_feet, scan_low_gains
+from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
+from aer_robot.sim.sim_model import SimModel
 
 FloatArray = NDArray[np.float64]
 

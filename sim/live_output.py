@@ -1,9 +1,9 @@
 """A live output on the MuJoCo plant: the dynamic simulator stepped as commands arrive.
 
 Implements ``aer_robot.live.session.Output`` (issue 8) with the control scheme of
-:mod:`sim.simulate`'s dynamic rehearsal (thesis 6.2-6.3, 7.5, 7.7): every joint is driven
+:mod:`aer_robot.sim.simulate`'s dynamic rehearsal (thesis 6.2-6.3, 7.5, 7.7): every joint is driven
 by the antagonistic actuator (eq 6.8, as the three gains-as-controls actuators of
-:func:`sim.sim_model.build_sim_model`), the gains solved each control step from the
+:func:`aer_robot.sim.sim_model.build_sim_model`), the gains solved each control step from the
 commanded angle and tension on the isoangle line (eqs 6.10-6.11) with the external torque
 estimated by inverse dynamics -- gravity at the commanded upper-body configuration (the
 planned-gravity estimate of 6.2.7, re-solved every step: there is no whole transition to
@@ -38,10 +38,10 @@ from aer_robot.actuator import isoangle_gains
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.live.session import CommandBlock, Measured
 from aer_robot.robot_config import RobotConfig
-from sim.actuators import external_torque_inverse, external_torque_rne
-from sim.errors import SimError
-from sim.feet import chain_dofs, plant_feet, stance_tension_floor
-from sim.sim_model import SimModel, build_sim_model
+from aer_robot.sim.actuators import external_torque_inverse, external_torque_rne
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.feet import chain_dofs, plant_feet, stance_tension_floor
+from aer_robot.sim.sim_model import SimModel, build_sim_model
 
 FloatArray = NDArray[np.float64]
 

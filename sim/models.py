@@ -122,7 +122,7 @@ class RobotModel:
 
 def models_dir() -> Traversable:
     """The directory of the MJCF models shipped in this package (``sim/models``)."""
-    return resources.files("sim") / "models"
+    return resources.files("aer_robot.sim") / "models"
 
 
 def apply_joint_limits(
@@ -228,7 +228,7 @@ def _compile(config: RobotConfig, mjcf_dir: Path | None) -> RobotModel:
             raise InputError(SourceLocation(str(mjcf_path)), f"a model MuJoCo rejects ({exc})",
                              "an MJCF model that compiles") from None
         path = Path(mjcf_path)
-    from sim.robot_import.source import model_files
+    from aer_robot.sim.robot_import.source import model_files
 
     rm = _bind(model, skeleton, text=text, config_path=config_path, mjcf_path=path,
                floating_base=floating)
@@ -239,7 +239,7 @@ def robot_spec(rm: RobotModel) -> Any:
     """A fresh ``MjSpec`` of a robot's model (with an imported model's load-time edits), for
     code that adds to the model and recompiles (the rehearsal's actuators, a stand weld)."""
     if rm.imported:
-        from sim.robot_import.edit import edited_spec
+        from aer_robot.sim.robot_import.edit import edited_spec
 
         binding = (rm.config or load_robot_config(rm.config_path)).model_binding
         assert binding is not None
@@ -250,7 +250,7 @@ def robot_spec(rm: RobotModel) -> Any:
 def _load_imported(config: RobotConfig, skeleton: Skeleton, text: str,
                    robot_table: Mapping[str, Any]) -> RobotModel:
     """An imported robot: its model read where it lies and edited at load time."""
-    from sim.robot_import.edit import edited_spec
+    from aer_robot.sim.robot_import.edit import edited_spec
 
     config_path = config.path
     binding = config.model_binding

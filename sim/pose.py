@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.errors import InputError, SourceLocation
-from sim.models import load_robot_model
+from aer_robot.sim.models import load_robot_model
 
 FloatArray = NDArray[np.float64]
 

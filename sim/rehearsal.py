@@ -17,9 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import ControlParam
-from sim.actuators import Compensation, LowGainWarning
-from sim.contacts import ContactLog
-from sim.sim_model import SimModel
+from aer_robot.sim.actuators import Compensation, LowGainWarning
+from aer_robot.sim.contacts import ContactLog
+from aer_robot.sim.sim_model import SimModel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

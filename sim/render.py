@@ -44,10 +44,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.errors import SimError
-from sim.rehearsal import Rehearsal
-from sim.report_html import ActionSpan, action_spans, playing, variant_title
-from sim.validate import ValidationReport, support_margin
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.report_html import ActionSpan, action_spans, playing, variant_title
+from aer_robot.sim.validate import ValidationReport, support_margin
 
 if TYPE_CHECKING:
     from aer_robot.audio import AudioClip
@@ -224,7 +224,7 @@ def write_contact_sheet(rehearsal: Rehearsal, path: Path, *, n_frames: int = 12,
                         columns: int = 4, width: int = 320, height: int = 240,
                         camera: str = AUTO_CAMERA, title: str | None = None) -> Path:
     """A grid of ``n_frames`` evenly spaced frames, each labelled with its time; ``title``
-    (default: robot and mode) heads it, e.g. :func:`sim.report_html.variant_title`."""
+    (default: robot and mode) heads it, e.g. :func:`aer_robot.sim.report_html.variant_title`."""
     n_all = rehearsal.frame_t_s.size
     picks = np.unique(np.linspace(0, n_all - 1, min(n_frames, n_all)).round().astype(int))
     images = list(render_frames(rehearsal, width=width, height=height, camera=camera,

@@ -1,6 +1,6 @@
 """A report page per rehearsal (the Review step of 7.1's Perform-Review-Update loop).
 
-``report.html`` sits beside the files :func:`sim.render.write_report_dir` writes and links
+``report.html`` sits beside the files :func:`aer_robot.sim.render.write_report_dir` writes and links
 them: a header naming scene, sketches, edits, robot and mode; the video; a timeline of the
 plan's actions and, per moving joint, planned vs simulated angle drawn by the page itself
 (inline SVG) on the video's time: a cursor follows playback, a click seeks the video and
@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from aer_robot.brep import BRep
 
 if TYPE_CHECKING:
-    from sim.rehearsal import Rehearsal
+    from aer_robot.sim.rehearsal import Rehearsal
 
 _PAGE = """<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
@@ -350,7 +350,7 @@ def time_page_data(rehearsal: Rehearsal | None, brep: BRep) -> dict[str, Any]:
         plots += waveform_plots(brep, 0.0, end)
         return {"t_start_s": 0.0, "t_end_s": end, "spans": [s.to_json() for s in spans],
                 "plots": plots}
-    from sim.render import moving_dofs
+    from aer_robot.sim.render import moving_dofs
 
     r = rehearsal
     rows = np.asarray(r.frame_index)
@@ -368,7 +368,7 @@ def time_page_data(rehearsal: Rehearsal | None, brep: BRep) -> dict[str, Any]:
                           {"label": "simulated", "y": _series(r.q_rad[rows, j], idx),
                            "colour": "#1f77b4", "dash": False}]})
     if r.sim.floating_base and r.sim.has_feet:
-        from sim.validate import support_margin
+        from aer_robot.sim.validate import support_margin
 
         margin = np.array([support_margin(r.com_m[f, :2], r.support_polygons[f])
                            for f in range(r.frame_t_s.size)])

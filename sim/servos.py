@@ -1,8 +1,9 @@
 """Servo motor figures the rehearsal checks a plan against (thesis 6.2.2: the body's torque limits).
 
-Stall torque and no-load speed per servo model, for the validation report (``sim.validate``)
+Stall torque and no-load speed per servo model, for the validation report
+(``aer_robot.sim.validate``)
 and the current-mode damping correction of the simulator. The figures are the device
-layer's (:class:`hardware.dynamixel.control_table.MotorSpec`, e-Manual sources there);
+layer's (:class:`aer_robot.hardware.dynamixel.control_table.MotorSpec`, e-Manual sources there);
 this module only says which models a rehearsal accepts.
 """
 
@@ -13,10 +14,10 @@ from pathlib import Path
 from typing import Final
 
 from aer_robot.errors import did_you_mean
+from aer_robot.hardware.dynamixel.control_table import MotorSpec
+from aer_robot.hardware.dynamixel.models import MODELS
 from aer_robot.robot_config import RobotConfig, load_robot_config
-from hardware.dynamixel.control_table import MotorSpec
-from hardware.dynamixel.models import MODELS
-from sim.errors import SimError
+from aer_robot.sim.errors import SimError
 
 #: the servo models a robot TOML may name for a rehearsal
 REHEARSED_MODELS: Final = ("XM430-W350", "XL430-W250", "XL330-M288", "AX-12A", "MX-28",

@@ -18,10 +18,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.robot_config import RobotConfig, load_robot_config
-from sim.errors import SimError, bad_argument
-from sim.models import RobotModel, apply_joint_limits, load_robot_model, robot_spec
-from sim.servos import joint_servo_models, servo_spec
-from sim.validation_store import robot_config_hash
+from aer_robot.sim.errors import SimError, bad_argument
+from aer_robot.sim.models import RobotModel, apply_joint_limits, load_robot_model, robot_spec
+from aer_robot.sim.servos import joint_servo_models, servo_spec
+from aer_robot.sim.validation_store import robot_config_hash
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

@@ -1,9 +1,12 @@
 """Rehearsing a plan on MuJoCo, kinematically or dynamically (thesis 6.2.8, 7.5, 7.7).
 
 :func:`rehearse` checks its arguments, builds (or copies) the robot's rehearsal model and
-runs :func:`sim.kinematic.rehearse_kinematic` or :class:`sim.dynamic.DynamicRehearsal`.
-The parts: :mod:`sim.sim_model` (model build and cache), :mod:`sim.feet` (planting,
-stance), :mod:`sim.contacts` (contacts, hulls), :mod:`sim.rehearsal` (the record, reactive
+runs :func:`aer_robot.sim.kinematic.rehearse_kinematic` or
+:class:`aer_robot.sim.dynamic.DynamicRehearsal`.
+The parts: :mod:`aer_robot.sim.sim_model` (model build and cache), :mod:`aer_robot.sim.feet`
+(planting,
+stance), :mod:`aer_robot.sim.contacts` (contacts, hulls), :mod:`aer_robot.sim.rehearsal` (the
+record, reactive
 controllers). docs/rehearsal.md describes the simulators and the placeholder stance hold.
 """
 
@@ -17,13 +20,13 @@ from typing import Final
 
 from aer_robot.brep import BRep
 from aer_robot.robot_config import RobotConfig
-from sim.actuators import Compensation, GainSpace
-from sim.dynamic import DynamicRehearsal
-from sim.errors import SimError, bad_argument
-from sim.kinematic import rehearse_kinematic
-from sim.models import RobotModel
-from sim.rehearsal import ReactiveController, Rehearsal
-from sim.sim_model import SimModel, build_sim_model
+from aer_robot.sim.actuators import Compensation, GainSpace
+from aer_robot.sim.dynamic import DynamicRehearsal
+from aer_robot.sim.errors import SimError, bad_argument
+from aer_robot.sim.kinematic import rehearse_kinematic
+from aer_robot.sim.models import RobotModel
+from aer_robot.sim.rehearsal import ReactiveController, Rehearsal
+from aer_robot.sim.sim_model import SimModel, build_sim_model
 
 MODES: Final = ("dynamic", "kinematic")
 GROUNDS: Final = ("sticky", "floor")
@@ -66,7 +69,8 @@ def rehearse(
         control_rate_hz: control signal rate; its period must be a whole number of steps.
         frame_rate_hz: rate of frames (contacts, COM, support, rendering); kinematic
             mode samples the plan at this rate.
-        compensation: per DOF / zone / "*" compensation method (sim.actuators.Compensation).
+        compensation: per DOF / zone / "*" compensation method
+        (aer_robot.sim.actuators.Compensation).
         sampling_rate_hz: how often the sampling method re-estimates external torques.
         compensation_rate_hz: rate of the planned-gravity estimate (interpolated between).
         servo_mode: ``"position"`` (joint damping includes the servo's back-EMF, as the

@@ -21,8 +21,8 @@ from typing import Final
 from aer_robot.brep import BRep, TransitionElement
 from aer_robot.curves import Hermite2D
 from aer_robot.labels import Label
-from sim.errors import bad_argument
-from sim.models import RobotModel, load_robot_model
+from aer_robot.sim.errors import bad_argument
+from aer_robot.sim.models import RobotModel, load_robot_model
 
 GRAVITY_M_S2: Final = 9.81
 #: the linear transition function p = t (tangents along the diagonal)

@@ -2,7 +2,7 @@
 
 The thesis previews a plan in simulation and leaves it to the animator to judge; a robot
 must also not exceed its servos, hit itself or fall. :func:`validate` turns a
-:class:`~sim.rehearsal.Rehearsal` into a :class:`ValidationReport` of checks, each with a
+:class:`~aer_robot.sim.rehearsal.Rehearsal` into a :class:`ValidationReport` of checks, each with a
 name, ``ok``, a severity, its threshold and its figures:
 
 ==================  ========  ===========================================================
@@ -44,8 +44,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.rehearsal import Rehearsal
-from sim.servos import servo_spec
+from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.servos import servo_spec
 
 FloatArray = NDArray[np.float64]
 FORMAT: Final = "aer-validation/1"

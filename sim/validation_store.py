@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from aer_robot.robot_config import RobotConfig
-from sim.errors import SimError
+from aer_robot.sim.errors import SimError
 
 ENV_DIR: Final = "AER_VALIDATION_DIR"
 FORMAT: Final = "aer-verdict/1"
@@ -48,9 +48,9 @@ def robot_config_hash(config: RobotConfig | Path, mjcf_path: Path,
     """sha256 (hex) of the robot TOML bytes followed by the model file's bytes and then, by
     name and bytes, every other file the model loads (its includes, meshes, textures): any
     change to the robot invalidates its verdicts. ``model_files`` is that list when the
-    caller has it (:attr:`sim.models.RobotModel.model_files`); else it is read from the
-    model (:func:`sim.robot_import.source.model_files`)."""
-    from sim.robot_import.source import model_files as files_of
+    caller has it (:attr:`aer_robot.sim.models.RobotModel.model_files`); else it is read from the
+    model (:func:`aer_robot.sim.robot_import.source.model_files`)."""
+    from aer_robot.sim.robot_import.source import model_files as files_of
 
     h = hashlib.sha256()
     # a RobotConfig's text is the file's bytes decoded (UTF-8 round-trips): no second read

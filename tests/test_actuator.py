@@ -17,10 +17,10 @@ from aer_robot.actuator import (
     pd_equivalent,
     pd_torque,
 )
-from hardware.dynamixel.layout import servo_layout
-from hardware.dynamixel.models import servo_model
-from hardware.mapping import JointDrive, map_to_registers
-from sim.actuators import GainSpace, transition_gains
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.mapping import JointDrive, map_to_registers
+from aer_robot.sim.actuators import GainSpace, transition_gains
 
 LO, HI = -1.2, 2.0
 

@@ -288,7 +288,7 @@ def test_mux_keeps_the_offset(tmp_path: Path) -> None:
     """The muxed track is the clip's window of the video's plan time: decoding it back, the
     first click sits at its plan time (offset + file time) from the video's start."""
     from aer_robot.audio import AudioClip
-    from sim.render import mux_audio
+    from aer_robot.sim.render import mux_audio
 
     video = tmp_path / "v.mp4"
     import imageio.v2 as imageio

@@ -16,12 +16,17 @@ import pytest
 from aer_robot.audio import AudioClip, load_audio, write_wav
 from aer_robot.cli import main
 from aer_robot.clocks import LockstepClock
-from hardware.audio_player import AudioPlayer, buffer_frames, performance_pcm, player_for
-from hardware.emulator import emulated_bus
-from hardware.perform import SteppedClock, perform, plan_without_solver
-from hardware.robot import load_robot_hardware
-from hardware.telemetry import PHASE_PLAN, read_log
-from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, emulated_bus_options, write_rig
+from aer_robot.hardware.audio_player import AudioPlayer, buffer_frames, performance_pcm, player_for
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.perform import SteppedClock, perform, plan_without_solver
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
+from aer_robot.hardware.testing import (
+    TEST_REPLY_TIMEOUT_S,
+    TEST_WATCHDOG_S,
+    emulated_bus_options,
+    write_rig,
+)
 
 
 def quiet(_: str) -> None:
@@ -140,7 +145,7 @@ def test_live_bus_clock_holds_the_sound_through_the_soft_start() -> None:
     latency."""
     from types import SimpleNamespace
 
-    from hardware.live_output import SessionClock
+    from aer_robot.hardware.live_output import SessionClock
 
     inner = LockstepClock()
     clock = SessionClock(inner)

@@ -17,12 +17,12 @@ import pytest
 from aer_robot.brep import BRep
 from aer_robot.errors import InputError
 from aer_robot.planning import plan_scene
+from aer_robot.sim.balance_control import BalanceReactive, FeedbackBalance, balance_controllers
+from aer_robot.sim.sim_model import build_sim_model, floor_friction
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.validate import validate
+from aer_robot.sim.validation_store import find_verdict, record_verdict
 from aer_robot.skeleton import find_robot_config
-from sim.balance_control import BalanceReactive, FeedbackBalance, balance_controllers
-from sim.sim_model import build_sim_model, floor_friction
-from sim.simulate import rehearse
-from sim.validate import validate
-from sim.validation_store import find_verdict, record_verdict
 
 
 def _pushed(scene: str, force_n: tuple[float, float, float]) -> BRep:

@@ -113,7 +113,7 @@ def test_watch_replans_on_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     import time
 
     from aer_robot.cli import build_parser
-    from sim.commands.rehearse import WatchEvent, watch
+    from aer_robot.sim.commands.rehearse import WatchEvent, watch
 
     monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "verdicts"))
     edits = tmp_path / "live.edits"

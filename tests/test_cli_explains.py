@@ -21,8 +21,8 @@ import pytest
 import aer_robot
 from aer_robot.cli import build_parser, main
 from aer_robot.cli.common import HIDDEN_ALIASES
-from hardware.emulator import emulated_port
-from hardware.testing import write_rig
+from aer_robot.hardware.emulator import emulated_port
+from aer_robot.hardware.testing import write_rig
 
 #: names output options had before ``-o/--out``: still accepted, never listed in --help
 OLD_OUTPUT_NAMES = ("--output", "--report", "--render", "--record", "--telemetry")
@@ -295,7 +295,7 @@ def test_perform_setup_is_one_line_and_clamps_are_broken_down(
 
 
 def test_setup_summary_counts_each_kind() -> None:
-    from hardware.commands.perform import SetupLines
+    from aer_robot.hardware.commands.perform import SetupLines
 
     lines: list[str] = []
     log = SetupLines(lines.append)

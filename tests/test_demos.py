@@ -19,9 +19,9 @@ import pytest
 from aer_robot.brep import BRep, TransitionElement
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from sim.rehearsal import Rehearsal
-from sim.simulate import rehearse
-from sim.validate import validate
+from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.validate import validate
 
 ROBOT = "aer_humanoid"
 _PLANS: dict[tuple[str, tuple[str, ...]], BRep] = {}

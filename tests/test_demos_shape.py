@@ -12,9 +12,9 @@ import pytest
 
 from aer_robot.brep import BRep
 from aer_robot.planning import plan_scene
-from sim.rehearsal import Rehearsal
-from sim.simulate import rehearse
-from sim.validate import validate
+from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.validate import validate
 
 CUP = np.array([0.23, -0.13, 0.47])
 

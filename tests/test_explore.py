@@ -16,7 +16,7 @@ import pytest
 
 from aer_robot.cli import main
 from aer_robot.formats.properties import parse_property_lines
-from sim.explore.variants import parse_vary, variants
+from aer_robot.sim.explore.variants import parse_vary, variants
 
 TENSION = "SetTension {* * * r_shoulder_*} ABS [50, 150, 400]"
 CHEAP = ["--mode", "kinematic", "--no-video", "--no-report", "--no-grid", "--no-progress"]

@@ -20,8 +20,8 @@ import pytest
 from mcap.reader import make_reader
 
 from aer_robot.cli import main
-from hardware.telemetry import CYCLE_FIELDS, JOINT_FIELDS, read_log
-from hardware.testing import write_rig
+from aer_robot.hardware.telemetry import CYCLE_FIELDS, JOINT_FIELDS, read_log
+from aer_robot.hardware.testing import write_rig
 
 
 def read_mcap(path: Path) -> tuple[dict[str, Any], dict[str, list[tuple[int, Any]]], Any]:
@@ -46,7 +46,8 @@ def performed_log(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     tmp = tmp_path_factory.mktemp("perf")
     robot, scene = write_rig(tmp)
     link = tmp / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--robot", str(robot),
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator",
+                             "--robot", str(robot),
                              "--link", str(link)], stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     for line in proc.stdout:
@@ -121,7 +122,7 @@ def test_telemetry_export_bad_suffix(performed_log: Path, tmp_path: Path,
 
 def test_rehearse_export_mcap_and_csv(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     from aer_robot.planning import plan_scene
-    from sim.simulate import rehearse
+    from aer_robot.sim.simulate import rehearse
 
     monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "v"))
     out = tmp_path / "wave.mcap"

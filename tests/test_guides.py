@@ -24,8 +24,8 @@ def test_new_property_guide_example(repo: Path, tmp_path: Path,
 
 
 def test_shape_set_guide_example_loads_and_solves(repo: Path, tmp_path: Path) -> None:
-    from sim.shape.refine import posture_text
-    from sim.shape.shapesets import load_shape_set
+    from aer_robot.sim.shape.refine import posture_text
+    from aer_robot.sim.shape.shapesets import load_shape_set
 
     text = (repo / "docs" / "guides" / "shape-set.md").read_text()
     toml = re.findall(r"```toml\n(.*?)```", text, flags=re.S)[0]

@@ -1,4 +1,4 @@
-"""Calibration (hardware.stiffness) against the emulated bus with the MuJoCo plant: the
+"""Calibration (aer_robot.hardware.stiffness) against the emulated bus with the MuJoCo plant: the
 measured stiffness of the position loop agrees with the model the mapping uses, so the
 scales come out near 1; the file round-trips and the mapping applies it."""
 
@@ -8,18 +8,18 @@ from pathlib import Path
 
 import pytest
 
-from hardware.client import Bus
-from hardware.emulator import emulated_bus
-from hardware.perform import SteppedClock
-from hardware.robot import load_robot_hardware
-from hardware.stiffness import (
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.perform import SteppedClock
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stiffness import (
     Calibration,
     JointCalibration,
     calibrate,
     load_calibration,
     read_calibration,
 )
-from hardware.testing import TEST_REPLY_TIMEOUT_S
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 
 
 def test_calibrate_against_the_emulator(tmp_path: Path) -> None:
@@ -44,7 +44,7 @@ def test_calibrate_against_the_emulator(tmp_path: Path) -> None:
 
 
 def test_calibration_file_errors(tmp_path: Path) -> None:
-    from hardware.errors import HardwareError
+    from aer_robot.hardware.errors import HardwareError
 
     bad = tmp_path / "bad.toml"
     bad.write_text('format = "something-else"\n')

@@ -1,4 +1,4 @@
-"""Capture (hardware.capture): torque off on chosen joints, poses recorded on key presses
+"""Capture (aer_robot.hardware.capture): torque off on chosen joints, poses recorded on key presses
 or continuously, written as an action file that the planner reads and plans."""
 
 from __future__ import annotations
@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from aer_robot.formats.actions import parse_actions
+from aer_robot.hardware.capture import capture, write_action
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.emulator import BusHandle, emulated_bus
+from aer_robot.hardware.perform import SteppedClock
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 from aer_robot.planning import plan_scene
-from hardware.capture import capture, write_action
-from hardware.client import Bus
-from hardware.emulator import BusHandle, emulated_bus
-from hardware.perform import SteppedClock
-from hardware.robot import load_robot_hardware
-from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 JOINTS = ["r_shoulder_roll", "r_elbow_pitch"]
 

@@ -1,4 +1,5 @@
-"""The hardware commands (hardware.commands) end to end: ``aer bus serve`` as a subprocess with a
+"""The hardware commands (aer_robot.hardware.commands) end to end: ``aer bus serve`` as a
+subprocess with a
 stable link and its control channel, ``scan``, ``servo get|set``, ``bus budget``,
 ``perform`` (lockstep) and ``telemetry`` on its log."""
 
@@ -15,17 +16,18 @@ from pathlib import Path
 import pytest
 
 from aer_robot.cli import main
-from hardware.commands.bus import budget_report
-from hardware.emulator import ControlClient
-from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
+from aer_robot.hardware.commands.bus import budget_report
+from aer_robot.hardware.emulator import ControlClient
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
 
 
 @pytest.fixture
 def served(tmp_path: Path) -> Iterator[tuple[Path, Path, Path]]:
-    """``python -m hardware.emulator`` serving a rig, reached through a symlink."""
+    """``python -m aer_robot.hardware.emulator`` serving a rig, reached through a symlink."""
     robot, scene = write_rig(tmp_path)
     link = tmp_path / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--robot", str(robot),
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator",
+                             "--robot", str(robot),
                              "--link", str(link), "--log", str(tmp_path / "packets.log")],
                             stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
@@ -111,7 +113,7 @@ def test_budget(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_in_process_api_yields_a_port() -> None:
-    from hardware.emulator import emulated_port
+    from aer_robot.hardware.emulator import emulated_port
 
     with emulated_port("aer_small20") as port:
         assert Path(port).exists()
@@ -126,9 +128,9 @@ def test_a_device_error_reaches_aer_as_a_hardware_error() -> None:
     import argparse
 
     from aer_robot.errors import AerError
-    from hardware.commands.report import reported
-    from hardware.dynamixel.errors import CodecError as DeviceCodecError
-    from hardware.errors import ControlTableError, HardwareError
+    from aer_robot.hardware.commands.report import reported
+    from aer_robot.hardware.dynamixel.errors import CodecError as DeviceCodecError
+    from aer_robot.hardware.errors import ControlTableError, HardwareError
 
     def device_fault(_args: argparse.Namespace) -> int:
         raise DeviceCodecError("a reply with a bad CRC")

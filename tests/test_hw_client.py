@@ -1,5 +1,5 @@
-"""The register-level client's edges and the split-out latency check (hardware.client,
-hardware.latency), on the real SDK and pyserial: nothing of ours is mocked."""
+"""The register-level client's edges and the split-out latency check (aer_robot.hardware.client,
+aer_robot.hardware.latency), on the real SDK and pyserial: nothing of ours is mocked."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from hardware.client import Bus
-from hardware.errors import CommError
-from hardware.latency import check_latency_timer
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.errors import CommError
+from aer_robot.hardware.latency import check_latency_timer
 
 
 def test_a_port_that_cannot_be_opened_is_a_comm_error(tmp_path: Path) -> None:
@@ -52,7 +52,7 @@ def test_a_late_reply_of_another_length_is_not_taken_for_the_read() -> None:
     import threading
     import tty
 
-    from hardware.dynamixel import protocol as P
+    from aer_robot.hardware.dynamixel import protocol as P
 
     master, slave = pty.openpty()
     tty.setraw(slave)

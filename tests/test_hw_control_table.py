@@ -1,4 +1,4 @@
-"""Control tables as typed data (hardware.dynamixel): e-Manual addresses and defaults,
+"""Control tables as typed data (aer_robot.hardware.dynamixel): e-Manual addresses and defaults,
 layout rules, lookups, and the motor figures sim/servos.py reads from them."""
 
 from __future__ import annotations
@@ -7,9 +7,14 @@ import math
 
 import pytest
 
-from hardware.dynamixel.control_table import Access, Area, Family, Reg
-from hardware.dynamixel.errors import ControlTableError
-from hardware.dynamixel.models import MODELS, MODELS_BY_NUMBER, model_by_number, servo_model
+from aer_robot.hardware.dynamixel.control_table import Access, Area, Family, Reg
+from aer_robot.hardware.dynamixel.errors import ControlTableError
+from aer_robot.hardware.dynamixel.models import (
+    MODELS,
+    MODELS_BY_NUMBER,
+    model_by_number,
+    servo_model,
+)
 
 
 def test_every_model_is_consistent() -> None:
@@ -103,9 +108,9 @@ def test_lookups_with_suggestions() -> None:
 
 
 def test_rehearsal_reads_the_device_motor_figures() -> None:
-    """The motor figures live once, here; sim.servos hands out these very objects."""
-    from sim.errors import SimError
-    from sim.servos import REHEARSED_MODELS, SERVOS, servo_spec
+    """The motor figures live once, here; aer_robot.sim.servos hands out these very objects."""
+    from aer_robot.sim.errors import SimError
+    from aer_robot.sim.servos import REHEARSED_MODELS, SERVOS, servo_spec
 
     assert set(SERVOS) == set(REHEARSED_MODELS) and set(SERVOS) <= set(MODELS)
     for name in SERVOS:

@@ -21,13 +21,13 @@ from pathlib import Path
 import dynamixel_sdk as sdk
 import pytest
 
-from hardware.client import Bus
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import Reg
-from hardware.dynamixel.models import servo_model
-from hardware.emulator import BusHandle, ServoConfig, emulated_bus
-from hardware.emulator.faults import parse_fault
-from hardware.testing import TEST_REPLY_TIMEOUT_S
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import Reg
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from aer_robot.hardware.emulator.faults import parse_fault
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 
 BAUD = 1_000_000
 XM = servo_model("XM430-W350")
@@ -36,7 +36,7 @@ PRESENT = XM[Reg.PRESENT_POSITION].address
 
 
 def _open(port: str, baud: int = BAUD) -> tuple[sdk.PortHandler, sdk.PacketHandler]:
-    """The SDK's port (through :class:`~hardware.client.Bus`, for its reply timeout: the
+    """The SDK's port (through :class:`~aer_robot.hardware.client.Bus`, for its reply timeout: the
     tests' 2 s, where the SDK allows 34 ms, so no reply on its way is lost to a stall of a
     loaded machine; a reply that never comes costs that long) and packet handler."""
     bus = Bus(port, baud_bps=baud, reply_timeout_s=TEST_REPLY_TIMEOUT_S).open()
@@ -76,8 +76,8 @@ def test_corrupt_crc_on_any_chain_member_spoils_the_fast_read(chain: BusHandle,
 
 def test_corrupt_crc_names_its_own_segment() -> None:
     """The reply's running CRCs: the faulty servo's segment fails, the ones before it
-    check (what a host that checks every segment, like hardware.client, sees)."""
-    from hardware.emulator import Emulator
+    check (what a host that checks every segment, like aer_robot.hardware.client, sees)."""
+    from aer_robot.hardware.emulator import Emulator
 
     emu = Emulator([ServoConfig(k, "XM430-W350") for k in (1, 2, 3)],
                    faults=[parse_fault("corrupt_crc:servo=2")])
@@ -218,9 +218,9 @@ def test_broadcast_at_another_baud_does_not_feed_the_watchdog() -> None:
 # ----- `aer bus serve` at its boundary (issue 17, points 6 and 7) --------------------------
 
 def _serve(args: list[str], cwd: Path) -> tuple[int | None, str, str]:
-    """Run ``python -m hardware.emulator`` (what ``aer bus serve`` runs); returns (exit
+    """Run ``python -m aer_robot.hardware.emulator`` (what ``aer bus serve`` runs); returns (exit
     code, stdout, stderr), exit code None when it started serving (bad input accepted)."""
-    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", *args], cwd=cwd,
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator", *args], cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     out = []
@@ -316,7 +316,7 @@ def test_serve_accepts_good_arguments(tmp_path: Path) -> None:
     faults = _write(tmp_path / "f.toml", '[[fault]]\nkind = "drop_reply"\nservo = 2\n'
                     'p = 0.5\n')
     link = tmp_path / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--servos",
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator", "--servos",
                              "1:AX-12A,2:MX-28,", "--baud", "57600", "--faults", faults,
                              "--link", str(link)], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)

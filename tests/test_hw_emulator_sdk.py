@@ -16,11 +16,11 @@ from pathlib import Path
 import dynamixel_sdk as sdk
 import pytest
 
-from hardware.client import Bus
-from hardware.dynamixel.control_table import HW_OVERHEATING, Family, Reg
-from hardware.dynamixel.models import MODELS, servo_model
-from hardware.emulator import BusHandle, ServoConfig, emulated_bus
-from hardware.testing import TEST_REPLY_TIMEOUT_S
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import HW_OVERHEATING, Family, Reg
+from aer_robot.hardware.dynamixel.models import MODELS, servo_model
+from aer_robot.hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 
 # the X-layout models (the XL-320, Protocol 2 with its own table: tests/test_servo_specs.py)
 P2_MODELS = [m for m in MODELS.values() if m.protocol == 2 and m.family is Family.X]
@@ -189,7 +189,7 @@ def test_p2_errors(p2: tuple[sdk.PortHandler, sdk.PacketHandler]) -> None:
 
 def test_p2_crc_error_answer(p2_bus: BusHandle,
                              p2: tuple[sdk.PortHandler, sdk.PacketHandler]) -> None:
-    from hardware.dynamixel import protocol as P
+    from aer_robot.hardware.dynamixel import protocol as P
 
     port, pk = p2
     bad = bytearray(P.encode_p2(1, P.READ, bytes([0, 0, 2, 0])))
@@ -368,8 +368,8 @@ def test_return_delay_and_wire_time_when_paced() -> None:
     """With pacing, a reply leaves when its last byte would have arrived: the request's
     and the reply's bytes at 10 bits each, plus the Return Delay Time (checked on the
     emulator's schedule, not with a wall clock)."""
-    from hardware.dynamixel import protocol as P
-    from hardware.emulator import Emulator
+    from aer_robot.hardware.dynamixel import protocol as P
+    from aer_robot.hardware.emulator import Emulator
 
     emu = Emulator([ServoConfig(1, "XM430-W350"), ServoConfig(2, "XM430-W350")],
                    pace_baud=BAUD)
@@ -460,7 +460,7 @@ def test_p1_reg_write_action_and_errors(p1: tuple[sdk.PortHandler, sdk.PacketHan
 
 
 def test_p1_checksum_error_answer(p1: tuple[sdk.PortHandler, sdk.PacketHandler]) -> None:
-    from hardware.dynamixel import protocol as P
+    from aer_robot.hardware.dynamixel import protocol as P
 
     port, pk = p1
     bad = bytearray(P.encode_p1(1, P.READ, bytes([43, 1])))

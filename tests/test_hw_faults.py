@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from aer_robot.errors import InputError
-from hardware.emulator import emulated_bus
-from hardware.emulator.faults import FaultKind, FaultSpec, load_faults, parse_fault
-from hardware.perform import (
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.emulator.faults import FaultKind, FaultSpec, load_faults, parse_fault
+from aer_robot.hardware.perform import (
     PerformOptions,
     PerformResult,
     SteppedClock,
@@ -22,10 +22,10 @@ from hardware.perform import (
     perform,
     plan_without_solver,
 )
-from hardware.robot import load_robot_hardware
-from hardware.telemetry import PHASE_HOLD, read_log
-from hardware.telemetry_decode import Telemetry
-from hardware.testing import emulated_bus_options, write_rig
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.telemetry import PHASE_HOLD, read_log
+from aer_robot.hardware.telemetry_decode import Telemetry
+from aer_robot.hardware.testing import emulated_bus_options, write_rig
 
 # soft start 0.5 s: the plan runs from plant time 0.5 s to 3.5 s (lockstep, 100 Hz); the
 # reply timeout and the watchdog far above any pause of a loaded host

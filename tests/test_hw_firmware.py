@@ -1,4 +1,5 @@
-"""The firmware and plant model (hardware.dynamixel.firmware, hardware.emulator.plant)
+"""The firmware and plant model (aer_robot.hardware.dynamixel.firmware,
+aer_robot.hardware.emulator.plant)
 through the emulated servos: stiffness of the position loop against the model the mapping
 uses, the DC-motor curve, AX compliance, the thermal model tripping shutdown, input voltage
 errors."""
@@ -10,18 +11,18 @@ import math
 import numpy as np
 import pytest
 
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,
     MODE_CURRENT_BASED_POSITION,
     MODE_PWM,
     Reg,
 )
-from hardware.dynamixel.firmware import x_stiffness_nm_per_rad
-from hardware.dynamixel.models import servo_model
-from hardware.emulator import Emulator, ServoConfig
-from hardware.emulator.faults import parse_fault
-from hardware.emulator.plant import SimplePlant
+from aer_robot.hardware.dynamixel.firmware import x_stiffness_nm_per_rad
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.emulator import Emulator, ServoConfig
+from aer_robot.hardware.emulator.faults import parse_fault
+from aer_robot.hardware.emulator.plant import SimplePlant
 
 
 def one(model: str, **plant_kw: float) -> Emulator:

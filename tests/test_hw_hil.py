@@ -4,7 +4,8 @@ stores the greeting's verdicts in a temporary validation store; ``aer perform`` 
 greeting to the bus *without* ``--force`` (the validation gate lets it through), logging
 telemetry; the log's measured angles agree with ``rehearse_servo`` of the same plan.
 
-The bound on the agreement: both sides are the same firmware model (``hardware.dynamixel.firmware``)
+The bound on the agreement: both sides are the same firmware model
+(``aer_robot.hardware.dynamixel.firmware``)
 on the same MuJoCo model driven by the same registers, so they differ only by (a) the state
 at the plan's start (the performance soft-starts from the emulator's rest pose, the
 rehearsal starts settled at the plan's first pose), which the nonlinear parts of the plant
@@ -31,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S
 
 ROBOT = "aer_torso"
 AER = [sys.executable, "-m", "aer_robot.cli"]
@@ -39,7 +40,7 @@ AER = [sys.executable, "-m", "aer_robot.cli"]
 MAX_AGREEMENT_RMS_RAD = 0.01
 #: lockstep on the host (no sleeping between cycles); the reply timeout and the bus watchdog,
 #: which run on the wall clock, far above any pause of the two processes on a loaded machine
-#: (hardware.testing)
+#: (aer_robot.hardware.testing)
 LOCKSTEP = ["--lockstep", "--reply-timeout", str(TEST_REPLY_TIMEOUT_S),
             "--watchdog", str(TEST_WATCHDOG_S)]
 
@@ -101,11 +102,11 @@ def served_torso(tmp_path: Path) -> Iterator[tuple[Path, dict[str, str]]]:
 
 def test_perform_greeting_on_the_mujoco_bus_agrees_with_servo_rehearsal(
         served_torso: tuple[Path, dict[str, str]], tmp_path: Path) -> None:
+    from aer_robot.hardware.perform import check_validation
+    from aer_robot.hardware.rehearse_servo import rehearse_servo
+    from aer_robot.hardware.robot import load_robot_hardware
+    from aer_robot.hardware.telemetry import PHASE_PLAN, compare_with_rehearsal, read_log
     from aer_robot.planning import plan_scene
-    from hardware.perform import check_validation
-    from hardware.rehearse_servo import rehearse_servo
-    from hardware.robot import load_robot_hardware
-    from hardware.telemetry import PHASE_PLAN, compare_with_rehearsal, read_log
 
     link, env = served_torso
     store = Path(env["AER_VALIDATION_DIR"])
@@ -188,7 +189,7 @@ def test_compliant_response_and_the_servo_verdict() -> None:
     """The servo-mode verdict judges the servo against the plan's compliant response (its
     own kd/K lag), not against the planned angles: a joint that lags exactly as designed
     only warns; one that strays from the designed response fails."""
-    from hardware.rehearse_servo import ServoRehearsal, compliant_response
+    from aer_robot.hardware.rehearse_servo import ServoRehearsal, compliant_response
 
     rate = 100.0
     t = np.arange(301) / rate

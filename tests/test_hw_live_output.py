@@ -1,4 +1,4 @@
-"""The live session's bus output (hardware.live_output) on the real dynamixel-sdk against
+"""The live session's bus output (aer_robot.hardware.live_output) on the real dynamixel-sdk against
 the emulated bus (a bench rig, the simple plant, lockstep clocks): the servos follow the
 commands after the soft start, commands beyond a joint limit and faster than the step
 limit are clamped, stop (and an exception) leaves torque off and the watchdog disarmed,
@@ -11,16 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import Reg
+from aer_robot.hardware.emulator import BusHandle, emulated_bus
+from aer_robot.hardware.errors import HardwareError
+from aer_robot.hardware.live_output import BusOutput, StreamStopped
+from aer_robot.hardware.perform import SteppedClock
+from aer_robot.hardware.robot import RobotHardware, load_robot_hardware
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options, write_rig
 from aer_robot.live.events import Trigger
 from aer_robot.live.session import CommandBlock, LiveSession, build_planner
-from hardware.client import Bus
-from hardware.dynamixel.control_table import Reg
-from hardware.emulator import BusHandle, emulated_bus
-from hardware.errors import HardwareError
-from hardware.live_output import BusOutput, StreamStopped
-from hardware.perform import SteppedClock
-from hardware.robot import RobotHardware, load_robot_hardware
-from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options, write_rig
 
 # the reply timeout and the watchdog far above any pause of a loaded host
 FAST = emulated_bus_options(soft_start_s=0.3, soft_stop_s=0.2)

@@ -1,4 +1,4 @@
-"""Tension as compliance (hardware.mapping): the PD equivalence (eqs 6.26-6.28), the
+"""Tension as compliance (aer_robot.hardware.mapping): the PD equivalence (eqs 6.26-6.28), the
 gravity-compensated set point (6.2.2), and registers against hand-computed values."""
 
 from __future__ import annotations
@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
-from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
-from hardware.dynamixel.firmware import (
+from aer_robot.hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
+from aer_robot.hardware.dynamixel.firmware import (
     AX_SLOPE_STEPS,
     ax_slope_step,
     ax_stiffness_nm_per_rad,
     x_stiffness_nm_per_rad,
 )
-from hardware.dynamixel.layout import servo_layout
-from hardware.dynamixel.models import servo_model
-from hardware.mapping import (
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.mapping import (
     CLAMP_EFFORT,
     CLAMP_P_HIGH,
     CLAMP_SLOPE,

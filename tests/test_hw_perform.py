@@ -11,22 +11,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aer_robot.planning import plan_scene
-from hardware.client import Bus
-from hardware.dynamixel.control_table import Reg
-from hardware.emulator import BusHandle, emulated_bus
-from hardware.errors import ValidationRequired
-from hardware.perform import (
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import Reg
+from aer_robot.hardware.emulator import BusHandle, emulated_bus
+from aer_robot.hardware.errors import ValidationRequired
+from aer_robot.hardware.perform import (
     Performer,
     SteppedClock,
     check_validation,
     perform,
     plan_without_solver,
 )
-from hardware.pytest_plugin import dxl_bus  # noqa: F401  (the fixture)
-from hardware.robot import load_robot_hardware
-from hardware.stream_bus import StreamBus
-from hardware.telemetry import (
+from aer_robot.hardware.pytest_plugin import dxl_bus  # noqa: F401  (the fixture)
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry import (
     PHASE_PLAN,
     PHASE_SOFT_START,
     PHASE_SOFT_STOP,
@@ -34,11 +33,12 @@ from hardware.telemetry import (
     plot_log,
     read_log,
 )
-from hardware.testing import (
+from aer_robot.hardware.testing import (
     TEST_REPLY_TIMEOUT_S,
     emulated_bus_options,
     write_rig,
 )
+from aer_robot.planning import plan_scene
 
 # the reply timeout and the watchdog far above any pause of a loaded host
 FAST = emulated_bus_options(soft_start_s=0.5, soft_stop_s=0.3)
@@ -144,14 +144,14 @@ def test_seek_loop_and_step_limit(tmp_path: Path) -> None:
 
 
 def test_validation_gate(tmp_path: Path, greeting_torso: object) -> None:
-    from sim.validation_store import record_verdict, robot_config_hash
+    from aer_robot.sim.validation_store import record_verdict, robot_config_hash
 
     hw = load_robot_hardware("aer_torso")
     with pytest.raises(ValidationRequired, match="rehearse it first"):
         check_validation(greeting_torso, hw, directory=tmp_path)  # type: ignore[arg-type]
     assert "--force" in check_validation(greeting_torso, hw, force=True,  # type: ignore[arg-type]
                                          directory=tmp_path)
-    from sim.models import load_robot_model
+    from aer_robot.sim.models import load_robot_model
 
     rm = load_robot_model("aer_torso")
     rh = robot_config_hash(rm.config_path, rm.mjcf_path)
@@ -219,7 +219,7 @@ def test_torque_off_on_an_exception_path(tmp_path: Path) -> None:
                 raise RuntimeError("disk full")
             super().write(row)  # type: ignore[arg-type]
 
-    from hardware.perform import prepare
+    from aer_robot.hardware.perform import prepare
 
     prepared = prepare(brep, hw)
     with emulated_bus(robot) as h:
@@ -297,15 +297,15 @@ def test_setup_reports_and_verifies(tmp_path: Path) -> None:
         assert stream.setup() == []  # EEPROM is written only when it differs
         assert [g.layout.command_address for g in stream.groups] == [224, 208]
         stream.verify_command(0, {Reg.RETURN_DELAY_TIME: 0, Reg.OPERATING_MODE: 5})
-        from hardware.errors import SetupError
+        from aer_robot.hardware.errors import SetupError
 
         with pytest.raises(SetupError, match="reads"):
             stream.verify_command(0, {Reg.POSITION_P_GAIN: 1})
     with emulated_bus(None, servos=[], baud_bps=1) if False else emulated_bus(
-            robot, servos=[__import__("hardware.emulator", fromlist=["ServoConfig"])
+            robot, servos=[__import__("aer_robot.hardware.emulator", fromlist=["ServoConfig"])
                            .ServoConfig(1, "XM430-W350")], baud_bps=1_000_000) as h2, \
             Bus(h2.port, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus2:
-        from hardware.errors import SetupError
+        from aer_robot.hardware.errors import SetupError
 
         stream2 = StreamBus(bus2, [j.model for j in hw.joints], hw.ids)
         with pytest.raises(SetupError, match=r"no answer from IDs \[2\]"):

@@ -1,4 +1,5 @@
-"""The packet codec (hardware.dynamixel.protocol): e-Manual golden packets, CRC check value, byte
+"""The packet codec (aer_robot.hardware.dynamixel.protocol): e-Manual golden packets, CRC check
+value, byte
 stuffing and hypothesis round trips of arbitrary packets through encoder and decoder."""
 
 from __future__ import annotations
@@ -7,8 +8,8 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.errors import CodecError
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.errors import CodecError
 
 H = P.parse_hex
 

@@ -29,8 +29,8 @@ import pytest
 pypot_io = pytest.importorskip("pypot.dynamixel.io")
 from pypot.dynamixel.conversion import degree_to_dxl  # noqa: E402
 
-from hardware.dynamixel.control_table import Reg  # noqa: E402
-from hardware.emulator import BusHandle, Emulator, ServoConfig, emulated_bus  # noqa: E402
+from aer_robot.hardware.dynamixel.control_table import Reg  # noqa: E402
+from aer_robot.hardware.emulator import BusHandle, Emulator, ServoConfig, emulated_bus  # noqa: E402
 
 BAUD = 1_000_000
 IDS = (1, 2)

@@ -1,4 +1,5 @@
-"""The MuJoCo plant behind the bus, and the servo-mode rehearsal (hardware.rehearse_servo):
+"""The MuJoCo plant behind the bus, and the servo-mode rehearsal
+(aer_robot.hardware.rehearse_servo):
 the same firmware model on the robot's real MuJoCo model."""
 
 from __future__ import annotations
@@ -6,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import Reg
+from aer_robot.hardware.dynamixel.units import pulses_to_rad, rad_to_pulses
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.rehearse_servo import rehearse_servo
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 from aer_robot.planning import plan_scene
-from hardware.client import Bus
-from hardware.dynamixel.control_table import Reg
-from hardware.dynamixel.units import pulses_to_rad, rad_to_pulses
-from hardware.emulator import emulated_bus
-from hardware.rehearse_servo import rehearse_servo
-from hardware.robot import load_robot_hardware
-from hardware.testing import TEST_REPLY_TIMEOUT_S
 
 
 def test_sdk_commands_move_the_mujoco_robot() -> None:
@@ -42,8 +43,8 @@ def test_sdk_commands_move_the_mujoco_robot() -> None:
 
 
 def test_rehearse_servo_time_series_and_report() -> None:
-    from sim.models import load_robot_model
-    from sim.validation_store import robot_config_hash
+    from aer_robot.sim.models import load_robot_model
+    from aer_robot.sim.validation_store import robot_config_hash
 
     brep = plan_scene("greeting", [], [], "aer_torso")
     r = rehearse_servo(brep, "aer_torso", end_s=3.0)

@@ -1,5 +1,5 @@
 """How a hardware command ends (issue 17 points 3, 4, 7): real signals sent to a real
-``aer perform`` against a real emulated bus (``python -m hardware.emulator``, its own
+``aer perform`` against a real emulated bus (``python -m aer_robot.hardware.emulator``, its own
 process), then the emulated servos' torque read through its control channel; ``kill -9``
 of a performance on a Protocol 1 rig (no bus watchdog: the guardian switches torque off);
 options checked at the command line's boundary.
@@ -20,9 +20,9 @@ from pathlib import Path
 import pytest
 
 from aer_robot.cli import main as hw_main
-from hardware.emulator import BusHandle, emulated_bus
-from hardware.telemetry import PHASE_SOFT_STOP, read_log
-from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
+from aer_robot.hardware.emulator import BusHandle, emulated_bus
+from aer_robot.hardware.telemetry import PHASE_SOFT_STOP, read_log
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
 
 AER = [sys.executable, "-m", "aer_robot.cli"]
 TIMEOUT_S = 120.0
@@ -47,7 +47,8 @@ def torque(h: BusHandle) -> list[bool]:
 
 
 def start_perform(robot: Path, scene: Path, port: str, log: Path) -> subprocess.Popen[str]:
-    """``aer perform`` with the bus watchdog and reply timeout of tests (hardware.testing):
+    """``aer perform`` with the bus watchdog and reply timeout of tests
+    (aer_robot.hardware.testing):
     the 0.1 s default trips whenever this loaded machine stalls the process that long."""
     return subprocess.Popen([*AER, "perform", str(scene), "--robot", str(robot), "--port",
                              port, "--force", "--telemetry", str(log),

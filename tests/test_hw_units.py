@@ -1,4 +1,4 @@
-"""Unit conversions as tested pairs (hardware.dynamixel.units): hand-computed values and
+"""Unit conversions as tested pairs (aer_robot.hardware.dynamixel.units): hand-computed values and
 round trips."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hardware.dynamixel import units as U
-from hardware.dynamixel.errors import ControlTableError
-from hardware.dynamixel.models import servo_model
+from aer_robot.hardware.dynamixel import units as U
+from aer_robot.hardware.dynamixel.errors import ControlTableError
+from aer_robot.hardware.dynamixel.models import servo_model
 
 XM = servo_model("XM430-W350")
 AX = servo_model("AX-12A")

@@ -4,7 +4,7 @@ the servos that failed (point 11).
 The trips are made deterministic, not by sleeping: :class:`PausingClock` is the lockstep
 clock with one pause in it, and the Performer measures the host's silence on it too
 (``wall_clock``). At the chosen cycle that clock jumps by the pause, and the emulator's
-watchdogs are checked at "now + the pause" (:meth:`hardware.emulator.Emulator.
+watchdogs are checked at "now + the pause" (:meth:`aer_robot.hardware.emulator.Emulator.
 check_watchdogs`, the code its serve loop runs): what a host that really stalled that long
 looks like to the servos. The emulator's watchdog runs on its lockstep time
 (``watchdog_clock="plant"``) and replies may come 2 s late (``TEST_REPLY_TIMEOUT_S``), so
@@ -19,20 +19,20 @@ from pathlib import Path
 import numpy as np
 
 from aer_robot.clocks import LockstepClock
-from hardware.client import Bus
-from hardware.dynamixel.control_table import Reg
-from hardware.emulator import Emulator, emulated_bus
-from hardware.perform import (
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import Reg
+from aer_robot.hardware.emulator import Emulator, emulated_bus
+from aer_robot.hardware.perform import (
     Performer,
     PerformOptions,
     PerformResult,
     plan_without_solver,
     prepare,
 )
-from hardware.robot import load_robot_hardware
-from hardware.stream_bus import StreamBus
-from hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
-from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry import PHASE_PLAN, PHASE_SOFT_STOP, TelemetryWriter, read_log
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S, write_rig
 
 OPTS: dict[str, float] = {"soft_start_s": 0.5, "soft_stop_s": 0.3}
 SEED = 3

@@ -1,5 +1,5 @@
-"""The streamer's direct wire path (hardware.dynamixel.layout.GroupPackets, driven by
-hardware.stream_bus.StreamBus) against the unmodified
+"""The streamer's direct wire path (aer_robot.hardware.dynamixel.layout.GroupPackets, driven by
+aer_robot.hardware.stream_bus.StreamBus) against the unmodified
 dynamixel-sdk: the vectorised CRC agrees with the byte loop and the SDK's updateCRC, the
 cycle packets are byte-for-byte what the SDK's GroupSyncWrite / GroupSyncRead send (except
 where the entries need byte stuffing, which the SDK 4.1.0 leaves out), and replies parse as
@@ -19,14 +19,14 @@ from dynamixel_sdk.protocol2_packet_handler import Protocol2PacketHandler
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hardware.client import Bus
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.errors import ControlTableError
-from hardware.dynamixel.layout import PacketTable
-from hardware.emulator import emulated_bus
-from hardware.robot import load_robot_hardware
-from hardware.stream_bus import StreamBus
-from hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.errors import ControlTableError
+from aer_robot.hardware.dynamixel.layout import PacketTable
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options
 
 
 @settings(max_examples=200, deadline=None)
@@ -204,9 +204,9 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
     the performance, the clips skipped where the whole plan's steps are within the limit)
     and through the SDK's groups (every cycle filled and clipped): the same commands,
     bit for bit, and the same measured angles."""
+    from aer_robot.hardware.perform import Performer, SteppedClock, prepare
+    from aer_robot.hardware.telemetry import TelemetryWriter, read_log
     from aer_robot.planning import plan_scene
-    from hardware.perform import Performer, SteppedClock, prepare
-    from hardware.telemetry import TelemetryWriter, read_log
 
     hw = load_robot_hardware("aer_torso")
     prepared = prepare(plan_scene("greeting", [], [], "aer_torso"), hw)

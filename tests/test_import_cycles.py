@@ -26,11 +26,26 @@ Graph = dict[str, set[str]]
 KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset()
 
 
+#: folders of the checkout installed under the project's name (issue 14, 8): sim/x.py is
+#: the module aer_robot.sim.x (aer_robot/sim links to sim/)
+INSTALLED_UNDER_AER = ("sim", "hardware")
+
+
 def module_name(root: Path, path: Path) -> str:
     parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
+    if parts[0] in INSTALLED_UNDER_AER:
+        parts.insert(0, "aer_robot")
     return ".".join(parts)
+
+
+def layer(module: str) -> str:
+    """``sim``, ``hardware`` or ``aer_robot`` (the core) for a module of the project."""
+    parts = module.split(".")
+    if parts[0] == "aer_robot" and len(parts) > 1 and parts[1] in INSTALLED_UNDER_AER:
+        return parts[1]
+    return parts[0]
 
 
 def _is_type_checking(test: ast.expr) -> bool:
@@ -180,13 +195,14 @@ def test_cycles_finds_each_component_once() -> None:
 # ----- the repository --------------------------------------------------------------------
 def test_graph_covers_the_layers(graph: Graph) -> None:
     assert {"aer_robot.mpi", "aer_robot.timeplanner", "aer_robot.live.planner",
-            "aer_robot.cli", "hardware.commands.perform", "sim.commands", "sim"} <= set(graph)
+            "aer_robot.cli", "aer_robot.hardware.commands.perform", "aer_robot.sim.commands",
+            "aer_robot.sim"} <= set(graph)
     assert "aer_robot.timeplanner.model" in graph["aer_robot.timeplanner.planner"]
 
 
 def test_no_import_cycle_among_aer_robot_modules(graph: Graph) -> None:
-    core = {m: {d for d in deps if d.split(".")[0] == "aer_robot"}
-            for m, deps in graph.items() if m.split(".")[0] == "aer_robot"}
+    core = {m: {d for d in deps if layer(d) == "aer_robot"}
+            for m, deps in graph.items() if layer(m) == "aer_robot"}
     found = cycles(core)
     assert not found, "import cycles in aer_robot:\n" + "\n".join(
         "  " + "; ".join(_edges_in(graph, c)) for c in found)
@@ -194,7 +210,7 @@ def test_no_import_cycle_among_aer_robot_modules(graph: Graph) -> None:
 
 def test_no_cross_layer_cycle_through_aer_robot(graph: Graph) -> None:
     cut = {m: {d for d in deps if (m, d) not in KNOWN_CYCLE_EDGES} for m, deps in graph.items()}
-    found = [c for c in cycles(cut) if any(m.split(".")[0] == "aer_robot" for m in c)]
+    found = [c for c in cycles(cut) if any(layer(m) == "aer_robot" for m in c)]
     assert not found, "import cycles through aer_robot:\n" + "\n".join(
         "  " + "; ".join(_edges_in(cut, c)) for c in found)
 
@@ -205,35 +221,38 @@ def test_known_cycle_still_exists(graph: Graph) -> None:
     gone = sorted(f"{a} -> {b}" for a, b in KNOWN_CYCLE_EDGES if b not in graph.get(a, set()))
     assert not gone, f"no longer imported, remove from KNOWN_CYCLE_EDGES: {gone}"
     assert not KNOWN_CYCLE_EDGES
-    across = [c for c in cycles(graph) if len({m.split(".")[0] for m in c}) > 1]
+    across = [c for c in cycles(graph) if len({layer(m) for m in c}) > 1]
     assert not across, "import cycles across layers:\n" + "\n".join(
         "  " + "; ".join(_edges_in(graph, c)) for c in across)
 
 
 def test_no_layer_below_imports_the_command_line(graph: Graph) -> None:
     """The command line is on top: aer_robot.cli imports no other layer, and only the
-    layers' command modules import it (sim.commands, hardware.commands)."""
+    layers' command modules import it (aer_robot.sim.commands, aer_robot.hardware.commands)."""
     cli = [m for m in graph if m == "aer_robot.cli" or m.startswith("aer_robot.cli.")]
     assert {"aer_robot.cli", "aer_robot.cli.common", "aer_robot.cli.plan"} <= set(cli)
     for mod in cli:
-        assert all(d.split(".")[0] == "aer_robot" for d in graph[mod]), (mod, graph[mod])
+        assert all(layer(d) == "aer_robot" for d in graph[mod]), (mod, graph[mod])
     users = sorted(m for m, deps in graph.items()
                    if m not in cli and any(d in cli for d in deps))
     assert users, "nothing registers commands"
-    assert all(m.startswith(("sim.commands", "hardware.commands")) for m in users), users
+    assert all(m.startswith(("aer_robot.sim.commands", "aer_robot.hardware.commands"))
+               for m in users), users
 
 
 def test_the_device_layer_is_at_the_bottom(graph: Graph) -> None:
-    """hardware.dynamixel imports only itself; sim reaches hardware only through it."""
-    device = [m for m in graph if m == "hardware.dynamixel" or m.startswith("hardware.dynamixel.")]
-    assert {"hardware.dynamixel.models", "hardware.dynamixel.layout"} <= set(device)
+    """aer_robot.hardware.dynamixel imports only itself; sim reaches hardware only through it."""
+    device = [m for m in graph if m == "aer_robot.hardware.dynamixel"
+              or m.startswith("aer_robot.hardware.dynamixel.")]
+    assert {"aer_robot.hardware.dynamixel.models",
+            "aer_robot.hardware.dynamixel.layout"} <= set(device)
     for mod in device:
-        outside = {d for d in graph[mod] if not d.startswith("hardware.dynamixel")}
+        outside = {d for d in graph[mod] if not d.startswith("aer_robot.hardware.dynamixel")}
         assert not outside, (mod, sorted(outside))
-    for mod in (m for m in graph if m.split(".")[0] == "sim"):
-        hw = {d for d in graph[mod] if d.split(".")[0] == "hardware"}
-        assert all(d.startswith("hardware.dynamixel") for d in hw), (mod, sorted(hw))
-    assert "hardware.dynamixel.models" in graph["sim.servos"]
+    for mod in (m for m in graph if layer(m) == "sim"):
+        hw = {d for d in graph[mod] if layer(d) == "hardware"}
+        assert all(d.startswith("aer_robot.hardware.dynamixel") for d in hw), (mod, sorted(hw))
+    assert "aer_robot.hardware.dynamixel.models" in graph["aer_robot.sim.servos"]
 
 
 def test_the_core_planner_does_not_import_live(graph: Graph) -> None:

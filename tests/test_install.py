@@ -44,9 +44,18 @@ def test_non_editable_install_from_elsewhere(repo: Path, tmp_path: Path) -> None
     summary = json.loads(out.stdout)
     assert summary["robot"] == "aer_humanoid" and summary["elements"] > 40
     # the install really is the copy in the venv, not this checkout
-    where = subprocess.run([str(py), "-c", "import aer_robot, sim; print(aer_robot.__file__);"
-                            "import importlib.resources as r; "
-                            "print((r.files('sim') / 'models' / 'aer_humanoid.xml').is_file())"],
+    where = subprocess.run([str(py), "-c", "import aer_robot, aer_robot.sim; "
+                            "print(aer_robot.__file__); import importlib.resources as r; "
+                            "print((r.files('aer_robot.sim') / 'models' / 'aer_humanoid.xml')"
+                            ".is_file())"],
                            cwd=work, capture_output=True, text=True, env=env, check=True)
     path, has_model = where.stdout.split()
     assert str(repo) not in path and has_model == "True"
+    # no generic top-level names installed (issue 14, 8): sim/ and hardware/ are
+    # aer_robot.sim and aer_robot.hardware
+    for generic in ("sim", "hardware"):
+        gone = subprocess.run([str(py), "-c", f"import {generic}"], cwd=work,
+                              capture_output=True, text=True, env=env)
+        assert gone.returncode == 1 and "ModuleNotFoundError" in gone.stderr, gone.stderr
+    assert not (Path(target) / "sim").exists() and not (Path(target) / "hardware").exists()
+    assert (Path(target) / "aer_robot" / "hardware" / "emulator" / "__main__.py").is_file()

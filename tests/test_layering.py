@@ -1,7 +1,7 @@
 """The planning core imports neither sim nor hardware (ARCHITECTURE.md), its command line
 (aer_robot/cli/) included: each layer adds its commands through entry points. The Dynamixel
-device package (hardware.dynamixel) sits below both: sim may import it and nothing else of
-hardware, and it imports nothing of AER."""
+device package (aer_robot.hardware.dynamixel) sits below both: sim may import it and nothing
+else of hardware, and it imports nothing of AER."""
 
 from __future__ import annotations
 
@@ -23,14 +23,26 @@ def imported_names(path: Path) -> set[str]:
     return out
 
 
+def layer(name: str) -> str:
+    """The layer a dotted module name belongs to: ``sim`` and ``hardware`` for
+    ``aer_robot.sim...`` and ``aer_robot.hardware...`` (the folders sim/ and hardware/,
+    installed under the project's name), ``aer_robot`` for the rest of the project, else
+    the name's first part (a third-party package, or an old top-level ``sim``)."""
+    parts = name.split(".")
+    if parts[0] == "aer_robot" and len(parts) > 1 and parts[1] in ("sim", "hardware"):
+        return parts[1]
+    return parts[0]
+
+
 def imported_modules(path: Path) -> set[str]:
-    return {name.split(".")[0] for name in imported_names(path)}
+    """The layers (or third-party packages) that ``path`` imports."""
+    return {layer(name) for name in imported_names(path)}
 
 
 def _outside_device_layer(names: set[str]) -> set[str]:
     """The hardware imports among ``names`` that are not the device package."""
-    return {n for n in names if n.startswith("hardware.")
-            and n.split(".")[1] != "dynamixel"}
+    return {n for n in names if layer(n) == "hardware"
+            and n.split(".")[2:3] != ["dynamixel"]}
 
 
 def test_core_does_not_import_sim_or_hardware(repo: Path) -> None:
@@ -65,5 +77,31 @@ def test_device_layer_imports_nothing_of_aer(repo: Path) -> None:
 
 
 def test_outside_device_layer_spots_hardware_imports() -> None:
-    assert _outside_device_layer({"hardware.client", "hardware.dynamixel.units", "numpy",
-                                  "hardware.dynamixel"}) == {"hardware.client"}
+    assert _outside_device_layer({
+        "aer_robot.hardware.client", "aer_robot.hardware.dynamixel.units", "numpy",
+        "aer_robot.hardware.dynamixel", "aer_robot.hardware", "aer_robot.sim.servos",
+    }) == {"aer_robot.hardware.client", "aer_robot.hardware"}
+    assert imported_modules_of({"aer_robot.sim.shape", "aer_robot.mpi", "mujoco"}) == {
+        "sim", "aer_robot", "mujoco"}
+
+
+def imported_modules_of(names: set[str]) -> set[str]:
+    return {layer(n) for n in names}
+
+
+def test_nothing_imports_a_top_level_sim_or_hardware(repo: Path) -> None:
+    """sim/ and hardware/ install as aer_robot.sim and aer_robot.hardware (issue 14, 8):
+    an import of a top-level ``sim`` or ``hardware`` works only inside the checkout."""
+    offenders = []
+    for folder in ("aer_robot", "sim", "hardware", "tests", "benchmarks"):
+        for f in sorted((repo / folder).rglob("*.py")):
+            top = {n.split(".")[0] for n in imported_names(f)} & {"sim", "hardware"}
+            if top:
+                offenders.append(f"{f.relative_to(repo)} imports {sorted(top)}")
+    assert not offenders, offenders
+
+
+def test_the_links_install_sim_and_hardware_under_the_project(repo: Path) -> None:
+    for name in ("sim", "hardware"):
+        link = repo / "aer_robot" / name
+        assert link.is_symlink() and link.resolve() == (repo / name).resolve(), link

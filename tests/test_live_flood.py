@@ -23,6 +23,11 @@ import numpy as np
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.udp_client import SimpleUDPClient
 
+from aer_robot.hardware.emulator import emulated_bus
+from aer_robot.hardware.live_output import BusOutput
+from aer_robot.hardware.perform import PerformOptions, SteppedClock
+from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
+from aer_robot.hardware.testing import write_rig
 from aer_robot.live.inputs import (
     GamepadInput,
     Gate,
@@ -35,11 +40,6 @@ from aer_robot.live.inputs import (
 )
 from aer_robot.live.mapping import load_mapping
 from aer_robot.live.session import LiveSession, build_planner
-from hardware.emulator import emulated_bus
-from hardware.live_output import BusOutput
-from hardware.perform import PerformOptions, SteppedClock
-from hardware.telemetry import PHASE_PLAN, read_log
-from hardware.testing import write_rig
 
 ACTIONS = {"wave", "nod", "swing"}
 BOUND = PollBound(messages=8, discard=16)  # no time bound: the counts alone decide

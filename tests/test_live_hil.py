@@ -1,12 +1,12 @@
 """A live session in the loop with emulated servos (issue 8, "What must show"): the real
-incremental planner and session, the real bus output (hardware.live_output.BusOutput: the
+incremental planner and session, the real bus output (aer_robot.hardware.live_output.BusOutput: the
 streamer, the register mapping, the real dynamixel-sdk on a pty) and the MuJoCo plant of
 aer_torso behind the emulated bus, in lockstep (the session clock, the streamer's clock and
 the plant all advance one control period per cycle, so the run is deterministic and
 independent of wall-clock time). The emulator runs in its own process (``python -m
-hardware.emulator``); the reply timeout and the bus watchdog, which are on the wall clock,
+aer_robot.hardware.emulator``); the reply timeout and the bus watchdog, which are on the wall clock,
 are far above any pause of either process on a loaded machine
-(:func:`hardware.testing.emulated_bus_options`). The session is played by OSC datagrams
+(:func:`aer_robot.hardware.testing.emulated_bus_options`). The session is played by OSC datagrams
 over real UDP loopback and by mido messages fed through the MIDI input's handler (no ALSA sequencer
 here for a virtual port); an external torque is put on a joint through the emulator's
 control socket.
@@ -39,17 +39,17 @@ import pytest
 from numpy.typing import NDArray
 from pythonosc.udp_client import SimpleUDPClient
 
+from aer_robot.hardware.emulator import BusHandle, emulated_bus
+from aer_robot.hardware.live_output import BusOutput
+from aer_robot.hardware.perform import SteppedClock
+from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
+from aer_robot.hardware.testing import emulated_bus_options
 from aer_robot.live.inputs import MidiInput, OscInput, gate_for
 from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import replan_take, tension_at
 from aer_robot.live.session import LiveSession, build_planner
 from aer_robot.live.timeline import Instance
 from aer_robot.skeleton import Skeleton
-from hardware.emulator import BusHandle, emulated_bus
-from hardware.live_output import BusOutput
-from hardware.perform import SteppedClock
-from hardware.telemetry import PHASE_PLAN, read_log
-from hardware.testing import emulated_bus_options
 
 ROBOT = "aer_torso"
 RATE = 100.0

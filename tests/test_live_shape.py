@@ -20,8 +20,8 @@ from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import LivePlanner, PlannerOptions, replan_take, write_take
 from aer_robot.live.session import LiveSession, LockstepClock, RecordingOutput
 from aer_robot.scene import load_action_library
+from aer_robot.sim.shape.solver import BodyShapeSolver
 from aer_robot.skeleton import Skeleton
-from sim.shape.solver import BodyShapeSolver
 
 
 @pytest.fixture(scope="module")

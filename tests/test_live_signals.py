@@ -29,8 +29,8 @@ from typing import Any
 
 import pytest
 
-from hardware.emulator import ControlClient
-from hardware.testing import write_rig
+from aer_robot.hardware.emulator import ControlClient
+from aer_robot.hardware.testing import write_rig
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""A live session against the MuJoCo plant (sim.live_output), driven by OSC on loopback in
+"""A live session against the MuJoCo plant (aer_robot.sim.live_output), driven by OSC on loopback in
 lockstep: actions perform, joins are continuous in the plan and in the simulation,
 tension changes the measured compliance, the take re-plans to the same motion (issue 8)."""
 
@@ -15,7 +15,7 @@ from aer_robot.live.inputs import OscInput, gate_for
 from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import replan_take
 from aer_robot.live.session import LiveSession, LockstepClock, build_planner
-from sim.live_output import SimOutput
+from aer_robot.sim.live_output import SimOutput
 
 
 def _session(tmp_osc: bool = True) -> tuple[LiveSession, SimOutput, OscInput | None]:

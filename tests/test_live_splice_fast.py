@@ -291,7 +291,7 @@ def test_sessions_match_the_straightforward_splice(skeleton: Skeleton, registry,
 
 @pytest.fixture(scope="module")
 def solver():  # type: ignore[no-untyped-def]
-    from sim.shape.solver import BodyShapeSolver
+    from aer_robot.sim.shape.solver import BodyShapeSolver
 
     return BodyShapeSolver("aer_humanoid")
 

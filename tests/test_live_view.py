@@ -22,7 +22,7 @@ import pytest
 
 from aer_robot.cli import main
 from aer_robot.errors import InputError
-from sim.live_output import SimOutput, require_display
+from aer_robot.sim.live_output import SimOutput, require_display
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -65,7 +65,7 @@ VIEW_SCRIPT = textwrap.dedent("""
     import json, threading
     from aer_robot.live.events import Trigger
     from aer_robot.live.session import LiveSession, LockstepClock, WallClock, build_planner
-    from sim.live_output import SimOutput
+    from aer_robot.sim.live_output import SimOutput
 
     out = {}
     for mode in ("lockstep", "realtime"):

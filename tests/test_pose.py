@@ -25,7 +25,7 @@ import pytest
 from aer_robot.cli import main
 from aer_robot.formats.actions import read_actions
 from aer_robot.planning import plan_scene
-from sim.pose import PoseSession
+from aer_robot.sim.pose import PoseSession
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,7 +35,7 @@ POSE_SCRIPT = textwrap.dedent("""
     from pathlib import Path
     import mujoco
     import numpy as np
-    from sim.pose import KEY_P, PoseSession
+    from aer_robot.sim.pose import KEY_P, PoseSession
 
     out = Path(sys.argv[1])
     s = PoseSession("aer_torso", out, action="posed_by_hand")

@@ -251,8 +251,8 @@ def test_header_and_title_name_the_sketch(tmp_path: Path,
     """Without a browser: the page's header, the contact sheet's title, the video's
     caption (its timecode and the actions playing) for a sketched variant."""
     from aer_robot.planning import plan_scene
-    from sim.render import frame_caption
-    from sim.report_html import action_spans, round_figures, variant_title
+    from aer_robot.sim.render import frame_caption
+    from aer_robot.sim.report_html import action_spans, round_figures, variant_title
 
     brep = plan_scene("greeting", ["old_man"], [], None)
     assert variant_title(brep, "dynamic") == "greeting + sketch old_man, dynamic"
@@ -275,8 +275,8 @@ def test_video_carries_timecode_and_camera_size(tmp_path: Path,
     import imageio.v2 as imageio
 
     from aer_robot.planning import plan_scene
-    from sim.render import render_frames
-    from sim.simulate import rehearse
+    from aer_robot.sim.render import render_frames
+    from aer_robot.sim.simulate import rehearse
 
     monkeypatch.setenv("AER_VALIDATION_DIR", str(tmp_path / "v"))
     mp4 = tmp_path / "wave.mp4"

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import pytest
 
+from aer_robot.hardware.emulator import BusHandle
+from aer_robot.hardware.pytest_plugin import dxl_bus  # noqa: F401  (fixture)
+from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S
 from aer_robot.robot_config import RobotConfig, load_robot_config, read_count
 from aer_robot.skeleton import find_robot_config, robots_dir
-from hardware.emulator import BusHandle
-from hardware.pytest_plugin import dxl_bus  # noqa: F401  (fixture)
-from hardware.testing import TEST_REPLY_TIMEOUT_S, TEST_WATCHDOG_S
 
 #: run ``aer ARGS`` with an audit hook on ``open``; print the opens of every robot TOML
 #: (``configs/robots/*.toml`` and any TOML the test names) and read_count as JSON
@@ -95,10 +95,10 @@ def test_aer_perform_on_the_emulated_bus_reads_the_robot_toml_once(
 
 
 def test_a_name_and_a_path_are_one_object_and_every_layer_shares_it() -> None:
-    from hardware.robot import load_robot_hardware
-    from sim.models import load_robot_model
-    from sim.shape.solver import BodyShapeSolver
-    from sim.sim_model import build_sim_model
+    from aer_robot.hardware.robot import load_robot_hardware
+    from aer_robot.sim.models import load_robot_model
+    from aer_robot.sim.shape.solver import BodyShapeSolver
+    from aer_robot.sim.sim_model import build_sim_model
 
     config = load_robot_config("aer_torso")
     assert load_robot_config(find_robot_config("aer_torso")) is config
@@ -115,9 +115,9 @@ def test_a_name_and_a_path_are_one_object_and_every_layer_shares_it() -> None:
 
 
 def test_the_balance_controller_shares_the_model_of_a_legged_robot() -> None:
-    from sim.models import load_robot_model
-    from sim.shape.balance import KinematicBalanceController
-    from sim.shape.solver import BodyShapeSolver
+    from aer_robot.sim.models import load_robot_model
+    from aer_robot.sim.shape.balance import KinematicBalanceController
+    from aer_robot.sim.shape.solver import BodyShapeSolver
 
     config = load_robot_config("aer_humanoid")
     rm = load_robot_model(config)
@@ -155,7 +155,7 @@ def test_the_tables_the_layers_read() -> None:
 def test_a_bad_hardware_key_is_reported_at_its_line_by_the_hardware_layer(
         tmp_path: Path) -> None:
     from aer_robot.errors import InputError
-    from hardware.robot import load_robot_hardware
+    from aer_robot.hardware.robot import load_robot_hardware
 
     src = find_robot_config("aer_torso")
     text = src.read_text(encoding="utf-8").replace(
@@ -173,8 +173,8 @@ def test_a_bad_hardware_key_is_reported_at_its_line_by_the_hardware_layer(
 def test_the_robot_hash_from_the_config_is_the_files_hash() -> None:
     """The validation store's key: hashing the config's text (no second read) gives the
     hash of the file's bytes, so verdicts recorded before stay found."""
-    from sim.models import load_robot_model
-    from sim.validation_store import robot_config_hash
+    from aer_robot.sim.models import load_robot_model
+    from aer_robot.sim.validation_store import robot_config_hash
 
     config = load_robot_config("aer_torso")
     rm = load_robot_model(config)

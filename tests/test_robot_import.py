@@ -13,7 +13,7 @@ import pytest
 from aer_robot.errors import InputError
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from sim.robot_import.importer import import_robot
+from aer_robot.sim.robot_import.importer import import_robot
 
 DATA = Path(__file__).parent / "data" / "robots"
 POPPY = DATA / "poppy_humanoid" / "Poppy_Humanoid.URDF"
@@ -45,7 +45,7 @@ def test_public_humanoid_greets(tmp_path: Path, model: Path, kw: dict[str, objec
 def test_t_pose_and_mirrored_axes_op3(tmp_path: Path) -> None:
     """OP3's zero is a T-pose with mirrored axes: the roll zeros turn the arms down and the
     right shoulder pitch's axis (0 -1 0) is negated."""
-    from sim.models import load_robot_model
+    from aer_robot.sim.models import load_robot_model
 
     result = import_robot(OP3, tmp_path, name="op3", servo_model_name="XM430-W350")
     by = {d.model_joint: d for d in result.analysis.joints}
@@ -94,7 +94,7 @@ def test_bad_servo_file_names_line(tmp_path: Path) -> None:
 
 def test_hash_covers_included_file(tmp_path: Path) -> None:
     """Editing a file the model includes changes the robot hash (issue 12.7)."""
-    from sim.validation_store import robot_config_hash
+    from aer_robot.sim.validation_store import robot_config_hash
 
     robot = tmp_path / "robot"
     robot.mkdir()
@@ -123,7 +123,7 @@ def test_op3_bus_serves_on_its_mujoco_plant(tmp_path: Path,
     result = import_robot(OP3, tmp_path, name="op3", servo_model_name="XM430-W350",
                           baud_bps=2_000_000)
     link = tmp_path / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--robot",
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator", "--robot",
                              str(result.config), "--plant", "mujoco", "--link", str(link)],
                             stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
@@ -145,7 +145,7 @@ def test_op3_bus_serves_on_its_mujoco_plant(tmp_path: Path,
 def test_robot_check_names_a_wrong_sign_and_draws_the_sheet(tmp_path: Path) -> None:
     """aer robot check: a flipped model_sign on the OP3's right elbow is named with its fix;
     the shipped humanoid has no problem; the sheet is a picture of every joint."""
-    from sim.robot_import.check import check_robot
+    from aer_robot.sim.robot_import.check import check_robot
 
     result = import_robot(OP3, tmp_path, name="op3", servo_model_name="XM430-W350")
     assert check_robot(str(result.config)) == []

@@ -18,7 +18,7 @@ from aer_robot.cli import main
 from aer_robot.errors import InputError
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from sim.robot_import.importer import import_robot
+from aer_robot.sim.robot_import.importer import import_robot
 
 ARMS_HEAD = ("shoulder", "elbow", "neck", "head")
 
@@ -63,7 +63,8 @@ def test_camel_greets_and_its_bus_serves(camel: Path, tmp_path: Path,
     big = [n for n, r in moved.items() if r >= 0.1 and any(w in n for w in ARMS_HEAD)]
     assert len(big) >= 5, moved
     link = tmp_path / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "hardware.emulator", "--robot", str(camel),
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator",
+                             "--robot", str(camel),
                              "--link", str(link)], stdout=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     try:
@@ -87,7 +88,7 @@ def test_sideways_elbow_mjcf(tmp_path: Path) -> None:
     assert by["left_elbow"].sign == -by["right_elbow"].sign   # both bend inward
     assert by["waist"].role == "abdomen_yaw"
     assert by["nod"].role == "head_pitch"
-    from sim.robot_import.check import check_robot
+    from aer_robot.sim.robot_import.check import check_robot
 
     assert check_robot(str(result.config)) == []   # every probed sign moves its limb right
     moved = _greeting_moves(result.config)
@@ -112,8 +113,8 @@ def test_scene_the_robot_barely_performs_is_an_error(tmp_path: Path,
 
 
 def test_plan_that_moves_nothing_does_not_validate() -> None:
-    from sim.simulate import rehearse
-    from sim.validate import validate
+    from aer_robot.sim.simulate import rehearse
+    from aer_robot.sim.validate import validate
 
     inputs = load_scene("recoil_startle", robot="aer_small20")
     inputs.allow_missing = True
@@ -142,8 +143,8 @@ def test_floating_robot_without_feet_names_the_sites(tmp_path: Path) -> None:
     instead of 'not applicable: the base is fixed'."""
     import re
 
-    from sim.balance_control import FeedbackBalance
-    from sim.errors import SimError
+    from aer_robot.sim.balance_control import FeedbackBalance
+    from aer_robot.sim.errors import SimError
 
     model = write_sideways_mjcf(tmp_path / "sideways.xml")
     config = import_robot(model, tmp_path / "cfg", servo_model_name="XM430-W350").config

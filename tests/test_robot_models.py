@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from aer_robot.errors import InputError, SkeletonError
+from aer_robot.sim.models import RobotModel, load_robot_model, models_dir
 from aer_robot.skeleton import find_robot_config, load_skeleton
-from sim.models import RobotModel, load_robot_model, models_dir
 
 ROBOTS = ("aer_humanoid", "aer_torso", "aer_small20")
 FREE_BASE = ("aer_humanoid", "aer_small20")

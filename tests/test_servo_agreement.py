@@ -2,7 +2,7 @@
 
 The streamer's goals and gains are the dynamic rehearsal's own gain path as a PD law
 (eqs 6.26-6.28): a tension change warps the motion on the servos as it does in rehearsal
-(6.3.1). Measured on aer_humanoid through the firmware model (hardware.rehearse_servo)
+(6.3.1). Measured on aer_humanoid through the firmware model (aer_robot.hardware.rehearse_servo)
 against the real dynamic rehearsal; benchmarks/bench_servo_agreement.py prints the table
 for every demo scene and sketch.
 """
@@ -15,16 +15,16 @@ import numpy as np
 import pytest
 
 from aer_robot.actuator import equilibrium_setpoint
+from aer_robot.hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.mapping import JointDrive, PdPath, cannot_follow, map_to_registers
+from aer_robot.hardware.perform import prepare
+from aer_robot.hardware.rehearse_servo import ServoRehearsal, agreement, rehearse_servo
+from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from hardware.dynamixel.control_table import MODE_CURRENT_BASED_POSITION, MODE_POSITION
-from hardware.dynamixel.layout import servo_layout
-from hardware.dynamixel.models import servo_model
-from hardware.mapping import JointDrive, PdPath, cannot_follow, map_to_registers
-from hardware.perform import prepare
-from hardware.rehearse_servo import ServoRehearsal, agreement, rehearse_servo
-from hardware.robot import load_robot_hardware
-from sim.simulate import rehearse
+from aer_robot.sim.simulate import rehearse
 
 ROBOT = "aer_humanoid"
 SHOULDERS = ("r_shoulder_roll", "r_shoulder_pitch")

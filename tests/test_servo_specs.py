@@ -18,37 +18,37 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
-from hardware.client import Bus
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.control_table import (
     HW_OVERHEATING,
     RPM_TO_RAD_S,
     Access,
     Family,
     Reg,
 )
-from hardware.dynamixel.firmware import (
+from aer_robot.hardware.dynamixel.firmware import (
     ax_stiffness_nm_per_rad,
     mx1_stiffness_nm_per_rad,
     x_stiffness_nm_per_rad,
     xl320_error_bits,
     xl320_shutdown_mask,
 )
-from hardware.dynamixel.layout import servo_layout
-from hardware.dynamixel.models import MODELS, model_by_number, servo_model
-from hardware.emulator import BusHandle, ServoConfig, emulated_bus
-from hardware.guardian import off_table_ids, torque_off_broadcast, torque_off_packets
-from hardware.mapping import JointDrive, map_to_registers
-from hardware.perform import SteppedClock, perform, plan_without_solver
-from hardware.robot import load_robot_hardware
-from hardware.telemetry import read_log
-from hardware.testing import (
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.dynamixel.models import MODELS, model_by_number, servo_model
+from aer_robot.hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from aer_robot.hardware.guardian import off_table_ids, torque_off_broadcast, torque_off_packets
+from aer_robot.hardware.mapping import JointDrive, map_to_registers
+from aer_robot.hardware.perform import SteppedClock, perform, plan_without_solver
+from aer_robot.hardware.robot import load_robot_hardware
+from aer_robot.hardware.telemetry import read_log
+from aer_robot.hardware.testing import (
     TEST_REPLY_TIMEOUT_S,
     TEST_WATCHDOG_S,
     emulated_bus_options,
     write_rig,
 )
-from sim.errors import SimError
-from sim.servos import REHEARSED_MODELS, joint_servo_models, servo_spec
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.servos import REHEARSED_MODELS, joint_servo_models, servo_spec
 
 NEW_MODELS = ("XM540-W270", "XM540-W150", "XH430-W350", "XH430-W210", "XH540-W270",
               "MX-64(2.0)", "MX-106(2.0)", "MX-64", "MX-106", "AX-18A", "XL-320")

@@ -18,13 +18,13 @@ import pytest
 
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from sim.errors import SimError
-from sim.models import RobotModel, apply_joint_limits, load_robot_model
-from sim.shape.arms import solve_arm
-from sim.shape.body import ShapeBody, rx, ry, rz, shape_body
-from sim.shape.figures import grid_targets
-from sim.shape.lower_body import leg_ik
-from sim.shape.solver import REACH_TOL_M, BodyShapeSolver, PoseSolution, ShapeSpec
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.models import RobotModel, apply_joint_limits, load_robot_model
+from aer_robot.sim.shape.arms import solve_arm
+from aer_robot.sim.shape.body import ShapeBody, rx, ry, rz, shape_body
+from aer_robot.sim.shape.figures import grid_targets
+from aer_robot.sim.shape.lower_body import leg_ik
+from aer_robot.sim.shape.solver import REACH_TOL_M, BodyShapeSolver, PoseSolution, ShapeSpec
 
 SpecEdit = Callable[[mujoco.MjSpec], None]
 
@@ -402,7 +402,7 @@ def test_a_missing_leg_role_is_named(tmp_path: Path) -> None:
 
 
 def test_gaze_aims_the_line_of_sight_with_a_tilted_nod_axis() -> None:
-    from sim.shape.arms import head_joints, solve_gaze
+    from aer_robot.sim.shape.arms import head_joints, solve_gaze
 
     def tilt(spec: mujoco.MjSpec) -> None:
         a = np.array([0.3, 1.0, 0.2])

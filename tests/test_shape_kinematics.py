@@ -10,17 +10,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.shape.arms import head_joints, solve_arm, solve_gaze
-from sim.shape.balance import (
+from aer_robot.sim.shape.arms import head_joints, solve_arm, solve_gaze
+from aer_robot.sim.shape.balance import (
     KinematicBalanceController,
     balance_point,
     balance_search,
     support_polygon,
 )
-from sim.shape.body import ShapeBody, inside_margin_m, rx, ry, rz, shape_body
-from sim.shape.lower_body import LowerBodyGoal, heading, leg_ik, solve_lower_body
-from sim.shape.penalty import Penalty, Side
-from sim.shape.spine import (
+from aer_robot.sim.shape.body import ShapeBody, inside_margin_m, rx, ry, rz, shape_body
+from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading, leg_ik, solve_lower_body
+from aer_robot.sim.shape.penalty import Penalty, Side
+from aer_robot.sim.shape.spine import (
     CORONAL_WEIGHTS,
     SAGITTAL_WEIGHTS,
     torso_joints,
@@ -316,7 +316,7 @@ def test_heading_of_the_standing_feet_is_forward(body: ShapeBody) -> None:
 
 
 def test_solver_lifts_the_free_foot_and_balances_on_the_dominant_one() -> None:
-    from sim.shape.solver import BodyShapeSolver, ShapeSpec
+    from aer_robot.sim.shape.solver import BodyShapeSolver, ShapeSpec
 
     s = BodyShapeSolver("aer_humanoid")
     sol = s.solve(ShapeSpec(values={"DominantFoot": 1.0, "LiftFoot": 0.04, "rKnee": 0.6}))

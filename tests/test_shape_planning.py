@@ -15,7 +15,7 @@ from aer_robot.errors import InputError
 from aer_robot.mpi import Planner
 from aer_robot.properties.shape import SetReach, reach_extent
 from aer_robot.scene import load_scene
-from sim.shape.solver import BodyShapeSolver
+from aer_robot.sim.shape.solver import BodyShapeSolver
 
 
 @pytest.fixture(scope="module")
@@ -199,7 +199,7 @@ dof balance_x_m -0.02
 """)
     brep = Planner(solver=solver).plan(load_scene(scene))
     brep.validate()
-    from sim.shape.balance import balance_point
+    from aer_robot.sim.shape.balance import balance_point
 
     b = solver.body
     for pose, fwd, left, stance in ((0, 0.02, -0.035, ("l", "r")), (1, -0.02, 0.03, ("l",))):

@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from sim.shape.figures import grid_targets
-from sim.shape.shapesets import load_shape_set
-from sim.shape.solver import BodyShapeSolver, PoseSolution
+from aer_robot.sim.shape.figures import grid_targets
+from aer_robot.sim.shape.shapesets import load_shape_set
+from aer_robot.sim.shape.solver import BodyShapeSolver, PoseSolution
 
 
 @pytest.fixture(scope="module")

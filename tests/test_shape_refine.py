@@ -11,8 +11,8 @@ from aer_robot.formats.posture import parse_posture
 from aer_robot.posture import fold_posture, load_posture
 from aer_robot.properties.shape import posture_values
 from aer_robot.scene import configs_dir
-from sim.shape.refine import posture_text
-from sim.shape.solver import BodyShapeSolver, ShapeSpec
+from aer_robot.sim.shape.refine import posture_text
+from aer_robot.sim.shape.solver import BodyShapeSolver, ShapeSpec
 
 
 @pytest.fixture(scope="module")

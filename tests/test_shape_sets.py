@@ -11,15 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.shape.params import BY_NAME, anticipation, blend
-from sim.shape.shapesets import (
+from aer_robot.sim.shape.params import BY_NAME, anticipation, blend
+from aer_robot.sim.shape.shapesets import (
     Context,
     ShapeSetError,
     load_shape_set,
     parse_shape_set,
     shape_set_names,
 )
-from sim.shape.solver import BodyShapeSolver
+from aer_robot.sim.shape.solver import BodyShapeSolver
 
 SHIPPED = ("alberts", "beauty_line", "interest_c", "interest_s", "keen_reach",
            "keen_reach_crouch", "reach", "recoil", "strong_recoil", "wary_reach")

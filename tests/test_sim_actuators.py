@@ -1,6 +1,6 @@
 """The antagonistic actuator and equilibrium-point control against the thesis (6.2.2-6.2.7).
 
-Real MuJoCo on tiny inline rigs: the thesis's 5 kg, 60 cm limb (sim.testbench) and the
+Real MuJoCo on tiny inline rigs: the thesis's 5 kg, 60 cm limb (aer_robot.sim.testbench) and the
 humanoid's upper body for the gravity routines.
 """
 
@@ -22,16 +22,16 @@ from aer_robot.actuator import (
     pd_equivalent,
     pd_torque,
 )
-from sim.actuators import (
+from aer_robot.sim.actuators import (
     GainSpace,
     count_equilibria,
     external_torque_rne,
     gravity_lever,
     transition_gains,
 )
-from sim.models import RobotModel, load_robot_model
-from sim.simulate import rehearse
-from sim.testbench import GRAVITY_M_S2, Move, limb_plan, limb_robot
+from aer_robot.sim.models import RobotModel, load_robot_model
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.testbench import GRAVITY_M_S2, Move, limb_plan, limb_robot
 
 MASS_KG, LENGTH_M = 5.0, 0.6
 MGR = MASS_KG * GRAVITY_M_S2 * LENGTH_M / 2  # 14.7 N.m: gravity torque of the horizontal limb

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from aer_robot.planning import plan_scene
-from sim.balance_control import balance_controllers
-from sim.simulate import rehearse
-from sim.validate import validate
+from aer_robot.sim.balance_control import balance_controllers
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.validate import validate
 
 
 def test_com_follows_the_balance_signal(tmp_path: Path) -> None:

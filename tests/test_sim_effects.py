@@ -12,11 +12,11 @@ import pytest
 
 from aer_robot.brep import BRep, TransitionElement
 from aer_robot.labels import Label
+from aer_robot.sim.models import RobotModel
+from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.testbench import Move, limb_plan, limb_robot
 from aer_robot.skeleton import load_skeleton
-from sim.models import RobotModel
-from sim.rehearsal import Rehearsal
-from sim.simulate import rehearse
-from sim.testbench import Move, limb_plan, limb_robot
 
 
 @pytest.fixture(scope="module")

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from sim.contacts import convex_hull_2d
-from sim.validate import support_margin
+from aer_robot.sim.contacts import convex_hull_2d
+from aer_robot.sim.validate import support_margin
 
 points = arrays(np.float64, st.tuples(st.integers(3, 20), st.just(2)),
                 elements=st.floats(-0.2, 0.2, allow_nan=False).map(lambda x: round(x, 4)))

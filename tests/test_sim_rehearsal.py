@@ -15,22 +15,22 @@ import pytest
 from aer_robot.brep import BRep, ControlParam
 from aer_robot.mpi import Planner
 from aer_robot.scene import load_scene
-from aer_robot.skeleton import load_skeleton
-from sim.calibrate import LEVELS, calibration_chart, plot_calibration, write_tension_scale
-from sim.errors import SimError
-from sim.models import load_robot_model
-from sim.rehearsal import FunctionController, Rehearsal, SimState
-from sim.render import write_report_dir
-from sim.simulate import rehearse
-from sim.testbench import Move, limb_plan, limb_robot
-from sim.validate import ValidationReport, validate
-from sim.validation_store import (
+from aer_robot.sim.calibrate import LEVELS, calibration_chart, plot_calibration, write_tension_scale
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.models import load_robot_model
+from aer_robot.sim.rehearsal import FunctionController, Rehearsal, SimState
+from aer_robot.sim.render import write_report_dir
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.testbench import Move, limb_plan, limb_robot
+from aer_robot.sim.validate import ValidationReport, validate
+from aer_robot.sim.validation_store import (
     ENV_DIR,
     find_verdict,
     record_verdict,
     robot_config_hash,
     validation_dir,
 )
+from aer_robot.skeleton import load_skeleton
 
 REPORT_KEYS = {"format", "validated", "plan_hash", "robot", "robot_hash", "mode", "metrics",
                "checks", "warnings"}
@@ -140,7 +140,7 @@ def test_report_directory(dynamic: Rehearsal, dynamic_report: ValidationReport,
 def test_video(tmp_path: Path) -> None:
     """A short rehearsal renders to an MP4 (imageio-ffmpeg, EGL)."""
     pytest.importorskip("imageio_ffmpeg")
-    from sim.render import write_video
+    from aer_robot.sim.render import write_video
 
     rm = limb_robot(tmp_path, zero="down")
     r = rehearse(limb_plan(rm, [Move(0.0, 0.4, 1.0, 50.0, 50.0)]), rm, "dynamic", settle_s=0.0)

@@ -17,9 +17,9 @@ from aer_robot.brep import BRep, ControlParam
 from aer_robot.errors import InputError
 from aer_robot.formats import lexer
 from aer_robot.planning import plan_scene
-from sim.balance_control import FeedbackBalance, _solve2
-from sim.rehearsal import Rehearsal, SimState
-from sim.simulate import rehearse
+from aer_robot.sim.balance_control import FeedbackBalance, _solve2
+from aer_robot.sim.rehearsal import Rehearsal, SimState
+from aer_robot.sim.simulate import rehearse
 
 
 class _OverridesOnly:

@@ -12,9 +12,9 @@ import numpy as np
 
 from aer_robot.cli import main
 from aer_robot.planning import plan_scene
-from sim.render import write_trajectory_csv
-from sim.simulate import rehearse
-from sim.validate import support_margin
+from aer_robot.sim.render import write_trajectory_csv
+from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.validate import support_margin
 
 
 def test_trajectory_csv_columns_and_values(tmp_path: Path) -> None:

@@ -65,7 +65,8 @@ class LivePlanner(IntensityControl):
     scene's and the shipped ones); the generated ``live_*`` actions are added here.
 
     ``solver``: the body shape solver (an :class:`~aer_robot.mpi.ShapeSolver`, e.g.
-    ``sim.shape.BodyShapeSolver``) plugged into every plan as M2, as ``aer plan`` does; the
+    ``aer_robot.sim.shape.BodyShapeSolver``) plugged into every plan as M2, as ``aer plan`` does;
+    the
     intensity control needs it. ``world``: the scene's objects (shape-set targets).
     ``warm``: with a solver, plan each action that carries shape-set calls once at start
     (its shape data are read and its authored poses solved ahead, so a trigger solves only

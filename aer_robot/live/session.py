@@ -5,7 +5,7 @@ its inputs (keyboard, MIDI, OSC: :mod:`aer_robot.live.events`), hands the events
 :class:`~aer_robot.live.planner.LivePlanner` at the first time not yet streamed, lets it
 splice what is due, samples the BRep for the new steps (``lookahead`` steps ahead of the
 clock: the commit horizon) and pushes the commands to an :class:`Output` (the MuJoCo plant
-of ``sim.live_output``, or the servo streamer). Errors while handling an event are counted
+of ``aer_robot.sim.live_output``, or the servo streamer). Errors while handling an event are counted
 and logged, never fatal: the stream goes on with the plan it has. ``stop`` is always
 honoured: a soft hold, then ``Output.stop``.
 
@@ -51,7 +51,7 @@ FloatArray = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------------------------
-# The output protocol (implemented by sim.live_output.SimOutput; the streamer later)
+# The output protocol (implemented by aer_robot.sim.live_output.SimOutput; the streamer later)
 # ---------------------------------------------------------------------------------------
 
 
@@ -123,7 +123,7 @@ class RecordingOutput:
 
 
 # ---------------------------------------------------------------------------------------
-# Clocks (Clock and LockstepClock: aer_robot.clocks, shared with hardware.perform)
+# Clocks (Clock and LockstepClock: aer_robot.clocks, shared with aer_robot.hardware.perform)
 # ---------------------------------------------------------------------------------------
 
 
@@ -615,7 +615,7 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
                   presolve: bool = True) -> LiveSetup:
     """A LivePlanner for a scene (its robot, actions, sketches, edits and world objects) or
     for an action file or directory (the shipped robot unless ``robot``). ``solver``: the
-    body shape solver to plug into planning (``aer live`` passes ``sim.shape``'s);
+    body shape solver to plug into planning (``aer live`` passes ``aer_robot.sim.shape``'s);
     ``warm``: solve the shape-set actions ahead at start, ``presolve``: again in a
     separate process after each intensity change (:class:`LivePlanner`)."""
     from aer_robot.formats.scene import read_scene
@@ -675,7 +675,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
     """Run a live session to its end (stop, ``duration_s``, a signal or Ctrl-C) and write
     the take.
 
-    ``output`` is any :class:`Output` (``sim.live_output.SimOutput``, the streamer);
+    ``output`` is any :class:`Output` (``aer_robot.sim.live_output.SimOutput``, the streamer);
     ``inputs`` are opened sources (:func:`aer_robot.live.mapping.open_inputs` builds them
     from the command line); ``solver`` the body shape solver (see :func:`build_planner`);
     ``stop``: the active :class:`StopSignals` (a caught signal ends the session cleanly);

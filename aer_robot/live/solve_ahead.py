@@ -138,7 +138,7 @@ def _stop_ahead(proc: subprocess.Popen[bytes], conn: Connection) -> None:
 class SolveAhead:
     """Solving shape-set poses ahead in a separate process with a copy of the shape solver
     (it must pickle and offer ``export_solution(request) -> (key, solution)`` and
-    ``import_solution(key, solution)``, as ``sim.shape.BodyShapeSolver`` does).
+    ``import_solution(key, solution)``, as ``aer_robot.sim.shape.BodyShapeSolver`` does).
 
     A process, not a thread: the solver and the MPI are mostly Python, so a solving thread
     holds the interpreter lock for whole switch intervals (5 ms) at a time and the control

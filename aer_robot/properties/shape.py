@@ -2,10 +2,11 @@
 the body shape solver's low-level parameters.
 
 These properties are data for M2 of the Movement Property Integrator (7.4.2): they merge into
-a pose's shape data store and the plugged-in body shape solver (``sim.shape.BodyShapeSolver``,
+a pose's shape data store and the plugged-in body shape solver
+(``aer_robot.sim.shape.BodyShapeSolver``,
 an ``aer_robot.mpi.ShapeSolver``) solves the pose and writes SetDOFValue properties back.
 Without a solver the planner reports them as not applied. The planning core knows only their
-parameters; the solver, its shape sets and its MuJoCo kinematics live in ``sim.shape``.
+parameters; the solver, its shape sets and its MuJoCo kinematics live in ``aer_robot.sim.shape``.
 
 ==================  =========================================================================
 property            what

@@ -1,17 +1,18 @@
 """The hardware layer's ``aer`` commands (thesis 7.5: perform on the servos; 10.2.6: live).
 
 :func:`register` is this layer's ``aer_robot.commands`` entry point (pyproject.toml):
-``live`` (:mod:`~hardware.commands.live`: it needs sim and hardware), ``bus serve|budget``,
-``scan``, ``servo`` (:mod:`~hardware.commands.bus`), ``perform``, ``telemetry``
-(:mod:`~hardware.commands.perform`), ``calibrate``, ``capture``
-(:mod:`~hardware.commands.calibrate`). ``aer rehearse --mode servo`` is
-:mod:`~hardware.commands.rehearse_servo` (entry point ``aer_robot.rehearsal_modes``).
+``live`` (:mod:`~aer_robot.hardware.commands.live`: it needs sim and hardware), ``bus
+serve|budget``,
+``scan``, ``servo`` (:mod:`~aer_robot.hardware.commands.bus`), ``perform``, ``telemetry``
+(:mod:`~aer_robot.hardware.commands.perform`), ``calibrate``, ``capture``
+(:mod:`~aer_robot.hardware.commands.calibrate`). ``aer rehearse --mode servo`` is
+:mod:`~aer_robot.hardware.commands.rehearse_servo` (entry point ``aer_robot.rehearsal_modes``).
 """
 
 from __future__ import annotations
 
 from aer_robot.cli.common import SubParsers
-from hardware.commands import bus, calibrate, live, perform
+from aer_robot.hardware.commands import bus, calibrate, live, perform
 
 
 def register(sub: SubParsers) -> None:

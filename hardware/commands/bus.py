@@ -1,7 +1,7 @@
 """``aer bus serve|budget``, ``aer scan``, ``aer servo get|set``: the bus and its servos.
 
 Thesis 7.5 (the servo bus, on Dynamixel servos): ``bus serve`` is the emulated bus
-(:func:`hardware.emulator.cli.serve`), ``bus budget`` the bytes per cycle and the fastest
+(:func:`aer_robot.hardware.emulator.cli.serve`), ``bus budget`` the bytes per cycle and the fastest
 loop, ``scan`` finds servos, ``servo`` reads or writes one register (docs/hardware.md).
 """
 
@@ -14,8 +14,7 @@ from typing import Any
 
 from aer_robot.cli.common import EXIT_CHECK, EXIT_INPUT, EXIT_OK, FORMATTER, SubParsers, suggest
 from aer_robot.errors import InputError, SourceLocation
-from aer_robot.stop_signals import Interrupted, StopSignals
-from hardware.commands.options import (
+from aer_robot.hardware.commands.options import (
     BadOption,
     Out,
     check,
@@ -23,8 +22,9 @@ from hardware.commands.options import (
     parse_ids,
     print_flush,
 )
-from hardware.commands.report import reported
-from hardware.emulator.cli import add_serve_arguments
+from aer_robot.hardware.commands.report import reported
+from aer_robot.hardware.emulator.cli import add_serve_arguments
+from aer_robot.stop_signals import Interrupted, StopSignals
 
 
 def register(sub: SubParsers) -> None:
@@ -102,7 +102,7 @@ def bus_settings(args: argparse.Namespace) -> tuple[int, list[int], list[int] | 
     ``args.baud`` are filled in."""
     protocol, baud, ids = 2, DEFAULT_BAUD_BPS, None
     if args.robot is not None:
-        from hardware.robot import load_robot_hardware
+        from aer_robot.hardware.robot import load_robot_hardware
 
         hw = load_robot_hardware(args.robot)
         protocol, baud, ids = hw.bus.protocol, hw.bus.baud_bps, [int(i) for i in hw.ids]
@@ -126,7 +126,7 @@ def wrong_rate_hint(tried: Sequence[int], protocol: int, *, all_bauds: bool) -> 
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from hardware.emulator.cli import serve
+    from aer_robot.hardware.emulator.cli import serve
 
     return serve(args)
 
@@ -134,8 +134,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 def budget_report(robot: str, baud_bps: int | None = None,
                   return_delay_us: float | None = None) -> dict[str, Any]:
     """Bytes per cycle and the maximum loop rate of a robot's streaming layout."""
-    from hardware.dynamixel.layout import budget, plan_groups
-    from hardware.robot import load_robot_hardware
+    from aer_robot.hardware.dynamixel.layout import budget, plan_groups
+    from aer_robot.hardware.robot import load_robot_hardware
 
     hw = load_robot_hardware(robot)
     groups = plan_groups([j.model for j in hw.joints], hw.ids)
@@ -171,7 +171,7 @@ def cmd_budget(args: argparse.Namespace, out: Out = print_flush) -> int:
 
 
 def cmd_scan(args: argparse.Namespace, out: Out = print_flush) -> int:
-    from hardware.client import Bus
+    from aer_robot.hardware.client import Bus
 
     given_ids = parse_ids(args.ids)
     protocol, bauds, robot_ids = bus_settings(args)
@@ -227,7 +227,7 @@ def cmd_servo(args: argparse.Namespace, out: Out = print_flush) -> int:
         except Interrupted as exc:
             if args.servo_command == "set" and "torque" in args.register:
                 # a torque write cut short must not leave torque on
-                from hardware.client import Bus
+                from aer_robot.hardware.client import Bus
 
                 with Bus(args.port, protocol=args.protocol, baud_bps=args.baud) as bus:
                     bus.torque_off_best_effort([args.id])
@@ -236,10 +236,10 @@ def cmd_servo(args: argparse.Namespace, out: Out = print_flush) -> int:
 
 
 def _servo(args: argparse.Namespace, out: Out) -> int:
-    from hardware.client import Bus
-    from hardware.dynamixel.errors import ControlTableError
-    from hardware.dynamixel.models import servo_model
-    from hardware.errors import CommError
+    from aer_robot.hardware.client import Bus
+    from aer_robot.hardware.dynamixel.errors import ControlTableError
+    from aer_robot.hardware.dynamixel.models import servo_model
+    from aer_robot.hardware.errors import CommError
 
     check_port_options(args)
     value: int | None = None
@@ -297,7 +297,7 @@ def _servo(args: argparse.Namespace, out: Out) -> int:
 def _register(model: Any, name: str) -> Any:
     """The register ``name`` of ``model``; a misspelt name is bad input (exit 2), with the
     closest register's name as the did-you-mean."""
-    from hardware.dynamixel.errors import ControlTableError
+    from aer_robot.hardware.dynamixel.errors import ControlTableError
 
     try:
         return model.register(name)

@@ -21,8 +21,7 @@ from aer_robot.cli.common import (
     SubParsers,
     add_out,
 )
-from aer_robot.stop_signals import Interrupted, StopSignals
-from hardware.commands.options import (
+from aer_robot.hardware.commands.options import (
     BadOption,
     Out,
     check,
@@ -32,11 +31,12 @@ from hardware.commands.options import (
     positive,
     print_flush,
 )
-from hardware.commands.report import reported
+from aer_robot.hardware.commands.report import reported
+from aer_robot.stop_signals import Interrupted, StopSignals
 
 if TYPE_CHECKING:
-    from hardware.client import Bus
-    from hardware.robot import RobotHardware
+    from aer_robot.hardware.client import Bus
+    from aer_robot.hardware.robot import RobotHardware
 
 
 def register(sub: SubParsers) -> None:
@@ -76,9 +76,9 @@ def register(sub: SubParsers) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
-    from hardware.perform import SteppedClock
-    from hardware.robot import load_robot_hardware
-    from hardware.stiffness import calibrate, default_calibration_path
+    from aer_robot.hardware.perform import SteppedClock
+    from aer_robot.hardware.robot import load_robot_hardware
+    from aer_robot.hardware.stiffness import calibrate, default_calibration_path
 
     hw = load_robot_hardware(args.robot)
     try:
@@ -112,9 +112,9 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
 def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
     import queue
 
-    from hardware.capture import capture, write_action
-    from hardware.perform import SteppedClock
-    from hardware.robot import load_robot_hardware
+    from aer_robot.hardware.capture import capture, write_action
+    from aer_robot.hardware.perform import SteppedClock
+    from aer_robot.hardware.robot import load_robot_hardware
 
     hw = load_robot_hardware(args.robot)
     try:
@@ -169,8 +169,8 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
 def _guarded_bus(args: argparse.Namespace, hw: RobotHardware) -> Iterator[Bus]:
     """The robot's bus at its protocol and baud (``--baud`` overrides), with the torque-off
     guardian where a servo has no bus watchdog (calibrate and capture enable torque)."""
-    from hardware.client import Bus
-    from hardware.guardian import guarded, off_table_ids
+    from aer_robot.hardware.client import Bus
+    from aer_robot.hardware.guardian import guarded, off_table_ids
 
     with Bus(args.port, protocol=hw.bus.protocol,
              baud_bps=args.baud or hw.bus.baud_bps) as bus, \

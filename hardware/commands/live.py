@@ -1,8 +1,9 @@
 """``aer live``: puppeteer a robot live (thesis 10.2.6), on the MuJoCo plant or the servos.
 
 Inputs (keys, MIDI, OSC, gamepad) drive the incremental planner of
-:mod:`aer_robot.live.session`; the output is ``sim.live_output.SimOutput`` (``--sim``, the
-default) or ``hardware.live_output.BusOutput`` (``--port``): this command needs both layers,
+:mod:`aer_robot.live.session`; the output is ``aer_robot.sim.live_output.SimOutput`` (``--sim``, the
+default) or ``aer_robot.hardware.live_output.BusOutput`` (``--port``): this command needs both
+layers,
 so the hardware layer registers it. Signals end the session through the soft stop
 (:mod:`aer_robot.stop_signals`); the summary's exit code is 1 when a check failed, 128 + N
 when signal N ended it.
@@ -19,10 +20,10 @@ from typing import Any
 
 from aer_robot.cli.common import EXIT_CHECK, EXIT_OK, FORMATTER, SubParsers, say
 from aer_robot.errors import AerError, InputError, SourceLocation
+from aer_robot.hardware.commands.report import reported
 from aer_robot.live.session import DESCRIPTION as LIVE_DESCRIPTION
 from aer_robot.live.session import add_live_arguments
 from aer_robot.stop_signals import StopSignals
-from hardware.commands.report import reported
 
 
 def register(sub: SubParsers) -> None:
@@ -41,7 +42,7 @@ def register(sub: SubParsers) -> None:
     p.add_argument("-v", "--verbose", action="store_true",
                    help="--port: list every register the set-up changes (else one summary "
                         "line)")
-    from hardware.commands.perform import add_audio_option
+    from aer_robot.hardware.commands.perform import add_audio_option
 
     add_audio_option(p)
     p.set_defaults(func=reported(cmd_live))
@@ -52,7 +53,7 @@ def cmd_live(args: argparse.Namespace) -> int:
         if args.port:
             raise InputError(SourceLocation("--view"), "--view with --port",
                              "--sim: the viewer shows the simulated plant")
-        from sim.live_output import require_display
+        from aer_robot.sim.live_output import require_display
 
         require_display("--view")
     # from here on every terminating signal ends the session through the soft stop (torque
@@ -112,7 +113,7 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
     config = load_robot_config(args.robot or setup.planner.skeleton.robot)
     solver = None  # the body shape solver, as aer plan plugs it in (shape sets, intensity)
     if not getattr(args, "no_shape_solver", False) and setup.planner.uses_shape_data():
-        from sim.shape.solver import BodyShapeSolver
+        from aer_robot.sim.shape.solver import BodyShapeSolver
 
         solver = BodyShapeSolver(config)
     mapping = load_mapping(args.mapping)
@@ -169,14 +170,14 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
         if screen is not None:
             screen.start()
         if args.port:
-            from hardware.live_output import BusOutput, StreamStopped
-            from hardware.robot import load_robot_hardware
+            from aer_robot.hardware.live_output import BusOutput, StreamStopped
+            from aer_robot.hardware.robot import load_robot_hardware
 
             hw = load_robot_hardware(config)
             if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
                 raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, "
                                f"the bus config for {hw.robot!r}")
-            from hardware.perform import PerformOptions, SteppedClock
+            from aer_robot.hardware.perform import PerformOptions, SteppedClock
 
             if not 0 < args.watchdog <= 2.54:
                 raise InputError(SourceLocation("--watchdog"), f"--watchdog {args.watchdog:g}",
@@ -184,7 +185,7 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
             if args.reply_timeout is not None and not args.reply_timeout > 0:
                 raise InputError(SourceLocation("--reply-timeout"),
                                  f"--reply-timeout {args.reply_timeout:g}", "a time > 0 s")
-            from hardware.commands.perform import SetupLines
+            from aer_robot.hardware.commands.perform import SetupLines
 
             bus_log = SetupLines(say if screen is None else screen.log,
                                  verbose=getattr(args, "verbose", False))
@@ -202,7 +203,7 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
                 "watchdog_tripped": list(bus_output.watchdog_tripped),
                 "bus_stop_reason": bus_output.stop_reason or stream_stop,
                 "bus_errors": list(bus_output.errors)})
-        from sim.live_output import SimOutput
+        from aer_robot.sim.live_output import SimOutput
 
         output = SimOutput(config, rate_hz=rate,
                            lockstep=False, view=args.view)
@@ -224,8 +225,8 @@ def _live_audio(args: argparse.Namespace, screen: Any) -> Any:
     session clock starts at the end of the soft start, the first cycle."""
     if args.audio is False:
         return None
+    from aer_robot.hardware.audio_player import player_for
     from aer_robot.scene import scene_audio
-    from hardware.audio_player import player_for
 
     clip = scene_audio(args.scene)
     if clip is None:

@@ -110,6 +110,6 @@ def port_args(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
 
 def no_watchdog(hw: Any) -> bool:
     """Whether a servo of the robot has no bus watchdog (Protocol 1): then a guardian."""
-    from hardware.dynamixel.control_table import Family
+    from aer_robot.hardware.dynamixel.control_table import Family
 
     return any(j.model.family is not Family.X for j in hw.joints)

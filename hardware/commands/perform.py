@@ -25,9 +25,7 @@ from aer_robot.cli.common import (
     say,
 )
 from aer_robot.errors import InputError, SourceLocation
-from aer_robot.planning import load_plan, plan_scene
-from aer_robot.stop_signals import Interrupted, StopSignals, signal_exit_code
-from hardware.commands.options import (
+from aer_robot.hardware.commands.options import (
     BadOption,
     Out,
     check,
@@ -38,7 +36,9 @@ from hardware.commands.options import (
     positive,
     print_flush,
 )
-from hardware.commands.report import reported
+from aer_robot.hardware.commands.report import reported
+from aer_robot.planning import load_plan, plan_scene
+from aer_robot.stop_signals import Interrupted, StopSignals, signal_exit_code
 
 
 def register(sub: SubParsers) -> None:
@@ -122,7 +122,7 @@ def add_audio_option(p: argparse.ArgumentParser) -> None:
 def audio_player(brep: Any, wanted: bool | None, source: str, start_s: float,
                  end_s: float | None, loops: int, clock: Any, out: Out, *,
                  realtime: bool = True) -> Any:
-    """The opened :class:`hardware.audio_player.AudioPlayer` of the plan's audio, or None
+    """The opened :class:`aer_robot.hardware.audio_player.AudioPlayer` of the plan's audio, or None
     (muted, or no audio named; ``--audio`` without audio is bad input)."""
     from aer_robot.audio import plan_audio
 
@@ -134,7 +134,7 @@ def audio_player(brep: Any, wanted: bool | None, source: str, start_s: float,
             raise InputError(SourceLocation("--audio"), f"{source}, which names no audio",
                              "a scene with an 'audio FILE [offset S]' line (or a plan of one)")
         return None
-    from hardware.audio_player import player_for
+    from aer_robot.hardware.audio_player import player_for
 
     end = brep.duration_s if end_s is None else min(end_s, brep.duration_s)
     out(f"audio: {clip.path} from plan time {start_s:g} s")
@@ -144,7 +144,7 @@ def audio_player(brep: Any, wanted: bool | None, source: str, start_s: float,
 def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | None = None,
                        edits: list[str] | None = None) -> Any:
     """A plan JSON (``*.json``) or a scene planned now."""
-    from hardware.perform import has_mjcf, plan_without_solver
+    from aer_robot.hardware.perform import has_mjcf, plan_without_solver
 
     if target.endswith(".json") and Path(target).is_file():
         return load_plan(Path(target))
@@ -154,9 +154,9 @@ def load_plan_or_scene(target: str, robot: str | None, sketches: list[str] | Non
 
 
 def cmd_perform(args: argparse.Namespace, out: Out = print_flush) -> int:
+    from aer_robot.hardware.perform import Performer
+    from aer_robot.hardware.robot import load_robot_hardware
     from aer_robot.robot_config import load_robot_config
-    from hardware.perform import Performer
-    from hardware.robot import load_robot_hardware
 
     # --robot read once: the servos, the plan's skeleton and the model all come from it (the
     # plan is given the name as typed, which a plan records when it is a path)
@@ -256,14 +256,14 @@ def _number(word: str) -> bool:
 
 def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSignals,
              out: Out) -> int:
-    from hardware.perform import (
+    from aer_robot.hardware.perform import (
         PerformOptions,
         SteppedClock,
         WatchLimits,
         perform,
         summarize,
     )
-    from hardware.perform.clocks import MonotonicClock
+    from aer_robot.hardware.perform.clocks import MonotonicClock
 
     brep = load_plan_or_scene(args.plan, args.robot, args.sketch, args.edits)
     clock = SteppedClock() if args.lockstep else MonotonicClock()
@@ -280,7 +280,7 @@ def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSi
                           keep_torque=args.keep_torque, watchdog_s=args.watchdog,
                           reply_timeout_s=args.reply_timeout,
                           limits=WatchLimits(max_comm_failures=args.max_comm_failures))
-    from hardware.errors import ValidationRequired
+    from aer_robot.hardware.errors import ValidationRequired
 
     try:
         result = perform(brep, hw, args.port, baud_bps=args.baud, rate_hz=args.rate,
@@ -323,7 +323,7 @@ def _perform_code(result: Any, guard: StopSignals) -> int:
 
 
 def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
-    from hardware.telemetry import clamp_lines, plot_log, read_log
+    from aer_robot.hardware.telemetry import clamp_lines, plot_log, read_log
 
     if args.plot is not None and not args.plot.parent.is_dir():
         raise InputError(SourceLocation("--plot"), f"{str(args.plot)!r}, whose folder "
@@ -346,7 +346,7 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
     s = log.summary()
     agree = None
     if args.compare_servo_rehearsal:
-        from hardware.telemetry import compare_servo_rehearsal
+        from aer_robot.hardware.telemetry import compare_servo_rehearsal
 
         robot = args.robot or str(log.header.get("robot") or "") or None
         brep = load_plan_or_scene(args.compare_servo_rehearsal, robot)
@@ -374,7 +374,7 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
         plot_log(log, args.plot, joints)
         out(f"wrote {args.plot}")
     if args.export:
-        from hardware.telemetry import export_log
+        from aer_robot.hardware.telemetry import export_log
 
         export_log(log, args.export)
         out(f"wrote {args.export}")

@@ -1,7 +1,7 @@
 """``aer rehearse --mode servo``: the hardware layer's rehearsal mode (thesis 7.5, 7.7).
 
 The plan's register values through the emulated servos' firmware on MuJoCo
-(:func:`hardware.rehearse_servo.rehearse_servo`); sim's ``rehearse`` finds this through
+(:func:`aer_robot.hardware.rehearse_servo.rehearse_servo`); sim's ``rehearse`` finds this through
 the ``aer_robot.rehearsal_modes`` entry point ``servo`` (pyproject.toml).
 """
 
@@ -17,8 +17,8 @@ from aer_robot.cli.common import EXIT_CHECK, EXIT_OK
 
 def rehearse_servo_mode(brep: BRep, args: argparse.Namespace) -> int:
     """``aer rehearse --mode servo``: rehearse, keep the verdict, print the report."""
-    from hardware.rehearse_servo import rehearse_servo
-    from sim.validation_store import record_verdict
+    from aer_robot.hardware.rehearse_servo import rehearse_servo
+    from aer_robot.sim.validation_store import record_verdict
 
     result = rehearse_servo(brep, brep.meta.get("robot_config") or brep.skeleton.robot)
     report = result.report()
@@ -39,7 +39,7 @@ def _worst(values: dict[str, float]) -> str:
 
 
 def servo_summary(report: dict[str, Any], *, top: int = 5) -> str:
-    """The servo-mode report as the other modes print theirs (``sim.validate``'s summary):
+    """The servo-mode report as the other modes print theirs (``aer_robot.sim.validate``'s summary):
     the verdict, then one ``[ok  ]``/``[warn]``/``[FAIL]`` line per check, then warnings."""
     problems: list[str] = list(report.get("problems", []))
     limit = float(report.get("max_rms_rad", 0.1))

@@ -1,8 +1,8 @@
 """The device layer's errors reach ``aer``'s one error map as hardware errors (exit 4).
 
-``hardware.dynamixel`` imports nothing of AER, so its :class:`DeviceError` is no
+``aer_robot.hardware.dynamixel`` imports nothing of AER, so its :class:`DeviceError` is no
 ``AerError``; :func:`reported` wraps a hardware command so one that escapes becomes a
-:class:`~hardware.errors.HardwareError` and :func:`aer_robot.cli.main` maps it without
+:class:`~aer_robot.hardware.errors.HardwareError` and :func:`aer_robot.cli.main` maps it without
 importing any layer (thesis 7.5: stop cleanly, say why).
 """
 
@@ -13,8 +13,8 @@ import functools
 from collections.abc import Callable
 
 from aer_robot.errors import AerError
-from hardware.dynamixel.errors import DeviceError
-from hardware.errors import HardwareError
+from aer_robot.hardware.dynamixel.errors import DeviceError
+from aer_robot.hardware.errors import HardwareError
 
 
 def reported(func: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:

@@ -7,8 +7,8 @@ streamed blocks, sync groups, the cycle's packets, the bus budget); ``firmware``
 firmware, motor and thermal model). docs/hardware.md, "The device layer", is the guide.
 """
 
-from hardware.dynamixel import firmware, layout, protocol, units
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel import firmware, layout, protocol, units
+from aer_robot.hardware.dynamixel.control_table import (
     HW_ELECTRICAL_SHOCK,
     HW_ENCODER,
     HW_INPUT_VOLTAGE,
@@ -39,9 +39,14 @@ from hardware.dynamixel.control_table import (
     ServoModel,
     ThermalSpec,
 )
-from hardware.dynamixel.errors import CodecError, ControlTableError, DeviceError, did_you_mean
-from hardware.dynamixel.firmware import FirmwareBank
-from hardware.dynamixel.layout import (
+from aer_robot.hardware.dynamixel.errors import (
+    CodecError,
+    ControlTableError,
+    DeviceError,
+    did_you_mean,
+)
+from aer_robot.hardware.dynamixel.firmware import FirmwareBank
+from aer_robot.hardware.dynamixel.layout import (
     GroupPackets,
     PacketTable,
     ServoLayout,
@@ -52,8 +57,13 @@ from hardware.dynamixel.layout import (
     servo_layout,
     telemetry_dtype,
 )
-from hardware.dynamixel.models import MODELS, MODELS_BY_NUMBER, model_by_number, servo_model
-from hardware.dynamixel.units import JointPulses, pulses_to_rad, rad_to_pulses
+from aer_robot.hardware.dynamixel.models import (
+    MODELS,
+    MODELS_BY_NUMBER,
+    model_by_number,
+    servo_model,
+)
+from aer_robot.hardware.dynamixel.units import JointPulses, pulses_to_rad, rad_to_pulses
 
 __all__ = [
     "HW_ELECTRICAL_SHOCK", "HW_ENCODER", "HW_INPUT_VOLTAGE", "HW_OVERHEATING", "HW_OVERLOAD",

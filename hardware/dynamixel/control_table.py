@@ -2,7 +2,7 @@
 
 A :class:`ServoModel` holds every register of a model (address, size, access, area, default,
 static range, run-time limit registers, unit and SI scale) and the motor and thermal figures
-the firmware model needs; the rows themselves are in :mod:`hardware.dynamixel.models`.
+the firmware model needs; the rows themselves are in :mod:`aer_robot.hardware.dynamixel.models`.
 Sources and the per-model notes: docs/hardware.md, "Control tables".
 """
 
@@ -15,7 +15,7 @@ from enum import StrEnum
 from functools import cached_property
 from typing import Final
 
-from hardware.dynamixel.errors import ControlTableError, did_you_mean
+from aer_robot.hardware.dynamixel.errors import ControlTableError, did_you_mean
 
 TWO_PI: Final = 2.0 * math.pi
 RPM_TO_RAD_S: Final = TWO_PI / 60.0

@@ -1,7 +1,7 @@
 """Errors of the Dynamixel device layer, and its did-you-mean helper.
 
 The device package imports nothing of AER, so its errors have their own root,
-:class:`DeviceError`. :mod:`hardware.errors` derives the hardware layer's
+:class:`DeviceError`. :mod:`aer_robot.hardware.errors` derives the hardware layer's
 ``ControlTableError`` and ``CodecError`` from these, so catching a device error also catches
 the hardware layer's error of the same kind.
 """

@@ -1,8 +1,9 @@
 """Servo firmware and motor model, vectorised over all servos of a bus (thesis 6.2.4 on a servo).
 
 One :class:`FirmwareBank` holds the run-time state of every emulated servo in numpy arrays
-and advances them together; the emulated bus (:mod:`hardware.emulator`) and the servo-mode
-rehearsal (:mod:`hardware.rehearse_servo`) both drive it. Registers are the source of truth
+and advances them together; the emulated bus (:mod:`aer_robot.hardware.emulator`) and the servo-mode
+rehearsal (:mod:`aer_robot.hardware.rehearse_servo`) both drive it. Registers are the source of
+truth
 (:meth:`FirmwareBank.refresh` / :meth:`FirmwareBank.publish`). Position loops (X, MX-28,
 AX-12A compliance), the DC motor, the thermal model, hardware errors and the stiffness
 models the tension mapping inverts: the equations are in docs/hardware.md, "The device layer".
@@ -18,7 +19,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,
     HW_OVERLOAD,
@@ -59,7 +60,7 @@ AX_SLOPE_STEPS: Final = (2, 4, 8, 16, 32, 64, 128)
 
 
 # ---------------------------------------------------------------------------------------
-# Stiffness and damping models (the inverse is in hardware.mapping)
+# Stiffness and damping models (the inverse is in aer_robot.hardware.mapping)
 # ---------------------------------------------------------------------------------------
 
 def x_stiffness_nm_per_rad(p_gain: float, model: ServoModel, supply_v: float, *,

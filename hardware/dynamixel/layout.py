@@ -18,15 +18,15 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import (
     MODE_CURRENT_BASED_POSITION,
     MODE_POSITION,
     Family,
     Reg,
     ServoModel,
 )
-from hardware.dynamixel.errors import ControlTableError
+from aer_robot.hardware.dynamixel.errors import ControlTableError
 
 
 @dataclass(frozen=True)
@@ -356,9 +356,9 @@ class GroupPackets:
     """One Protocol 2 group's cycle packets, built and parsed with numpy.
 
     The Sync Write's header (through the block length) is fixed, so a cycle's packet is that
-    header, the entries' bytes and the CRC (:func:`~hardware.dynamixel.protocol.crc16`,
+    header, the entries' bytes and the CRC (:func:`~aer_robot.hardware.dynamixel.protocol.crc16`,
     vectorised); an entry that needs byte stuffing goes through
-    :func:`~hardware.dynamixel.protocol.encode_p2`. The
+    :func:`~aer_robot.hardware.dynamixel.protocol.encode_p2`. The
     Fast Sync Read request is fixed; its reply has a fixed length (8 + N (L + 4)) and is one
     numpy record array: per device ERR, ID, the telemetry block and the running CRC.
     """
@@ -406,7 +406,8 @@ class GroupPackets:
 
 class PacketTable:
     """Every cycle's Sync Write packets of a performance
-    (:meth:`hardware.stream_bus.StreamBus.build_packets`), kept as one uint8 array per group
+    (:meth:`aer_robot.hardware.stream_bus.StreamBus.build_packets`), kept as one uint8 array per
+    group
     (about the packets' size in memory) with the CRCs computed vectorised, in blocks of
     cycles; ``table[k]`` is cycle k's bytes. A cycle whose entries need byte stuffing is
     built by :meth:`GroupPackets.sync_write`."""

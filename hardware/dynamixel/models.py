@@ -1,6 +1,6 @@
 """The control-table rows of every supported Dynamixel model (ROBOTIS e-Manual pages).
 
-One :class:`~hardware.dynamixel.control_table.ServoModel` per model, built from the
+One :class:`~aer_robot.hardware.dynamixel.control_table.ServoModel` per model, built from the
 e-Manual's tables; :data:`MODELS` by name, :data:`MODELS_BY_NUMBER` by the model number a
 ping returns, :func:`servo_model` (aliases, did-you-mean) and :func:`model_by_number`.
 The models, their pages and the source of the motor and thermal figures: docs/hardware.md.
@@ -12,7 +12,7 @@ import math
 from collections.abc import Mapping
 from typing import Final
 
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel.control_table import (
     RPM_TO_RAD_S,
     TWO_PI,
     Access,
@@ -25,7 +25,7 @@ from hardware.dynamixel.control_table import (
     ServoModel,
     ThermalSpec,
 )
-from hardware.dynamixel.errors import ControlTableError, did_you_mean
+from aer_robot.hardware.dynamixel.errors import ControlTableError, did_you_mean
 
 # ---------------------------------------------------------------------------------------
 # Table builders

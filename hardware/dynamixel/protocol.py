@@ -13,7 +13,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Final
 
-from hardware.dynamixel.errors import CodecError
+from aer_robot.hardware.dynamixel.errors import CodecError
 
 HEADER2: Final = b"\xff\xff\xfd\x00"
 HEADER1: Final = b"\xff\xff"

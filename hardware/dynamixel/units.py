@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.dynamixel.control_table import RPM_TO_RAD_S, ServoModel
-from hardware.dynamixel.errors import ControlTableError
+from aer_robot.hardware.dynamixel.control_table import RPM_TO_RAD_S, ServoModel
+from aer_robot.hardware.dynamixel.errors import ControlTableError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

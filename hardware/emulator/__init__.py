@@ -9,19 +9,30 @@ The unmodified dynamixel-sdk opens the pty's slave path like a serial port. Modu
 docs/hardware.md, "The emulated bus", describes the whole.
 """
 
-from hardware.emulator.config import (
+from aer_robot.hardware.emulator.config import (
     ServoConfig,
     baud_rates_text,
     baud_value_near,
     parse_servo_list,
     servos_from_robot,
 )
-from hardware.emulator.control import ControlClient
-from hardware.emulator.faults import FaultKind, FaultSpec, faults_from, load_faults, parse_fault
-from hardware.emulator.harness import BusHandle, build_emulator, emulated_bus, emulated_port
-from hardware.emulator.observe import PacketLog, Stats
-from hardware.emulator.plant import MujocoPlant, Plant, SimplePlant
-from hardware.emulator.transport import Emulator
+from aer_robot.hardware.emulator.control import ControlClient
+from aer_robot.hardware.emulator.faults import (
+    FaultKind,
+    FaultSpec,
+    faults_from,
+    load_faults,
+    parse_fault,
+)
+from aer_robot.hardware.emulator.harness import (
+    BusHandle,
+    build_emulator,
+    emulated_bus,
+    emulated_port,
+)
+from aer_robot.hardware.emulator.observe import PacketLog, Stats
+from aer_robot.hardware.emulator.plant import MujocoPlant, Plant, SimplePlant
+from aer_robot.hardware.emulator.transport import Emulator
 
 __all__ = [
     "BusHandle",

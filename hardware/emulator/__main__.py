@@ -1,7 +1,8 @@
-"""``python -m hardware.emulator``: serve an emulated bus (:func:`hardware.emulator.cli.main`)."""
+"""``python -m aer_robot.hardware.emulator``: serve an emulated bus
+(:func:`aer_robot.hardware.emulator.cli.main`)."""
 
 import sys
 
-from hardware.emulator.cli import main
+from aer_robot.hardware.emulator.cli import main
 
 sys.exit(main())

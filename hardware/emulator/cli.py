@@ -1,4 +1,4 @@
-"""The emulated bus's command line: ``aer bus serve`` and ``python -m hardware.emulator``
+"""The emulated bus's command line: ``aer bus serve`` and ``python -m aer_robot.hardware.emulator``
 (its arguments, their checks before anything is opened, and the serving until SIGINT/SIGTERM;
 docs/hardware.md, "The emulated bus")."""
 
@@ -15,16 +15,16 @@ from pathlib import Path
 from typing import Any
 
 from aer_robot.errors import AerError, InputError, SourceLocation
-from hardware.dynamixel.errors import DeviceError
-from hardware.dynamixel.models import servo_model
-from hardware.emulator.config import (
+from aer_robot.hardware.dynamixel.errors import DeviceError
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.emulator.config import (
     baud_rates_text,
     baud_value_near,
     parse_servo_list,
     servos_from_robot,
 )
-from hardware.emulator.faults import faults_from
-from hardware.emulator.harness import build_emulator
+from aer_robot.hardware.emulator.faults import faults_from
+from aer_robot.hardware.emulator.harness import build_emulator
 
 #: exit codes (README): 0 ok, 2 bad input, 4 another error
 EXIT_OK, EXIT_INPUT, EXIT_ERROR = 0, 2, 4
@@ -79,7 +79,7 @@ def _check_serve_args(args: argparse.Namespace) -> tuple[list[Any], list[Any], d
     """Validate ``aer bus serve``'s arguments before anything is opened or created: the
     faults, the servo list and the emulator keywords; bad input raises
     :class:`~aer_robot.errors.InputError` naming the option (and file and line)."""
-    from hardware.robot import load_robot_hardware
+    from aer_robot.hardware.robot import load_robot_hardware
 
     if args.robot is None and args.servos is None:
         raise InputError(SourceLocation("aer bus serve"), "neither --robot nor --servos",
@@ -175,7 +175,7 @@ def serve(args: argparse.Namespace, out: Out = _print) -> int:
 
 
 def main(argv: Sequence[str] | None = None, out: Out = _print) -> int:
-    """``python -m hardware.emulator``: :func:`serve` with its own parser; a bad input is
+    """``python -m aer_robot.hardware.emulator``: :func:`serve` with its own parser; a bad input is
     an error line and exit 2, another error of ours exit 4."""
     args = serve_parser().parse_args(argv)
     try:

@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Final
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
-from hardware.dynamixel.control_table import ServoModel
-from hardware.dynamixel.errors import DeviceError
-from hardware.dynamixel.models import servo_model
+from aer_robot.hardware.dynamixel.control_table import ServoModel
+from aer_robot.hardware.dynamixel.errors import DeviceError
+from aer_robot.hardware.dynamixel.models import servo_model
 
 P2_MAX_ID: Final = 252  # Protocol 2.0 IDs 0-252 (253 reserved, 254 broadcast)
 P1_MAX_ID: Final = 253  # Protocol 1.0 IDs 0-253 (254 broadcast)
@@ -63,7 +63,7 @@ class ServoConfig:
 
 def servos_from_robot(robot: str | Path) -> tuple[list[ServoConfig], int, int]:
     """The servo list, protocol and baud of a robot config (joint i drives plant joint i)."""
-    from hardware.robot import load_robot_hardware
+    from aer_robot.hardware.robot import load_robot_hardware
 
     hw = load_robot_hardware(robot)
     servos = [ServoConfig(servo_id=j.servo_id, model=j.model.name, joint=j.index, name=j.name,
@@ -76,7 +76,7 @@ def servos_from_robot(robot: str | Path) -> tuple[list[ServoConfig], int, int]:
 def parse_servo_list(text: str, where: SourceLocation | None = None) -> list[ServoConfig]:
     """``1:XM430-W350,2:AX-12A`` (id:model, comma separated) -> servo configs; bad input
     raises :class:`~aer_robot.errors.InputError` at ``where`` (default ``--servos``)."""
-    from hardware.dynamixel.models import MODELS
+    from aer_robot.hardware.dynamixel.models import MODELS
 
     where = where or SourceLocation("--servos")
     out: list[ServoConfig] = []

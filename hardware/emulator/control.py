@@ -12,9 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from aer_robot.errors import AerError
-from hardware.emulator.dispatch import PacketBus
-from hardware.emulator.faults import FaultSpec, parse_fault
-from hardware.errors import HardwareError
+from aer_robot.hardware.emulator.dispatch import PacketBus
+from aer_robot.hardware.emulator.faults import FaultSpec, parse_fault
+from aer_robot.hardware.errors import HardwareError
 
 
 class ControlledBus(PacketBus):

@@ -16,17 +16,22 @@ from typing import IO
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import HW_OVERLOAD, Family, Reg, ServoModel
-from hardware.dynamixel.firmware import FirmwareBank
-from hardware.dynamixel.models import servo_model
-from hardware.emulator.config import ServoConfig, baud_rates_text, baud_value_near, bauds_match
-from hardware.emulator.faults import FaultKind, FaultSpec
-from hardware.emulator.observe import PacketLog, Stats
-from hardware.emulator.persistence import load_state, save_state
-from hardware.emulator.plant import MujocoPlant, Plant, SimplePlant
-from hardware.emulator.servo import EmulatedServo
-from hardware.errors import HardwareError
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import HW_OVERLOAD, Family, Reg, ServoModel
+from aer_robot.hardware.dynamixel.firmware import FirmwareBank
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.hardware.emulator.config import (
+    ServoConfig,
+    baud_rates_text,
+    baud_value_near,
+    bauds_match,
+)
+from aer_robot.hardware.emulator.faults import FaultKind, FaultSpec
+from aer_robot.hardware.emulator.observe import PacketLog, Stats
+from aer_robot.hardware.emulator.persistence import load_state, save_state
+from aer_robot.hardware.emulator.plant import MujocoPlant, Plant, SimplePlant
+from aer_robot.hardware.emulator.servo import EmulatedServo
+from aer_robot.hardware.errors import HardwareError
 
 FloatArray = NDArray[np.float64]
 

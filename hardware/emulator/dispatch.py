@@ -7,10 +7,10 @@ from __future__ import annotations
 import time
 from typing import Final
 
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import Family
-from hardware.emulator.core import BusCore
-from hardware.emulator.servo import Fault
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import Family
+from aer_robot.hardware.emulator.core import BusCore
+from aer_robot.hardware.emulator.servo import Fault
 
 _LOCKSTEP_READS: Final = frozenset({P.READ, P.SYNC_READ, P.FAST_SYNC_READ, P.BULK_READ,
                                     P.FAST_BULK_READ})

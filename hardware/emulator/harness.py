@@ -1,6 +1,6 @@
 """Running an emulated bus from Python and pytest: :func:`build_emulator`,
 :func:`emulated_bus` and :func:`emulated_port` (in this process or as ``python -m
-hardware.emulator``), and the :class:`BusHandle` they yield."""
+aer_robot.hardware.emulator``), and the :class:`BusHandle` they yield."""
 
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hardware.emulator.config import ServoConfig, servos_from_robot
-from hardware.emulator.control import ControlClient
-from hardware.emulator.faults import FaultSpec, faults_from
-from hardware.emulator.transport import Emulator
-from hardware.errors import HardwareError
+from aer_robot.hardware.emulator.config import ServoConfig, servos_from_robot
+from aer_robot.hardware.emulator.control import ControlClient
+from aer_robot.hardware.emulator.faults import FaultSpec, faults_from
+from aer_robot.hardware.emulator.transport import Emulator
+from aer_robot.hardware.errors import HardwareError
 
 
 def build_emulator(robot: str | Path | None = None, *, servos: Sequence[ServoConfig] = (),
@@ -73,7 +73,8 @@ def emulated_bus(robot: str | Path | None = "aer_torso", *, servos: Sequence[Ser
     """Run an emulated bus for the duration of a ``with`` block; yields a :class:`BusHandle`.
 
     ``in_process=True`` serves from a thread of this process (fast to start, the emulator
-    object is inspectable); ``False`` starts ``python -m hardware.emulator`` (its own core:
+    object is inspectable); ``False`` starts ``python -m aer_robot.hardware.emulator`` (its own
+    core:
     what benchmarks and the command line use).
     """
     specs = faults_from(faults)
@@ -98,7 +99,7 @@ def emulated_bus(robot: str | Path | None = "aer_torso", *, servos: Sequence[Ser
             with contextlib.suppress(OSError):
                 tmp.rmdir()
         return
-    args = [sys.executable, "-m", "hardware.emulator", "--plant", plant,
+    args = [sys.executable, "-m", "aer_robot.hardware.emulator", "--plant", plant,
             "--control", str(control)]
     if robot is not None:
         args += ["--robot", str(robot)]

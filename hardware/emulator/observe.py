@@ -7,7 +7,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import IO, Any
 
-from hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel import protocol as P
 
 
 @dataclass

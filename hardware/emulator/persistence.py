@@ -9,9 +9,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from aer_robot.errors import InputError, SourceLocation
-from hardware.dynamixel.control_table import ServoModel
-from hardware.emulator.config import ServoConfig
-from hardware.emulator.servo import EmulatedServo
+from aer_robot.hardware.dynamixel.control_table import ServoModel
+from aer_robot.hardware.emulator.config import ServoConfig
+from aer_robot.hardware.emulator.servo import EmulatedServo
 
 
 def load_state(state_path: Path | None, configs: Sequence[ServoConfig],

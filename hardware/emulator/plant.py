@@ -12,7 +12,7 @@ from typing import Any, Final, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.errors import HardwareError
+from aer_robot.hardware.errors import HardwareError
 
 FloatArray = NDArray[np.float64]
 GRAVITY: Final = 9.81
@@ -126,7 +126,7 @@ class MujocoPlant:
                  back_emf_damping: Sequence[float] | None = None) -> None:
         import mujoco
 
-        from sim.models import apply_joint_limits, load_robot_model, robot_spec
+        from aer_robot.sim.models import apply_joint_limits, load_robot_model, robot_spec
 
         if base not in ("stand", "floor"):
             raise HardwareError(f"MujocoPlant base {base!r}: expected 'stand' or 'floor'")

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Final
 
-from hardware.dynamixel import protocol as P
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel import protocol as P
+from aer_robot.hardware.dynamixel.control_table import (
     HW_INPUT_VOLTAGE,
     HW_OVERHEATING,
     HW_OVERLOAD,
@@ -28,7 +28,7 @@ from hardware.dynamixel.control_table import (
     Register,
     ServoModel,
 )
-from hardware.dynamixel.firmware import (
+from aer_robot.hardware.dynamixel.firmware import (
     _FAST_P1,
     _FAST_X,
     PWM_FULL,
@@ -609,7 +609,7 @@ _NAMES: dict[str, frozenset[str]] = {}
 
 def _present_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
     """Per model, the firmware-maintained registers and how to compute each from a
-    :class:`~hardware.dynamixel.firmware.Snapshot` (cached by model name)."""
+    :class:`~aer_robot.hardware.dynamixel.firmware.Snapshot` (cached by model name)."""
     got = _WRITERS.get(m.name)
     if got is None:
         got = _WRITERS[m.name] = _build_writers(m)

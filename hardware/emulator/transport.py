@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from aer_robot.errors import InputError, SourceLocation
-from hardware.emulator.control import ControlledBus
+from aer_robot.hardware.emulator.control import ControlledBus
 
 #: termios speed constants -> bits per second
 _TERMIOS_BAUD: Final = {getattr(termios, f"B{b}"): b for b in (

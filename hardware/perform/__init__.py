@@ -6,10 +6,10 @@
 :mod:`.clocks`. docs/hardware.md, "The performance loop", describes the whole.
 """
 
-from hardware.perform.clocks import Clock, MonotonicClock, SteppedClock
-from hardware.perform.packets import fill_commands, plan_packets
-from hardware.perform.performer import Performer, PerformOptions
-from hardware.perform.prepare import (
+from aer_robot.hardware.perform.clocks import Clock, MonotonicClock, SteppedClock
+from aer_robot.hardware.perform.packets import fill_commands, plan_packets
+from aer_robot.hardware.perform.performer import Performer, PerformOptions
+from aer_robot.hardware.perform.prepare import (
     GravityModel,
     Prepared,
     check_validation,
@@ -17,9 +17,9 @@ from hardware.perform.prepare import (
     plan_without_solver,
     prepare,
 )
-from hardware.perform.run import perform
-from hardware.perform.summary import PerformResult, summarize
-from hardware.perform.watch import Finding, Watch, WatchLimits
+from aer_robot.hardware.perform.run import perform
+from aer_robot.hardware.perform.summary import PerformResult, summarize
+from aer_robot.hardware.perform.watch import Finding, Watch, WatchLimits
 
 __all__ = [
     "Clock",

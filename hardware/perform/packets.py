@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.dynamixel.control_table import Family
-from hardware.dynamixel.layout import PacketTable
-from hardware.dynamixel.units import JointPulses, rad_to_pulses
-from hardware.mapping import RegisterPlan
-from hardware.perform.prepare import Prepared
-from hardware.stream_bus import StreamBus
+from aer_robot.hardware.dynamixel.control_table import Family
+from aer_robot.hardware.dynamixel.layout import PacketTable
+from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
+from aer_robot.hardware.mapping import RegisterPlan
+from aer_robot.hardware.perform.prepare import Prepared
+from aer_robot.hardware.stream_bus import StreamBus
 
 FloatArray = NDArray[np.float64]
 
@@ -23,7 +23,8 @@ def fill_commands(arrays: Sequence[NDArray[Any]], groups: Sequence[Any],
                   members: Sequence[NDArray[np.intp]], pulses: NDArray[np.int64],
                   regs: RegisterPlan, k: int | slice) -> None:
     """Write row ``k`` of ``regs`` (goal ``pulses`` per joint) into the per-group sync-write
-    arrays (:meth:`hardware.stream_bus.StreamBus.command_arrays`); with ``k`` a slice, rows
+    arrays (:meth:`aer_robot.hardware.stream_bus.StreamBus.command_arrays`); with ``k`` a slice,
+    rows
     ``k`` into arrays of shape (rows, members) (``pulses`` then (rows, joints))."""
     for a, mem, g in zip(arrays, members, groups, strict=True):
         names = a.dtype.names or ()

@@ -13,18 +13,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.dynamixel.control_table import Family, Reg
-from hardware.dynamixel.layout import PacketTable
-from hardware.dynamixel.units import JointPulses, rad_to_pulses
-from hardware.errors import HardwareError
-from hardware.mapping import RegisterPlan, map_to_registers
-from hardware.perform.clocks import Clock, MonotonicClock
-from hardware.perform.packets import fill_commands, plan_packets
-from hardware.perform.prepare import GravityModel, Prepared
-from hardware.perform.summary import PerformResult
-from hardware.perform.watch import Finding, Watch, WatchLimits
-from hardware.stream_bus import StreamBus
-from hardware.telemetry import (
+from aer_robot.hardware.dynamixel.control_table import Family, Reg
+from aer_robot.hardware.dynamixel.layout import PacketTable
+from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
+from aer_robot.hardware.errors import HardwareError
+from aer_robot.hardware.mapping import RegisterPlan, map_to_registers
+from aer_robot.hardware.perform.clocks import Clock, MonotonicClock
+from aer_robot.hardware.perform.packets import fill_commands, plan_packets
+from aer_robot.hardware.perform.prepare import GravityModel, Prepared
+from aer_robot.hardware.perform.summary import PerformResult
+from aer_robot.hardware.perform.watch import Finding, Watch, WatchLimits
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry import (
     PHASE_HOLD,
     PHASE_PLAN,
     PHASE_SOFT_START,

@@ -13,10 +13,9 @@ from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
 from aer_robot.errors import AerError
-from aer_robot.robot_config import RobotConfig, load_robot_config
-from hardware.dynamixel.layout import servo_layout
-from hardware.errors import HardwareError, ValidationRequired
-from hardware.mapping import (
+from aer_robot.hardware.dynamixel.layout import servo_layout
+from aer_robot.hardware.errors import HardwareError, ValidationRequired
+from aer_robot.hardware.mapping import (
     JointDrive,
     RegisterPlan,
     cannot_follow,
@@ -24,7 +23,8 @@ from hardware.mapping import (
     map_to_registers,
     rehearsal_pd_path,
 )
-from hardware.robot import RobotHardware
+from aer_robot.hardware.robot import RobotHardware
+from aer_robot.robot_config import RobotConfig, load_robot_config
 
 FloatArray = NDArray[np.float64]
 
@@ -45,7 +45,7 @@ class Prepared:
     plan_hash: str
     warnings: list[str] = field(default_factory=list)
     #: per joint, why its servo cannot follow the rehearsed gain path
-    #: (:func:`hardware.mapping.cannot_follow`); absent joints can
+    #: (:func:`aer_robot.hardware.mapping.cannot_follow`); absent joints can
     cannot_follow: dict[str, list[str]] = field(default_factory=dict)
 
     @property
@@ -55,7 +55,8 @@ class Prepared:
 
 class GravityModel:
     """Gravity torque on each joint at a pose, from the robot's MuJoCo model: the rehearsal's
-    predictive estimate :func:`sim.actuators.external_torque_rne` (``mj_rne`` at qdot = 0),
+    predictive estimate :func:`aer_robot.sim.actuators.external_torque_rne` (``mj_rne`` at qdot =
+    0),
     the base where the model's qpos0 has it. None of this for a robot without a model: then
     zero."""
 
@@ -64,8 +65,8 @@ class GravityModel:
         try:
             import mujoco
 
-            from sim.actuators import external_torque_rne
-            from sim.models import load_robot_model
+            from aer_robot.sim.actuators import external_torque_rne
+            from aer_robot.sim.models import load_robot_model
 
             rm = load_robot_model(hw.config)  # the config's one RobotModel
         except (ImportError, AerError, OSError):
@@ -146,7 +147,7 @@ def check_validation(brep: BRep, hw: RobotHardware, *, force: bool = False,
                      directory: Path | None = None) -> str:
     """Refuse a plan without a passing validation record (unless ``force``); returns a line
     saying what was found."""
-    from sim.validation_store import find_verdict, robot_config_hash
+    from aer_robot.sim.validation_store import find_verdict, robot_config_hash
 
     g = GravityModel(hw)
     if not g.ok:

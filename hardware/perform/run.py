@@ -8,14 +8,14 @@ from pathlib import Path
 
 from aer_robot.brep import BRep
 from aer_robot.clocks import Clock
-from hardware.dynamixel.control_table import Family
-from hardware.perform.performer import Out, Performer, PerformOptions
-from hardware.perform.prepare import check_validation, prepare
-from hardware.perform.summary import PerformResult
-from hardware.robot import RobotHardware
-from hardware.stiffness import load_calibration
-from hardware.stream_bus import StreamBus
-from hardware.telemetry import TelemetryWriter
+from aer_robot.hardware.dynamixel.control_table import Family
+from aer_robot.hardware.perform.performer import Out, Performer, PerformOptions
+from aer_robot.hardware.perform.prepare import check_validation, prepare
+from aer_robot.hardware.perform.summary import PerformResult
+from aer_robot.hardware.robot import RobotHardware
+from aer_robot.hardware.stiffness import load_calibration
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry import TelemetryWriter
 
 
 def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = None,
@@ -27,11 +27,11 @@ def perform(brep: BRep, hw: RobotHardware, port: str, *, baud_bps: int | None = 
             ) -> PerformResult:
     """Check the validation record, prepare, connect and perform (see the module doc).
 
-    ``guardian``: run :class:`hardware.guardian.Guardian` (torque off by broadcast if this
+    ``guardian``: run :class:`aer_robot.hardware.guardian.Guardian` (torque off by broadcast if this
     process dies, ``kill -9`` included); None: where a servo has no bus watchdog (the
     Protocol 1 models)."""
-    from hardware.client import Bus
-    from hardware.guardian import guarded, off_table_ids
+    from aer_robot.hardware.client import Bus
+    from aer_robot.hardware.guardian import guarded, off_table_ids
 
     out(check_validation(brep, hw, force=force, directory=validation_dir))
     prepared = prepare(brep, hw, rate_hz=rate_hz, calibration=load_calibration(calibration))

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.perform.watch import Finding
+from aer_robot.hardware.perform.watch import Finding
 
 FloatArray = NDArray[np.float64]
 

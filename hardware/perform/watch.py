@@ -10,7 +10,7 @@ from typing import Final
 
 import numpy as np
 
-from hardware.dynamixel.control_table import (
+from aer_robot.hardware.dynamixel.control_table import (
     HW_ELECTRICAL_SHOCK,
     HW_ENCODER,
     HW_INPUT_VOLTAGE,
@@ -18,9 +18,9 @@ from hardware.dynamixel.control_table import (
     HW_OVERLOAD,
     Family,
 )
-from hardware.robot import RobotHardware
-from hardware.stream_bus import StreamBus
-from hardware.telemetry_decode import Telemetry
+from aer_robot.hardware.robot import RobotHardware
+from aer_robot.hardware.stream_bus import StreamBus
+from aer_robot.hardware.telemetry_decode import Telemetry
 
 ACTIONS: Final = ("warn", "hold", "stop")
 

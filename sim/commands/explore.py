@@ -1,6 +1,6 @@
 """``aer explore SCENE`` and ``aer explore choose DIR VARIANT`` (thesis 1.2, 9.3).
 
-``explore`` rehearses the product of the variants in parallel (:mod:`sim.explore.runner`),
+``explore`` rehearses the product of the variants in parallel (:mod:`aer_robot.sim.explore.runner`),
 writes ``results.csv`` as they finish, then the contact grid and ``index.html``; Ctrl-C
 keeps the finished rows (and writes the gallery of them). ``choose`` writes a variant's
 edits file, which re-plans to the variant's plan. Exit codes: 0 every variant was
@@ -23,7 +23,7 @@ from aer_robot.errors import InputError, SourceLocation
 from aer_robot.stop_signals import StopSignals
 
 if TYPE_CHECKING:
-    from sim.explore.variants import Variant
+    from aer_robot.sim.explore.variants import Variant
 
 EPILOG = """examples:
   aer explore greeting --sketch none --sketch old_man \\
@@ -96,7 +96,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
     if args.end is not None and not args.end > 0:
         raise InputError(SourceLocation("--end"), str(args.end), "a time > 0 (s)")
     from aer_robot.scene import find_scene, load_scene
-    from sim.explore.variants import variants
+    from aer_robot.sim.explore.variants import variants
 
     scene = args.scene
     if Path(scene).is_file():  # the workers' folder may differ
@@ -105,7 +105,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
     load_scene(scene, robot=args.robot)  # a bad scene is bad input, before any variant
     grid = variants(scene, args.sketch, args.edits, args.vary)
     if args.cluster:
-        from sim.explore.runner import check_cluster
+        from aer_robot.sim.explore.runner import check_cluster
 
         check_cluster(args.cluster)
     return explore(grid, args, scene)
@@ -113,10 +113,10 @@ def cmd_explore(args: argparse.Namespace) -> int:
 
 def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> int:
     """Run the grid, writing results.csv as variants finish, then the grid and gallery."""
-    from sim.explore.gallery import write_contact_grid, write_index
-    from sim.explore.results import RESULTS, ResultsWriter, read_rows
-    from sim.explore.runner import default_workers, run_local, run_ray
-    from sim.explore.worker import Settings, VariantResult
+    from aer_robot.sim.explore.gallery import write_contact_grid, write_index
+    from aer_robot.sim.explore.results import RESULTS, ResultsWriter, read_rows
+    from aer_robot.sim.explore.runner import default_workers, run_local, run_ray
+    from aer_robot.sim.explore.worker import Settings, VariantResult
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -189,7 +189,7 @@ def explore(grid: Sequence[Variant], args: argparse.Namespace, scene: str) -> in
 
 def cmd_choose(args: argparse.Namespace) -> int:
     """``aer explore choose DIR VARIANT [-o OUT.edits]``."""
-    from sim.explore.results import read_rows
+    from aer_robot.sim.explore.results import read_rows
 
     if len(args.choose_args) != 2:
         raise InputError(SourceLocation("aer explore choose"),

@@ -1,5 +1,5 @@
 """``aer pose ROBOT -o FILE.act``: pose the robot by hand in MuJoCo's viewer (issue 15.3;
-thesis 7.3.2: actions as key poses); :mod:`sim.pose` holds the robot and writes the poses.
+thesis 7.3.2: actions as key poses); :mod:`aer_robot.sim.pose` holds the robot and writes the poses.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ def register(sub: SubParsers) -> None:
 
 def cmd_pose(args: argparse.Namespace) -> int:
     from aer_robot.formats.lexer import NAME_RE
-    from sim.live_output import require_display
-    from sim.pose import PoseSession, check_out
+    from aer_robot.sim.live_output import require_display
+    from aer_robot.sim.pose import PoseSession, check_out
 
     if not NAME_RE.match(args.action):
         raise InputError(SourceLocation("--action"), repr(args.action),

@@ -1,7 +1,7 @@
 """``aer rehearse``, ``aer demo``, ``aer compare``: rehearse before performing (thesis 7.5).
 
 Plan (or read) a scene, rehearse it in MuJoCo (dynamic, kinematic), validate it and keep
-the verdict for ``aer perform`` (``sim.validation_store``); ``--watch`` is 7.1's
+the verdict for ``aer perform`` (``aer_robot.sim.validation_store``); ``--watch`` is 7.1's
 perform-review-update loop. ``--mode servo`` is the hardware layer's: it is found through
 the ``aer_robot.rehearsal_modes`` entry point, so sim imports nothing of hardware.
 """
@@ -170,11 +170,11 @@ def register(sub: SubParsers) -> None:
 
 def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | None,
                          video: Path | bool) -> tuple[Any, Any, dict[str, Path]]:
-    from sim.balance_control import balance_controllers
-    from sim.render import write_report_dir, write_video
-    from sim.simulate import rehearse
-    from sim.validate import validate
-    from sim.validation_store import record_verdict
+    from aer_robot.sim.balance_control import balance_controllers
+    from aer_robot.sim.render import write_report_dir, write_video
+    from aer_robot.sim.simulate import rehearse
+    from aer_robot.sim.validate import validate
+    from aer_robot.sim.validation_store import record_verdict
 
     robot = brep.meta.get("robot_config") or brep.skeleton.robot
     controllers = [] if args.no_balance else balance_controllers(brep, robot, args.mode,
@@ -184,12 +184,12 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
                          progress=not args.no_progress and sys.stderr.isatty())
     report = validate(rehearsal)
     record_verdict(report.plan_hash, report.robot_hash, report.to_json())
-    from sim.report_html import write_report_html
+    from aer_robot.sim.report_html import write_report_html
 
     camera = getattr(args, "camera", "auto")
     width, height = getattr(args, "size", (640, 480))
     if out_dir is not None or video is not False:
-        from sim.render import check_camera
+        from aer_robot.sim.render import check_camera
 
         check_camera(rehearsal, camera)  # before any file is written
     paths: dict[str, Path] = {}
@@ -200,7 +200,7 @@ def _rehearse_and_report(brep: BRep, args: argparse.Namespace, out_dir: Path | N
         paths["video"] = write_video(rehearsal, video, camera=camera, brep=brep, width=width,
                                      height=height)
     if getattr(args, "export", None) is not None:
-        from sim.render import export_trajectory
+        from aer_robot.sim.render import export_trajectory
 
         paths["export"] = export_trajectory(rehearsal, args.export, brep=brep)
     if out_dir is not None:
@@ -363,7 +363,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from sim.compare import Variant, compare
+    from aer_robot.sim.compare import Variant, compare
 
     specs: list[tuple[str, list[str], list[str]]] = []
     if not args.no_base:

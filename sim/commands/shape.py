@@ -62,7 +62,7 @@ def register(sub: SubParsers) -> None:
 
 def cmd_tension_scale(args: argparse.Namespace) -> int:
     from aer_robot.robot_config import load_robot_config
-    from sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
+    from aer_robot.sim.calibrate import calibration_chart, plot_calibration, write_tension_scale
 
     config = load_robot_config(args.robot)  # --robot read once, the object passed on
     sk = config.skeleton
@@ -80,8 +80,8 @@ def cmd_tension_scale(args: argparse.Namespace) -> int:
 
 
 def cmd_shape(args: argparse.Namespace) -> int:
-    from sim.shape.refine import posture_text
-    from sim.shape.shapesets import ShapeSetError, load_shape_set
+    from aer_robot.sim.shape.refine import posture_text
+    from aer_robot.sim.shape.shapesets import ShapeSetError, load_shape_set
 
     if not 0.0 <= args.intensity <= 1.0:  # also refuses nan
         raise InputError(SourceLocation("--intensity"), f"--intensity {args.intensity:g}",

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.explore.worker import METRICS
+from aer_robot.sim.explore.worker import METRICS
 
 
 def write_contact_grid(out: Path, rows: Sequence[dict[str, str]]) -> Path | None:

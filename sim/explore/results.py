@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from aer_robot.errors import InputError, SourceLocation
-from sim.explore.worker import METRICS
+from aer_robot.sim.explore.worker import METRICS
 
 RESULTS: str = "results.csv"
 

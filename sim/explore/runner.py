@@ -21,8 +21,8 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from typing import Any
 
 from aer_robot.errors import AerError, InputError, SourceLocation
-from sim.explore.variants import Variant
-from sim.explore.worker import Settings, VariantResult, failed, run_variant, warm_up
+from aer_robot.sim.explore.variants import Variant
+from aer_robot.sim.explore.worker import Settings, VariantResult, failed, run_variant, warm_up
 
 OnResult = Callable[[Variant, VariantResult], None]
 #: what a worker's failure can raise in the caller besides our own errors: a worker that

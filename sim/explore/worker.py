@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from aer_robot.errors import AerError
-from sim.explore.variants import NONE, Variant
+from aer_robot.sim.explore.variants import NONE, Variant
 
 #: the metrics columns of results.csv, in order (units in the names)
 METRICS: tuple[str, ...] = (
@@ -80,11 +80,11 @@ def failed(variant: Variant, error: str) -> VariantResult:
 
 def warm_up() -> None:
     """Import what every variant needs, once per worker process."""
-    import sim.balance_control
-    import sim.render
-    import sim.report_html
-    import sim.simulate
-    import sim.validate  # noqa: F401
+    import aer_robot.sim.balance_control
+    import aer_robot.sim.render
+    import aer_robot.sim.report_html
+    import aer_robot.sim.simulate
+    import aer_robot.sim.validate  # noqa: F401
 
 
 def run_variant(variant: Variant, settings: Settings) -> VariantResult:
@@ -103,9 +103,9 @@ def run_variant(variant: Variant, settings: Settings) -> VariantResult:
 
 def _run(variant: Variant, s: Settings, folder: Path) -> dict[str, Any]:
     from aer_robot.planning import plan_scene
-    from sim.balance_control import balance_controllers
-    from sim.simulate import rehearse
-    from sim.validate import validate
+    from aer_robot.sim.balance_control import balance_controllers
+    from aer_robot.sim.simulate import rehearse
+    from aer_robot.sim.validate import validate
 
     edits = folder / variant.edits_name
     edits.write_text(variant.edits_text, encoding="utf-8")
@@ -121,13 +121,13 @@ def _run(variant: Variant, s: Settings, folder: Path) -> dict[str, Any]:
     report = validate(rehearsal)
     (folder / "report.json").write_text(report.dumps(), encoding="utf-8")
     if s.report:
-        from sim.render import write_report_dir
-        from sim.report_html import write_report_html
+        from aer_robot.sim.render import write_report_dir
+        from aer_robot.sim.report_html import write_report_html
 
         paths = write_report_dir(rehearsal, report, folder, video=s.video)
         write_report_html(folder, report.to_json(), brep, paths)
     elif s.video:
-        from sim.render import write_video
+        from aer_robot.sim.render import write_video
 
         write_video(rehearsal, folder / "rehearsal.mp4")
     if s.grid:
@@ -179,7 +179,7 @@ def strip_times(r: Any, columns: int) -> list[int]:
 def _write_strip(r: Any, s: Settings, path: Path) -> None:
     import imageio.v2 as imageio
 
-    from sim.render import render_frames
+    from aer_robot.sim.render import render_frames
 
     frames = list(render_frames(r, width=s.thumb_width, height=s.thumb_height,
                                 frames=strip_times(r, s.grid_columns)))

@@ -5,7 +5,7 @@ joint plays which role (the right shoulder's pitch, the left knee, the neck's ya
 the sign and zero offset that turn the model's angle into the project's (right-hand rule about
 x forward, y left, z up; zero = upright, legs straight, arms hanging): ``role angle =
 sign * (model angle - zero)``. A model whose zero is a T-pose, or whose axes are mirrored, is
-handled here and at load time (:mod:`sim.robot_import.edit`), never by editing the model.
+handled here and at load time (:mod:`aer_robot.sim.robot_import.edit`), never by editing the model.
 
 Steps: the floating base (the free joint, or the root link of a URDF with legs); the limbs
 (each joint's set of chain ends below it: the two lowest ends are the feet, the highest the
@@ -31,8 +31,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.errors import InputError, SourceLocation
-from sim.robot_import.roles import roles
-from sim.robot_import.source import LoadedSpec, open_model
+from aer_robot.sim.robot_import.roles import roles
+from aer_robot.sim.robot_import.source import LoadedSpec, open_model
 
 FloatArray = NDArray[np.float64]
 QUARTERS: Final = (0.0, math.pi / 2, -math.pi / 2, math.pi)

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from aer_robot.errors import AerError
-from sim.robot_import.roles import SITES, roles, substituted_thesis_dofs
+from aer_robot.sim.robot_import.roles import SITES, roles, substituted_thesis_dofs
 
 #: the test angle of the check and the sheet (rad)
 PROBE_RAD: Final = 0.3
@@ -48,7 +48,7 @@ def check_robot(robot: str, *, sheet: Path | None = None,
                 notes: list[str] | None = None) -> list[str]:
     """The problems of a robot config, each with its fix (empty: none found). What is not
     a problem but worth knowing (roles the robot lacks) goes to ``notes``."""
-    from sim.models import load_robot_model
+    from aer_robot.sim.models import load_robot_model
 
     try:
         rm = load_robot_model(robot)
@@ -120,7 +120,7 @@ def _probe(rm: Any, robot: str) -> list[str]:
 
 
 def _servos(rm: Any, robot: str) -> list[str]:
-    from sim.servos import joint_servo_models
+    from aer_robot.sim.servos import joint_servo_models
 
     models = joint_servo_models(rm.config_path, rm.joint_names)
     lacking = [n for n, s in zip(rm.joint_names, models, strict=True) if s is None]
@@ -137,7 +137,7 @@ def write_sheet(rm: Any, path: Path, *, width: int = 240, height: int = 240) -> 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sim.errors import SimError
+    from aer_robot.sim.errors import SimError
 
     m = rm.model
     d = mujoco.MjData(m)

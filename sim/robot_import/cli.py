@@ -47,7 +47,7 @@ def add_commands(sub: Any) -> None:
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    from sim.robot_import.importer import import_robot
+    from aer_robot.sim.robot_import.importer import import_robot
 
     result = import_robot(args.model, args.output, name=args.name, servos=args.servos,
                           servo_model_name=args.servo_model, protocol=args.protocol,
@@ -60,7 +60,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from sim.robot_import.check import check_robot
+    from aer_robot.sim.robot_import.check import check_robot
 
     notes: list[str] = []
     problems = check_robot(args.robot, sheet=args.sheet, notes=notes)

@@ -2,13 +2,13 @@
 
 The robot TOML written by ``aer robot import`` names each joint by its role and records the
 model's own joint name, sign and zero; :func:`edited_spec` reads the model where it lies
-(:func:`sim.robot_import.source.open_model`) and edits the ``MjSpec``, never the file:
+(:func:`aer_robot.sim.robot_import.source.open_model`) and edits the ``MjSpec``, never the file:
 
 - each joint is renamed to its role; a mirrored joint (``model_sign = -1``) has its axis
   negated; a zero offset turns the joint's body about the joint's axis (so the model's zero
   pose is the project's: upright, arms hanging), or, in a body with several joints, sets the
   hinge's ``ref``; the model's ranges are dropped (the TOML's limits are applied after
-  compiling, :func:`sim.models.apply_joint_limits`);
+  compiling, :func:`aer_robot.sim.models.apply_joint_limits`);
 - the root is turned and lifted so the robot stands in the project frame (x forward, y left,
   z up) on the floor, and a URDF's root link gets its free joint;
 - the sites the project expects (``{l,r}_foot``, ``{l,r}_hand``, ``{l,r}_shoulder``,
@@ -26,8 +26,8 @@ import mujoco
 import numpy as np
 
 from aer_robot.errors import InputError, SourceLocation
+from aer_robot.sim.robot_import.source import LoadedSpec, open_model
 from aer_robot.skeleton import ModelBinding
-from sim.robot_import.source import LoadedSpec, open_model
 
 
 def _axis_quat(axis: np.ndarray, angle_rad: float) -> np.ndarray:
@@ -107,7 +107,7 @@ def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
     # the servo's stall torque clamps the joint's summed actuator torque (docs/robots.md)
     from pathlib import Path
 
-    from sim.servos import joint_servo_models, servo_spec
+    from aer_robot.sim.servos import joint_servo_models, servo_spec
 
     roles = [mj.name for mj in binding.joints]
     renamed = {j.name: j for j in spec.joints}

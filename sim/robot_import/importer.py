@@ -1,7 +1,8 @@
 """``aer robot import``: a user's robot model brought in as a robot config (thesis 1.6.2, 7.2, 7.5).
 
-:func:`import_robot` analyses the model (:mod:`sim.robot_import.analyse`), joins the servo
-table (:mod:`sim.robot_import.servofile` or one ``--servo-model``), and writes ``DIR/N.toml``:
+:func:`import_robot` analyses the model (:mod:`aer_robot.sim.robot_import.analyse`), joins the servo
+table (:mod:`aer_robot.sim.robot_import.servofile` or one ``--servo-model``), and writes
+``DIR/N.toml``:
 each joint named by its role with the model's joint name, sign and zero; the limits (model,
 servo or role default, said per joint); segments, zones, thesis DOF indices (with the
 substitutes of missing roles); the sites to add; the bus. The model stays where it is and is
@@ -20,12 +21,12 @@ from pathlib import Path
 from typing import Final
 
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
-from hardware.dynamixel.errors import DeviceError
-from hardware.dynamixel.models import servo_model
-from sim.robot_import.analyse import Analysis, JointDecision, analyse
-from sim.robot_import.roles import present_segments, roles, substituted_thesis_dofs
-from sim.robot_import.servofile import ServoEntry, read_servo_file
-from sim.servos import REHEARSED_MODELS
+from aer_robot.hardware.dynamixel.errors import DeviceError
+from aer_robot.hardware.dynamixel.models import servo_model
+from aer_robot.sim.robot_import.analyse import Analysis, JointDecision, analyse
+from aer_robot.sim.robot_import.roles import present_segments, roles, substituted_thesis_dofs
+from aer_robot.sim.robot_import.servofile import ServoEntry, read_servo_file
+from aer_robot.sim.servos import REHEARSED_MODELS
 
 #: servo models the project does not know -> the nearest one it rehearses (same protocol)
 NEAREST_SERVO: Final = {"MX-64": "MX-28", "MX-106": "MX-28", "MX-12": "AX-12A",

@@ -6,10 +6,10 @@ docs/shape.md describes it; ``BodyShapeSolver`` plugs into ``aer_robot.mpi.Plann
 
 from __future__ import annotations
 
-from sim.shape.balance import KinematicBalanceController, balance_search
-from sim.shape.refine import posture_text
-from sim.shape.shapesets import ShapeSet, ShapeSetError, load_shape_set, shape_set_names
-from sim.shape.solver import BodyShapeSolver, PoseSolution, ShapeSpec
+from aer_robot.sim.shape.balance import KinematicBalanceController, balance_search
+from aer_robot.sim.shape.refine import posture_text
+from aer_robot.sim.shape.shapesets import ShapeSet, ShapeSetError, load_shape_set, shape_set_names
+from aer_robot.sim.shape.solver import BodyShapeSolver, PoseSolution, ShapeSpec
 
 __all__ = [
     "BodyShapeSolver", "KinematicBalanceController", "PoseSolution", "ShapeSet", "ShapeSetError",

@@ -11,7 +11,8 @@ the straight arm); with ``ArmsVertical`` the upper arm hangs along the world's v
 instead of the torso's, so a hunched character's arms still hang down.
 
 The elbow may bend about any axis: the arm triangle's distances are across the elbow's own
-axis (:class:`~sim.shape.kinematics.HingeReach`). The shoulder's orientation is built from two
+axis (:class:`~aer_robot.sim.shape.kinematics.HingeReach`). The shoulder's orientation is built
+from two
 vectors (upper arm to the elbow, shoulder to the wrist, as the model has them) and converted
 to the robot's shoulder joints in the frame of their axes: pitch-roll-yaw (closed form, both
 Euler branches tried against the joint limits) or, on a robot without a shoulder yaw,
@@ -34,8 +35,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim.shape.body import ArmSpec, FloatArray, ShapeBody, mat2quat, rx, ry
-from sim.shape.kinematics import HingeReach, PointTask, cross3, solve_points
+from aer_robot.sim.shape.body import ArmSpec, FloatArray, ShapeBody, mat2quat, rx, ry
+from aer_robot.sim.shape.kinematics import HingeReach, PointTask, cross3, solve_points
 
 #: reference for the natural elbow direction: down, a little back and out (body frame)
 _ELBOW_DOWN, _ELBOW_BACK, _ELBOW_OUT = 1.0, 0.5, 0.3

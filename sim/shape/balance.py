@@ -6,7 +6,7 @@ under the dominant foot when it alone carries the weight) plus the requested off
 ``balance_x_m`` forward and ``balance_y_m`` to the left, in the frame of the stance (x
 perpendicular to the ankle line). One foot is the *root* (dominant) foot and balance acts
 through it only: the X and Z error of the COM projection tilts the root ankle's pitch and roll
-(the thesis's Z and X ankle axes), and the lower-body solver (:mod:`sim.shape.lower_body`)
+(the thesis's Z and X ankle axes), and the lower-body solver (:mod:`aer_robot.sim.shape.lower_body`)
 places everything else so that the other foot stays rooted. Driving only one ankle, not both
 ankles and hips as Wooten's controller did, is what keeps the feet from sliding or sinking
 when the angles are set kinematically.
@@ -35,16 +35,21 @@ from typing import Any
 import numpy as np
 
 from aer_robot.robot_config import RobotConfig
-from sim.errors import bad_argument
-from sim.models import RobotModel
-from sim.shape.body import FloatArray, ShapeBody, convex_hull, rz, shape_body
-from sim.shape.lower_body import LowerBodyGoal, LowerBodySolution, heading, solve_lower_body
+from aer_robot.sim.errors import bad_argument
+from aer_robot.sim.models import RobotModel
+from aer_robot.sim.shape.body import FloatArray, ShapeBody, convex_hull, rz, shape_body
+from aer_robot.sim.shape.lower_body import (
+    LowerBodyGoal,
+    LowerBodySolution,
+    heading,
+    solve_lower_body,
+)
 
 #: the balance search stops when the COM projection is this close to the balance point, m
 BALANCE_TOL_M = 1e-4
 #: largest ankle offset the search or the controller will use, rad
 MAX_OFFSET_RAD = 0.5
-#: a free foot this much higher than the root foot is lifted, not rooted (sim.feet's
+#: a free foot this much higher than the root foot is lifted, not rooted (aer_robot.sim.feet's
 #: convention for stance feet), m
 LIFT_HEIGHT_M = 5e-3
 
@@ -191,7 +196,8 @@ class KinematicBalanceController:
     """Feedback balance for rehearsal (5.3, 7.5): call :meth:`step` once per control step.
 
     Args:
-        robot: robot name, config path or :class:`~sim.models.RobotModel` (must have legs).
+        robot: robot name, config path or :class:`~aer_robot.sim.models.RobotModel` (must have
+        legs).
         gain_per_s: integral gain, 1/s: the COM error (m) divided by the root leg's length
             (m) times this gain is the ankle-offset rate (rad/s).
         max_offset_rad: the feedback's ankle offsets are clipped to +-this.

@@ -1,8 +1,9 @@
 """The robot's body as the shape solver sees it (thesis 5.2-5.4): zones, limb geometry, FK.
 
-The solver works on a robot's MuJoCo model (:func:`sim.models.load_robot_model`): MuJoCo
+The solver works on a robot's MuJoCo model (:func:`aer_robot.sim.models.load_robot_model`): MuJoCo
 does the forward kinematics (``mj_kinematics``), the centre of mass (body masses at their
-``xipos``) and the Jacobians of the numerical limb solves (:mod:`sim.shape.kinematics`). This
+``xipos``) and the Jacobians of the numerical limb solves (:mod:`aer_robot.sim.shape.kinematics`).
+This
 module reads every limb from the model at the zero pose (joint anchors ``xanchor``, axes
 ``xaxis``, body frames), by the joint-naming convention (``{l,r}_hip_yaw/roll/pitch``,
 ``{l,r}_knee_pitch``, ``{l,r}_ankle_pitch/roll``, ``{l,r}_shoulder_pitch/roll[/yaw]``,
@@ -33,9 +34,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.robot_config import RobotConfig
-from sim.errors import SimError
-from sim.models import RobotModel, load_robot_model
-from sim.shape.kinematics import HingeReach
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.models import RobotModel, load_robot_model
+from aer_robot.sim.shape.kinematics import HingeReach
 
 FloatArray = NDArray[np.float64]
 SIDES: Final = ("l", "r")
@@ -71,7 +72,8 @@ class LegSpec:
 
     ``knee`` is the hip-centre-to-ankle-centre distance across the knee (its axis and
     anchors from MuJoCo); ``analytic`` says the leg has the layout the closed form of
-    :func:`sim.shape.lower_body.leg_ik` is exact for (hip axes z, x, y meeting in one point,
+    :func:`aer_robot.sim.shape.lower_body.leg_ik` is exact for (hip axes z, x, y meeting in one
+    point,
     knee and ankle pitch about y straight below it, ankle roll about x, the foot frame at the
     ankle centre and aligned with the pelvis at the zero pose); other legs are solved by
     damped least squares on MuJoCo's Jacobians from the closed form's answer.

@@ -3,7 +3,7 @@
 Fig 5.3 (spine classes), 5.6 (keen reach grid), 5.7 (keen reach intensities), 5.9 (low
 target: stand or crouch), 5.10 (Alberts' posture range), 5.11 (reactions), 5.12 (strong
 recoil intensities), 5.13 (four reach postures), 9.1 (the sketches' default postures).
-Run ``MUJOCO_GL=egl python -m sim.shape.render [DIR]`` to regenerate them.
+Run ``MUJOCO_GL=egl python -m aer_robot.sim.shape.render [DIR]`` to regenerate them.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 from aer_robot.posture import load_posture
 from aer_robot.properties.shape import posture_values
 from aer_robot.shipped import configs_dir
-from sim.shape.render import FRONT, SIDE, THREE_QUARTER, Frame, View, contact_sheet
-from sim.shape.solver import THESIS_HEIGHT_M, BodyShapeSolver, ShapeSpec
+from aer_robot.sim.shape.render import FRONT, SIDE, THREE_QUARTER, Frame, View, contact_sheet
+from aer_robot.sim.shape.solver import THESIS_HEIGHT_M, BodyShapeSolver, ShapeSpec
 
 #: Fig 5.6's target grid in the thesis's metres: columns (lateral, + left), rows (height)
 GRID_COLUMNS_M = (0.5, 0.3, 0.0, -0.3, -0.5)

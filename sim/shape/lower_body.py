@@ -21,7 +21,7 @@ tilt). The algorithm, as in the thesis:
 4. **Legs.** Each leg of the robot (hip yaw, roll, pitch; knee; ankle pitch, roll) is then
    solved from the pelvis pose and its foot pose (:func:`leg_ik`), which keeps the foot
    orientations: in closed form when the leg has its layout (intersecting hip and ankle axes
-   on the body axes, :class:`~sim.shape.body.LegSpec`), else by damped least squares on
+   on the body axes, :class:`~aer_robot.sim.shape.body.LegSpec`), else by damped least squares on
    MuJoCo's Jacobians started from the closed form's answer. The knee's distances (steps 1-2)
    are across the knee's own axis, read from the model.
 
@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.shape.body import FloatArray, LegSpec, ShapeBody, mat2quat, rx, ry, rz
-from sim.shape.kinematics import PointTask, cross3, solve_points
+from aer_robot.sim.shape.body import FloatArray, LegSpec, ShapeBody, mat2quat, rx, ry, rz
+from aer_robot.sim.shape.kinematics import PointTask, cross3, solve_points
 
 #: ankle-to-hip vectors within this angle of the plane use the projection of step 2
 _PLANE_EPS = 0.05

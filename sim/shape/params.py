@@ -10,7 +10,7 @@ that carry it (:mod:`aer_robot.properties.shape`), so the planning core checks a
 line is read; this module adds what the solver does with the values.
 
 Units are those of the posture files: amplitudes are unitless (their joints move by the
-class weights times them, :mod:`sim.shape.spine`), knees and pelvis angles are radians,
+class weights times them, :mod:`aer_robot.sim.shape.spine`), knees and pelvis angles are radians,
 **degrees** for ``RArmAngle``/``LArmAngle`` (Table 9.4 writes 10; Table 5.4's
 "0.5i" radians becomes ``degrees(0.5*i)`` in its shape set), metres for ``BalanceX`` (forward)
 and ``BalanceZ`` (to the left), ``StanceWidth`` and ``LiftFoot``; ``CentreOfMassX`` (to the
@@ -40,8 +40,8 @@ from aer_robot.properties.shape import (
     canonical_keys,
     check_shape_value,
 )
-from sim.errors import SimError
-from sim.shape.spine import AMPLITUDES
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.shape.spine import AMPLITUDES
 
 Value = ShapeValue
 ShapeValues = dict[str, Value]
@@ -156,7 +156,7 @@ def blend(default: Mapping[str, Value], action: Mapping[str, Value]) -> ShapeVal
 
 
 def amplitude_vector(values: Mapping[str, Value]) -> np.ndarray:
-    """The six optimisation amplitudes (:data:`~sim.shape.spine.AMPLITUDES` order)."""
+    """The six optimisation amplitudes (:data:`~aer_robot.sim.shape.spine.AMPLITUDES` order)."""
     return np.array([number(values, k) for k in AMPLITUDES], dtype=np.float64)
 
 

@@ -23,10 +23,10 @@ import numpy as np
 
 from aer_robot.posture import KEYS as POSTURE_KEYS
 from aer_robot.robot_config import RobotConfig
-from sim.models import RobotModel
-from sim.shape.params import BY_NAME, ShapeValues
-from sim.shape.solver import BodyShapeSolver, PoseSolution
-from sim.shape.spine import AMPLITUDES
+from aer_robot.sim.models import RobotModel
+from aer_robot.sim.shape.params import BY_NAME, ShapeValues
+from aer_robot.sim.shape.solver import BodyShapeSolver, PoseSolution
+from aer_robot.sim.shape.spine import AMPLITUDES
 
 #: canonical key -> the posture file's spelling (Tables 9.2, 9.4, 9.6 use ...Centre)
 _WRITE_AS = {"SagAmp": "SagCentre", "CorAmp": "CorCentre", "TranAmp": "TranCentre",

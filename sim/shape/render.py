@@ -3,7 +3,7 @@
 Renders each pose with ``mujoco.Renderer`` (off screen: set ``MUJOCO_GL=egl`` on a machine
 without a display; shadows are switched off, which is both faster and clearer for
 comparing shapes), marks targets with small red boxes as the thesis's figures do, and lays
-the frames out in a grid with titles (matplotlib, Agg). ``python -m sim.shape.render``
+the frames out in a grid with titles (matplotlib, Agg). ``python -m aer_robot.sim.shape.render``
 regenerates every image docs/shape.md shows.
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sim.shape.body import FloatArray, ShapeBody
+from aer_robot.sim.shape.body import FloatArray, ShapeBody
 
 
 @dataclass
@@ -107,7 +107,7 @@ def contact_sheet(body: ShapeBody, frames: Sequence[Frame], path: str | Path, *,
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    from sim.shape.figures import make_all
+    from aer_robot.sim.shape.figures import make_all
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     out = Path(argv[0]) if argv else Path("docs/images")

@@ -61,9 +61,16 @@ import asteval
 import numpy as np
 
 from aer_robot.errors import did_you_mean
-from sim.errors import SimError
-from sim.shape.params import ShapeValues, Value, anticipation, canonical, check_value, perturb
-from sim.shape.spine import COLLAR_STATES, SPINE_CLASSES
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.shape.params import (
+    ShapeValues,
+    Value,
+    anticipation,
+    canonical,
+    check_value,
+    perturb,
+)
+from aer_robot.sim.shape.spine import COLLAR_STATES, SPINE_CLASSES
 
 TARGET_KINDS: Final = ("reach", "look", "none")
 _SAMPLES: Final = ((0.0, 0.0), (0.7, 0.4), (-0.8, -0.6), (1.4, 1.1))

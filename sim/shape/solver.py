@@ -1,7 +1,8 @@
 """The body shape solver (thesis 5.2-5.5.3): shape data in, a balanced whole-body pose out.
 
 The body is split as in mime (5.4): the lower body, torso, arms and head. The lower body, arms
-and head are analytic (:mod:`~sim.shape.lower_body`, :mod:`~sim.shape.arms`); the torso is
+and head are analytic (:mod:`~aer_robot.sim.shape.lower_body`, :mod:`~aer_robot.sim.shape.arms`);
+the torso is
 solved by optimisation over its amplitudes (5.4.4): the coronal, sagittal and transverse
 spine amplitudes, the abdomen X offset and the two collar amplitudes. Each amplitude has a
 Hermite penalty around its desired value (Fig 5.4); each active wrist target adds a penalty
@@ -44,13 +45,13 @@ from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Affine, Level, Property
 from aer_robot.properties.shape import ShapeSetCall
 from aer_robot.robot_config import RobotConfig
-from sim.errors import SimError
-from sim.models import RobotModel
-from sim.shape.arms import head_joints, solve_arm, solve_gaze
-from sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
-from sim.shape.body import FloatArray, ShapeBody, inside_margin_m, rx, ry, rz, shape_body
-from sim.shape.lower_body import LowerBodyGoal, heading
-from sim.shape.params import (
+from aer_robot.sim.errors import SimError
+from aer_robot.sim.models import RobotModel
+from aer_robot.sim.shape.arms import head_joints, solve_arm, solve_gaze
+from aer_robot.sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
+from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m, rx, ry, rz, shape_body
+from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
+from aer_robot.sim.shape.params import (
     BY_NAME,
     ShapeValues,
     amplitude_vector,
@@ -58,9 +59,9 @@ from sim.shape.params import (
     number,
     states,
 )
-from sim.shape.penalty import Penalty, Side
-from sim.shape.shapesets import Context, ShapeSet, load_shape_set
-from sim.shape.spine import AMPLITUDES, TorsoMap, torso_map
+from aer_robot.sim.shape.penalty import Penalty, Side
+from aer_robot.sim.shape.shapesets import Context, ShapeSet, load_shape_set
+from aer_robot.sim.shape.spine import AMPLITUDES, TorsoMap, torso_map
 
 #: the thesis's character, whose metres the ``thesis`` frame uses
 THESIS_HEIGHT_M: Final = 1.8
@@ -135,7 +136,8 @@ class BodyShapeSolver:
     """The body shape solver for one robot; a ``ShapeSolver`` for ``Planner(solver=...)``.
 
     Args:
-        robot: a shipped robot name, a robot config path or a :class:`~sim.models.RobotModel`.
+        robot: a shipped robot name, a robot config path or a
+        :class:`~aer_robot.sim.models.RobotModel`.
         script: the plan's script (``PlanInputs.script``), used to find which DOFs each pose's
             action controls when the request does not say (see :meth:`owned_tracks`).
         max_iterations: direction-set iterations at most per pose.
