@@ -34,8 +34,8 @@ from numpy.typing import ArrayLike
 from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.brep import Samples
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import OscInput, gate_for
-from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import LivePlanner
 from aer_robot.live.session import LiveSession, LockstepClock, WallClock, build_planner
 from aer_robot.live.timeline import Instance, Planned

@@ -28,6 +28,7 @@ from aer_robot.hardware.live_output import BusOutput
 from aer_robot.hardware.perform import PerformOptions, SteppedClock
 from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
 from aer_robot.hardware.testing import write_rig
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import (
     GamepadInput,
     Gate,
@@ -38,7 +39,6 @@ from aer_robot.live.inputs import (
     PollBound,
     osc_message_count,
 )
-from aer_robot.live.mapping import load_mapping
 from aer_robot.live.session import LiveSession, build_planner
 
 ACTIONS = {"wave", "nod", "swing"}

@@ -9,8 +9,8 @@ import pytest
 
 from aer_robot.errors import InputError
 from aer_robot.live.events import Gaze, SetControl
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import GamepadInput, gate_for
-from aer_robot.live.mapping import load_mapping
 
 JS = struct.Struct("<IhBB")  # time ms, value, type (1 button, 2 axis, 0x80 init), number
 

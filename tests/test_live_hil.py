@@ -44,8 +44,8 @@ from aer_robot.hardware.live_output import BusOutput
 from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
 from aer_robot.hardware.testing import emulated_bus_options
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import MidiInput, OscInput, gate_for
-from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import replan_take, tension_at
 from aer_robot.live.session import LiveSession, build_planner
 from aer_robot.live.timeline import Instance

@@ -13,8 +13,8 @@ from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.errors import AerError, InputError
 from aer_robot.live.events import Command, Gaze, SetControl, Trigger
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import Gate, KeyboardInput, MidiInput, OscInput
-from aer_robot.live.mapping import load_mapping
 
 ACTIONS = {"wave", "nod", "beckon"}
 

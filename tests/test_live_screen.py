@@ -23,8 +23,8 @@ import pytest
 from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.live.events import SetControl, Trigger
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import Gate, KeyboardInput, gate_for
-from aer_robot.live.mapping import load_mapping
 from aer_robot.live.screen import render
 from aer_robot.live.session import LiveSession, LockstepClock, RecordingOutput, build_planner
 

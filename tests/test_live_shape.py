@@ -15,8 +15,8 @@ from live_driver import CUP, DT, SLUMP, play
 
 from aer_robot.errors import InputError
 from aer_robot.live.events import SetControl
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import Gate
-from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import LivePlanner, PlannerOptions, replan_take, write_take
 from aer_robot.live.session import LiveSession, LockstepClock, RecordingOutput
 from aer_robot.scene import load_action_library

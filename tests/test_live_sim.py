@@ -11,8 +11,8 @@ import pytest
 from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.live.events import SetControl, Trigger
+from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import OscInput, gate_for
-from aer_robot.live.mapping import load_mapping
 from aer_robot.live.planner import replan_take
 from aer_robot.live.session import LiveSession, LockstepClock, build_planner
 from aer_robot.sim.live_output import SimOutput

@@ -50,7 +50,7 @@ from typing import Any, Final
 
 from aer_robot.errors import AerError
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
-from aer_robot.live.mapping import DEFAULT_RANGES, LiveMapping
+from aer_robot.live.input_map import DEFAULT_RANGES, LiveMapping
 
 MAX_DATAGRAM: Final = 8192
 #: Linux's SO_RXQ_OVFL (asm-generic/socket.h): each datagram then carries the number of

@@ -46,7 +46,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from aer_robot.live.mapping import Action
+from aer_robot.live.input_map import Action
 from aer_robot.live.session import LiveSession, LiveSnapshot
 
 #: the counters shown per input: (InputStats key, column heading)

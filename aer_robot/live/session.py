@@ -619,7 +619,7 @@ def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[s
     ``warm``: solve the shape-set actions ahead at start, ``presolve``: again in a
     separate process after each intensity change (:class:`LivePlanner`)."""
     from aer_robot.formats.scene import read_scene
-    from aer_robot.live.mapping import load_mapping
+    from aer_robot.live.input_map import load_mapping
     from aer_robot.robot_config import load_robot_config
     from aer_robot.scene import (
         find_scene,
@@ -676,7 +676,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
     the take.
 
     ``output`` is any :class:`Output` (``aer_robot.sim.live_output.SimOutput``, the streamer);
-    ``inputs`` are opened sources (:func:`aer_robot.live.mapping.open_inputs` builds them
+    ``inputs`` are opened sources (:func:`aer_robot.live.input_map.open_inputs` builds them
     from the command line); ``solver`` the body shape solver (see :func:`build_planner`);
     ``stop``: the active :class:`StopSignals` (a caught signal ends the session cleanly);
     ``on_status``: gets a status line every second of session time; ``on_session``: called

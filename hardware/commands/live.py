@@ -95,6 +95,7 @@ def _screen_for(args: argparse.Namespace, mapping: Any, robot: str) -> Any:
 
 
 def _live(args: argparse.Namespace, stop: StopSignals) -> int:
+    from aer_robot.live.input_map import load_mapping
     from aer_robot.live.inputs import (
         GamepadInput,
         KeyboardInput,
@@ -103,7 +104,6 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
         find_gamepad,
         gate_for,
     )
-    from aer_robot.live.mapping import load_mapping
     from aer_robot.live.session import LiveSession, build_planner, run_live
     from aer_robot.robot_config import load_robot_config
 
