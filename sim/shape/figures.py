@@ -3,11 +3,13 @@
 Fig 5.3 (spine classes), 5.6 (keen reach grid), 5.7 (keen reach intensities), 5.9 (low
 target: stand or crouch), 5.10 (Alberts' posture range), 5.11 (reactions), 5.12 (strong
 recoil intensities), 5.13 (four reach postures), 9.1 (the sketches' default postures).
-Run ``MUJOCO_GL=egl python -m aer_robot.sim.shape.render [DIR]`` to regenerate them.
+Run ``MUJOCO_GL=egl python -m aer_robot.sim.shape.figures [DIR]`` to regenerate them.
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +17,14 @@ import numpy as np
 from aer_robot.posture import load_posture
 from aer_robot.properties.shape import posture_values
 from aer_robot.shipped import configs_dir
-from aer_robot.sim.shape.render import FRONT, SIDE, THREE_QUARTER, Frame, View, contact_sheet
+from aer_robot.sim.shape.contact_sheet import (
+    FRONT,
+    SIDE,
+    THREE_QUARTER,
+    Frame,
+    View,
+    contact_sheet,
+)
 from aer_robot.sim.shape.solver import THESIS_HEIGHT_M, BodyShapeSolver, ShapeSpec
 
 #: Fig 5.6's target grid in the thesis's metres: columns (lateral, + left), rows (height)
@@ -152,6 +161,20 @@ def make_all(out: Path, robot: str = "aer_humanoid") -> list[Path]:
                                title="Beauty line: the bent knee switches with the sign",
                                width=w, height=h))
     return paths
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    out = Path(argv[0]) if argv else Path("docs/images")
+    for p in make_all(out):
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    raise SystemExit(_main(sys.argv[1:]))
 
 
 __all__ = ["GRID_COLUMNS_M", "GRID_DEPTH_M", "GRID_ROWS_M", "grid_targets", "make_all"]

@@ -3,14 +3,13 @@
 Renders each pose with ``mujoco.Renderer`` (off screen: set ``MUJOCO_GL=egl`` on a machine
 without a display; shadows are switched off, which is both faster and clearer for
 comparing shapes), marks targets with small red boxes as the thesis's figures do, and lays
-the frames out in a grid with titles (matplotlib, Agg). ``python -m aer_robot.sim.shape.render``
+the frames out in a grid with titles (matplotlib, Agg). ``python -m aer_robot.sim.shape.figures``
 regenerates every image docs/shape.md shows.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,22 +103,6 @@ def contact_sheet(body: ShapeBody, frames: Sequence[Frame], path: str | Path, *,
     fig.savefig(p)
     plt.close(fig)
     return p
-
-
-def _main(argv: Sequence[str] | None = None) -> int:
-    from aer_robot.sim.shape.figures import make_all
-
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    out = Path(argv[0]) if argv else Path("docs/images")
-    for p in make_all(out):
-        print(p)
-    return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    raise SystemExit(_main(sys.argv[1:]))
 
 
 __all__ = ["FRONT", "SIDE", "THREE_QUARTER", "Frame", "View", "contact_sheet", "render_frames"]
