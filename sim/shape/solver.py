@@ -1,138 +1,53 @@
 """The body shape solver (thesis 5.2-5.5.3): shape data in, a balanced whole-body pose out.
 
-The body is split as in mime (5.4): the lower body, torso, arms and head. The lower body, arms
-and head are analytic (:mod:`~aer_robot.sim.shape.lower_body`, :mod:`~aer_robot.sim.shape.arms`);
-the torso is
-solved by optimisation over its amplitudes (5.4.4): the coronal, sagittal and transverse
-spine amplitudes, the abdomen X offset and the two collar amplitudes. Each amplitude has a
-Hermite penalty around its desired value (Fig 5.4); each active wrist target adds a penalty
-on the shoulder-to-target distance around the desired arm length; joint limits add a third
-kind. The weighted sum (eq 5.6) is minimised by a direction-set method over the amplitude
-axes with Brent line minimisation (scipy's Powell, starting from the unit vectors) until the
-objective stops improving.
-
-Balance (5.3) is kept throughout: inside the objective by a linear model of how the
-lower body's balance correction moves the shoulders (measured once per robot), and exactly
-afterwards by the direct search for the root ankle offsets, alternated with the analytic arms
-and gaze until the wrist and the centre of mass sit where they should (a few rounds).
-
-Reading a pose's properties (:meth:`BodyShapeSolver.spec_from_request`): the action's shape
-data (SetReach, SetPosture, CreateRecoil's SetPosture, AdjustBalance) fold in merge order;
-the character sketch's default posture (SetCharShapeParam) blends in by Table 5.5 for the
-analytic values and as base joint values for the torso (eqs 5.7-5.10); the pose's own signal
-values (balance_x_m, knee bends, pelvis angles, ...) override what the shape data ask.
-
-Output (5.5.3): joint angles for the DOFs of the body zones the pose's action controls (the
-whole body when the pose has its own shape properties), and, when the lower body is among
-them, the signal values that describe the solved lower body (balance point, knee bends,
-pelvis angles, stance), so the rehearsal's balance controller keeps what the plan solved.
+The body is split as in mime (5.4): lower body, torso, arms and head. Legs, arms and head are
+solved from the model's kinematics (lower_body, arms), the torso by the direction-set search
+of 5.4.4 (torso_search), balance (5.3) inside it by a linear model and exactly afterwards by
+the ankle search (lower_goal), alternated with the arms and gaze for a few rounds. Properties
+are read by reading.ShapeReader; the pose's own signals override what its shape data ask.
+Output (5.5.3): joint angles of the zones the pose's action controls (the whole body when
+the pose has shape properties of its own) and the signals describing the solved lower body.
 """
 
 from __future__ import annotations
 
 import math
 import time
-import zlib
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
-from typing import Any, Final
+from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from aer_robot.mpi import ShapeRequest
-from aer_robot.properties.base import Affine, Level, Property
+from aer_robot.properties.base import Level
 from aer_robot.properties.shape import ShapeSetCall
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.models import RobotModel
 from aer_robot.sim.shape.arms import head_joints, solve_arm, solve_gaze
-from aer_robot.sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
-from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m, rx, ry, rz, shape_body
+from aer_robot.sim.shape.balance import balance_point, balance_search, support_polygon
+from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m, shape_body
 from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
-from aer_robot.sim.shape.params import (
-    BY_NAME,
-    ShapeValues,
-    amplitude_vector,
-    blend,
-    number,
-    states,
+from aer_robot.sim.shape.lower_goal import LowerGoal
+from aer_robot.sim.shape.params import ShapeValues, amplitude_vector, blend, number, states
+from aer_robot.sim.shape.reading import ShapeReader
+from aer_robot.sim.shape.shapesets import load_shape_set
+from aer_robot.sim.shape.solution import (
+    REACH_TOL_M,
+    SUPPORT_MARGIN_M,
+    THESIS_HEIGHT_M,
+    PoseSolution,
+    ShapeSpec,
+    SolveStats,
+    fingerprint,
 )
-from aer_robot.sim.shape.penalty import Penalty, Side
-from aer_robot.sim.shape.shapesets import Context, ShapeSet, load_shape_set
 from aer_robot.sim.shape.spine import AMPLITUDES, TorsoMap, torso_map
-
-#: the thesis's character, whose metres the ``thesis`` frame uses
-THESIS_HEIGHT_M: Final = 1.8
-#: a wrist this far from its target after solving is reported
-REACH_TOL_M: Final = 0.01
-#: keep the balance point this far inside the support polygon's edge (the +-1 of the
-#: normalised CentreOfMass offsets)
-SUPPORT_MARGIN_M: Final = 0.01
-#: penalties of the amplitudes (sag, cor, tran, abx, collar Y, collar Z; amplitude units)
-_AMP_SIDES: Final = (Side(0.25, 0.04, 1.5, 1.0), Side(0.25, 0.04, 1.5, 1.0),
-                     Side(0.25, 0.04, 1.5, 1.0), Side(0.25, 0.04, 1.5, 1.0),
-                     Side(0.3, 0.04, 2.0, 1.0), Side(0.3, 0.04, 2.0, 1.0))
-_REACH_WEIGHT: Final = 6.0
-_LIMIT_WEIGHT: Final = 10.0
-_LIMIT_SCALE_RAD: Final = 0.05
-#: full extension is not wanted: the reach penalty's desired length stops short of it
-_MAX_ARM_FRACTION: Final = 0.97
+from aer_robot.sim.shape.torso_search import TorsoSearch
 
 
-@dataclass
-class ShapeSpec:
-    """One pose's shape data, read from its properties (or built directly)."""
-
-    values: ShapeValues = field(default_factory=dict)     # the action's (canonical keys)
-    default: ShapeValues = field(default_factory=dict)    # the character's default posture
-    reach: dict[str, FloatArray] = field(default_factory=dict)  # "l"/"r" -> wrist target (m)
-    look: FloatArray | None = None                        # point reacted to / looked at (m)
-    signals: dict[str, float] = field(default_factory=dict)     # the pose's own signals
-    balance_adjust: tuple[Affine, Affine] | None = None   # AdjustBalance (forward, left), m
-    fixed: dict[str, float] = field(default_factory=dict)  # the pose's own joint values, rad
-    notes: list[str] = field(default_factory=list)
-
-
-@dataclass
-class PoseSolution:
-    """A solved pose with its diagnostics. Angles rad, lengths m, times s."""
-
-    q_rad: FloatArray
-    qpos: FloatArray
-    signals: dict[str, float]
-    amplitudes: FloatArray          # the solved action amplitudes (AMPLITUDES order)
-    values: ShapeValues             # the final low-level vector (for refinement)
-    iterations: int = 0             # direction-set iterations (0: no optimisation needed)
-    evaluations: int = 0            # objective evaluations
-    reach_error_m: dict[str, float] = field(default_factory=dict)
-    com_m: FloatArray = field(default_factory=lambda: np.zeros(3))
-    com_target_xy: FloatArray = field(default_factory=lambda: np.zeros(2))
-    support: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
-    com_margin_m: float = 0.0       # distance of the COM projection inside the support
-    feet_moved_m: float = 0.0       # largest displacement of a stance foot from its place
-    warnings: list[str] = field(default_factory=list)
-    solve_time_s: float = 0.0
-    label: str = ""
-
-    def angles(self, names: Sequence[str]) -> dict[str, float]:
-        return {n: float(self.q_rad[i]) for i, n in enumerate(names)}
-
-
-@dataclass(frozen=True)
-class SolveStats:
-    label: str
-    solve_time_s: float
-    iterations: int
-    evaluations: int
-
-
-def _crc(text: str) -> int:
-    return zlib.crc32(text.encode("utf-8")) & 0x7FFFFFFF
-
-
-class BodyShapeSolver:
+class BodyShapeSolver(ShapeReader, LowerGoal, TorsoSearch):
     """The body shape solver for one robot; a ``ShapeSolver`` for ``Planner(solver=...)``.
 
     Args:
@@ -193,114 +108,12 @@ class BodyShapeSolver:
         dp = float(r1.lower.pelvis_pos[0] - r0.lower.pelvis_pos[0])
         return 0.01 / dp if abs(dp) > 1e-6 else 0.85
 
-    @property
-    def centre_xy(self) -> FloatArray:
-        b = self.body
-        if not b.has_legs:
-            return np.array(b.stand_pelvis_pos[:2])
-        out: FloatArray = balance_point(b, b.stand_feet, ("l", "r"), 0.0, 0.0)
-        return out
-
-    def target_to_world(self, call: ShapeSetCall, world: Mapping[str, Sequence[float]]
-                        ) -> FloatArray | None:
-        """The call's point in the robot's world frame (m), None without one."""
-        if call.target_object:
-            if call.target_object not in world:
-                raise SimError(f"no world object {call.target_object!r} in the scene "
-                               f"(objects: {sorted(world) or 'none'})")
-            return np.array(world[call.target_object], dtype=np.float64)
-        if call.target is None:
-            return None
-        x, y, z = call.target
-        if call.frame == "robot":
-            return np.array([x, y, z], dtype=np.float64)
-        s = self.body.height_m / THESIS_HEIGHT_M
-        c = self.centre_xy
-        root_z = float(self.body.stand_pelvis_pos[2])
-        return np.array([c[0] + z * s, c[1] + x * s, root_z + y * s])
-
-    def context(self, shape_set: ShapeSet, intensity: float, point: FloatArray | None,
-                arm: str = "") -> Context:
-        """The formulas' inputs for a point (robot world, m): angle, height, distances."""
-        if point is None:
-            return Context(intensity)
-        b = self.body
-        c = self.centre_xy
-        yaw = heading(dict(b.stand_feet)) if b.has_legs else 0.0
-        d = point[:2] - c
-        theta = math.atan2(float(d[1]), float(d[0])) - yaw
-        theta = (theta + math.pi) % (2 * math.pi) - math.pi
-        h = b.height_m
-        side = (arm or shape_set.arm)[0]
-        reach = 0.0
-        if side in b.arms:
-            b.set_pose(np.zeros(b.n_dofs), b.stand_pelvis_pos, b.stand_pelvis_rot)
-            reach = float(np.linalg.norm(point - b.shoulder_pos(b.arms[side]))) / h
-        return Context(intensity, theta, float(point[2]) / h, float(np.linalg.norm(d)) / h,
-                       True, reach)
-
-    # ----- reading properties ---------------------------------------------------------
-    def spec_from_properties(self, props: Iterable[Property], *,
-                             world: Mapping[str, Sequence[float]] | None = None,
-                             signals: Mapping[str, float] | None = None,
-                             label: str = "") -> ShapeSpec:
-        """A :class:`ShapeSpec` from shape-solver properties (merged ones or instances)."""
-        world = world or {}
-        spec = ShapeSpec(signals=dict(signals or {}))
-        flat: list[Property] = []
-        for p in props:
-            flat.extend(p.sources or [p])
-        flat.sort(key=lambda p: p.origin.sort_key())
-        adjust: list[Property] = []
-        for p in flat:
-            if p.name == "SetCharShapeParam":
-                w = float(p.values.get("weight", 1.0))
-                for k, v in p.values.get("params", {}).items():
-                    spec.default[k] = _weighted(k, v, w)
-            elif p.name == "AdjustBalance":
-                adjust.append(p)
-            elif "call" in p.values:
-                self._apply_call(spec, p.values["call"], world, label, p)
-            elif "params" in p.values:
-                spec.values.update(p.values["params"])
-        if adjust:
-            merged = type(adjust[0]).combine_all(adjust)
-            spec.balance_adjust = (merged.merged.get("forward_m", Affine()),
-                                   merged.merged.get("left_m", Affine()))
-            dom = [str(a.values["dominant"]) for a in adjust
-                   if a.values.get("dominant") not in (None, "keep")]
-            if dom:
-                spec.values["DominantFoot"] = {"both": 0.0, "left": 1.0, "right": -1.0}[dom[-1]]
-        return spec
-
-    def _apply_call(self, spec: ShapeSpec, call: ShapeSetCall,
-                    world: Mapping[str, Sequence[float]], label: str, prop: Property) -> None:
-        sset = load_shape_set(call.shape_set)
-        try:
-            point = self.target_to_world(call, world)
-        except SimError as exc:
-            spec.notes.append(f"{prop.origin.loc}: {exc}")
-            point = None
-        ctx = self.context(sset, call.intensity, point, call.arm)
-        seed = call.seed + (_crc(label) if call.vary > 0 else 0)
-        spec.values.update(sset.evaluate(ctx, vary=call.vary, seed=seed,
-                                         anticipate=call.anticipate))
-        if point is not None:
-            problems = sset.working_range.problems(ctx)
-            if problems:
-                spec.notes.append(f"{prop.origin.loc}: target {np.round(point, 3).tolist()} is "
-                                  f"outside shape set {sset.name}'s working range ("
-                                  + "; ".join(problems) + "): the pose may look wrong")
-            spec.look = point
-            if prop.name == "SetReach" or (sset.target == "reach" and prop.name != "SetPosture"):
-                arm = call.arm or sset.arm
-                spec.reach[arm[0]] = point
 
     # ----- the solve ------------------------------------------------------------------
     def solve(self, spec: ShapeSpec, *, label: str = "") -> PoseSolution:
         """Solve one pose (module doc). Poses with the same shape data (every pose of a
         sketch's default posture) are solved once: the solution is deterministic."""
-        key = _fingerprint(spec)
+        key = fingerprint(spec)
         hit = self._cache.get(key)
         if hit is not None:
             self.stats.append(SolveStats(label, 0.0, 0, 0))
@@ -422,79 +235,6 @@ class BodyShapeSolver:
                 self.warnings.append(w)
         return sol
 
-    def _lower_goal(self, vals: ShapeValues, sig: Mapping[str, float], spec: ShapeSpec,
-                    pelvis_extra: FloatArray
-                    ) -> tuple[LowerBodyGoal | None, tuple[str, ...], FloatArray | None]:
-        b = self.body
-        if not b.has_legs:
-            return None, (), None
-        dom = float(sig.get("dominant_foot", number(vals, "DominantFoot")))
-        root, stance = stance_of(dom)
-        width = float(sig.get("stance_width_m", number(vals, "StanceWidth")))
-        lift = max(0.0, number(vals, "LiftFoot")) if len(stance) == 1 else 0.0
-        feet = {}
-        yaw = heading(dict(b.stand_feet))
-        lateral = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-        for s, (p, r) in b.stand_feet.items():
-            up = np.array([0.0, 0.0, lift if s not in stance else 0.0])
-            feet[s] = (p + (0.5 if s == "l" else -0.5) * width * lateral + up, r)
-        knees = {"l": float(sig.get("l_knee_bend_rad", number(vals, "lKnee"))),
-                 "r": float(sig.get("r_knee_bend_rad", number(vals, "rKnee")))}
-        knees = {k: max(0.0, v) for k, v in knees.items()}
-        goal: LowerBodyGoal | None = LowerBodyGoal(feet=feet, root=root, knee_rad=knees)
-        goal = self._with_pelvis(goal, vals, sig, pelvis_extra)
-        # balance point
-        poly = support_polygon(b, feet, stance)
-        centre = balance_point(b, feet, stance, 0.0, 0.0)
-        fwd_m = number(vals, "BalanceX")
-        left_m = number(vals, "BalanceZ")
-        cz, cx = number(vals, "CentreOfMassZ"), number(vals, "CentreOfMassX")
-        if cz or cx:
-            fwd_m += cz * self._extent(poly, centre, yaw, 1.0 if cz > 0 else -1.0, 0.0,
-                                       "balance_x_m")
-            left_m += cx * self._extent(poly, centre, yaw, 0.0, 1.0 if cx > 0 else -1.0,
-                                        "balance_y_m")
-        if spec.balance_adjust is not None:
-            fwd_m = spec.balance_adjust[0](fwd_m)
-            left_m = spec.balance_adjust[1](left_m)
-        fwd_m = float(sig.get("balance_x_m", fwd_m))
-        left_m = float(sig.get("balance_y_m", left_m))
-        target = balance_point(b, feet, stance, fwd_m, left_m)
-        margin = inside_margin_m(poly, target)
-        if margin < 0:
-            spec.notes.append(f"balance point ({fwd_m:.3f}, {left_m:.3f}) m is outside the "
-                              "support polygon: the robot would fall")
-        return goal, stance, target
-
-    def _extent(self, poly: FloatArray, centre: FloatArray, yaw: float, fx: float, fy: float,
-                signal: str) -> float:
-        """Usable distance (m) from the support centre to the polygon edge along a stance
-        direction, less the margin and within the robot's balance signal limits."""
-        d = np.array([math.cos(yaw) * fx - math.sin(yaw) * fy,
-                      math.sin(yaw) * fx + math.cos(yaw) * fy])
-        lo_t, hi_t = 0.0, 1.0
-        while hi_t - lo_t > 1e-4:
-            mid = 0.5 * (lo_t + hi_t)
-            if inside_margin_m(poly, centre + mid * d) > SUPPORT_MARGIN_M:
-                lo_t = mid
-            else:
-                hi_t = mid
-        ext = lo_t
-        if signal in self.skeleton.signal_names:
-            s_lo, s_hi = self.skeleton.limits(signal)
-            ext = min(ext, s_hi if (fx + fy) > 0 else -s_lo)
-        return ext
-
-    def _with_pelvis(self, goal: LowerBodyGoal | None, vals: ShapeValues,
-                     sig: Mapping[str, float], extra: FloatArray) -> LowerBodyGoal | None:
-        if goal is None:
-            return None
-        return replace(
-            goal,
-            pelvis_x_rad=float(sig.get("pelvis_pitch_rad", number(vals, "PelvisX") + extra[0])),
-            pelvis_y_rad=float(sig.get("pelvis_twist_rad", number(vals, "PelvisY") + extra[1])),
-            pelvis_z_rad=float(sig.get("pelvis_roll_rad", number(vals, "PelvisZ") + extra[2])))
-
     def _arm_requests(self, vals: ShapeValues, spec: ShapeSpec
                       ) -> dict[str, tuple[FloatArray | None, float, float, bool]]:
         out = {}
@@ -512,92 +252,9 @@ class BodyShapeSolver:
             return None
         return spec.look, g
 
-    def _balance(self, q: FloatArray, goal: LowerBodyGoal | None,
-                 target: FloatArray | None) -> tuple[FloatArray, FloatArray]:
-        b = self.body
-        if goal is None or target is None:
-            return np.array(b.stand_pelvis_pos), np.array(b.stand_pelvis_rot)
-        warm = self._last_goal
-        if warm is not None and warm.feet is goal.feet and warm.root == goal.root:
-            goal = replace(goal, ankle_offset_rad=warm.ankle_offset_rad)
-        res = balance_search(b, q, goal, target)
-        self._last_goal = res.goal
-        return res.lower.pelvis_pos, res.lower.pelvis_rot
-
     def _reach_errors(self, targets: Mapping[str, FloatArray]) -> dict[str, float]:
         b = self.body
         return {s: float(np.linalg.norm(b.wrist_pos(b.arms[s]) - t)) for s, t in targets.items()}
-
-    def _optimise(self, q: FloatArray, tmap: TorsoMap, tidx: np.ndarray, base_t: FloatArray,
-                  x_des: FloatArray, x_start: FloatArray, active: list[int],
-                  pose: tuple[FloatArray, FloatArray],
-                  com_target: FloatArray | None, reach: Mapping[str, FloatArray],
-                  vals: ShapeValues, base_pelvis: FloatArray, goal: LowerBodyGoal | None,
-                  fixed: tuple[np.ndarray, FloatArray]) -> tuple[FloatArray, int, int]:
-        """The direction-set search of 5.4.4 over the active amplitude axes."""
-        b = self.body
-        lo, hi = b.lower_rad[tidx], b.upper_rad[tidx]
-        mat = tmap.matrix
-        pmat = tmap.pelvis
-        pens = [Penalty(float(x_des[k]), _AMP_SIDES[k], _AMP_SIDES[k]) for k in range(6)]
-        active_pens = [pens[k] for k in active]
-        arms = [(b.arms[s].shoulder_joint, t, self._reach_penalty(vals, s), b.arms[s].reach_m)
-                for s, t in reach.items()]
-        xanchor = b.data.xanchor  # the shoulder centres: first shoulder joints' anchors
-        qq = q.copy()
-        p0, r0 = pose
-        kappa = self._kappa
-        hips = 0.5 * (p0 + r0 @ b.legs["l"].hip_offset_m + p0 + r0 @ b.legs["r"].hip_offset_m
-                      ) if b.has_legs else p0
-        use_pelvis = bool(np.any(pmat != 0)) and goal is not None
-        x = x_des.copy()
-        xa = np.array(active)
-        # search in units of each penalty's width, so one unit step is alike on every axis
-        scale = np.array([_AMP_SIDES[k].basin + _AMP_SIDES[k].side for k in active])
-
-        def objective(zs: FloatArray) -> float:
-            x[xa] = x_des[xa] + zs * scale
-            t = base_t + mat @ x
-            tc = np.minimum(np.maximum(t, lo), hi)
-            over = t - tc
-            obj = _LIMIT_WEIGHT * float(over @ over) / (_LIMIT_SCALE_RAD ** 2)
-            for pen, xk in zip(active_pens, x[xa].tolist(), strict=True):
-                obj += pen(xk)
-            if not arms:  # only limits and shape: no kinematics needed
-                return obj
-            qq[tidx] = tc
-            qq[fixed[0]] = fixed[1]
-            if use_pelvis:
-                dp = pmat @ (x - x_des)
-                rot = r0 @ rz(float(dp[1])) @ rx(float(dp[2])) @ ry(float(dp[0]))
-                pos = hips - rot @ (r0.T @ (hips - p0))
-            else:
-                pos, rot = p0, r0
-            b.set_pose(qq, pos, rot)
-            sx = sy = 0.0
-            if com_target is not None:
-                c = b.com()
-                sx = (com_target[0] - c[0]) / kappa
-                sy = (com_target[1] - c[1]) / kappa
-            for jnt_id, target, pen, reach_m in arms:
-                s = xanchor[jnt_id]
-                dx, dy, dz = target[0] - s[0] - sx, target[1] - s[1] - sy, target[2] - s[2]
-                obj += _REACH_WEIGHT * pen(math.sqrt(dx * dx + dy * dy + dz * dz) / reach_m)
-            return obj
-
-        z0 = (x_start[xa] - x_des[xa]) / scale
-        res = minimize(objective, z0, method="Powell",
-                       options={"xtol": self.xtol, "ftol": self.ftol,
-                                "maxiter": self.max_iterations})
-        x[xa] = x_des[xa] + res.x * scale
-        return x.copy(), int(res.nit), int(res.nfev)
-
-    def _reach_penalty(self, vals: ShapeValues, side: str) -> Penalty:
-        want = min(number(vals, "RArmLen" if side == "r" else "LArmLen"), _MAX_ARM_FRACTION)
-        want = max(want, 0.3)
-        room = max(0.995 - want - 0.02, 0.005)
-        return Penalty(want, below=Side(0.05, 0.02, 0.4, 2.0),
-                       above=Side(0.02, 0.02, room, 8.0))
 
     def _finish(self, q: FloatArray, pose: tuple[FloatArray, FloatArray],
                 goal: LowerBodyGoal | None, stance: tuple[str, ...],
@@ -760,7 +417,7 @@ class BodyShapeSolver:
         (``aer live`` solves ahead with a copy of the solver in a separate process)."""
         self._check_robot(request)
         spec = self.spec_from_request(request)
-        key = _fingerprint(spec)
+        key = fingerprint(spec)
         sol = self.solve(spec, label=str(request.label))
         return key, self._cache.get(key, sol)
 
@@ -789,32 +446,5 @@ class BodyShapeSolver:
         return out
 
 
-def _fingerprint(spec: ShapeSpec) -> str:
-    """A key identifying a spec's content (numbers rounded to 1e-9)."""
-    def norm(v: object) -> object:
-        if isinstance(v, float):
-            return round(v, 9)
-        if isinstance(v, np.ndarray):
-            return tuple(round(float(x), 9) for x in v.ravel())
-        if isinstance(v, dict):
-            return tuple(sorted((k, norm(x)) for k, x in v.items()))
-        if isinstance(v, Affine):
-            return (round(v.scale, 9), round(v.offset, 9))
-        if isinstance(v, (tuple, list)):
-            return tuple(norm(x) for x in v)
-        return v
-    return repr((norm(spec.values), norm(spec.default), norm(spec.reach), norm(spec.look),
-                 norm(spec.signals), norm(spec.balance_adjust), norm(spec.fixed),
-                 tuple(spec.notes)))
-
-
-def _weighted(key: str, value: object, weight: float) -> Any:
-    """A default-posture value at a blend weight: its deviation from neutral times weight."""
-    k = BY_NAME[key]
-    if k.kind != "number" or weight == 1.0:
-        return value
-    n = float(k.neutral)
-    return n + weight * (float(value) - n)  # type: ignore[arg-type]
-
-
-__all__ = ["THESIS_HEIGHT_M", "BodyShapeSolver", "PoseSolution", "ShapeSpec", "SolveStats"]
+__all__ = ["REACH_TOL_M", "SUPPORT_MARGIN_M", "THESIS_HEIGHT_M", "BodyShapeSolver",
+           "PoseSolution", "ShapeSpec", "SolveStats"]
