@@ -1,0 +1,197 @@
+"""Vectorised sampling of a BRep (thesis 7.2, 7.5: the hot path of simulation and streaming).
+
+:class:`_Compiled` holds flat arrays of all transition elements, built once per plan
+change; :meth:`_Compiled.evaluate` computes every track's value, tension, damping and the
+isoangle gains kL, kH (eqs 6.10-6.11) at a sorted array of times, moving samples through
+the curve bank (6.1). :meth:`aer_robot.brep.BRep.sample` is its public face.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.brep_elements import FloatArray, Samples
+from aer_robot.curves import CurveBank, OffsetCurve
+from aer_robot.errors import PlanError
+from aer_robot.skeleton import Skeleton
+
+if TYPE_CHECKING:
+    from aer_robot.brep import BRep
+
+
+@dataclass
+class _Compiled:
+    """Flat arrays of all elements, built once per plan change, for vectorised sampling."""
+
+    skeleton: Skeleton
+    names: tuple[str, ...]
+    n_dofs: int
+    track_of: NDArray[np.int64]  # per element, grouped by track then time
+    start: FloatArray
+    dur: FloatArray
+    end: FloatArray
+    v0: FloatArray
+    v1: FloatArray
+    curve_id: NDArray[np.int64]
+    t0: FloatArray
+    t1: FloatArray
+    d0: FloatArray
+    d1: FloatArray
+    offsets: list[tuple[int, tuple[OffsetCurve, ...]]]
+    bounds: NDArray[np.int64]  # track k's elements are [bounds[k], bounds[k+1])
+    rest: FloatArray
+    bank: CurveBank
+    damping_is_ratio: bool  # no element sets damping: kd = ratio x T everywhere
+
+    @staticmethod
+    def build(b: BRep) -> _Compiled:
+        sk = b.skeleton
+        names = sk.track_names
+        rows: list[tuple[float, ...]] = []
+        offsets: list[tuple[int, tuple[OffsetCurve, ...]]] = []
+        curves: dict[tuple[float, float, float, float], int] = {}
+        bounds = [0]
+        rest = np.array([sk.rest_value(n) for n in names])
+        ratio = sk.default_damping_ratio
+        for k, name in enumerate(names):
+            value = float(rest[k])
+            # the gains as track_gains resolves them (inlined: no Gains per element)
+            tension = sk.default_tension_nm_per_rad
+            damping: float | None = None
+            for e in b.tracks[name]:
+                end_val = value if e.value is None else e.value
+                cid = curves.setdefault(e.curve.as_tuple(), len(curves))
+                t_start = tension if e.start_tension is None else e.start_tension
+                t_end = t_start if e.end_tension is None else e.end_tension
+                if e.start_damping is not None:
+                    damping = e.start_damping
+                d_start = ratio * t_start if damping is None else damping
+                if e.end_damping is not None:
+                    damping = e.end_damping
+                d_end = ratio * t_end if damping is None else damping
+                tension = t_end
+                rows.append((k, e.start_s, e.duration_s, e.end_s, value, end_val, cid,
+                             t_start, t_end, d_start, d_end))
+                if e.offsets:
+                    offsets.append((len(rows) - 1, e.offsets))
+                value = end_val
+            bounds.append(len(rows))
+        arr = np.array(rows, dtype=np.float64).reshape(-1, 11)
+        # sampling needs every track's starts in order (one array op: a clear error, not
+        # numpy's "repeats may not contain negative values" in _step_fill)
+        bad = np.flatnonzero((np.diff(arr[:, 1]) < 0) & (np.diff(arr[:, 0]) == 0))
+        if bad.size:
+            i = int(bad[0])
+            name = names[int(arr[i, 0])]
+            raise PlanError(f"track {name}: an element starting {arr[i + 1, 1]:.3f} s is out "
+                            f"of time order after one starting {arr[i, 1]:.3f} s (7.2)")
+        return _Compiled(
+            skeleton=sk, names=names, n_dofs=len(sk.dofs), track_of=arr[:, 0].astype(np.int64),
+            start=arr[:, 1], dur=arr[:, 2], end=arr[:, 3], v0=arr[:, 4], v1=arr[:, 5],
+            curve_id=arr[:, 6].astype(np.int64), t0=arr[:, 7], t1=arr[:, 8], d0=arr[:, 9],
+            d1=arr[:, 10], offsets=offsets, bounds=np.array(bounds, dtype=np.int64), rest=rest,
+            bank=CurveBank(list(curves)),
+            damping_is_ratio=not any(e.start_damping is not None or e.end_damping is not None
+                                     for tr in b.tracks.values() for e in tr),
+        )
+
+    def _step_fill(self, i_start: NDArray[np.int64], n_t: int, n_tracks: int,
+                   first: FloatArray, after: FloatArray) -> FloatArray:
+        """(n_tracks, n_t): per track, ``first[k]`` until its first element starts, then each
+        element's ``after`` value from its start until the next element of the track starts."""
+        lengths = np.empty(i_start.size + n_tracks, dtype=np.int64)
+        values = np.empty(i_start.size + n_tracks)
+        pos = 0
+        for k in range(n_tracks):
+            lo, hi = int(self.bounds[k]), int(self.bounds[k + 1])
+            m = hi - lo
+            edges = np.concatenate(([0], i_start[lo:hi], [n_t]))
+            lengths[pos : pos + m + 1] = np.diff(edges)
+            values[pos] = first[k]
+            values[pos + 1 : pos + m + 1] = after[lo:hi]
+            pos += m + 1
+        return np.repeat(values[:pos], lengths[:pos]).reshape(n_tracks, n_t)
+
+    def evaluate(self, t: FloatArray) -> Samples:
+        n_t, n_tr, n_d = t.size, len(self.names), self.n_dofs
+        sk = self.skeleton
+        i_start = np.searchsorted(t, self.start, side="left")
+        i_move_end = np.searchsorted(t, self.start + self.dur, side="left")
+        # Held and idle samples: the state after the latest element that has started.
+        value = self._step_fill(i_start, n_t, n_tr, self.rest, self.v1)
+        dof_el = int(self.bounds[n_d])
+        tdef = np.full(n_d, sk.default_tension_nm_per_rad)
+        tension = self._step_fill(i_start[:dof_el], n_t, n_d, tdef, self.t1[:dof_el])
+        # where no damping is set anywhere it is the default ratio of the tension (6.3.6)
+        ratio_only = self.damping_is_ratio
+        damping = (tension * sk.default_damping_ratio if ratio_only else
+                   self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
+                                   self.d1[:dof_el]))
+        # Moving samples, grouped by curve so each group is one contiguous slice. Per-element
+        # quantities are expanded with np.repeat (sequential) rather than gathered per sample.
+        counts = i_move_end - i_start
+        moving = np.nonzero(counts > 0)[0]
+        if moving.size:
+            moving = moving[np.argsort(self.curve_id[moving], kind="stable")]
+            cnt = counts[moving]
+            total = int(cnt.sum())
+            csum = np.cumsum(cnt)
+            first = csum - cnt  # where each element's run starts in the flat arrays
+            si = np.arange(total)  # sample index: the run's start plus the index within it
+            si += np.repeat(i_start[moving] - first, cnt)
+            tn = t[si]
+            tn -= np.repeat(self.start[moving], cnt)
+            tn *= np.repeat(1.0 / self.dur[moving], cnt)  # moving elements have dur > 0
+            p = np.empty_like(tn)
+            cids = self.curve_id[moving]
+            edges = np.flatnonzero(np.diff(cids)) + 1
+            bounds = [0, *first[edges].tolist(), total]
+            gids = [int(cids[0]), *cids[edges].tolist()]
+            for g, lo_i, hi_i in zip(gids, bounds[:-1], bounds[1:], strict=True):
+                p[lo_i:hi_i] = self.bank.progress(g, tn[lo_i:hi_i])
+            trk_m = self.track_of[moving]
+            flat = si
+            flat += np.repeat(trk_m * n_t, cnt)
+            v0 = self.v0[moving]
+            moved = p * np.repeat(self.v1[moving] - v0, cnt)
+            moved += np.repeat(v0, cnt)
+            value.ravel()[flat] = moved
+            # Gains change only where an element's start and end gains differ; elsewhere the
+            # step fill already holds them.
+            ramp_el = (trk_m < n_d) & ((self.t0 != self.t1) | (self.d0 != self.d1))[moving]
+            if np.any(ramp_el):
+                ramp = np.repeat(ramp_el, cnt)
+                el = np.repeat(moving, cnt)[ramp]
+                flat = flat[ramp]
+                pc = np.clip(p[ramp], 0.0, 1.0)
+                tension.ravel()[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
+                if ratio_only:
+                    damping.ravel()[flat] = tension.ravel()[flat] * sk.default_damping_ratio
+                else:
+                    damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
+        # Offset curves over each element's transition and hold.
+        for j, curves in self.offsets:
+            a = int(i_start[j])
+            z = int(np.searchsorted(t, self.end[j], side="right"))
+            if z > a:
+                k = int(self.track_of[j])
+                elapsed = t[a:z] - self.start[j]
+                span = float(self.end[j] - self.start[j])
+                for c in curves:
+                    value[k, a:z] += c.evaluate(elapsed, span)
+        # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
+        # computed row-wise in place: the same formula as aer_robot.actuator.isoangle_gains.
+        lo = sk.theta_low_rad[:, None]
+        set_span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
+        k_high = value[:n_d] - lo
+        k_high *= tension
+        k_high /= set_span
+        np.maximum(k_high, 0.0, out=k_high)
+        np.minimum(k_high, tension, out=k_high)
+        k_low = tension - k_high
+        return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value.T,
+                       tension=tension.T, damping=damping.T, k_low=k_low.T, k_high=k_high.T)
