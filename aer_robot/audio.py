@@ -1,27 +1,11 @@
 """Audio a scene plays to: reading it, finding its beats, preparing it for a take (8.3).
 
-The thesis lays movement on a rhythm given as a tempo (SetRhythm, 8.3); here a scene can
-also name a recording (``audio FILE [offset S]``) and lock poses to the beats found in it
-(``SyncToBeats``). Everything here is numpy and the standard library, so the planning core
-can use it; the layers above only play and mux what :func:`load_audio` returns.
-
-Formats: WAV (RIFF ``WAVE``) is read here: integer PCM of 8, 16, 24 or 32 bits and IEEE
-float of 32 or 64 bits, any number of channels and any rate, plain or
-``WAVE_FORMAT_EXTENSIBLE``. Any other file (``.mp3``, ``.flac``, ``.ogg``, ...) is decoded
-to 32-bit float PCM by the ffmpeg binary that imageio-ffmpeg ships (a dependency of the
-project), found only when such a file is read.
-
-Beats (:func:`detect_beats`), after Ellis, "Beat tracking by dynamic programming" (2007),
-written for this project: an onset envelope of spectral flux (the half-wave rectified rise
-of the log-magnitude spectrum, 5 ms hop), the tempo as the autocorrelation peak of that
-envelope weighted toward 120 BPM (a log-Gaussian, one octave wide), and the beats as the
-path through the envelope that best trades onset strength against a steady period
-(dynamic programming, squared log-ratio penalty on each inter-beat interval), each beat
-refined to its onset's peak. Leading and trailing beats over silence are dropped.
-
-Time: ``offset S`` is the plan time at which the file's first sample plays (negative: the
-performance starts ``-S`` s into the file). :meth:`AudioClip.window` gives the samples of a
-stretch of plan time, silence where the file has none.
+A scene may name a recording (``audio FILE [offset S]``) and lock poses to its beats
+(``SyncToBeats``), beside the thesis's tempo (SetRhythm). numpy and the standard library
+only, so the core can use it: WAV is read here, any other format is decoded by
+imageio-ffmpeg's ffmpeg. :func:`detect_beats` follows Ellis (2007): spectral-flux onsets,
+tempo by autocorrelation, beats by dynamic programming. ``offset S`` is the plan time of the
+file's first sample. Formats, the beat tracker and time: docs/core.md, "aer_robot/audio.py".
 """
 
 from __future__ import annotations
