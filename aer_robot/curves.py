@@ -1,18 +1,11 @@
 """Transition curves: the 2D Hermite transition function and offset curves (thesis 6.1).
 
-A transition function maps normalised time ``t`` in [0, 1] to normalised progress ``p``
-through the parametric cubic Hermite curve ``(t, p) = (H_t(u), H_p(u))`` (eqs 6.1-6.3) with
-``P0 = 0`` and ``P1 = 1`` (eq 6.2). Given ``t`` we find ``u`` from ``t = H_t(u)`` (eq 6.4)
-by the analytic root of the cubic (quadratic and linear when the cubic degenerates), then
-return ``p = H_p(u)``. Everything is vectorised: tangents may differ per sample, which is how
-the BRep evaluates every element of every track in one call.
-
-Tangent order follows the thesis's script syntax ``2DHermite tR0 pR0 tR1 pR1``.
-
-Deviation (documented in docs/thesis-deviations.md): Figure 6.7's tangents read
-"1.5, -2, 5, -2" in the OCR; with ``tR1 = 5`` the time curve folds back (``H_t`` falls from
-0.136 to 0.061), which 6.1.2 itself forbids, so the preset uses ``tR1 = 0.5`` (a lost
-decimal point, as elsewhere in the OCR).
+A transition function maps normalised time ``t`` in [0, 1] to progress ``p`` through the
+parametric cubic Hermite curve of eqs 6.1-6.4 (``u`` from ``t = H_t(u)`` by the analytic
+cubic root, then ``p = H_p(u)``), vectorised so the BRep evaluates every element of every
+track in one call. Tangent order follows the script's ``2DHermite tR0 pR0 tR1 pR1``.
+Fig 6.7's preset uses ``tR1 = 0.5`` where the OCR reads 5 (docs/thesis-deviations.md);
+more in docs/core.md, "aer_robot/curves.py".
 """
 
 from __future__ import annotations
