@@ -1,17 +1,11 @@
 """Text formats of the project: parsers that check syntax and keep locations (thesis 7.3).
 
-- :mod:`~aer_robot.formats.properties`: property lines of character sketches and animator
-  edits (7.3.4, 7.3.5, 8.1.1, Tables 9.1, 9.3, 9.5);
-- :mod:`~aer_robot.formats.actions`: action descriptions, Action > Cycle > Pose > DOFEntry
-  (7.3.2, 9.2);
-- :mod:`~aer_robot.formats.scene`: scenes, i.e. the script's tracks (7.3.1) and what a run
-  needs around them;
-- :mod:`~aer_robot.formats.posture`: default postures (9.3, Tables 9.2, 9.4, 9.6).
-
-Every parser takes ``(text, path)`` and raises exactly one
-:class:`~aer_robot.errors.InputError` (file, line, column, found, expected) on a syntax
-error and nothing else; each ``read_*`` twin reads a file first. The node types are in
-:mod:`~aer_robot.formats.ast`; docs/formats.md describes the syntax.
+``properties`` (property lines of sketches and edits), ``actions`` (action descriptions),
+``scene`` (scenes: the script's tracks and what a run needs) and ``posture`` (default
+postures); node types in ``ast``, the tokeniser in ``lexer``. Every parser takes ``(text,
+path)`` and raises exactly one :class:`~aer_robot.errors.InputError` (file, line, column,
+found, expected) on a syntax error; each ``read_*`` twin reads a file first. docs/formats.md
+describes the syntax.
 """
 
 from aer_robot.formats.actions import format_actions, parse_actions, read_actions
