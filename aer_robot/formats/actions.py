@@ -1,32 +1,11 @@
 """Action descriptions: the Action > Cycle > Pose > DOFEntry files of thesis 7.3.2 and 9.2.
 
-"Initial action descriptions are specified in small text files" (7.3.2) that give a
-movement's skeleton plus a few initial properties. The syntax follows the thesis's own
-example (9.2): tags on lines of their own, property lines in between::
-
-    <Action> wave              # the action's name follows the tag
-    SetTension ABS 3 3         # properties at action level
-    <Cycle> 2                  # optional repetition count (default 1)
-    <Pose>
-    Time transition 0.8        # property lines: the grammar of formats.properties
-    2DHermite 1 0 1 0
-    <dof2> r_shoulder_roll     # <dof>, <dof2>, <dofN> all open a DOF entry
-    SetDOFValue ABS -1.2
-    </dof>
-    dof r_elbow_pitch -1.5     # one-line DOF entry: SetDOFValue ABS -1.5
-    <CalcPose>                 # at most one per pose: shape-solver properties (9.2)
-    SetReach beautyLine -.5 -.3 -.9 .8
-    </CalcPose>
-    </Pose>
-    </Cycle>
-    </Action>
-
-Tag names are case-insensitive and any ``</dofN>`` closes any ``<dofN>`` (the thesis opens
-``<dof2>`` and closes ``</dof>``). A ``<Pose>`` directly inside an ``<Action>`` is allowed:
-each run of such bare poses (between explicit cycles) becomes an implicit cycle of one
-repetition, in file order. A file may hold several actions with distinct names.
-
-Syntax only: property lines are captured as :class:`PropertyCall` and bound elsewhere.
+Tags on lines of their own (``<Action> NAME``, ``<Cycle> [N]``, ``<Pose>``, ``<dofN> NAME``,
+``<CalcPose>``), property lines in between, one-line ``dof NAME VALUE`` entries. Tags are
+case-insensitive, any ``</dofN>`` closes any ``<dofN>``, bare poses in an action form
+implicit cycles, a file may hold several actions. Syntax only: property lines are captured as
+:class:`PropertyCall` and bound elsewhere. The syntax with the thesis's example:
+docs/formats.md, "Action descriptions" and "aer_robot/formats/actions.py".
 """
 
 from __future__ import annotations
