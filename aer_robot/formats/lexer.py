@@ -1,23 +1,11 @@
 """The one tokeniser behind every text format of the project (thesis 7.3 script files).
 
-The thesis writes its action descriptions, animator edits and character sketches as small
-line-oriented text files (7.3.2, 7.3.4, 7.3.5, Tables 9.1-9.6). All of them share these
-lexical rules, so they live here once:
-
-- the text is split into lines at ``\\n`` (a trailing ``\\r`` is dropped, so CRLF files
-  work); a leading byte-order mark is ignored;
-- tokens are separated by whitespace;
-- ``#`` starts a comment wherever it begins a token (at the start of a line, after
-  whitespace or right after a closing ``}``); inside a word (``a#b``) or a brace pattern it
-  is an ordinary character;
-- with ``braces=True`` (property lines and action files) ``{...}`` is one token whose text
-  includes the braces and may contain spaces and commas (a label pattern, 7.3.4); an
-  unclosed ``{``, a ``{`` inside a pattern and a stray ``}`` are errors;
-- blank and comment-only lines produce no :class:`Line`.
-
-Columns are 1-based and count code points (a tab is one column). Numbers follow the
-thesis's habits: ``.9``, ``-.3``, ``1.``, ``4`` and exponents are accepted; ``nan``,
-``inf``, digit separators (``1_000``) and non-ASCII digits are not.
+Action descriptions, animator edits and character sketches (7.3.2, 7.3.4, 7.3.5, Tables
+9.1-9.6) share these lexical rules: lines split at ``\\n`` (CRLF and a BOM accepted), tokens
+separated by whitespace, ``#`` comments where a token begins, ``{...}`` one token with
+``braces=True``, blank lines dropped. Columns are 1-based code points; numbers as the thesis
+writes them (``.9``, ``-.3``, ``1.``), no ``nan``/``inf``. The rules in full:
+docs/formats.md, "Common rules" and "aer_robot/formats/lexer.py".
 """
 
 from __future__ import annotations
