@@ -1,18 +1,10 @@
 """Posture files: default postures of character sketches (thesis 9.3, Tables 9.2, 9.4, 9.6).
 
-"Default postures are defined using the low-level parameters of the body shape solver"
-(9.3); the thesis lists them one per line as ``Key value [value...]``::
-
-    #create a hunch in the spine
-    SagClass SmallC
-    SagCentre 1.6
-    ArmsVertical true
-    rKnee .5
-
-Keys are kept in file order, repeated keys included (Table 9.4 sets ``LArmAngle`` twice;
-applying them, where the later one wins, is the shape solver's business). Syntax only: keys
-are not checked against the solver's parameters and values are not converted here. A
-character sketch loads such a file with ``SetCharShapeParam {*} 1 load oldMan.shp``.
+One ``Key value [value...]`` per line, the shape solver's low-level parameters (9.3), kept
+in file order with repeated keys (Table 9.4 sets ``LArmAngle`` twice; the later one wins in
+the solver). Syntax only: keys are not checked and values not converted here. A sketch loads
+such a file with ``SetCharShapeParam {*} 1 load oldMan.shp``. docs/formats.md, "Posture
+files".
 """
 
 from __future__ import annotations
