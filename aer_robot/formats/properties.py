@@ -1,21 +1,11 @@
 """Property lines: animator edits and character sketches (thesis 7.3.4, 7.3.5, 8.1.1, 9.3).
 
-An edit is ``(name_P, L, merge, params)`` (7.3.4); the thesis writes one per line as
-``Name [{pattern}] [args...]`` (Tables 9.1, 9.3, 9.5)::
-
-    SetDuration {*} REL 1.8
-    SetTensionValues {* * * 20-22, 29-31} ABS 400 100
-    SetCharShapeParam {*} 1 load oldMan.shp
-
-and, in 8.1.1, without braces: ``SetDuration Wave 0 1 ABS 4``. When a line has no brace
-pattern and one of its arguments is a merge keyword (``ABS``, ``REL``, ``AVG``, ``ADD``,
-case-sensitive), the words between the name and the first keyword are the label fields:
-the parser turns them into the pattern token ``{Wave 0 1}`` located at the first field.
-
-This is syntax only: the pattern's text is captured, not interpreted (that is
-``aer_robot.labels``), and names, merge flags and parameters are bound to property classes
-by ``aer_robot.properties``. :func:`property_call` is the one place for the line grammar;
-the action-description parser reuses it for the property lines inside actions.
+An edit ``(name_P, L, merge, params)`` (7.3.4) is written ``Name [{pattern}] [args...]``
+(Tables 9.1, 9.3, 9.5), or as in 8.1.1 without braces (``SetDuration Wave 0 1 ABS 4``: the
+words before the first merge keyword become the pattern ``{Wave 0 1}``). Syntax only: the
+pattern is interpreted by ``aer_robot.labels``, names and parameters are bound by
+``aer_robot.properties``. :func:`property_call` is the one place for the line grammar.
+docs/formats.md, "Property lines" and "aer_robot/formats/properties.py".
 """
 
 from __future__ import annotations
