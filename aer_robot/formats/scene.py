@@ -1,29 +1,10 @@
 """Scenes: the script of thesis 7.3.1 plus what a run needs around it (robot, files, world).
 
-The script is "an unordered set of tracks R which each contain a time ordered sequence of
-actions" (7.3.1). A scene file names the robot, where the action descriptions live, the
-character sketches (7.3.5) and animator edits (7.3.4) to layer, world objects and shoves
-(external forces for the simulator, 6.3.4) and the script tracks::
-
-    robot aer_humanoid                  # at most once
-    actions actions/ extra.actions      # directories or files, relative to the scene
-    sketch old_man                      # a name or a path; order kept
-    edits refine.edits
-    object cup 0.30 -0.20 0.90          # name x y z in metres
-    shove torso 0 40 0 at 3.0 for 0.2   # body, force x y z (N), start (s), duration (s)
-    set duration_scale 1.0              # free-form settings
-    audio music.wav offset 0.5          # at most once: the recording played with the scene
-    track arms                          # a script track; its entries follow
-      0.0 wave                          # start_s action_name
-      3.0 beckon as beckon1             # optional instance alias for label patterns
-    track head
-      0.5 nod
-
-A line whose first word is a directive is a directive; any other line is a script entry of
-the most recent ``track`` when it is indented or starts like a number, and an unknown
-directive otherwise. A directive other than ``track`` ends the current track. Start times
-must not decrease within a track (the thesis's StopTime(a_i) <= StartTime(a_i+1) is checked
-by the planner, which knows durations). Syntax only: files and names are not resolved here.
+A scene names the robot, the action files, the sketches (7.3.5) and edits (7.3.4) to layer,
+world objects, shoves (6.3.4), settings, the audio, and the script's tracks of ``start_s
+action [as alias]`` entries. A directive other than ``track`` ends the current track; start
+times must not decrease within a track. Syntax only: files and names are not resolved here.
+The directives with an example: docs/formats.md, "Scenes" and "aer_robot/formats/scene.py".
 """
 
 from __future__ import annotations
