@@ -1,15 +1,11 @@
 """Action labels and label patterns (7.3.2, 7.3.4).
 
-A :class:`Label` names one level of an action: ``(action, cycle, pose, dof, rep)``; fields
-that do not apply at a level are -1 (or "" for the DOF), as in the thesis. Numbering is
-zero-based for cycles, poses and repetitions, so 8.1.1's ``SetDuration Wave 0 1 ABS 4``
-addresses the second pose of the first cycle.
-
-A :class:`LabelPattern` is what edits and sketches write in braces: ``{name cycle pose dof
-rep}``, fields left off mean any, ``*`` is a wildcard, names may be globs (``l_*``), numbers
-may be lists and ranges (``20-22, 29-31``). In the DOF field a number is a thesis skeleton
-DOF index (mapped through the robot's ``thesis_dofs``), a word is a track name (DOF or
-signal) or glob, and ``@zone`` selects a body zone.
+A :class:`Label` names one level of an action, ``(action, cycle, pose, dof, rep)``, fields
+that do not apply being -1 (or ""); cycles, poses and repetitions count from zero. A
+:class:`LabelPattern` is what edits and sketches write in braces, ``{name cycle pose dof
+rep}``: fields left off mean any, ``*``, globs, lists and ranges; in the DOF field a number is
+a thesis DOF index, a word a track name or glob, ``@zone`` a body zone. docs/core.md,
+"aer_robot/labels.py".
 """
 
 from __future__ import annotations
