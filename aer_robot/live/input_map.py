@@ -1,18 +1,12 @@
-"""The live mapping file (``configs/live/default.toml``): which input drives what.
+"""The live input map (``configs/live/default.toml``): which input drives what (10.2.6).
 
-Sections: ``[session]``, ``[idle]``, ``[gaze]``, ``[rest]`` (planner options, thesis 10.2.6,
-7.3.3), ``[controls]`` (the range of every continuous control: values outside are dropped
-and counted, never clamped), ``[limits]`` (rate limits and the per-cycle bound of each
-input: ``messages_per_s``, ``triggers_per_s``, ``messages_per_cycle``, ``poll_ms``,
-``discard_per_cycle``), ``[keyboard]`` (key ->
-command), ``[midi.notes]`` (note -> command), ``[midi.cc]`` (controller -> control; 0..127
-spans the control's range) and ``[osc]`` (address prefix). Command words:
-
-``trigger ACTION`` | ``queue ACTION`` | ``hold`` | ``rest`` | ``stop`` |
-``idle on|off|toggle`` | ``set CONTROL VALUE`` | ``nudge CONTROL DELTA`` |
-``gaze YAW PITCH``
-
-Errors name the file, line and column of the offending key (:class:`InputError`).
+Sections ``[session]``, ``[idle]``, ``[gaze]``, ``[rest]`` (planner options), ``[controls]``
+(each continuous control's range: values outside are dropped and counted, never clamped),
+``[limits]`` (rate limits, per-cycle bounds), ``[keyboard]``, ``[midi.notes]``,
+``[midi.cc]`` and ``[osc]``; command words ``trigger``, ``queue``, ``hold``, ``rest``,
+``stop``, ``idle``, ``set``, ``nudge``, ``gaze``. Errors name the file, line and column of
+the offending key (:class:`InputError`). docs/live.md, "Mapping file" and
+"aer_robot/live/input_map.py".
 """
 
 from __future__ import annotations
