@@ -1,29 +1,11 @@
-"""The live screen of ``aer live`` (issue 15.1): what the puppeteer sees while playing.
+"""The live screen of ``aer live`` (issue 15.1; thesis 10.2.6): what the puppeteer sees.
 
-Thesis 10.2.6 has the animator drive the character live; this is the console such a
-performer watches. Drawn with ``rich`` in the terminal, it shows the banner and the key map,
-the actions running and queued, tempo, tension, extent, amplitude, intensity, gaze and
-balance as they are now, idle on or off, every input's counters (received, accepted,
-unknown, out of range, rate-limited, unauthorised, malformed, dropped by the per-cycle
-bound) and a scrolling list of the latest events: each trigger and control as it arrives
-with what became of it, including the ones an input dropped (an unknown action, a value out
-of range).
-
-It never delays a control cycle. Drawing is done by a separate process (measured on a
-150-column terminal: a rich draw takes 8-40 ms, more than the slack of a 100 Hz cycle, and
-a drawing thread would hold the interpreter lock for whole switch intervals, as docs/live.md
-found for the solver). The session calls :meth:`LiveScreen.on_idle` between cycles (main
-thread, after the push) with the time left before the next cycle is due; at most
-``rate_hz`` times a second, when the drawing process has drawn the previous snapshot and the
-slowest recent hand-over fits in the time left, the screen takes
-:meth:`~aer_robot.live.session.LiveSession.snapshot` (bounded: the latest feed lines, the
-latest instances) and sends it (a few kB, one in flight: the send cannot block). Else it
-waits for a later gap (``skipped`` counts those).
-
-Log lines (``on_log``) that arrive while the screen is up go with the next snapshot and are
-printed above the screen, never from inside a cycle. The drawing process is started with
-``sys.executable -m aer_robot.live.screen`` in its own session (Ctrl-C is the session's to
-handle); it writes to the same terminal and ends when told or when the pipe closes.
+Drawn with ``rich``: the key map, the actions running and queued, the controls, every
+input's counters and the latest events with what became of them. It never delays a control
+cycle: a separate process (``python -m aer_robot.live.screen``) draws, and the session hands
+it a bounded snapshot from :meth:`LiveScreen.on_idle` only when the slack before the next
+cycle allows (``skipped`` counts the rest). Log lines go with the next snapshot. Why and how:
+docs/live.md, "The live screen" and "aer_robot/live/screen.py".
 """
 
 from __future__ import annotations
