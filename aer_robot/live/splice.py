@@ -1,28 +1,12 @@
 """Exact surgery on transition elements: cut, split, settle and velocity-matched starts.
 
-The live planner extends a BRep (thesis 7.2) while it is being performed, so it must change
-the future without touching the past that has already been streamed. Everything here keeps
-the BRep's own semantics (an element moves its track from the value the track has when it
-begins to its ``value`` along its 2D Hermite curve, 6.1.2, then holds):
-
-- :func:`sub_curve`: the part ``[tau_a, tau_b]`` of a transition curve is again a 2D
-  Hermite curve (a cubic restricted to a sub-interval is a cubic), so an element can be cut
-  or split at any time with the samples before the cut unchanged (to the curve bank's
-  2e-7 progress accuracy). Tensions ramp with the same progress (7.2), and the pieces'
-  tension ramps reproduce the original wherever the progress stays within [0, 1].
-- :func:`cut_track`: the interrupted action's element on a track ends where the track is
-  at the cut; its later elements go.
-- :func:`split_for_tension`: an element is split at a time so the remainder can ramp to a
-  new tension smoothly "within the current transition" (6.3, 10.2.6).
-- :func:`settle_element`: a track that was moving when its action was cut decelerates to
-  rest over a short blend instead of stopping dead (no velocity jump).
-- :func:`match_start_velocity`: the first transition of the interrupting action starts with
-  the velocity the track had (its start tangent ``pR0`` chosen, 6.1.2), clamped to a
-  slope limit and to the joint limits.
-
-Deviation: offset curves (6.1.4, e.g. a shake) fade over their element's span; a piece of
-a cut element fades over the piece, so during the interrupted element the offset differs
-from what an uncut element would have had (at most the offset's amplitude). See docs/live.md.
+The live planner changes a BRep's future (7.2) without touching its streamed past, keeping
+the BRep's semantics: :func:`sub_curve` (a piece of a 2D Hermite curve is one, 6.1.2),
+:func:`cut_track`, :func:`split_for_tension` (a new tension within the current transition,
+6.3, 10.2.6), :func:`settle_element` (decelerate to rest, no velocity jump) and
+:func:`match_start_velocity` (the interrupting action leaves with the track's velocity).
+Deviation: a cut element's offset curve fades over its piece. docs/live.md,
+"aer_robot/live/splice.py".
 """
 
 from __future__ import annotations
