@@ -1,36 +1,12 @@
 """The take timeline: actions planned one at a time by the real MPI and spliced into one BRep.
 
-This is the semantics shared by a live session (:mod:`aer_robot.live.planner`) and by the
-re-planning of its recording (:func:`plan_take`), so that a puppeteered take re-plans to the
-motion that was performed (thesis 10.2.6: "plan one or two actions ahead of the current
-time ... the motion plan can be continuously extended on the fly").
-
-A take is an ordinary script (7.3.1) whose entries carry a sequence number in their alias
-(``wave.12``) plus sketches and edits; ``set timeline take`` in the scene selects these rules:
-
-1. Entries are taken in order of (start, sequence). Each is planned alone by
-   :class:`~aer_robot.mpi.Planner` (7.4: Q, alpha, M1-M6, the time planner of 8.2 within the
-   action, the joint-limit filter) with the sketches and every edit line that addresses it,
-   placed at its script start. Generators (7.3.3) and timeline-level timing (Synchronize,
-   SetRhythm, SyncToBeats, 8.1.3) are left out: a take's time is the performance's.
-2. Its elements are spliced into the take's BRep at that start. An earlier action still
-   running there on a track the new one drives is cut (every track of it): the element
-   running at the cut ends exactly where it is (:func:`~aer_robot.live.splice.cut_track`),
-   its later elements go. ``live_hold``/``live_stop`` cut everything. An action cut before
-   whose settles still run drives only the settling tracks (the rest were taken over): only
-   those are cut and settled again, so no track ever gets two settles at once. Every
-   splice checks that the tracks it changed are still time-ordered and disjoint
-   (:meth:`~aer_robot.brep.BRep.check_order`).
-3. No pop, no velocity jump: each new element begins from the track's value (BRep
-   semantics, 7.2); the first transition of the new action leaves with the velocity the
-   track had (its Hermite start tangent, 6.1.2); a cut action's tracks that nothing takes
-   over, and tracks the new action only reaches after a succession lag, decelerate to rest
-   over a short blend.
-4. ``live_tension`` entries change tension from their start, smoothly within the running
-   transitions (the element is split and its remainder ramps, 6.3).
-
-Re-planning an action whose later poses got new edit lines (a tempo, extent or tension
-change during the action) replaces only its elements that start at or after the change.
+Shared by a live session (:mod:`aer_robot.live.planner`) and the re-planning of its recording
+(:func:`plan_take`), so a take re-plans to the motion performed (thesis 10.2.6). Entries, in
+order of (start, sequence), are each planned alone by :class:`~aer_robot.mpi.Planner` with
+the sketches and their edits (no generators, no timeline-level timing), then spliced in: a
+running action on a track the new one drives is cut, the new one starts from the track's
+value and velocity, untaken tracks settle; ``live_tension`` splits the running transition.
+The rules in full: docs/live.md, "aer_robot/live/timeline.py".
 """
 
 from __future__ import annotations
