@@ -1,22 +1,12 @@
 """The Movement Property Integrator (7.4): from script, sketches and edits to a BRep.
 
-Operators run in the thesis's order:
-
-1. **Q** generators add actions to the script (7.4.1).
-2. **alpha** attaches character-sketch and animator-edit properties to the action levels
-   their label patterns address; composites expand into their low-level properties and
-   applicators attach properties to the actions they coordinate.
-3. Push-down: each property moves to the lowest level at which it acts (7.4.2).
-4. **M1** signal parameters, **M2** shape solver (a plug-in: :class:`ShapeSolver`), then
-   the base layout creates one transition element per DOF entry (AddTransitionElement),
-   **M3** other shape, **M4** timing, **M5** transition, **M6** post-burn-in properties,
-   each a merge (sort by channel, level, order; ABS/REL/AVG/ADD or the property's own rule)
-   followed by apply.
-5. **F** BRep filters: the time planner (ch 8), then the joint-limit filter.
-
-The base layout places each action at its script time with poses in sequence, timed by the
-action description's own properties; timing edits then change durations and the time
-planner re-times starts (8.2). Everything is deterministic: same inputs, same plan JSON.
+Operators in the thesis's order: **Q** generators (7.4.1); **alpha** attaches sketch and edit
+properties by label pattern (composites expand, applicators attach); push-down to the
+lowest level a property acts at (7.4.2); **M1** signals, **M2** the shape solver (a plug-in,
+:class:`ShapeSolver`), the base layout (one transition element per DOF entry), **M3** shape,
+**M4** timing, **M5** transition, **M6** post-burn-in, each a merge then apply; **F** the
+time planner (ch 8) and the joint-limit filter. Deterministic: same inputs, same plan JSON.
+docs/core.md, "aer_robot/mpi.py".
 """
 
 from __future__ import annotations
