@@ -1,17 +1,12 @@
-"""Properties: the data and functions every property has (7.3.3, Tables 7.9-7.10), the
+"""Properties: the data and functions of every property (7.3.3, Tables 7.9-7.10), the
 registry users extend, and the merge rules of 7.4.2.
 
-A property class declares its combination types, category (which MPI operator applies it),
-minimum level, whether it is combinable, and its parameters. Instances carry the parsed
-parameter values and where they came from (an :class:`Origin`: channel, the level they were
-attached at, order), which is what the merge sorts by: channel (action description, shape
-solver output, character sketch, animator edits), then level (higher first), then order.
-
-Numeric parameters merge as affine maps of the value they act on, so any sequence of ABS,
-REL, AVG and ADD has one meaning: ABS v sets ``x -> v``; REL f multiplies; ADD d adds;
-AVG v averages with what came before. A merged REL with no ABS below it therefore scales the
-element's own current value (e.g. the default duration), as the old man's ``SetDuration {*}
-REL 1.8`` does to every action.
+A property class declares its combination types, category (the MPI operator that applies
+it), minimum level, combinability and parameters; an instance carries its values and its
+:class:`Origin` (channel, level, order), which the merge sorts by. Numeric parameters merge as
+affine maps of the value they act on, so any sequence of ABS, REL, AVG and ADD has one
+meaning (a REL with no ABS below scales the element's own value). docs/core.md,
+"aer_robot/properties/base.py".
 """
 
 from __future__ import annotations
