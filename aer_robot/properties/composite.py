@@ -1,17 +1,10 @@
-"""Composite properties (7.3.3): properties built from other properties.
+"""Composite properties (7.3.3): properties built from other properties, in ``.props`` files.
 
-A composite is defined in a ``.props`` file without code::
-
-    <Composite> Languid factor
-    SetDuration REL $factor
-    SetTransitionFunction AVG 0 0 0 0
-    VarySuccession normal 0.05
-    </Composite>
-
-Using it (``Languid {*} 1.5`` in a sketch) attaches its lines, with ``$factor`` replaced, to
-the same action levels with the composite's own channel and priority, before merging
-(7.4.2: composites are processed first so their low-level properties merge with the rest).
-Body lines are checked when the file loads, so a typo is reported at its own line.
+``<Composite> NAME PARAM...`` ... ``</Composite>`` holds property lines using ``$PARAM``;
+using it (``Languid {*} 1.5`` in a sketch) attaches those lines, parameters replaced, to the
+same levels with the composite's channel and priority, before merging (7.4.2). Body lines are
+checked when the file loads, so a typo is reported at its own line. An example:
+docs/core.md, "aer_robot/properties/composite.py".
 """
 
 from __future__ import annotations
