@@ -1,20 +1,11 @@
 """One robot, one object: a robot config read once and passed on (thesis 1.6.2, 7.2, 7.5).
 
-The thesis runs one character through planning, rehearsal and performance; here that
-character is a robot config, ``configs/robots/NAME.toml`` (docs/formats.md "Robot configs").
-:func:`load_robot_config` reads it once, through the one TOML reader
-(:func:`aer_robot.skeleton.load_toml`, file:line errors), and returns a :class:`RobotConfig`:
-the :class:`~aer_robot.skeleton.Skeleton` the planner uses, and the tables the layers above
-need, read from the same text: per joint the servo keys (``servo_id``, ``servo_model``,
-``direction``, ``zero_offset_rad``), the ``[bus]`` table, the ``[arm]`` lengths, the model
-(``[robot] mjcf``, or an imported robot's ``[robot] model`` binding), the ``[ground]``
-friction and the tension scale's path. Each layer validates the keys it owns
-(``aer_robot.hardware.robot`` the servos and bus, ``sim`` the model) and reports at the key's line
-through :meth:`RobotConfig.fail`.
-
-A name or path resolves to one object per process: configs are cached by resolved path and
-the file's modification stamp (an edited file is read again). :func:`read_count` says how
-often a robot TOML was read from disk (the test that the command line reads each robot once).
+:func:`load_robot_config` reads ``configs/robots/NAME.toml`` (or a path) through the one TOML
+reader (:func:`aer_robot.skeleton.load_toml`, file:line errors) into a :class:`RobotConfig`:
+the :class:`~aer_robot.skeleton.Skeleton` and the tables the layers above validate (servo
+keys, ``[bus]``, ``[arm]``, the model, ``[ground]``, the tension scale), with
+:meth:`RobotConfig.fail` to report at a key's line. Cached by resolved path and stamp;
+:func:`read_count` counts reads. ARCHITECTURE.md, "Where the robot is parsed"; docs/core.md.
 """
 
 from __future__ import annotations
