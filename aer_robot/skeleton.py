@@ -1,16 +1,10 @@
 """The model of the character: DOFs, limits, set points, hierarchy, zones, signals (1.6.2, 7.2).
 
-A :class:`Skeleton` is read from a robot configuration (``configs/robots/NAME.toml``) so the
-same scripts run on robots with different joints. Each DOF carries its joint limits and the
-antagonistic set points ``theta_low``/``theta_high`` placed just past them (7.2), its
-articulation segment (DOFs of one segment share a level of the joint hierarchy, which
-successions walk, 8.2.1), its body zone and the thesis skeleton's DOF indices it stands for
-(so the thesis's own sketches, which address DOFs by index, still apply; docs/formats.md has
-the table). Signal-parameter tracks (centre-of-mass offsets, pelvic twist, knee bends, ...)
-are declared per robot too, since only a robot with legs can honour balance signals.
-
-The file's other sections (servo IDs, models, bus settings, MJCF) belong to ``hardware`` and
-``sim``; this module validates the keys it owns and ignores the rest.
+A :class:`Skeleton` is read from a robot config, so the same scripts run on robots with
+different joints: per DOF its limits and antagonistic set points ``theta_low``/``theta_high``
+just past them (7.2), its segment (the hierarchy successions walk, 8.2.1), its zone and the
+thesis DOF indices it stands for; plus the robot's signal tracks. Keys of ``hardware`` and
+``sim`` are left to them. docs/core.md, "aer_robot/skeleton.py".
 """
 
 from __future__ import annotations
