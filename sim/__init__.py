@@ -1,22 +1,12 @@
 """The simulation layer: rehearsing a movement plan on MuJoCo before a real robot runs it.
 
-The thesis rehearses its motion either kinematically (joint angles played back, 7.5) or
-through a dynamic simulation driven by the antagonistic controller (6.2, 7.7). Here both run
-on MuJoCo models of our servo robots: ``aer_robot.sim.models`` loads a robot's MJCF
-(``sim/models/*.xml``)
-together with its robot config TOML, which is the one source of truth for joint names,
-order and limits. ``aer_robot`` (the planning core) never imports this package.
-
-The entry points (docs/rehearsal.md)::
-
-    from aer_robot.sim.simulate import rehearse            # BRep -> Rehearsal (kinematic | dynamic)
-    from aer_robot.sim.validate import validate            # Rehearsal -> ValidationReport
-    from aer_robot.sim.render import write_report_dir      # report.json, summary, plots, video
-    from aer_robot.sim.validation_store import record_verdict, find_verdict
-
-They are also reachable as ``sim.rehearse`` etc., imported on first use. Offscreen
-rendering needs a GL backend chosen before ``mujoco`` is imported: this package sets
-``MUJOCO_GL=egl`` unless the environment already sets it (there is no display here).
+The thesis rehearses motion kinematically (7.5) or dynamically under the antagonistic
+controller (6.2, 7.7); here both run on MuJoCo models of the servo robots, each MJCF
+(``sim/models/*.xml``) joined to its robot config (:mod:`aer_robot.sim.models`). Installed as
+``aer_robot.sim``; the planning core never imports it. Entry points: ``simulate.rehearse``,
+``validate.validate``, ``render.write_report_dir``, ``validation_store`` (docs/rehearsal.md),
+also reachable as ``aer_robot.sim.rehearse`` etc. on first use. This package sets
+``MUJOCO_GL=egl`` unless the environment sets it (offscreen rendering needs it early).
 """
 
 from __future__ import annotations
