@@ -1,37 +1,12 @@
 """Calibration charts and a normalised tension scale per joint (thesis 6.3.5, chapter 10).
 
-The thesis gives the animator intuition for gain values with calibration charts: the whole
-torso skeleton is made very stiff except one DOF, the character is pushed at an end
-effector appropriate for that DOF with a firm 45 N push, and the maximum deflection of the
-DOF is plotted against its gain (Fig 6.21: hyperbolic curves). Its future work asks for a
-normalised scale (very loose ... very tense) per joint. :func:`calibration_chart` measures
-the charts on a robot's MuJoCo model and :func:`tension_scale` reads such a scale off them.
-
-Choices (docs/rehearsal.md):
-
-- Force: 45 N is about 6.5 % of the weight of a 70 kg adult; 6.5 % of the 3.7 kg
-  humanoid's weight is 2.4 N, so the default push is 2.5 N (aer_torso uses the humanoid's
-  joints and gets the same push). The push lasts 0.3 s, like a shove.
-- End effector: among the head (gaze site) and the hands beyond the joint (arm and collar
-  joints: the hand of their side), the one with the longest lever about the joint axis: the
-  head for the torso's pitch and roll (the thesis pushes the head for the abdomen chart),
-  a hand for the torso's yaw. Twist joints whose best lever is under 3 cm (forearm yaw) are
-  pushed on a 5 cm handle off their axis, as if twisting the hand.
-  Lower-body joints are not calibrated (a stance leg cannot be pushed at its foot).
-- Direction: perpendicular to the joint axis and to the lever arm from the joint to the end
-  effector (the direction of largest torque), signed to move the joint towards the middle
-  of its range.
-- Servo mode: current (back-EMF compensated). In position mode an XM430 joint's back-EMF
-  damping (0.86 N.m.s/rad) at 0.5 N.m/rad has a 1.7 s time constant, so a 0.3 s push would
-  measure the damping, not the tension.
-- Pose: the rest pose with the elbows bent to -1.2 rad, so the twist joints of the arm
-  (shoulder and forearm yaw) have a lever arm. Every other joint holds at 30 N.m/rad
-  (damping a tenth of that, 6.3.6), all with gravity compensation (equilibrium-point
-  control, 6.2.2); the calibrated joint gets each test tension in turn.
-- Levels: the tension at which the push deflects the joint by 0.40, 0.20, 0.10, 0.05 and
-  0.025 rad (about 23, 11, 6, 3 and 1.4 degrees) is very loose, loose, medium, tense and
-  very tense; read off the measured curve in log-log space and extended beyond it as a
-  hyperbola (deflection x tension constant), which is the shape the thesis reports.
+As the thesis's charts (Fig 6.21), every joint but one held stiff, the robot is pushed at an
+end effector with the largest lever about the joint and the joint's maximum deflection is
+plotted against its tension: :func:`calibration_chart` measures these on a robot's MuJoCo
+model, :func:`tension_scale` reads off the levels very loose ... very tense (deflections of
+0.40 ... 0.025 rad) that the thesis's future work asks for. The push (2.5 N for 0.3 s, the
+thesis's 45 N scaled by weight), pose, servo mode and levels, and why: docs/rehearsal.md,
+"Calibration charts and the tension scale" and "sim/calibrate.py".
 """
 
 from __future__ import annotations
