@@ -1,14 +1,10 @@
-"""The variants of an exploration: the product of sketches, edits files and varied lines
-(thesis 1.2, 9.3: the animator tries a sketch, another tension, a longer hold, and keeps
-the one that reads best).
+"""The variants of an exploration: sketches x edits files x varied lines (thesis 1.2, 9.3).
 
-An axis is a list of choices; a variant takes one choice from each. ``--sketch`` gives one
-axis (``none``: no sketch), ``--edits`` another (``none``: no edits file), and each
-``--vary 'LINE'`` one more: an edit line holding one bracketed value list, e.g.
-``SetTension {* * * r_shoulder_*} ABS [50, 150, 400]``, whose values are written in its
-place one at a time. Every variant is planned from exactly one edits file of its own,
-``ID.edits`` (the chosen edits file of ``aer explore choose``), holding the lines of its
-edits file and its varied lines, so re-planning with that file gives the same plan.
+An axis is a list of choices and a variant takes one from each: ``--sketch`` (``none``: no
+sketch), ``--edits`` (``none``: no edits file) and each ``--vary 'LINE'``, an edit line with
+one bracketed value list (``SetTension {* * * r_shoulder_*} ABS [50, 150, 400]``). Every
+variant is planned from one edits file of its own, ``ID.edits``, holding its edits file's
+lines and its varied lines, so re-planning with that file gives the same plan.
 """
 
 from __future__ import annotations
