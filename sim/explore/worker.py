@@ -1,14 +1,10 @@
 """One variant, planned, rehearsed and validated in a worker process (thesis 7.5, 9.3).
 
-:func:`run_variant` is what a worker of either runner (the local process pool, a Ray
-actor) calls: it writes the variant's ``ID.edits``, plans the scene with it and the
-variant's sketch (``plan.json``), rehearses and validates the plan (``report.json``, and
-with ``report`` the report directory of ``aer rehearse --report``: plots, contact sheet,
-``report.html``, the video with ``video``) and renders the row of the contact grid
-(``strip.png``). Everything is written into a scratch folder and returned as bytes with
-the results row, so a worker on another machine of a Ray cluster needs no shared folder;
-the caller writes them under ``OUT/variants/ID/``. A variant that cannot be planned or
-rehearsed comes back as a row with its error.
+:func:`run_variant` (called by the local pool and by a Ray actor) writes ``ID.edits``, plans
+the scene, rehearses and validates (``report.json``; with ``report`` the report directory,
+with ``video`` the video) and renders the contact grid's row (``strip.png``), all in a
+scratch folder returned as bytes with the results row: a Ray worker needs no shared folder.
+A variant that cannot be planned or rehearsed comes back as a row with its error.
 """
 
 from __future__ import annotations
