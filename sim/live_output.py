@@ -1,24 +1,12 @@
 """A live output on the MuJoCo plant: the dynamic simulator stepped as commands arrive.
 
-Implements ``aer_robot.live.session.Output`` (issue 8) with the control scheme of
-:mod:`aer_robot.sim.simulate`'s dynamic rehearsal (thesis 6.2-6.3, 7.5, 7.7): every joint is driven
-by the antagonistic actuator (eq 6.8, as the three gains-as-controls actuators of
-:func:`aer_robot.sim.sim_model.build_sim_model`), the gains solved each control step from the
-commanded angle and tension on the isoangle line (eqs 6.10-6.11) with the external torque
-estimated by inverse dynamics -- gravity at the commanded upper-body configuration (the
-planned-gravity estimate of 6.2.7, re-solved every step: there is no whole transition to
-interpolate along when the plan is being extended live) and the sampling method on the
-simulated state for the stance legs -- the stance legs' tension raised to the whole-body
-floor ``M g h_com`` and the feet on sticky ground (7.7), as the rehearsal does.
-
-``lockstep=True`` (tests, benchmarks): each pushed step advances the physics one control
-period at once. ``lockstep=False``: a thread steps the physics at wall-clock pace and uses,
-at each control step, the latest command whose time has come (a late push holds the last).
-
-``view=True`` (``aer live --sim --view``): the simulation is shown in MuJoCo's passive
-viewer (:class:`LiveViewer`), synced after every control step; it opens when the output
-starts and closes with ``stop``. It needs a display (``DISPLAY`` or ``WAYLAND_DISPLAY``,
-one GLFW can open): without one the output refuses at construction, naming the option.
+Implements ``aer_robot.live.session.Output`` with the dynamic rehearsal's control (thesis
+6.2-6.3, 7.5, 7.7): antagonistic actuators (eq 6.8) whose gains are solved each step on the
+isoangle line (eqs 6.10-6.11) with gravity at the commanded pose (6.2.7, re-solved each step)
+and the sampling method for the stance legs, sticky ground as in the rehearsal.
+``lockstep=True`` advances one control period per push; else a thread steps at wall-clock
+pace. ``view=True`` shows MuJoCo's passive viewer (it needs a display). docs/live.md,
+"Outputs" and "sim/live_output.py".
 """
 
 from __future__ import annotations
