@@ -1,19 +1,11 @@
 """A robot's MuJoCo model joined to its robot config (the rehearsal body of thesis 7.5, 7.7).
 
-The thesis previews motion on a simulated character before it is performed: kinematically
-(7.5) and dynamically under the antagonistic controller (7.7). For that the simulator needs
-the robot's MJCF model and, for every DOF of the :class:`~aer_robot.skeleton.Skeleton`, where
-that DOF lives in MuJoCo's state vectors.
-
-:func:`load_robot_model` reads a robot config (``configs/robots/NAME.toml``), compiles the MJCF
-it names (``mjcf = "NAME.xml"``, found in this package's ``models`` directory), checks that the
-two describe the same joints, and returns a :class:`RobotModel` whose index arrays map the
-TOML's joint order to ``qpos`` / ``qvel`` addresses and to the per-joint motors.
-
-Joint limits have one source of truth, the TOML: the MJCF joints carry no ``range`` (a model
-that has one is rejected), and :func:`apply_joint_limits` writes the TOML limits into the
-compiled model (``m.jnt_range``, ``m.jnt_limited``). Code that recompiles a model (for
-instance after adding actuators through ``mujoco.MjSpec``) calls it again.
+:func:`load_robot_model` compiles the MJCF a robot config names (``mjcf = "NAME.xml"`` in
+``sim/models/``, or an imported robot's model), checks that both describe the same joints and
+returns a :class:`RobotModel` mapping the TOML's joint order to ``qpos``/``qvel`` addresses
+and motors. Joint limits come from the TOML only: an MJCF ``range`` is rejected and
+:func:`apply_joint_limits` writes the limits into the compiled model (call it again after a
+recompile). docs/robots.md, "sim/models.py".
 """
 
 from __future__ import annotations
