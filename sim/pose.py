@@ -1,24 +1,11 @@
-"""Posing by hand in simulation (``aer pose``, issue 15.3): drag the robot's limbs in MuJoCo's
-viewer and write each pose as a ``<Pose>`` of an action file.
+"""Posing by hand in simulation (``aer pose``, issue 15.3; thesis 7.3.2's key poses).
 
-Thesis 7.3.2 has the animator author actions as key poses of DOF values; on a real robot
-the only way to pose by hand was to switch the torque off. Here the robot's MuJoCo model is
-held in place so that a limb stays where it is left: gravity is off (every joint is
-gravity-compensated exactly), the floating base (if any) is pinned where it starts, and
-every joint gets viscous damping (at least ``damping_nms_per_rad``, 0.5 N.m.s/rad: an arm's
-motion dies out in a few hundredths of a second), so a limb moves while it is dragged and
-stops as soon as it is let go; the model's motors stay off. The user drags a body with the viewer's
-perturbation (double-click it, then Ctrl + right drag to pull it; Ctrl + left drag turns
-it); the viewer's ``sync`` turns the drag into a force on the body (``mjv_applyPerturbForce``,
-the same code path :meth:`PoseSession.drag` uses).
-
-Key ``P`` (the viewer's ``key_callback``) appends the present pose to the action: each joint
-that has left its rest value, or that an earlier pose of the file wrote (so that a later
-pose can bring it back), as a ``dof NAME VALUE`` line in rad rounded to 3 decimals and
-clamped within the joint's limits. The file is rewritten whole at each pose (a comment,
-``<Action> NAME``, the poses, ``</Action>``), so it always parses
-(:func:`aer_robot.formats.actions.read_actions`) and plans in a scene; time, tension and
-transition lines are the animator's to add.
+The robot's MuJoCo model is held so a limb stays where it is left (gravity off, a floating
+base pinned, viscous damping on every joint, motors off); the user drags bodies with the
+viewer's perturbation (the code path :meth:`PoseSession.drag` uses). Key ``P`` appends the
+present pose as a ``<Pose>`` of ``dof NAME VALUE`` lines (rad, 3 decimals, within limits) and
+rewrites the action file whole, so it always parses and plans. docs/rehearsal.md,
+"sim/pose.py".
 """
 
 from __future__ import annotations
