@@ -1,30 +1,12 @@
 """Offscreen rendering, plots and the report directory of a rehearsal (thesis 6.4, 7.5).
 
-The thesis judges motion by watching it ("a much stronger effect in the animation than in
-the still frames", 6.3.3); a rehearsal therefore ends in a video, a contact sheet of stills
-with time stamps, and plots of what the validation measures:
-
-- :func:`write_video`: MP4 (H.264 through imageio-ffmpeg's own ffmpeg binary) rendered
-  offscreen with ``mujoco.Renderer`` under ``MUJOCO_GL=egl`` (set by ``sim/__init__`` unless
-  the environment says otherwise); shadows and reflections are off for speed (about 4x).
-  The default camera, ``"auto"``, is a free camera that frames the robot and follows its
-  centre of mass; any camera of the model can be named instead.
-  Each frame carries its timecode and the names of the actions playing (Pillow, which
-  matplotlib depends on, with matplotlib's DejaVu Sans Mono).
-  When the plan's scene names audio (``audio FILE [offset S]``) :func:`mux_audio` adds it
-  as an AAC track on the video's time (the same ffmpeg).
-- :func:`write_contact_sheet`: a grid of frames with their times under a title naming the
-  scene and sketches (numpy tiling, matplotlib for the labels).
-- :func:`plot_tracking` (planned vs simulated angle of every DOF that moves),
-  :func:`plot_gains` (tension and kL/kH over time), :func:`plot_balance` (COM against the
-  support polygon, and the margin over time).
-- :func:`write_trajectory_csv`: the rehearsal as data, one row per frame: ``t_s``, each
-  joint's simulated and planned angle (``<joint>``, ``<joint>_plan``, rad), the centre of
-  mass (``com_x_m``, ``com_y_m``, ``com_z_m``) and the balance margin (``balance_margin_m``).
-- :func:`export_trajectory`: the same as MCAP (a channel per joint, ``/com``,
-  ``/balance``, ``/actions``; Foxglove) or CSV.
-- :func:`write_report_dir`: report.json, summary.txt, trajectory.csv, plots/*.png,
-  contact_sheet.png and rehearsal.mp4 in one directory.
+The thesis judges motion by watching it (6.3.3), so a rehearsal ends in :func:`write_video`
+(MP4 offscreen under ``MUJOCO_GL=egl``, a following camera, timecode and actions on each
+frame, the scene's audio by :func:`mux_audio`), :func:`write_contact_sheet`, the plots
+(:func:`plot_tracking`, :func:`plot_gains`, :func:`plot_balance`), the data
+(:func:`write_trajectory_csv`, :func:`export_trajectory`: MCAP or CSV) and
+:func:`write_report_dir`, which writes them all in one directory. docs/rehearsal.md,
+"Rendering and the report directory" and "sim/render.py".
 """
 
 from __future__ import annotations
