@@ -1,16 +1,10 @@
 """A report page per rehearsal (the Review step of 7.1's Perform-Review-Update loop).
 
-``report.html`` sits beside the files :func:`aer_robot.sim.render.write_report_dir` writes and links
-them: a header naming scene, sketches, edits, robot and mode; the video; a timeline of the
-plan's actions and, per moving joint, planned vs simulated angle drawn by the page itself
-(inline SVG) on the video's time: a cursor follows playback, a click seeks the video and
-shows that joint's provenance at the clicked time, the spans of the actions that move the
-joint are shaded and named; when the scene names audio, its waveform (a downsampled peak
-envelope) with the detected beats as the last row; the contact sheet; the validation table
-(figures rounded); the PNG plots; and the plan's provenance for a selected joint
-(``report.html#dof=r_elbow_pitch`` opens on that joint): which property from which channel
-set each attribute of each of its transition elements. It is a single static file (no
-server, no network): data is embedded as JSON.
+``report.html`` sits beside what :func:`aer_robot.sim.render.write_report_dir` writes: the
+video; the plan's actions and, per moving joint, planned against simulated angle (inline
+SVG) on the video's time, with a cursor, click-to-seek and the joint's provenance; the audio
+waveform and beats; the contact sheet, validation table and plots. A single static file,
+data embedded as JSON. docs/rehearsal.md, "report.html: a report you can scrub".
 """
 
 from __future__ import annotations
