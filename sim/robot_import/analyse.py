@@ -1,20 +1,11 @@
 """Finding the thesis skeleton in a user's robot model (thesis 1.6.2, 5.2, 7.2).
 
-From the kinematic chain, the joint axes and the names, :func:`analyse` decides which model
-joint plays which role (the right shoulder's pitch, the left knee, the neck's yaw, ...), with
-the sign and zero offset that turn the model's angle into the project's (right-hand rule about
-x forward, y left, z up; zero = upright, legs straight, arms hanging): ``role angle =
-sign * (model angle - zero)``. A model whose zero is a T-pose, or whose axes are mirrored, is
-handled here and at load time (:mod:`aer_robot.sim.robot_import.edit`), never by editing the model.
-
-Steps: the floating base (the free joint, or the root link of a URDF with legs); the limbs
-(each joint's set of chain ends below it: the two lowest ends are the feet, the highest the
-head, the others the hands; a joint above several limbs is the spine); the body frame (up
-from feet to head, left from the right limb to the left one by name, forward = left x up);
-per limb the zero offsets (a search over quarter turns of the proximal joints that makes the
-limb hang straight with its axes along the body axes and its elbow bending forward, or its
-knee backward); then each joint's role from its place in the limb and its axis. Each
-decision carries a confidence in [0, 1].
+:func:`analyse` decides from the kinematic chain, the axes and the names which model joint
+plays which role, with the sign and zero that turn its angle into the project's (``role
+angle = sign * (model angle - zero)``; x forward, y left, z up; zero upright, arms hanging),
+so T-pose or mirrored models need no editing. Steps: floating base, limbs, body frame, zero
+offsets per limb, each joint's role; each decision carries a confidence in [0, 1].
+docs/robots.md, "sim/robot_import/analyse.py".
 """
 
 from __future__ import annotations
