@@ -1,20 +1,10 @@
 """Load-time edits of an imported robot model (thesis 7.5: the rehearsal body in our terms).
 
-The robot TOML written by ``aer robot import`` names each joint by its role and records the
-model's own joint name, sign and zero; :func:`edited_spec` reads the model where it lies
-(:func:`aer_robot.sim.robot_import.source.open_model`) and edits the ``MjSpec``, never the file:
-
-- each joint is renamed to its role; a mirrored joint (``model_sign = -1``) has its axis
-  negated; a zero offset turns the joint's body about the joint's axis (so the model's zero
-  pose is the project's: upright, arms hanging), or, in a body with several joints, sets the
-  hinge's ``ref``; the model's ranges are dropped (the TOML's limits are applied after
-  compiling, :func:`aer_robot.sim.models.apply_joint_limits`);
-- the root is turned and lifted so the robot stands in the project frame (x forward, y left,
-  z up) on the floor, and a URDF's root link gets its free joint;
-- the sites the project expects (``{l,r}_foot``, ``{l,r}_hand``, ``{l,r}_shoulder``,
-  ``head_gaze``) are added, with a sole box under a foot that has none;
-- the model's actuators, sensors and keyframes go (the project adds its own actuators, the
-  joint's ``actuatorfrcrange`` is its servo's stall torque); a model without a floor gets one.
+:func:`edited_spec` reads the model where it lies and edits the ``MjSpec``, never the file:
+joints renamed to their roles, mirrored axes negated, zero offsets applied, ranges dropped
+(the TOML's limits apply after compiling); the root turned and lifted into the project frame;
+the sites the project expects added; the model's actuators, sensors and keyframes removed and
+a floor added if missing. docs/robots.md, "sim/robot_import/edit.py".
 """
 
 from __future__ import annotations
