@@ -1,14 +1,10 @@
-"""``aer robot import``: a user's robot model brought in as a robot config (thesis 1.6.2, 7.2, 7.5).
+"""``aer robot import``: a user's robot model as a robot config (thesis 1.6.2, 7.2, 7.5).
 
-:func:`import_robot` analyses the model (:mod:`aer_robot.sim.robot_import.analyse`), joins the servo
-table (:mod:`aer_robot.sim.robot_import.servofile` or one ``--servo-model``), and writes
-``DIR/N.toml``:
-each joint named by its role with the model's joint name, sign and zero; the limits (model,
-servo or role default, said per joint); segments, zones, thesis DOF indices (with the
-substitutes of missing roles); the sites to add; the bus. The model stays where it is and is
-referenced by a path relative to the TOML. What it cannot decide is written as a commented
-line to fill in. Then it computes the normalised tension scale beside it (``N.tension.toml``,
-as ``aer tension-scale`` does) unless asked not to, and checks the result loads.
+:func:`import_robot` analyses the model (:mod:`aer_robot.sim.robot_import.analyse`), joins
+the servo table, and writes ``DIR/N.toml``: joints by role with the model's name, sign and
+zero, limits (and where each came from), segments, zones, thesis DOF indices, sites, the bus;
+the model is referenced by a relative path and undecided keys are written as comments to fill
+in. Then the tension scale beside it (``N.tension.toml``) and a check that it loads.
 """
 
 from __future__ import annotations
