@@ -1,14 +1,11 @@
 """Small test rigs for the rehearsal simulators: the thesis's single limb (6.2.2, 6.2.5, 6.3).
 
-The thesis argues with one limb: a 5 kg solid cylinder, 60 cm long, on a pin joint at one
-end. :func:`limb_robot` writes that limb as a one-joint robot (a robot TOML and an MJCF in a
-directory, in the same format as ``configs/robots``) and loads it, so every simulator and
-check runs on it unchanged; :func:`limb_plan` builds a BRep of moves for it. Tests, the
-calibration and the docs use them; the shipped robots never do.
-
-The limb's joint is ``shoulder`` about the world y axis; ``zero`` says where the limb
-points at angle 0 (``"up"``: +z, the angle convention of Fig 6.12 and 6.13, where gravity
-torque is m g r sin(theta); ``"horizontal"``: +x; ``"down"``: -z, hanging).
+The thesis argues with a 5 kg solid cylinder, 60 cm long, on a pin joint at one end.
+:func:`limb_robot` writes it as a one-joint robot (a robot TOML and an MJCF, as in
+``configs/robots``) and loads it, so every simulator and check runs on it unchanged;
+:func:`limb_plan` builds a BRep of moves for it. Its joint is ``shoulder`` about y; ``zero``
+says where the limb points at angle 0 (``"up"``, as Figs 6.12-6.13; ``"horizontal"``;
+``"down"``). Tests, the calibration and the docs use it; shipped robots never do.
 """
 
 from __future__ import annotations
