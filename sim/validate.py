@@ -1,35 +1,12 @@
 """The validation report of a rehearsal (thesis 6.2.2, 6.2.6, 6.3.2, 7.5.1).
 
-The thesis previews a plan in simulation and leaves it to the animator to judge; a robot
-must also not exceed its servos, hit itself or fall. :func:`validate` turns a
-:class:`~aer_robot.sim.rehearsal.Rehearsal` into a :class:`ValidationReport` of checks, each with a
-name, ``ok``, a severity, its threshold and its figures:
-
-==================  ========  ===========================================================
-check               severity  fails when
-==================  ========  ===========================================================
-joint_limits        error     a planned angle leaves the TOML limits, or a simulated one
-                              by more than 0.02 rad (MuJoCo limits are soft)
-torque_saturation   error     a servo is at its stall torque more than 1 % of the time
-joint_speed         error     a joint exceeds its servo's no-load speed
-self_collision      error     two robot geoms touch in any frame
-balance             error     the COM projection leaves the support polygon (convex hull
-                              of the floor contacts); reported with sticky ground too, since
-                              the real robot has none
-fall                error     the base drops by more than 25 % of its height or tilts
-                              more than 30 degrees
-foot_slip           error     a foot moves more than 5 mm while in contact
-tracking            warning   RMS simulated - planned error above 0.1 rad or max above
-                              0.35 rad on some DOF (low tension tracks loosely, 6.3.2)
-low_gain            warning   a DOF's tension is below its gravity stiffness, or it has
-                              several equilibria within its range (6.2.6)
-motion              error     the plan moves no joint by 1e-3 rad or more (a scene the
-                              robot performs none of says nothing about the scene)
-==================  ========  ===========================================================
-
-``validated`` is true when every error-severity check passes. Checks that do not apply
-(torque in kinematic mode, balance on a fixed base) pass with ``applicable = false``.
-:meth:`ValidationReport.to_json` is the ``report.json`` format; :meth:`summary` the text.
+The thesis leaves the preview to the animator's eye; a robot must also not exceed its
+servos, hit itself or fall. :func:`validate` turns a :class:`~aer_robot.sim.rehearsal.Rehearsal`
+into a :class:`ValidationReport` of checks (joint_limits, torque_saturation, joint_speed,
+self_collision, balance, fall, foot_slip, motion: errors; tracking, low_gain: warnings), each
+with ``ok``, threshold and figures; ``validated`` when every error check passes.
+:meth:`ValidationReport.to_json` is ``report.json``. The checks' thresholds:
+docs/rehearsal.md, "The validation report" and "sim/validate.py".
 """
 
 from __future__ import annotations
