@@ -1,22 +1,12 @@
 """Where rehearsal verdicts are kept for the streamer (thesis 7.5: rehearse before performing).
 
-A plan is rehearsed in simulation before a real robot performs it; the streamer looks the
-verdict up by the plan's hash and the robot's configuration hash, so editing either the
-plan or the robot (its TOML or MJCF) invalidates it.
-
-- :func:`robot_config_hash`: sha256 of the robot TOML's bytes, the model file's bytes and
-  those of every file it loads (includes, meshes, textures).
-- :func:`record_verdict` writes ``<dir>/<sha256(plan_hash:robot_hash)>.json`` atomically.
-  A record keeps the latest report of each rehearsal mode; its top-level ``validated`` is
-  the *dynamic* report's verdict, because only a dynamic rehearsal checks torques, balance
-  and slip (a kinematic rehearsal alone never validates a plan for a robot), and only one
-  made on the plain floor: a dynamic report on sticky ground (7.7, welded feet, a rehearsal
-  shortcut) is kept apart under ``exploration`` and never validates. ``ground`` says which
-  ground the dynamic verdict was made on.
-- :func:`find_verdict` returns the record, or None when the plan was never rehearsed on that
-  robot configuration.
-
-The directory is ``$AER_VALIDATION_DIR`` or ``~/.cache/aer-robot/validations/``.
+Verdicts are found by the plan's hash and the robot's configuration hash
+(:func:`robot_config_hash`: the TOML, the model and every file it loads), so editing either
+invalidates them. :func:`record_verdict` writes one record per pair atomically; only a
+dynamic rehearsal on the plain floor validates (sticky ground is kept apart as
+``exploration``). :func:`find_verdict` returns it or None. The directory is
+``$AER_VALIDATION_DIR`` or ``~/.cache/aer-robot/validations/``. docs/rehearsal.md, "The
+verdict store".
 """
 
 from __future__ import annotations
