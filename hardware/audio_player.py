@@ -1,19 +1,11 @@
 """Playing a scene's audio with a performance (thesis 7.5's performance, with 8.3's music).
 
-``aer perform`` and ``aer live`` play the recording a scene names (``audio FILE [offset
-S]``) so that the sound of plan time t comes out when the streamer sends plan time t. The
-start is scheduled on the streamer's own clock (:mod:`aer_robot.hardware.perform.clocks`): the
-performer reports the clock time of its first plan cycle's send
-(``Performer.on_plan_start``; ``aer live``: session time 0, its first cycle), and the
-player maps each sound buffer's DAC time onto that clock (the clock's now plus PortAudio's
-output latency), writing silence before the start and the samples of plan time from there
-on, so thread wake-ups and stream latency do not shift the music.
-
-sounddevice (PortAudio; Debian's ``libportaudio2``) is optional (``pip install
-'aer-robot[audio]'``) and imported only when sound is played. Without it, without PortAudio
-or without an output device, one warning says so and the performance goes on silently. On
-a virtual (lockstep) clock the start is still scheduled and reported, but nothing plays:
-that clock does not run at the speed of sound.
+``aer perform`` and ``aer live`` play the recording a scene names so that the sound of plan
+time t comes out when the streamer sends plan time t: the start is scheduled on the
+streamer's clock (:mod:`aer_robot.hardware.perform.clocks`, ``Performer.on_plan_start``)
+and each buffer's DAC time is mapped onto that clock. sounddevice (PortAudio) is optional
+(``aer-robot[audio]``): without it or a device, one warning and the show goes on silently; a
+lockstep clock schedules but plays nothing. docs/hardware.md, "hardware/audio_player.py".
 """
 
 from __future__ import annotations
