@@ -1,22 +1,11 @@
 """Recording poses from the robot into an action file (pypot-style record; thesis 7.3.2).
 
-``aer capture`` switches torque off on the chosen joints so they can be moved by hand
-(the others hold their present pose), streams at the control rate so the telemetry is
-current (and, on the emulated bus in lockstep, so the plant moves), and records a pose on
-each key press (Enter; ``q`` then Enter ends) or, with ``continuous``, every
-``1/rate`` seconds. The poses become one action in the project's action format
-(docs/formats.md "Action descriptions"), which the planner reads like any other::
-
-    <Action> captured
-    <Pose>
-    SetDuration ABS 1
-    dof l_elbow_pitch -1.203
-    </Pose>
-    ...
-    </Action>
-
-Angles are the measured joint angles (rad), rounded to 1 mrad; each pose's duration is the
-time since the previous capture in continuous mode, or ``pose_duration_s``.
+``aer capture`` switches torque off on the chosen joints so they can be moved by hand (the
+others hold), streams at the control rate so telemetry is current, and records a pose per
+Enter (``q`` ends) or, ``continuous``, every ``1/rate`` s. The poses become one action in
+the project's action format (``dof NAME VALUE`` lines, measured angles rounded to 1 mrad,
+each pose's ``SetDuration`` the time since the last or ``pose_duration_s``).
+docs/hardware.md, "Capture" and "hardware/capture.py".
 """
 
 from __future__ import annotations
