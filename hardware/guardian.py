@@ -1,20 +1,12 @@
-"""The guardian: torque off when the host process dies (issue 17 point 4; thesis 7.5's
-control step must end with the body at rest, whatever ends the host).
+"""The guardian: torque off when the host process dies (issue 17.4; thesis 7.5's control
+step must end with the body at rest, whatever ends the host).
 
-Protocol 1 servos (AX-12A, MX-28 1.0) and the XL-320 have no bus watchdog: a host killed
-with ``kill -9`` (or a crash the interpreter cannot catch) leaves their torque on at the last
-goal, for as long as they have power. :class:`Guardian` is a small child process started next to a
-streaming command: it opens the same serial port (it reads nothing, so it takes no replies
-away) and waits on a pipe from its parent. The kernel closes that pipe when the parent
-dies, however it dies; the guardian then broadcasts Torque Enable = 0 (a write to ID 0xFE,
-which no servo answers; on Protocol 2 also a write to each XL-320, whose Torque Enable is
-at 24, not 64) three times, 60 ms apart (the first may land in a packet the dying
-host left half-written: a servo drops that after its own timeout). A parent that ends
-normally says ``release`` first, and the guardian exits without touching the bus (torque is
-already off, or ``--keep-torque`` asked to leave it on). The guardian ignores the terminal's
-signals (Ctrl-C reaches the whole process group): its parent handles those.
-
-``python -m aer_robot.hardware.guardian PORT --protocol 1`` is the child.
+Protocol 1 servos and the XL-320 have no bus watchdog. :class:`Guardian`, a child process
+beside a streaming command, opens the same port (reading nothing) and waits on a pipe from
+its parent; when the kernel closes the pipe (the parent died, however) it broadcasts Torque
+Enable = 0 three times, 60 ms apart. A parent that ends normally says ``release`` first; the
+guardian ignores the terminal's signals. ``python -m aer_robot.hardware.guardian PORT
+--protocol 1`` is the child. docs/hardware.md, "hardware/guardian.py".
 """
 
 from __future__ import annotations
