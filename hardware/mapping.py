@@ -1,15 +1,12 @@
 """Tension as compliance: a plan's gain path -> servo registers (thesis 6.2.2-6.2.7, 6.3.1).
 
-:func:`rehearsal_pd_path` gives the gains the dynamic rehearsal applies (its predictive gain
-path: a tension change warps the motion) as their PD equivalent (:mod:`aer_robot.actuator`,
-eqs 6.26-6.28): K and the goal. :func:`map_to_registers` turns K, goal and damping into Goal
-Position, P/D gains (AX: compliance slope) and an effort limit per servo family under the
-firmware model of :mod:`aer_robot.hardware.dynamixel.firmware`, scaled per joint by ``aer
-calibrate``
-(without a goal it uses the isoangle set point ``v - tau_ext / K`` of the planned angle).
-Every register is clamped to its range and :class:`RegisterPlan` records what was
-(``CLAMP_*``); :func:`cannot_follow` says per joint where a servo cannot follow the path.
-docs/hardware.md, "Tension as compliance", has the models and their sources.
+:func:`rehearsal_pd_path` gives the dynamic rehearsal's gain path as its PD equivalent
+(:mod:`aer_robot.actuator`, eqs 6.26-6.28); :func:`map_to_registers` turns K, goal and
+damping into Goal Position, P/D gains (AX: compliance slope) and an effort limit per servo
+family under the firmware model, scaled per joint by ``aer calibrate``. Every register is
+clamped to its range and :class:`RegisterPlan` records what was (``CLAMP_*``);
+:func:`cannot_follow` says where a servo cannot follow. docs/hardware.md, "Tension as
+compliance".
 """
 
 from __future__ import annotations
