@@ -1,14 +1,12 @@
 """Servo-mode rehearsal: the plan through the servo firmware model on MuJoCo (thesis 7.5, 7.7).
 
-The registers of :func:`aer_robot.hardware.perform.prepare`, as the streamer's Sync Write packets,
-go straight into the emulated servos of :mod:`aer_robot.hardware.emulator` (firmware PID, limits,
-motor, thermal model) on the robot's MuJoCo model, in lockstep with the plan: register
-resolution, clamps, saturation and heating show up. ``aer rehearse --mode servo`` runs
-:func:`rehearse_servo`; its report (``mode = "servo"``) judges the servo against the motion
-that validated, the dynamic rehearsal of the same plan (:func:`dynamic_reference`; or the
-plan's compliant response, :func:`compliant_response`), and says per joint where the servo
-cannot follow. :func:`agreement` measures the two against each other (thesis 6.3: the
-half-way points of the shoulder moves). docs/hardware.md, "Servo-mode rehearsal".
+The streamer's registers (:func:`aer_robot.hardware.perform.prepare`, as Sync Write packets)
+go into the emulated servos of :mod:`aer_robot.hardware.emulator` on the robot's MuJoCo
+model, in lockstep: resolution, clamps, saturation and heating show. ``aer rehearse --mode
+servo`` runs :func:`rehearse_servo`; its report judges the servo against the dynamic
+rehearsal of the same plan (:func:`dynamic_reference`, or :func:`compliant_response`);
+:func:`agreement` measures the two (6.3's half-way points). docs/hardware.md, "Servo-mode
+rehearsal".
 """
 
 from __future__ import annotations
