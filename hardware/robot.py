@@ -1,14 +1,10 @@
 """The hardware half of a robot config: servo IDs, models, mounting and bus settings.
 
-``configs/robots/NAME.toml`` is the one source of truth for a robot (docs/formats.md "Robot
-configs"), read once into a :class:`~aer_robot.robot_config.RobotConfig`. The planning core
-uses its skeleton; this module validates, per ``[[joint]]``,
-``servo_id``, ``servo_model``, ``direction`` (+1/-1) and ``zero_offset_rad`` (the servo's
-angle from its centre pulse when the joint is at zero, :mod:`aer_robot.hardware.dynamixel.units`),
-and the
-``[bus]`` table (``protocol``, ``baud_bps``, ``return_delay_us``, ``control_rate_hz``).
-Errors carry the file, line and column (``InputError``), as the rest of the project's
-loaders do.
+From the :class:`~aer_robot.robot_config.RobotConfig` read once, this module validates per
+``[[joint]]`` ``servo_id``, ``servo_model``, ``direction`` (+1/-1) and ``zero_offset_rad``
+(the servo's angle from its centre pulse at joint zero), and the ``[bus]`` table
+(``protocol``, ``baud_bps``, ``return_delay_us``, ``control_rate_hz``); errors carry file,
+line and column (``InputError``). docs/formats.md, "Robot configs".
 """
 
 from __future__ import annotations
