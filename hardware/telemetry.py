@@ -1,27 +1,12 @@
 """The performance telemetry log: append-only, crash-tolerant, and its reader and plot.
 
-A log is a file ``LOG`` of fixed-size binary records after one JSON header line, and a
-sidecar ``LOG.events.jsonl`` of events (warnings, policy actions, faults met), one JSON
-object per line. The header names the format (``aer-telemetry/1``), the robot, the joints
-and servo IDs, the control rate, the plan hash and the numpy dtype of a record, so any
-reader can ``np.frombuffer`` the rest; a record cut short by a crash is ignored.
-
-Records are buffered and flushed to the kernel at least every ``flush_s`` (0.1 s), and events
-are flushed at once, so a crash of the streamer loses at most the last tenth of a second.
-
-One record per control cycle: ``t_s`` (monotonic, since start), ``plan_t_s`` (the plan's
-time code), ``cycle``, ``phase`` (0 soft start, 1 plan, 2 hold, 3 soft stop), ``late_s``
-(how late the cycle started against its deadline), ``cpu_s`` (host time of the cycle), and
-per joint: ``plan_rad`` (planned angle), ``cmd_rad`` (commanded set point),
-``meas_rad`` / ``meas_rad_s`` (measured), ``load``, ``voltage_v``, ``temperature_c``,
-``stiffness`` (commanded K, N.m/rad), ``hw_error``, ``clamps`` (bit mask of
-:mod:`aer_robot.hardware.mapping`), ``ok`` (telemetry arrived).
-
-:func:`compare_with_rehearsal` sets a log's measured angles against a rehearsal's, aligned on
-the plan's time code (hardware in the loop: a performance on the emulated bus against
-``aer rehearse --mode servo`` of the same plan); :func:`compare_servo_rehearsal` runs that
-servo-mode rehearsal for the log's plan and compares. :func:`export_log` writes a log as
-MCAP (Foxglove) or CSV.
+A log is one JSON header line (format ``aer-telemetry/1``, robot, joints, rate, plan hash,
+the record dtype) then fixed-size binary records, one per control cycle, and a sidecar
+``LOG.events.jsonl``; records are flushed at least every ``flush_s`` and events at once, so a
+crash loses at most a tenth of a second, and a record cut short is ignored.
+:func:`compare_with_rehearsal` and :func:`compare_servo_rehearsal` set a log against a
+rehearsal on the plan's time code; :func:`export_log` writes MCAP or CSV. The record's fields:
+docs/hardware.md, "Telemetry log" and "hardware/telemetry.py".
 """
 
 from __future__ import annotations
