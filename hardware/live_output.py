@@ -53,7 +53,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.errors import AerError
 from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.errors import DeviceError
 from aer_robot.hardware.dynamixel.layout import servo_layout
 from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.mapping import RegisterPlan, drives_for, map_to_registers
@@ -75,6 +77,13 @@ from aer_robot.hardware.telemetry import PHASE_HOLD, PHASE_PLAN, PHASE_SOFT_STAR
 from aer_robot.hardware.telemetry_decode import Telemetry
 from aer_robot.live.session import CommandBlock, Measured
 from aer_robot.robot_config import RobotConfig
+
+#: what a step of the shutdown may raise and the shutdown outlives: the project's errors
+#: (the bus's CommError, ServoError, ... under HardwareError), the device layer's (a packet
+#: that cannot be decoded) and the port's or a file's OSError
+_SHUTDOWN_ERRORS = (AerError, DeviceError, OSError)
+#: what a telemetry file's flush or close may raise (ValueError: already closed)
+_FILE_ERRORS = (OSError, ValueError)
 
 FloatArray = NDArray[np.float64]
 
@@ -168,7 +177,7 @@ class _LivePerformer(Performer):
                 if not self._tripped() or self._recover_from_trip():
                     self._soft_stop(max(self.t, self.clock.now()))
                 self._finish_pending()
-        except Exception as exc:  # the bus may be what failed: torque off regardless
+        except _SHUTDOWN_ERRORS as exc:  # the bus may be what failed: torque off regardless
             errors.append(f"soft stop failed: {exc!r}")
         finally:
             if self.torque_on:  # torque off first, then the watchdog (as Performer.run)
@@ -178,15 +187,15 @@ class _LivePerformer(Performer):
                     errors.append(f"torque off not confirmed by IDs {failed}")
             try:
                 self.stream.disarm_watchdog()
-            except Exception as exc:
+            except _SHUTDOWN_ERRORS as exc:
                 errors.append(f"watchdog not disarmed: {exc!r}")
             if self._pending is not None:
                 try:
                     self._finish_pending()
-                except Exception as exc:
+                except _SHUTDOWN_ERRORS as exc:
                     errors.append(f"last telemetry not logged: {exc!r}")
             if self.writer is not None:
-                with contextlib.suppress(Exception):
+                with contextlib.suppress(*_FILE_ERRORS):
                     self.writer.flush()
         return errors
 
@@ -460,11 +469,11 @@ class BusOutput:
 
     def _close(self) -> None:
         if self.writer is not None:
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(*_FILE_ERRORS):
                 self.writer.close()
             self.writer = None
         if self.bus is not None:
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(*_SHUTDOWN_ERRORS):
                 self.bus.close()
             self.bus = None
 
