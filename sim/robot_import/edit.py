@@ -44,6 +44,19 @@ def _unit(v: Any) -> np.ndarray:
     return a / n if n > 0 else a
 
 
+def _neutral_actuator_default(spec: Any) -> None:
+    """The main default class's actuator made neutral: the project's actuators are added
+    in that class, and a model's ``<default><position kp=.../>`` would otherwise give each
+    of them the position servo's bias (-kp q), a hidden spring that holds the joints (the
+    OP3's elbows stalled at 0.19 rad) and its control and force ranges."""
+    act = spec.default.actuator
+    fresh = mujoco.MjSpec().default.actuator
+    for key in ("gaintype", "gainprm", "biastype", "biasprm", "dyntype", "dynprm", "gear",
+                "ctrllimited", "ctrlrange", "forcelimited", "forcerange", "actlimited",
+                "actrange", "damping", "armature"):
+        setattr(act, key, getattr(fresh, key))
+
+
 def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
     """The imported model's spec with the project's names, signs, zeros, sites and floor."""
     loaded = open_model(binding.path)
@@ -51,6 +64,7 @@ def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
     where = SourceLocation(config)
     for a in list(spec.actuators):
         spec.delete(a)
+    _neutral_actuator_default(spec)
     for s in list(spec.sensors):
         spec.delete(s)
     for k in list(spec.keys):
