@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import termios
 from pathlib import Path
 
 import numpy as np
@@ -80,8 +81,9 @@ from aer_robot.robot_config import RobotConfig
 
 #: what a step of the shutdown may raise and the shutdown outlives: the project's errors
 #: (the bus's CommError, ServoError, ... under HardwareError), the device layer's (a packet
-#: that cannot be decoded) and the port's or a file's OSError
-_SHUTDOWN_ERRORS = (AerError, DeviceError, OSError)
+#: that cannot be decoded), the port's or a file's OSError, and termios.error, which the
+#: SDK's port calls (pyserial's flush) raise when the device went away (EIO)
+_SHUTDOWN_ERRORS = (AerError, DeviceError, OSError, termios.error)
 #: what a telemetry file's flush or close may raise (ValueError: already closed)
 _FILE_ERRORS = (OSError, ValueError)
 
@@ -372,7 +374,7 @@ class BusOutput:
                     try:  # before the soft stop, which disarms the watchdog at its end
                         self.performer._finish_pending()
                         self.check_watchdogs()
-                    except (HardwareError, OSError) as exc:  # the bus may be what failed
+                    except _SHUTDOWN_ERRORS as exc:  # the bus may be what failed
                         self.errors.append(f"watchdog check failed: {exc!r}")
                 self.errors += self.performer.end(soft=True)
                 for e in self.errors:
