@@ -1,47 +1,13 @@
 """A live output on the servo bus: ``aer live --port P`` (thesis 7.5's control step, live).
 
 Implements ``aer_robot.live.session.Output`` on the streamer of :mod:`aer_robot.hardware.perform`,
-so a live session gets the same safety as ``aer perform``; nothing of the bus, the
-register mapping or the checks is re-implemented here:
-
-- **start** (the pose at t = 0): connect (:class:`aer_robot.hardware.client.Bus`), check and set up
-  the servos for streaming (:meth:`aer_robot.hardware.stream_bus.StreamBus.setup`, position limits
-  from
-  the antagonistic set points), report the USB latency timer, read the present pose, then
-  the Performer's **soft start** (a minimum-jerk move under ``soft_speed_rad_s``, at
-  ``soft_tension_fraction`` of the first command's tension ramping up to it) to the first
-  command, with the bus watchdog armed before torque goes on;
-- **push** (every control step, in order): each row's angle clipped to the joint limits (as
-  :func:`aer_robot.hardware.perform.prepare` does), the gravity torque at the commanded pose
-  (:class:`aer_robot.hardware.perform.GravityModel`, zero for a robot without a MuJoCo model),
-  :func:`aer_robot.hardware.mapping.map_to_registers`, then the Performer's cycle: set point clamped
-  to thL..thH and to ``max_speed x period`` from the last command, sync write, telemetry
-  read, the :class:`aer_robot.hardware.perform.Watch` checks. Rows are paced on the output's clock:
-  step ``s`` goes out ``s`` periods after the soft start ended (rows more than a period late
-  are skipped, the last row of a block never is). ``hold`` keeps sending the last command
-  (a live plan cannot freeze its time) until the condition clears or ``hold_timeout_s``
-  passes; ``stop`` leaves through the soft stop and raises :class:`StreamStopped` (the
-  session then closes and writes its take);
-- **stop** (idempotent; also on any exception in start or push, KeyboardInterrupt
-  included): the Performer's soft stop (hold the last pose while the tension ramps down),
-  then the watchdog disarmed and torque off on every servo, whatever failed before;
-- **request_stop** (a signal, through the session, while ``start`` runs): the soft start
-  ends at its next row and leaves through the soft stop (:class:`StreamStopped`).
-
-Bus watchdog trips (issue 17): the Performer's cycle guards the watchdog (its Bus Watchdog
-register read periodically and at once after a host silence; a trip is a
-``watchdog_tripped`` stop, hardware/perform/performer.py). Here the stream stops on it like on any
-watch stop, the trip is cleared and the soft stop runs from the measured pose (as
-``Performer.run``); the register is read once more at ``stop``, so a trip in the last
-moments is not missed. :attr:`BusOutput.watchdog_tripped` lists the tripped IDs and
-:attr:`BusOutput.skipped` counts the rows skipped because they were late: ``aer live``
-reports both and exits non-zero.
-
-:attr:`BusOutput.clock` is a session clock whose zero is the end of the soft start: pass it
-to the session (``run_live(..., clock=output.clock)``) so that step ``s`` is computed at
-session time ``(s - lookahead) / rate`` and sent at ``s / rate``. With another clock the
-session's first block after the (seconds long) soft start is a catch-up block, whose late
-rows are skipped.
+with ``aer perform``'s safety and nothing re-implemented: **start** connects, sets the servos
+up, soft-starts to the first command with the watchdog armed; **push** clips, maps
+(:func:`aer_robot.hardware.mapping.map_to_registers`) and runs the Performer's cycle, paced on
+the output's clock (late rows skipped); **stop** (idempotent, also on any exception) soft-stops,
+then torque off and the watchdog disarmed whatever failed before. Watchdog trips stop the
+stream as ``aer perform`` does. Pass :attr:`BusOutput.clock` to the session. docs/hardware.md,
+"Live output" and "hardware/live_output.py".
 """
 
 from __future__ import annotations
