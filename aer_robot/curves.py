@@ -43,7 +43,7 @@ class Hermite2D:
     def __post_init__(self) -> None:
         for name in ("t_r0", "p_r0", "t_r1", "p_r1"):
             v = getattr(self, name)
-            if not np.isfinite(v):
+            if not (math.isfinite(v) if type(v) is float else np.isfinite(v)):
                 raise CurveError(f"tangent {name} must be finite, got {v!r}")
         check_no_foldback(self.t_r0, self.t_r1)
 
@@ -76,7 +76,9 @@ def _time_coeffs(t_r0: ArrayLike, t_r1: ArrayLike) -> tuple[FloatArray, FloatArr
 
 def check_no_foldback(t_r0: float, t_r1: float) -> None:
     """Raise CurveError when the time curve t = H_t(u) is not monotone on [0, 1]."""
-    a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
+    # _time_coeffs in plain floats (the same operations; a tenth of the cost per curve)
+    r0, r1 = float(t_r0), float(t_r1)
+    a, b, c = -2.0 + r0 + r1, 3.0 - 2.0 * r0 - r1, r0
     # dH_t/du = 3a u^2 + 2b u + c; its minimum on [0, 1] is at an end or at the vertex.
     candidates = [0.0, 1.0]
     if abs(a) > _EPS_DEGENERATE:

@@ -4,8 +4,9 @@ Parses and binds a 60-second scene of 5 script tracks and 40 actions on the defa
 with a character sketch and an edit file, plans it, then samples the whole BRep at 1 kHz.
 Prints CPU times (process time: the machine is shared) per 60 s of performance against the
 floors (issue 16.3): parse and bind plus plan under 50 ms together; 1 kHz sampling under
-25 ms. Each figure is the median of ``--repeat`` runs. Shape solving is excluded (no solver
-is plugged in). Exit status 1 when a floor is missed, unless ``--no-check``.
+25 ms. Each figure is the median of ``--repeat`` runs (an unchanged action file is parsed
+once per process, so the first load, printed beside, is slower). Shape solving is excluded
+(no solver is plugged in). Exit status 1 when a floor is missed, unless ``--no-check``.
 
     python benchmarks/bench_planning.py [--repeat N] [--no-check]
 """
@@ -93,6 +94,7 @@ class PlanningFigures:
     elements: int
     performance_s: float
     load_cpu_s: float
+    load_cold_cpu_s: float
     plan_cpu_s: float
     sample_cpu_s: float
     sample_wall_s: float
@@ -117,7 +119,8 @@ class PlanningFigures:
             f"scene: {self.actions} actions on {self.tracks} tracks, {self.elements} "
             f"transition elements, performance {self.performance_s:.1f} s (energetic sketch "
             "+ edits)",
-            f"parse+bind scene files: {self.load_cpu_s * 1e3:.1f} ms CPU; plan: "
+            f"parse+bind scene files: {self.load_cpu_s * 1e3:.1f} ms CPU (the first load in the "
+            f"process, nothing parsed yet: {self.load_cold_cpu_s * 1e3:.1f} ms); plan: "
             f"{self.plan_cpu_s * 1e3:.1f} ms CPU ({self.per_60(self.plan_cpu_s) / PLAN_FLOOR_S:.2f}"
             " x the old 0.1 s floor for planning alone)",
             f"parse+bind+plan: {load_plan * 1e3:.1f} ms CPU per 60 s of performance "
@@ -158,7 +161,8 @@ def measure(repeat: int = 5) -> PlanningFigures:
     return PlanningFigures(
         actions=len(inputs.script.entries()), tracks=len(inputs.script.tracks),
         elements=sum(len(t) for t in brep.tracks.values()), performance_s=brep.duration_s,
-        load_cpu_s=statistics.median(load_cpu), plan_cpu_s=statistics.median(plan_cpu),
+        load_cpu_s=statistics.median(load_cpu), load_cold_cpu_s=load_cpu[0],
+        plan_cpu_s=statistics.median(plan_cpu),
         sample_cpu_s=statistics.median(sample_cpu), sample_wall_s=statistics.median(sample_wall),
         sample_shape=(int(s.value.shape[0]), int(s.value.shape[1])))
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import os
 import re
+import threading
+from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Final, NoReturn
@@ -302,9 +304,30 @@ def parse_actions(text: str, path: str) -> list[ActionNode]:
     return parser.finish(lexed.eof)
 
 
+#: parsed action files by (path, text): the syntax tree is a pure function of both and
+#: immutable, so a file read again unchanged (the shipped library, on every scene load of
+#: ``aer explore`` and ``aer live``) is not parsed again; at most ``_PARSED_MAX`` kept
+_PARSED: OrderedDict[tuple[str, str], tuple[ActionNode, ...]] = OrderedDict()
+_PARSED_MAX: Final = 256
+_PARSED_LOCK = threading.Lock()
+
+
 def read_actions(path: str | os.PathLike[str]) -> list[ActionNode]:
-    """:func:`parse_actions` of the file at ``path``."""
-    return parse_actions(read_text(path), os.fspath(path))
+    """:func:`parse_actions` of the file at ``path`` (the file is read every time; its
+    parse is reused while its text is unchanged)."""
+    name = os.fspath(path)
+    key = (name, read_text(path))
+    with _PARSED_LOCK:
+        hit = _PARSED.get(key)
+        if hit is not None:
+            _PARSED.move_to_end(key)
+            return list(hit)
+    nodes = tuple(parse_actions(key[1], name))
+    with _PARSED_LOCK:
+        _PARSED[key] = nodes
+        while len(_PARSED) > _PARSED_MAX:
+            _PARSED.popitem(last=False)
+    return list(nodes)
 
 
 def _format_calls(calls: Iterable[PropertyCall], indent: str) -> list[str]:
