@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import pickle
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from aer_robot.live.controls import (
     restate_shape_line,
 )
 from aer_robot.live.solve_ahead import RequestCapture, ShapeCapture, SolveAhead
+from aer_robot.live.stream_errors import STREAM_ERRORS
 from aer_robot.live.takes import TakeLines
 from aer_robot.live.timeline import Instance, TakeTimeline
 from aer_robot.mpi import Attachment, ShapeRequest
@@ -254,7 +256,9 @@ class IntensityControl(TakeLines):
         t0 = time.perf_counter()
         while self._ahead_todo:
             name = self._ahead_todo.pop(0)
-            with contextlib.suppress(Exception):  # solving ahead is an optimisation
+            # solving ahead is an optimisation: an action that fails to plan or pickle here
+            # is planned (and fails) when it is triggered
+            with contextlib.suppress(*STREAM_ERRORS, pickle.PicklingError):
                 sa.submit(self._ahead_requests(name, self._ahead_k))
             if time.perf_counter() - t0 >= budget_s:
                 break

@@ -32,7 +32,12 @@ from aer_robot.live.controls import (
     tension_at,
 )
 from aer_robot.live.intensity import IntensityControl, ShapePose
-from aer_robot.live.solve_ahead import RequestCapture, ShapeCapture, SolveAhead
+from aer_robot.live.solve_ahead import (
+    SOLVE_AHEAD_START_ERRORS,
+    RequestCapture,
+    ShapeCapture,
+    SolveAhead,
+)
 from aer_robot.live.takes import TakeRecord, replan_take, write_take
 from aer_robot.live.timeline import (
     GAZE,
@@ -125,7 +130,7 @@ class LivePlanner(IntensityControl):
         if presolve and base.solver is not None:
             try:
                 self.solve_ahead = SolveAhead(base.solver, skeleton)
-            except Exception as exc:  # no solving ahead: every trigger solves its own poses
+            except SOLVE_AHEAD_START_ERRORS as exc:  # each trigger solves its own poses
                 self.timeline.warn(f"live intensity: not solving ahead ({exc})")
             else:
                 self._ahead_timeline = TakeTimeline(

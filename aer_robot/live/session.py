@@ -1,226 +1,49 @@
-"""The live session: inputs -> incremental planner -> output, one control step at a time.
+"""The live session (thesis 7.5 Fig 7.3, 10.2.6): inputs -> incremental planner -> output.
 
-Figure 7.3's time step, live (thesis 7.5, 10.2.6): every control cycle the session drains
-its inputs (keyboard, MIDI, OSC: :mod:`aer_robot.live.events`), hands the events to the
-:class:`~aer_robot.live.planner.LivePlanner` at the first time not yet streamed, lets it
-splice what is due, samples the BRep for the new steps (``lookahead`` steps ahead of the
-clock: the commit horizon) and pushes the commands to an :class:`Output` (the MuJoCo plant
-of ``aer_robot.sim.live_output``, or the servo streamer). Errors while handling an event are counted
-and logged, never fatal: the stream goes on with the plan it has. ``stop`` is always
-honoured: a soft hold, then ``Output.stop``.
-
-The clock is injected: :class:`LockstepClock` (tests, benchmarks: time advances one control
-period per step, as fast as the machine runs) or :class:`WallClock` (real time).
-
-Every input's work per cycle is bounded (``aer_robot.live.inputs.PollBound``), so no input
-can delay a cycle; a block of more than one row (the loop fell behind) is counted
-(``late_rows``). :meth:`LiveSession.request_stop` (what
-:class:`aer_robot.stop_signals.StopSignals` calls on a terminating signal) ends the session
-at the next cycle through ``Output.stop`` (the soft stop), or, during ``Output.start``,
-asks the output to cut its soft start short.
-
-The live screen (:mod:`aer_robot.live.screen`) reads the session between cycles: every
-handled event and every event an input's gate dropped goes into :attr:`LiveSession.feed`
-(a bounded list), :meth:`LiveSession.snapshot` is the state now (running and queued
-actions, controls, gaze, counters), and ``on_idle`` is called after each cycle with the
-time left before the next one is due, so a caller never draws into a cycle's time.
+Every control cycle the session polls its inputs (each within its per-cycle bound), hands
+the events to the :class:`~aer_robot.live.planner.LivePlanner` at the first time not yet
+streamed, lets it splice what is due, samples the BRep ``lookahead`` steps ahead of the
+clock and pushes the commands to an :class:`~aer_robot.live.output.Output`. A failing
+event is counted and logged, never fatal; ``stop`` (and :meth:`LiveSession.request_stop`,
+a signal's) is always honoured: a soft hold, then ``Output.stop``. The clock is injected
+(lockstep in tests, :class:`~aer_robot.live.output.WallClock` live); docs/live.md.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from aer_robot.clocks import Clock, LockstepClock
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
+from aer_robot.live.feed import (
+    FeedLine,
+    Input,
+    LiveSnapshot,
+    SessionStats,
+    coalesce,
+    describe_event,
+)
+from aer_robot.live.launch import LiveSetup, build_planner
+from aer_robot.live.output import (
+    CommandBlock,
+    FloatArray,
+    Measured,
+    Output,
+    RecordingOutput,
+    WallClock,
+)
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
+from aer_robot.live.stream_errors import CLOSE_ERRORS, STREAM_ERRORS
 from aer_robot.mpi import ShapeSolver
 from aer_robot.stop_signals import TERMINATING_SIGNALS as STOP_SIGNALS
 from aer_robot.stop_signals import StopSignals
-
-FloatArray = NDArray[np.float64]
-
-
-# ---------------------------------------------------------------------------------------
-# The output protocol (implemented by aer_robot.sim.live_output.SimOutput; the streamer later)
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class CommandBlock:
-    """Commands for consecutive control steps: per step and DOF (n, n_dofs) the set point
-    (rad), tension T = kL + kH (N.m/rad) and damping (N.m.s/rad); signals (n, n_signals)
-    ride along for a balance controller. ``step0`` is the first step's index."""
-
-    step0: int
-    times_s: FloatArray
-    q_rad: FloatArray
-    tension: FloatArray
-    damping: FloatArray
-    signals: FloatArray
-
-    @property
-    def n(self) -> int:
-        return int(self.times_s.size)
-
-
-@dataclass(frozen=True)
-class Measured:
-    """What the plant reports: time (s), joint angles (rad) and speeds (rad/s)."""
-
-    t_s: float
-    q_rad: FloatArray
-    qdot_rad_s: FloatArray
-
-
-class Output(Protocol):
-    """Where commands go. ``start`` gets the first command (the pose at t = 0) before any
-    push; ``push`` gets every control step once, in order; ``measured`` is the latest state
-    (None if the output cannot measure); ``stop`` ends the output safely (idempotent)."""
-
-    def start(self, first: CommandBlock) -> None: ...
-
-    def push(self, block: CommandBlock) -> None: ...
-
-    def measured(self) -> Measured | None: ...
-
-    def stop(self) -> None: ...
-
-
-class RecordingOutput:
-    """An output that keeps every pushed block (tests, benchmarks, dry runs)."""
-
-    def __init__(self) -> None:
-        self.blocks: list[CommandBlock] = []
-        self.push_wall_s: list[float] = []
-        self.started = False
-        self.stopped = False
-
-    def start(self, first: CommandBlock) -> None:
-        self.started = True
-
-    def push(self, block: CommandBlock) -> None:
-        self.blocks.append(block)
-        self.push_wall_s.append(time.perf_counter())
-
-    def measured(self) -> Measured | None:
-        return None
-
-    def stop(self) -> None:
-        self.stopped = True
-
-    def q(self) -> FloatArray:
-        return np.concatenate([b.q_rad for b in self.blocks]) if self.blocks else np.zeros(0)
-
-
-# ---------------------------------------------------------------------------------------
-# Clocks (Clock and LockstepClock: aer_robot.clocks, shared with aer_robot.hardware.perform)
-# ---------------------------------------------------------------------------------------
-
-
-class WallClock:
-    """Seconds since construction on the monotonic clock; sleeps coarse, spins the end."""
-
-    def __init__(self) -> None:
-        self.t0 = time.monotonic()
-
-    def now(self) -> float:
-        return time.monotonic() - self.t0
-
-    def sleep_until(self, t_s: float) -> None:
-        while True:
-            left = t_s - self.now()
-            if left <= 0:
-                return
-            time.sleep(left - 0.001 if left > 0.0015 else 0)
-
-
-# ---------------------------------------------------------------------------------------
-# Inputs
-# ---------------------------------------------------------------------------------------
-
-
-class Input(Protocol):
-    """A source of events, polled once per control step with the session time."""
-
-    name: str
-
-    def poll(self, now_s: float) -> list[Event]: ...
-
-    def close(self) -> None: ...
-
-
-@dataclass
-class SessionStats:
-    steps: int = 0
-    events: int = 0
-    #: events the planner refused (an unknown action or control reaching it, a bad value)
-    rejected: int = 0
-    errors: list[str] = field(default_factory=list)
-    #: blocks pushed (in lockstep: one per step) and the rows beyond one per block (the
-    #: loop fell behind and caught up: those rows reached the output late)
-    blocks: int = 0
-    late_rows: int = 0
-    #: per handled event: (event, wall time received, wall time its first changed command
-    #: was pushed, or NaN while unchanged)
-    latencies: list[tuple[str, float, float]] = field(default_factory=list)
-
-
-@dataclass(frozen=True)
-class FeedLine:
-    """One line of the event feed: session time (s), where it came from, what it asked
-    for and what became of it (``ok``, ``rejected: ...``, ``error: ...``, or why an input
-    dropped it: ``unknown``, ``out of range``, ``rate-limited``)."""
-
-    t_s: float
-    source: str
-    what: str
-    outcome: str
-
-
-def describe_event(ev: Event) -> str:
-    """An event in a few words (``trigger wave``, ``tension = 0.5``, ``gaze 0.6 0``)."""
-    if isinstance(ev, Trigger):
-        return f"{ev.mode if ev.mode == 'queue' else 'trigger'} {ev.action}"
-    if isinstance(ev, Command):
-        return ev.name.replace("_", " ")
-    if isinstance(ev, SetControl):
-        if ev.relative:
-            return f"{ev.name} {ev.value:+g}"
-        return f"{ev.name} = {ev.value:g}"
-    return f"gaze {ev.yaw_rad:g} {ev.pitch_rad:g}"
-
-
-@dataclass(frozen=True)
-class LiveSnapshot:
-    """The session as it is now, for the live screen: session time (s), steps, the
-    actions running and queued (instance aliases), every control's value (None: never
-    set), gaze (yaw, pitch rad), idle on or off, the session's counters, every input's
-    counters (``InputStats.as_dict``) and the latest feed lines (oldest first)."""
-
-    t_s: float
-    rate_hz: float
-    steps: int
-    running: tuple[str, ...]
-    queued: tuple[str, ...]
-    controls: dict[str, float | None]
-    gaze_rad: tuple[float, float]
-    idle_on: bool
-    events: int
-    rejected: int
-    errors: int
-    late_rows: int
-    inputs: dict[str, dict[str, int]]
-    feed: tuple[FeedLine, ...]
 
 
 class LiveSession:
@@ -398,11 +221,11 @@ class LiveSession:
         for src in self.inputs:
             try:
                 events.extend(src.poll(now))
-            except Exception as exc:  # an input must never stop the stream
+            except STREAM_ERRORS as exc:  # an input must never stop the stream
                 self.stats.errors.append(f"{src.name}: {exc!r}")
         events.extend(self.queue)
         self.queue = []
-        for ev in _coalesce(events):
+        for ev in coalesce(events):
             self.stats.events += 1
             outcome = "ok"
             try:
@@ -418,14 +241,14 @@ class LiveSession:
                 self.stats.rejected += 1
                 outcome = f"rejected: {exc}"
                 self.log(f"rejected {ev!r}: {exc}")
-            except Exception as exc:  # planning failed: keep streaming the plan we have
+            except STREAM_ERRORS as exc:  # planning failed: keep streaming the plan we have
                 self.stats.errors.append(f"{ev!r}: {exc!r}")
                 outcome = f"error: {exc!r}"
                 self.log(f"error handling {ev!r}: {exc!r}")
             self.feed.append(FeedLine(next_s, ev.source or "api", describe_event(ev), outcome))
         try:
             self.planner.advance(until_s, next_s)
-        except Exception as exc:
+        except STREAM_ERRORS as exc:
             self.stats.errors.append(f"advance: {exc!r}")
             self.log(f"error splicing: {exc!r}")
         first = self.pushed < 0  # the first block holds steps 0..lookahead
@@ -438,7 +261,7 @@ class LiveSession:
         self.stats.late_rows += max(0, block.n - (self.lookahead + 1 if first else 1))
         try:  # after the push: the planner's work ahead (solving ahead) never delays it
             self.planner.background()
-        except Exception as exc:
+        except STREAM_ERRORS as exc:
             self.stats.errors.append(f"background: {exc!r}")
         stop_at = self.planner.stop_at
         if stop_at is not None and until_s >= stop_at - 1e-9:
@@ -493,7 +316,7 @@ class LiveSession:
             for src in self.inputs:
                 try:
                     src.close()
-                except Exception as exc:
+                except CLOSE_ERRORS as exc:
                     self.stats.errors.append(f"closing {src.name}: {exc!r}")
 
     def take(self) -> TakeRecord:
@@ -502,164 +325,6 @@ class LiveSession:
     def save(self, directory: Path) -> Path:
         return write_take(self.take(), directory)
 
-
-def _coalesce(events: Sequence[Event]) -> list[Event]:
-    """Keep every trigger and command in order; of continuous controls (and gaze) only the
-    latest per name within one control step."""
-    last: dict[str, int] = {}
-    for i, ev in enumerate(events):
-        if isinstance(ev, SetControl) and not ev.relative:
-            last[f"c:{ev.name}"] = i
-        elif isinstance(ev, Gaze):
-            last["gaze"] = i
-    out = []
-    for i, ev in enumerate(events):
-        if isinstance(ev, SetControl) and not ev.relative and last[f"c:{ev.name}"] != i:
-            continue
-        if isinstance(ev, Gaze) and last["gaze"] != i:
-            continue
-        out.append(ev)
-    return out
-
-
-# ---------------------------------------------------------------------------------------
-# Entry point and command line
-# ---------------------------------------------------------------------------------------
-
-DESCRIPTION = """Puppeteer a robot live: trigger actions and play tension, tempo, extent,
-amplitude, gaze and balance while the plan is extended and streamed (thesis 10.2.6).
-Inputs: the keyboard in this terminal (always), MIDI (--midi PORT, or --midi-virtual NAME
-to open a virtual port) and OSC over UDP (--osc PORT). OSC listens on 127.0.0.1 only
-unless --osc-host says otherwise, which needs --allow-remote and a shared --token that
-every message must carry as its first argument. The mapping file (default:
-configs/live/default.toml) says which key, note, controller or address drives what.
-The take is written as SCENE + EDITS (+ ACT) to --record DIR; `aer plan DIR/take.scene`
-re-plans it to the same motion."""
-
-
-def add_live_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``aer live`` (the lead wires the command in aer_robot/cli.py)."""
-    p.add_argument("scene", help="a scene (its actions, sketches and edits are used; its "
-                   "script is not played) or an action file/directory to puppeteer")
-    p.add_argument("--robot", default=None, help="robot name or config TOML")
-    out = p.add_mutually_exclusive_group()
-    out.add_argument("--port", default=None, metavar="DEVICE",
-                     help="stream to the servos on this serial port (hardware streamer)")
-    out.add_argument("--sim", action="store_true",
-                     help="drive the MuJoCo plant in real time (the default output)")
-    p.add_argument("--sketch", action="append", default=[], metavar="NAME_OR_PATH",
-                   help="character sketch to layer (repeatable; aer list sketches; default: "
-                        "the scene's)")
-    p.add_argument("--edits", action="append", default=[], metavar="PATH",
-                   help="animator edits file to layer (repeatable; default: the scene's)")
-    p.add_argument("--mapping", type=Path, default=None, metavar="TOML",
-                   help="input mapping (default configs/live/default.toml)")
-    p.add_argument("--midi", default=None, metavar="PORT", help="MIDI input port to open")
-    p.add_argument("--midi-virtual", default=None, metavar="NAME",
-                   help="open a virtual MIDI input port called NAME (ALSA)")
-    p.add_argument("--osc", type=int, default=None, metavar="PORT",
-                   help="listen for OSC on UDP PORT (127.0.0.1 unless --osc-host)")
-    p.add_argument("--osc-host", default="127.0.0.1", metavar="ADDR",
-                   help="address to listen on; anything but loopback needs --allow-remote "
-                        "and --token")
-    p.add_argument("--allow-remote", action="store_true",
-                   help="allow listening beyond this machine (with --token)")
-    p.add_argument("--token", default=None,
-                   help="shared token: OSC messages must carry it as their first argument")
-    p.add_argument("--no-keyboard", action="store_true", help="do not read the terminal")
-    p.add_argument("--gamepad", nargs="?", const="auto", default="auto", metavar="DEVICE",
-                   help="a gamepad (Linux joystick API); default: the first /dev/input/js* "
-                        "when one is present")
-    p.add_argument("--no-gamepad", action="store_true", help="ignore any gamepad")
-    p.add_argument("--rate", type=float, default=None, metavar="HZ",
-                   help="control rate (default: the robot's bus control_rate_hz)")
-    record = p.add_argument("-o", "--out", "--record", dest="record", type=Path,
-                            default=Path("live-take"), metavar="DIR",
-                            help="where the take is written when the session ends (default "
-                                 "./live-take); formerly --record, still accepted until the "
-                                 "next release")
-    # aer's help (aer_robot.cli.common.Formatter) leaves the old name out of the listing
-    record.aer_hidden_aliases = ("--record",)  # type: ignore[attr-defined]
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="end the session after S seconds")
-    p.add_argument("--watchdog", type=float, default=0.1, metavar="S",
-                   help="--port: the servos' bus watchdog (default 0.1 s; at most 2.54): a "
-                        "servo that hears nothing for S stops where it is")
-    p.add_argument("--reply-timeout", type=float, default=None, metavar="S",
-                   help="--port: how long past its wire time a servo's reply may come "
-                        "(default the SDK's 34 ms)")
-    p.add_argument("--lockstep", action="store_true",
-                   help="--port: step the session as fast as the bus answers (an emulated "
-                        "bus in lockstep, `aer bus serve`), not on the wall clock")
-    p.add_argument("--json", action="store_true",
-                   help="print the summary as JSON (steps, late and skipped rows, watchdog "
-                        "trips, every input's counters, the exit code)")
-    p.add_argument("--no-shape-solver", action="store_true",
-                   help="plan without the body shape solver (shape sets, postures and the "
-                        "intensity control then do nothing; re-plan the take with aer plan "
-                        "--no-shape-solver)")
-
-
-@dataclass
-class LiveSetup:
-    """What :func:`build_planner` makes from a scene or action library."""
-
-    planner: LivePlanner
-    rate_hz: float
-    lookahead_steps: int
-
-
-def build_planner(source: str, *, robot: str | None = None, sketches: Sequence[str] = (),
-                  edits: Sequence[str] = (), mapping: Path | None = None,
-                  solver: ShapeSolver | None = None, warm: bool = True,
-                  presolve: bool = True) -> LiveSetup:
-    """A LivePlanner for a scene (its robot, actions, sketches, edits and world objects) or
-    for an action file or directory (the shipped robot unless ``robot``). ``solver``: the
-    body shape solver to plug into planning (``aer live`` passes ``aer_robot.sim.shape``'s);
-    ``warm``: solve the shape-set actions ahead at start, ``presolve``: again in a
-    separate process after each intensity change (:class:`LivePlanner`)."""
-    from aer_robot.formats.scene import read_scene
-    from aer_robot.live.input_map import load_mapping
-    from aer_robot.robot_config import load_robot_config
-    from aer_robot.scene import (
-        find_scene,
-        load_action_library,
-        load_edits,
-        load_sketch,
-        shipped_registry,
-    )
-    from aer_robot.skeleton import DEFAULT_ROBOT
-
-    registry = shipped_registry()
-    m = load_mapping(mapping)
-    src = Path(source)
-    action_paths: list[Path] = []
-    sketch_names = list(sketches)
-    edit_paths = list(edits)
-    robot_name = robot
-    world: dict[str, tuple[float, float, float]] = {}
-    if src.suffix == ".act" or src.is_dir():
-        action_paths = [src]
-    else:
-        scene_path = find_scene(source)
-        node = read_scene(scene_path)
-        action_paths = [scene_path.parent / t.text for t in node.action_paths]
-        sketch_names = [t.text for t in node.sketches] + sketch_names
-        edit_paths = [str(scene_path.parent / t.text) for t in node.edits] + edit_paths
-        robot_name = robot or (node.robot.text if node.robot else None)
-        world = {o.name: o.position_m for o in node.objects}
-    config = load_robot_config(robot_name or DEFAULT_ROBOT)  # read once
-    sk = config.skeleton
-    lib = load_action_library(action_paths, sk, registry)
-    sk_atts = [load_sketch(s, sk, registry) for s in sketch_names]
-    ed_atts = [load_edits(e, sk, registry, (Path.cwd(),)) for e in edit_paths]
-    planner = LivePlanner(sk, lib.actions, registry=registry, sketches=sk_atts, edits=ed_atts,
-                          options=m.options, sketch_names=sketch_names, edit_paths=edit_paths,
-                          action_paths=[str(p) for p in action_paths], solver=solver,
-                          world=world, warm=warm, presolve=presolve)
-    bus = config.bus_table
-    rate = float(bus.get("control_rate_hz", 100.0) if isinstance(bus, dict) else 100.0)
-    return LiveSetup(planner, m.rate_hz or rate, m.lookahead_steps)
 
 
 def run_live(source: str, output: Output, *, robot: str | None = None,
@@ -710,8 +375,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
 
 
 __all__ = [
-    "DESCRIPTION", "STOP_SIGNALS", "Clock", "CommandBlock", "FeedLine", "Input",
-    "LiveSession", "LiveSnapshot", "LockstepClock", "Measured", "Output", "RecordingOutput",
-    "SessionStats", "StopSignals",
-    "WallClock", "add_live_arguments", "build_planner", "describe_event", "run_live",
+    "STOP_SIGNALS", "Clock", "CommandBlock", "FeedLine", "Input", "LiveSession", "LiveSetup",
+    "LiveSnapshot", "LockstepClock", "Measured", "Output", "RecordingOutput", "SessionStats",
+    "StopSignals", "WallClock", "build_planner", "describe_event", "run_live",
 ]

@@ -19,6 +19,7 @@ from multiprocessing.connection import Connection
 from typing import Any, Final
 
 from aer_robot.labels import Label
+from aer_robot.live.stream_errors import STREAM_ERRORS
 from aer_robot.mpi import ShapeRequest, ShapeSolver
 from aer_robot.properties.base import Property
 from aer_robot.skeleton import Skeleton
@@ -48,6 +49,12 @@ _MAX_IN_FLIGHT: Final = 8
 _AHEAD_NICE: Final = 5
 _AHEAD_MAIN: Final = ("import sys; from aer_robot.live.solve_ahead import _solve_ahead_main; "
                       "_solve_ahead_main(int(sys.argv[1]))")
+
+#: what starting the solve-ahead process raises: the solver cannot solve ahead or does not
+#: pickle (TypeError, AttributeError for a local class, PicklingError, RecursionError), or
+#: no process or socket can be made (OSError)
+SOLVE_AHEAD_START_ERRORS: Final = (TypeError, AttributeError, pickle.PicklingError, OSError,
+                                   RuntimeError, ValueError)
 
 
 class _Pickler(pickle.Pickler):
@@ -109,23 +116,25 @@ def _solve_ahead_main(fd: int) -> None:
                     key, sol = solver.export_solution(req)
                     solver.take_warnings()
                     conn.send(("solution", key, sol))
-                except Exception:  # solving ahead is an optimisation: never fatal
-                    pass
+                except (*STREAM_ERRORS, pickle.PicklingError):
+                    pass  # solving ahead is an optimisation: the trigger solves the pose
             if not work:
                 conn.send(("idle", read, None))
     except (EOFError, OSError, KeyboardInterrupt):
         return  # the live planner has gone
-    except Exception as exc:
-        with contextlib.suppress(Exception):
+    except (*STREAM_ERRORS, pickle.PickleError, ImportError, AttributeError) as exc:
+        # the solver or a job did not unpickle (a class the process cannot import), or it
+        # failed outside a pose: reported to the live planner (SolveAhead.error)
+        with contextlib.suppress(OSError, ValueError):
             conn.send(("error", 0, repr(exc)))
 
 
 def _stop_ahead(proc: subprocess.Popen[bytes], conn: Connection) -> None:
-    with contextlib.suppress(Exception):
+    with contextlib.suppress(OSError, ValueError):  # gone, or the connection closed
         conn.send_bytes(pickle.dumps(None))
     deadline = time.monotonic() + 2.0
     while proc.poll() is None and time.monotonic() < deadline:
-        with contextlib.suppress(Exception):  # drain: the process may be sending
+        with contextlib.suppress(OSError, EOFError, ValueError):  # drain: it may be sending
             while conn.poll(0):
                 conn.recv_bytes()
         time.sleep(0.01)

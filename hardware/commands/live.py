@@ -21,8 +21,8 @@ from typing import Any
 from aer_robot.cli.common import EXIT_CHECK, EXIT_OK, FORMATTER, SubParsers, say
 from aer_robot.errors import AerError, InputError, SourceLocation
 from aer_robot.hardware.commands.report import reported
-from aer_robot.live.session import DESCRIPTION as LIVE_DESCRIPTION
-from aer_robot.live.session import add_live_arguments
+from aer_robot.live.launch import DESCRIPTION as LIVE_DESCRIPTION
+from aer_robot.live.launch import add_live_arguments
 from aer_robot.stop_signals import StopSignals
 
 
