@@ -129,8 +129,10 @@ class FeedbackBalance:
     parallelogram by that shift (from the joints' world axes and the hip-ankle vector at
     this instant) are added to both stance ankles' set points, and their negatives to the
     stance hips' pitch and roll, so the pelvis keeps its orientation (exact for level
-    pelvis and flat feet, hip yaw 0). Each override keeps the plan's stiffness K and its
-    gravity compensation u0 and moves the equilibrium: u0' = u0 + K offset (eqs 6.8-6.11).
+    pelvis and flat feet, hip yaw 0). A robot whose ankles only pitch (Poppy) sways
+    forward and back only: the roll pair is left to the plan. Each override keeps the
+    plan's stiffness K and its gravity compensation u0 and moves the equilibrium:
+    u0' = u0 + K offset (eqs 6.8-6.11).
 
     The thesis gives no gains; ours are measured on aer_humanoid (docs/rehearsal.md): kp
     0.4, kd 0.1 s at 100 Hz.
@@ -165,8 +167,13 @@ class FeedbackBalance:
         sides = ("l", "r")
         self.dof: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
         self.jid: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {}
+        #: every leg has its ankle and hip roll: the sway is 2D, else pitch only
+        self.sway_roll = all(f"{s}_{r}" in sk.dof_index_map for s in sides
+                             for r in ("ankle_roll", "hip_roll"))
         for s in sides:
             (a_p, a_r), (h_p, h_r) = ((f"{s}_{a}", f"{s}_{b}") for a, b in SWAY_JOINTS)
+            if not self.sway_roll:
+                a_r, h_r = a_p, h_p   # placeholders, never overridden (pitch-only sway)
             missing = [n for n in (a_p, a_r, h_p, h_r) if n not in sk.dof_index_map]
             if missing:
                 raise bad_argument("robot", sim.robot.name,
@@ -201,6 +208,9 @@ class FeedbackBalance:
         legs = [np.array([ap, ar, hp, hr], dtype=np.intp)
                 for (ap, ar), (hp, hr) in (self.dof["l"], self.dof["r"])]
         sign = np.array([1.0, 1.0, -1.0, -1.0])
+        if not self.sway_roll:   # (ankle pitch, hip pitch): the pitch entries only
+            legs = [leg[[0, 2]] for leg in legs]
+            sign = np.array([1.0, -1.0])
         n_d = len(sk.dofs)
 
         def cfg(dofs: NDArray[np.intp], sgn: FloatArray) -> _StanceCfg:
@@ -291,7 +301,7 @@ class FeedbackBalance:
         for i in stance:
             (ap, ar), (hp, _) = self.jid["lr"[i]]
             hx, hy, hz = anchor[hp].tolist()
-            for c, j in enumerate((ap, ar)):
+            for c, j in enumerate((ap, ar) if self.sway_roll else (ap,)):
                 ax, ay, az = axis[j].tolist()
                 qx, qy, qz = anchor[j].tolist()
                 lx, ly, lz = hx - qx, hy - qy, hz - qz
@@ -301,7 +311,12 @@ class FeedbackBalance:
                 else:
                     j01, j11 = j01 + cx, j11 + cy_
         b0, b1 = (rot.T @ shift).tolist()
-        solved = _solve2(j00 / n_st, j01 / n_st, j10 / n_st, j11 / n_st, b0, b1)
+        if self.sway_roll:
+            solved = _solve2(j00 / n_st, j01 / n_st, j10 / n_st, j11 / n_st, b0, b1)
+        else:   # the pitch offset nearest the shift (least squares), no roll
+            a0, a1 = j00 / n_st, j10 / n_st
+            nn = a0 * a0 + a1 * a1
+            solved = ((a0 * b0 + a1 * b1) / nn, 0.0) if nn > 0.0 else None
         if solved is None:  # the legs are folded flat: no sway possible
             return None
         off_p = min(max(solved[0], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
@@ -318,7 +333,7 @@ class FeedbackBalance:
         values: list[float] = []
         ok = True
         for i, (sgn, lo, hi, span) in enumerate(zip(sign, lo_a, hi_a, span_a, strict=True)):
-            off = sgn * (off_p if i % 2 == 0 else off_r)
+            off = sgn * (off_p if i % 2 == 0 or not self.sway_roll else off_r)
             big_k, kd = -ks[i], -kds[i]
             u_new = u0s[i] + big_k * off
             k_high = min(max((u_new - big_k * lo) / span, 0.0), big_k)

@@ -377,23 +377,51 @@ def test_a_missing_foot_site_is_named() -> None:
         shape_body(variant("aer_small20", drop))
 
 
-def test_a_missing_leg_role_is_named(tmp_path: Path) -> None:
-    """A robot whose left leg lacks its ankle roll: the error names exactly that DOF."""
+def _cut_joint(tmp_path: Path, joint: str) -> RobotModel:
+    """aer_small20 without one joint (its config block, actuator and joint)."""
     rm = load_robot_model("aer_small20")
     text = rm.config_path.read_text()
-    start = text.index('name = "l_ankle_roll"')
+    start = text.index(f'name = "{joint}"')
     block_start = text.rindex("[[joint]]", 0, start)
     block_end = text.find("[[joint]]", start)
     (tmp_path / "cut.toml").write_text(text[:block_start] + text[block_end:])
     spec = mujoco.MjSpec.from_file(str(rm.mjcf_path))
-    spec.delete(spec.actuator("l_ankle_roll"))
-    spec.delete(spec.joint("l_ankle_roll"))
+    spec.delete(spec.actuator(joint))
+    spec.delete(spec.joint(joint))
     for key in list(spec.keys):
         spec.delete(key)
     (tmp_path / rm.mjcf_path.name).write_text(spec.to_xml())
-    cut = load_robot_model(tmp_path / "cut.toml", mjcf_dir=tmp_path)
-    with pytest.raises(SimError, match=r"lacks \['l_ankle_roll'\]"):
-        shape_body(cut)
+    return load_robot_model(tmp_path / "cut.toml", mjcf_dir=tmp_path)
+
+
+def test_a_missing_leg_role_is_named(tmp_path: Path) -> None:
+    """A robot whose left leg lacks its ankle pitch: the error names exactly that DOF."""
+    with pytest.raises(SimError, match=r"lacks \['l_ankle_pitch'\]"):
+        shape_body(_cut_joint(tmp_path, "l_ankle_pitch"))
+
+
+def test_a_leg_without_ankle_roll_is_solved_with_its_dofs(tmp_path: Path) -> None:
+    """Poppy's ankles pitch only: a leg without its ankle roll is solved numerically with
+    the DOFs present (the missing one held at zero), and a foot pose it can reach (one of
+    its own forward kinematics) is found again."""
+    b = shape_body(_cut_joint(tmp_path, "l_ankle_roll"))
+    leg, other = b.legs["l"], b.legs["r"]
+    assert leg.roles == (0, 1, 2, 3, 4) and other.roles == (0, 1, 2, 3, 4, 5)
+    assert not leg.analytic and len(leg.joints) == 5
+    assert leg.knee_dof == b.index["l_knee_pitch"]
+    q = np.zeros(b.n_dofs)
+    for name, v in (("l_hip_roll", 0.05), ("l_hip_pitch", -0.3), ("l_knee_pitch", 0.6),
+                    ("l_ankle_pitch", -0.3)):
+        q[b.index[name]] = v
+    b.set_pose(q, b.stand_pelvis_pos, b.stand_pelvis_rot)
+    foot_pos = b.body_pos(leg.foot_body).copy()
+    foot_rot = np.array(b.data.xmat[leg.foot_body]).reshape(3, 3)
+    angles, err = leg_ik(leg, np.array(b.stand_pelvis_pos), np.array(b.stand_pelvis_rot),
+                         foot_pos, foot_rot, body=b)
+    assert err == 0.0 and len(angles) == 6 and angles[5] == 0.0
+    for name, k in (("l_hip_roll", 1), ("l_hip_pitch", 2), ("l_knee_pitch", 3),
+                    ("l_ankle_pitch", 4)):
+        assert angles[k] == pytest.approx(q[b.index[name]], abs=1e-4), name
 
 
 # ---------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ a floor added if missing. docs/robots.md, "sim/robot_import/edit.py".
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Final
 
 import mujoco
 import numpy as np
@@ -18,6 +18,9 @@ import numpy as np
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.sim.robot_import.source import LoadedSpec, open_model
 from aer_robot.skeleton import ModelBinding
+
+#: a servo joint's armature where the model has none (kg m^2; :func:`_servo_joint`)
+ARMATURE_FLOOR_KG_M2: Final = 0.0025
 
 
 def _axis_quat(axis: np.ndarray, angle_rad: float) -> np.ndarray:
@@ -55,6 +58,25 @@ def _neutral_actuator_default(spec: Any) -> None:
                 "ctrllimited", "ctrlrange", "forcelimited", "forcerange", "actlimited",
                 "actrange", "damping", "armature"):
         setattr(act, key, getattr(fresh, key))
+
+
+def _servo_joint(joint: Any, back_emf_nm_s_per_rad: float) -> None:
+    """What a servo joint always has, where the model leaves it out (a URDF has no such
+    fields; an MJCF may omit them); the model's own figures are kept as they are.
+
+    - damping: the servo's back-EMF, the viscous term of position mode (stall torque /
+      no-load speed, docs/robots.md), as every shipped robot's joints have;
+    - armature: ARMATURE_FLOOR_KG_M2, the smallest reflected rotor inertia of the project's
+      identified servos (ToddlerBot's XM430-W350) and the floor reference/mujoco.md found
+      stable for torques computed at the control rate (with none, light URDF links made
+      the feet chatter and creep: foot_slip on the camel's and Poppy's greetings).
+    """
+    damping = np.asarray(joint.damping, dtype=float)
+    if float(damping[0]) == 0.0:
+        damping[0] = back_emf_nm_s_per_rad
+        joint.damping = damping
+    if float(joint.armature) == 0.0:
+        joint.armature = ARMATURE_FLOOR_KG_M2
 
 
 def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
@@ -120,6 +142,7 @@ def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
             stall = servo_spec(model_name).stall_torque_nm
             renamed[role].actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
             renamed[role].actfrcrange = np.array([-stall, stall])
+            _servo_joint(renamed[role], servo_spec(model_name).back_emf_damping_nm_s_per_rad)
     names = {b.name for b in spec.bodies}
     present = {s.name for s in spec.sites}
     for site in binding.sites:

@@ -186,7 +186,7 @@ def implied_goal(body: ShapeBody, q_plan: FloatArray,
     pz = math.asin(max(-1.0, min(1.0, float(rel[2, 1]))))
     px = math.atan2(-float(rel[2, 0]), float(rel[2, 2]))
     py = math.atan2(-float(rel[0, 1]), float(rel[1, 1]))
-    knees = {s: float(q_plan[lg.joints[3]]) for s, lg in body.legs.items()}
+    knees = {s: float(q_plan[lg.knee_dof]) for s, lg in body.legs.items()}
     return LowerBodyGoal(feet=dict(feet), root=root, knee_rad=knees,
                          ankle_offset_rad=(alpha_p, alpha_r), pelvis_x_rad=px,
                          pelvis_y_rad=py, pelvis_z_rad=pz, free_lifted=free_lifted)
@@ -267,7 +267,7 @@ class KinematicBalanceController:
                                     self.max_offset_rad)
         alpha = np.array(goal.ankle_offset_rad) + self.integral_rad
         goal = replace(goal, ankle_offset_rad=(float(alpha[0]), float(alpha[1])))
-        free_angles = [float(q_plan[j]) for j in b.legs[free].joints]
+        free_angles = b.legs[free].full([float(q_plan[j]) for j in b.legs[free].joints])
         sol = solve_lower_body(b, goal, free_angles)
         return {self._names[j]: float(v) for j, v in sol.angles.items()}
 

@@ -25,6 +25,7 @@ exactly the missing DOFs or sites.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
@@ -76,7 +77,10 @@ class LegSpec:
     point,
     knee and ankle pitch about y straight below it, ankle roll about x, the foot frame at the
     ankle centre and aligned with the pelvis at the zero pose); other legs are solved by
-    damped least squares on MuJoCo's Jacobians from the closed form's answer.
+    damped least squares on MuJoCo's Jacobians from the closed form's answer. A leg may
+    lack the hip yaw, hip roll or ankle roll (Poppy's ankles pitch only): ``joints`` holds
+    the DOFs present, ``roles`` their places in :data:`LEG_JOINTS`; a missing DOF is held
+    at zero (:meth:`full`, :meth:`pick` convert between the two).
     """
 
     side: str
@@ -92,6 +96,23 @@ class LegSpec:
     analytic: bool = True
     qpos_adr: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     dof_adr: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    roles: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+
+    @property
+    def knee_dof(self) -> int:
+        """The knee's DOF index."""
+        return self.joints[self.roles.index(3)]
+
+    def full(self, present: Sequence[float]) -> list[float]:
+        """Angles of the DOFs present, in :data:`LEG_JOINTS` order with zeros for the rest."""
+        out = [0.0] * len(LEG_JOINTS)
+        for r, v in zip(self.roles, present, strict=True):
+            out[r] = float(v)
+        return out
+
+    def pick(self, angles: Sequence[float]) -> list[float]:
+        """The DOFs present's angles from a :data:`LEG_JOINTS`-ordered list."""
+        return [angles[r] for r in self.roles]
 
     def ankle_hip_distance(self, knee_rad: float) -> float:
         """Ankle-to-hip distance for a knee bend (the triangle of 5.4.1), any knee axis."""
@@ -277,9 +298,11 @@ class ShapeBody:
             return out
 
         for s in SIDES:
-            names = self._roles("leg", s, LEG_JOINTS)
-            if names is None:
+            if self._roles("leg", s, ("hip_pitch", "knee_pitch", "ankle_pitch"),
+                           optional=("hip_yaw", "hip_roll", "ankle_roll")) is None:
                 continue
+            roles = tuple(k for k, r in enumerate(LEG_JOINTS) if f"{s}_{r}" in self.index)
+            names = [f"{s}_{LEG_JOINTS[k]}" for k in roles]
             fsite = self._need_site(f"{s}_foot", f"{s} leg")
             foot = int(m.site_bodyid[fsite])
             jids = [self._jid(n) for n in names]
@@ -291,22 +314,26 @@ class ShapeBody:
                 raise SimError(f"{self.robot.name}: the {s} leg's chain from the pelvis to the "
                                f"body of site {s}_foot has DOFs {other} besides the leg's, or "
                                f"lacks {lost}; expected exactly {names}")
-            anchor = [self._clean(d.xanchor[j]) for j in jids]
-            axis = [self._clean(local(np.array(d.xaxis[j]))) for j in jids]
+            # anchors and axes by place in LEG_JOINTS (a missing DOF has none)
+            anchor = dict(zip(roles, (self._clean(d.xanchor[j]) for j in jids), strict=True))
+            axis = dict(zip(roles, (self._clean(local(np.array(d.xaxis[j]))) for j in jids),
+                            strict=True))
             hip = self._clean(local(anchor[2] - p_pos))    # the hip pitch axis's anchor
             knee_p = self._clean(local(anchor[3] - p_pos))
             ankle = self._clean(local(anchor[4] - p_pos))  # the ankle pitch axis's anchor
             f_rot = self._clean(np.array(d.xmat[foot]).reshape(3, 3))
             f_pos = self._clean(local(np.array(d.xpos[foot]) - p_pos))
             ankle_local = self._clean(f_rot.T @ (p_rot @ (ankle - f_pos)))
-            knee_range = (float(self.lower_rad[idx[3]]), float(self.upper_rad[idx[3]]))
+            k_dof = self.index[f"{s}_knee_pitch"]
+            knee_range = (float(self.lower_rad[k_dof]), float(self.upper_rad[k_dof]))
             knee = HingeReach(knee_p - hip, ankle - knee_p, axis[3], *knee_range)
             want = [(0, 0, 1), (1, 0, 0), (0, 1, 0), (0, 1, 0), (0, 1, 0), (1, 0, 0)]
             straight = (np.allclose((knee_p - hip)[:2], 0, atol=1e-9)
                         and np.allclose((ankle - knee_p)[:2], 0, atol=1e-9)
                         and (knee_p - hip)[2] < 0 and (ankle - knee_p)[2] < 0)
             analytic = bool(
-                all(np.allclose(a, w, atol=1e-9) for a, w in zip(axis, want, strict=True))
+                len(roles) == len(LEG_JOINTS)
+                and all(np.allclose(axis[k], w, atol=1e-9) for k, w in enumerate(want))
                 and all(np.allclose(anchor[k], anchor[2], atol=1e-9) for k in (0, 1))
                 and np.allclose(anchor[5], anchor[4], atol=1e-9) and straight
                 and np.allclose(ankle_local, 0, atol=1e-9)
@@ -331,7 +358,7 @@ class ShapeBody:
                 thigh_m=float(np.linalg.norm(knee_p - hip)),
                 shank_m=float(np.linalg.norm(ankle - knee_p)), foot_body=foot,
                 foot_site=fsite, sole_m=corners, knee=knee, ankle_local_m=ankle_local,
-                analytic=analytic,
+                analytic=analytic, roles=roles,
                 qpos_adr=np.array([int(m.jnt_qposadr[j]) for j in jids], dtype=np.intp),
                 dof_adr=np.array([int(m.jnt_dofadr[j]) for j in jids], dtype=np.intp))
 

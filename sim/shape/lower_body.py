@@ -106,11 +106,11 @@ def _leg_numeric(body: ShapeBody, leg: LegSpec, pelvis_pos: FloatArray, pelvis_r
     hip = pelvis_pos + pelvis_rot @ leg.hip_offset_m
     ankle = ankle_pos + foot_rot @ leg.ankle_local_m
     dist = float(np.linalg.norm(hip - ankle))
-    q0 = np.array(seed, dtype=np.float64)
+    q0 = np.array(leg.pick(seed), dtype=np.float64)   # the DOFs present (LegSpec doc)
     if leg.knee is not None:
         lo_m, hi_m = leg.knee.range_m()
         reach_err = max(0.0, dist - hi_m)
-        q0[3] = leg.knee.best_angle(min(max(dist, lo_m), hi_m))
+        q0[leg.roles.index(3)] = leg.knee.best_angle(min(max(dist, lo_m), hi_m))
     else:
         reach_err = max(0.0, dist - (leg.thigh_m + leg.shank_m))
     prev = body.leg_seeds.get(leg.side)
@@ -129,7 +129,7 @@ def _leg_numeric(body: ShapeBody, leg: LegSpec, pelvis_pos: FloatArray, pelvis_r
         if err2 < err:
             q, err = q2, err2
     body.leg_seeds[leg.side] = q.copy()
-    return [float(v) for v in q], reach_err
+    return leg.full([float(v) for v in q]), reach_err
 
 
 def _leg_closed_form(leg: LegSpec, pelvis_pos: FloatArray, pelvis_rot: FloatArray,
@@ -232,7 +232,7 @@ def solve_lower_body(body: ShapeBody, goal: LowerBodyGoal, free_angles: list[flo
             if err > 1e-4:
                 notes.append(f"{side} foot {err * 1000:.1f} mm out of the leg's reach")
             knees[side] = vals[3]
-        for j, v_ in zip(leg.joints, vals, strict=True):
+        for j, v_ in zip(leg.joints, leg.pick(vals), strict=True):
             angles[j] = v_
     return LowerBodySolution(pos, rot, angles, knees, notes)
 

@@ -295,8 +295,8 @@ class BodyShapeSolver(ShapeReader, LowerGoal, TorsoSearch):
             cand = {"balance_x_m": fwd, "balance_y_m": left,
                     "pelvis_twist_rad": lg.pelvis_y_rad, "pelvis_pitch_rad": lg.pelvis_x_rad,
                     "pelvis_roll_rad": lg.pelvis_z_rad,
-                    "l_knee_bend_rad": float(q_out[b.legs["l"].joints[3]]),
-                    "r_knee_bend_rad": float(q_out[b.legs["r"].joints[3]]),
+                    "l_knee_bend_rad": float(q_out[b.legs["l"].knee_dof]),
+                    "r_knee_bend_rad": float(q_out[b.legs["r"].knee_dof]),
                     "stance_width_m": float(spec.signals.get(
                         "stance_width_m", number(vals, "StanceWidth"))),
                     "dominant_foot": dom}
