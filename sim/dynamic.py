@@ -290,6 +290,10 @@ class DynamicRehearsal:
             for e in set(ctl_every):
                 for k in range(0, n, e):
                     event[k] = True
+        event_steps = [k for k in range(n) if event[k]]
+        next_event = [n] * n
+        for a, z in zip(event_steps, [*event_steps[1:], n], strict=True):
+            next_event[a] = z
         held: list[_Held] = [_NO_HELD for _ in self.controllers]
         held_from = [0] * len(self.controllers)
         #: the held overrides' spans, written into the record after the loop (in call order,
@@ -333,11 +337,13 @@ class DynamicRehearsal:
                                           held_from, spans)
                     if changed:
                         held_cols, held_vals = _held_arrays(held, n_d)
+                if held_cols.size:
+                    # the held overrides over the rows up to the next event, at once (they
+                    # change only at events; this row was read as planned_ctrl above)
+                    ctrl[k:next_event[k], held_cols] = held_vals
             qpos_rec[k] = qpos_v
             qvel_rec[k] = qvel_v
             ctrl_v[:] = ctrl[k]
-            if held_cols.size:
-                ctrl_v[held_cols] = held_vals
             for s in active:
                 self._push(d, s)
             step(m, d, n_sub)
@@ -516,10 +522,29 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IntArray, FloatArray]:
             merged.update(zip(h.dofs.tolist(), h.params, strict=True))
         dofs = np.fromiter(merged, dtype=np.intp, count=len(merged))
         p = np.array(list(merged.values()))
-    # u0 = kL thL + kH thH, -K, -kd (the same float operations as per ControlParam)
-    vals = np.concatenate([p[:, 0] * p[:, 3] + p[:, 1] * p[:, 4], -(p[:, 0] + p[:, 1]),
-                           -p[:, 2]])
-    return np.concatenate([dofs, n_d + dofs, 2 * n_d + dofs]), vals
+    # u0 = kL thL + kH thH, -K, -kd (the same float operations as per ControlParam),
+    # written into one buffer; the columns of a DOF set are built once (a controller
+    # overrides the same few sets again and again)
+    n = dofs.size
+    vals = np.empty(3 * n)
+    u0, big_k = vals[:n], vals[n:2 * n]
+    np.multiply(p[:, 0], p[:, 3], out=u0)
+    u0 += p[:, 1] * p[:, 4]
+    np.add(p[:, 0], p[:, 1], out=big_k)
+    np.negative(big_k, out=big_k)
+    np.negative(p[:, 2], out=vals[2 * n:])
+    key = (n_d, dofs.tobytes())
+    cols = _HELD_COLS.get(key)
+    if cols is None:
+        cols = np.concatenate([dofs, n_d + dofs, 2 * n_d + dofs])
+        cols.setflags(write=False)
+        if len(_HELD_COLS) < 256:
+            _HELD_COLS[key] = cols
+    return cols, vals
+
+
+#: the control columns of held DOF sets, by (n_dofs, the DOF indices' bytes)
+_HELD_COLS: dict[tuple[int, bytes], IntArray] = {}
 
 
 def _write_held(cmd: Commands, spans: list[tuple[int, int, _Held]], *,
