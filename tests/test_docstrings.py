@@ -16,7 +16,6 @@ MAX_LINES = 10
 #: shorten the docstring when the split lands and remove the file from this list
 WAITING: set[str] = {
     "aer_robot/brep.py",
-    "aer_robot/live/session.py",
     "sim/balance_control.py",
     "sim/shape/arms.py",
     "sim/shape/balance.py",
