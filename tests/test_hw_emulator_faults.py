@@ -7,14 +7,18 @@ member); servos that share an ID after a factory reset each answer at their own 
 servos sharing an ID *and* a baud rate all act on a packet and their replies collide; a
 malformed Factory Reset is refused with an error status and resets nothing (ROBOTIS
 e-Manual, Protocol 2.0: Factory Reset 0x06 takes one parameter, 0xFF / 0x01 / 0x02); a
-broadcast refreshes the bus watchdog only of the servos that hear it.
+broadcast refreshes the bus watchdog only of the servos that hear it. ``aer bus serve``
+counts the host's output flushes (point 10) and runs the watchdog on the plant clock.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import termios
 import time
+import tty
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -25,7 +29,7 @@ from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel import protocol as P
 from aer_robot.hardware.dynamixel.control_table import Reg
 from aer_robot.hardware.dynamixel.models import servo_model
-from aer_robot.hardware.emulator import BusHandle, ServoConfig, emulated_bus
+from aer_robot.hardware.emulator import BusHandle, ControlClient, ServoConfig, emulated_bus
 from aer_robot.hardware.emulator.faults import parse_fault
 from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 
@@ -338,3 +342,104 @@ def test_serve_accepts_good_arguments(tmp_path: Path) -> None:
     finally:
         proc.terminate()
         proc.communicate(timeout=60)
+
+
+# ----- the host's output flushes (issue 17, point 10) and the watchdog clock (issue 17) ---
+
+def _stats(ctl: ControlClient) -> dict[str, int]:
+    st: dict[str, int] = ctl.request(cmd="stats")["stats"]
+    return st
+
+
+def _wait_flushes(ctl: ControlClient, count: int) -> dict[str, int]:
+    """Until the emulator has read the host's ``count``-th output flush (an event; the
+    timeout only bounds a hang)."""
+    deadline = time.monotonic() + 30.0
+    while (st := _stats(ctl))["host_output_flushes"] < count:
+        assert time.monotonic() < deadline, f"flush {count} never reached the emulator: {st}"
+        time.sleep(0.005)
+    return st
+
+
+def test_serve_counts_the_hosts_flushes_and_reports_those_after_silence(tmp_path: Path
+                                                                        ) -> None:
+    """A host's TCOFLUSH reaches the emulator (the pty master is in packet mode): a flush
+    after a packet is counted as a flush; a second one with nothing between (where a
+    discarded packet would have been) as one after silence; ``aer bus serve`` prints both
+    when it ends. Each flush waits until the emulator has read the one before."""
+    control = tmp_path / "c.sock"
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator", "--servos",
+                             "1:XM430-W350", "--control", str(control)], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        port = ""
+        for line in proc.stdout:
+            port = line.split()[1] if line.startswith("PORT ") else port
+            if line.startswith("READY"):
+                break
+        ctl = ControlClient(control)
+        fd = os.open(port, os.O_RDWR | os.O_NOCTTY)
+        try:
+            tty.setraw(fd)
+            termios.tcflush(fd, termios.TCOFLUSH)
+            assert _wait_flushes(ctl, 1)["flushes_after_silence"] == 0
+            os.write(fd, P.encode_p2(1, P.PING))  # a packet between two flushes
+            deadline = time.monotonic() + 30.0
+            while _stats(ctl)["by_instruction"].get("ping", 0) < 1:
+                assert time.monotonic() < deadline
+                time.sleep(0.005)
+            termios.tcflush(fd, termios.TCOFLUSH)
+            assert _wait_flushes(ctl, 2)["flushes_after_silence"] == 0
+            termios.tcflush(fd, termios.TCOFLUSH)  # nothing since the last one
+            assert _wait_flushes(ctl, 3)["flushes_after_silence"] == 1
+            termios.tcflush(fd, termios.TCIFLUSH)  # its input: nothing of the host's lost
+            assert _stats(ctl)["host_output_flushes"] == 3
+        finally:
+            os.close(fd)
+            ctl.close()
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "FLUSHES the host flushed its output 3 times; 1 of them with nothing received " \
+           "since the one before" in out, out
+
+
+def test_serve_watchdog_on_the_plant_clock(tmp_path: Path) -> None:
+    """``--watchdog-clock plant``: the bus watchdog runs on lockstep time, which only the
+    host's cycles (or ``advance``) move: a silent host trips no servo however long the wall
+    clock runs, and one plant second past the watchdog time trips it."""
+    control = tmp_path / "c.sock"
+    proc = subprocess.Popen([sys.executable, "-m", "aer_robot.hardware.emulator", "--servos",
+                             "1:XM430-W350", "--control", str(control), "--watchdog-clock",
+                             "plant"], cwd=tmp_path, stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        lines: list[str] = []
+        for line in proc.stdout:
+            lines.append(line.strip())
+            if line.startswith("READY"):
+                break
+        assert "WATCHDOG on the plant clock" in lines, lines
+        port_path = next(x.split()[1] for x in lines if x.startswith("PORT "))
+        port, pk = _open(port_path)
+        ctl = ControlClient(control)
+        try:
+            assert pk.write1ByteTxRx(port, 1, XM[Reg.TORQUE_ENABLE].address, 1) == (0, 0)
+            assert pk.write1ByteTxRx(port, 1, XM[Reg.BUS_WATCHDOG].address, 2) == (0, 0)
+            time.sleep(0.3)  # 7 x the 40 ms watchdog of wall time, none of plant time
+            assert not ctl.request(cmd="state")["servos"][0]["watchdog_tripped"]
+            ctl.request(cmd="advance", seconds=1.0)
+            deadline = time.monotonic() + 30.0  # the serve loop checks every 2 ms
+            while not ctl.request(cmd="state")["servos"][0]["watchdog_tripped"]:
+                assert time.monotonic() < deadline, "1 plant second did not trip it"
+                time.sleep(0.005)
+            assert pk.read1ByteTxRx(port, 1, XM[Reg.BUS_WATCHDOG].address)[0] == 0xFF
+        finally:
+            port.closePort()
+            ctl.close()
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=60)
+    assert proc.returncode == 0

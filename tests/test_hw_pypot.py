@@ -11,9 +11,12 @@ transaction is what it hits; on a loaded 2-core machine unmodified pypot lost 28
 its goal writes (docs/hardware.md, "The emulated bus", pypot). A real USB adapter has
 submitted the bytes by the time ``write()`` returns.
 
-So these tests wait after each Sync Write until the emulator has taken it off the wire (an
-event, with a timeout far above any scheduling delay) before pypot's next call, exactly as
-a real bus would have them, and then assert that every one of 120 goal writes landed in the
+No reading of the master closes that window (measured: benchmarks/bench_pty_flush.py,
+bench_pypot.py); the emulator only detects it (packet mode: it counts the host's output
+flushes, ``stats.host_output_flushes``, tested in test_hw_emulator_faults.py). So these
+tests wait after each Sync Write until the emulator has taken it off the wire (an event,
+with a timeout far above any scheduling delay) before pypot's next call, exactly as a real
+bus would have them, and then assert that every one of 120 goal writes landed in the
 servos' registers, that pypot reads back what it wrote, and that its present-position reads
 agree with the emulator's.
 """
@@ -115,4 +118,6 @@ def test_every_goal_write_lands_and_reads_agree(chain: BusHandle,
     assert present == pytest.approx([-120.0 + 2.0 * (n_writes - 1),
                                      150.0 - 2.5 * (n_writes - 1)], abs=3.0)
     dxl.disable_torque(IDS)
+    with emu._lock:  # the emulator saw pypot's flushes (one or more per status read)
+        assert emu.stats.host_output_flushes > 0
 

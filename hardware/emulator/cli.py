@@ -50,6 +50,10 @@ def add_serve_arguments(p: argparse.ArgumentParser) -> None:
                         "Write advances one control period)")
     p.add_argument("--lockstep-step", type=float, default=None, metavar="S",
                    help="plant seconds per Sync Write in lockstep (default 1/control rate)")
+    p.add_argument("--watchdog-clock", choices=("wall", "plant"), default="wall",
+                   help="what the bus watchdog (Protocol 2) runs on: the wall clock, as on a "
+                        "real servo (default), or the plant's time (in lockstep only the "
+                        "host's cycles advance it, so no stall of a loaded machine trips it)")
     p.add_argument("--pace-baud", type=int, default=None, metavar="B",
                    help="hold each byte for its wire time at B bit/s and honour return delay")
     p.add_argument("--baud", type=int, default=None, help="the servos' baud rate (default: "
@@ -97,6 +101,7 @@ def _check_serve_args(args: argparse.Namespace) -> tuple[list[Any], list[Any], d
         raise InputError(SourceLocation("--lockstep-step"), f"{args.lockstep_step:g}",
                          "plant seconds per cycle > 0")
     kw["lockstep_step_s"] = args.lockstep_step if args.lockstep_step else 1.0 / rate
+    kw["watchdog_clock"] = args.watchdog_clock
     if args.pace_baud is not None and args.pace_baud <= 0:
         raise InputError(SourceLocation("--pace-baud"), str(args.pace_baud), "bit/s > 0")
     bus = servos or (servos_from_robot(args.robot)[0] if args.robot is not None else [])
@@ -155,6 +160,7 @@ def serve(args: argparse.Namespace, out: Out = _print) -> int:
     out(f"SERVOS {ids}")
     out(f"MODE plant={args.plant} {mode}" + (f" paced at {args.pace_baud} bit/s"
                                             if args.pace_baud else ""))
+    out(f"WATCHDOG on the {args.watchdog_clock} clock")
     out("READY")
     stop = threading.Event()
 
@@ -171,7 +177,18 @@ def serve(args: argparse.Namespace, out: Out = _print) -> int:
         emu.close()
         if log_stream is not None and log_stream is not sys.stdout:
             log_stream.close()
+    out(flush_report(emu.stats.host_output_flushes, emu.stats.flushes_after_silence))
     return EXIT_OK
+
+
+def flush_report(flushes: int, after_silence: int) -> str:
+    """The closing line on the host's output flushes (docs/hardware.md, "pypot")."""
+    text = f"FLUSHES the host flushed its output {flushes} times"
+    if after_silence:
+        text += (f"; {after_silence} of them with nothing received since the one before: "
+                 "most likely packets the flush discarded in the pty before the emulator "
+                 "read them (an estimate; a real adapter would have sent them)")
+    return text
 
 
 def main(argv: Sequence[str] | None = None, out: Out = _print) -> int:
@@ -188,4 +205,4 @@ def main(argv: Sequence[str] | None = None, out: Out = _print) -> int:
         return EXIT_ERROR
 
 
-__all__ = ["add_serve_arguments", "main", "serve", "serve_parser"]
+__all__ = ["add_serve_arguments", "flush_report", "main", "serve", "serve_parser"]

@@ -136,6 +136,7 @@ class BusCore:
         self._lock = threading.RLock()
         self._t0 = time.monotonic()
         self._last_rx_s = 0.0
+        self._rx_since_flush = True  # bytes came since the host's last output flush
         self._ctl: socket.socket | None = None
         self._ctl_clients: list[tuple[socket.socket, bytearray]] = []
         self.control_path: Path | None = None

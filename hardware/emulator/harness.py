@@ -116,7 +116,8 @@ def emulated_bus(robot: str | Path | None = "aer_torso", *, servos: Sequence[Ser
     if log is not None:
         args += ["--log", str(log)]
     flags = {"baud_bps": "--baud", "baud": "--baud", "lockstep_step_s": "--lockstep-step",
-             "state_path": "--state", "seed": "--seed", "plant_base": "--base"}
+             "state_path": "--state", "seed": "--seed", "plant_base": "--base",
+             "watchdog_clock": "--watchdog-clock"}
     for key, val in kw.items():
         if key not in flags:
             raise HardwareError(f"emulated_bus(in_process=False) cannot pass {key!r}; it "

@@ -29,6 +29,11 @@ class Stats:
     reply_lateness_s: float = 0.0
     max_reply_lateness_s: float = 0.0
     busy_s: float = 0.0  # CPU time (its thread's) spent handling packets
+    # the host's output flushes (tcflush TCOFLUSH), and those with no byte received since
+    # the previous one: each most likely a packet the flush discarded in the kernel's pty
+    # buffer before it reached the emulator (an estimate; docs/hardware.md, "pypot")
+    host_output_flushes: int = 0
+    flushes_after_silence: int = 0
     by_instruction: dict[str, int] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:

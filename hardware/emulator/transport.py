@@ -1,15 +1,19 @@
 """The emulated bus on a pseudo-terminal (issue 6): the pty the unmodified SDK opens like a
 serial port, the serving loop with its pacing and real-time plant, and the lifecycle.
-:class:`Emulator` is the whole bus; docs/hardware.md, "The emulated bus", describes it."""
+The master is in packet mode (TIOCPKT): a host's output flush, which on a pty can discard a
+packet the kernel has not handed over yet, is counted (issue 17.10). :class:`Emulator` is
+the whole bus; docs/hardware.md, "The emulated bus", describes it."""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import gc
 import os
 import pty
 import select
 import socket
+import struct
 import termios
 import threading
 import time
@@ -26,6 +30,9 @@ _TERMIOS_BAUD: Final = {getattr(termios, f"B{b}"): b for b in (
     1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000) if hasattr(termios, f"B{b}")}
 WATCHDOG_CHECK_S: Final = 0.002
 PACED_SPIN_S: Final = 1.5e-3  # poll instead of sleeping this close to a paced reply
+#: packet mode of a pty master (linux/asm-generic/ioctls.h) and its status bits
+TIOCPKT: Final = getattr(termios, "TIOCPKT", 0x5420)
+TIOCPKT_FLUSHWRITE: Final = getattr(termios, "TIOCPKT_FLUSHWRITE", 0x02)
 
 
 class Emulator(ControlledBus):
@@ -62,6 +69,9 @@ class Emulator(ControlledBus):
         self._master, self._slave = pty.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
+        # packet mode: each read is a status byte (the host flushed) or 0 and data
+        fcntl.ioctl(self._master, TIOCPKT, struct.pack("i", 1))
+        self._rx_since_flush = True
         self.port = os.ttyname(self._slave)
         option = "--link"
         try:
@@ -173,11 +183,32 @@ class Emulator(ControlledBus):
             return
         if not data:
             return
+        if data[0] != 0:  # a status byte of packet mode, no data
+            if data[0] & TIOCPKT_FLUSHWRITE:
+                self._host_flushed()
+            return
+        data = data[1:]
+        if not data:
+            return
+        self._rx_since_flush = True
         now = time.monotonic()
         self._last_rx_s = now
         self._read_host_baud()
         self.handle_bytes(data, now)
         self._flush_outbox(time.monotonic())
+
+    def _host_flushed(self) -> None:
+        """The host flushed its output (``tcflush`` TCOFLUSH). On a pty that discards the
+        bytes the kernel has not yet moved to this side (docs/hardware.md, "pypot"); a
+        flush read with no byte read since the previous one is most likely such a packet
+        (or a host flushing twice with nothing written between). An estimate, not a
+        count: two flushes between two of our reads show as one (a loss uncounted), and
+        a packet we read only after the next flush's status counts as lost."""
+        st = self.stats
+        st.host_output_flushes += 1
+        if not self._rx_since_flush:
+            st.flushes_after_silence += 1
+        self._rx_since_flush = False
 
     def _flush_outbox(self, now: float) -> None:
         if not self.outbox:
