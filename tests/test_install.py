@@ -13,8 +13,11 @@ import site
 import subprocess
 import sys
 import sysconfig
+import tomllib
 import venv
 from pathlib import Path
+
+from setuptools import find_packages
 
 
 def test_non_editable_install_from_elsewhere(repo: Path, tmp_path: Path) -> None:
@@ -59,3 +62,15 @@ def test_non_editable_install_from_elsewhere(repo: Path, tmp_path: Path) -> None
         assert gone.returncode == 1 and "ModuleNotFoundError" in gone.stderr, gone.stderr
     assert not (Path(target) / "sim").exists() and not (Path(target) / "hardware").exists()
     assert (Path(target) / "aer_robot" / "hardware" / "emulator" / "__main__.py").is_file()
+
+
+def test_pyproject_lists_every_package(repo: Path) -> None:
+    """pyproject's package list (written out: the configs come from another folder) is every
+    package of the tree, sim and hardware through their links: a package split out of a
+    module and left off the list would be missing from a non-editable install."""
+    listed = tomllib.loads((repo / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "packages"]
+    found = set(find_packages(where=str(repo), include=["aer_robot", "aer_robot.*"]))
+    assert set(listed) == found | {"aer_robot.configs"}, (
+        sorted(found - set(listed)), sorted(set(listed) - found))
+    assert {"aer_robot.sim.shape", "aer_robot.hardware.emulator"} <= found
