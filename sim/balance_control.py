@@ -337,7 +337,9 @@ class FeedbackBalance:
             big_k, kd = -ks[i], -kds[i]
             u_new = u0s[i] + big_k * off
             k_high = min(max((u_new - big_k * lo) / span, 0.0), big_k)
-            q_set = min(max(q_plan[i] + off, lo), hi)
+            # strictly inside (thL, thH), which a ControlParam requires (7.2): an offset
+            # that reaches a set-point limit stops a nanoradian short of it
+            q_set = min(max(q_plan[i] + off, lo + 1e-9), hi - 1e-9)
             k_low = big_k - k_high
             ok = ok and k_low >= 0 and k_high >= 0 and kd >= 0 and lo < q_set < hi
             rows.append((k_low, k_high, kd, lo, hi))

@@ -47,6 +47,8 @@ class JointDecision:
     limit_source: str = "model"
     note: str = ""
     model_order: int = 0
+    #: the model's range is taken mirrored (its axis and range disagree: see _assign)
+    mirror_range: bool = False
 
 
 @dataclass
@@ -471,10 +473,14 @@ def _assign(kin: _Kin, chain: list[int], limb: str, proj: Any,
         side_range = _flex_side(kin.m, mid)
         want = -1.0 if arm else 1.0   # the role's flexion side: elbow negative, knee positive
         if side_range != 0.0 and side_range * d.sign != want:
-            d.sign = -d.sign
+            # the simulation bends the joint the way its axis says: the axis keeps the sign
+            # (so the role's flexion is the model's, in MuJoCo as on the check's sheet) and
+            # the range is mirrored onto the flexion side (Poppy's left knee: its range
+            # would otherwise let it bend forward only)
+            d.mirror_range = True
             d.confidence = min(d.confidence, 0.5)
-            d.note = ("the model's axis and range disagree: the range decides the sign "
-                      "(in simulation the model bends the other way)")
+            d.note = ("the model's axis and range disagree: the axis decides the sign, the "
+                      "range is mirrored onto the flexion side; check the servo's limits")
     if arm:
         slot_before = {1: ["shoulder_pitch"], 0: ["shoulder_roll"], 2: ["shoulder_yaw"]}
         if sum(1 for j in before if _axis_class(proj(kin.axis(j)))[0] == 0) > 1:
@@ -514,6 +520,8 @@ def _limits(m: Any, decisions: dict[int, JointDecision],
             lo_hi = servo_limits[d.model_joint]
             d.limit_source = "servo"
         if lo_hi is not None:
+            if d.mirror_range:
+                lo_hi = (-lo_hi[1], -lo_hi[0])
             a, b = (d.sign * (x - d.zero_rad) for x in lo_hi)
             d.lower_rad, d.upper_rad = min(a, b), max(a, b)
         elif d.role is not None:
