@@ -169,6 +169,11 @@ def edited_spec(binding: ModelBinding, config: str) -> tuple[Any, LoadedSpec]:
                                  type=int(mujoco.mjtLightType.mjLIGHT_DIRECTIONAL))
     spec.option.timestep = min(float(spec.option.timestep), 0.002)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # the shipped robots' contact model: elliptic friction cones with impratio 10 (MuJoCo's
+    # default pyramidal cones at impratio 1 let a foot under a steady sideways load creep:
+    # Poppy's splayed feet crept 6 mm in a greeting)
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = max(float(spec.option.impratio), 10.0)
     if math.isclose(float(spec.visual.global_.offwidth), 640.0):
         spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
     return spec, loaded
