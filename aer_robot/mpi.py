@@ -221,12 +221,13 @@ class Planner:
         # alpha: attach sketch and edit properties (composites expand, applicators attach).
         # A sketch is written for any script, so its lines may match nothing here; an edit
         # line that matches nothing is a mistake worth a warning (a typo in its label).
+        levels: dict[int, dict[Level, list[Node]]] = {}
         for _, atts in inputs.sketches:
             for att in atts:
-                self._attach(ctx, att)
+                self._attach(ctx, att, levels)
         for _, atts in inputs.edits:
             for att in atts:
-                if (not self._attach(ctx, att) and inputs.warn_unmatched_edits
+                if (not self._attach(ctx, att, levels) and inputs.warn_unmatched_edits
                         and att.prop.category is not Category.GENERATOR):
                     ctx.warn(f"{att.prop.origin.loc}: {att.pattern} matches nothing in this "
                              f"script: {att.prop.name} not applied")
@@ -269,8 +270,12 @@ class Planner:
         return ctx.brep
 
     # ----- alpha ---------------------------------------------------------------------
-    def _attach(self, ctx: PlanContext, att: Attachment) -> int:
-        """Attach one sketch or edit line; returns how many actions or nodes it reached."""
+    def _attach(self, ctx: PlanContext, att: Attachment,
+                levels: dict[int, dict[Level, list[Node]]] | None = None) -> int:
+        """Attach one sketch or edit line; returns how many actions or nodes it reached.
+        ``levels``: per root (by id) its nodes by level, kept between calls while the trees
+        are unchanged (attaching adds properties, never nodes; an applicator may do anything,
+        so it clears them)."""
         prop, pattern = att.prop, att.pattern
         if prop.category is Category.GENERATOR:
             return 0
@@ -283,12 +288,19 @@ class Planner:
                 raise PlanError(f"applicator {prop.name} has no attach_to()")
             roots = [r for r in ctx.roots if pattern.matches_action(r.label.action)]
             applier(ctx, roots)
+            if levels is not None:
+                levels.clear()
             return len(roots)
         reached = 0
         for root in ctx.roots:
             if not pattern.matches_action(root.label.action):
                 continue
-            for node in _nodes_at(root, pattern):
+            by_level = None
+            if levels is not None:
+                by_level = levels.get(id(root))
+                if by_level is None:
+                    by_level = levels[id(root)] = _level_index(root)
+            for node in _nodes_at(root, pattern, by_level):
                 node.attached.append(prop)
                 reached += 1
         return reached
@@ -363,6 +375,9 @@ class Planner:
             for cycle in root.children:
                 for pose in cycle.children:
                     pose_end = cursor
+                    # one (immutable) provenance for every element of the pose
+                    laid_out = Provenance("layout", "planner", str(pose.label),
+                                          f"pose starts at {cursor:.3f} s in the base layout")
                     for node in pose.children:
                         d = _base_value(node.attached, dur_cls, DEFAULT_DURATION_S,
                                         ctx.merge_cache)
@@ -373,9 +388,7 @@ class Planner:
                             start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
                             base_hold_s=h, tags={"base_start_s": cursor},
                         )
-                        e.note("start_s", Provenance(
-                            "layout", "planner", str(pose.label),
-                            f"pose starts at {cursor:.3f} s in the base layout"))
+                        e.note("start_s", laid_out)
                         brep.add_transition_element(e)
                         ctx.elements[node] = e
                         pose_end = max(pose_end, e.end_s)
@@ -403,15 +416,17 @@ class Planner:
                   Category.SIGNAL: 1}
         phases: dict[int, list[tuple[Node, list[Property]]]] = {k: [] for k in (1, 3, 4, 5, 6)}
         is_sig = ctx.skeleton.is_signal
+        shape = Category.SHAPE
         for root in ctx.roots:
             for node in root.walk():
-                signal_entry = node.level == Level.DOF and is_sig(node.track)
+                attached = node.attached
+                if not attached:
+                    continue
+                shape_k = 1 if node.level == Level.DOF and is_sig(node.track) else 3
                 local: dict[int, list[Property]] = {}
-                for p in node.attached:
-                    if p.category is Category.SHAPE:
-                        k = 1 if signal_entry else 3
-                    else:
-                        k = by_cat.get(p.category, 0)
+                for p in attached:
+                    cat = p.category
+                    k = shape_k if cat is shape else by_cat.get(cat, 0)
                     if k:
                         local.setdefault(k, []).append(p)
                 for k, props in local.items():
@@ -468,9 +483,19 @@ def _check_plan_duration(ctx: PlanContext, script: Script) -> None:
                      f"at most {MAX_PLAN_DURATION_S:g} s (docs/formats.md, Limits)")
 
 
-def _nodes_at(root: Node, pattern: LabelPattern) -> Iterable[Node]:
+def _level_index(root: Node) -> dict[Level, list[Node]]:
+    """The nodes of ``root``'s tree by level, each list in :meth:`Node.walk` order."""
+    out: dict[Level, list[Node]] = {}
+    for n in root.walk():
+        out.setdefault(n.level, []).append(n)
+    return out
+
+
+def _nodes_at(root: Node, pattern: LabelPattern,
+              by_level: dict[Level, list[Node]] | None = None) -> Iterable[Node]:
     level = Level(pattern.depth - 1)
-    for n in root.at_level(level):
+    nodes = root.at_level(level) if by_level is None else by_level.get(level, ())
+    for n in nodes:
         lb = n.label
         if level >= Level.CYCLE and (lb.cycle not in pattern.cycle or lb.rep not in pattern.rep):
             continue
