@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Final
 
@@ -25,7 +25,8 @@ from aer_robot.actuator import isoangle_gains
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.actuators import external_torque_rne, gravity_lever
 from aer_robot.sim.errors import SimError, bad_argument
-from aer_robot.sim.sim_model import SimModel, build_sim_model
+from aer_robot.sim.models import apply_joint_limits, robot_spec
+from aer_robot.sim.sim_model import SimModel, _build, build_sim_model
 
 FloatArray = NDArray[np.float64]
 
@@ -58,6 +59,42 @@ class CalibrationChart:
     lever_m: FloatArray
     force_n: float
     push_s: float
+    #: a floating base held fixed at the model's standing pose for the measurement
+    #: (:func:`pinned_base`): the root body, and how far it moved (m; 0 on a pinned base)
+    base_pinned: bool = False
+    root_body: str = ""
+    base_drift_m: float = 0.0
+
+
+def pinned_base(sim: SimModel) -> tuple[SimModel, str]:
+    """A floating-base robot's rehearsal model with its free joint deleted (MjSpec model
+    editing of a fresh spec; the robot's files are not touched): the root body stays at its
+    pose in ``qpos0``, the model's standing pose, as on a torso stand. The model's keyframes
+    go with it (their qpos includes the free joint). Returns the model and the root body's
+    name."""
+    rm = sim.robot
+    root = str(rm.model.body(int(rm.model.jnt_bodyid[rm.root_joint_id])).name)
+    spec = robot_spec(rm)
+    free = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+    if len(free) != 1:
+        raise SimError(f"robot {rm.name}: expected one free joint to pin, found {len(free)}")
+    spec.delete(free[0])
+    for key in list(spec.keys):
+        spec.delete(key)
+    try:
+        model = spec.compile()
+    except ValueError as exc:
+        raise SimError(f"{rm.mjcf_path}: the model with its base pinned does not compile "
+                       f"({exc})") from None
+    ids = np.array([model.joint(n).id for n in rm.joint_names], dtype=np.intp)
+    apply_joint_limits(model, ids, rm.skeleton.lower_rad, rm.skeleton.upper_rad)
+    frozen = [np.asarray(a, dtype=np.intp) for a in (
+        ids, model.jnt_qposadr[ids], model.jnt_dofadr[ids])]
+    for a in frozen:
+        a.setflags(write=False)
+    pinned = replace(rm, model=model, joint_ids=frozen[0], qpos_adr=frozen[1],
+                     dof_adr=frozen[2], root_joint_id=-1)
+    return _build(pinned, sim.servo_mode, spec), root
 
 
 #: sites a push may be applied at, and the handle length for twist joints (m)
@@ -128,13 +165,15 @@ def calibration_chart(
     servo_mode: str = "current",
 ) -> CalibrationChart:
     """Measure the calibration chart of each joint (default: every joint not in the lower
-    body) at each tension; see the module docstring for the protocol."""
+    body) at each tension; see the module docstring for the protocol. A floating base is
+    pinned at the model's standing pose first (:func:`pinned_base`), as on a torso stand."""
     sim = robot.copy() if isinstance(robot, SimModel) else build_sim_model(
         robot, servo_mode=servo_mode)
+    root_name = ""
+    if sim.floating_base:  # the thesis calibrates its torso skeleton: pin the base
+        sim, root_name = pinned_base(sim)
+    root = sim.model.body(root_name).id if root_name else 0
     rm = sim.robot
-    if rm.floating_base:
-        raise SimError(f"calibration needs a fixed-base robot (the thesis uses its torso "
-                       f"skeleton); {rm.name} has a floating base: use aer_torso")
     sk = rm.skeleton
     chosen = [d.name for d in sk.dofs if d.zone != "lower_body"] if joints is None else list(
         joints)
@@ -159,6 +198,7 @@ def calibration_chart(
     mujoco.mj_kinematics(m, d)
     mujoco.mj_comPos(m, d)
     lever_g = gravity_lever(m, d, rm.joint_ids)
+    root_xpos = np.array(d.xpos[root])
     lo, hi = sk.theta_low_rad, sk.theta_high_rad
     deflection = np.full((len(chosen), tens.size), np.nan)
     unstable = np.zeros((len(chosen), tens.size), dtype=bool)
@@ -169,6 +209,7 @@ def calibration_chart(
     n_push = round(push_s / timestep_s)
     n_after = round(after_s / timestep_s)
     stall = sim.stall_torque_nm
+    drift_m = 0.0
     for a, name in enumerate(chosen):
         j = sk.dof_index_map[name]
         d.qpos[:] = qpos0
@@ -209,6 +250,8 @@ def calibration_chart(
                         d.xfrc_applied[body] = 0.0
                     mujoco.mj_step(m, d)
                     worst = max(worst, abs(float(d.qpos[rm.qpos_adr[j]]) - q_start))
+                    if root_name:
+                        drift_m = max(drift_m, float(np.linalg.norm(d.xpos[root] - root_xpos)))
                     peak_torque = max(peak_torque, abs(float(
                         d.actuator_force[sim.act_bias[j]] + d.actuator_force[sim.act_stiffness[j]]
                         + d.actuator_force[sim.act_damping[j]])))
@@ -218,7 +261,8 @@ def calibration_chart(
     return CalibrationChart(robot=rm.name, joints=tuple(chosen), tensions=tens,
                             deflection_rad=deflection, unstable=unstable, saturated=saturated,
                             end_effector=tuple(effectors), lever_m=levers, force_n=force_n,
-                            push_s=push_s)
+                            push_s=push_s, base_pinned=bool(root_name), root_body=root_name,
+                            base_drift_m=drift_m)
 
 
 def _tension_for(tensions: FloatArray, deflection: FloatArray, target: float
@@ -258,6 +302,9 @@ def write_tension_scale(chart: CalibrationChart, path: Path, *,
         "# Normalised tension scale (thesis 6.3.5 calibration charts, chapter 10 future work):",
         "# per joint, the tension T = kL + kH in N.m/rad at which a firm push deflects it by",
         "# the level's angle. Written by aer_robot.sim.calibrate; see docs/rehearsal.md.",
+        *([f"# The floating base was pinned: the free joint of {chart.root_body} held at the",
+           "# model's standing pose (qpos0), the charts measured as on a torso stand."]
+          if chart.base_pinned else []),
         "",
         "[calibration]",
         f'robot = "{chart.robot}"',
@@ -322,5 +369,5 @@ def plot_calibration(chart: CalibrationChart, path: Path, *, columns: int = 4) -
 
 
 __all__ = ["CALIBRATION_POSE", "DEFAULT_FORCE_N", "DEFAULT_TENSIONS", "LEVELS",
-           "CalibrationChart", "calibration_chart", "plot_calibration", "tension_scale",
-           "write_tension_scale"]
+           "CalibrationChart", "calibration_chart", "pinned_base", "plot_calibration",
+           "tension_scale", "write_tension_scale"]

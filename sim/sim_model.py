@@ -128,8 +128,10 @@ def floor_friction(config: RobotConfig | Path) -> float | None:
     return load_robot_config(config).ground_friction()
 
 
-def _build(rm: RobotModel, servo_mode: str) -> SimModel:
-    spec = robot_spec(rm)
+def _build(rm: RobotModel, servo_mode: str, spec: Any | None = None) -> SimModel:
+    """``spec``: the model's MjSpec when the caller edited it (calibration's pinned base,
+    ``rm`` bound to its compiled form); default a fresh one of ``rm``."""
+    spec = robot_spec(rm) if spec is None else spec
     for act in list(spec.actuators):
         spec.delete(act)
     names = rm.joint_names

@@ -104,8 +104,12 @@ def test_tension_scale_command(tmp_path: Path, capsys: pytest.CaptureFixture[str
         values = [levels[k] for k in ("very_loose", "loose", "medium", "tense", "very_tense")]
         assert values == sorted(values) and values[0] > 0  # tenser levels need more tension
     assert (tmp_path / "c.png").stat().st_size > 5000
-    assert main(["tension-scale", "--robot", "aer_humanoid", "-o", str(out)]) == 4
-    assert "fixed-base" in capsys.readouterr().err
+    capsys.readouterr()
+    # a floating base is pinned at its standing pose (issue 12.9), and the output says so
+    assert main(["tension-scale", "--robot", "aer_humanoid", "--joints", "l_elbow_pitch",
+                 "-o", str(out)]) == 0
+    assert "floating base was pinned" in capsys.readouterr().out
+    assert "floating base was pinned" in out.read_text()
 
 
 def test_watch_replans_on_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

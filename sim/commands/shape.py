@@ -32,7 +32,8 @@ def register(sub: SubParsers) -> None:
                "--plot chart.png\n\nPoint a robot config's [tension] scale_file at the "
                "result to use\nlevels (very_loose ... very_tense) in SetTension lines.")
     p.add_argument("--robot", default="aer_torso", metavar="NAME_OR_TOML",
-                   help="a fixed-base robot (the thesis calibrates its torso skeleton)")
+                   help="robot name or config TOML; a floating base is pinned at its "
+                        "standing pose (the thesis calibrates its torso skeleton)")
     add_out(p, "tension scale TOML to write", required=True, old=("--output",),
             metavar="TOML", dest="output")
     p.add_argument("--plot", type=Path, default=None, metavar="PNG",
@@ -73,6 +74,9 @@ def cmd_tension_scale(args: argparse.Namespace) -> int:
     chart = calibration_chart(config, joints=args.joints)
     path = write_tension_scale(chart, args.output)
     print(f"tension scale for {len(chart.joints)} joints of {chart.robot} -> {path}")
+    if chart.base_pinned:
+        print(f"the floating base was pinned: {chart.root_body} held at the model's standing "
+              f"pose, as on a torso stand (it moved {chart.base_drift_m:.1e} m)")
     if args.plot:
         print(f"plotting the calibration chart {args.plot} ...", flush=True)
         print(f"wrote {plot_calibration(chart, args.plot)}")
