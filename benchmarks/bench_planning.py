@@ -119,8 +119,8 @@ class PlanningFigures:
             f"scene: {self.actions} actions on {self.tracks} tracks, {self.elements} "
             f"transition elements, performance {self.performance_s:.1f} s (energetic sketch "
             "+ edits)",
-            f"parse+bind scene files: {self.load_cpu_s * 1e3:.1f} ms CPU (the first load in the "
-            f"process, nothing parsed yet: {self.load_cold_cpu_s * 1e3:.1f} ms); plan: "
+            f"parse+bind scene files: {self.load_cpu_s * 1e3:.1f} ms CPU (the first run, parsing "
+            f"the files this process had not read: {self.load_cold_cpu_s * 1e3:.1f} ms); plan: "
             f"{self.plan_cpu_s * 1e3:.1f} ms CPU ({self.per_60(self.plan_cpu_s) / PLAN_FLOOR_S:.2f}"
             " x the old 0.1 s floor for planning alone)",
             f"parse+bind+plan: {load_plan * 1e3:.1f} ms CPU per 60 s of performance "
