@@ -26,8 +26,6 @@ from aer_robot.hardware.testing import write_rig
 
 #: names output options had before ``-o/--out``: still accepted, never listed in --help
 OLD_OUTPUT_NAMES = ("--output", "--report", "--render", "--record", "--telemetry")
-#: commands outside this change's remit whose output options are their own (reported)
-OWN_NAMING = ("explore",)
 
 
 def _walk(parser: argparse.ArgumentParser, path: tuple[str, ...] = ("aer",)
@@ -130,8 +128,6 @@ def test_defaults_appear_in_the_rendered_help() -> None:
 
 def test_outputs_are_o_out_and_the_old_names_are_hidden() -> None:
     for path, parser in _walk(build_parser()):
-        if any(name in path for name in OWN_NAMING):
-            continue
         formatter = parser._get_formatter()
         usage = parser.format_usage()
         for a in _options(parser):

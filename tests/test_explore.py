@@ -121,6 +121,23 @@ def test_the_chosen_edits_file_replans_to_the_variants_plan(
     assert main(["explore", "choose", str(tmp_path), "v03"]) == 2  # not a run's folder
 
 
+def test_explore_takes_the_common_output_option(
+        explored: tuple[Path, int], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+        ) -> None:
+    """-o/--out as on every command (issue 15.6): ``choose -o -`` writes the edits text
+    to standard output and its notes to standard error; a run's folder cannot be '-'."""
+    out, _ = explored
+    assert main(["explore", "choose", str(out), "v03", "-o", "-"]) == 0
+    cap = capsys.readouterr()
+    src = out / "variants" / "v03" / "v03.edits"
+    assert cap.out == src.read_text(encoding="utf-8")
+    assert "wrote standard output (variant v03: sketch old_man" in cap.err
+    assert "re-plan: aer plan wave --sketch old_man --edits FILE" in cap.err
+    assert not Path("-").exists()
+    assert main(["explore", "wave", "-o", "-", *CHEAP]) == 2
+    assert "error: --out" in capsys.readouterr().err and not Path("-").exists()
+
+
 def test_ctrl_c_keeps_the_finished_rows(tmp_path: Path) -> None:
     """A real SIGINT to a real ``aer explore``: exit 130, the finished rows stay."""
     out = tmp_path / "out"

@@ -18,7 +18,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from aer_robot.cli.common import EXIT_CHECK, EXIT_OK, FORMATTER, SubParsers, say
+from aer_robot.cli.common import (
+    EXIT_CHECK,
+    EXIT_OK,
+    FORMATTER,
+    SubParsers,
+    add_out,
+    is_stdout,
+    say,
+    wrote,
+)
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.stop_signals import StopSignals
 
@@ -71,10 +80,9 @@ def register(sub: SubParsers) -> None:
     p.add_argument("--cluster", default=None, metavar="ADDRESS",
                    help="run on the Ray cluster whose head is at ADDRESS (HOST:PORT, or "
                         "auto); pip install \"aer-robot[cluster]\"")
-    p.add_argument("-o", "--out", type=Path, default=None, metavar="PATH",
-                   help="the exploration's folder (results.csv, variants, gallery; "
-                        "required); after 'choose': the edits file to write (default "
-                        "./VARIANT.edits)")
+    add_out(p, "the exploration's folder (results.csv, variants, gallery; required); "
+            "after 'choose': the edits file to write (default ./VARIANT.edits)",
+            metavar="PATH", stdout=True)
     p.add_argument("--no-video", action="store_true", help="no video per variant")
     p.add_argument("--no-report", action="store_true",
                    help="no report folder per variant (plots, contact sheet, report.html)")
@@ -91,6 +99,10 @@ def cmd_explore(args: argparse.Namespace) -> int:
                          f"{args.choose_args[0]!r}", "one SCENE (or: choose DIR VARIANT)")
     if args.out is None:
         raise InputError(SourceLocation("--out"), "no -o/--out DIR", "the folder to write to")
+    if is_stdout(args.out):
+        raise InputError(SourceLocation("--out"), "'-' (standard output)",
+                         "a folder: an exploration writes files ('-o -' is for choose)")
+    args.out = Path(args.out)
     if args.workers is not None and args.workers < 1:
         raise InputError(SourceLocation("--workers"), str(args.workers), "a number >= 1")
     if args.end is not None and not args.end > 0:
@@ -206,12 +218,19 @@ def cmd_choose(args: argparse.Namespace) -> int:
     if not src.is_file():
         raise InputError(SourceLocation(str(src)), "no such file",
                          f"the edits file aer explore wrote for {vid}")
-    dst: Path = args.out or Path(f"{vid}.edits")
-    dst.write_bytes(src.read_bytes())
     row = rows[ids.index(vid)]
-    say(f"wrote {dst} (variant {vid}: sketch {row['sketch']}, edits {row['edits']}"
-        + (f", {row['vary']}" if row.get("vary") else "") + ")")
+    what = (f"(variant {vid}: sketch {row['sketch']}, edits {row['edits']}"
+            + (f", {row['vary']}" if row.get("vary") else "") + ")")
     header = src.read_text(encoding="utf-8").splitlines()[1].removeprefix("# re-plan: ")
+    if is_stdout(args.out):  # the edits text alone on standard output, the rest on stderr
+        sys.stdout.buffer.write(src.read_bytes())
+        sys.stdout.flush()
+        say(f"wrote standard output {what}", err=True)
+        say("re-plan: " + header.replace(f"--edits {vid}.edits", "--edits FILE"), err=True)
+        return EXIT_OK
+    dst = Path(args.out) if args.out else Path(f"{vid}.edits")
+    dst.write_bytes(src.read_bytes())
+    wrote(f"{dst} {what}")
     say("re-plan: " + header.replace(f"--edits {vid}.edits", f"--edits {dst}"))
     if dst.name != src.name:
         say(f"note: the plan names its edits file, so it records edits:{dst.name} where the "
