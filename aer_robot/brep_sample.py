@@ -9,7 +9,7 @@ the curve bank (6.1). :meth:`aer_robot.brep.BRep.sample` is its public face.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,6 +21,10 @@ from aer_robot.skeleton import Skeleton
 
 if TYPE_CHECKING:
     from aer_robot.brep import BRep
+
+
+#: DOF rows per block of the gain computation (2 x 60 000 samples: 1 MB, in cache)
+_GAIN_ROWS: Final = 2
 
 
 @dataclass
@@ -184,14 +188,20 @@ class _Compiled:
                 for c in curves:
                     value[k, a:z] += c.evaluate(elapsed, span)
         # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
-        # computed row-wise in place: the same formula as aer_robot.actuator.isoangle_gains.
+        # computed in place two DOF rows at a time (the rows stay in cache between the
+        # operations): the same formula as aer_robot.actuator.isoangle_gains.
         lo = sk.theta_low_rad[:, None]
         set_span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
-        k_high = value[:n_d] - lo
-        k_high *= tension
-        k_high /= set_span
-        np.maximum(k_high, 0.0, out=k_high)
-        np.minimum(k_high, tension, out=k_high)
-        k_low = tension - k_high
+        k_high = np.empty((n_d, n_t))
+        k_low = np.empty((n_d, n_t))
+        for a in range(0, n_d, _GAIN_ROWS):
+            z = min(a + _GAIN_ROWS, n_d)
+            kh, tr = k_high[a:z], tension[a:z]
+            np.subtract(value[a:z], lo[a:z], out=kh)
+            kh *= tr
+            kh /= set_span[a:z]
+            np.maximum(kh, 0.0, out=kh)
+            np.minimum(kh, tr, out=kh)
+            np.subtract(tr, kh, out=k_low[a:z])
         return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value.T,
                        tension=tension.T, damping=damping.T, k_low=k_low.T, k_high=k_high.T)
