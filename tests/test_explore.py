@@ -188,6 +188,38 @@ def test_gallery_with_videos_reports_and_the_contact_grid(tmp_path: Path) -> Non
         assert f"aer explore choose {out.resolve()} {vid} -o {vid}.edits" in page
     for metric in ("duration_s", "peak_speed_rad_s", "tracking_rms_rad"):
         assert f">{metric}</th>" in page  # a sortable column
+    # each variant's report.html has the joint plots of aer rehearse -o (issue 15.2)
+    moved = _joint_plots_on(out / "variants" / "v01" / "report.html")
+    assert "r_shoulder_pitch" in moved, moved  # the wave moves the right arm
     grid = imageio.imread(out / "contact_grid.png")
     strip = imageio.imread(out / "variants" / "v01" / "strip.png")
     assert strip.shape[1] == 6 * 160 and grid.shape[0] > 2 * 100
+
+
+def _joint_plots_on(page_path: Path) -> set[str]:
+    """The joints report.html plots (planned and simulated angle on the video's time): from
+    the page's data, and, where Debian's chromium is, from the SVG its script draws."""
+    import json
+    import re
+    import shutil
+
+    text = page_path.read_text(encoding="utf-8")
+    m = re.search(r'<script id="time-data" type="application/json">(.*?)</script>', text,
+                  re.S)
+    assert m is not None
+    plots = [p for p in json.loads(m.group(1))["plots"] if p["id"].startswith("dof-")]
+    for p in plots:  # planned and simulated, with samples
+        assert [s["label"] for s in p["series"]] == ["planned", "simulated"]
+        assert len(p["t"]) > 2 and all(len(s["y"]) == len(p["t"]) for s in p["series"])
+    names = {p["dof"] for p in plots}
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is not None:
+        dom = subprocess.run(
+            [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update",
+             f"--user-data-dir={page_path.parent / '.chromium'}", "--dump-dom",
+             page_path.resolve().as_uri()], capture_output=True, text=True, timeout=300,
+            check=True).stdout
+        drawn = set(re.findall(r'<svg[^>]*data-plot="dof-([A-Za-z0-9_.-]+)"', dom))
+        assert drawn == names, (drawn, names)
+    return names

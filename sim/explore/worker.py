@@ -120,8 +120,10 @@ def _run(variant: Variant, s: Settings, folder: Path) -> dict[str, Any]:
         from aer_robot.sim.render import write_report_dir
         from aer_robot.sim.report_html import write_report_html
 
-        paths = write_report_dir(rehearsal, report, folder, video=s.video)
-        write_report_html(folder, report.to_json(), brep, paths)
+        # with the plan: the video's action captions and the sheet's title; with the
+        # rehearsal: the page's joint plots on the video's time (as aer rehearse -o)
+        paths = write_report_dir(rehearsal, report, folder, video=s.video, brep=brep)
+        write_report_html(folder, report.to_json(), brep, paths, rehearsal)
     elif s.video:
         from aer_robot.sim.render import write_video
 
