@@ -42,6 +42,10 @@ from aer_robot.hardware.telemetry_decode import Telemetry, decode_records
 
 FloatArray = NDArray[np.float64]
 PTY_SPIN_S: Final = 3e-4  # StreamBus's default polling window on a pseudo-terminal
+#: while a bus watchdog is armed, no wait for one reply may be longer than this share of the
+#: watchdog time, and a diagnosis re-sends the goals between its pings: a lost reply never
+#: starves the other servos into a trip (issue 17)
+WATCHDOG_WAIT_SHARE: Final = 0.4
 
 
 @dataclass
@@ -121,6 +125,13 @@ class StreamBus:
                                      members.astype(np.intp), direct))
         self._pending_tx: tuple[int, int] | None = None
         self._watchdog_reader: Any = None
+        #: the armed bus watchdog (0: none) and the reply wait it allows (see
+        #: :data:`WATCHDOG_WAIT_SHARE`); the last cycle's Sync Writes, to re-send
+        self.watchdog_s = 0.0
+        self.reply_timeout_s = bus.reply_timeout_s
+        self.keepalives = 0
+        self._last_wire_writes = b""
+        self._last_sdk_writes: list[tuple[int, int, bytes]] = []
         self._deadline_s = 0.0
         self._expected_s = 0.0
         if spin_s is None:
@@ -171,7 +182,8 @@ class StreamBus:
               status_return_level: int = 2) -> list[str]:
         """Prepare every servo for streaming (torque left off); returns what was changed.
 
-        Torque off; Return Delay Time 0; Status Return Level; Operating Mode (X);
+        Torque off; Return Delay Time 0; Status Return Level (on Protocol 1 each of these
+        three in one Sync Write to all servos, :meth:`Bus.write_all`); Operating Mode (X);
         Min/Max Position Limit from the joint limits (X position mode); Bus Watchdog 0;
         the indirect address table; profile velocity/acceleration 0 (the host plans the
         motion). EEPROM items are written only when they differ.
@@ -180,13 +192,24 @@ class StreamBus:
 
         b = self.bus
         changes: list[str] = []
+        p1 = b.protocol == 1
+        if p1:
+            # the registers every servo gets the same value of: one Sync Write each
+            b.write_all(self.ids, Reg.TORQUE_ENABLE, 0)
+            for reg, value, text in ((Reg.RETURN_DELAY_TIME, 0, "return delay 0"),
+                                     (Reg.STATUS_RETURN_LEVEL, status_return_level,
+                                      f"status return level {status_return_level}")):
+                differ = [sid for sid in self.ids if b.read(sid, reg) != value]
+                b.write_all(differ, reg, value)
+                changes += [f"ID {sid}: {text}" for sid in differ]
         for k, (sid, m) in enumerate(zip(self.ids, self.models, strict=True)):
             lay = self.layout_of(k)
-            b.write(sid, Reg.TORQUE_ENABLE, 0)
-            if b.write_if_different(sid, Reg.RETURN_DELAY_TIME, 0):
-                changes.append(f"ID {sid}: return delay 0")
-            if b.write_if_different(sid, Reg.STATUS_RETURN_LEVEL, status_return_level):
-                changes.append(f"ID {sid}: status return level {status_return_level}")
+            if not p1:
+                b.write(sid, Reg.TORQUE_ENABLE, 0)
+                if b.write_if_different(sid, Reg.RETURN_DELAY_TIME, 0):
+                    changes.append(f"ID {sid}: return delay 0")
+                if b.write_if_different(sid, Reg.STATUS_RETURN_LEVEL, status_return_level):
+                    changes.append(f"ID {sid}: status return level {status_return_level}")
             if m.family is Family.X:
                 if b.write_if_different(sid, Reg.OPERATING_MODE, lay.mode):
                     changes.append(f"ID {sid}: operating mode {lay.mode}")
@@ -254,12 +277,33 @@ class StreamBus:
             self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
             if units:
                 self.bus.write(sid, Reg.BUS_WATCHDOG, units)
+        self._bound_waits(timeout_s if units and self.watchdog_ids else 0.0)
 
     def disarm_watchdog(self) -> None:
         for sid, m in zip(self.ids, self.models, strict=True):
             if m.family is Family.X:
                 with contextlib.suppress(CommError, ServoError):
                     self.bus.write(sid, Reg.BUS_WATCHDOG, 0)
+        self._bound_waits(0.0)
+
+    def _bound_waits(self, watchdog_s: float) -> None:
+        """With a bus watchdog of ``watchdog_s`` armed (0: none), every wait for a reply,
+        the wire path's and the SDK's, is at most :data:`WATCHDOG_WAIT_SHARE` of it."""
+        self.watchdog_s = watchdog_s
+        full_s = self.bus.reply_timeout_s
+        self.reply_timeout_s = min(full_s, WATCHDOG_WAIT_SHARE * watchdog_s) \
+            if watchdog_s > 0 else full_s
+        self.bus.port.reply_timeout_ms = 1e3 * self.reply_timeout_s
+
+    def resend_commands(self) -> None:
+        """The last cycle's Sync Writes again (the same goals, no reply): what feeds the
+        other servos' bus watchdogs while the streamer waits on a lost one."""
+        if self._last_wire_writes:
+            self._write(self._last_wire_writes, self.ids)
+        ph, port = self.bus.ph, self.bus.port
+        for addr, size, raw in self._last_sdk_writes:
+            ph.syncWriteTxOnly(port, addr, size, raw, len(raw))
+        self.keepalives += 1
 
     @property
     def watchdog_ids(self) -> list[int]:
@@ -318,33 +362,37 @@ class StreamBus:
         """
         ph, port = self.bus.ph, self.bus.port
         out: list[bytes] = []
+        sdk_writes = self._last_sdk_writes
+        sdk_writes.clear()
         for io, a in zip(self._io, arrays, strict=True):
             if io.wire is not None:
                 out.append(io.wire.sync_write(a))
                 continue
             g = io.group
             raw = a.tobytes()
+            sdk_writes.append((g.layout.command_address, g.layout.command.size, raw))
             result = ph.syncWriteTxOnly(port, g.layout.command_address, g.layout.command.size,
                                         raw, len(raw))
             if result != COMM_SUCCESS:
                 raise CommError(f"sync write: {ph.getTxRxResult(result)}", ids=io.ids,
                                 result=result)
+        writes = self._last_wire_writes = b"".join(out)
         if not begin_read:
             if out:
-                self._write(b"".join(out), io.ids)
+                self._write(writes, io.ids)
             return
         first = self._io[0] if self._io else None
         if first is not None and first.wire is not None and len(out) == len(self._io):
             # the Sync Writes and the first read request in one write: they reach the
             # bus back to back, as one burst
-            result = self._request(first, b"".join(out))
+            result = self._request(first, writes)
             if result != COMM_SUCCESS:
                 raise CommError(f"sync write to {self.bus.port_name} failed", ids=first.ids,
                                 result=result)
             self._pending_tx = (0, result)
             return
         if out:
-            self._write(b"".join(out), io.ids)
+            self._write(writes, io.ids)
         self.begin_read()
 
     def build_packets(self, entries: Sequence[NDArray[Any]]) -> PacketTable | None:
@@ -362,6 +410,7 @@ class StreamBus:
         """Send one cycle of :meth:`build_packets` and the first read request, in one write
         (what ``send(arrays, begin_read=True)`` does with entries built there)."""
         first = self._io[0]
+        self._last_wire_writes = data
         result = self._request(first, data)
         if result != COMM_SUCCESS:
             raise CommError(f"sync write to {self.bus.port_name} failed", ids=first.ids,
@@ -474,7 +523,7 @@ class StreamBus:
         now = time.monotonic()
         wire_s = 1e-3 * port.tx_time_per_byte * (len(data) + io.wire.reply_len)
         self._expected_s = now + wire_s
-        self._deadline_s = now + wire_s + self.bus.reply_timeout_s
+        self._deadline_s = now + wire_s + self.reply_timeout_s
         return int(COMM_SUCCESS)
 
     def _receive_raw(self, io: _GroupIO) -> tuple[bytes | None, int]:
@@ -591,14 +640,20 @@ class StreamBus:
         """Ping ``ids`` (default every servo); the IDs that do not answer ``tries`` pings in
         a row (after a failed group read). A late reply still on its way is drained first,
         and a servo is named only if every try failed: one ping lost to a busy host or a
-        descheduled bus process must not name a healthy servo."""
+        descheduled bus process must not name a healthy servo. With a bus watchdog armed
+        the last goals go out again before each ping and at the end (a ping feeds only
+        its own servo's watchdog) and each ping waits at most the bounded reply timeout,
+        so the other servos never go a watchdog time without a packet (issue 17)."""
         port = self.bus.port
         port.is_using = False
         with contextlib.suppress(OSError, ValueError):
             port.clearPort()
+        keepalive = self.watchdog_s > 0
         out = []
         for sid in (self.ids if ids is None else tuple(ids)):
             for k in range(max(tries, 1)):
+                if keepalive:
+                    self.resend_commands()
                 _number, result, _ = self.bus.ph.ping(port, sid)
                 if result == COMM_SUCCESS:
                     break
@@ -609,6 +664,8 @@ class StreamBus:
                         port.clearPort()
             else:
                 out.append(sid)
+        if keepalive:
+            self.resend_commands()
         return out
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
@@ -26,6 +27,7 @@ from aer_robot.hardware.perform import (
     Performer,
     PerformOptions,
     PerformResult,
+    WatchLimits,
     plan_without_solver,
     prepare,
 )
@@ -193,3 +195,62 @@ def test_every_servo_is_armed_by_the_same_packets(tmp_path: Path) -> None:
         assert len(set(emu.last_heard_s.tolist())) == 1  # the same packet, last
         assert stream.watchdog_state() == dict.fromkeys(hw.ids, 5)
         stream.torque(False)
+
+
+def test_a_lost_reply_never_starves_the_other_servos(tmp_path: Path) -> None:
+    """Servo 2 stops answering (every reply dropped from plant time 1 s), with the tests'
+    2 s reply timeout and a 0.25 s bus watchdog. The diagnosis used to ping servo 2 three
+    times, each ping waiting the full reply timeout, and a ping feeds only its own servo's
+    watchdog: servos 1 and 3 went 6 s without a packet (with the 2.54 s watchdog too). Now,
+    with the watchdog armed, every reply wait is at most 0.4 of the watchdog time and the
+    last goals go out again before each ping: in the packet log (an order of packets, not
+    a time) every unanswered ping follows a Sync Write that every servo hears, and the run
+    stops cleanly (comm_lost naming servo 2, the soft stop, no trip). The emulator's
+    watchdog runs on lockstep time, so no stall of a loaded machine trips a servo, and a
+    short one costs the test little time (each truncated read waits the bounded 0.1 s)."""
+    robot, scene = write_rig(tmp_path, hold_s=1.0)
+    hw = load_robot_hardware(robot)
+    prepared = prepare(plan_without_solver(scene, robot), hw)
+    packets = tmp_path / "packets.log"
+    waits: list[float] = []
+    wd_s = 0.25
+    with emulated_bus(robot, faults=["drop_reply:servo=2,at=1.0"], log=packets,
+                      watchdog_clock="plant") as h, \
+            Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
+        stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids,
+                           direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
+        arm = stream.arm_watchdog
+
+        def arm_and_note(timeout_s: float) -> None:
+            arm(timeout_s)
+            waits.extend((stream.reply_timeout_s, 1e-3 * bus.port.reply_timeout_ms))
+
+        stream.arm_watchdog = arm_and_note  # type: ignore[method-assign]
+        res = Performer(prepared, stream, options=PerformOptions(
+                            soft_start_s=0.5, soft_stop_s=0.1, watchdog_s=wd_s,
+                            limits=WatchLimits(max_comm_failures=3)),
+                        clock=LockstepClock(), out=lambda _s: None).run()
+        emu = h.emulator
+        assert emu is not None
+        tripped = emu.bank.watchdog_tripped.tolist()
+        assert stream.reply_timeout_s == TEST_REPLY_TIMEOUT_S  # disarmed: the full wait
+    assert waits and all(w == pytest.approx(0.4 * wd_s) for w in waits), waits
+    assert res.stopped is not None and res.stopped.startswith("comm_lost"), res.stopped
+    lost = [f for f in res.findings if f.kind == "comm_lost"]
+    assert lost and all(f.servo_ids == (2,) for f in lost), lost
+    assert "watchdog_tripped" not in {f.kind for f in res.findings}
+    assert not any(tripped)
+    assert stream.keepalives >= 4  # before each of the 3 pings of servo 2, and after
+    # the packet order: a request servo 2 leaves unanswered is preceded by a packet every
+    # servo hears (a broadcast), never by another unanswered one
+    lines = [ln.split() for ln in packets.read_text(encoding="utf-8").splitlines()]
+    unanswered = 0
+    for k, ln in enumerate(lines):
+        pid, name = ("".join(ln[3:5]), ln[5]) if ln[3] == "id=" else (ln[3], ln[4])
+        if ln[1] == ">" and pid == "id=2" and name == "ping" and \
+                not (k + 1 < len(lines) and lines[k + 1][1] == "<"):
+            unanswered += 1
+            prev = lines[k - 1]
+            assert prev[1] == ">" and "id=254" in "".join(prev[3:5]) and \
+                "sync_write" in prev, (k, prev, ln)
+    assert unanswered >= 3

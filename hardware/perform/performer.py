@@ -192,6 +192,8 @@ class Performer:
         # packets are on the wire
         raw = self.stream.finish_read_raw()
         lost = [self.watch.diagnose(f) for f in findings if f.kind == "comm_lost"]
+        if lost and self.stream.watchdog_s > 0:
+            self._last_tx_wall = self._wall()  # the diagnosis ended re-sending the goals
         if lost:
             findings = [f for f in findings if f.kind != "comm_lost"] + lost
             self.findings = [f for f in self.findings if f.kind != "comm_lost"] + lost
