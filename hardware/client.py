@@ -286,8 +286,38 @@ class Bus:
         return True
 
     def torque(self, servo_ids: Iterable[int], on: bool) -> None:
-        for sid in servo_ids:
-            self.write(sid, Reg.TORQUE_ENABLE, 1 if on else 0)
+        self.write_all(servo_ids, Reg.TORQUE_ENABLE, 1 if on else 0)
+
+    def write_all(self, servo_ids: Iterable[int], register: str, value: int) -> None:
+        """``register`` := ``value`` on every servo of ``servo_ids``. On Protocol 1 (no bus
+        watchdog: the servos should change together) one Sync Write (0x83, no status) per
+        address the register has among their models, then each is read back and a servo
+        that does not read ``value`` is written alone (:meth:`write`: retries, errors);
+        on Protocol 2 one :meth:`write` each."""
+        ids = list(servo_ids)
+        if self.protocol == 1 and len(ids) > 1:
+            groups: dict[tuple[int, int], list[int]] = {}
+            for sid in ids:
+                r = self.model_of(sid)[register]
+                if not (r.writable and r.check_static(int(value))):
+                    self.write(sid, register, value)  # raises its own clear error
+                groups.setdefault((r.address, r.size), []).append(sid)
+            for (address, size), members in groups.items():
+                w = sdk.GroupSyncWrite(self.port, self.ph, address, size)
+                for sid in members:
+                    w.addParam(sid, list(self.model_of(sid)[register].encode(int(value))))
+                with contextlib.suppress(*_PORT_ERRORS):
+                    w.txPacket()
+            ids = [sid for sid in ids if self._reads(sid, register) != int(value)]
+        for sid in ids:
+            self.write(sid, register, value)
+
+    def _reads(self, servo_id: int, register: str) -> int | None:
+        """:meth:`read`, or None where it failed (the caller writes that servo alone)."""
+        try:
+            return self.read(servo_id, register)
+        except (CommError, ServoError):
+            return None
 
     def torque_off_best_effort(self, servo_ids: Iterable[int]) -> list[int]:
         """Torque off every servo, continuing past failures; returns the ids that failed.
