@@ -1,15 +1,12 @@
-"""Issue 12, "what it must show": on each of four imported humanoids in different conventions
-at least 6 of the 8 demo scenes validate in dynamic rehearsal on the plain floor (the
-verdict ``aer perform`` accepts), and ``aer bus serve --robot`` then ``aer scan --robot``
-finds every servo.
+"""Issue 12, "what it must show": on each of four imported humanoids at least 6 of the 8
+demo scenes validate in dynamic rehearsal on the plain floor (the verdict ``aer perform``
+accepts), and ``aer bus serve --robot`` then ``aer scan --robot`` finds every servo.
 
-The robots: the ROBOTIS OP3 from MuJoCo Menagerie (a T-pose zero, mirrored axes, sideways
-elbows, no spine, the model's own damping and armature; XM430-W350, Protocol 2 at 2 Mbit/s),
-the Poppy Humanoid URDF (meshes missing, ankles that only pitch, a 5-joint spine; MX-28,
-Protocol 1), the camel URDF built here (CamelCase, T-pose, mirrored axes, no spine, missing
-meshes; AX-12A, Protocol 1) and the sideways MJCF (sideways elbows, one waist joint, no
-ranges). Each robot is imported once and its eight scenes planned and rehearsed once, in
-module fixtures, as ``aer rehearse SCENE --robot DIR/N.toml`` runs them (its defaults).
+The robots: the OP3 from MuJoCo Menagerie (T-pose zero, mirrored axes, sideways elbows, no
+spine, the model's damping and armature; XM430-W350 at 2 Mbit/s), the Poppy Humanoid URDF
+(meshes missing, ankles that only pitch; MX-28, Protocol 1), the camel URDF (CamelCase, no
+spine; AX-12A, Protocol 1) and the sideways MJCF (one waist joint, no ranges). Each is
+imported and its scenes rehearsed once, in module fixtures, as ``aer rehearse`` runs them.
 """
 
 from __future__ import annotations
