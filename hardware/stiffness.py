@@ -3,7 +3,8 @@
 Gravity on a stand is the known torque: per joint and P gain, the settled angle at a set point
 gives ``K = tau_g(q) / (q - sp)``; ``stiffness_scale`` is the least-squares ratio of measured
 to modelled K, written as ``aer-calibration/1`` TOML and applied by ``aer perform
---calibration`` (:func:`load_calibration`). docs/hardware.md, "Calibration", has the method.
+--calibration`` (:func:`load_calibration`). A floating-base robot must hang on a stand: held
+joints that leave their gravity-loaded hold stop it. docs/hardware.md, "Calibration".
 """
 
 from __future__ import annotations
@@ -139,6 +140,10 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
         raise HardwareError(f"robot {hw.robot} has no MuJoCo model: the gravity method "
                             "needs one")
     clock = clock or MonotonicClock()
+    floating = _floating_base(hw)
+    if floating:
+        out(f"{hw.robot} has a floating base: it must hang on a stand (held joints that leave "
+            "their hold stop the calibration)")
     rate = rate_hz or hw.bus.control_rate_hz
     period = 1.0 / rate
     models = [j.model for j in hw.joints]
@@ -166,6 +171,8 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
     hold_p = np.array([min(round(hold_k / d.stiffness_per_gain()), 16383)
                        if d.model.family is not Family.AX else 32 for d in drives])
     units = JointPulses.of(models)
+    hold_nm_per_rad = np.array([d.stiffness_per_gain() * p if d.model.family is not Family.AX
+                                else math.nan for d, p in zip(drives, hold_p, strict=True)])
 
     def command(q: FloatArray, p_gain: NDArray[np.int64]) -> None:
         pulses = rad_to_pulses(q, units, direction=hw.direction, zero_offset_rad=hw.zero_offset_rad)
@@ -188,7 +195,8 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
 
     t = clock.now()
 
-    def run(q: FloatArray, p_gain: NDArray[np.int64], seconds: float) -> FloatArray:
+    def run(q: FloatArray, p_gain: NDArray[np.int64], seconds: float, *,
+            measuring: bool = False) -> FloatArray:
         nonlocal t
         meas = []
         n = max(round(seconds * rate), 1)
@@ -201,7 +209,10 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
                 meas.append(tel.position_rad.copy())
         if not meas:
             raise HardwareError("no telemetry while calibrating")
-        return np.asarray(np.mean(meas, axis=0), dtype=np.float64)
+        q_eq = np.asarray(np.mean(meas, axis=0), dtype=np.float64)
+        if floating and measuring:
+            _check_held(hw, gravity, q, q_eq, p_gain, hold_p, hold_nm_per_rad)
+        return q_eq
 
     result: dict[str, JointCalibration] = {}
     tel = stream.read()
@@ -226,7 +237,7 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
                     q_pre = q_sp.copy()
                     q_pre[j.index] = angle + side * approach_rad
                     run(q_pre, pg, 0.4 * settle_s)
-                    eq.append(run(q_sp, pg, settle_s))
+                    eq.append(run(q_sp, pg, settle_s, measuring=True))
                 q_eq = 0.5 * (eq[0] + eq[1])
                 tau = float(gravity.torque(q_eq)[0, j.index])
                 defl = float(q_eq[j.index] - angle)
@@ -234,6 +245,9 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
                 if abs(defl) < 1e-4:
                     continue
                 k_meas = tau / defl
+                if floating and k_meas <= 0:
+                    raise _not_on_a_stand(hw, f"{name} measured a negative stiffness "
+                                          f"({k_meas:.3g} N.m/rad at P gain {p})")
                 cal.samples.append((float(p), k_meas, k_model))
                 cal.gravity_nm = tau
                 if k_meas > 0:
@@ -249,6 +263,40 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
         bus.torque_off_best_effort(hw.ids)
     return Calibration(robot=hw.robot, joints=result,
                        created=datetime.now(UTC).isoformat(timespec="seconds"))
+
+
+#: a held joint further (rad) than this plus half its expected deflection from where gravity
+#: and its hold gain put it: the base moved (on a stand: 0.004-0.013 rad on the emulator)
+HELD_TOLERANCE_RAD: Final = 0.05
+
+
+def _floating_base(hw: RobotHardware) -> bool:
+    from aer_robot.sim.models import load_robot_model
+
+    return load_robot_model(hw.config).floating_base
+
+
+def _not_on_a_stand(hw: RobotHardware, what: str) -> HardwareError:
+    return HardwareError(
+        f"{hw.robot} has a floating base and {what}: the base is not fixed (on the floor or "
+        "falling). Hang the robot on a stand (the emulated bus: --base stand, its default) "
+        "and calibrate again")
+
+
+def _check_held(hw: RobotHardware, gravity: GravityModel, q_cmd: FloatArray,
+                q_eq: FloatArray, p_gain: NDArray[np.int64], hold_p: NDArray[np.int64],
+                hold_nm_per_rad: FloatArray) -> None:
+    """On a floating base the gravity model assumes the base at its standing pose (on a
+    stand): each held joint must settle where its hold gain and that gravity put it."""
+    held = (p_gain == hold_p) & np.isfinite(hold_nm_per_rad)
+    sag = gravity.torque(q_eq)[0] / np.where(held, hold_nm_per_rad, 1.0)
+    off = np.where(held, np.abs(q_eq - q_cmd - sag) - 0.5 * np.abs(sag), 0.0)
+    k = int(np.argmax(off))
+    if off[k] > HELD_TOLERANCE_RAD:
+        raise _not_on_a_stand(hw, f"held joint {hw.joints[k].name} settled "
+                              f"{math.degrees(abs(q_eq[k] - q_cmd[k] - sag[k])):.0f} deg from "
+                              f"where gravity and its hold put it ({math.degrees(sag[k]):.0f} "
+                              "deg of sag)")
 
 
 __all__ = [
