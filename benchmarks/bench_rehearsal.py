@@ -119,7 +119,55 @@ def side_by_side(plan: BRep, robot: str, pairs: int) -> tuple[float, float, list
         "  per-pair bare/default (CPU): "
         + " ".join(f"{b[0] / a[0]:.2f}" for b, a in zip(bare_t, default_t, strict=True)),
     ]
+    lines += breakdown(plan, robot, statistics.median(b[0] for b in bare_t))
     return r_cpu, r_wall, lines
+
+
+def breakdown(plan: BRep, robot: str, bare_cpu_s: float) -> list[str]:
+    """Where the default's CPU time goes, from one more run with ``mujoco.mj_step`` and the
+    balance controllers' calls timed (that run is not one of the pairs: timing adds a little
+    to it), and the ratio bare MuJoCo would reach if nothing but these two were left."""
+    controllers = balance_controllers(plan, robot, "dynamic", "floor")
+    spent = {"step": 0.0, "control": 0.0}
+    calls = {"step": 0, "control": 0}
+    bare_step = mujoco.mj_step
+
+    def step(m: mujoco.MjModel, d: mujoco.MjData, nstep: int = 1) -> None:
+        c0 = time.process_time()
+        bare_step(m, d, nstep)
+        spent["step"] += time.process_time() - c0
+        calls["step"] += nstep
+
+    for c in controllers:
+        inner = getattr(c, "control_arrays", None)
+        if inner is None:
+            continue
+
+        def timed_call(*args: object, _inner: Callable[..., object] = inner) -> object:
+            c0 = time.process_time()
+            out = _inner(*args)
+            spent["control"] += time.process_time() - c0
+            calls["control"] += 1
+            return out
+
+        c.control_arrays = timed_call  # type: ignore[method-assign,union-attr]
+    mujoco.mj_step = step
+    try:
+        c0 = time.process_time()
+        rehearse(plan, robot, "dynamic", ground="floor", controllers=controllers)
+        total = time.process_time() - c0
+    finally:
+        mujoco.mj_step = bare_step
+    rest = total - spent["step"] - spent["control"]
+    ceiling = bare_cpu_s / (spent["step"] + spent["control"])
+    return [
+        f"  one timed run of the default: {total * 1e3:.0f} ms CPU = mj_step "
+        f"{spent['step'] * 1e3:.0f} ms ({calls['step']} steps) + balance controller "
+        f"{spent['control'] * 1e3:.0f} ms ({calls['control']} calls, "
+        f"{spent['control'] / max(calls['control'], 1) * 1e6:.0f} us each) + the rest "
+        f"{rest * 1e3:.0f} ms (sampling the plan, gains, recording, contacts, checks)",
+        f"  bare/default if only mj_step and the controller were left: {ceiling:.2f}",
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:
