@@ -143,3 +143,33 @@ def test_bus_serve_then_scan_finds_every_servo(
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=120) == 0
+
+
+def test_load_time_edits_give_the_servo_physics(configs: dict[str, Path]) -> None:
+    """What made the scenes validate, at load time: the project's actuators carry no bias of
+    the model's ``<default><position kp=...>`` (the OP3's elbows stalled at 0.19 rad on a
+    hidden -21.1 q spring); a joint the model gives no damping or armature (the camel's URDF)
+    gets its servo's back-EMF damping and the armature floor, a model's own are kept (the
+    OP3's 1.084 and 0.045); the contact model is the shipped robots' (elliptic, impratio 10)."""
+    import mujoco
+    import numpy as np
+
+    from aer_robot.sim.robot_import.edit import ARMATURE_FLOOR_KG_M2
+    from aer_robot.sim.servos import servo_spec
+    from aer_robot.sim.sim_model import build_sim_model
+
+    op3 = build_sim_model(configs["op3"])
+    m = op3.model
+    assert m.nu == 3 * len(op3.robot.joint_names)
+    assert np.all(m.actuator_biastype == int(mujoco.mjtBias.mjBIAS_NONE))
+    assert np.all(m.actuator_biasprm == 0.0)
+    adr = np.asarray(op3.robot.dof_adr)
+    assert np.allclose(m.dof_damping[adr], 1.084) and np.allclose(m.dof_armature[adr], 0.045)
+    camel = build_sim_model(configs["camel"])
+    adr = np.asarray(camel.robot.dof_adr)
+    emf = servo_spec("AX-12A").back_emf_damping_nm_s_per_rad
+    assert np.allclose(camel.model.dof_damping[adr], emf)
+    assert np.allclose(camel.model.dof_armature[adr], ARMATURE_FLOOR_KG_M2)
+    for sim in (op3, camel):
+        assert sim.model.opt.cone == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
+        assert sim.model.opt.impratio >= 10.0
