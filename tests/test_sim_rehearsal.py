@@ -212,8 +212,10 @@ def test_calibration_chart_and_tension_scale(tmp_path: Path) -> None:
         values = [data["joint"][joint][k] for k in LEVELS]
         assert all(a < b for a, b in itertools.pairwise(values))
     assert plot_calibration(chart, tmp_path / "chart.png").stat().st_size > 0
-    with pytest.raises(SimError, match="fixed-base"):
-        calibration_chart("aer_humanoid", joints=["l_elbow_pitch"])
+    # a floating base is pinned at its standing pose (issue 12.9): as aer_torso, its upper body
+    pinned = calibration_chart("aer_humanoid", joints=["l_elbow_pitch"], tensions=(1.0, 4.0))
+    assert pinned.base_pinned
+    np.testing.assert_allclose(pinned.deflection_rad[0], chart.deflection_rad[0, :2], rtol=0.02)
 
 
 def test_skeleton_mismatch_is_reported() -> None:
