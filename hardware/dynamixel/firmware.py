@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Final
+from dataclasses import dataclass, fields
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -226,6 +226,8 @@ class FirmwareBank:
         self.version = 0
         self._snap: Snapshot | None = None
         self._snap_version = -1
+        self._rows: Snapshot | None = None
+        self._rows_of: Snapshot | None = None
         self._decay = np.ones(n)
         self._decay_dt = -1.0
         # parameters
@@ -309,6 +311,19 @@ class FirmwareBank:
             watchdog_tripped=self.watchdog_tripped.copy())
         self._snap, self._snap_version = snap, self.version
         return snap
+
+    def snapshot_rows(self) -> Snapshot:
+        """:meth:`snapshot` with its arrays as Python lists, for code that reads one
+        servo's values at a time (the emulator's registers: a list item costs a fraction
+        of a numpy scalar's indexing and conversion); made once per snapshot."""
+        snap = self.snapshot()
+        if self._rows is None or self._rows_of is not snap:
+            values: dict[str, Any] = {}
+            for f in fields(snap):
+                v = getattr(snap, f.name)
+                values[f.name] = v.tolist() if isinstance(v, np.ndarray) else v
+            self._rows, self._rows_of = Snapshot(**values), snap
+        return self._rows
 
     # ----- lifecycle -----------------------------------------------------------------
     def boot(self, i: int) -> None:

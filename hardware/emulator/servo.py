@@ -235,13 +235,10 @@ class EmulatedServo:
     def sync_present(self, needed: frozenset[str] | None = None) -> None:
         """Copy the bank's present state into the read-only registers (only ``needed``
         ones, by name, when given)."""
-        snap = self.bank.snapshot()
-        i, m = self.index, self.model
-        writers = _present_writers(m) if needed is None else _writers_for(m, needed)
-        mem = self.mem
-        for name, fn in writers:
-            r = m.by_name[name]
-            mem[r.address:r.end] = r.encode(fn(snap, i, self))
+        snap = self.bank.snapshot_rows()
+        i, mem = self.index, self.mem
+        for a, end, size, mask, fn in _present_plan(self.model, needed):
+            mem[a:end] = (int(fn(snap, i, self)) & mask).to_bytes(size, "little")
 
     # ----- instructions --------------------------------------------------------------
     def ping_params(self) -> bytes:
@@ -625,6 +622,24 @@ def _writers_for(m: ServoModel, needed: frozenset[str]) -> tuple[tuple[str, _Wri
     got = _WRITERS_FOR.get(key)
     if got is None:
         got = _WRITERS_FOR[key] = tuple((n, f) for n, f in _present_writers(m) if n in needed)
+    return got
+
+
+_PLANS: dict[tuple[str, frozenset[str] | None],
+             tuple[tuple[int, int, int, int, _Writer], ...]] = {}
+
+
+def _present_plan(m: ServoModel, needed: frozenset[str] | None
+                  ) -> tuple[tuple[int, int, int, int, _Writer], ...]:
+    """The writers of ``needed`` (None: all) with where each goes: (address, end, size,
+    mask, writer); :meth:`Register.encode` inlined (cached per model and names)."""
+    key = (m.name, needed)
+    got = _PLANS.get(key)
+    if got is None:
+        writers = _present_writers(m) if needed is None else _writers_for(m, needed)
+        got = _PLANS[key] = tuple(
+            (r.address, r.end, r.size, (1 << (8 * r.size)) - 1, fn)
+            for name, fn in writers for r in (m.by_name[name],))
     return got
 
 
