@@ -81,6 +81,9 @@ def pinned_base(sim: SimModel) -> tuple[SimModel, str]:
     spec.delete(free[0])
     for key in list(spec.keys):
         spec.delete(key)
+    # a URDF's compiler fuses static bodies: without its free joint the root would be fused
+    # into the world (its geoms taken for the floor); the other bodies fuse as before
+    spec.compiler.fusestatic = False
     try:
         model = spec.compile()
     except ValueError as exc:

@@ -1,7 +1,8 @@
 """Calibration on floating-base robots (issue 12.9): ``aer tension-scale`` pins the free joint
 at the model's standing pose (thesis 6.3.5 measures on a torso stand), on aer_humanoid and on
-an imported humanoid; ``aer calibrate`` on the emulated bus of a floating-base robot measures
-on the plant's stand and stops, naming the stand, when the robot stands on the floor."""
+imported humanoids (built and public); ``aer calibrate`` on the emulated bus of a
+floating-base robot measures on the plant's stand and stops, naming the stand, when the
+robot stands on the floor."""
 
 from __future__ import annotations
 
@@ -101,6 +102,36 @@ def test_tension_scale_on_an_imported_humanoid(
     for joint in ARM_ROLES:
         ratio = scale[joint]["medium"] / torso_scale[joint]["medium"]
         assert 1 / 3 < ratio < 3, (joint, scale[joint], torso_scale[joint])
+
+
+DATA = Path(__file__).parent / "data" / "robots"
+
+
+@pytest.mark.parametrize(("model", "kw", "same_servo"), [
+    (DATA / "robotis_op3" / "scene.xml", {"servo_model_name": "XM430-W350"}, True),
+    (DATA / "poppy_humanoid" / "Poppy_Humanoid.URDF",
+     {"servo_model_name": "MX-28", "protocol": 1}, False),
+])
+def test_tension_scale_on_public_humanoids(
+        tmp_path: Path, model: Path, kw: dict[str, object], same_servo: bool,
+        torso_scale: dict[str, dict[str, float]]) -> None:
+    """The OP3 (MJCF) and Poppy (a URDF, whose compiler fuses static bodies: the pinned root
+    must stay a body of its own, not part of the world)."""
+    from aer_robot.sim.robot_import.importer import import_robot
+
+    config = import_robot(model, tmp_path, name="bot", **kw).config  # type: ignore[arg-type]
+    arms = _arm_joints(config)
+    chart = calibration_chart(config, joints=arms, tensions=TENSIONS)
+    assert chart.base_pinned and chart.base_drift_m == 0.0
+    pinned, root = pinned_base(build_sim_model(config, servo_mode="current"))
+    assert root == chart.root_body and pinned.model.body(root).id > 0
+    assert not chart.unstable.any() and not chart.saturated.any()
+    scale = tension_scale(chart)
+    _sane(scale, arms)
+    if same_servo:
+        for joint in ARM_ROLES:
+            ratio = scale[joint]["medium"] / torso_scale[joint]["medium"]
+            assert 1 / 3 < ratio < 3, (joint, scale[joint], torso_scale[joint])
 
 
 def _root_xpos(h: object) -> np.ndarray:
