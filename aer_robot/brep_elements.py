@@ -10,6 +10,7 @@ unset gains. Re-exported by :mod:`aer_robot.brep`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Final
@@ -106,7 +107,9 @@ class TransitionElement:
         self.provenance.setdefault(attribute, []).append(source)
 
     def validate(self) -> None:
-        if not (np.isfinite(self.start_s) and self.duration_s >= 0 and self.hold_s >= 0):
+        start = self.start_s
+        finite = math.isfinite(start) if type(start) is float else np.isfinite(start)
+        if not (finite and self.duration_s >= 0 and self.hold_s >= 0):
             raise PlanError(f"{self.label}: duration and hold must be >= 0 (7.2), got "
                             f"d={self.duration_s}, h={self.hold_s}")
         for name in ("start_tension", "end_tension", "start_damping", "end_damping"):
