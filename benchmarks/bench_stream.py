@@ -192,8 +192,10 @@ def main() -> None:
         print(f"paced at {b // 1_000_000} Mbps: loop {got:.0f} Hz of a {top:.0f} Hz budget "
               f"= {100 * got / top:.0f} % (floor 90 %); median cycle "
               f"{median_ms:.2f} ms = {100 / (median_ms * 1e-3 * top):.0f} %")
-        print(f"  emulator: {emu['busy_ms_per_cycle']:.2f} ms handling packets per cycle, "
-              f"replies {emu['mean_late_ms'] * 1e3:.0f} us late on average "
+        print(f"  emulator: {emu['busy_ms_per_cycle']:.2f} ms CPU handling packets per cycle "
+              f"(= {emu['busy_ms_per_cycle'] * 1e-3 * top:.2f} of the cycle's wire time: "
+              f"near 1 it cannot pace the replies in time), replies "
+              f"{emu['mean_late_ms'] * 1e3:.0f} us late on average "
               f"({100 * emu['late_fraction']:.0f} % more than 0.1 ms late)")
 
 
