@@ -70,6 +70,14 @@ def _lex_plain(raw: str, number: int, path: str) -> tuple[list[Token], int]:
     as the character loop of :func:`_lex_line` (a token is a maximal run of non-whitespace;
     ``#`` starts a comment where a token starts), by one regex scan."""
     tokens: list[Token] = []
+    if "#" not in raw:
+        # no comment: str.split's words (the same whitespace set), each found after the last
+        pos = 0
+        for text in raw.split():
+            pos = raw.find(text, pos)
+            tokens.append(Token(text, SourceLocation(path, number, pos + 1)))
+            pos += len(text)
+        return tokens, len(raw)
     for m in _WORD_RE.finditer(raw):
         text = m.group()
         if text[0] == "#":
