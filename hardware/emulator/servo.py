@@ -613,33 +613,21 @@ def _present_writers(m: ServoModel) -> tuple[tuple[str, _Writer], ...]:
     return got
 
 
-_WRITERS_FOR: dict[tuple[str, frozenset[str]], tuple[tuple[str, _Writer], ...]] = {}
-
-
-def _writers_for(m: ServoModel, needed: frozenset[str]) -> tuple[tuple[str, _Writer], ...]:
-    """The present-value writers of ``needed`` (cached per model and set of names)."""
-    key = (m.name, needed)
-    got = _WRITERS_FOR.get(key)
-    if got is None:
-        got = _WRITERS_FOR[key] = tuple((n, f) for n, f in _present_writers(m) if n in needed)
-    return got
-
-
 _PLANS: dict[tuple[str, frozenset[str] | None],
              tuple[tuple[int, int, int, int, _Writer], ...]] = {}
 
 
 def _present_plan(m: ServoModel, needed: frozenset[str] | None
                   ) -> tuple[tuple[int, int, int, int, _Writer], ...]:
-    """The writers of ``needed`` (None: all) with where each goes: (address, end, size,
-    mask, writer); :meth:`Register.encode` inlined (cached per model and names)."""
-    key = (m.name, needed)
-    got = _PLANS.get(key)
+    """The present-value writers of ``needed`` (None: all) with where each goes:
+    (address, end, size, mask, writer), :meth:`Register.encode` inlined (cached per model
+    and set of names)."""
+    got = _PLANS.get((m.name, needed))
     if got is None:
-        writers = _present_writers(m) if needed is None else _writers_for(m, needed)
-        got = _PLANS[key] = tuple(
+        got = _PLANS[(m.name, needed)] = tuple(
             (r.address, r.end, r.size, (1 << (8 * r.size)) - 1, fn)
-            for name, fn in writers for r in (m.by_name[name],))
+            for name, fn in _present_writers(m) if needed is None or name in needed
+            for r in (m.by_name[name],))
     return got
 
 
