@@ -64,13 +64,13 @@ class _UncachedBank(CurveBank):
 @contextmanager
 def reference(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     """Every fast path replaced by the straightforward computation."""
-    from aer_robot import brep
+    from aer_robot import brep_sample
 
     with monkeypatch.context() as m:
         m.setattr(splice, "u_at", _u_at_reference)
         m.setattr(splice, "within_limits", splice.within_limits_sampled)
         m.setattr(splice, "cut_needed", lambda elements, t: True)
-        m.setattr(brep, "CurveBank", _UncachedBank)
+        m.setattr(brep_sample, "CurveBank", _UncachedBank)  # where the BRep compiles its bank
         yield
 
 
