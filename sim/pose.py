@@ -4,8 +4,8 @@ The robot's MuJoCo model is held so a limb stays where it is left (gravity off, 
 base pinned, viscous damping on every joint, motors off); the user drags bodies with the
 viewer's perturbation (the code path :meth:`PoseSession.drag` uses). Key ``P`` appends the
 present pose as a ``<Pose>`` of ``dof NAME VALUE`` lines (rad, 3 decimals, within limits) and
-rewrites the action file whole, so it always parses and plans. docs/rehearsal.md,
-"sim/pose.py".
+rewrites the action file whole, so it always parses and plans. Closing the window and every
+terminating signal end it alike (:meth:`PoseSession.request_stop`). docs/rehearsal.md.
 """
 
 from __future__ import annotations
@@ -87,6 +87,7 @@ class PoseSession:
         self.written: list[str] = []  # joints any pose wrote, in skeleton order
         self.drag_: Drag | None = None
         self._capture_asked = False
+        self.stop_reason: str | None = None  # a signal's name, once one asked to stop
         self.lock = threading.RLock()
         self.viewer: Any = None
 
@@ -192,11 +193,19 @@ class PoseSession:
         if keycode == KEY_P:
             self._capture_asked = True
 
+    def request_stop(self, reason: str) -> None:
+        """End :meth:`run` as closing the window does (a signal's handler calls it: the
+        :class:`~aer_robot.stop_signals.Stoppable` of ``aer pose``)."""
+        self.stop_reason = reason
+
     def run(self, *, until: Callable[[], bool] | None = None, rate_hz: float = 60.0) -> int:
-        """Open the viewer and hold the robot until the window closes (or ``until()`` is
-        true); returns the number of poses written."""
+        """Open the viewer and hold the robot until the window closes, ``until()`` is true
+        or :meth:`request_stop` is called; a P pressed just before is still written;
+        returns the number of poses written."""
         import mujoco.viewer
 
+        if self.stop_reason is not None:  # stopped before the window opened
+            return len(self.poses)
         steps = max(1, round(1.0 / (rate_hz * self.m.opt.timestep)))
         before = set(threading.enumerate())
         viewer = mujoco.viewer.launch_passive(self.m, self.d, key_callback=self.key_callback,
@@ -206,7 +215,8 @@ class PoseSession:
             self.log("drag a limb: double-click it, then Ctrl + right drag; P appends the "
                      f"pose to {self.out}; close the window to end")
             next_t = time.monotonic()
-            while viewer.is_running() and not (until is not None and until()):
+            while viewer.is_running() and self.stop_reason is None and not (
+                    until is not None and until()):
                 with viewer.lock():
                     self.step(steps)
                     if self._capture_asked:
@@ -215,6 +225,10 @@ class PoseSession:
                 viewer.sync()  # applies the mouse drag (the viewer's perturbation) too
                 next_t += 1.0 / rate_hz
                 time.sleep(max(0.0, next_t - time.monotonic()))
+            if self._capture_asked:  # P pressed as the session ended
+                self._capture_asked = False
+                with viewer.lock():
+                    self.capture()
         finally:
             viewer.close()
             for t in set(threading.enumerate()) - before:

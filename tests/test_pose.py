@@ -15,9 +15,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import select
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -164,3 +166,95 @@ def test_the_command_checks_its_inputs(tmp_path: Path,
     assert "--action" in capsys.readouterr().err
     assert main(["pose", "no_such_robot", "-o", str(tmp_path / "z.act")]) == 2
     assert not (tmp_path / "z.act").exists()
+
+
+#: the real ``aer pose`` command line; a thread stands in for the user's hand: it finds the
+#: command's session, moves a joint and presses P through the viewer's key handler, twice
+#: (the second P just before the signal), then says so on standard output
+SIGNAL_SCRIPT = textwrap.dedent("""
+    import gc, sys, threading, time
+    from aer_robot.cli import main
+    from aer_robot.sim.pose import KEY_P, PoseSession
+
+    out = sys.argv[1]
+
+    def wait(cond, what, timeout_s=120.0):
+        end = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > end:
+                print("ERROR waited for " + what, flush=True)
+                return False
+            time.sleep(0.02)
+        return True
+
+    def session():  # the command's, once its viewer is open
+        s = next((o for o in gc.get_objects() if isinstance(o, PoseSession)), None)
+        v = getattr(s, "viewer", None)
+        return s if v is not None and v.is_running() else None
+
+    def drive():
+        try:
+            steps()
+        except BaseException as exc:  # anything: the test reads it instead of waiting
+            print(f"ERROR {exc!r}", flush=True)
+
+    def steps():
+        if not wait(lambda: session() is not None, "the viewer"):
+            return
+        s = session()
+        s.set_joint("r_shoulder_pitch", 0.4)
+        s.key_callback(KEY_P)
+        if not wait(lambda: len(s.poses) == 1, "the first pose"):
+            return
+        s.set_joint("r_elbow_pitch", s.skeleton.rest_value("r_elbow_pitch") - 0.3)
+        s.key_callback(KEY_P)
+        print("ASKED", flush=True)
+
+    threading.Thread(target=drive, daemon=True).start()
+    sys.exit(main(["pose", "aer_torso", "-o", out, "--action", "by_hand"]))
+""")
+
+
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP", "SIGINT"])
+def test_every_terminating_signal_ends_it_with_the_poses_written(
+        virtual_display: str, tmp_path: Path, signame: str) -> None:
+    """A real ``aer pose`` on the real viewer, ended by a real signal from outside: exit
+    128 + N as after Ctrl-C, the viewer closed, both poses (the last P just before the
+    signal included) in the file, which parses."""
+    import signal
+
+    env = {**os.environ, "DISPLAY": virtual_display, "MUJOCO_GL": "egl"}
+    env.pop("WAYLAND_DISPLAY", None)
+    out = tmp_path / "posed.act"
+    proc = subprocess.Popen([sys.executable, "-c", SIGNAL_SCRIPT, str(out)], cwd=REPO,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout is not None
+        lines: list[str] = []
+        deadline = time.monotonic() + 300.0  # far above any start-up on a loaded machine
+        while time.monotonic() < deadline and proc.poll() is None:
+            if not select.select([proc.stdout], [], [], 1.0)[0]:
+                continue
+            line = proc.stdout.readline()
+            lines.append(line)
+            if line.startswith(("ASKED", "ERROR")):
+                break
+        assert lines and lines[-1].startswith("ASKED"), "".join(lines)
+        sig = getattr(signal, signame)
+        proc.send_signal(sig)
+        rest, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    said = "".join(lines) + rest
+    assert proc.returncode == 128 + int(sig), (proc.returncode, said, err[-3000:])
+    assert f"ended by {signame}: 2 poses in {out}" in said, said
+    assert "Traceback" not in err, err[-3000:]
+    actions = read_actions(out)
+    assert [a.name for a in actions] == ["by_hand"]
+    poses = actions[0].cycles[0].poses
+    assert len(poses) == 2
+    second = {e.dof.text: float(e.properties[0].args[-1].text) for e in poses[1].dofs}
+    assert second["r_shoulder_pitch"] == 0.4 and "r_elbow_pitch" in second

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from aer_robot.cli.common import EXIT_OK, FORMATTER, SubParsers, say
 from aer_robot.errors import InputError, SourceLocation
+from aer_robot.stop_signals import StopSignals
 
 
 def register(sub: SubParsers) -> None:
@@ -21,7 +22,8 @@ def register(sub: SubParsers) -> None:
         "body and Ctrl + right drag to pull it (Ctrl + left drag turns it); P appends the "
         "present pose to FILE.act as a <Pose> of dof lines (rad, 3 decimals, within the "
         "joint limits; the joints that left their rest or that an earlier pose wrote). "
-        "Close the window to end. The file is an action file (docs/formats.md): add it to "
+        "Close the window (or send any terminating signal: Ctrl-C, SIGTERM, SIGHUP) to "
+        "end. The file is an action file (docs/formats.md): add it to "
         "a scene's actions.",
         epilog="example:\n  aer pose aer_torso -o my_pose.act --action my_pose")
     p.add_argument("robot", help="robot name (aer list robots) or config TOML")
@@ -42,12 +44,17 @@ def cmd_pose(args: argparse.Namespace) -> int:
         raise InputError(SourceLocation("--action"), repr(args.action),
                          "an action name (letters, digits, _ . -)")
     check_out(args.out, force=args.force)
-    session = PoseSession(args.robot, args.out, action=args.action, on_log=say)
-    require_display("aer pose")  # after the robot loaded: its errors come first
-    try:
+    # every terminating signal (SIGINT, SIGTERM, SIGHUP, ...) ends the session as closing
+    # the window does: the poses so far are in the file (rewritten at each), then exit
+    # 128 + the signal's number (README, "Exit codes")
+    with StopSignals(defer=True) as stop:
+        session = PoseSession(args.robot, args.out, action=args.action, on_log=say)
+        stop.attach(session)
+        require_display("aer pose")  # after the robot loaded: its errors come first
         n = session.run()
-    except KeyboardInterrupt:
-        say(f"interrupted; {len(session.poses)} poses in {args.out}")
-        return 130  # README: 128 + N, ended by signal N (SIGINT)
+    if stop.reason is not None:
+        say(f"ended by {stop.reason}: {n} poses in {args.out}" if n else
+            f"ended by {stop.reason}: no pose written")
+        return stop.exit_code
     say(f"{n} poses in {args.out}" if n else "no pose written")
     return EXIT_OK
