@@ -10,9 +10,9 @@ Pure numpy, vectorised, arrays broadcast. At zero tension the PD set point is un
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-FloatArray = NDArray[np.float64]
+from aer_robot.arrays import FloatArray
 
 
 def antagonistic_torque(

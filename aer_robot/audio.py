@@ -20,9 +20,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.errors import InputError, SourceLocation
-
-FloatArray = NDArray[np.float64]
 
 #: the onset envelope's hop (s): beats are located to about a hop
 HOP_S: Final = 0.005

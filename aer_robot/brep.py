@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from aer_robot.arrays import FloatArray
 from aer_robot.brep_check import (
     FORMAT,
     MAX_OFFSET_AMPLITUDE,
@@ -38,7 +39,6 @@ from aer_robot.brep_check import (
 from aer_robot.brep_elements import (
     SPACER_TRACK,
     ControlParam,
-    FloatArray,
     Gains,
     Provenance,
     Samples,

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.curves import DEFAULT_CURVE, Hermite2D, OffsetCurve
 from aer_robot.errors import AerError, PlanError
 from aer_robot.labels import Label
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
     from aer_robot.brep import BRep
 
 SPACER_TRACK: Final = "__spacer__"
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from aer_robot.brep_elements import FloatArray, Samples
+from aer_robot.arrays import FloatArray
+from aer_robot.brep_elements import Samples
 from aer_robot.curves import CurveBank, OffsetCurve
 from aer_robot.errors import PlanError
 from aer_robot.skeleton import Skeleton

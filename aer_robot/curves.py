@@ -17,11 +17,10 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from aer_robot.arrays import FloatArray
 from aer_robot.errors import CurveError
-
-FloatArray = NDArray[np.float64]
 
 _EPS_DEGENERATE: Final = 1e-9
 _EPS_FOLD: Final = 1e-9

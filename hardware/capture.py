@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import Family, Reg
@@ -29,7 +28,6 @@ from aer_robot.hardware.perform import Clock, MonotonicClock
 from aer_robot.hardware.robot import RobotHardware
 from aer_robot.hardware.stream_bus import StreamBus
 
-FloatArray = NDArray[np.float64]
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 
 

@@ -18,8 +18,8 @@ import termios
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.errors import AerError
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.errors import DeviceError
@@ -53,7 +53,6 @@ _SHUTDOWN_ERRORS = (AerError, DeviceError, OSError, termios.error)
 #: what a telemetry file's flush or close may raise (ValueError: already closed)
 _FILE_ERRORS = (OSError, ValueError)
 
-FloatArray = NDArray[np.float64]
 
 
 class StreamStopped(HardwareError):

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from aer_robot.actuator import equilibrium_setpoint, pd_equivalent
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import BRep
 from aer_robot.hardware.dynamixel.control_table import (
     MODE_CURRENT_BASED_POSITION,
@@ -33,10 +34,7 @@ from aer_robot.hardware.dynamixel.firmware import (
     PWM_FULL,
 )
 from aer_robot.hardware.dynamixel.layout import ServoLayout
-from aer_robot.hardware.dynamixel.units import rad_to_pulses
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from aer_robot.hardware.dynamixel.units import IntArray, rad_to_pulses
 
 CLAMP_P_HIGH: Final = 1
 CLAMP_P_LOW: Final = 2

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import BRep
 from aer_robot.hardware.dynamixel import protocol as P
 from aer_robot.hardware.dynamixel.control_table import Family, Reg
@@ -30,8 +31,6 @@ from aer_robot.hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
 from aer_robot.hardware.perform import fill_commands, prepare
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.stiffness import load_calibration
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

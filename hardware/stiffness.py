@@ -20,6 +20,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import Family
 from aer_robot.hardware.dynamixel.layout import servo_layout
@@ -32,7 +33,6 @@ from aer_robot.hardware.robot import RobotHardware
 from aer_robot.hardware.stream_bus import StreamBus
 
 FORMAT: Final = "aer-calibration/1"
-FloatArray = NDArray[np.float64]
 Out = Callable[[str], None]
 
 

@@ -25,6 +25,7 @@ import dynamixel_sdk as sdk
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.client import COMM_SUCCESS, Bus
 from aer_robot.hardware.dynamixel import protocol as P
 from aer_robot.hardware.dynamixel.control_table import Family, Reg, ServoModel
@@ -40,7 +41,6 @@ from aer_robot.hardware.dynamixel.layout import (
 from aer_robot.hardware.errors import CommError, ControlTableError, ServoError, SetupError
 from aer_robot.hardware.telemetry_decode import Telemetry, decode_records
 
-FloatArray = NDArray[np.float64]
 PTY_SPIN_S: Final = 3e-4  # StreamBus's default polling window on a pseudo-terminal
 #: while a bus watchdog is armed, no wait for one reply may be longer than this share of the
 #: watchdog time, and a diagnosis re-sends the goals between its pings: a lost reply never

@@ -13,6 +13,7 @@ import dynamixel_sdk as sdk
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.dynamixel.control_table import Family
 from aer_robot.hardware.dynamixel.layout import ServoLayout
 from aer_robot.hardware.dynamixel.units import (
@@ -21,7 +22,6 @@ from aer_robot.hardware.dynamixel.units import (
     velocity_units_to_rad_s,
 )
 
-FloatArray = NDArray[np.float64]
 COMM_SUCCESS: int = sdk.COMM_SUCCESS
 
 

@@ -19,8 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from aer_robot.actuator import antagonistic_from_pd, isoangle_gains, pd_equivalent
-
-FloatArray = NDArray[np.float64]
+from aer_robot.arrays import FloatArray
 
 
 class Compensation(StrEnum):

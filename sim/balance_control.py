@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import BRep, ControlParam
 from aer_robot.sim.errors import bad_argument
 from aer_robot.sim.models import RobotModel
@@ -34,7 +35,6 @@ from aer_robot.sim.rehearsal import SimState
 from aer_robot.sim.shape.balance import KinematicBalanceController
 from aer_robot.sim.sim_model import SimModel, build_sim_model
 
-FloatArray = NDArray[np.float64]
 #: one stance's overridden DOFs, offset signs, (u0, -K, -kd) control columns, thL, thH, span
 _StanceCfg = tuple[NDArray[np.intp], list[float], NDArray[np.intp], list[float], list[float],
                    list[float]]

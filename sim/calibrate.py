@@ -22,13 +22,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.arrays import FloatArray
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.actuators import external_torque_rne, gravity_lever
 from aer_robot.sim.errors import SimError, bad_argument
 from aer_robot.sim.models import apply_joint_limits, robot_spec
 from aer_robot.sim.sim_model import SimModel, _build, build_sim_model
-
-FloatArray = NDArray[np.float64]
 
 DEFAULT_FORCE_N: Final = 2.5
 DEFAULT_TENSIONS: Final = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)

@@ -15,11 +15,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.sim.feet import chain_dofs
 from aer_robot.sim.sim_model import SimModel
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 #: a contact closer than this counts as touching (support polygon, feet in contact), m
 CONTACT_DIST_M: Final = 1e-3
@@ -54,9 +52,9 @@ class ContactLog:
     NaN in kinematic mode), ``self_contact`` (both geoms on the robot), ``support`` (a robot
     geom on the floor within 1 mm)."""
 
-    frame: IntArray
-    geom: IntArray
-    body: IntArray
+    frame: IndexArray
+    geom: IndexArray
+    body: IndexArray
     pos_m: FloatArray
     dist_m: FloatArray
     normal_force_n: FloatArray
@@ -122,7 +120,7 @@ def contact_log(m: Any, is_floor: NDArray[np.bool_], raw: Sequence[RawContacts]
     )
 
 
-def _foot_support_geoms(sim: SimModel) -> tuple[IntArray, IntArray]:
+def _foot_support_geoms(sim: SimModel) -> tuple[IndexArray, IndexArray]:
     """Collidable box geoms of the foot bodies and the foot each belongs to."""
     m = sim.model
     geoms, owner = [], []

@@ -16,13 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import BRep, ControlParam, Samples
 from aer_robot.sim.actuators import Compensation, GainSpace, transition_gains
 from aer_robot.sim.errors import SimError, bad_argument
 from aer_robot.skeleton import Skeleton
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True)
@@ -33,15 +31,15 @@ class Moves:
     rad, tensions in N.m/rad, times in s.
     """
 
-    dof: IntArray
+    dof: IndexArray
     start_s: FloatArray
     end_s: FloatArray
     value_start_rad: FloatArray
     value_end_rad: FloatArray
     tension_start: FloatArray
     tension_end: FloatArray
-    i0: IntArray
-    i1: IntArray
+    i0: IndexArray
+    i1: IndexArray
 
     @property
     def n(self) -> int:

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import BRep, ControlParam
 from aer_robot.sim.actuators import (
     Compensation,
@@ -46,9 +47,6 @@ from aer_robot.sim.feet import (
 )
 from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
 from aer_robot.sim.sim_model import SimModel
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True)
@@ -155,7 +153,7 @@ class DynamicRehearsal:
         stance_steps = stance_grid[np.searchsorted(grid_idx, np.arange(self.n), side="right") - 1]
         return sched, cmd, qpos_grid[0], stance_steps, low
 
-    def _stance_check(self, grid_t: FloatArray, cmd: Commands, grid_idx: IntArray,
+    def _stance_check(self, grid_t: FloatArray, cmd: Commands, grid_idx: IndexArray,
                       axes: FloatArray, level: float) -> list[LowGainWarning]:
         """Stance-leg joints about horizontal axes below half the body's gravity stiffness
         ``level`` = M g h_com: the stance folds (6.2.6 for the whole body)."""
@@ -210,8 +208,8 @@ class DynamicRehearsal:
         sampled = np.array([c == Compensation.SAMPLING for c in self.methods])
         s_idx = np.flatnonzero(sampled)
         s_dof = np.asarray(rm.dof_adr)[s_idx]
-        cols: slice | IntArray = s_idx
-        cols_k: slice | IntArray = n_d + s_idx
+        cols: slice | IndexArray = s_idx
+        cols_k: slice | IndexArray = n_d + s_idx
         if s_idx.size and np.array_equal(s_idx, np.arange(s_idx[0], s_idx[-1] + 1)):
             cols = slice(int(s_idx[0]), int(s_idx[-1]) + 1)
             cols_k = slice(n_d + int(s_idx[0]), n_d + int(s_idx[-1]) + 1)
@@ -389,8 +387,8 @@ class DynamicRehearsal:
             lever = np.asarray(d.site_xpos[s.site]) - np.asarray(d.xipos[s.body])
             d.xfrc_applied[s.body, 3:] = np.cross(lever, s.force_n)
 
-    def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray, qadr: IntArray,
-               vadr: IntArray, every: list[int], held: list[_Held], held_from: list[int],
+    def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray, qadr: IndexArray,
+               vadr: IndexArray, every: list[int], held: list[_Held], held_from: list[int],
                spans: list[tuple[int, int, _Held]]) -> bool:
         """Call the controllers due at step ``k``: an every-step controller's overrides go
         into this step's row; a rated one's replace its held overrides (the previous ones'
@@ -494,7 +492,7 @@ class _Held:
     """A rated controller's overrides held until its next call: DOF indices ``dofs`` and
     per DOF (kL, kH, kd, thL, thH) in ``params`` (n, 5)."""
 
-    dofs: IntArray
+    dofs: IndexArray
     params: FloatArray
 
 
@@ -509,7 +507,7 @@ def _held(by_dof: Mapping[int, ControlParam]) -> _Held:
                            for cp in by_dof.values()], dtype=np.float64))
 
 
-def _held_arrays(held: list[_Held], n_d: int) -> tuple[IntArray, FloatArray]:
+def _held_arrays(held: list[_Held], n_d: int) -> tuple[IndexArray, FloatArray]:
     """The control columns and values of the held overrides (later controllers win)."""
     live = [h for h in held if h.dofs.size]
     if not live:
@@ -544,7 +542,7 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IntArray, FloatArray]:
 
 
 #: the control columns of held DOF sets, by (n_dofs, the DOF indices' bytes)
-_HELD_COLS: dict[tuple[int, bytes], IntArray] = {}
+_HELD_COLS: dict[tuple[int, bytes], IndexArray] = {}
 
 
 def _write_held(cmd: Commands, spans: list[tuple[int, int, _Held]], *,

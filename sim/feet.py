@@ -16,12 +16,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import BRep
 from aer_robot.sim.actuators import GravityLever, LowGainWarning, low_gain_scan
 from aer_robot.sim.sim_model import SimModel
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 #: a foot whose sole is this much above the lowest stance foot is lifted (kinematic), m
 LIFT_HEIGHT_M: Final = 5e-3
@@ -126,7 +124,7 @@ def plant_feet(sim: SimModel, joint_q_rad: FloatArray, data: Any | None = None) 
     return Placement(qpos, stance_rows[which], feet_rows[which])
 
 
-def chain_dofs(sim: SimModel) -> IntArray:
+def chain_dofs(sim: SimModel) -> IndexArray:
     """DOFs on the kinematic path from the base to a foot (their change moves the base)."""
     m = sim.model
     ancestors: set[int] = set()

@@ -12,9 +12,9 @@ import time
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import BRep
 from aer_robot.sim.actuators import LowGainWarning, gravity_lever_from
 from aer_robot.sim.contacts import RawContacts, contact_log, planted_support, raw_contacts
@@ -22,8 +22,6 @@ from aer_robot.sim.errors import SimError
 from aer_robot.sim.feet import plant_feet, scan_low_gains
 from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
 from aer_robot.sim.sim_model import SimModel
-
-FloatArray = NDArray[np.float64]
 
 
 def _quat_up(quat: FloatArray) -> FloatArray:

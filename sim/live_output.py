@@ -20,9 +20,9 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
 from aer_robot.actuator import isoangle_gains
+from aer_robot.arrays import FloatArray
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.live.session import CommandBlock, Measured
 from aer_robot.robot_config import RobotConfig
@@ -30,9 +30,6 @@ from aer_robot.sim.actuators import external_torque_inverse, external_torque_rne
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.feet import chain_dofs, plant_feet, stance_tension_floor
 from aer_robot.sim.sim_model import SimModel, build_sim_model
-
-FloatArray = NDArray[np.float64]
-
 
 _VIEW_EXPECTED = ("a desktop session for the MuJoCo viewer; run without --view here (the "
                   "take is recorded all the same)")

@@ -22,11 +22,10 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from aer_robot.arrays import IndexArray
 from aer_robot.errors import InputError, SkeletonError, SourceLocation, did_you_mean
 from aer_robot.robot_config import RobotConfig, load_robot_config
 from aer_robot.skeleton import Skeleton, locate
-
-IndexArray = NDArray[np.intp]
 
 _JOINT_KIND: Final[Mapping[int, str]] = {
     int(mujoco.mjtJoint.mjJNT_FREE): "free",

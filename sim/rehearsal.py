@@ -16,13 +16,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import ControlParam
 from aer_robot.sim.actuators import Compensation, LowGainWarning
 from aer_robot.sim.contacts import ContactLog
 from aer_robot.sim.sim_model import SimModel
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True)
@@ -83,7 +81,7 @@ class Rehearsal:
     k_high: FloatArray
     k_damping: FloatArray
     compensation: tuple[Compensation, ...]
-    frame_index: IntArray
+    frame_index: IndexArray
     frame_t_s: FloatArray
     frame_qpos: FloatArray
     com_m: FloatArray

@@ -17,14 +17,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.robot_config import RobotConfig, load_robot_config
 from aer_robot.sim.errors import SimError, bad_argument
 from aer_robot.sim.models import RobotModel, apply_joint_limits, load_robot_model, robot_spec
 from aer_robot.sim.servos import joint_servo_models, servo_spec
 from aer_robot.sim.validation_store import robot_config_hash
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 SERVO_MODES: Final = ("position", "current")
 #: the robot TOML's table and key of the floor's sliding friction (7.7 PlaneGround)
@@ -51,14 +49,14 @@ class SimModel:
     robot: RobotModel
     model: Any
     servo_mode: str
-    act_bias: IntArray
-    act_stiffness: IntArray
-    act_damping: IntArray
-    foot_sites: IntArray
-    foot_bodies: IntArray
-    sticky_eq: IntArray
-    sticky_sites: IntArray
-    floor_geoms: IntArray
+    act_bias: IndexArray
+    act_stiffness: IndexArray
+    act_damping: IndexArray
+    foot_sites: IndexArray
+    foot_bodies: IndexArray
+    sticky_eq: IndexArray
+    sticky_sites: IndexArray
+    floor_geoms: IndexArray
     geom_is_floor: NDArray[np.bool_]
     root_body: int
     stall_torque_nm: FloatArray

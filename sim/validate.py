@@ -19,12 +19,11 @@ from typing import Any, Final
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.sim.rehearsal import Rehearsal
 from aer_robot.sim.servos import servo_spec
 
-FloatArray = NDArray[np.float64]
 FORMAT: Final = "aer-validation/1"
 
 

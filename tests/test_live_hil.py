@@ -39,6 +39,7 @@ import pytest
 from numpy.typing import NDArray
 from pythonosc.udp_client import SimpleUDPClient
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.emulator import BusHandle, emulated_bus
 from aer_robot.hardware.live_output import BusOutput
 from aer_robot.hardware.perform import SteppedClock
@@ -70,7 +71,6 @@ PUSH_LOOSE, RELEASE_LOOSE = 660, 760
 STOP = 790  # OSC /aer/stop
 LAST_STEP = 1000  # a bound: the session ends on the stop well before
 
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

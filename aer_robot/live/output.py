@@ -12,10 +12,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-
+from aer_robot.arrays import FloatArray
 
 # ---------------------------------------------------------------------------------------
 # The output protocol (implemented by aer_robot.sim.live_output.SimOutput; the streamer later)

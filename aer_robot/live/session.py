@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.clocks import Clock, LockstepClock
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.feed import (
@@ -31,14 +32,7 @@ from aer_robot.live.feed import (
     describe_event,
 )
 from aer_robot.live.launch import LiveSetup, build_planner
-from aer_robot.live.output import (
-    CommandBlock,
-    FloatArray,
-    Measured,
-    Output,
-    RecordingOutput,
-    WallClock,
-)
+from aer_robot.live.output import CommandBlock, Measured, Output, RecordingOutput, WallClock
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
 from aer_robot.live.stream_errors import CLOSE_ERRORS, STREAM_ERRORS
 from aer_robot.mpi import ShapeSolver

@@ -33,10 +33,9 @@ from aer_robot.hardware.dynamixel.control_table import (
     Reg,
     ServoModel,
 )
+from aer_robot.hardware.dynamixel.units import FloatArray, IntArray
 
-FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-IntArray = NDArray[np.int64]
 
 PWM_FULL: Final = 885.0
 MX1_FULL_SCALE: Final = 426.7

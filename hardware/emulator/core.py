@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import IO
 
 import numpy as np
-from numpy.typing import NDArray
 
 from aer_robot.hardware.dynamixel import protocol as P
 from aer_robot.hardware.dynamixel.control_table import HW_OVERLOAD, Family, Reg, ServoModel
@@ -33,7 +32,6 @@ from aer_robot.hardware.emulator.plant import MujocoPlant, Plant, SimplePlant
 from aer_robot.hardware.emulator.servo import EmulatedServo
 from aer_robot.hardware.errors import HardwareError
 
-FloatArray = NDArray[np.float64]
 
 class BusCore:
     """The emulated bus's state and rules (see the module docstring); :class:`~.transport.Emulator`

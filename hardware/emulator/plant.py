@@ -10,11 +10,11 @@ from collections.abc import Sequence
 from typing import Any, Final, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.errors import HardwareError
 
-FloatArray = NDArray[np.float64]
 GRAVITY: Final = 9.81
 
 

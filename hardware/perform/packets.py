@@ -9,14 +9,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.dynamixel.control_table import Family
 from aer_robot.hardware.dynamixel.layout import PacketTable
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
 from aer_robot.hardware.mapping import RegisterPlan
 from aer_robot.hardware.perform.prepare import Prepared
 from aer_robot.hardware.stream_bus import StreamBus
-
-FloatArray = NDArray[np.float64]
 
 
 def fill_commands(arrays: Sequence[NDArray[Any]], groups: Sequence[Any],

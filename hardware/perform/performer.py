@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.dynamixel.control_table import Family, Reg
 from aer_robot.hardware.dynamixel.layout import PacketTable
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
@@ -32,7 +33,6 @@ from aer_robot.hardware.telemetry import (
     TelemetryWriter,
 )
 
-FloatArray = NDArray[np.float64]
 Out = Callable[[str], None]
 
 

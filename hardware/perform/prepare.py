@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import BRep
 from aer_robot.errors import AerError
 from aer_robot.hardware.dynamixel.layout import servo_layout
@@ -25,8 +25,6 @@ from aer_robot.hardware.mapping import (
 )
 from aer_robot.hardware.robot import RobotHardware
 from aer_robot.robot_config import RobotConfig, load_robot_config
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

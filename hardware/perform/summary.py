@@ -6,11 +6,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.perform.watch import Finding
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

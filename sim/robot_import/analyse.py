@@ -19,13 +19,12 @@ from typing import Any, Final
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.errors import InputError, SourceLocation
 from aer_robot.sim.robot_import.roles import roles
 from aer_robot.sim.robot_import.source import LoadedSpec, open_model
 
-FloatArray = NDArray[np.float64]
 QUARTERS: Final = (0.0, math.pi / 2, -math.pi / 2, math.pi)
 AXIS_WORD: Final = {0: "roll", 1: "pitch", 2: "yaw"}
 #: the most proximal joints of a limb that the zero search turns (4**n poses)

@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from aer_robot.sim.shape.body import ArmSpec, FloatArray, ShapeBody, mat2quat, rx, ry
+from aer_robot.arrays import FloatArray
+from aer_robot.sim.shape.body import ArmSpec, ShapeBody, mat2quat, rx, ry
 from aer_robot.sim.shape.kinematics import HingeReach, PointTask, cross3, solve_points
 
 #: reference for the natural elbow direction: down, a little back and out (body frame)

@@ -34,10 +34,11 @@ from typing import Any
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.errors import bad_argument
 from aer_robot.sim.models import RobotModel
-from aer_robot.sim.shape.body import FloatArray, ShapeBody, convex_hull, rz, shape_body
+from aer_robot.sim.shape.body import ShapeBody, convex_hull, rz, shape_body
 from aer_robot.sim.shape.lower_body import (
     LowerBodyGoal,
     LowerBodySolution,

@@ -34,12 +34,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.models import RobotModel, load_robot_model
 from aer_robot.sim.shape.kinematics import HingeReach
 
-FloatArray = NDArray[np.float64]
 SIDES: Final = ("l", "r")
 LEG_JOINTS: Final = ("hip_yaw", "hip_roll", "hip_pitch", "knee_pitch", "ankle_pitch",
                      "ankle_roll")

@@ -17,7 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from aer_robot.sim.shape.body import FloatArray, ShapeBody
+from aer_robot.arrays import FloatArray
+from aer_robot.sim.shape.body import ShapeBody
 
 
 @dataclass

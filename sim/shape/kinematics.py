@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from aer_robot.arrays import FloatArray
 
 
 def cross3(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from aer_robot.sim.shape.body import FloatArray, LegSpec, ShapeBody, mat2quat, rx, ry, rz
+from aer_robot.arrays import FloatArray
+from aer_robot.sim.shape.body import LegSpec, ShapeBody, mat2quat, rx, ry, rz
 from aer_robot.sim.shape.kinematics import PointTask, cross3, solve_points
 
 #: ankle-to-hip vectors within this angle of the plane use the projection of step 2

@@ -14,8 +14,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
-from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m
+from aer_robot.sim.shape.body import ShapeBody, inside_margin_m
 from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
 from aer_robot.sim.shape.params import ShapeValues, number
 from aer_robot.sim.shape.solution import SUPPORT_MARGIN_M, ShapeSpec

@@ -13,11 +13,12 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.properties.base import Affine, Property
 from aer_robot.properties.shape import ShapeSetCall
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.shape.balance import balance_point
-from aer_robot.sim.shape.body import FloatArray, ShapeBody
+from aer_robot.sim.shape.body import ShapeBody
 from aer_robot.sim.shape.lower_body import heading
 from aer_robot.sim.shape.shapesets import Context, ShapeSet, load_shape_set
 from aer_robot.sim.shape.solution import THESIS_HEIGHT_M, ShapeSpec, crc, weighted

@@ -15,8 +15,8 @@ from typing import Any, Final
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.properties.base import Affine
-from aer_robot.sim.shape.body import FloatArray
 from aer_robot.sim.shape.params import BY_NAME, ShapeValues
 
 #: the thesis's character, whose metres the ``thesis`` frame uses

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Level
 from aer_robot.properties.shape import ShapeSetCall
@@ -28,7 +29,7 @@ from aer_robot.sim.errors import SimError
 from aer_robot.sim.models import RobotModel
 from aer_robot.sim.shape.arms import head_joints, solve_arm, solve_gaze
 from aer_robot.sim.shape.balance import balance_point, balance_search, support_polygon
-from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m, shape_body
+from aer_robot.sim.shape.body import ShapeBody, inside_margin_m, shape_body
 from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
 from aer_robot.sim.shape.lower_goal import LowerGoal
 from aer_robot.sim.shape.params import ShapeValues, amplitude_vector, blend, number, states

@@ -59,11 +59,9 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.skeleton import Skeleton
-
-FloatArray = NDArray[np.float64]
 
 SPINE_CLASSES: Final = ("LargeS", "LargeC", "SmallS", "SmallC", "Straight")
 COLLAR_STATES: Final = ("oppose", "align")

@@ -16,7 +16,8 @@ from typing import Final
 import numpy as np
 from scipy.optimize import minimize
 
-from aer_robot.sim.shape.body import FloatArray, ShapeBody, rx, ry, rz
+from aer_robot.arrays import FloatArray
+from aer_robot.sim.shape.body import ShapeBody, rx, ry, rz
 from aer_robot.sim.shape.lower_body import LowerBodyGoal
 from aer_robot.sim.shape.params import ShapeValues, number
 from aer_robot.sim.shape.penalty import Penalty, Side
