@@ -190,3 +190,60 @@ def test_the_feed_and_the_snapshot_hold_what_happened() -> None:
     os.close(r)
     os.close(w)
     s.close()
+
+
+def test_bad_datagrams_are_feed_lines_one_per_kind_a_second() -> None:
+    """Malformed and unauthorised OSC datagrams reach the feed, not only the counters; a
+    flood makes one line per kind per second of session time, with the count, and what a
+    datagram carried is drawn as text (rich markup in it is not read)."""
+    import socket
+
+    from aer_robot.live.inputs import OscInput, PollBound
+
+    setup = build_planner("greeting", robot="aer_torso", warm=False)
+    s = LiveSession(setup.planner, RecordingOutput(), rate_hz=setup.rate_hz,
+                    clock=LockstepClock(), inputs=[])
+    gate = Gate(["wave"], bound=PollBound(messages=1000), on_drop=s.note_dropped,
+                messages_per_s=1e6, triggers_per_s=1e6)
+    osc = OscInput(gate, port=0, token="s3cret-token")
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client = SimpleUDPClient("127.0.0.1", osc.port)
+
+    def osc_lines() -> list[tuple[str, str]]:
+        return [(f.what, f.outcome) for f in s.feed if f.source == "osc"]
+
+    try:
+        raw.sendto(b"[/bold]x", ("127.0.0.1", osc.port))  # not OSC, and rich markup
+        for _ in range(49):
+            raw.sendto(b"junk", ("127.0.0.1", osc.port))
+        for _ in range(10):
+            client.send_message("/aer/trigger", "wave")  # no token
+        assert osc.wait(30.0)
+        assert osc.poll(0.0) == []
+        assert osc.stats.malformed == 50 and osc.stats.unauthorised == 10
+        assert osc_lines() == [("8 bytes, not OSC: '[/bold]x'", "malformed"),
+                               ("/aer/trigger (no or a wrong token)", "unauthorised")]
+        osc.poll(0.5)  # within the second: nothing new
+        assert len(osc_lines()) == 2
+        osc.poll(1.0)  # the second is over: the counted rest, one line per kind
+        assert osc_lines()[2:] == [("4 bytes, not OSC: 'junk'", "malformed (49 in 1.0 s)"),
+                                   ("/aer/trigger (no or a wrong token)",
+                                    "unauthorised (9 in 1.0 s)")]
+        client.send_message("/aer/bogus", ["s3cret-token", 1.5])  # authorised, no such address
+        assert osc.wait(30.0)
+        osc.poll(1.2)
+        assert len(osc_lines()) == 4  # counted, not yet a line
+        osc.poll(2.0)
+        assert osc_lines()[4:] == [("/aer/bogus 1.5", "malformed (1 in 1.0 s)")]
+        assert osc.stats.malformed == 51 and osc.notes.lines == 5
+    finally:
+        raw.close()
+        osc.close()
+    from rich.console import Console
+
+    console = Console(width=160, record=True, file=open(os.devnull, "w"))  # noqa: SIM115
+    console.print(render(s.snapshot(), title="t", keymap={}))
+    text = console.export_text()
+    assert "'[/bold]x'" in text and "malformed (49 in 1.0 s)" in text, text
+    assert "unauthorised (9 in 1.0 s)" in text
+    s.close()

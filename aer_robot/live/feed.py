@@ -54,8 +54,19 @@ class FeedLine:
     outcome: str
 
 
-def describe_event(ev: Event) -> str:
+@dataclass(frozen=True)
+class InputNote:
+    """What an input received but could not make an event of (a malformed or unauthorised
+    OSC datagram): a feed line through the gate's ``on_drop``, never an event."""
+
+    what: str
+    source: str = ""
+
+
+def describe_event(ev: Event | InputNote) -> str:
     """An event in a few words (``trigger wave``, ``tension = 0.5``, ``gaze 0.6 0``)."""
+    if isinstance(ev, InputNote):
+        return ev.what
     if isinstance(ev, Trigger):
         return f"{ev.mode if ev.mode == 'queue' else 'trigger'} {ev.action}"
     if isinstance(ev, Command):

@@ -119,7 +119,8 @@ def render(snap: LiveSnapshot | None, *, title: str, keymap: Mapping[str, str],
     feed.add_column()
     for line in lines:
         style = "green" if line.outcome == "ok" else "red"
-        feed.add_row(f"{line.t_s:.2f}", line.source, line.what,
+        # Text, not str: what a datagram carried is shown as sent, never read as markup
+        feed.add_row(f"{line.t_s:.2f}", Text(line.source), Text(line.what),
                      Text(line.outcome, style=style))
     parts.append(feed if lines else Text("  (none yet)", style="dim"))
     return Group(*parts)

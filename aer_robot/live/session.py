@@ -21,18 +21,19 @@ from typing import Any
 import numpy as np
 
 from aer_robot.arrays import FloatArray
-from aer_robot.clocks import Clock, LockstepClock
+from aer_robot.clocks import Clock, LockstepClock, WallClock
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.feed import (
     FeedLine,
     Input,
+    InputNote,
     LiveSnapshot,
     SessionStats,
     coalesce,
     describe_event,
 )
 from aer_robot.live.launch import LiveSetup, build_planner
-from aer_robot.live.output import CommandBlock, Measured, Output, RecordingOutput, WallClock
+from aer_robot.live.output import CommandBlock, Measured, Output, RecordingOutput
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
 from aer_robot.live.stream_errors import CLOSE_ERRORS, STREAM_ERRORS
 from aer_robot.mpi import ShapeSolver
@@ -101,7 +102,7 @@ class LiveSession:
             if callable(ask):
                 ask(reason)
 
-    def note_dropped(self, reason: str, ev: Event) -> None:
+    def note_dropped(self, reason: str, ev: Event | InputNote) -> None:
         """An input dropped ``ev`` (``reason``: unknown, out of range, rate-limited): it
         goes into the feed (an input gate's ``on_drop``)."""
         self.feed.append(FeedLine((self.pushed + 1) * self.dt, ev.source or "?",
@@ -346,7 +347,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
     setup = build_planner(source, robot=robot, sketches=sketches, edits=edits,
                           mapping=mapping, solver=solver)
     session = LiveSession(setup.planner, output, rate_hz=rate_hz or setup.rate_hz,
-                          clock=clock or WallClock(), inputs=inputs,
+                          clock=clock or WallClock.started(), inputs=inputs,
                           lookahead_steps=setup.lookahead_steps, on_log=on_log,
                           on_status=on_status, on_idle=on_idle)
     if on_session is not None:

@@ -13,6 +13,7 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
+from aer_robot.live.feed import InputNote
 from aer_robot.live.input_map import DEFAULT_RANGES, LiveMapping
 
 
@@ -145,8 +146,10 @@ class Gate:
     stats: InputStats = field(default_factory=InputStats)
     bound: PollBound = field(default_factory=PollBound)
     #: told of every event the gate drops, with the reason (``unknown``, ``out of range``,
-    #: ``rate-limited``): the live screen's feed (``LiveSession.note_dropped``)
-    on_drop: Callable[[str, Event], None] | None = field(default=None, compare=False)
+    #: ``rate-limited``; an :class:`InputNote` for a datagram no event came of, ``malformed``
+    #: or ``unauthorised``): the live screen's feed (``LiveSession.note_dropped``)
+    on_drop: Callable[[str, Event | InputNote], None] | None = field(default=None,
+                                                                     compare=False)
 
     def __post_init__(self) -> None:
         self._all = _Bucket(self.messages_per_s)

@@ -1,6 +1,7 @@
 """The OSC input: OSC over UDP on a non-blocking socket, parsed by python-osc (thesis
 10.2.6; docs/live.md, Safety). Loopback unless remote listening is allowed with a shared
-token; malformed datagrams are counted, never raised; a bundle is counted without parsing,
+token; malformed and unauthorised datagrams are counted, never raised, and shown in the feed
+(:class:`NoteLimiter`: a line per kind per second at most); a bundle is counted without parsing,
 so a flood costs one poll's :class:`~aer_robot.live.inputs.gate.PollBound`. Addresses
 (prefix ``/aer``): ``trigger ACTION [cut|queue]``, ``queue ACTION``, ``hold``, ``rest``,
 ``stop``, ``idle 0|1``, ``control/NAME VALUE``, ``gaze YAW PITCH`` (rad).
@@ -18,6 +19,7 @@ from typing import Any, Final
 
 from aer_robot.errors import AerError
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
+from aer_robot.live.feed import InputNote
 from aer_robot.live.inputs.gate import Gate, InputStats
 
 MAX_DATAGRAM: Final = 8192
@@ -60,6 +62,62 @@ def osc_message_count(data: bytes, depth: int = 0) -> int | None:
     return n
 
 
+#: at most one feed line per kind (malformed, unauthorised) per this much session time
+NOTE_INTERVAL_S: Final = 1.0
+#: the longest description of a datagram in a feed line (characters)
+NOTE_CHARS: Final = 60
+
+
+class NoteLimiter:
+    """The feed lines of datagrams no event came of, rate-limited so a flood cannot fill
+    the feed: the first of a kind goes at once; the rest within :data:`NOTE_INTERVAL_S`
+    of session time are counted and go as one line (the latest one's description and the
+    count, ``malformed (37 in 1.0 s)``) once the interval has passed (:meth:`flush`, at
+    every poll). The counters (:class:`InputStats`) still count every one."""
+
+    def __init__(self, gate: Gate, source: str, interval_s: float = NOTE_INTERVAL_S) -> None:
+        self.gate = gate
+        self.source = source
+        self.interval_s = interval_s
+        self._last_s: dict[str, float] = {}  # kind -> session time of its last line
+        self._pending: dict[str, tuple[int, str]] = {}  # kind -> (count, latest what)
+        self.lines = 0  # feed lines sent (for tests and the benchmark)
+
+    def note(self, now_s: float, kind: str, what: str) -> None:
+        if self.gate.on_drop is None:
+            return
+        last = self._last_s.get(kind)
+        if last is None or now_s - last >= self.interval_s:
+            n, _ = self._pending.pop(kind, (0, ""))
+            self._send(now_s, kind, what, n + 1, last)
+            return
+        n, _ = self._pending.get(kind, (0, ""))
+        self._pending[kind] = (n + 1, what)
+
+    def flush(self, now_s: float) -> None:
+        """Send each kind's counted lines whose interval has passed."""
+        for kind, (n, what) in list(self._pending.items()):
+            last = self._last_s.get(kind)
+            if last is None or now_s - last >= self.interval_s:
+                del self._pending[kind]
+                self._send(now_s, kind, what, n, last)
+
+    def _send(self, now_s: float, kind: str, what: str, n: int, last: float | None) -> None:
+        assert self.gate.on_drop is not None
+        span = "" if last is None else f" in {now_s - last:.1f} s"
+        outcome = kind if n == 1 and last is None else f"{kind} ({n}{span})"
+        self._last_s[kind] = now_s
+        self.lines += 1
+        text = what if len(what) <= NOTE_CHARS else what[:NOTE_CHARS - 3] + "..."
+        self.gate.on_drop(outcome, InputNote(text, self.source))
+
+
+def _datagram_text(data: bytes) -> str:
+    """A datagram that is no OSC, in a few words (its size and first bytes)."""
+    head = data[:16].decode("ascii", "backslashreplace").encode("unicode_escape").decode()
+    return f"{len(data)} bytes, not OSC: {head!r}"
+
+
 class OscInput:
     """OSC over UDP on ``host:port`` (port 0: any free port, see :attr:`port`)."""
 
@@ -95,6 +153,8 @@ class OscInput:
         self.sock.bind((host, port))
         self.host = host
         self.port = int(self.sock.getsockname()[1])
+        self.notes = NoteLimiter(gate, name)
+        self._now_s = 0.0
 
     @property
     def stats(self) -> InputStats:
@@ -116,8 +176,9 @@ class OscInput:
             data, anc, _flags, _addr = self.sock.recvmsg(MAX_DATAGRAM, self._anc)
         except (BlockingIOError, InterruptedError):
             return None
-        except OSError:
+        except OSError as exc:
             self.stats.malformed += 1
+            self.notes.note(self._now_s, "malformed", f"socket error: {exc.strerror or exc}")
             return None
         for level, kind, value in anc:
             if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
@@ -130,6 +191,8 @@ class OscInput:
         from pythonosc.osc_packet import OscPacket, ParseError
 
         out: list[Event] = []
+        self._now_s = now_s
+        self.notes.flush(now_s)
         budget = self.gate.budget()
         while budget.left():
             data = self._recv()
@@ -140,6 +203,7 @@ class OscInput:
                 budget.take()
                 self.stats.received += 1
                 self.stats.malformed += 1
+                self.notes.note(now_s, "malformed", _datagram_text(data))
                 continue
             if n > self.gate.bound.messages:  # a bundle larger than any poll's bound:
                 budget.drop(n)  # dropped whole; its pre-scan costs a message's share
@@ -153,9 +217,10 @@ class OscInput:
                 packet = OscPacket(data)
                 messages: list[OscMessage] = [m.message for m in packet.messages]
             except (ParseError, ValueError, TypeError, IndexError, struct.error,
-                    UnicodeError):
+                    UnicodeError) as exc:
                 self.stats.received += 1
                 self.stats.malformed += 1
+                self.notes.note(now_s, "malformed", f"OSC that does not parse ({exc})")
                 continue
             for msg in messages:
                 self.stats.received += 1
@@ -179,11 +244,11 @@ class OscInput:
         if self.token is not None:
             if not args or args[0] != self.token:
                 st.unauthorised += 1
+                self.notes.note(self._now_s, "unauthorised", f"{address} (no or a wrong token)")
                 return None
             args = args[1:]
         if not address.startswith(self.prefix + "/"):
-            st.malformed += 1
-            return None
+            return self._malformed(address, args)
         path = address[len(self.prefix) + 1:].split("/")
         src = f"osc:{address}"
 
@@ -197,13 +262,11 @@ class OscInput:
         head = path[0]
         if head in ("trigger", "queue") and len(path) == 1:
             if not args or not isinstance(args[0], str) or len(args) > 2:
-                st.malformed += 1
-                return None
+                return self._malformed(address, args)
             mode = "queue" if head == "queue" else "cut"
             if len(args) == 2:
                 if args[1] not in ("cut", "queue"):
-                    st.malformed += 1
-                    return None
+                    return self._malformed(address, args)
                 mode = str(args[1])
             return Trigger(str(args[0]), mode, src)  # type: ignore[arg-type]
         if head in ("hold", "rest", "stop") and len(path) == 1 and not args:
@@ -211,22 +274,26 @@ class OscInput:
         if head == "idle" and len(path) == 1:
             v = nums(1)
             if v is None:
-                st.malformed += 1
-                return None
+                return self._malformed(address, args)
             return Command("idle_on" if v[0] else "idle_off", src)
         if head == "control" and len(path) == 2:
             v = nums(1)
             if v is None or path[1] not in self.gate.ranges or path[1].startswith("gaze"):
-                st.malformed += 1
-                return None
+                return self._malformed(address, args)
             return SetControl(path[1], v[0], False, src)
         if head == "gaze" and len(path) == 1:
             v = nums(2)
             if v is None:
-                st.malformed += 1
-                return None
+                return self._malformed(address, args)
             return Gaze(v[0], v[1], src)
-        st.malformed += 1
+        return self._malformed(address, args)
+
+    def _malformed(self, address: str, args: list[Any]) -> Event | None:
+        """A message no event comes of (a wrong address or arguments): counted, noted;
+        None (no event), for ``return self._malformed(...)``."""
+        self.stats.malformed += 1
+        shown = " ".join(repr(a) if isinstance(a, str) else str(a) for a in args)
+        self.notes.note(self._now_s, "malformed", f"{address} {shown}".rstrip())
         return None
 
     def close(self) -> None:
