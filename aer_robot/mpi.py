@@ -167,7 +167,7 @@ class Planner:
 
     def __init__(self, registry: Registry | None = None, solver: ShapeSolver | None = None
                  ) -> None:
-        from aer_robot.properties import default_registry
+        from aer_robot.properties.registry import default_registry
 
         self.registry = registry or default_registry()
         self.solver = solver

@@ -29,10 +29,10 @@ from aer_robot.formats.scene import read_scene
 from aer_robot.labels import LabelPattern, parse_pattern
 from aer_robot.mpi import Attachment, PlanInputs
 from aer_robot.properties import core as _core  # noqa: F401  (registers properties)
-from aer_robot.properties import default_registry
 from aer_robot.properties import shape as _shape  # noqa: F401
 from aer_robot.properties.base import REGISTRY, Channel, Level, Origin, Property, Registry, bind
 from aer_robot.properties.composite import load_composites
+from aer_robot.properties.registry import default_registry
 from aer_robot.robot_config import RobotConfig, load_robot_config
 from aer_robot.shipped import configs_dir, find_named, find_shared
 from aer_robot.skeleton import DEFAULT_ROBOT, Skeleton, shipped_robots

@@ -89,7 +89,7 @@ def _run(scene: str, actions: list[str], n: int, *, shapes: bool,
     osc = OscInput(gate_for(load_mapping(), setup.planner.library), port=0)
     # the shape runs are paced in real time, as aer live runs: the intensity changes
     # lead_steps before each trigger and the solve-ahead process uses that time
-    clock = WallClock() if shapes else LockstepClock()
+    clock = WallClock.started() if shapes else LockstepClock()
     s = LiveSession(setup.planner, out, rate_hz=setup.rate_hz, clock=clock,
                     inputs=[osc], measure_latency=True)
     client = SimpleUDPClient("127.0.0.1", osc.port)

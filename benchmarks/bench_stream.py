@@ -33,13 +33,13 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.layout import budget, plan_groups
 from aer_robot.hardware.emulator import emulated_bus
 from aer_robot.hardware.perform import (
     Performer,
     PerformOptions,
-    SteppedClock,
     Watch,
     WatchLimits,
     fill_commands,
@@ -144,7 +144,7 @@ def paced_rate(baud: int, cycles: int) -> tuple[float, float, dict[str, float]]:
         bus = Bus(h.port, baud_bps=baud).open()
         stream = StreamBus(bus, [j.model for j in hw.joints], hw.ids, direction=hw.direction,
                            zero_offset_rad=hw.zero_offset_rad)
-        performer = Performer(prepared, stream, options=opts, clock=SteppedClock(),
+        performer = Performer(prepared, stream, options=opts, clock=LockstepClock(),
                               out=lambda s: None)
         stream.check_servos()
         stream.setup(position_limits_rad=list(zip(hw.skeleton.theta_low_rad,

@@ -2,7 +2,7 @@
 
 ``aer perform`` and ``aer live`` play the recording a scene names so that the sound of plan
 time t comes out when the streamer sends plan time t: the start is scheduled on the
-streamer's clock (:mod:`aer_robot.hardware.perform.clocks`, ``Performer.on_plan_start``)
+streamer's clock (:mod:`aer_robot.clocks`, ``Performer.on_plan_start``)
 and each buffer's DAC time is mapped onto that clock. sounddevice (PortAudio) is optional
 (``aer-robot[audio]``): without it or a device, one warning and the show goes on silently; a
 lockstep clock schedules but plays nothing. docs/hardware.md, "hardware/audio_player.py".

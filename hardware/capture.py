@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from aer_robot.clocks import Clock, WallClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import Family, Reg
 from aer_robot.hardware.dynamixel.layout import servo_layout
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
 from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.mapping import drives_for
-from aer_robot.hardware.perform import Clock, MonotonicClock
 from aer_robot.hardware.robot import RobotHardware
 from aer_robot.hardware.stream_bus import StreamBus
 
@@ -77,7 +77,7 @@ def capture(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = None,
     (``""`` or ``"r"`` records, ``"q"`` ends, anything else just streams one cycle);
     ``poll`` is checked every cycle for a key (non-blocking, None: no key) instead; with
     ``continuous`` a pose is recorded every cycle until ``duration_s`` or ``q``."""
-    clock = clock or MonotonicClock()
+    clock = clock or WallClock()
     rate = rate_hz or hw.bus.control_rate_hz
     period = 1.0 / rate
     names = list(joints) if joints else list(hw.skeleton.dof_names)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from aer_robot.arrays import FloatArray
+from aer_robot.clocks import Clock, WallClock
 from aer_robot.errors import AerError
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.errors import DeviceError
@@ -27,10 +28,8 @@ from aer_robot.hardware.dynamixel.layout import servo_layout
 from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.mapping import RegisterPlan, drives_for, map_to_registers
 from aer_robot.hardware.perform import (
-    Clock,
     Finding,
     GravityModel,
-    MonotonicClock,
     Performer,
     PerformOptions,
     Prepared,
@@ -174,8 +173,8 @@ class BusOutput:
     device (or the emulator's pty); ``baud_bps`` and ``rate_hz`` default to the config's
     ``[bus]``; ``options``: the Performer's soft start/stop, speed factor, watchdog and
     watch limits (``start_s``, ``end_s``, ``loops`` and ``keep_torque`` do not apply);
-    ``clock``: the output's clock (:class:`aer_robot.hardware.perform.MonotonicClock`; a
-    :class:`aer_robot.hardware.perform.SteppedClock` in lockstep with an emulated bus);
+    ``clock``: the output's clock (:class:`aer_robot.hardware.perform.WallClock`; a
+    :class:`aer_robot.hardware.perform.LockstepClock` in lockstep with an emulated bus);
     ``calibration``: an ``aer calibrate`` file; ``telemetry``: an append-only log."""
 
     def __init__(self, robot: RobotConfig | str | Path | RobotHardware, port: str, *,
@@ -191,7 +190,7 @@ class BusOutput:
             raise HardwareError(f"control rate must be > 0 Hz, got {self.rate}")
         self.period = 1.0 / self.rate
         self.options = options or PerformOptions()
-        self.inner_clock: Clock = clock or MonotonicClock()
+        self.inner_clock: Clock = clock or WallClock()
         self.clock = SessionClock(self.inner_clock)
         self.calibration = load_calibration(calibration)
         self.gravity = gravity

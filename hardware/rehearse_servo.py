@@ -27,10 +27,13 @@ from aer_robot.hardware.dynamixel.control_table import Family, Reg
 from aer_robot.hardware.dynamixel.layout import command_dtype, plan_groups
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
 from aer_robot.hardware.emulator import Emulator, servos_from_robot
+from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.mapping import FOLLOW_MIN_FRACTION, clamp_text
 from aer_robot.hardware.perform import fill_commands, prepare
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.stiffness import load_calibration
+from aer_robot.hardware.telemetry import Agreement as LogAgreement
+from aer_robot.hardware.telemetry import TelemetryLog, compare_with_rehearsal
 
 
 @dataclass(frozen=True)
@@ -418,5 +421,24 @@ def series_names() -> Sequence[str]:
             "current_a", "temperature_c")
 
 
-__all__ = ["Agreement", "ServoRehearsal", "agreement", "compliant_response",
-           "dynamic_reference", "rehearse_servo", "series_names"]
+
+def compare_servo_rehearsal(log: TelemetryLog, brep: BRep, robot: str | Path | None = None,
+                            *, calibration: Path | None = None, skip_s: float = 0.0
+                            ) -> LogAgreement:
+    """Rehearse ``brep`` in servo mode (:func:`rehearse_servo`, at the
+    log's control rate, on ``robot``: default the log's) and compare the log with it
+    (:func:`compare_with_rehearsal`). The plan must be the log's (its hash is checked when
+    the log has one); ``calibration``: the one the performance used."""
+    logged = str(log.header.get("plan_hash") or "")
+    if logged and logged != brep.plan_hash():
+        raise HardwareError(f"{log.path}: the log is of plan {logged[:12]}, not "
+                            f"{brep.plan_hash()[:12]}")
+    rate = float(log.header["rate_hz"])
+    reh = rehearse_servo(brep, robot if robot is not None else str(log.header["robot"]),
+                         rate_hz=rate, calibration=calibration)
+    return compare_with_rehearsal(log, reh.q_rad, joints=reh.dof_names, rate_hz=rate,
+                                  q_plan_rad=reh.q_plan_rad, skip_s=skip_s)
+
+
+__all__ = ["Agreement", "ServoRehearsal", "agreement", "compare_servo_rehearsal",
+           "compliant_response", "dynamic_reference", "rehearse_servo", "series_names"]

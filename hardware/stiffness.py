@@ -21,14 +21,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.arrays import FloatArray
+from aer_robot.clocks import Clock, WallClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import Family
 from aer_robot.hardware.dynamixel.layout import servo_layout
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
 from aer_robot.hardware.errors import HardwareError
+from aer_robot.hardware.gravity import GravityModel
 from aer_robot.hardware.mapping import drives_for
-from aer_robot.hardware.perform.clocks import Clock, MonotonicClock
-from aer_robot.hardware.perform.prepare import GravityModel
 from aer_robot.hardware.robot import RobotHardware
 from aer_robot.hardware.stream_bus import StreamBus
 
@@ -139,7 +139,7 @@ def calibrate(bus: Bus, hw: RobotHardware, *, joints: Sequence[str] | None = Non
     if not gravity.ok:
         raise HardwareError(f"robot {hw.robot} has no MuJoCo model: the gravity method "
                             "needs one")
-    clock = clock or MonotonicClock()
+    clock = clock or WallClock()
     floating = _floating_base(hw)
     if floating:
         out(f"{hw.robot} has a floating base: it must hang on a stand (held joints that leave "

@@ -4,9 +4,9 @@ A log is one JSON header line (format ``aer-telemetry/1``, robot, joints, rate, 
 the record dtype) then fixed-size binary records, one per control cycle, and a sidecar
 ``LOG.events.jsonl``; records are flushed at least every ``flush_s`` and events at once, so a
 crash loses at most a tenth of a second, and a record cut short is ignored.
-:func:`compare_with_rehearsal` and :func:`compare_servo_rehearsal` set a log against a
-rehearsal on the plan's time code; :func:`export_log` writes MCAP or CSV. The record's fields:
-docs/hardware.md, "Telemetry log" and "hardware/telemetry.py".
+:func:`compare_with_rehearsal` sets a log against a rehearsal on the plan's time code
+(``rehearse_servo.compare_servo_rehearsal`` rehearses first); :func:`export_log` writes
+MCAP or CSV. The record's fields: docs/hardware.md, "Telemetry log" and "hardware/telemetry.py".
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from aer_robot.hardware.errors import HardwareError
 
 if TYPE_CHECKING:
-    from aer_robot.brep import BRep
+    pass
 
 FORMAT: Final = "aer-telemetry/1"
 PHASES: Final = ("soft_start", "plan", "hold", "soft_stop")
@@ -318,27 +318,6 @@ def compare_with_rehearsal(log: TelemetryLog, q_rad: NDArray[Any], *, joints: Se
                          cycles=int(k.size))
 
 
-def compare_servo_rehearsal(log: TelemetryLog, brep: BRep, robot: str | Path | None = None,
-                            *, calibration: Path | None = None, skip_s: float = 0.0
-                            ) -> Agreement:
-    """Rehearse ``brep`` in servo mode (:func:`aer_robot.hardware.rehearse_servo.rehearse_servo`,
-    at the
-    log's control rate, on ``robot``: default the log's) and compare the log with it
-    (:func:`compare_with_rehearsal`). The plan must be the log's (its hash is checked when
-    the log has one); ``calibration``: the one the performance used."""
-    from aer_robot.hardware.rehearse_servo import rehearse_servo
-
-    logged = str(log.header.get("plan_hash") or "")
-    if logged and logged != brep.plan_hash():
-        raise HardwareError(f"{log.path}: the log is of plan {logged[:12]}, not "
-                            f"{brep.plan_hash()[:12]}")
-    rate = float(log.header["rate_hz"])
-    reh = rehearse_servo(brep, robot if robot is not None else str(log.header["robot"]),
-                         rate_hz=rate, calibration=calibration)
-    return compare_with_rehearsal(log, reh.q_rad, joints=reh.dof_names, rate_hz=rate,
-                                  q_plan_rad=reh.q_plan_rad, skip_s=skip_s)
-
-
 def plot_log(log: TelemetryLog, out: Path, joints: Sequence[str] | None = None) -> Path:
     """Planned vs commanded vs measured angle per joint (and temperature), to a PNG."""
     import matplotlib
@@ -488,6 +467,6 @@ def _most_active(log: TelemetryLog, k: int) -> list[str]:
 __all__ = [
     "CYCLE_FIELDS", "FORMAT", "JOINT_FIELDS", "PHASES", "PHASE_HOLD", "PHASE_PLAN",
     "PHASE_SOFT_START", "PHASE_SOFT_STOP", "Agreement", "TelemetryLog", "TelemetryWriter",
-    "compare_servo_rehearsal", "compare_with_rehearsal", "export_log", "plot_log", "read_log",
+    "compare_with_rehearsal", "export_log", "plot_log", "read_log",
     "record_dtype",
 ]

@@ -142,6 +142,21 @@ class FunctionController:
         return self.fn(t_s, state)
 
 
+def moving_dofs(rehearsal: Rehearsal, *, plan_range_rad: float = 1e-3,
+                sim_range_rad: float = 0.02) -> list[int]:
+    """DOFs the plan moves (range above ``plan_range_rad``) or that the simulation moves
+    noticeably (above ``sim_range_rad``: force transference, sway)."""
+    moved = ((np.ptp(rehearsal.q_plan_rad, axis=0) > plan_range_rad)
+             | (np.ptp(rehearsal.q_rad, axis=0) > sim_range_rad))
+    return [int(j) for j in np.flatnonzero(moved)]
+
+
 __all__ = [
-    "FunctionController", "Hook", "ReactiveController", "Rehearsal", "SimState", "n_samples",
+    "FunctionController",
+    "Hook",
+    "ReactiveController",
+    "Rehearsal",
+    "SimState",
+    "moving_dofs",
+    "n_samples",
 ]

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.sim.errors import SimError
-from aer_robot.sim.rehearsal import Rehearsal
+from aer_robot.sim.rehearsal import Rehearsal, moving_dofs
 from aer_robot.sim.report_html import ActionSpan, action_spans, playing, variant_title
 from aer_robot.sim.validate import ValidationReport, support_margin
 
@@ -105,6 +105,11 @@ def _overlay_font(size_px: int) -> Any:
     return ImageFont.truetype(str(font), size_px)
 
 
+def caption_font(height_px: int) -> Any:
+    """The captions' font for frames ``height_px`` high (a 24th of it, at least 9 px)."""
+    return _overlay_font(max(9, height_px // 24))
+
+
 def overlay_text(img: Image, lines: Sequence[str], font: Any) -> Image:
     """``img`` with ``lines`` burnt in at its top left, white on a dark band."""
     from PIL import Image as PILImage
@@ -150,7 +155,7 @@ def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: i
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     spans = action_spans(brep) if brep is not None else []
-    font = _overlay_font(max(9, height // 24)) if caption else None
+    font = caption_font(height) if caption else None
     writer = imageio.get_writer(str(path), fps=actual, codec="libx264", quality=7,
                                 macro_block_size=2)
     try:
@@ -230,15 +235,6 @@ def _save(fig: Any, path: Path) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
-
-
-def moving_dofs(rehearsal: Rehearsal, *, plan_range_rad: float = 1e-3,
-                sim_range_rad: float = 0.02) -> list[int]:
-    """DOFs the plan moves (range above ``plan_range_rad``) or that the simulation moves
-    noticeably (above ``sim_range_rad``: force transference, sway)."""
-    moved = ((np.ptp(rehearsal.q_plan_rad, axis=0) > plan_range_rad)
-             | (np.ptp(rehearsal.q_rad, axis=0) > sim_range_rad))
-    return [int(j) for j in np.flatnonzero(moved)]
 
 
 def _dof_grid(r: Rehearsal, columns: int) -> tuple[Any, Any, list[tuple[Any, int]]]:
@@ -443,8 +439,8 @@ def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Pa
     return paths
 
 
-__all__ = ["check_camera", "export_trajectory", "frame_caption", "moving_dofs", "mux_audio",
-           "overlay_text",
+__all__ = ["caption_font", "check_camera", "export_trajectory", "frame_caption", "moving_dofs",
+           "mux_audio", "overlay_text",
            "plot_balance", "plot_gains", "plot_tracking", "render_frames",
            "trajectory_channels", "write_contact_sheet", "write_report_dir",
            "write_trajectory_csv", "write_video"]

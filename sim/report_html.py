@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.brep import BRep
+from aer_robot.sim.rehearsal import moving_dofs
 
 if TYPE_CHECKING:
     from aer_robot.sim.rehearsal import Rehearsal
@@ -344,8 +345,6 @@ def time_page_data(rehearsal: Rehearsal | None, brep: BRep) -> dict[str, Any]:
         plots += waveform_plots(brep, 0.0, end)
         return {"t_start_s": 0.0, "t_end_s": end, "spans": [s.to_json() for s in spans],
                 "plots": plots}
-    from aer_robot.sim.render import moving_dofs
-
     r = rehearsal
     rows = np.asarray(r.frame_index)
     idx = _decimate(rows.size)

@@ -18,7 +18,7 @@ from aer_robot.cli import main
 from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.audio_player import AudioPlayer, buffer_frames, performance_pcm, player_for
 from aer_robot.hardware.emulator import emulated_bus
-from aer_robot.hardware.perform import SteppedClock, perform, plan_without_solver
+from aer_robot.hardware.perform import perform, plan_without_solver
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
 from aer_robot.hardware.testing import (
@@ -47,7 +47,7 @@ def test_start_is_the_first_plan_cycle_on_the_streamer_clock(tmp_path: Path) -> 
     brep = plan_without_solver(scene, robot)
     assert brep.meta["audio"]["offset_s"] == 0.25
     hw = load_robot_hardware(robot)
-    clock = SteppedClock()
+    clock = LockstepClock()
     player = AudioPlayer(np.zeros((10, 1), dtype=np.float32), 22050, clock, realtime=False,
                          out=quiet)
     log = tmp_path / "run.tel"

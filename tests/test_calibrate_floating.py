@@ -15,10 +15,10 @@ import pytest
 from robot_builders import write_sideways_mjcf
 
 from aer_robot.cli import main
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.emulator import emulated_bus
 from aer_robot.hardware.errors import HardwareError
-from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.stiffness import calibrate
 from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
@@ -148,7 +148,7 @@ def test_calibrate_on_the_emulated_stand_of_a_floating_robot() -> None:
                 reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         start = _root_xpos(h)
         cal = calibrate(bus, hw, joints=["l_shoulder_pitch"], gains=(300, 800), settle_s=0.6,
-                        clock=SteppedClock(), out=lines.append)
+                        clock=LockstepClock(), out=lines.append)
         drift_m = float(np.linalg.norm(_root_xpos(h) - start))
     assert any("must hang on a stand" in s for s in lines), lines
     assert drift_m < 0.005  # the stand held the pelvis (0.7 mm measured)
@@ -166,4 +166,4 @@ def test_calibrate_stops_when_the_floating_robot_stands_on_the_floor(sideways: P
                 reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus, \
             pytest.raises(HardwareError, match=r"floating base.*stand"):
         calibrate(bus, hw, joints=["l_shoulder_pitch"], gains=(300, 800), settle_s=0.6,
-                  clock=SteppedClock(), out=lambda s: None)
+                  clock=LockstepClock(), out=lambda s: None)

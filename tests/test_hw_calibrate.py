@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.emulator import emulated_bus
-from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.stiffness import (
     Calibration,
@@ -28,7 +28,7 @@ def test_calibrate_against_the_emulator(tmp_path: Path) -> None:
     with emulated_bus("aer_torso", plant="mujoco") as h, \
             Bus(h.port, baud_bps=hw.bus.baud_bps, reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         cal = calibrate(bus, hw, joints=joints, gains=(300, 800), settle_s=0.6,
-                        clock=SteppedClock(), out=lambda s: None)
+                        clock=LockstepClock(), out=lambda s: None)
     assert set(cal.joints) == set(joints)
     for j in cal.joints.values():
         assert len(j.samples) == 2

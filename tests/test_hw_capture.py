@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.formats.actions import parse_actions
 from aer_robot.hardware.capture import capture, write_action
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.emulator import BusHandle, emulated_bus
-from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S
 from aer_robot.planning import plan_scene
@@ -37,7 +37,7 @@ def test_capture_keys_to_action_file_the_planner_reads(tmp_path: Path) -> None:
              {"r_shoulder_roll": -0.4, "r_elbow_pitch": -0.3}]
     with emulated_bus("aer_torso") as h, Bus(h.port, baud_bps=hw.bus.baud_bps,
                                              reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
-        got = capture(bus, hw, joints=JOINTS, keys=moves(h, poses), clock=SteppedClock(),
+        got = capture(bus, hw, joints=JOINTS, keys=moves(h, poses), clock=LockstepClock(),
                       out=lambda s: None)
         emu = h.emulator
         assert emu is not None
@@ -66,7 +66,7 @@ def test_capture_continuous(tmp_path: Path) -> None:
                                              reply_timeout_s=TEST_REPLY_TIMEOUT_S) as bus:
         h.request(cmd="hold", joint="r_elbow_pitch", angle_rad=-0.8)
         got = capture(bus, hw, joints=["r_elbow_pitch"], continuous=True, rate_hz=50,
-                      duration_s=0.2, clock=SteppedClock(), out=lambda s: None)
+                      duration_s=0.2, clock=LockstepClock(), out=lambda s: None)
     assert 9 <= len(got) <= 11
     assert np.allclose([p.angles_rad["r_elbow_pitch"] for p in got[2:]], -0.8, atol=0.003)
     text = write_action(tmp_path / "c.act", "drift", got, continuous=True).read_text()

@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.errors import InputError
 from aer_robot.hardware.emulator import emulated_bus
 from aer_robot.hardware.emulator.faults import FaultKind, FaultSpec, load_faults, parse_fault
 from aer_robot.hardware.perform import (
     PerformOptions,
     PerformResult,
-    SteppedClock,
     Watch,
     WatchLimits,
     perform,
@@ -49,7 +49,7 @@ def run(rig: tuple[Path, object], faults: list[str], tmp_path: Path,
     hw = load_robot_hardware(robot)
     log = tmp_path / "fault.tel"
     with emulated_bus(robot, faults=faults, **kw) as h:  # type: ignore[arg-type]
-        res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,  # type: ignore[arg-type]
+        res = perform(brep, hw, h.port, force=True, clock=LockstepClock(), telemetry=log,  # type: ignore[arg-type]
                       options=options, out=lambda s: None)
         emu = h.emulator
         assert emu is not None

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import Reg
 from aer_robot.hardware.emulator import BusHandle, emulated_bus
 from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.live_output import BusOutput, StreamStopped
-from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.robot import RobotHardware, load_robot_hardware
 from aer_robot.hardware.testing import TEST_REPLY_TIMEOUT_S, emulated_bus_options, write_rig
 from aer_robot.live.events import Trigger
@@ -48,7 +48,7 @@ def test_follows_clamps_and_stops_with_torque_off(tmp_path: Path) -> None:
     hw = load_robot_hardware(robot)
     lines: list[str] = []
     with emulated_bus(robot) as h:
-        out = BusOutput(robot, h.port, rate_hz=RATE, clock=SteppedClock(), options=FAST,
+        out = BusOutput(robot, h.port, rate_hz=RATE, clock=LockstepClock(), options=FAST,
                         out=lines.append)
         assert out.measured() is None
         q_first = np.array([0.3, -0.2])
@@ -103,7 +103,7 @@ def test_exception_in_push_leaves_torque_off(tmp_path: Path) -> None:
     robot, _ = write_rig(tmp_path, ("XM430-W350", "XL430-W250"))
     hw = load_robot_hardware(robot)
     with emulated_bus(robot) as h:
-        out = BusOutput(robot, h.port, rate_hz=RATE, clock=SteppedClock(), options=FAST,
+        out = BusOutput(robot, h.port, rate_hz=RATE, clock=LockstepClock(), options=FAST,
                         out=lambda s: None)
         out.start(block(0, np.zeros((1, 2))))
         assert h.emulator is not None and h.emulator.bank.torque_on.all()
@@ -119,7 +119,7 @@ def test_overheat_stops_through_the_soft_stop(tmp_path: Path) -> None:
     robot, _ = write_rig(tmp_path, ("XM430-W350", "XL430-W250"))
     hw = load_robot_hardware(robot)
     with emulated_bus(robot, faults=["overheat:servo=2,at=0.8"]) as h:
-        out = BusOutput(robot, h.port, rate_hz=RATE, clock=SteppedClock(), options=FAST,
+        out = BusOutput(robot, h.port, rate_hz=RATE, clock=LockstepClock(), options=FAST,
                         out=lambda s: None)
         out.start(block(0, np.zeros((1, 2))))
         with pytest.raises(StreamStopped, match="overheat_stop"):
@@ -135,7 +135,7 @@ def test_live_session_streams_to_the_bus(tmp_path: Path) -> None:
     hw = load_robot_hardware(robot)
     setup = build_planner(str(scene))
     with emulated_bus(robot) as h:
-        out = BusOutput(robot, h.port, rate_hz=RATE, clock=SteppedClock(), options=FAST,
+        out = BusOutput(robot, h.port, rate_hz=RATE, clock=LockstepClock(), options=FAST,
                         out=lambda s: None)
         session = LiveSession(setup.planner, out, rate_hz=RATE, clock=out.clock,
                               lookahead_steps=setup.lookahead_steps)

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.emulator import emulated_bus
 from aer_robot.hardware.live_output import BusOutput
-from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.testing import emulated_bus_options, write_rig
 from aer_robot.live.session import CommandBlock
 
@@ -29,7 +29,7 @@ def test_stop_on_a_vanished_bus_tries_every_step_and_reports_each(tmp_path: Path
     robot, _ = write_rig(tmp_path, ("XM430-W350", "XL430-W250"))
     lines: list[str] = []
     with emulated_bus(robot) as h:
-        out = BusOutput(robot, h.port, rate_hz=RATE_HZ, clock=SteppedClock(), options=FAST,
+        out = BusOutput(robot, h.port, rate_hz=RATE_HZ, clock=LockstepClock(), options=FAST,
                         out=lines.append)
         out.start(_block(0, 2))
         out.push(_block(1, 2))

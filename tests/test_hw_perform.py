@@ -11,17 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import Reg
 from aer_robot.hardware.emulator import BusHandle, emulated_bus
 from aer_robot.hardware.errors import ValidationRequired
-from aer_robot.hardware.perform import (
-    Performer,
-    SteppedClock,
-    check_validation,
-    perform,
-    plan_without_solver,
-)
+from aer_robot.hardware.perform import Performer, check_validation, perform, plan_without_solver
 from aer_robot.hardware.pytest_plugin import dxl_bus  # noqa: F401  (the fixture)
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.stream_bus import StreamBus
@@ -60,7 +55,7 @@ def test_demo_scene_soft_start_to_soft_stop_tracks_plan(tmp_path: Path,
     lines: list[str] = []
     # the MuJoCo plant: the same robot model whose gravity the streamer compensates
     with emulated_bus("aer_torso", plant="mujoco") as h:
-        res = perform(greeting_torso, hw, h.port, force=True, clock=SteppedClock(),  # type: ignore[arg-type]
+        res = perform(greeting_torso, hw, h.port, force=True, clock=LockstepClock(),  # type: ignore[arg-type]
                       telemetry=log, options=emulated_bus_options(end_s=5.0),
                       out=lines.append)
         emu = h.emulator
@@ -106,7 +101,7 @@ def test_stiff_and_loose_give_different_compliance(tmp_path: Path) -> None:
         log = tmp_path / f"{label}.tel"
         with emulated_bus(robot) as h:
             h.request(cmd="push", id=1, torque_nm=0.25)
-            res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,
+            res = perform(brep, hw, h.port, force=True, clock=LockstepClock(), telemetry=log,
                           options=FAST, out=quiet)
         assert res.ok
         t = read_log(log)
@@ -127,7 +122,7 @@ def test_seek_loop_and_step_limit(tmp_path: Path) -> None:
     opts = emulated_bus_options(start_s=0.5, end_s=1.0, loops=2, soft_start_s=0.3,
                                 soft_stop_s=0.2)
     with emulated_bus(robot) as h:
-        res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,
+        res = perform(brep, hw, h.port, force=True, clock=LockstepClock(), telemetry=log,
                       options=opts, out=quiet)
     assert res.ok and res.plan_cycles == 2 * 51
     r = read_log(log).records
@@ -200,7 +195,7 @@ def test_stop_request_is_a_controlled_stop(tmp_path: Path) -> None:
         p._step = step  # type: ignore[method-assign]
 
     with emulated_bus(robot) as h:
-        res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,
+        res = perform(brep, hw, h.port, force=True, clock=LockstepClock(), telemetry=log,
                       options=FAST, out=quiet, on_performer=hook)
         assert h.emulator is not None and not h.emulator.bank.torque_on.any()
     assert res.stopped == "interrupted"
@@ -228,7 +223,7 @@ def test_torque_off_on_an_exception_path(tmp_path: Path) -> None:
                            zero_offset_rad=hw.zero_offset_rad)
         writer = Boom(tmp_path / "boom.tel", robot=hw.robot, joints=hw.skeleton.dof_names,
                       ids=hw.ids, rate_hz=100.0)
-        performer = Performer(prepared, stream, options=FAST, clock=SteppedClock(),
+        performer = Performer(prepared, stream, options=FAST, clock=LockstepClock(),
                               writer=writer, out=quiet)
         with pytest.raises(RuntimeError, match="disk full"):
             performer.run()
@@ -321,7 +316,7 @@ def test_protocol1_rig_streams(tmp_path: Path) -> None:
     hw = load_robot_hardware(robot)
     log = tmp_path / "p1.tel"
     with emulated_bus(robot) as h:
-        res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,
+        res = perform(brep, hw, h.port, force=True, clock=LockstepClock(), telemetry=log,
                       options=FAST, out=quiet)
         assert h.emulator is not None and not h.emulator.bank.torque_on.any()
     assert res.ok, res.findings

@@ -204,7 +204,8 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
     the performance, the clips skipped where the whole plan's steps are within the limit)
     and through the SDK's groups (every cycle filled and clipped): the same commands,
     bit for bit, and the same measured angles."""
-    from aer_robot.hardware.perform import Performer, SteppedClock, prepare
+    from aer_robot.clocks import LockstepClock
+    from aer_robot.hardware.perform import Performer, prepare
     from aer_robot.hardware.telemetry import TelemetryWriter, read_log
     from aer_robot.planning import plan_scene
 
@@ -221,7 +222,7 @@ def test_precomputed_plan_cycles_command_what_the_cycle_by_cycle_path_does(
                                wire=wire)
             writer = TelemetryWriter(log, robot=hw.robot, joints=hw.skeleton.dof_names,
                                      ids=hw.ids, rate_hz=prepared.rate_hz)
-            perf = Performer(prepared, stream, clock=SteppedClock(), writer=writer,
+            perf = Performer(prepared, stream, clock=LockstepClock(), writer=writer,
                              options=emulated_bus_options(end_s=3.0), out=lambda s: None)
             assert (perf._plan_packets is not None) == wire
             res = perf.run()

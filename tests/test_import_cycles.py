@@ -92,6 +92,17 @@ def build_graph(root: Path, packages: Iterable[str] = PACKAGES) -> Graph:
                     out.add(f"{source}.{a.name}")
                 elif source in files:
                     out.add(source)
+        # importing pkg.sub runs pkg/__init__ first, unless pkg is one of this module's own
+        # packages (those are being imported already)
+        own = {".".join(mod.split(".")[:k]) for k in range(1, mod.count(".") + 1)}
+        if is_package:
+            own.add(mod)
+        for dep in list(out):
+            parts = dep.split(".")
+            for k in range(1, len(parts)):
+                parent = ".".join(parts[:k])
+                if parent in files and parent not in own:
+                    out.add(parent)
         out.discard(mod)
         graph[mod] = out
     return graph
@@ -186,6 +197,19 @@ def test_builder_resolves_from_imports_and_relative_imports(tmp_path: Path) -> N
     assert cycles(g) == [["pkg", "pkg.sub", "pkg.sub.mod"]]
 
 
+def test_builder_counts_the_package_a_submodule_import_runs(tmp_path: Path) -> None:
+    """``from pkg.sub.mod import x`` outside pkg.sub runs pkg/sub/__init__ (whatever that
+    imports); inside pkg.sub it does not add pkg.sub (already being imported)."""
+    _write(tmp_path, {
+        "pkg/__init__.py": "", "pkg/sub/__init__.py": "from pkg.sub import mod\n",
+        "pkg/sub/mod.py": "from pkg.sub.other import y\nx = 1\n", "pkg/sub/other.py": "y = 1\n",
+        "pkg/user.py": "from pkg.sub.mod import x\n",
+    })
+    g = build_graph(tmp_path, ["pkg"])
+    assert g["pkg.user"] == {"pkg.sub", "pkg.sub.mod"}
+    assert g["pkg.sub.mod"] == {"pkg.sub.other"}
+
+
 def test_cycles_finds_each_component_once() -> None:
     g = {"a": {"b"}, "b": {"a", "c"}, "c": set(), "d": {"e"}, "e": {"f"}, "f": {"d"}}
     assert sorted(cycles(g)) == [["a", "b"], ["d", "e", "f"]]
@@ -205,6 +229,14 @@ def test_no_import_cycle_among_aer_robot_modules(graph: Graph) -> None:
             for m, deps in graph.items() if layer(m) == "aer_robot"}
     found = cycles(core)
     assert not found, "import cycles in aer_robot:\n" + "\n".join(
+        "  " + "; ".join(_edges_in(graph, c)) for c in found)
+
+
+def test_no_import_cycle_anywhere(graph: Graph) -> None:
+    """No cycle among any of the project's modules, sim's and hardware's included (a cycle
+    inside hardware made ``import aer_robot.hardware.stiffness`` fail when it came first)."""
+    found = cycles(graph)
+    assert not found, "import cycles:\n" + "\n".join(
         "  " + "; ".join(_edges_in(graph, c)) for c in found)
 
 
@@ -249,8 +281,10 @@ def test_the_device_layer_is_at_the_bottom(graph: Graph) -> None:
     for mod in device:
         outside = {d for d in graph[mod] if not d.startswith("aer_robot.hardware.dynamixel")}
         assert not outside, (mod, sorted(outside))
+    # importing the device package runs aer_robot/hardware/__init__ first: it imports nothing
+    assert graph["aer_robot.hardware"] == set(), graph["aer_robot.hardware"]
     for mod in (m for m in graph if layer(m) == "sim"):
-        hw = {d for d in graph[mod] if layer(d) == "hardware"}
+        hw = {d for d in graph[mod] if layer(d) == "hardware"} - {"aer_robot.hardware"}
         assert all(d.startswith("aer_robot.hardware.dynamixel") for d in hw), (mod, sorted(hw))
     assert "aer_robot.hardware.dynamixel.models" in graph["aer_robot.sim.servos"]
 

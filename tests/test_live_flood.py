@@ -23,9 +23,10 @@ import numpy as np
 from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.udp_client import SimpleUDPClient
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.emulator import emulated_bus
 from aer_robot.hardware.live_output import BusOutput
-from aer_robot.hardware.perform import PerformOptions, SteppedClock
+from aer_robot.hardware.perform import PerformOptions
 from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
 from aer_robot.hardware.testing import write_rig
 from aer_robot.live.input_map import load_mapping
@@ -191,7 +192,7 @@ def test_a_session_under_an_osc_flood_produces_every_control_row(tmp_path: Path)
     with emulated_bus(robot) as h:
         # a 2.5 s watchdog: far above any pause of a loaded machine (what is asserted
         # here is the row accounting, not the timing)
-        out = BusOutput(robot, h.port, rate_hz=100.0, clock=SteppedClock(), telemetry=tel,
+        out = BusOutput(robot, h.port, rate_hz=100.0, clock=LockstepClock(), telemetry=tel,
                         options=PerformOptions(soft_start_s=0.3, soft_stop_s=0.2,
                                                watchdog_s=2.5, reply_timeout_s=2.0),
                         out=lambda s: None)

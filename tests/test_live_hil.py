@@ -40,9 +40,9 @@ from numpy.typing import NDArray
 from pythonosc.udp_client import SimpleUDPClient
 
 from aer_robot.arrays import FloatArray
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.emulator import BusHandle, emulated_bus
 from aer_robot.hardware.live_output import BusOutput
-from aer_robot.hardware.perform import SteppedClock
 from aer_robot.hardware.telemetry import PHASE_PLAN, read_log
 from aer_robot.hardware.testing import emulated_bus_options
 from aer_robot.live.input_map import load_mapping
@@ -138,7 +138,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
             h.control.request(cmd="push", joint=PUSH_JOINT, torque_nm=0.0)
 
     with emulated_bus(ROBOT, plant="mujoco", in_process=False) as h:
-        out = BusOutput(ROBOT, h.port, rate_hz=RATE, clock=SteppedClock(), options=OPTIONS,
+        out = BusOutput(ROBOT, h.port, rate_hz=RATE, clock=LockstepClock(), options=OPTIONS,
                         telemetry=tel, out=lambda s: None)
         s = LiveSession(setup.planner, out, rate_hz=RATE, clock=out.clock, inputs=[osc, midi],
                         lookahead_steps=setup.lookahead_steps)

@@ -72,7 +72,7 @@ VIEW_SCRIPT = textwrap.dedent("""
         setup = build_planner("greeting", robot="aer_torso")
         lock = mode == "lockstep"
         sim = SimOutput("aer_torso", rate_hz=setup.rate_hz, lockstep=lock, view=True)
-        clock = LockstepClock() if lock else WallClock()
+        clock = LockstepClock() if lock else WallClock.started()
         s = LiveSession(setup.planner, sim, rate_hz=setup.rate_hz, clock=clock)
         s.submit(Trigger("wave"))
         s.run(0.5)

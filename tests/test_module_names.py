@@ -36,8 +36,6 @@ ALLOWED: dict[str, set[str]] = {
     "live_output.py": {"sim/live_output.py", "hardware/live_output.py"},
     # a package's own command line (`aer robot import|check`, `aer bus serve`)
     "cli.py": {"sim/robot_import/cli.py", "hardware/emulator/cli.py"},
-    # the core's clock protocol and the streaming loop's clocks that implement it
-    "clocks.py": {"aer_robot/clocks.py", "hardware/perform/clocks.py"},
     # inside a package, read with the package's name: the emulator's control socket and
     # core state, the Dynamixel rows, the live (10.2.6) and time (8.2.2) planners
     "control.py": {"sim/control.py", "hardware/emulator/control.py"},

@@ -11,8 +11,8 @@ import pytest
 from aer_robot.brep import BRep, TransitionElement
 from aer_robot.errors import InputError
 from aer_robot.mpi import Planner
-from aer_robot.properties import default_registry
 from aer_robot.properties.base import Category, Combine, Level, Param, Property
+from aer_robot.properties.registry import default_registry
 from aer_robot.scene import load_scene
 
 ARM_ACTION = """

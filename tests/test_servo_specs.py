@@ -18,6 +18,7 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
+from aer_robot.clocks import LockstepClock
 from aer_robot.hardware.client import Bus
 from aer_robot.hardware.dynamixel.control_table import (
     HW_OVERHEATING,
@@ -38,7 +39,7 @@ from aer_robot.hardware.dynamixel.models import MODELS, model_by_number, servo_m
 from aer_robot.hardware.emulator import BusHandle, ServoConfig, emulated_bus
 from aer_robot.hardware.guardian import off_table_ids, torque_off_broadcast, torque_off_packets
 from aer_robot.hardware.mapping import JointDrive, map_to_registers
-from aer_robot.hardware.perform import SteppedClock, perform, plan_without_solver
+from aer_robot.hardware.perform import perform, plan_without_solver
 from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.telemetry import read_log
 from aer_robot.hardware.testing import (
@@ -410,7 +411,7 @@ def test_two_joint_rig_performs(name: str, tmp_path: Path) -> None:
     hw = load_robot_hardware(robot)
     log = tmp_path / "rig.tel"
     with emulated_bus(robot) as h:
-        res = perform(brep, hw, h.port, force=True, clock=SteppedClock(), telemetry=log,
+        res = perform(brep, hw, h.port, force=True, clock=LockstepClock(), telemetry=log,
                       options=OPTS, out=lambda s: None)
         emu = h.emulator
         assert emu is not None

@@ -1,8 +1,8 @@
 """Where a live session's commands go (thesis 7.5, 10.2.6): the :class:`Output` protocol
 (implemented by ``aer_robot.sim.live_output.SimOutput`` and the bus output of
 ``aer_robot.hardware.live_output``), its :class:`CommandBlock` and :class:`Measured`, an
-output that records (:class:`RecordingOutput`) and the real-time :class:`WallClock` (the
-lockstep clock is :mod:`aer_robot.clocks`).
+output that records (:class:`RecordingOutput`); the clocks (wall and lockstep) are
+:mod:`aer_robot.clocks`.
 """
 
 from __future__ import annotations
@@ -92,18 +92,3 @@ class RecordingOutput:
 # ---------------------------------------------------------------------------------------
 
 
-class WallClock:
-    """Seconds since construction on the monotonic clock; sleeps coarse, spins the end."""
-
-    def __init__(self) -> None:
-        self.t0 = time.monotonic()
-
-    def now(self) -> float:
-        return time.monotonic() - self.t0
-
-    def sleep_until(self, t_s: float) -> None:
-        while True:
-            left = t_s - self.now()
-            if left <= 0:
-                return
-            time.sleep(left - 0.001 if left > 0.0015 else 0)

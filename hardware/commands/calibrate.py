@@ -76,7 +76,7 @@ def register(sub: SubParsers) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
-    from aer_robot.hardware.perform import SteppedClock
+    from aer_robot.clocks import LockstepClock
     from aer_robot.hardware.robot import load_robot_hardware
     from aer_robot.hardware.stiffness import calibrate, default_calibration_path
 
@@ -99,7 +99,7 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
         try:
             with _guarded_bus(args, hw) as bus:
                 cal = calibrate(bus, hw, joints=joints, gains=gains, settle_s=args.settle,
-                                clock=SteppedClock() if args.lockstep else None, out=out)
+                                clock=LockstepClock() if args.lockstep else None, out=out)
         except Interrupted as exc:  # calibrate's finally switched torque off
             out(f"interrupted ({exc}): no calibration written")
             return guard.exit_code
@@ -112,8 +112,8 @@ def cmd_calibrate(args: argparse.Namespace, out: Out = print_flush) -> int:
 def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
     import queue
 
+    from aer_robot.clocks import LockstepClock
     from aer_robot.hardware.capture import capture, write_action
-    from aer_robot.hardware.perform import SteppedClock
     from aer_robot.hardware.robot import load_robot_hardware
 
     hw = load_robot_hardware(args.robot)
@@ -155,7 +155,7 @@ def cmd_capture(args: argparse.Namespace, out: Out = print_flush) -> int:
                 poses = capture(bus, hw, joints=joints, continuous=args.continuous,
                                 rate_hz=args.rate, duration_s=args.duration,
                                 poll=None if args.continuous else poll,
-                                clock=SteppedClock() if args.lockstep else None, out=out)
+                                clock=LockstepClock() if args.lockstep else None, out=out)
         except Interrupted as exc:  # capture's finally switched torque off
             out(f"interrupted ({exc}): no action written")
             return guard.exit_code

@@ -177,7 +177,8 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
             if hw.skeleton.dof_names != setup.planner.skeleton.dof_names:
                 raise AerError(f"the session is for robot {setup.planner.skeleton.robot!r}, "
                                f"the bus config for {hw.robot!r}")
-            from aer_robot.hardware.perform import PerformOptions, SteppedClock
+            from aer_robot.clocks import LockstepClock
+            from aer_robot.hardware.perform import PerformOptions
 
             if not 0 < args.watchdog <= 2.54:
                 raise InputError(SourceLocation("--watchdog"), f"--watchdog {args.watchdog:g}",
@@ -192,7 +193,7 @@ def _live(args: argparse.Namespace, stop: StopSignals) -> int:
             bus_output = BusOutput(hw, args.port, rate_hz=rate, out=bus_log,
                                    options=PerformOptions(watchdog_s=args.watchdog,
                                                           reply_timeout_s=args.reply_timeout),
-                                   clock=SteppedClock() if args.lockstep else None)
+                                   clock=LockstepClock() if args.lockstep else None)
             stream_stop: str | None = None
             try:
                 run_live(args.scene, bus_output, clock=bus_output.clock, **common)

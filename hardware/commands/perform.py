@@ -256,17 +256,11 @@ def _number(word: str) -> bool:
 
 def _perform(args: argparse.Namespace, hw: Any, holder: list[Any], guard: StopSignals,
              out: Out) -> int:
-    from aer_robot.hardware.perform import (
-        PerformOptions,
-        SteppedClock,
-        WatchLimits,
-        perform,
-        summarize,
-    )
-    from aer_robot.hardware.perform.clocks import MonotonicClock
+    from aer_robot.clocks import LockstepClock, WallClock
+    from aer_robot.hardware.perform import PerformOptions, WatchLimits, perform, summarize
 
     brep = load_plan_or_scene(args.plan, args.robot, args.sketch, args.edits)
-    clock = SteppedClock() if args.lockstep else MonotonicClock()
+    clock = LockstepClock() if args.lockstep else WallClock()
     player = audio_player(brep, args.audio, args.plan, args.start, args.end, args.loops, clock,
                           out, realtime=not args.lockstep)
 
@@ -346,7 +340,7 @@ def cmd_telemetry(args: argparse.Namespace, out: Out = print_flush) -> int:
     s = log.summary()
     agree = None
     if args.compare_servo_rehearsal:
-        from aer_robot.hardware.telemetry import compare_servo_rehearsal
+        from aer_robot.hardware.rehearse_servo import compare_servo_rehearsal
 
         robot = args.robot or str(log.header.get("robot") or "") or None
         brep = load_plan_or_scene(args.compare_servo_rehearsal, robot)

@@ -2,11 +2,10 @@
 
 :mod:`.prepare` (registers for every cycle, gravity, the validation check), :mod:`.watch`
 (telemetry findings and limits), :mod:`.packets` (Sync Write contents), :mod:`.performer`
-(the fixed-rate loop), :mod:`.summary` (the result), :mod:`.run` (``perform``),
-:mod:`.clocks`. docs/hardware.md, "The performance loop", describes the whole.
+(the fixed-rate loop), :mod:`.summary` (the result), :mod:`.run` (``perform``); its
+clocks are :mod:`aer_robot.clocks`. docs/hardware.md, "The performance loop", describes the whole.
 """
 
-from aer_robot.hardware.perform.clocks import Clock, MonotonicClock, SteppedClock
 from aer_robot.hardware.perform.packets import fill_commands, plan_packets
 from aer_robot.hardware.perform.performer import Performer, PerformOptions
 from aer_robot.hardware.perform.prepare import (
@@ -22,15 +21,12 @@ from aer_robot.hardware.perform.summary import PerformResult, summarize
 from aer_robot.hardware.perform.watch import Finding, Watch, WatchLimits
 
 __all__ = [
-    "Clock",
     "Finding",
     "GravityModel",
-    "MonotonicClock",
     "PerformOptions",
     "PerformResult",
     "Performer",
     "Prepared",
-    "SteppedClock",
     "Watch",
     "WatchLimits",
     "check_validation",

@@ -14,12 +14,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.arrays import FloatArray
+from aer_robot.clocks import Clock, WallClock
 from aer_robot.hardware.dynamixel.control_table import Family, Reg
 from aer_robot.hardware.dynamixel.layout import PacketTable
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
 from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.mapping import RegisterPlan, map_to_registers
-from aer_robot.hardware.perform.clocks import Clock, MonotonicClock
 from aer_robot.hardware.perform.packets import fill_commands, plan_packets
 from aer_robot.hardware.perform.prepare import GravityModel, Prepared
 from aer_robot.hardware.perform.summary import PerformResult
@@ -74,7 +74,7 @@ class Performer:
         self.prepared = prepared
         self.stream = stream
         self.options = options or PerformOptions()
-        self.clock: Clock = clock or MonotonicClock()
+        self.clock: Clock = clock or WallClock()
         self.writer = writer
         self.out = out
         hw = prepared.hw
