@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from aer_robot.arrays import FloatArray
-from aer_robot.clocks import Clock, LockstepClock
+from aer_robot.clocks import Clock, LockstepClock, WallClock
 from aer_robot.live.events import Command, Event, Gaze, SetControl, Trigger
 from aer_robot.live.feed import (
     FeedLine,
@@ -33,7 +33,7 @@ from aer_robot.live.feed import (
     describe_event,
 )
 from aer_robot.live.launch import LiveSetup, build_planner
-from aer_robot.live.output import CommandBlock, Measured, Output, RecordingOutput, WallClock
+from aer_robot.live.output import CommandBlock, Measured, Output, RecordingOutput
 from aer_robot.live.planner import LivePlanner, TakeRecord, write_take
 from aer_robot.live.stream_errors import CLOSE_ERRORS, STREAM_ERRORS
 from aer_robot.mpi import ShapeSolver
@@ -347,7 +347,7 @@ def run_live(source: str, output: Output, *, robot: str | None = None,
     setup = build_planner(source, robot=robot, sketches=sketches, edits=edits,
                           mapping=mapping, solver=solver)
     session = LiveSession(setup.planner, output, rate_hz=rate_hz or setup.rate_hz,
-                          clock=clock or WallClock(), inputs=inputs,
+                          clock=clock or WallClock.started(), inputs=inputs,
                           lookahead_steps=setup.lookahead_steps, on_log=on_log,
                           on_status=on_status, on_idle=on_idle)
     if on_session is not None:
