@@ -2,9 +2,10 @@
 
 The thesis's exploration workflow is to switch character sketches and compare (Fig 9.2).
 :func:`compare` rehearses each variant, writes one video with the variants side by side in
-time, one contact sheet (a row per variant at the same moments, scaled to each variant's
-length so the same action lines up), and a table of the key differences: timing (length),
-extent (joint range actually performed), speed and tension.
+time (each panel captioned with its variant and its validation verdict), one contact sheet
+(a row per variant at the same moments, scaled to each variant's length so the same action
+lines up), and a table of the key differences: timing (length), extent (joint range
+actually performed), speed and tension.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ import numpy as np
 from aer_robot.brep import BRep
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.rehearsal import Rehearsal
-from aer_robot.sim.render import render_frames
+from aer_robot.sim.render import caption_font, overlay_text, render_frames
 from aer_robot.sim.simulate import rehearse
+from aer_robot.sim.validate import validate
 
 
 @dataclass(frozen=True)
@@ -65,11 +67,12 @@ def metrics(label: str, r: Rehearsal, moving: np.ndarray) -> VariantMetrics:
 
 def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = None,
             mode: str = "kinematic", video: bool = True, columns: int = 6,
-            width: int = 320, height: int = 400, fps: float = 20.0,
+            width: int = 320, height: int = 400, fps: float = 20.0, caption: bool = True,
             on_progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Rehearse each variant; write compare.mp4, compare_sheet.png and compare.json/.md.
-    ``on_progress`` hears a line before each rehearsal and rendering and each file's path
-    as it is written."""
+    """Rehearse and validate each variant; write compare.mp4 (with ``caption`` each panel
+    names its variant and verdict), compare_sheet.png and compare.json/.md. ``on_progress``
+    hears a line before each rehearsal and rendering and each file's path as it is
+    written."""
     say = on_progress or (lambda _text: None)
     if len(variants) < 2:
         raise SimError("compare needs at least two variants (e.g. two --sketch options)")
@@ -85,6 +88,7 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
     for r in rehearsals[1:]:
         moving = np.union1d(moving, np.nonzero(np.ptp(r.q_plan_rad, axis=0) > 1e-3)[0])
     table = [metrics(v.label, r, moving) for v, r in zip(variants, rehearsals, strict=True)]
+    validated = [bool(validate(r).validated) for r in rehearsals]
     paths: dict[str, Any] = {}
 
     # contact sheet: a row per variant at the same fractions of each one's length
@@ -122,10 +126,13 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
         total = max(r.duration_s for r in rehearsals)
         times = np.arange(0.0, total + 1e-9, 1.0 / fps)
         streams = []
-        for r in rehearsals:
+        font = caption_font(height) if caption else None
+        for v, r, ok in zip(variants, rehearsals, validated, strict=True):
             at = np.clip(np.searchsorted(r.frame_t_s, times), 0, r.frame_t_s.size - 1)
-            streams.append(list(render_frames(r, width=width, height=height,
-                                              frames=[int(i) for i in at])))
+            frames = render_frames(r, width=width, height=height, frames=[int(i) for i in at])
+            lines = [v.label, "validated" if ok else "NOT VALIDATED"]
+            streams.append([img if font is None else overlay_text(img, lines, font)
+                            for img in frames])
         paths["video"] = out / "compare.mp4"
         writer = imageio.get_writer(str(paths["video"]), fps=fps, codec="libx264",
                                     quality=7, macro_block_size=8)
@@ -140,7 +147,9 @@ def compare(variants: Sequence[Variant], out_dir: Path, *, robot: str | None = N
     md += ["| " + " | ".join(m.row()) + " |" for m in table]
     paths["table"] = out / "compare.md"
     paths["table"].write_text("\n".join(md) + "\n", encoding="utf-8")
-    data = {"mode": mode, "variants": [m.__dict__ for m in table],
+    data = {"mode": mode,
+            "variants": [{**m.__dict__, "validated": ok}
+                         for m, ok in zip(table, validated, strict=True)],
             "moving_joints": [rehearsals[0].dof_names[i] for i in moving]}
     paths["json"] = out / "compare.json"
     paths["json"].write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
