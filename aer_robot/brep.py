@@ -1,18 +1,11 @@
 """The base representation, BRep (thesis 7.2): the plan every simulator and the streamer run.
 
-A BRep holds one time-ordered track per DOF and per signal parameter of the robot's
-:class:`~aer_robot.skeleton.Skeleton`, each a list of :class:`TransitionElement`, plus a
-spacer track (8.1.4) and per-step :class:`ControlParam` overrides written by reactive
-controllers (7.5). It implements the structural, attribute and meta-data commands of
+One time-ordered track of :class:`TransitionElement` per DOF and signal parameter of the
+robot's :class:`~aer_robot.skeleton.Skeleton`, a spacer track (8.1.4) and per-step
+:class:`ControlParam` overrides of reactive controllers (7.5). It implements the commands of
 Tables 7.2-7.4 and the queries of Table 7.5, vectorised sampling of the whole plan at any
-array of times (the hot path of simulation and streaming), and a lossless, deterministic
-JSON form (``aer-brep/1``, documented in docs/plan-format.md).
-
-Values in a track: an element moves its track from the value at its start (the previous
-element's end value, or the track's rest value) to its own ``value`` over ``duration_s``
-along its transition curve, then holds it for ``hold_s``. Tension and damping move from
-their start to their end values with the same progress, clipped to [0, 1] so overshooting
-and anticipating curves move the set point, never the gains, past their ends.
+array of times, and a lossless JSON form (``aer-brep/1``, docs/plan-format.md). How a
+track's values, tension and damping move: docs/core.md, "aer_robot/brep.py".
 """
 
 from __future__ import annotations
