@@ -1,18 +1,11 @@
 """The rehearsal's balance controllers, reactive controllers of 7.5 (thesis 5.3, 7.5.1, 7.7).
 
-Two, as in the thesis (7.5.1):
-
-- :class:`FeedbackBalance`, the first dynamic controller of 7.5.1 (eqs 7.3-7.4), for the
-  plain floor: the error between the planned and the actual projection of the centre of
-  mass, and the projection's velocity, give offsets to the stance ankles' set points
-  (offset = kp (X_D - X) - kd Xdot, per horizontal axis); the stance hips take the opposite
-  offsets so that the legs sway as a parallelogram with the pelvis upright. The robot falls
-  if it fails: this is the honest rehearsal (the default of ``aer rehearse``).
-- :class:`BalanceReactive`, the kinematic balance of 5.3 run as a reactive controller; like
-  the thesis's second dynamic controller it leans on the sticky ground (7.7).
-
-Both keep the plan's stiffness and gravity compensation and only move the equilibrium
-(docs/rehearsal.md, "Lower body, balance and the ground").
+:class:`FeedbackBalance` (the first dynamic controller of 7.5.1, eqs 7.3-7.4, the default of
+``aer rehearse``) offsets the stance ankles' set points from the centre of mass's projection
+error and velocity, on the plain floor; :class:`BalanceReactive` runs the kinematic balance
+of 5.3 as a reactive controller on the sticky ground (7.7). Both keep the plan's stiffness
+and gravity compensation and only move the equilibrium. Notes: docs/rehearsal.md,
+"sim/balance_control.py" and "Lower body, balance and the ground".
 """
 
 from __future__ import annotations
