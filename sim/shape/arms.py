@@ -1,30 +1,11 @@
 """Arms and head (thesis 5.4.5, 5.4.6): analytic elbow and swivel, arm-out, gaze.
 
-Arms. With a wrist target, the elbow angle follows from the shoulder-to-target distance (the
-arm triangle), and a rotation of the triangle about the shoulder-to-target line, the
-*swivel*, sets how far the elbow is from the chest; the swivel is the shape parameter
-``RArmAngle`` / ``LArmAngle`` (0: the elbow hangs naturally, below and a little behind and
-outside the line; positive swings it out, away from the body). Without a target the upper
-arm hangs, rotated out from the side by that same parameter, and the elbow bends the forearm
-forward until the shoulder-to-wrist distance is the arm length (``RArmLen``, a fraction of
-the straight arm); with ``ArmsVertical`` the upper arm hangs along the world's vertical
-instead of the torso's, so a hunched character's arms still hang down.
-
-The elbow may bend about any axis: the arm triangle's distances are across the elbow's own
-axis (:class:`~aer_robot.sim.shape.kinematics.HingeReach`). The shoulder's orientation is built
-from two
-vectors (upper arm to the elbow, shoulder to the wrist, as the model has them) and converted
-to the robot's shoulder joints in the frame of their axes: pitch-roll-yaw (closed form, both
-Euler branches tried against the joint limits) or, on a robot without a shoulder yaw,
-pitch-roll pointing (the arm plane then follows from the two joints). A shoulder whose axes
-do not meet or are not orthonormal is finished by damped least squares on MuJoCo's
-Jacobians. A hanging arm's elbow axis is turned across the body with the sense that bends the
-forearm forward.
-
-Head. The gaze solution turns the neck's yaw joint toward the target and pitches the head so
-that the line of sight from the ``head_gaze`` site passes through it (closed form for a neck
-with yaw about z and nod about y; Gauss-Newton on ``mj_jacSite`` for any other);
-``GazeFactor`` blends from the shape's own head angles (0) to full alignment (1).
+A wrist target sets the elbow angle by the arm triangle and its swivel (``RArmAngle`` /
+``LArmAngle``) sets how far the elbow is from the chest; without a target the upper arm hangs
+(along the world's vertical with ``ArmsVertical``) and the elbow bends to ``RArmLen``. The
+shoulder's joints come in closed form (pitch-roll-yaw or pitch-roll pointing), else by damped
+least squares on MuJoCo's Jacobians. The gaze turns the neck and head so the ``head_gaze``
+site looks at the target, blended by ``GazeFactor``. Notes: docs/shape.md, "sim/shape/arms.py".
 """
 
 from __future__ import annotations
