@@ -1,27 +1,11 @@
 """Kinematic balance (thesis 5.3): the centre of mass over a chosen point of the support.
 
-The support polygon is the convex hull of the soles of the stance feet (the thesis's foot
-monitor points). The balance point is the support centre (between the two sole centres, or
-under the dominant foot when it alone carries the weight) plus the requested offset:
-``balance_x_m`` forward and ``balance_y_m`` to the left, in the frame of the stance (x
-perpendicular to the ankle line). One foot is the *root* (dominant) foot and balance acts
-through it only: the X and Z error of the COM projection tilts the root ankle's pitch and roll
-(the thesis's Z and X ankle axes), and the lower-body solver (:mod:`aer_robot.sim.shape.lower_body`)
-places everything else so that the other foot stays rooted. Driving only one ankle, not both
-ankles and hips as Wooten's controller did, is what keeps the feet from sliding or sinking
-when the angles are set kinematically.
-
-Two uses, as in the thesis:
-
-- **Pose solving** (:func:`balance_search`): a direct search for the two ankle offsets that
-  put the COM projection on the balance point (Newton steps on a finite-difference Jacobian,
-  then Broyden updates), run inside the body shape solver.
-- **Motion generation** (:class:`KinematicBalanceController`): feedback over time steps. Each
-  step the planned pose's own ankle offsets (what the plan's leg angles imply) plus an
-  integral of the COM error give the root ankle offsets; the lower-body solver returns the leg
-  angles for the feet where they actually are. The rehearsal simulator calls ``step`` from a
-  reactive controller's ``before_step`` (7.5) and sends the returned angles to the leg servos;
-  with the sticky ground (7.7) this gives the lower-body adjustments a dynamic setting.
+The balance point is the support centre plus the requested offset; balance acts through the
+root (dominant) foot only, its ankle's pitch and roll tilted by the COM projection's error,
+and the lower-body solver (:mod:`aer_robot.sim.shape.lower_body`) places the rest so the
+other foot stays rooted. Two uses, as in the thesis: pose solving (:func:`balance_search`)
+and motion generation (:class:`KinematicBalanceController`, stepped by a reactive
+controller of the rehearsal, 7.5, 7.7). Notes: docs/shape.md, "sim/shape/balance.py".
 """
 
 from __future__ import annotations
