@@ -1,26 +1,11 @@
 """The robot's body as the shape solver sees it (thesis 5.2-5.4): zones, limb geometry, FK.
 
-The solver works on a robot's MuJoCo model (:func:`aer_robot.sim.models.load_robot_model`): MuJoCo
-does the forward kinematics (``mj_kinematics``), the centre of mass (body masses at their
-``xipos``) and the Jacobians of the numerical limb solves (:mod:`aer_robot.sim.shape.kinematics`).
-This
-module reads every limb from the model at the zero pose (joint anchors ``xanchor``, axes
-``xaxis``, body frames), by the joint-naming convention (``{l,r}_hip_yaw/roll/pitch``,
-``{l,r}_knee_pitch``, ``{l,r}_ankle_pitch/roll``, ``{l,r}_shoulder_pitch/roll[/yaw]``,
-``{l,r}_elbow_pitch``, ``{l,r}_wrist_pitch``; sites ``{l,r}_shoulder``, ``{l,r}_hand``,
-``{l,r}_foot``, ``head_gaze``), whatever the axes and however the joints are spread over
-bodies:
-
-- legs (5.4.1): hip centre in the pelvis frame, the hip-to-ankle distance across the knee's
-  own axis, the foot frame (the body of the ``*_foot`` site) and its sole's corners, and
-  whether the leg has the layout the closed form is exact for;
-- arms (5.4.5): the shoulder's parent body, its joints' axes, the shoulder-to-elbow and
-  elbow-to-wrist vectors and the elbow's axis, the wrist point (the body of
-  ``*_wrist_pitch``, or the hand site on a robot without wrists) and the reach;
-- the standing pose (the model's ``qpos0``, its ``stand`` keyframe): feet, pelvis, height.
-
-A limb with some of its roles but not all, or without a site it needs, is an error naming
-exactly the missing DOFs or sites.
+The solver works on a robot's MuJoCo model (:func:`aer_robot.sim.models.load_robot_model`),
+which does the forward kinematics, the centre of mass and the Jacobians. This module reads
+every limb from the model at the zero pose by the joint-naming convention (legs 5.4.1, arms
+5.4.5, the standing pose), whatever the axes and however the joints are spread over bodies;
+a limb missing some of its roles or sites is an error naming them. The naming convention and
+what is read per limb: docs/shape.md, "sim/shape/body.py".
 """
 
 from __future__ import annotations
