@@ -1,19 +1,10 @@
 """General limb kinematics on the MuJoCo model (thesis 5.4.1, 5.4.5: any arm and leg chain).
 
-The shape solver's limbs are read from the model, not assumed: every hinge's axis and anchor
-come from MuJoCo at the zero pose (``mj_kinematics``), so an elbow may bend about any axis,
-hip and ankle joints may sit in one body or several. Two tools serve the arm and leg solvers:
-
-- :class:`HingeReach`: the distance between two points on either side of one hinge (shoulder
-  and wrist across the elbow, hip and ankle across the knee) as a function of the hinge
-  angle, ``|u + R_n(q) w|``, and its inverse within the joint's range. With ``R_n`` by
-  Rodrigues, ``u . R_n(q) w = A + B cos q + C sin q``, so the inverse is exact for any axis.
-- :func:`solve_points`: damped least squares (Levenberg-Marquardt) on MuJoCo's Jacobians
-  (``mj_comPos`` + ``mj_jac``): joint angles of a chain that put chosen points of its bodies
-  on world targets and, optionally, one body's orientation on a target rotation. The limb
-  solvers use their geometric construction as the starting point, so on a limb whose
-  construction is exact (every shipped robot's) the search stops at once, and on any other it
-  converges from close by.
+Every hinge's axis and anchor come from MuJoCo at the zero pose, so an elbow may bend about
+any axis and hip and ankle joints may sit in one body or several. :class:`HingeReach` is the
+distance across one hinge as a function of its angle and its exact inverse;
+:func:`solve_points` is damped least squares on MuJoCo's Jacobians, started from the limb
+solvers' geometric construction. Derivation: docs/shape.md, "sim/shape/kinematics.py".
 """
 
 from __future__ import annotations
