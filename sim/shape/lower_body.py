@@ -1,33 +1,11 @@
 """The analytic lower body (thesis 5.4.1, Fig 5.1).
 
-Inputs: where each foot is (ankle position and foot orientation), the desired knee bends,
-the balance routine's X and Z offsets of the root ankle, and the desired pelvis orientation:
-X (sagittal tilt), Y (twist, relative to the line through the two ankles) and Z (coronal
-tilt). The algorithm, as in the thesis:
-
-1. **Root hip.** The root knee's bend is taken exactly; it fixes the root ankle-to-hip
-   distance. The balance offsets tilt that vector about the ankle's pitch and roll axes, which
-   places the root hip.
-2. **Free hip.** It lies on the circle of points at the hip width from the root hip and at
-   the free leg's ankle-to-hip distance (its knee bend) from the free ankle: the circle's plane
-   is perpendicular to the line from the root hip to the free ankle. The desired pelvic Y and
-   Z rotations are applied to the hip vector, which is intersected with that plane (or, when it
-   lies nearly in the plane, its end point is projected onto it) and moved to the closest point
-   of the circle. This achieves the knee angle exactly and minimises the pelvic error, the
-   compromise the thesis uses; when the circle does not exist (the feet too far apart for the
-   free knee, or too close) the free knee is the one that gives way, and the caller is told.
-3. **Pelvis.** The hip vector gives the pelvis's lateral axis; the desired up vector (the
-   pelvic X rotation) projected perpendicular to it gives the remaining rotation about it.
-4. **Legs.** Each leg of the robot (hip yaw, roll, pitch; knee; ankle pitch, roll) is then
-   solved from the pelvis pose and its foot pose (:func:`leg_ik`), which keeps the foot
-   orientations: in closed form when the leg has its layout (intersecting hip and ankle axes
-   on the body axes, :class:`~aer_robot.sim.shape.body.LegSpec`), else by damped least squares on
-   MuJoCo's Jacobians started from the closed form's answer. The knee's distances (steps 1-2)
-   are across the knee's own axis, read from the model.
-
-A lifted free foot (single support) is not solved for: it keeps the leg's given angles.
-Stance width, knee bends, pelvic twist and crouch are all these inputs: a crouch is both
-knees bent, which lowers the hips along the vectors of steps 1-2.
+From the feet's poses, the knee bends, the balance offsets of the root ankle and the desired
+pelvis orientation: the root hip from the root knee's bend and the balance tilt, the free hip
+on a circle that keeps the free knee's bend exactly and minimises the pelvic error, the
+pelvis from the hip vector, then each leg by :func:`leg_ik` (closed form on the layout of
+:class:`~aer_robot.sim.shape.body.LegSpec`, else damped least squares). A lifted free foot
+keeps its leg's angles. The algorithm step by step: docs/shape.md, "sim/shape/lower_body.py".
 """
 
 from __future__ import annotations
