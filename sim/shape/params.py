@@ -1,27 +1,11 @@
 """The body shape solver's low-level parameters and how shape data combine (5.4-5.5.2).
 
-A pose is a set of *states* (the spine classes and collar states of Table 5.3) and a *shape
-vector* of numbers (amplitudes, arm lengths and angles, knee bends, pelvis angles, balance
-offsets, gaze). The keys are the thesis's, as the posture files (Tables 9.2, 9.4, 9.6) and
-shape-set tables (5.4, 5.6, 5.7) write them; aliases fold the spellings together (``SagCentre``
-and ``SagAmp`` are the same desired sagittal amplitude, ``Collar Y`` is ``ColYState``, ``Ab X``
-is ``AbXAmp``, ``Left Knee`` is ``lKnee``...). The vocabulary itself lives with the properties
-that carry it (:mod:`aer_robot.properties.shape`), so the planning core checks a key when a
-line is read; this module adds what the solver does with the values.
-
-Units are those of the posture files: amplitudes are unitless (their joints move by the
-class weights times them, :mod:`aer_robot.sim.shape.spine`), knees and pelvis angles are radians,
-**degrees** for ``RArmAngle``/``LArmAngle`` (Table 9.4 writes 10; Table 5.4's
-"0.5i" radians becomes ``degrees(0.5*i)`` in its shape set), metres for ``BalanceX`` (forward)
-and ``BalanceZ`` (to the left), ``StanceWidth`` and ``LiftFoot``; ``CentreOfMassX`` (to the
-left) and ``CentreOfMassZ`` (forward) are the thesis's normalised balance offsets, +-1 being
-the usable edge of the support polygon along that axis.
-
-Combining (5.5.2): an action's shape data (shape sets, low-level keys, AdjustBalance) fold in
-merge order, a later value replacing an earlier one key by key, so an animator edit's single
-key overrides the shape set's. The character sketch's default posture then blends in by
-Table 5.5 for the analytic keys (:func:`blend`) and, for the torso, as base joint values that
-the action's amplitudes add to (eqs 5.7-5.10, done by the solver).
+A pose is a set of states (Table 5.3) and a shape vector of numbers, keyed as the thesis's
+posture files and shape-set tables write them, with aliases folded together; the vocabulary
+lives in :mod:`aer_robot.properties.shape`, and this module adds what the solver does with
+the values. Shape data fold in merge order (a later key replaces an earlier one) and the
+character's default posture blends in by Table 5.5 (:func:`blend`). Units of every key and
+the combining rules: docs/shape.md, "sim/shape/params.py".
 """
 
 from __future__ import annotations
