@@ -1,14 +1,9 @@
 """Penalty functions of the torso optimisation (thesis 5.4.4, Fig 5.4, eq 5.6).
 
-A penalty is zero at its desired value and rises on each side along two cubic Hermite
-segments: an inner *basin* segment (flat when any nearby value is acceptable) and an outer
-*side* segment (steep when the value matters); past the side it continues along a straight
-line with the side's end slope, so the objective stays smooth and bounded below. The two
-sides have their own widths and heights, which makes the function asymmetric and favours
-solutions on one side (a reach may fall short of its desired arm length more easily than
-it may overshoot the arm). The objective is the weighted sum of the penalties (eq 5.6).
-
-Evaluation is scalar Python (no numpy): the optimiser calls it a few hundred times a pose.
+A penalty is zero at its desired value and rises on each side along a basin and a side cubic
+Hermite segment, then a straight line; the sides have their own widths and heights (an
+asymmetric penalty). The objective is their weighted sum (eq 5.6). Scalar Python, no numpy:
+the optimiser calls it a few hundred times a pose. Notes: docs/shape.md, "sim/shape/penalty.py".
 """
 
 from __future__ import annotations
