@@ -1,17 +1,10 @@
 """From exploration to refinement (thesis 5.5.1, 5.8.1, 9): a shape set's solved pose as the
 low-level parameters of a posture file.
 
-"Since shape sets are defined using the low-level parameters in the system, a pose arrived
-at through a shape set can be further refined by simply propagating its parameters into the
-low-level interface." :func:`posture_text` solves a shape set at an intensity (and a
-target), then writes the solved low-level vector, the amplitudes as the optimiser left them,
-as ``.shp`` text that ``SetPosture load FILE`` or ``SetCharShapeParam 1 load FILE`` read
-back. This is what ``aer shape SET --intensity I [--target X Y Z] --robot R`` prints.
-
-The posture file format has no key for a wrist target, so a reach is written as a comment;
-the torso, collars, knees, pelvis and balance come back exactly. Normalised balance offsets
-(CentreOfMassX/Z) are written as metres (BalanceX forward, BalanceZ left), the posture
-files' keys.
+:func:`posture_text` solves a shape set at an intensity (and a target) and writes the solved
+low-level vector as ``.shp`` text that ``SetPosture load FILE`` or ``SetCharShapeParam 1 load
+FILE`` read back; ``aer shape SET --intensity I [--target X Y Z] --robot R`` prints it. A
+reach's wrist target is written as a comment. Notes: docs/shape.md, "sim/shape/refine.py".
 """
 
 from __future__ import annotations
