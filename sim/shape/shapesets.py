@@ -1,49 +1,10 @@
 """Shape sets (thesis 5.5, 5.7): named, user-extensible regions of posture space.
 
-A shape set is a TOML file in ``configs/shapesets/`` (or any path); adding one needs no code.
-It gives the solver's states and parameters as formulas of the intensity ``i`` and of the
-world point the character reacts to, so that the interpolation between shape vectors, state
-changes, parameters changing at different rates and world-dependent orientation are all
-written as data::
-
-    [shapeset]
-    description = "a short arm pulls the character close, showing intense interest"
-    thesis = "Table 5.4"
-    target = "reach"        # the point is a wrist target ("reach"), looked at ("look"), or none
-    arm = "right"           # the reaching arm for target = "reach"
-
-    [range]                 # working range of the point (robot-size units); outside: warning
-    theta_rad = [-0.9, 0.9]
-    height = [0.3, 0.75]    # point height / standing height
-    distance = [0.1, 0.6]   # horizontal distance from the support centre / standing height
-    reach = [0.35, 0.6]     # distance from the reaching shoulder (standing) / standing height
-
-    [states]
-    SagClass = "LargeC"
-    ColZState = "oppose"
-
-    [params]
-    SagAmp = "3.7*i"
-    TranAmp = "(5.7*theta + 0.15)*i"
-    RArmAngle = "degrees(0.5*i)"
-
-Formulas are evaluated with ``asteval`` in a symbol table holding only these names (no
-builtins, no attribute access, no imports; never Python's ``eval``):
-
-- ``i``: intensity; ``theta``: the point's angle in the horizontal plane from the
-  character's forward axis (rad, + to the left), 0 without a point; ``f``: Table 5.7's
-  bias ``+-sqrt(|theta|)``; ``height``, ``dist``: the point's height and horizontal distance as
-  fractions of the standing height; ``reach``: its distance from the reaching arm's shoulder
-  in the standing pose, same unit; ``has_target``: 1 or 0;
-- ``sqrt abs sgn min max clip(x, lo, hi) ramp(x, start, end)`` (0 before ``start``, 1 at
-  ``end``, and on in a straight line: extrapolation) ``smooth(x, start, end)`` (smoothstep,
-  held at 0 and 1) ``degrees radians sin cos tan atan2 pi``;
-- the state names ``LargeS LargeC SmallS SmallC Straight align oppose`` (so a state may be a
-  formula: ``"SmallS if i < 0 else LargeC"``, a state change at the neutral pose).
-
-Every formula is checked when the file loads (evaluated at sample inputs), so a typo is
-reported with the file and key. With all numbers at their neutral values the character stands
-neutrally; intensity interpolates from there (i = 0) and extrapolates past 1.
+A shape set is a TOML file in ``configs/shapesets/`` (or any path), adding one needs no code:
+its states and parameters are formulas of the intensity ``i`` and of the world point the
+character reacts to, evaluated with ``asteval`` in a symbol table of a few names only (never
+Python's ``eval``). Every formula is checked when the file loads, so a typo is reported with
+the file and key. The file format and the formula names: docs/shape.md, "sim/shape/shapesets.py".
 """
 
 from __future__ import annotations
