@@ -15,7 +15,6 @@ MAX_LINES = 10
 #: modules whose long docstring waits for the split that is rewriting them (issue 14):
 #: shorten the docstring when the split lands and remove the file from this list
 WAITING: set[str] = {
-    "sim/shape/spine.py",
 }
 
 

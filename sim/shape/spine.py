@@ -1,56 +1,11 @@
 """Spine shape classes, their weights and the torso map onto a robot (thesis 5.4.2-5.4.4).
 
-The thesis spine has four 3-DOF joints: abdomen, chest, neck and head (its DOF indices 6-17:
-abdomen X/Y/Z = 6/7/8, chest 9/10/11, head 12/13/14, neck 15/16/17; X bends in the sagittal
-plane, Y twists, Z bends in the coronal plane, Fig 5.2). A shape class gives each X (or Z)
-joint a weight; the joint's value is the class's weight times the plane's amplitude
-(eqs 5.1-5.4), plus the abdomen X offset (eq 5.5) and the default posture's base values
-(eqs 5.7-5.10). The transverse amplitude is spread evenly: every Y joint gets the same
-weight. The collars have Y (forward/back) and Z (up/down) amplitudes, each aligned (both
-shoulders move the same way) or opposed (5.4.4).
-
-Reconstructed weights (Tables 5.1 and 5.2)
--------------------------------------------
-The OCR of Tables 5.1-5.2 lost signs and leading decimal points ("Large S .15 1 12 1").
-Every entry that kept its point is positive (Large C ".15 .15 .15 .1" bends every joint the
-same way, as a C must); every entry that lost its point lost the two characters "-." together
-("12" was "-.12", "1" was "-.1", "15" was "-.15"). Read that way the tables say exactly what
-the text says of the classes:
-
-- **C** classes bend every spinal joint (chest, neck, head) the same way.
-- **S** classes reverse the bend along the spine.
-- **Large** classes include the lower body: the abdomen, where the spine meets the pelvis,
-  bends with the first curve of the letter (Large C: all four the same way; Large S: the
-  abdomen one way, the whole spine above it the other).
-- **Small** classes stay within the spine: Small C counter-rotates the abdomen (-.15) so the
-  chest's base stays over the pelvis and the curl (.3 at the chest) is the spine's alone;
-  Small S bends the abdomen and chest against each other (.15, -.2) and the neck and head
-  back again, an S drawn by the spine.
-
-Positive amplitudes bend forward (sagittal) and, in the coronal plane, to the character's
-right (a positive rotation about the thesis's forward Z axis): the old man's ``SmallC
-SagCentre 1.6`` hunches, the energetic ``SmallS SagCentre 1.4`` arches back with the chest out.
-
-Every amplitude in the thesis's tables is on one scale (SagAmp 2.2-3.7, CorAmp 3.1, TranAmp
-5.7 theta and -3.9 f(theta), collar amplitudes 0.9-2.6, the abdomen offset -0.7 and -2.4
-in Tables 5.4, 5.6, 5.7, 9.2), so each is read through a weight of the class weights' size:
-
-- transverse: 0.1 per thesis spine joint (AbY, ChestY, NeckY, HeadY: spread evenly), which
-  turns the keen reach toward a target at theta by about theta itself;
-- abdomen X offset (eq 5.5): 0.15 rad per unit, the Large classes' abdomen weight (read as
-  radians, Table 5.7's -2.4i would bend the abdomen 137 degrees back);
-- collars: 0.12 rad per unit, mapping the thesis's collar amplitudes (up to 2.6, Table 9.2)
-  into a servo collar's +-0.35 rad.
-
-Robot map
----------
-Each thesis spine DOF is found on the robot through the robot config's ``thesis_dofs``
-(aer_humanoid: abdomen_pitch = AbX, abdomen_yaw = AbY and ChestY, abdomen_roll = AbZ,
-chest_pitch = ChestX, chest_roll = ChestZ, neck_pitch = NeckX, neck_yaw = NeckY and HeadY,
-head_pitch = HeadX, head_roll = HeadZ and NeckZ). A robot joint standing for several thesis
-DOFs gets the sum of their weights. A thesis DOF the robot lacks falls to the pelvis when it
-is an abdomen or chest DOF (aer_small20's trunk is its pelvis, so the Large classes' lower
-curve tilts the pelvis through the lower-body solver) and is dropped otherwise.
+A shape class gives each sagittal or coronal joint of the thesis spine (abdomen, chest,
+neck, head) a weight; its value is the weight times the plane's amplitude (eqs 5.1-5.5) plus
+the default posture's base values (eqs 5.7-5.10); the transverse amplitude is spread evenly
+and the collars move aligned or opposed (5.4.4). Each thesis DOF maps onto the robot through
+its config's ``thesis_dofs``. The reconstructed weights of Tables 5.1-5.2, the amplitude
+scales and the robot map: docs/shape.md, "sim/shape/spine.py".
 """
 
 from __future__ import annotations
