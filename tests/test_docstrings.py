@@ -12,11 +12,6 @@ ROOTS = ("aer_robot", "sim", "hardware")
 LINKS = {REPO / "aer_robot" / "sim", REPO / "aer_robot" / "hardware"}
 MAX_LINES = 10
 
-#: modules whose long docstring waits for the split that is rewriting them (issue 14):
-#: shorten the docstring when the split lands and remove the file from this list
-WAITING: set[str] = {
-}
-
 
 def _modules() -> list[Path]:
     out: list[Path] = []
@@ -50,14 +45,6 @@ def test_every_module_has_a_docstring() -> None:
 
 def test_module_docstrings_are_at_most_ten_lines() -> None:
     long = {_rel(p): n for p in _modules()
-            if (n := _docstring_lines(p)) > MAX_LINES and _rel(p) not in WAITING}
+            if (n := _docstring_lines(p)) > MAX_LINES}
     assert not long, (f"module docstrings over {MAX_LINES} lines (move the design notes to "
                       f"the module's docs/*.md page): {long}")
-
-
-def test_the_waiting_list_shrinks() -> None:
-    """A listed module whose docstring is short now (or that is gone) leaves the list."""
-    by_name = {_rel(p): p for p in _modules()}
-    done = sorted(n for n in WAITING
-                  if n not in by_name or _docstring_lines(by_name[n]) <= MAX_LINES)
-    assert not done, f"remove from WAITING (docstring short now, or module gone): {done}"
