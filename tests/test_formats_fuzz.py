@@ -39,9 +39,9 @@ from aer_robot.formats.ast import Token
 
 
 def _golden_texts() -> dict[str, list[str]]:
-    """The valid golden files of test_formats.py (loaded by path: tests/ is no package)."""
+    """The valid golden files of formats_helpers.py (loaded by path: tests/ is no package)."""
     spec = importlib.util.spec_from_file_location(
-        "_formats_golden", Path(__file__).with_name("test_formats.py"))
+        "_formats_golden", Path(__file__).with_name("formats_helpers.py"))
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

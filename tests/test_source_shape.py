@@ -20,10 +20,7 @@ HANDLER_ROOTS = ("aer_robot", "sim", "hardware")
 LINKS = (REPO / "aer_robot" / "sim", REPO / "aer_robot" / "hardware")
 
 #: files over MAX_LINES waiting for their split (issue 14); remove a file once it is split
-LONG_WAITING: set[str] = {
-    # the syntax tests of every text format in one file: to split by format
-    "tests/test_formats.py",
-}
+LONG_WAITING: set[str] = set()
 #: files with a catch-all handler waiting for their fix (issue 14, point 7); remove a file
 #: once its handlers name their errors
 CATCH_ALL_WAITING: set[str] = set()
