@@ -25,7 +25,7 @@ from pythonosc.udp_client import SimpleUDPClient
 from aer_robot.live.events import SetControl, Trigger
 from aer_robot.live.input_map import load_mapping
 from aer_robot.live.inputs import Gate, KeyboardInput, gate_for
-from aer_robot.live.screen import render
+from aer_robot.live.screen import LiveScreen, render
 from aer_robot.live.session import LiveSession, LockstepClock, RecordingOutput, build_planner
 
 REPO = Path(__file__).resolve().parents[1]
@@ -247,3 +247,21 @@ def test_bad_datagrams_are_feed_lines_one_per_kind_a_second() -> None:
     assert "'[/bold]x'" in text and "malformed (49 in 1.0 s)" in text, text
     assert "unauthorised (9 in 1.0 s)" in text
     s.close()
+
+
+def test_a_loop_late_on_every_cycle_still_gets_a_screen(capfd: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    """No slack at all (a loaded machine: every cycle late) used to freeze the screen for
+    good; now it is handed a snapshot after max_stale_s without one. The wait is bounded
+    far above any scheduling delay, so a busy machine only makes it slower."""
+    screen = LiveScreen({}, title="late loop", max_stale_s=0.2)
+    screen.start()
+    try:
+        deadline = time.monotonic() + 120.0
+        while screen.sent < 3 and time.monotonic() < deadline:
+            screen.on_idle(0.0)  # never any slack
+            time.sleep(0.01)
+        assert screen.sent >= 3 and screen.forced >= 2, (screen.sent, screen.forced)
+    finally:
+        screen.stop()
+    capfd.readouterr()

@@ -1,11 +1,11 @@
 """The live screen of ``aer live`` (issue 15.1; thesis 10.2.6): what the puppeteer sees.
 
 Drawn with ``rich``: the key map, the actions running and queued, the controls, every
-input's counters and the latest events with what became of them. It never delays a control
-cycle: a separate process (``python -m aer_robot.live.screen``) draws, and the session hands
-it a bounded snapshot from :meth:`LiveScreen.on_idle` only when the slack before the next
-cycle allows (``skipped`` counts the rest). Log lines go with the next snapshot. Why and how:
-docs/live.md, "The live screen" and "aer_robot/live/screen.py".
+input's counters and the latest events with what became of them. A separate process
+(``python -m aer_robot.live.screen``) draws; the session hands it a bounded snapshot from
+:meth:`LiveScreen.on_idle` when the slack before the next cycle allows (``skipped`` counts
+the rest), and, on a loop late on every cycle, once a second anyway (``forced``). Log lines
+go with the next snapshot. docs/live.md, "The live screen" and "aer_robot/live/screen.py".
 """
 
 from __future__ import annotations
@@ -134,10 +134,14 @@ class LiveScreen:
     stays on the terminal; the drawing process has ended when it returns)."""
 
     def __init__(self, keymap: Mapping[Any, Action], *, title: str, rate_hz: float = 10.0,
-                 feed_rows: int = 10) -> None:
+                 feed_rows: int = 10, max_stale_s: float = 1.0) -> None:
         self.keymap = {str(k): action_text(a) for k, a in keymap.items()}
         self.title = title
         self.period_s = 1.0 / rate_hz
+        #: a loop that is late on every cycle (a busy machine) never leaves slack: after
+        #: this long without a hand-over the screen is handed one anyway (``forced``)
+        self.max_stale_s = max_stale_s
+        self.forced = 0
         self.feed_rows = feed_rows
         self.session: LiveSession | None = None
         #: snapshots sent and drawn, gaps skipped because too short for a hand-over
@@ -205,6 +209,10 @@ class LiveScreen:
             return
         if not self._acks():
             return  # the previous snapshot is still being drawn
+        if time.perf_counter() - self._last_wall > self.max_stale_s and self.sent:
+            self.forced += 1  # late anyway: a frozen screen is worse than a later cycle
+            self._handover()
+            return
         if slack_s <= max(self.cost_s() * 1.5, 0.0005):
             self.skipped += 1
             if len(self._costs) > 1:
