@@ -19,13 +19,6 @@ HANDLER_ROOTS = ("aer_robot", "sim", "hardware")
 #: are scanned themselves)
 LINKS = (REPO / "aer_robot" / "sim", REPO / "aer_robot" / "hardware")
 
-#: files over MAX_LINES waiting for their split (issue 14); remove a file once it is split
-LONG_WAITING: set[str] = set()
-#: files with a catch-all handler waiting for their fix (issue 14, point 7); remove a file
-#: once its handlers name their errors
-CATCH_ALL_WAITING: set[str] = set()
-
-
 def _files(roots: tuple[str, ...]) -> list[Path]:
     out: list[Path] = []
     for root in roots:
@@ -94,26 +87,13 @@ def test_the_handler_scan_finds_catch_alls() -> None:
 
 def test_no_source_file_is_over_700_lines() -> None:
     long = {_rel(p): n for p in _files(LENGTH_ROOTS)
-            if (n := _lines(p)) > MAX_LINES and _rel(p) not in LONG_WAITING}
+            if (n := _lines(p)) > MAX_LINES}
     assert not long, f"files over {MAX_LINES} lines (split them along their seams): {long}"
 
 
-def test_the_long_waiting_list_shrinks() -> None:
-    by_name = {_rel(p): p for p in _files(LENGTH_ROOTS)}
-    done = sorted(n for n in LONG_WAITING if n not in by_name or _lines(by_name[n]) <= MAX_LINES)
-    assert not done, f"remove from LONG_WAITING (short now, or gone): {done}"
-
-
 def test_no_handler_catches_everything() -> None:
-    found = [hit for p in _files(HANDLER_ROOTS) if _rel(p) not in CATCH_ALL_WAITING
+    found = [hit for p in _files(HANDLER_ROOTS)
              for hit in catch_alls(p.read_text(encoding="utf-8"), _rel(p))]
     assert not found, ("catch-all handlers (name the errors that can arise; an input or a "
                        f"stream that must go on catches the project's root and the standard "
                        f"errors): {found}")
-
-
-def test_the_catch_all_waiting_list_shrinks() -> None:
-    by_name = {_rel(p): p for p in _files(HANDLER_ROOTS)}
-    done = sorted(n for n in CATCH_ALL_WAITING
-                  if n not in by_name or not catch_alls(by_name[n].read_text(encoding="utf-8")))
-    assert not done, f"remove from CATCH_ALL_WAITING (fixed now, or gone): {done}"
