@@ -206,6 +206,9 @@ class BRep:
         self.control_params: dict[tuple[str, int], ControlParam] = {}
         self.warnings: list[str] = []
         self.meta: dict[str, Any] = {}
+        #: the plan's own rest values (track -> value; a character sketch's posture, 9.2):
+        #: each track holds its rest before its first element, and the soft start goes there
+        self.rest: dict[str, float] = {}
         self._compiled: _Compiled | None = None
 
     # ----- structural commands (Table 7.2) -------------------------------------------
@@ -337,10 +340,23 @@ class BRep:
     def get_tag(e: TransitionElement, name: str, default: Any = None) -> Any:
         return e.tags.get(name, default)
 
+    def rest_value(self, track: str) -> float:
+        """A track's value before any element acts on it: the plan's rest (a character's
+        posture) where it has one, else the skeleton's."""
+        value = self.rest.get(track)
+        return self.skeleton.rest_value(track) if value is None else value
+
+    def set_rest(self, values: dict[str, float]) -> None:
+        """Set the plan's rest values (clipped into each track's limits)."""
+        for track, v in values.items():
+            lo, hi = self.skeleton.limits(track)
+            self.rest[track] = min(max(float(v), lo), hi)
+        self._compiled = None
+
     def start_value(self, e: TransitionElement) -> float:
         """The track's value when ``e`` begins (previous element's end value or rest)."""
         track = self._track(e.track)
-        value = self.skeleton.rest_value(e.track)
+        value = self.rest_value(e.track)
         for x in track:
             if x is e:
                 return value
@@ -429,6 +445,7 @@ class BRep:
             "spacers": [e.to_json() for e in self.spacers],
             "warnings": list(self.warnings),
             "meta": self.meta,
+            **({"rest": dict(self.rest)} if self.rest else {}),
         }
 
     def dumps(self) -> str:
@@ -449,6 +466,7 @@ class BRep:
         b.spacers.extend(TransitionElement.from_json(SPACER_TRACK, e) for e in data["spacers"])
         b.warnings = list(data.get("warnings", []))
         b.meta = dict(data.get("meta", {}))
+        b.rest = {str(k): float(v) for k, v in data.get("rest", {}).items()}
         b._resort()
         try:
             b.validate()
@@ -606,6 +624,17 @@ def check_plan_json(data: Any, skeleton: Skeleton, source: str = "<plan>") -> No
     spacers = c.kind("spacers", data.get("spacers", []), list, "a list of spacer elements")
     c.kind("warnings", data.get("warnings", []), list, "a list of strings")
     c.kind("meta", data.get("meta", {}), dict, "an object")
+    rest = c.kind("rest", data.get("rest", {}), dict, "an object: track name -> rest value")
+    for name, v in rest.items():
+        if name not in skeleton.track_index_map:
+            raise InputError(SourceLocation(source), f"rest.{name}",
+                             f"a DOF or signal of robot {skeleton.robot}",
+                             suggestion=did_you_mean(name, skeleton.track_names))
+        lo, hi = skeleton.limits(name)
+        if (not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v)
+                or not lo - 1e-9 <= v <= hi + 1e-9):
+            raise InputError(SourceLocation(source), f"rest.{name} = {v!r}",
+                             f"a number within {name}'s limits [{lo:g}, {hi:g}]")
     n = len(spacers)
     for name, elements in tracks.items():
         if name not in skeleton.track_index_map:
@@ -718,7 +747,7 @@ class _Compiled:
         offsets: list[tuple[int, tuple[OffsetCurve, ...]]] = []
         curves: dict[tuple[float, float, float, float], int] = {}
         bounds = [0]
-        rest = np.array([sk.rest_value(n) for n in names])
+        rest = np.array([b.rest_value(n) for n in names])
         ratio = sk.default_damping_ratio
         for k, name in enumerate(names):
             value = float(rest[k])

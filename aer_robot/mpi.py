@@ -267,6 +267,7 @@ class Planner:
         # F: time planner, then the joint-limit filter.
         ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
         _check_plan_duration(ctx, script)
+        self._rest_posture(ctx, inputs)
         _limit_filter(ctx)
         ctx.brep.validate()
         ctx.brep.warnings = list(ctx.warnings)
@@ -361,6 +362,40 @@ class Planner:
         for key, count in unsolved.items():
             ctx.warn(f"no body shape solver is plugged in: {key} not applied to {count} "
                      "pose(s)")
+
+    # ----- the character's posture as the plan's rest (9.2-9.3) ------------------------
+    def _rest_posture(self, ctx: PlanContext, inputs: PlanInputs) -> None:
+        """A sketch's default posture (SetCharShapeParam) is the rest pose of the whole
+        performance: solved once for the whole body, it is where the soft start goes and
+        what every joint holds until an action moves it (the actions' own poses are solved
+        with it blended in, M2)."""
+        props = [att.prop for _, atts in inputs.sketches for att in atts
+                 if att.prop.name == "SetCharShapeParam"]
+        if not props or ctx.solver is None or not ctx.roots:
+            return
+        merged = tuple(_merge_by_type(props))
+        label = Label("__posture__")
+        req = ShapeRequest(ctx.skeleton, label, merged, {}, {}, ctx.world,
+                           action_tracks=tuple(ctx.skeleton.track_names))
+        solved = ctx.solver.solve_pose(req)
+        for w in ctx.solver.take_warnings():
+            ctx.warn(w.replace(str(label), "the character's posture"))
+        rest = {t: v for t, v in solved.items() if t in ctx.skeleton.track_index_map}
+        ctx.brep.set_rest(rest)
+        # an action's return to neutral (a joint set back to the robot's rest) returns to
+        # the character's rest: the posture is the neutral of this performance
+        for track, elements in ctx.brep.tracks.items():
+            if track not in rest or ctx.skeleton.is_signal(track):
+                continue
+            neutral = ctx.skeleton.rest_value(track)
+            for e in elements:
+                if e.value is not None and abs(e.value - neutral) <= 1e-12:
+                    e.value = ctx.brep.rest_value(track)
+                    e.note("value", Provenance(
+                        "SetCharShapeParam", "sketch", str(e.label),
+                        f"the action's neutral {neutral:g} is the character's rest "
+                        f"{e.value:.4f}"))
+        ctx.brep.touched()
 
     # ----- base layout (AddTransitionElement for every DOF entry) ---------------------
     def _layout(self, ctx: PlanContext) -> None:

@@ -8,8 +8,9 @@ name, ``ok``, a severity, its threshold and its figures:
 ==================  ========  ===========================================================
 check               severity  fails when
 ==================  ========  ===========================================================
-joint_limits        error     a planned angle leaves the TOML limits, or a simulated one
-                              by more than 0.02 rad (MuJoCo limits are soft)
+joint_limits        error     a planned angle leaves the TOML limits by more than 1 mrad
+                              (less is reported, not failed), or a simulated one by more
+                              than 0.02 rad (MuJoCo limits are soft)
 torque_saturation   error     a servo is at its stall torque more than 1 % of the time
 joint_speed         error     a joint exceeds its servo's no-load speed
 self_collision      error     two robot geoms touch in any frame
@@ -27,7 +28,9 @@ motion              error     the plan moves no joint by 1e-3 rad or more (a sce
                               robot performs none of says nothing about the scene)
 ==================  ========  ===========================================================
 
-``validated`` is true when every error-severity check passes. Checks that do not apply
+``validated`` is true when every error-severity check passes. A check's headline names
+the joint (or body pair) that decides it, and a failing check says what would fix it: the
+joint, the time and a property line to try (``Check.fix``). Checks that do not apply
 (torque in kinematic mode, balance on a fixed base) pass with ``applicable = false``.
 :meth:`ValidationReport.to_json` is the ``report.json`` format; :meth:`summary` the text.
 """
@@ -49,6 +52,9 @@ from aer_robot.sim.servos import servo_spec
 
 FloatArray = NDArray[np.float64]
 FORMAT: Final = "aer-validation/1"
+#: a plan excursion past a joint limit up to this (rad) is reported, not failed: the
+#: offsets of a shake around a value at its limit (clamped on the bus anyway)
+PLAN_LIMIT_TOLERANCE_RAD: Final = 1e-3
 
 
 @dataclass(frozen=True)
@@ -78,12 +84,15 @@ class Check:
     figures: Mapping[str, Any]
     message: str
     applicable: bool = True
+    #: what would fix a failing check: the joint, the time and a property line to try
+    fix: str = ""
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = _jsonable({
             "name": self.name, "ok": self.ok, "severity": self.severity,
             "applicable": self.applicable, "threshold": dict(self.threshold),
-            "message": self.message, **dict(self.figures)})
+            "message": self.message, **dict(self.figures),
+            **({"fix": self.fix} if self.fix else {})})
         return out
 
 
@@ -153,6 +162,8 @@ class ValidationReport:
             if not c.applicable:
                 mark = "n/a "
             lines.append(f"  [{mark}] {c.name}: {c.message}")
+            if c.fix and not c.ok:
+                lines.append(f"         fix: {c.fix}")
         if self.warnings:
             lines.append("  warnings:")
             lines += [f"    - {w}" for w in self.warnings[:20]]
@@ -221,22 +232,56 @@ def _limits(r: Rehearsal, th: Thresholds) -> Check:
     sk = r.sim.robot.skeleton
     lo, hi = sk.lower_rad, sk.upper_rad
 
-    def over(q: FloatArray) -> FloatArray:
-        return np.asarray(np.max(np.maximum(lo - q, q - hi), axis=0))
+    def excess(q: FloatArray) -> FloatArray:
+        return np.asarray(np.maximum(lo - q, q - hi))
 
-    sim_v = np.maximum(over(r.q_rad), 0.0)
-    plan_v = np.maximum(over(r.q_plan_rad), 0.0)
-    tol = th.limit_tolerance_rad if r.mode == "dynamic" else 1e-9
-    worst = int(np.argmax(sim_v))
-    ok = bool(sim_v.max() <= tol and plan_v.max() <= 1e-9)
-    bad = {r.dof_names[j]: float(sim_v[j]) for j in np.flatnonzero(sim_v > tol)}
-    bad_plan = {r.dof_names[j]: float(plan_v[j]) for j in np.flatnonzero(plan_v > 1e-9)}
-    msg = (f"max violation {sim_v.max():.4f} rad ({r.dof_names[worst]})"
-           + (f"; the plan itself leaves the limits on {sorted(bad_plan)}" if bad_plan else ""))
+    sim_x = excess(r.q_rad)
+    plan_x = excess(r.q_plan_rad)
+    sim_v = np.maximum(np.max(sim_x, axis=0), 0.0)
+    plan_v = np.maximum(np.max(plan_x, axis=0), 0.0)
+    # kinematic playback is the plan: it gets the plan's tolerance
+    tol = th.limit_tolerance_rad if r.mode == "dynamic" else PLAN_LIMIT_TOLERANCE_RAD
+    plan_tol = PLAN_LIMIT_TOLERANCE_RAD
+    sim_bad = sim_v > tol
+    plan_bad = plan_v > plan_tol
+    ok = bool(not sim_bad.any() and not plan_bad.any())
+    bad = {r.dof_names[j]: float(sim_v[j]) for j in np.flatnonzero(sim_bad)}
+    bad_plan = {r.dof_names[j]: float(plan_v[j]) for j in np.flatnonzero(plan_bad)}
+    small_plan = {r.dof_names[j]: float(plan_v[j])
+                  for j in np.flatnonzero((plan_v > 1e-9) & ~plan_bad)}
+    # the headline names the joint that decides the verdict: a failing planned joint, else
+    # a failing simulated one, else the largest simulated excursion
+    if plan_bad.any():
+        worst, series, what = int(np.argmax(np.where(plan_bad, plan_v, -1.0))), plan_x, "plan"
+    elif sim_bad.any():
+        worst, series, what = int(np.argmax(np.where(sim_bad, sim_v, -1.0))), sim_x, "sim"
+    else:
+        worst, series, what = int(np.argmax(sim_v)), sim_x, "sim"
+    name = r.dof_names[worst]
+    at_s = float(r.t_s[int(np.argmax(series[:, worst]))]) if r.t_s.size else 0.0
+    v = (plan_v if what == "plan" else sim_v)[worst]
+    if what == "plan":
+        msg = (f"the plan leaves {name}'s limits by {v * 1000:.2f} mrad at {at_s:.2f} s "
+               f"(more than {plan_tol * 1000:g} mrad)")
+    else:
+        msg = f"max violation {v:.4f} rad ({name})"
+    if small_plan:
+        msg += (f"; plan excursions within {plan_tol * 1000:g} mrad (reported, not failed): "
+                + ", ".join(f"{k} {x * 1000:.2f} mrad" for k, x in sorted(small_plan.items())))
+    if bad_plan and what != "plan":
+        msg += f"; the plan itself leaves the limits on {sorted(bad_plan)}"
+    fix = "" if ok else (
+        f"{name} at {at_s:.2f} s: keep its planned angle and shake inside "
+        f"[{lo[worst]:.3f}, {hi[worst]:.3f}] rad, e.g. `SetShake {{* * * {name}}} ABS "
+        f"<smaller amplitude> <frequency>` or `VaryExtent {{*}} 0.9`"
+        if what == "plan" else
+        f"{name} at {at_s:.2f} s: raise its tension or slow the move, e.g. "
+        f"`SetTensionValues {{* * * {name}}} REL 1.5 1.5` or `SetDuration {{*}} REL 1.2`")
     return Check("joint_limits", ok, "error",
-                 {"simulated_rad": tol, "planned_rad": 0.0},
-                 {"max_violation_rad": float(sim_v.max()), "worst_dof": r.dof_names[worst],
-                  "violations_rad": bad, "plan_violations_rad": bad_plan}, msg)
+                 {"simulated_rad": tol, "planned_rad": plan_tol},
+                 {"max_violation_rad": float(sim_v.max()), "worst_dof": name,
+                  "worst_s": at_s, "violations_rad": bad, "plan_violations_rad": bad_plan,
+                  "plan_excursions_within_tolerance_rad": small_plan}, msg, fix=fix)
 
 
 def _stall(r: Rehearsal) -> tuple[FloatArray, FloatArray]:
@@ -263,15 +308,25 @@ def _saturation(r: Rehearsal, th: Thresholds) -> Check:
     worst = int(np.argmax(ratio))
     ok = bool(frac.max() <= th.saturation_fraction)
     per = {r.dof_names[j]: float(frac[j]) for j in np.flatnonzero(frac > 0)}
+    if not ok:  # the headline names the joint longest at the clamp
+        worst = int(np.argmax(frac))
+    name = r.dof_names[worst]
+    at_s = float(r.t_s[int(np.argmax(tau[:, worst]))]) if r.t_s.size else 0.0
+    fix = "" if ok else (
+        f"{name} peaks at {peak[worst]:.2f} N.m at {at_s:.2f} s against its "
+        f"{stall[worst]:.3g} N.m stall: slow the move there or lower its tension, e.g. "
+        f"`SetDuration {{*}} REL 1.3` or `SetTensionValues {{* * * {name}}} REL 0.7 0.7`")
     return Check(
         "torque_saturation", ok, "error", threshold,
         {"max_fraction": float(frac.max()), "worst_dof": r.dof_names[worst],
          "peak_torque_nm": float(peak[worst]), "stall_torque_nm": float(stall[worst]),
          "peak_to_stall": float(ratio[worst]), "fraction_per_dof": per,
+         "peak_s": at_s,
          "rms_torque_nm": {r.dof_names[j]: float(np.sqrt(np.mean(r.torque_nm[:, j] ** 2)))
                            for j in np.argsort(-ratio)[:5]}},
         f"peak torque {peak[worst]:.3f} of {stall[worst]:.3g} N.m stall "
-        f"({r.dof_names[worst]}); at the stall clamp {100 * frac.max():.2f} % of the time")
+        f"({name}, {at_s:.2f} s); at the stall clamp {100 * frac.max():.2f} % of the time",
+        fix=fix)
 
 
 def _speed(r: Rehearsal, th: Thresholds) -> Check:
@@ -281,12 +336,16 @@ def _speed(r: Rehearsal, th: Thresholds) -> Check:
     worst = int(np.argmax(ratio))
     ok = bool(ratio.max() <= th.speed_fraction)
     over = {r.dof_names[j]: float(ratio[j]) for j in np.flatnonzero(ratio > th.speed_fraction)}
+    name = r.dof_names[worst]
+    at_s = float(r.t_s[int(np.argmax(np.abs(r.qdot_rad_s[:, worst])))]) if r.t_s.size else 0.0
+    fix = "" if ok else (f"{name} at {at_s:.2f} s: slow the move, e.g. `SetDuration {{*}} "
+                         f"REL {max(1.1, float(ratio[worst]) * 1.1):.2f}`")
     return Check("joint_speed", ok, "error", {"fraction_of_no_load_speed": th.speed_fraction},
-                 {"max_fraction": float(ratio.max()), "worst_dof": r.dof_names[worst],
-                  "peak_speed_rad_s": float(peak[worst]),
+                 {"max_fraction": float(ratio.max()), "worst_dof": name,
+                  "peak_speed_rad_s": float(peak[worst]), "peak_s": at_s,
                   "no_load_speed_rad_s": float(no_load[worst]), "over": over},
                  f"peak {peak[worst]:.2f} rad/s = {100 * ratio[worst]:.0f} % of the no-load "
-                 f"speed ({r.dof_names[worst]})")
+                 f"speed ({name}, {at_s:.2f} s)", fix=fix)
 
 
 def _self_collision(r: Rehearsal, th: Thresholds) -> Check:
@@ -309,8 +368,14 @@ def _self_collision(r: Rehearsal, th: Thresholds) -> Check:
     msg = ("no self-contact" if not pairs else
            f"{frames} frames with self-contact: " + ", ".join(
                f"{k} from {v['first_s']:.2f} s" for k, v in sorted(pairs.items())))
+    fix = ""
+    if pairs:
+        key, first = min(pairs.items(), key=lambda kv: kv[1]["first_s"])
+        fix = (f"{key} touch from {first['first_s']:.2f} s: move that limb off the body "
+               "there, e.g. a larger arm angle in the posture (`RArmAngle 15` / "
+               "`LArmAngle 15` in its .shp) or `VaryExtent {*} 0.9`")
     return Check("self_collision", ok, "error", {"frames": th.self_collision_frames},
-                 {"frames": frames, "pairs": pairs}, msg)
+                 {"frames": frames, "pairs": pairs}, msg, fix=fix)
 
 
 def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:

@@ -47,9 +47,10 @@ from aer_robot.properties.shape import ShapeSetCall
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.models import RobotModel
-from aer_robot.sim.shape.arms import head_joints, solve_arm, solve_gaze
+from aer_robot.sim.shape.arms import head_joints, solve_gaze
 from aer_robot.sim.shape.balance import balance_point, balance_search, stance_of, support_polygon
 from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m, rx, ry, rz, shape_body
+from aer_robot.sim.shape.clearance import Clearance, clear_arm
 from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
 from aer_robot.sim.shape.params import (
     BY_NAME,
@@ -166,6 +167,7 @@ class BodyShapeSolver:
         self._cache: dict[str, PoseSolution] = {}
         self.cache_size = cache_size
         self._kappa = self._balance_lever() if b.has_legs else 1.0
+        self._clear = Clearance(b.model)
 
     # ----- geometry helpers ----------------------------------------------------------
     def _tmap(self, st: tuple[str, str, str, str]) -> TorsoMap:
@@ -355,10 +357,9 @@ class BodyShapeSolver:
         def place_arms_and_head(pelvis_pos: FloatArray, pelvis_rot: FloatArray) -> None:
             b.set_pose(q, pelvis_pos, pelvis_rot)
             for side, (target, length, angle, vertical) in arms.items():
-                res = solve_arm(b, b.arms[side], target=target, length_frac=length,
-                                angle_rad=angle, vertical=vertical)
-                for j, v in res.angles.items():
-                    q[j] = v
+                clear_arm(b, self._clear, q, pelvis_pos, pelvis_rot, b.arms[side],
+                          target=target, length_frac=length, angle_rad=angle,
+                          vertical=vertical)
             if gaze is not None and self._head is not None:
                 solve_gaze(b, self._head, q, gaze[0], gaze[1], pelvis_pos, pelvis_rot)
             q[fix_idx] = fix_val

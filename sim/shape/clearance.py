@@ -1,0 +1,265 @@
+"""Limbs clear of the body: a clearance penalty beside the shape penalties (thesis 5.4.4).
+
+The thesis's character is a graphical body that may pass through itself; a robot may not.
+The shape solver therefore measures, with MuJoCo's distance queries (``mj_geomDistance``),
+how close each arm's geoms come to the rest of the robot's collision geometry (exactly the
+geom pairs MuJoCo would collide: contype/conaffinity, parent filtering, excluded pairs),
+and adds a one-sided penalty that is zero at or beyond :data:`CLEARANCE_M` and rises along
+a Fig 5.4 side (basin, then a steep side) as the gap closes. The analytic arm solve then
+trades the arm's free angle (the arm-out angle of a hanging arm, the elbow swivel of a
+reaching one) against it: the arm moves off the body by the least angle that clears it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Final
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from aer_robot.brep import Provenance
+from aer_robot.sim.shape.arms import solve_arm
+from aer_robot.sim.shape.body import ArmSpec, FloatArray, ShapeBody
+from aer_robot.sim.shape.penalty import Penalty, Side
+
+IntArray = NDArray[np.intp]
+
+#: the gap, m, a limb keeps from the rest of the body in a solved pose (room for the
+#: dynamic rehearsal's lag and sway around the plan)
+CLEARANCE_M: Final = 0.025
+#: the clearance penalty's side: flat within 5 mm of the wanted gap, then steep
+CLEARANCE_SIDE: Final = Side(basin=0.005, basin_height=0.05, side=0.02, side_height=4.0)
+#: the clearance penalty's weight against the arm-angle penalty
+_CLEARANCE_WEIGHT: Final = 4.0
+#: the arm-angle penalty: flat within 3 degrees of the wanted angle, rising over 40
+_ARM_ANGLE_SIDE: Final = Side(math.radians(3.0), 0.02, math.radians(40.0), 1.0)
+#: the clearance search: arm angles tried on each side of the wanted one
+_ARM_ANGLE_STEP_RAD: Final = math.radians(2.0)
+_ARM_ANGLE_STEPS: Final = 30
+#: distances are not searched beyond this, m (a pair farther apart is clear)
+_DISTMAX_M: Final = 0.2
+
+
+def clearance_penalty(distance_m: float, clearance_m: float = CLEARANCE_M,
+                      side: Side = CLEARANCE_SIDE) -> float:
+    """Zero at or beyond ``clearance_m``; a Fig 5.4 side below it (negative distances,
+    penetration, continue along the side's end slope)."""
+    if distance_m >= clearance_m:
+        return 0.0
+    return side.value(clearance_m - distance_m)
+
+
+def _subtree(model: Any, root: int) -> set[int]:
+    out = {root}
+    for b in range(root + 1, int(model.nbody)):
+        if int(model.body_parentid[b]) in out:
+            out.add(b)
+    return out
+
+
+def collision_pairs(model: Any) -> list[tuple[int, int]]:
+    """The robot-robot geom pairs MuJoCo's collision filter lets collide (both bodies off
+    the world; contype/conaffinity; not in one welded body; parent-child filtered unless
+    disabled; excluded body pairs left out; explicit pairs added)."""
+    ng = int(model.ngeom)
+    body = np.asarray(model.geom_bodyid)
+    weld = np.asarray(model.body_weldid)
+    parent = np.asarray(model.body_parentid)
+    contype = np.asarray(model.geom_contype)
+    conaff = np.asarray(model.geom_conaffinity)
+    filter_parent = not (int(model.opt.disableflags)
+                         & int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT))
+    excluded = {int(s) for s in np.asarray(model.exclude_signature)}
+    pairs: set[tuple[int, int]] = set()
+    for g1 in range(ng):
+        b1 = int(body[g1])
+        if b1 == 0:
+            continue
+        for g2 in range(g1 + 1, ng):
+            b2 = int(body[g2])
+            if b2 == 0 or weld[b1] == weld[b2]:
+                continue
+            if not (int(contype[g1]) & int(conaff[g2]) or int(contype[g2]) & int(conaff[g1])):
+                continue
+            w1, w2 = int(weld[b1]), int(weld[b2])
+            if filter_parent and (int(weld[parent[w1]]) == w2 or int(weld[parent[w2]]) == w1):
+                continue
+            lo, hi = min(b1, b2), max(b1, b2)
+            if (lo << 16) + hi in excluded:
+                continue
+            pairs.add((g1, g2))
+    for k in range(int(model.npair)):
+        g1, g2 = int(model.pair_geom1[k]), int(model.pair_geom2[k])
+        pairs.add((min(g1, g2), max(g1, g2)))
+    return sorted(pairs)
+
+
+@dataclass(frozen=True)
+class Gap:
+    """The closest pair of a set: its distance (m, negative inside) and the two bodies."""
+
+    distance_m: float
+    body1: int
+    body2: int
+
+
+class Clearance:
+    """The collision pairs of one model that involve a limb (a body subtree), and the
+    closest of them in the pose held by a ``MjData`` (after ``mj_kinematics``)."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+        # pairs already within the clearance in the model's zero pose are neighbours by
+        # construction (an upper arm beside the chest at the shoulder): only their contact
+        # counts, not their closeness
+        data = mujoco.MjData(model)
+        data.qpos[:] = model.qpos0
+        mujoco.mj_kinematics(model, data)
+        fromto = np.zeros(6)
+        self.pairs: list[tuple[int, int]] = []
+        self.neighbours: set[tuple[int, int]] = set()
+        for a, b in collision_pairs(model):
+            self.pairs.append((a, b))
+            if float(mujoco.mj_geomDistance(model, data, a, b, _DISTMAX_M, fromto)) < CLEARANCE_M:
+                self.neighbours.add((a, b))
+        self._limb: dict[int, list[tuple[int, int]]] = {}
+
+    def limb_pairs(self, root_body: int) -> list[tuple[int, int]]:
+        """Pairs of which exactly one geom lies in ``root_body``'s subtree."""
+        hit = self._limb.get(root_body)
+        if hit is None:
+            sub = _subtree(self.model, root_body)
+            body = self.model.geom_bodyid
+            hit = [(a, b) for a, b in self.pairs
+                   if (int(body[a]) in sub) != (int(body[b]) in sub)]
+            self._limb[root_body] = hit
+        return hit
+
+    def closest(self, data: Any, pairs: list[tuple[int, int]]) -> Gap:
+        """The smallest distance over ``pairs`` other than the neighbours
+        (``_DISTMAX_M`` and no bodies when all are farther apart)."""
+        best = Gap(_DISTMAX_M, -1, -1)
+        fromto = np.zeros(6)
+        body = self.model.geom_bodyid
+        for a, b in pairs:
+            if (a, b) in self.neighbours:
+                continue
+            d = float(mujoco.mj_geomDistance(self.model, data, a, b, _DISTMAX_M, fromto))
+            if d < best.distance_m:
+                best = Gap(d, int(body[a]), int(body[b]))
+        return best
+
+    def penalty(self, data: Any, pairs: list[tuple[int, int]]) -> float:
+        """The clearance penalty summed over the pairs closer than :data:`CLEARANCE_M`."""
+        fromto = np.zeros(6)
+        total = 0.0
+        for a, b in pairs:
+            d = float(mujoco.mj_geomDistance(self.model, data, a, b, _DISTMAX_M, fromto))
+            if (a, b) in self.neighbours:
+                d += CLEARANCE_M  # a neighbour is penalised only when it touches
+            total += clearance_penalty(d)
+        return total
+
+
+def clear_arm(body: ShapeBody, clear: Clearance, q: FloatArray, pelvis_pos: FloatArray,
+              pelvis_rot: FloatArray, arm: ArmSpec, *, target: FloatArray | None,
+              length_frac: float, angle_rad: float, vertical: bool) -> float:
+    """Solve one arm into ``q`` with its limbs clear of the body: the arm's free angle
+    (arm-out angle, or the elbow swivel with a target) moves off the wanted one by the least
+    that clears it, weighing the clearance penalty against an angle penalty (Fig 5.4)
+    around the wanted angle. Returns the chosen angle."""
+    pairs = clear.limb_pairs(arm.upper_body)
+
+    def place(a: float) -> float:
+        res = solve_arm(body, arm, target=target, length_frac=length_frac, angle_rad=a,
+                        vertical=vertical)
+        for j, v in res.angles.items():
+            q[j] = v
+        if not pairs:
+            return 0.0
+        body.set_pose(q, pelvis_pos, pelvis_rot)
+        return clear.penalty(body.data, pairs)
+
+    pen = place(angle_rad)
+    if pen <= 0.0:
+        return angle_rad
+    want = Penalty(angle_rad, _ARM_ANGLE_SIDE, _ARM_ANGLE_SIDE)
+    best, best_obj = angle_rad, _CLEARANCE_WEIGHT * pen
+    step = _ARM_ANGLE_STEP_RAD
+    for k in range(1, _ARM_ANGLE_STEPS + 1):
+        for a in (angle_rad + k * step, angle_rad - k * step):
+            obj = want(a) + _CLEARANCE_WEIGHT * place(a)
+            if obj < best_obj - 1e-12:
+                best, best_obj = a, obj
+    place(best)
+    return best
+
+
+def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
+                     step_rad: float = math.radians(2.0), steps: int = 30) -> list[str]:
+    """The plan filter for the poses the solver does not shape (an action's own joint
+    values over the character's posture): at the end of every arm move the whole plan's
+    pose is checked; an arm closer to the body than :data:`CLEARANCE_M` gets one shoulder
+    joint (roll, the arm-out angle, else pitch) moved by the least multiple of
+    ``step_rad`` that clears it, within the joint's limits, on the element that holds
+    there. Returns one warning per moved element (``body``: a ShapeBody)."""
+    sk = brep.skeleton
+    names = list(sk.dof_names)
+    warnings: list[str] = []
+    for side, arm in sorted(body.arms.items()):
+        pairs = clear.limb_pairs(arm.upper_body)
+        if not pairs:
+            continue
+        arm_tracks = [names[j] for j in (*arm.shoulder, arm.elbow)]
+        ends = sorted({e.start_s + e.duration_s for n in arm_tracks for e in brep.tracks[n]})
+        for t in ends:
+            row = brep.sample(np.array([t + 1e-6]))
+            q = np.array([row.value[0, row.tracks.index(n)] for n in names])
+            body.set_pose(q)
+            if clear.penalty(body.data, pairs) <= 0.0:
+                continue
+            best: tuple[float, int, Any, float] | None = None
+            for joint in (*arm.shoulder[1:2], arm.shoulder[0]):
+                track = names[int(joint)]
+                held = [e for e in brep.tracks[track] if e.start_s <= t + 1e-9]
+                if not held or held[-1].value is None:
+                    continue
+                e = held[-1]
+                lo, hi = sk.limits(track)
+                trial = q.copy()
+                for k in range(1, steps + 1):
+                    if best is not None and k * step_rad >= best[0]:
+                        break
+                    hit = None
+                    for v in (e.value + k * step_rad, e.value - k * step_rad):
+                        if lo <= v <= hi:
+                            trial[int(joint)] = v
+                            body.set_pose(trial)
+                            if clear.penalty(body.data, pairs) <= 0.0:
+                                hit = v
+                                break
+                    if hit is not None:
+                        best = (k * step_rad, int(joint), e, hit)
+                        break
+            if best is None:
+                warnings.append(f"{t:.2f} s: the {'left' if side == 'l' else 'right'} arm "
+                                f"comes within {CLEARANCE_M * 1000:.0f} mm of the body and "
+                                "no shoulder angle within 60 degrees clears it")
+                continue
+            _, joint, e, found = best
+            old = e.value
+            e.value = found
+            brep.touched()
+            e.note("value", Provenance("Clearance", "planner", str(e.label),
+                                       f"{old:.4f} -> {found:.4f}: the arm clear of the body"))
+            warnings.append(f"{e.label}: {names[joint]} {old:.3f} -> {found:.3f} rad so the "
+                            f"{'left' if side == 'l' else 'right'} arm keeps "
+                            f"{CLEARANCE_M * 1000:.0f} mm from the body")
+    return warnings
+
+
+__all__ = ["CLEARANCE_M", "CLEARANCE_SIDE", "Clearance", "Gap", "clear_arm", "clear_plan_poses",
+           "clearance_penalty", "collision_pairs"]
