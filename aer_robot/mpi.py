@@ -12,7 +12,9 @@ Operators run in the thesis's order:
    **M3** other shape, **M4** timing, **M5** transition, **M6** post-burn-in properties,
    each a merge (sort by channel, level, order; ABS/REL/AVG/ADD or the property's own rule)
    followed by apply.
-5. **F** BRep filters: the time planner (ch 8), then the joint-limit filter.
+5. **F** BRep filters: the time planner (ch 8), the character's posture as the plan's rest
+   (9.2), the solver's plan filter if it has one (the body shape solver keeps arms off the
+   body and slows moves its robot's servos cannot drive), then the joint-limit filter.
 
 The base layout places each action at its script time with poses in sequence, timed by the
 action description's own properties; timing edits then change durations and the time
@@ -266,8 +268,14 @@ class Planner:
 
         # F: time planner, then the joint-limit filter.
         ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
-        _check_plan_duration(ctx, script)
         self._rest_posture(ctx, inputs)
+        # a solver that knows the robot may filter the plan (the body shape solver keeps
+        # arms clear of the body and slows the moves its servos cannot drive)
+        filter_plan = getattr(ctx.solver, "filter_plan", None)
+        if filter_plan is not None:
+            for w in filter_plan(ctx.brep):
+                ctx.warn(w)
+        _check_plan_duration(ctx, script)
         _limit_filter(ctx)
         ctx.brep.validate()
         ctx.brep.warnings = list(ctx.warnings)

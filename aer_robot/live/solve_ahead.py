@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
 from typing import Any, Final
 
+from aer_robot.brep import BRep
 from aer_robot.labels import Label
 from aer_robot.mpi import ShapeRequest, ShapeSolver
 from aer_robot.properties.base import Property
@@ -279,3 +280,9 @@ class ShapeCapture:
 
     def take_warnings(self) -> list[str]:
         return self.solver.take_warnings()
+
+    def filter_plan(self, brep: BRep) -> list[str]:
+        """The solver's plan filter where it has one (the MPI's F step): a take's actions
+        are filtered as a scene's plan is, so the take re-plans to the performed motion."""
+        run = getattr(self.solver, "filter_plan", None)
+        return [] if run is None else list(run(brep))

@@ -41,6 +41,7 @@ from typing import Any, Final
 import numpy as np
 from scipy.optimize import minimize
 
+from aer_robot.brep import BRep
 from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Affine, Level, Property
 from aer_robot.properties.shape import ShapeSetCall
@@ -61,6 +62,7 @@ from aer_robot.sim.shape.params import (
     states,
 )
 from aer_robot.sim.shape.penalty import Penalty, Side
+from aer_robot.sim.shape.plan_filter import filter_plan
 from aer_robot.sim.shape.shapesets import Context, ShapeSet, load_shape_set
 from aer_robot.sim.shape.spine import AMPLITUDES, TorsoMap, torso_map
 
@@ -773,6 +775,11 @@ class BodyShapeSolver:
         if len(self._cache) >= self.cache_size:
             self._cache.pop(next(iter(self._cache)))
         self._cache[key] = solution
+
+    def filter_plan(self, brep: BRep) -> list[str]:
+        """The solver's plan filter (F, after timing; :mod:`aer_robot.sim.shape.plan_filter`):
+        arms clear of the body, moves within the servos' torque. Returns its warnings."""
+        return filter_plan(brep, self.body, self._clear)
 
     def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
         """M2 (7.4.2): the pose's solved DOF and signal values for its owned tracks."""
