@@ -1,59 +1,28 @@
 """A live output on the servo bus: ``aer live --port P`` (thesis 7.5's control step, live).
 
 Implements ``aer_robot.live.session.Output`` on the streamer of :mod:`aer_robot.hardware.perform`,
-so a live session gets the same safety as ``aer perform``; nothing of the bus, the
-register mapping or the checks is re-implemented here:
-
-- **start** (the pose at t = 0): connect (:class:`aer_robot.hardware.client.Bus`), check and set up
-  the servos for streaming (:meth:`aer_robot.hardware.stream_bus.StreamBus.setup`, position limits
-  from
-  the antagonistic set points), report the USB latency timer, read the present pose, then
-  the Performer's **soft start** (a minimum-jerk move under ``soft_speed_rad_s``, at
-  ``soft_tension_fraction`` of the first command's tension ramping up to it) to the first
-  command, with the bus watchdog armed before torque goes on;
-- **push** (every control step, in order): each row's angle clipped to the joint limits (as
-  :func:`aer_robot.hardware.perform.prepare` does), the gravity torque at the commanded pose
-  (:class:`aer_robot.hardware.perform.GravityModel`, zero for a robot without a MuJoCo model),
-  :func:`aer_robot.hardware.mapping.map_to_registers`, then the Performer's cycle: set point clamped
-  to thL..thH and to ``max_speed x period`` from the last command, sync write, telemetry
-  read, the :class:`aer_robot.hardware.perform.Watch` checks. Rows are paced on the output's clock:
-  step ``s`` goes out ``s`` periods after the soft start ended (rows more than a period late
-  are skipped, the last row of a block never is). ``hold`` keeps sending the last command
-  (a live plan cannot freeze its time) until the condition clears or ``hold_timeout_s``
-  passes; ``stop`` leaves through the soft stop and raises :class:`StreamStopped` (the
-  session then closes and writes its take);
-- **stop** (idempotent; also on any exception in start or push, KeyboardInterrupt
-  included): the Performer's soft stop (hold the last pose while the tension ramps down),
-  then the watchdog disarmed and torque off on every servo, whatever failed before;
-- **request_stop** (a signal, through the session, while ``start`` runs): the soft start
-  ends at its next row and leaves through the soft stop (:class:`StreamStopped`).
-
-Bus watchdog trips (issue 17): the Performer's cycle guards the watchdog (its Bus Watchdog
-register read periodically and at once after a host silence; a trip is a
-``watchdog_tripped`` stop, hardware/perform/performer.py). Here the stream stops on it like on any
-watch stop, the trip is cleared and the soft stop runs from the measured pose (as
-``Performer.run``); the register is read once more at ``stop``, so a trip in the last
-moments is not missed. :attr:`BusOutput.watchdog_tripped` lists the tripped IDs and
-:attr:`BusOutput.skipped` counts the rows skipped because they were late: ``aer live``
-reports both and exits non-zero.
-
-:attr:`BusOutput.clock` is a session clock whose zero is the end of the soft start: pass it
-to the session (``run_live(..., clock=output.clock)``) so that step ``s`` is computed at
-session time ``(s - lookahead) / rate`` and sent at ``s / rate``. With another clock the
-session's first block after the (seconds long) soft start is a catch-up block, whose late
-rows are skipped.
+with ``aer perform``'s safety and nothing re-implemented: **start** connects, sets the servos
+up, soft-starts to the first command with the watchdog armed; **push** clips, maps
+(:func:`aer_robot.hardware.mapping.map_to_registers`) and runs the Performer's cycle, paced on
+the output's clock (late rows skipped); **stop** (idempotent, also on any exception) soft-stops,
+then torque off and the watchdog disarmed whatever failed before. Watchdog trips stop the
+stream as ``aer perform`` does. Pass :attr:`BusOutput.clock` to the session. docs/hardware.md,
+"Live output" and "hardware/live_output.py".
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+import termios
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.errors import AerError
 from aer_robot.hardware.client import Bus
+from aer_robot.hardware.dynamixel.errors import DeviceError
 from aer_robot.hardware.dynamixel.layout import servo_layout
 from aer_robot.hardware.errors import HardwareError
 from aer_robot.hardware.mapping import RegisterPlan, drives_for, map_to_registers
@@ -75,6 +44,14 @@ from aer_robot.hardware.telemetry import PHASE_HOLD, PHASE_PLAN, PHASE_SOFT_STAR
 from aer_robot.hardware.telemetry_decode import Telemetry
 from aer_robot.live.session import CommandBlock, Measured
 from aer_robot.robot_config import RobotConfig
+
+#: what a step of the shutdown may raise and the shutdown outlives: the project's errors
+#: (the bus's CommError, ServoError, ... under HardwareError), the device layer's (a packet
+#: that cannot be decoded), the port's or a file's OSError, and termios.error, which the
+#: SDK's port calls (pyserial's flush) raise when the device went away (EIO)
+_SHUTDOWN_ERRORS = (AerError, DeviceError, OSError, termios.error)
+#: what a telemetry file's flush or close may raise (ValueError: already closed)
+_FILE_ERRORS = (OSError, ValueError)
 
 FloatArray = NDArray[np.float64]
 
@@ -168,7 +145,7 @@ class _LivePerformer(Performer):
                 if not self._tripped() or self._recover_from_trip():
                     self._soft_stop(max(self.t, self.clock.now()))
                 self._finish_pending()
-        except Exception as exc:  # the bus may be what failed: torque off regardless
+        except _SHUTDOWN_ERRORS as exc:  # the bus may be what failed: torque off regardless
             errors.append(f"soft stop failed: {exc!r}")
         finally:
             if self.torque_on:  # torque off first, then the watchdog (as Performer.run)
@@ -178,15 +155,15 @@ class _LivePerformer(Performer):
                     errors.append(f"torque off not confirmed by IDs {failed}")
             try:
                 self.stream.disarm_watchdog()
-            except Exception as exc:
+            except _SHUTDOWN_ERRORS as exc:
                 errors.append(f"watchdog not disarmed: {exc!r}")
             if self._pending is not None:
                 try:
                     self._finish_pending()
-                except Exception as exc:
+                except _SHUTDOWN_ERRORS as exc:
                     errors.append(f"last telemetry not logged: {exc!r}")
             if self.writer is not None:
-                with contextlib.suppress(Exception):
+                with contextlib.suppress(*_FILE_ERRORS):
                     self.writer.flush()
         return errors
 
@@ -363,7 +340,7 @@ class BusOutput:
                     try:  # before the soft stop, which disarms the watchdog at its end
                         self.performer._finish_pending()
                         self.check_watchdogs()
-                    except (HardwareError, OSError) as exc:  # the bus may be what failed
+                    except _SHUTDOWN_ERRORS as exc:  # the bus may be what failed
                         self.errors.append(f"watchdog check failed: {exc!r}")
                 self.errors += self.performer.end(soft=True)
                 for e in self.errors:
@@ -460,11 +437,11 @@ class BusOutput:
 
     def _close(self) -> None:
         if self.writer is not None:
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(*_FILE_ERRORS):
                 self.writer.close()
             self.writer = None
         if self.bus is not None:
-            with contextlib.suppress(Exception):
+            with contextlib.suppress(*_SHUTDOWN_ERRORS):
                 self.bus.close()
             self.bus = None
 

@@ -1,38 +1,19 @@
 """Action descriptions: the Action > Cycle > Pose > DOFEntry files of thesis 7.3.2 and 9.2.
 
-"Initial action descriptions are specified in small text files" (7.3.2) that give a
-movement's skeleton plus a few initial properties. The syntax follows the thesis's own
-example (9.2): tags on lines of their own, property lines in between::
-
-    <Action> wave              # the action's name follows the tag
-    SetTension ABS 3 3         # properties at action level
-    <Cycle> 2                  # optional repetition count (default 1)
-    <Pose>
-    Time transition 0.8        # property lines: the grammar of formats.properties
-    2DHermite 1 0 1 0
-    <dof2> r_shoulder_roll     # <dof>, <dof2>, <dofN> all open a DOF entry
-    SetDOFValue ABS -1.2
-    </dof>
-    dof r_elbow_pitch -1.5     # one-line DOF entry: SetDOFValue ABS -1.5
-    <CalcPose>                 # at most one per pose: shape-solver properties (9.2)
-    SetReach beautyLine -.5 -.3 -.9 .8
-    </CalcPose>
-    </Pose>
-    </Cycle>
-    </Action>
-
-Tag names are case-insensitive and any ``</dofN>`` closes any ``<dofN>`` (the thesis opens
-``<dof2>`` and closes ``</dof>``). A ``<Pose>`` directly inside an ``<Action>`` is allowed:
-each run of such bare poses (between explicit cycles) becomes an implicit cycle of one
-repetition, in file order. A file may hold several actions with distinct names.
-
-Syntax only: property lines are captured as :class:`PropertyCall` and bound elsewhere.
+Tags on lines of their own (``<Action> NAME``, ``<Cycle> [N]``, ``<Pose>``, ``<dofN> NAME``,
+``<CalcPose>``), property lines in between, one-line ``dof NAME VALUE`` entries. Tags are
+case-insensitive, any ``</dofN>`` closes any ``<dofN>``, bare poses in an action form
+implicit cycles, a file may hold several actions. Syntax only: property lines are captured as
+:class:`PropertyCall` and bound elsewhere. The syntax with the thesis's example:
+docs/formats.md, "Action descriptions" and "aer_robot/formats/actions.py".
 """
 
 from __future__ import annotations
 
 import os
 import re
+import threading
+from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Final, NoReturn
@@ -323,9 +304,30 @@ def parse_actions(text: str, path: str) -> list[ActionNode]:
     return parser.finish(lexed.eof)
 
 
+#: parsed action files by (path, text): the syntax tree is a pure function of both and
+#: immutable, so a file read again unchanged (the shipped library, on every scene load of
+#: ``aer explore`` and ``aer live``) is not parsed again; at most ``_PARSED_MAX`` kept
+_PARSED: OrderedDict[tuple[str, str], tuple[ActionNode, ...]] = OrderedDict()
+_PARSED_MAX: Final = 256
+_PARSED_LOCK = threading.Lock()
+
+
 def read_actions(path: str | os.PathLike[str]) -> list[ActionNode]:
-    """:func:`parse_actions` of the file at ``path``."""
-    return parse_actions(read_text(path), os.fspath(path))
+    """:func:`parse_actions` of the file at ``path`` (the file is read every time; its
+    parse is reused while its text is unchanged)."""
+    name = os.fspath(path)
+    key = (name, read_text(path))
+    with _PARSED_LOCK:
+        hit = _PARSED.get(key)
+        if hit is not None:
+            _PARSED.move_to_end(key)
+            return list(hit)
+    nodes = tuple(parse_actions(key[1], name))
+    with _PARSED_LOCK:
+        _PARSED[key] = nodes
+        while len(_PARSED) > _PARSED_MAX:
+            _PARSED.popitem(last=False)
+    return list(nodes)
 
 
 def _format_calls(calls: Iterable[PropertyCall], indent: str) -> list[str]:

@@ -1,13 +1,11 @@
 """Limbs clear of the body: a clearance penalty beside the shape penalties (thesis 5.4.4).
 
-The thesis's character is a graphical body that may pass through itself; a robot may not.
-The shape solver therefore measures, with MuJoCo's distance queries (``mj_geomDistance``),
-how close each arm's geoms come to the rest of the robot's collision geometry (exactly the
-geom pairs MuJoCo would collide: contype/conaffinity, parent filtering, excluded pairs),
-and adds a one-sided penalty that is zero at or beyond :data:`CLEARANCE_M` and rises along
-a Fig 5.4 side (basin, then a steep side) as the gap closes. The analytic arm solve then
-trades the arm's free angle (the arm-out angle of a hanging arm, the elbow swivel of a
-reaching one) against it: the arm moves off the body by the least angle that clears it.
+A robot may not pass through itself. MuJoCo's distance queries (``mj_geomDistance``) over
+the geom pairs MuJoCo would collide give each arm's gap to the body; a one-sided penalty,
+zero at :data:`CLEARANCE_M` and rising along a Fig 5.4 side, is traded by the arm solve
+against the arm's free angle (:func:`clear_arm`), and the solver's plan filter moves a
+shoulder of an action-held pose by the least angle that clears it
+(:func:`clear_plan_poses`). docs/shape.md, "Clearance".
 """
 
 from __future__ import annotations

@@ -1,16 +1,10 @@
-"""Moves within the servos' torque: a plan filter on predicted joint torque (issue 13.3; the
-thesis's F filters, 7.4.3, with the body's torque limits of 6.2.2).
-
-The torque is predicted from the robot's model as the dynamic rehearsal produces it: each
-joint's antagonistic actuator (stiffness = the planned tension, damping as planned, gravity
-compensated as in eq 6.2.2) drives that joint's own inertia (the mass matrix's diagonal at
-the planned pose) toward the planned angle, and the torque of the resulting motion is its
-inverse dynamics (``mj_inverse``, base held: gravity plus the inertial and velocity terms,
-coupling between joints included). A transition element whose predicted torque exceeds
-:data:`TORQUE_MARGIN` of its servo's stall torque (:mod:`aer_robot.sim.servos`, the device
-layer's figures), or whose predicted speed exceeds :data:`SPEED_MARGIN` of the no-load speed
-(where the servo's speed-torque line reaches zero), is stretched, and everything after it
-moves back by the same time; every other move keeps its timing.
+"""Moves within the servos' torque: a plan filter on predicted joint torque (issue 13.3;
+the F filters of 7.4.3 with the torque limits of 6.2.2). Each joint's actuator (stiffness the
+planned tension, damping as planned, gravity compensated) drives its own inertia toward the
+plan; the torque of that motion is its inverse dynamics (``mj_inverse``, base held: gravity,
+inertia, coupling). Only an element whose predicted torque exceeds :data:`TORQUE_MARGIN` of
+its servo's stall torque, or whose speed exceeds :data:`SPEED_MARGIN` of the no-load speed
+(the speed-torque line's zero), is stretched; later moves shift back. docs/shape.md.
 """
 
 from __future__ import annotations
