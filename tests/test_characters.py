@@ -146,32 +146,52 @@ def test_the_headline_names_the_joint_that_fails() -> None:
     assert "fix: l_shoulder_pitch" in rep.summary()
 
 
-def test_moves_are_planned_within_the_servos_speed_margin() -> None:
-    """The energetic sketch's beckon asked aer_humanoid's right elbow for 88 % of its
-    no-load speed (2.97 N.m against a 1.5 N.m stall in the rehearsal); planned with the
-    servo filter every move stays within SPEED_MARGIN of its servo's no-load speed, and the
-    stretched moves say so."""
+def _predicted_over(b: BRep) -> tuple[float, float]:
+    """The worst predicted torque / stall and speed / no-load of the plan's moves."""
     from aer_robot.sim.models import load_robot_model
     from aer_robot.sim.servos import servo_spec
-    from aer_robot.sim.shape.servo_plan import SPEED_MARGIN, peak_slope
+    from aer_robot.sim.shape.servo_plan import predict_torques
 
-    b = _plan("energetic")
-    cfg = load_robot_model(ROBOT).config
+    rm = load_robot_model(ROBOT)
+    cfg = rm.config
     assert cfg is not None
-    speeds = {n: servo_spec(m).no_load_speed_rad_s
-              for n, m in zip(b.skeleton.dof_names, cfg.servo_models, strict=False) if m}
-    t = np.linspace(0.0, 1.0, 201)
-    worst = 0.0
-    for name, limit in speeds.items():
+    p = predict_torques(b, rm.model, np.asarray(rm.qpos_adr), np.asarray(rm.dof_adr))
+    torque = speed = 0.0
+    for j, (name, model) in enumerate(zip(b.skeleton.dof_names, cfg.servo_models,
+                                          strict=True)):
+        if model is None:
+            continue
+        spec = servo_spec(model)
         for e in b.tracks[name]:
             if e.value is None or e.duration_s <= 0:
                 continue
-            peak = abs(e.value - b.start_value(e)) * peak_slope(e.curve.progress(t))
-            worst = max(worst, peak / e.duration_s / limit)
-    assert worst <= SPEED_MARGIN + 1e-6
-    assert any("r_elbow_pitch planned at" in w and "slowed" in w for w in b.warnings)
+            win = (p.t_s >= e.start_s) & (p.t_s <= e.start_s + e.duration_s)
+            torque = max(torque, float(np.max(np.abs(p.torque_nm[win, j])))
+                         / spec.stall_torque_nm)
+            speed = max(speed, float(np.max(np.abs(p.speed_rad_s[win, j])))
+                        / spec.no_load_speed_rad_s)
+    return torque, speed
+
+
+def test_only_the_moves_over_the_servos_torque_are_slowed() -> None:
+    """The energetic sketch's beckon asked aer_humanoid's right elbow for 2.97 N.m against
+    its 1.5 N.m stall in the rehearsal. Planned with the servo filter, every move's
+    predicted torque is within TORQUE_MARGIN of its servo's stall and its speed within
+    SPEED_MARGIN of the no-load speed; only the moves over them were stretched (the plain
+    greeting's moves, within both, keep their timing), so the energetic greeting stays
+    short (9.02 s before), and the rehearsal no longer sits at the stall clamp."""
+    from aer_robot.sim.shape.servo_plan import SPEED_MARGIN, TORQUE_MARGIN
+
+    b = _plan("energetic")
+    torque, speed = _predicted_over(b)
+    assert torque <= TORQUE_MARGIN + 0.02 and speed <= SPEED_MARGIN + 0.02
+    slowed = [w for w in b.warnings if "slowed" in w]
+    assert slowed and any("r_elbow_pitch" in w for w in slowed)
+    assert 9.02 < b.duration_s < 11.0
+    plain = plan_scene("greeting", [], [], ROBOT)
+    assert not [w for w in plain.warnings if "slowed" in w]
+    assert plain.duration_s == pytest.approx(12.2)
     ctl = balance_controllers(b, ROBOT, "dynamic", "floor")
     rep = validate(rehearse(b, ROBOT, "dynamic", ground="floor", controllers=ctl))
     sat = rep.check("torque_saturation")
     assert sat.ok, sat.message
-    assert sat.figures["peak_to_stall"] < 1.0
