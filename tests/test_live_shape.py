@@ -82,10 +82,16 @@ def test_intensity_scales_the_shape_set_toward_its_shape(skeleton: Skeleton, reg
         s = lp.brep.sample([1.6])  # holding the reach (1.2 s move, 0.8 s hold)
         poses[k] = s.value[0]
         names = list(s.tracks)
-        # exactly the shape set at k * 0.5, as the solver gives it without a plan
+        # exactly the shape set at k * 0.5, as the solver gives it without a plan, but for
+        # the shoulders the solver's plan filter moved to keep an arm the action does not
+        # shape clear of the body (issue 13.3; it says so)
         sol = solver.solve_shape_set("keen_reach", 0.5 * k, CUP, frame="robot")
+        cleared = {n for n in skeleton.dof_names for w in lp.brep.warnings
+                   if f": {n} " in w and "keeps" in w and "from the body" in w}
+        assert cleared <= {"l_shoulder_roll", "l_shoulder_pitch"}, cleared
         for i, n in enumerate(skeleton.dof_names):
-            assert abs(poses[k][names.index(n)] - sol.q_rad[i]) < 1e-6, (k, n)
+            if n not in cleared:
+                assert abs(poses[k][names.index(n)] - sol.q_rad[i]) < 1e-6, (k, n)
         assert sol.reach_error_m["r"] < 0.01  # the reach itself is kept at every intensity
     lean = {k: _head_forward_m(solver, names, q) for k, q in poses.items()}
     assert lean[1.0] - lean[0.0] > 0.02, lean          # leans in (the Large C, SagAmp > 0)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from live_driver import CUP, DT, SLUMP
 
+from aer_robot.brep import BRep
 from aer_robot.live.events import SetControl, Trigger
 from aer_robot.live.planner import LivePlanner, PlannerOptions, replan_take, write_take
 from aer_robot.live.session import LiveSession, LockstepClock, RecordingOutput
@@ -185,6 +186,9 @@ class _PlainSolver:
 
     def take_warnings(self) -> list[str]:
         return self.inner.take_warnings()
+
+    def filter_plan(self, brep: BRep) -> list[str]:
+        return self.inner.filter_plan(brep)  # the plan filter is planning, not handing over
 
 
 def test_a_solver_that_cannot_solve_ahead_plans_synchronously(
