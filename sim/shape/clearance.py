@@ -30,6 +30,11 @@ IntArray = NDArray[np.intp]
 CLEARANCE_M: Final = 0.025
 #: the clearance penalty's side: flat within 5 mm of the wanted gap, then steep
 CLEARANCE_SIDE: Final = Side(basin=0.005, basin_height=0.05, side=0.02, side_height=4.0)
+#: a pair already closer than CLEARANCE_M in the model's zero pose (an upper arm beside the
+#: chest) keeps this fraction of its zero-pose gap (room for the rehearsal's sway)
+NEIGHBOUR_FRACTION: Final = 0.6
+#: the plan filter checks the plan's poses this often, s (and at every arm move's end)
+CHECK_STEP_S: Final = 0.05
 #: the clearance penalty's weight against the arm-angle penalty
 _CLEARANCE_WEIGHT: Final = 4.0
 #: the arm-angle penalty: flat within 3 degrees of the wanted angle, rising over 40
@@ -119,10 +124,14 @@ class Clearance:
         fromto = np.zeros(6)
         self.pairs: list[tuple[int, int]] = []
         self.neighbours: set[tuple[int, int]] = set()
+        #: per neighbour, the gap it keeps: NEIGHBOUR_FRACTION of its zero-pose distance
+        self.neighbour_gap_m: dict[tuple[int, int], float] = {}
         for a, b in collision_pairs(model):
             self.pairs.append((a, b))
-            if float(mujoco.mj_geomDistance(model, data, a, b, _DISTMAX_M, fromto)) < CLEARANCE_M:
+            gap0 = float(mujoco.mj_geomDistance(model, data, a, b, _DISTMAX_M, fromto))
+            if gap0 < CLEARANCE_M:
                 self.neighbours.add((a, b))
+                self.neighbour_gap_m[(a, b)] = NEIGHBOUR_FRACTION * max(gap0, 0.0)
         self._limb: dict[int, list[tuple[int, int]]] = {}
 
     def limb_pairs(self, root_body: int) -> list[tuple[int, int]]:
@@ -156,8 +165,9 @@ class Clearance:
         total = 0.0
         for a, b in pairs:
             d = float(mujoco.mj_geomDistance(self.model, data, a, b, _DISTMAX_M, fromto))
-            if (a, b) in self.neighbours:
-                d += CLEARANCE_M  # a neighbour is penalised only when it touches
+            nb = self.neighbour_gap_m.get((a, b))
+            if nb is not None:  # a neighbour keeps a part of its zero-pose gap only
+                d += CLEARANCE_M - nb
             total += clearance_penalty(d)
         return total
 
@@ -199,11 +209,12 @@ def clear_arm(body: ShapeBody, clear: Clearance, q: FloatArray, pelvis_pos: Floa
 def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
                      step_rad: float = math.radians(2.0), steps: int = 30) -> list[str]:
     """The plan filter for the poses the solver does not shape (an action's own joint
-    values over the character's posture): at the end of every arm move the whole plan's
-    pose is checked; an arm closer to the body than :data:`CLEARANCE_M` gets one shoulder
-    joint (roll, the arm-out angle, else pitch) moved by the least multiple of
-    ``step_rad`` that clears it, within the joint's limits, on the element that holds
-    there. Returns one warning per moved element (``body``: a ShapeBody)."""
+    values over the character's posture): at the end of every arm move and every
+    :data:`CHECK_STEP_S` the whole plan's pose is checked; an arm closer to the body than
+    :data:`CLEARANCE_M` gets one shoulder joint (roll, the arm-out angle, else pitch) moved
+    by the least multiple of ``step_rad`` that clears it, within the joint's limits, on the
+    element that holds or moves there (its change scaled by the move's progress). Returns
+    one warning per moved element (``body``: a ShapeBody)."""
     sk = brep.skeleton
     names = list(sk.dof_names)
     warnings: list[str] = []
@@ -212,10 +223,17 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
         if not pairs:
             continue
         arm_tracks = [names[j] for j in (*arm.shoulder, arm.elbow)]
-        ends = sorted({e.start_s + e.duration_s for n in arm_tracks for e in brep.tracks[n]})
-        for t in ends:
-            row = brep.sample(np.array([t + 1e-6]))
-            q = np.array([row.value[0, row.tracks.index(n)] for n in names])
+        ends = {e.start_s + e.duration_s for n in arm_tracks for e in brep.tracks[n]}
+        grid = np.arange(0.0, brep.duration_s, CHECK_STEP_S)
+        times = np.array(sorted(ends | {float(x) for x in grid})) + 1e-6
+        rows = brep.sample(times)
+        cols = [rows.tracks.index(n) for n in names]
+        changed = False
+        stuck: list[float] = []
+        for i, t in enumerate(times):
+            if changed:  # an element was moved: sample the plan again
+                rows, changed = brep.sample(times), False
+            q = np.array(rows.value[i, cols])
             body.set_pose(q)
             if clear.penalty(body.data, pairs) <= 0.0:
                 continue
@@ -228,13 +246,18 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
                 e = held[-1]
                 lo, hi = sk.limits(track)
                 trial = q.copy()
+                # how much of a change of the element's value shows at t (1 after its move)
+                u = (t - e.start_s) / e.duration_s if e.duration_s > 0 else 1.0
+                frac = 1.0 if u >= 1.0 else float(e.curve.progress(np.array([max(u, 0.0)]))[0])
+                if frac < 0.05:
+                    continue
                 for k in range(1, steps + 1):
                     if best is not None and k * step_rad >= best[0]:
                         break
                     hit = None
                     for v in (e.value + k * step_rad, e.value - k * step_rad):
                         if lo <= v <= hi:
-                            trial[int(joint)] = v
+                            trial[int(joint)] = q[int(joint)] + frac * (v - e.value)
                             body.set_pose(trial)
                             if clear.penalty(body.data, pairs) <= 0.0:
                                 hit = v
@@ -243,19 +266,23 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
                         best = (k * step_rad, int(joint), e, hit)
                         break
             if best is None:
-                warnings.append(f"{t:.2f} s: the {'left' if side == 'l' else 'right'} arm "
-                                f"comes within {CLEARANCE_M * 1000:.0f} mm of the body and "
-                                "no shoulder angle within 60 degrees clears it")
+                stuck.append(float(t))
                 continue
             _, joint, e, found = best
             old = e.value
             e.value = found
             brep.touched()
+            changed = True
             e.note("value", Provenance("Clearance", "planner", str(e.label),
                                        f"{old:.4f} -> {found:.4f}: the arm clear of the body"))
             warnings.append(f"{e.label}: {names[joint]} {old:.3f} -> {found:.3f} rad so the "
                             f"{'left' if side == 'l' else 'right'} arm keeps "
                             f"{CLEARANCE_M * 1000:.0f} mm from the body")
+        if stuck:
+            warnings.append(f"the {'left' if side == 'l' else 'right'} arm comes within "
+                            f"{CLEARANCE_M * 1000:.0f} mm of the body at {len(stuck)} checked "
+                            f"times from {stuck[0]:.2f} s to {stuck[-1]:.2f} s, where no "
+                            "shoulder angle within 60 degrees clears it")
     return warnings
 
 
