@@ -230,6 +230,7 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
         cols = [rows.tracks.index(n) for n in names]
         changed = False
         stuck: list[float] = []
+        moved: dict[int, tuple[Any, int, float]] = {}
         for i, t in enumerate(times):
             if changed:  # an element was moved: sample the plan again
                 rows, changed = brep.sample(times), False
@@ -273,9 +274,11 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
             e.value = found
             brep.touched()
             changed = True
+            moved.setdefault(id(e), (e, joint, old))
+        for e, joint, old in moved.values():
             e.note("value", Provenance("Clearance", "planner", str(e.label),
-                                       f"{old:.4f} -> {found:.4f}: the arm clear of the body"))
-            warnings.append(f"{e.label}: {names[joint]} {old:.3f} -> {found:.3f} rad so the "
+                                       f"{old:.4f} -> {e.value:.4f}: the arm clear of the body"))
+            warnings.append(f"{e.label}: {names[joint]} {old:.3f} -> {e.value:.3f} rad so the "
                             f"{'left' if side == 'l' else 'right'} arm keeps "
                             f"{CLEARANCE_M * 1000:.0f} mm from the body")
         if stuck:
