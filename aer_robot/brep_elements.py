@@ -10,13 +10,14 @@ unset gains. Re-exported by :mod:`aer_robot.brep`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.curves import DEFAULT_CURVE, Hermite2D, OffsetCurve
 from aer_robot.errors import AerError, PlanError
 from aer_robot.labels import Label
@@ -25,7 +26,6 @@ if TYPE_CHECKING:
     from aer_robot.brep import BRep
 
 SPACER_TRACK: Final = "__spacer__"
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,9 @@ class TransitionElement:
         self.provenance.setdefault(attribute, []).append(source)
 
     def validate(self) -> None:
-        if not (np.isfinite(self.start_s) and self.duration_s >= 0 and self.hold_s >= 0):
+        start = self.start_s
+        finite = math.isfinite(start) if type(start) is float else np.isfinite(start)
+        if not (finite and self.duration_s >= 0 and self.hold_s >= 0):
             raise PlanError(f"{self.label}: duration and hold must be >= 0 (7.2), got "
                             f"d={self.duration_s}, h={self.hold_s}")
         for name in ("start_tension", "end_tension", "start_damping", "end_damping"):

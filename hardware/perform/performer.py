@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.hardware.dynamixel.control_table import Family, Reg
 from aer_robot.hardware.dynamixel.layout import PacketTable
 from aer_robot.hardware.dynamixel.units import JointPulses, rad_to_pulses
@@ -32,7 +33,6 @@ from aer_robot.hardware.telemetry import (
     TelemetryWriter,
 )
 
-FloatArray = NDArray[np.float64]
 Out = Callable[[str], None]
 
 
@@ -192,6 +192,8 @@ class Performer:
         # packets are on the wire
         raw = self.stream.finish_read_raw()
         lost = [self.watch.diagnose(f) for f in findings if f.kind == "comm_lost"]
+        if lost and self.stream.watchdog_s > 0:
+            self._last_tx_wall = self._wall()  # the diagnosis ended re-sending the goals
         if lost:
             findings = [f for f in findings if f.kind != "comm_lost"] + lost
             self.findings = [f for f in self.findings if f.kind != "comm_lost"] + lost

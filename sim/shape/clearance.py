@@ -16,14 +16,12 @@ from typing import Any, Final
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import Provenance
 from aer_robot.sim.shape.arms import solve_arm
-from aer_robot.sim.shape.body import ArmSpec, FloatArray, ShapeBody
+from aer_robot.sim.shape.body import ArmSpec, ShapeBody
 from aer_robot.sim.shape.penalty import Penalty, Side
-
-IntArray = NDArray[np.intp]
 
 #: the gap, m, a limb keeps from the rest of the body in a solved pose (room for the
 #: dynamic rehearsal's lag and sway around the plan)

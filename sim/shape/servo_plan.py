@@ -18,11 +18,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import BRep, Provenance, TransitionElement
 from aer_robot.hardware.dynamixel.control_table import MotorSpec
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 #: the largest predicted torque, as a fraction of the servo's stall torque
 TORQUE_MARGIN: Final = 0.9
@@ -62,7 +60,7 @@ def _free_of_constraints(model: Any) -> Any:
     return hit[1]
 
 
-def predict_torques(brep: BRep, model: Any, qpos_adr: IntArray, dof_adr: IntArray,
+def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
                     step_s: float = STEP_S) -> Prediction:
     """The predicted motion and torque of ``brep`` (module doc)."""
     m = _free_of_constraints(model)
@@ -136,7 +134,7 @@ def _stretch_needed(p: Prediction, j: int, win: NDArray[np.bool_], spec: MotorSp
     return min(max(factor, _MIN_STRETCH), _MAX_STRETCH), float(tau.max())
 
 
-def limit_to_servos(brep: BRep, model: Any, qpos_adr: IntArray, dof_adr: IntArray,
+def limit_to_servos(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
                     specs: Mapping[str, MotorSpec], torque_margin: float = TORQUE_MARGIN,
                     speed_margin: float = SPEED_MARGIN) -> list[str]:
     """Stretch the moves whose predicted torque or speed is over their servo's margins

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from aer_robot.arrays import FloatArray
 from aer_robot.brep import BRep
 from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Level
@@ -29,7 +30,7 @@ from aer_robot.sim.errors import SimError
 from aer_robot.sim.models import RobotModel
 from aer_robot.sim.shape.arms import head_joints, solve_gaze
 from aer_robot.sim.shape.balance import balance_point, balance_search, support_polygon
-from aer_robot.sim.shape.body import FloatArray, ShapeBody, inside_margin_m, shape_body
+from aer_robot.sim.shape.body import ShapeBody, inside_margin_m, shape_body
 from aer_robot.sim.shape.clearance import Clearance, clear_arm
 from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
 from aer_robot.sim.shape.lower_goal import LowerGoal
@@ -298,8 +299,8 @@ class BodyShapeSolver(ShapeReader, LowerGoal, TorsoSearch):
             cand = {"balance_x_m": fwd, "balance_y_m": left,
                     "pelvis_twist_rad": lg.pelvis_y_rad, "pelvis_pitch_rad": lg.pelvis_x_rad,
                     "pelvis_roll_rad": lg.pelvis_z_rad,
-                    "l_knee_bend_rad": float(q_out[b.legs["l"].joints[3]]),
-                    "r_knee_bend_rad": float(q_out[b.legs["r"].joints[3]]),
+                    "l_knee_bend_rad": float(q_out[b.legs["l"].knee_dof]),
+                    "r_knee_bend_rad": float(q_out[b.legs["r"].knee_dof]),
                     "stance_width_m": float(spec.signals.get(
                         "stance_width_m", number(vals, "StanceWidth"))),
                     "dominant_foot": dom}
