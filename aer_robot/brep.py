@@ -215,6 +215,21 @@ class BRep:
             self.rest[track] = min(max(float(v), lo), hi)
         self._compiled = None
 
+    def neutral_to_rest(self, prop: str, channel: str) -> None:
+        """An element that sets a DOF back to the skeleton's rest (an action's return to
+        neutral) goes to the plan's rest instead, where it has one (noted as ``prop``)."""
+        for track, elements in self.tracks.items():
+            if track not in self.rest or self.skeleton.is_signal(track):
+                continue
+            neutral = self.skeleton.rest_value(track)
+            for e in elements:
+                if e.value is not None and abs(e.value - neutral) <= 1e-12:
+                    e.value = self.rest_value(track)
+                    e.note("value", Provenance(
+                        prop, channel, str(e.label), f"the action's neutral {neutral:g} is "
+                        f"the character's rest {e.value:.4f}"))
+        self._compiled = None
+
     def start_value(self, e: TransitionElement) -> float:
         """The track's value when ``e`` begins (previous element's end value or rest)."""
         track = self._track(e.track)

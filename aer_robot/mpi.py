@@ -5,8 +5,7 @@ properties by label pattern (composites expand, applicators attach); push-down t
 lowest level a property acts at (7.4.2); **M1** signals, **M2** the shape solver (a plug-in,
 :class:`ShapeSolver`), the base layout (one transition element per DOF entry), **M3** shape,
 **M4** timing, **M5** transition, **M6** post-burn-in, each a merge then apply; **F** the
-time planner (ch 8), the sketch's posture as the plan's rest (9.2), the solver's plan
-filter, the joint-limit filter. Deterministic: same inputs, same plan JSON.
+time planner (ch 8), posture as rest, solver filter, limit filter. Deterministic plan JSON.
 docs/core.md, "aer_robot/mpi.py".
 """
 
@@ -52,6 +51,7 @@ from aer_robot.timeplanner import (
 
 DEFAULT_DURATION_S = 1.0
 DEFAULT_HOLD_S = 0.0
+_POSE = "SetCharShapeParam"  # the sketch property whose posture is the plan's rest
 
 
 @dataclass(frozen=True)
@@ -256,15 +256,11 @@ class Planner:
                     merged.apply(ctx, node)
             ctx.brep.touched()
 
-        # F: time planner, then the joint-limit filter.
+        # F: time planner, the posture as rest, the solver's filter, the joint-limit filter
         ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
         self._rest_posture(ctx, inputs)
-        # a solver that knows the robot may filter the plan (the body shape solver keeps
-        # arms clear of the body and slows the moves its servos cannot drive)
-        filter_plan = getattr(ctx.solver, "filter_plan", None)
-        if filter_plan is not None:
-            for w in filter_plan(ctx.brep):
-                ctx.warn(w)
+        for w in getattr(ctx.solver, "filter_plan", lambda b: [])(ctx.brep):
+            ctx.warn(w)  # the solver's plan filter (the body shape solver's: docs/shape.md)
         _check_plan_duration(ctx, script)
         _limit_filter(ctx)
         ctx.brep.validate()
@@ -372,39 +368,18 @@ class Planner:
             ctx.warn(f"no body shape solver is plugged in: {key} not applied to {count} "
                      "pose(s)")
 
-    # ----- the character's posture as the plan's rest (9.2-9.3) ------------------------
     def _rest_posture(self, ctx: PlanContext, inputs: PlanInputs) -> None:
-        """A sketch's default posture (SetCharShapeParam) is the rest pose of the whole
-        performance: solved once for the whole body, it is where the soft start goes and
-        what every joint holds until an action moves it (the actions' own poses are solved
-        with it blended in, M2)."""
-        props = [att.prop for _, atts in inputs.sketches for att in atts
-                 if att.prop.name == "SetCharShapeParam"]
+        """A sketch's posture (SetCharShapeParam), solved for the whole body: the rest, 9.2."""
+        props = [a.prop for _, atts in inputs.sketches for a in atts if a.prop.name == _POSE]
         if not props or ctx.solver is None or not ctx.roots:
             return
-        merged = tuple(_merge_by_type(props))
-        label = Label("__posture__")
-        req = ShapeRequest(ctx.skeleton, label, merged, {}, {}, ctx.world,
-                           action_tracks=tuple(ctx.skeleton.track_names))
-        solved = ctx.solver.solve_pose(req)
+        solved = ctx.solver.solve_pose(ShapeRequest(
+            ctx.skeleton, Label("__posture__"), tuple(_merge_by_type(props)), {}, {},
+            ctx.world, action_tracks=tuple(ctx.skeleton.track_names)))
         for w in ctx.solver.take_warnings():
-            ctx.warn(w.replace(str(label), "the character's posture"))
-        rest = {t: v for t, v in solved.items() if t in ctx.skeleton.track_index_map}
-        ctx.brep.set_rest(rest)
-        # an action's return to neutral (a joint set back to the robot's rest) returns to
-        # the character's rest: the posture is the neutral of this performance
-        for track, elements in ctx.brep.tracks.items():
-            if track not in rest or ctx.skeleton.is_signal(track):
-                continue
-            neutral = ctx.skeleton.rest_value(track)
-            for e in elements:
-                if e.value is not None and abs(e.value - neutral) <= 1e-12:
-                    e.value = ctx.brep.rest_value(track)
-                    e.note("value", Provenance(
-                        "SetCharShapeParam", "sketch", str(e.label),
-                        f"the action's neutral {neutral:g} is the character's rest "
-                        f"{e.value:.4f}"))
-        ctx.brep.touched()
+            ctx.warn(w.replace(str(Label("__posture__")), "the character's posture"))
+        ctx.brep.set_rest({t: v for t, v in solved.items() if t in ctx.skeleton.track_index_map})
+        ctx.brep.neutral_to_rest(_POSE, "sketch")
 
     # ----- base layout (AddTransitionElement for every DOF entry) ---------------------
     def _layout(self, ctx: PlanContext) -> None:
