@@ -61,6 +61,9 @@ class BRep:
         self.control_params: dict[tuple[str, int], ControlParam] = {}
         self.warnings: list[str] = []
         self.meta: dict[str, Any] = {}
+        #: the plan's own rest values (track -> value; a character sketch's posture, 9.2):
+        #: each track holds its rest before its first element, and the soft start goes there
+        self.rest: dict[str, float] = {}
         self._compiled: _Compiled | None = None
 
     # ----- structural commands (Table 7.2) -------------------------------------------
@@ -192,10 +195,38 @@ class BRep:
     def get_tag(e: TransitionElement, name: str, default: Any = None) -> Any:
         return e.tags.get(name, default)
 
+    def rest_value(self, track: str) -> float:
+        """A track's value before any element acts on it: the plan's rest (a character's
+        posture) where it has one, else the skeleton's."""
+        value = self.rest.get(track)
+        return self.skeleton.rest_value(track) if value is None else value
+
+    def set_rest(self, values: dict[str, float]) -> None:
+        """Set the plan's rest values (clipped into each track's limits)."""
+        for track, v in values.items():
+            lo, hi = self.skeleton.limits(track)
+            self.rest[track] = min(max(float(v), lo), hi)
+        self._compiled = None
+
+    def neutral_to_rest(self, prop: str, channel: str) -> None:
+        """An element that sets a DOF back to the skeleton's rest (an action's return to
+        neutral) goes to the plan's rest instead, where it has one (noted as ``prop``)."""
+        for track, elements in self.tracks.items():
+            if track not in self.rest or self.skeleton.is_signal(track):
+                continue
+            neutral = self.skeleton.rest_value(track)
+            for e in elements:
+                if e.value is not None and abs(e.value - neutral) <= 1e-12:
+                    e.value = self.rest_value(track)
+                    e.note("value", Provenance(
+                        prop, channel, str(e.label), f"the action's neutral {neutral:g} is "
+                        f"the character's rest {e.value:.4f}"))
+        self._compiled = None
+
     def start_value(self, e: TransitionElement) -> float:
         """The track's value when ``e`` begins (previous element's end value or rest)."""
         track = self._track(e.track)
-        value = self.skeleton.rest_value(e.track)
+        value = self.rest_value(e.track)
         for x in track:
             if x is e:
                 return value
@@ -284,6 +315,7 @@ class BRep:
             "spacers": [e.to_json() for e in self.spacers],
             "warnings": list(self.warnings),
             "meta": self.meta,
+            **({"rest": dict(self.rest)} if self.rest else {}),
         }
 
     def dumps(self) -> str:
@@ -304,6 +336,7 @@ class BRep:
         b.spacers.extend(TransitionElement.from_json(SPACER_TRACK, e) for e in data["spacers"])
         b.warnings = list(data.get("warnings", []))
         b.meta = dict(data.get("meta", {}))
+        b.rest = {str(k): float(v) for k, v in data.get("rest", {}).items()}
         b._resort()
         try:
             b.validate()

@@ -162,6 +162,17 @@ def check_plan_json(data: Any, skeleton: Skeleton, source: str = "<plan>") -> No
     spacers = c.kind("spacers", data.get("spacers", []), list, "a list of spacer elements")
     c.kind("warnings", data.get("warnings", []), list, "a list of strings")
     c.kind("meta", data.get("meta", {}), dict, "an object")
+    rest = c.kind("rest", data.get("rest", {}), dict, "an object: track name -> rest value")
+    for name, v in rest.items():
+        if name not in skeleton.track_index_map:
+            raise InputError(SourceLocation(source), f"rest.{name}",
+                             f"a DOF or signal of robot {skeleton.robot}",
+                             suggestion=did_you_mean(name, skeleton.track_names))
+        lo, hi = skeleton.limits(name)
+        if (not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v)
+                or not lo - 1e-9 <= v <= hi + 1e-9):
+            raise InputError(SourceLocation(source), f"rest.{name} = {v!r}",
+                             f"a number within {name}'s limits [{lo:g}, {hi:g}]")
     n = len(spacers)
     for name, elements in tracks.items():
         if name not in skeleton.track_index_map:

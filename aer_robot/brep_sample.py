@@ -60,7 +60,7 @@ class _Compiled:
         offsets: list[tuple[int, tuple[OffsetCurve, ...]]] = []
         curves: dict[tuple[float, float, float, float], int] = {}
         bounds = [0]
-        rest = np.array([sk.rest_value(n) for n in names])
+        rest = np.array([b.rest_value(n) for n in names])
         ratio = sk.default_damping_ratio
         for k, name in enumerate(names):
             value = float(rest[k])

@@ -5,7 +5,7 @@ properties by label pattern (composites expand, applicators attach); push-down t
 lowest level a property acts at (7.4.2); **M1** signals, **M2** the shape solver (a plug-in,
 :class:`ShapeSolver`), the base layout (one transition element per DOF entry), **M3** shape,
 **M4** timing, **M5** transition, **M6** post-burn-in, each a merge then apply; **F** the
-time planner (ch 8) and the joint-limit filter. Deterministic: same inputs, same plan JSON.
+time planner (ch 8), posture as rest, solver filter, limit filter. Deterministic plan JSON.
 docs/core.md, "aer_robot/mpi.py".
 """
 
@@ -51,6 +51,7 @@ from aer_robot.timeplanner import (
 
 DEFAULT_DURATION_S = 1.0
 DEFAULT_HOLD_S = 0.0
+_POSE = "SetCharShapeParam"  # the sketch property whose posture is the plan's rest
 
 
 @dataclass(frozen=True)
@@ -255,8 +256,11 @@ class Planner:
                     merged.apply(ctx, node)
             ctx.brep.touched()
 
-        # F: time planner, then the joint-limit filter.
+        # F: time planner, the posture as rest, the solver's filter, the joint-limit filter
         ctx.time_report = plan_time(ctx.brep, ctx.instances, ctx.links, ctx.syncs)
+        self._rest_posture(ctx, inputs)
+        for w in getattr(ctx.solver, "filter_plan", lambda b: [])(ctx.brep):
+            ctx.warn(w)  # the solver's plan filter (the body shape solver's: docs/shape.md)
         _check_plan_duration(ctx, script)
         _limit_filter(ctx)
         ctx.brep.validate()
@@ -363,6 +367,19 @@ class Planner:
         for key, count in unsolved.items():
             ctx.warn(f"no body shape solver is plugged in: {key} not applied to {count} "
                      "pose(s)")
+
+    def _rest_posture(self, ctx: PlanContext, inputs: PlanInputs) -> None:
+        """A sketch's posture (SetCharShapeParam), solved for the whole body: the rest, 9.2."""
+        props = [a.prop for _, atts in inputs.sketches for a in atts if a.prop.name == _POSE]
+        if not props or ctx.solver is None or not ctx.roots:
+            return
+        solved = ctx.solver.solve_pose(ShapeRequest(
+            ctx.skeleton, Label("__posture__"), tuple(_merge_by_type(props)), {}, {},
+            ctx.world, action_tracks=tuple(ctx.skeleton.track_names)))
+        for w in ctx.solver.take_warnings():
+            ctx.warn(w.replace(str(Label("__posture__")), "the character's posture"))
+        ctx.brep.set_rest({t: v for t, v in solved.items() if t in ctx.skeleton.track_index_map})
+        ctx.brep.neutral_to_rest(_POSE, "sketch")
 
     # ----- base layout (AddTransitionElement for every DOF entry) ---------------------
     def _layout(self, ctx: PlanContext) -> None:

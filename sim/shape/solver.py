@@ -21,18 +21,21 @@ from typing import Any
 import numpy as np
 
 from aer_robot.arrays import FloatArray
+from aer_robot.brep import BRep
 from aer_robot.mpi import ShapeRequest
 from aer_robot.properties.base import Level
 from aer_robot.properties.shape import ShapeSetCall
 from aer_robot.robot_config import RobotConfig
 from aer_robot.sim.errors import SimError
 from aer_robot.sim.models import RobotModel
-from aer_robot.sim.shape.arms import head_joints, solve_arm, solve_gaze
+from aer_robot.sim.shape.arms import head_joints, solve_gaze
 from aer_robot.sim.shape.balance import balance_point, balance_search, support_polygon
 from aer_robot.sim.shape.body import ShapeBody, inside_margin_m, shape_body
+from aer_robot.sim.shape.clearance import Clearance, clear_arm
 from aer_robot.sim.shape.lower_body import LowerBodyGoal, heading
 from aer_robot.sim.shape.lower_goal import LowerGoal
 from aer_robot.sim.shape.params import ShapeValues, amplitude_vector, blend, number, states
+from aer_robot.sim.shape.plan_filter import filter_plan
 from aer_robot.sim.shape.reading import ShapeReader
 from aer_robot.sim.shape.shapesets import load_shape_set
 from aer_robot.sim.shape.solution import (
@@ -82,6 +85,7 @@ class BodyShapeSolver(ShapeReader, LowerGoal, TorsoSearch):
         self._cache: dict[str, PoseSolution] = {}
         self.cache_size = cache_size
         self._kappa = self._balance_lever() if b.has_legs else 1.0
+        self._clear = Clearance(b.model)
 
     # ----- geometry helpers ----------------------------------------------------------
     def _tmap(self, st: tuple[str, str, str, str]) -> TorsoMap:
@@ -169,10 +173,9 @@ class BodyShapeSolver(ShapeReader, LowerGoal, TorsoSearch):
         def place_arms_and_head(pelvis_pos: FloatArray, pelvis_rot: FloatArray) -> None:
             b.set_pose(q, pelvis_pos, pelvis_rot)
             for side, (target, length, angle, vertical) in arms.items():
-                res = solve_arm(b, b.arms[side], target=target, length_frac=length,
-                                angle_rad=angle, vertical=vertical)
-                for j, v in res.angles.items():
-                    q[j] = v
+                clear_arm(b, self._clear, q, pelvis_pos, pelvis_rot, b.arms[side],
+                          target=target, length_frac=length, angle_rad=angle,
+                          vertical=vertical)
             if gaze is not None and self._head is not None:
                 solve_gaze(b, self._head, q, gaze[0], gaze[1], pelvis_pos, pelvis_rot)
             q[fix_idx] = fix_val
@@ -430,6 +433,11 @@ class BodyShapeSolver(ShapeReader, LowerGoal, TorsoSearch):
         if len(self._cache) >= self.cache_size:
             self._cache.pop(next(iter(self._cache)))
         self._cache[key] = solution
+
+    def filter_plan(self, brep: BRep) -> list[str]:
+        """The solver's plan filter (F, after timing; :mod:`aer_robot.sim.shape.plan_filter`):
+        arms clear of the body, moves within the servos' torque. Returns its warnings."""
+        return filter_plan(brep, self.body, self._clear)
 
     def solve_pose(self, request: ShapeRequest) -> dict[str, float]:
         """M2 (7.4.2): the pose's solved DOF and signal values for its owned tracks."""
