@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from aer_robot.arrays import FloatArray
-from aer_robot.brep_elements import Samples
+from aer_robot.brep_elements import Samples, track_gains
 from aer_robot.curves import CurveBank, OffsetCurve
 from aer_robot.errors import PlanError
 from aer_robot.skeleton import Skeleton
@@ -61,26 +61,15 @@ class _Compiled:
         curves: dict[tuple[float, float, float, float], int] = {}
         bounds = [0]
         rest = np.array([b.rest_value(n) for n in names])
-        ratio = sk.default_damping_ratio
         for k, name in enumerate(names):
             value = float(rest[k])
-            # the gains as track_gains resolves them (inlined: no Gains per element)
-            tension = sk.default_tension_nm_per_rad
-            damping: float | None = None
-            for e in b.tracks[name]:
+            # the gains as the one resolver of unset tension and damping gives them
+            for e, g in zip(b.tracks[name], track_gains(b, name), strict=True):
                 end_val = value if e.value is None else e.value
                 cid = curves.setdefault(e.curve.as_tuple(), len(curves))
-                t_start = tension if e.start_tension is None else e.start_tension
-                t_end = t_start if e.end_tension is None else e.end_tension
-                if e.start_damping is not None:
-                    damping = e.start_damping
-                d_start = ratio * t_start if damping is None else damping
-                if e.end_damping is not None:
-                    damping = e.end_damping
-                d_end = ratio * t_end if damping is None else damping
-                tension = t_end
                 rows.append((k, e.start_s, e.duration_s, e.end_s, value, end_val, cid,
-                             t_start, t_end, d_start, d_end))
+                             g.tension_start_nm_per_rad, g.tension_end_nm_per_rad,
+                             g.damping_start_nm_s_per_rad, g.damping_end_nm_s_per_rad))
                 if e.offsets:
                     offsets.append((len(rows) - 1, e.offsets))
                 value = end_val
