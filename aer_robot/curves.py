@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from aer_robot.arrays import FloatArray
 from aer_robot.errors import CurveError
@@ -359,6 +359,8 @@ class CurveBank:
         entry = cls._build_table(*key)
         if entry is not None:
             entry[0].setflags(write=False)
+            if entry[4] is not None:
+                entry[4].freeze()
         with _TABLES_LOCK:
             _TABLES[key] = entry
             while len(_TABLES) > cls.CACHE_SIZE:
@@ -379,7 +381,7 @@ class CurveBank:
         interior = bool(flat[head : n - tail].any()) or head + tail >= n
         t_lo = float(table[min(head, n - 1)])
         t_hi = float(table[max(n - 1 - tail, 0)])
-        return (table, t_lo, t_hi, interior)
+        return (table, t_lo, t_hi, interior, _Inverse.build(table, u))
 
     def progress(self, curve_id: int, t_norm: FloatArray) -> FloatArray:
         """p at normalised times in [0, 1] (the sampler's moving samples)."""
@@ -389,8 +391,9 @@ class CurveBank:
             a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
             u = t_norm / c if abs(c) > _EPS_DEGENERATE else np.array(t_norm, dtype=np.float64)
             return _horner_p(u, p_r0, p_r1)
-        table, t_lo, t_hi, interior = entry
-        u = np.interp(t_norm, table, self._u)
+        table, t_lo, t_hi, interior, inverse = entry
+        u = (np.interp(t_norm, table, self._u) if inverse is None
+             else inverse.interp(t_norm, table, self._u))
         if interior:
             a, b, c = (float(x) for x in _time_coeffs(t_r0, t_r1))
             f = ((a * u + b) * u + c) * u - t_norm
@@ -406,7 +409,62 @@ class CurveBank:
         return _horner_p(u, p_r0, p_r1)
 
 
-_TableEntry = tuple[FloatArray, float, float, bool] | None
+class _Inverse:
+    """``np.interp(x, table, u)`` on one increasing time table, bit for bit, without the
+    binary search per query: x's bucket of a uniform grid of ``BUCKETS`` over [0, 1] names
+    the table cell (no table point inside the bucket) or the two cells either side of its
+    one point (one comparison); the other buckets (two or more points, and the first and
+    last, which also take x outside [0, 1)) go to np.interp itself. The cell's value is
+    numpy's formula, ``slope[j] * (x - table[j]) + u[j]`` with numpy's slopes."""
+
+    BUCKETS: Final = 1 << 16
+
+    def __init__(self, code: NDArray[np.int32], slope: FloatArray) -> None:
+        self.code = code  # >= 0: the cell; -1: np.interp; <= -2: -2 - the cell below a point
+        self.slope = slope  # numpy's (u[j+1] - u[j]) / (table[j+1] - table[j]); 0 at the end
+
+    @classmethod
+    def build(cls, table: FloatArray, u: FloatArray) -> _Inverse | None:
+        if not bool(np.all(np.diff(table) > 0.0)) or table[0] != 0.0:
+            return None  # numpy's ties and its left value: np.interp throughout
+        m = cls.BUCKETS
+        edges = np.arange(m + 1) / m
+        below = np.searchsorted(table, edges[:-1], side="right") - 1  # cell of a bucket's start
+        inside = np.searchsorted(table, edges[1:], side="left") - 1 - below  # points inside
+        code = np.where(inside == 0, below, np.where(inside == 1, -2 - below, -1))
+        code = np.append(code, -1)  # bucket m: x >= 1
+        code[0] = -1
+        slope = np.append((u[1:] - u[:-1]) / (table[1:] - table[:-1]), 0.0)
+        return cls(code.astype(np.int32), slope)
+
+    def freeze(self) -> None:
+        self.code.setflags(write=False)
+        self.slope.setflags(write=False)
+
+    def interp(self, x: FloatArray, table: FloatArray, u: FloatArray) -> FloatArray:
+        """np.interp(x, table, u) for the table this was built on (x finite)."""
+        b = x * float(self.BUCKETS)
+        np.clip(b, 0.0, float(self.BUCKETS), out=b)
+        j = self.code[b.astype(np.intp)].astype(np.intp)
+        odd = np.flatnonzero(j < 0)
+        fallback = odd
+        if odd.size:
+            below = j[odd]
+            one = below <= -2
+            at = odd[one]
+            cell = -2 - below[one]
+            j[at] = cell + (x[at] >= table[cell + 1])
+            fallback = odd[~one]
+            j[fallback] = 0
+        out = x - table[j]
+        out *= self.slope[j]
+        out += u[j]
+        if fallback.size:
+            out[fallback] = np.interp(x[fallback], table, u)
+        return out
+
+
+_TableEntry = tuple[FloatArray, float, float, bool, _Inverse | None] | None
 #: CurveBank's time-curve tables by (tR0, tR1), least recently used first
 _TABLES: OrderedDict[tuple[float, float], _TableEntry] = OrderedDict()
 _TABLES_LOCK = threading.Lock()
