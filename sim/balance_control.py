@@ -214,11 +214,29 @@ class FeedbackBalance:
         one = [cfg(legs[0], sign), cfg(legs[1], sign)]
         both = cfg(np.concatenate(legs), np.concatenate([sign, sign]))
         self._stance_dofs = (one, [both, both])
+        self._q_rows: list[list[float]] = self._q.tolist()
+        self._dofs_lists = tuple([c[0].tolist() for c in group] for group in self._stance_dofs)
+        self._rot = np.zeros((2, 2))
+        # per row of the signals the stance (0 left, 1 right, 2 both), and per stance its
+        # feet and the rows of site and joint arrays control_arrays reads
+        self._stance_of = [0 if v >= 0.5 else 1 if v <= -0.5 else 2 for v in self._dominant]
+        self._stance_rows: list[tuple[list[int], NDArray[np.intp], NDArray[np.intp],
+                                      NDArray[np.intp]]] = []
+        for feet in ([0], [1], [0, 1]):
+            anchors: list[int] = []
+            axes: list[int] = []
+            for i in feet:
+                (ap, ar), (hp, _) = self.jid["lr"[i]]
+                anchors += [hp, ap, ar] if self.sway_roll else [hp, ap]
+                axes += [ap, ar] if self.sway_roll else [ap]
+            self._stance_rows.append((feet, self.foot_sites[feet],
+                                      np.array(anchors, dtype=np.intp),
+                                      np.array(axes, dtype=np.intp)))
         self.reset()
 
     def reset(self) -> None:
         self._last_t: float | None = None
-        self._last_com = np.zeros(2)
+        self._last_com = (0.0, 0.0)
         #: the last update's error X_D - X and velocity in the stance frame (m, m/s)
         self.last_error_m = np.zeros(2)
         self.last_velocity_m_s = np.zeros(2)
@@ -240,36 +258,38 @@ class FeedbackBalance:
         ControlParams; the dynamic rehearsal takes the arrays (aer_robot.sim.dynamic)."""
         d = state.data
         # one row of the plan's signals and angles at this time
-        row = int(min(max(round(t_s * self._sig_rate), 0), self._n_rows - 1))
+        row = round(t_s * self._sig_rate)
+        row = 0 if row < 0 else self._n_rows - 1 if row > self._n_rows - 1 else row
         # the plan's stance (dominant_foot: +1 left, -1 right, 0 both), not the contacts of
         # the moment: a foot a shove lifts is still meant to stand, so X_D stays put
-        dominant = self._dominant[row]
-        stance = [0] if dominant >= 0.5 else [1] if dominant <= -0.5 else [0, 1]
-        # plain floats (the same operations as numpy's sum and mean over the stance feet)
+        st = self._stance_of[row]
+        stance, sites, anchors, axes = self._stance_rows[st]
+        # plain floats (the same operations as numpy's sum and mean over the stance feet);
+        # each MjData array read once, its rows gathered in one indexing
         site_xpos, site_xmat = d.site_xpos, d.site_xmat
-        fx = fy = px = py = 0.0
-        for n_i, i in enumerate(stance):
-            site = self._foot_site[i]
-            m0, _, _, m3 = site_xmat[site, :4].tolist()
-            p0, p1 = site_xpos[site, :2].tolist()
-            if n_i == 0:
-                fx, fy, px, py = m0, m3, p0, p1
-            else:
-                fx, fy, px, py = fx + m0, fy + m3, px + p0, py + p1
+        fx, _, _, fy = site_xmat[sites[0], :4].tolist()
+        px, py = site_xpos[sites[0], :2].tolist()
+        if len(stance) == 2:
+            m0, _, _, m3 = site_xmat[sites[1], :4].tolist()
+            p0, p1 = site_xpos[sites[1], :2].tolist()
+            fx, fy, px, py = fx + m0, fy + m3, px + p0, py + p1
         yaw = math.atan2(fy, fx)
         cy, sy = math.cos(yaw), math.sin(yaw)
         n_st = len(stance)
         bx, by = self._bx[row], self._by[row]
         com_x, com_y = d.subtree_com[self.root_body, :2].tolist()
-        com = np.array((com_x, com_y))
+        com = (com_x, com_y)
         delta = np.array((px / n_st + (cy * bx - sy * by) - com_x,
                           py / n_st + (sy * bx + cy * by) - com_y))
         if self._last_t is None or t_s <= self._last_t:
             vel_w = np.zeros(2)
         else:
-            vel_w = (com - self._last_com) / (t_s - self._last_t)
+            dt_w = t_s - self._last_t
+            vel_w = np.array(((com_x - self._last_com[0]) / dt_w,
+                              (com_y - self._last_com[1]) / dt_w))
         self._last_t, self._last_com = t_s, com
-        rot = np.array([[cy, sy], [-sy, cy]])  # world -> stance frame
+        rot = self._rot  # world -> stance frame
+        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = cy, sy, -sy, cy
         err = rot @ delta
         vel = rot @ vel_w
         # eqs 7.3-7.4: the offset accumulates, per second here (rate-independent gains);
@@ -288,15 +308,18 @@ class FeedbackBalance:
         self.last_error_m, self.last_velocity_m_s, self.last_shift_m = err, vel, shift
         # the pelvis moves by J @ offsets when both ankles turn by +offset and the hips by
         # -offset (the foot fixed, the shank turns by -offset about the ankle's axis); the
-        # cross products in plain floats (the same operations as np.cross, a tenth the cost)
-        anchor, axis = d.xanchor, d.xaxis
+        # cross products in plain floats (the same operations as np.cross, a tenth the cost);
+        # per stance leg the rows (hip pitch, ankle pitch[, ankle roll]) of xanchor and
+        # (ankle pitch[, ankle roll]) of xaxis
+        anc = d.xanchor[anchors].tolist()
+        axs = d.xaxis[axes].tolist()
+        per_leg = 3 if self.sway_roll else 2
         j00 = j01 = j10 = j11 = 0.0
-        for i in stance:
-            (ap, ar), (hp, _) = self.jid["lr"[i]]
-            hx, hy, hz = anchor[hp].tolist()
-            for c, j in enumerate((ap, ar) if self.sway_roll else (ap,)):
-                ax, ay, az = axis[j].tolist()
-                qx, qy, qz = anchor[j].tolist()
+        for n_i in range(n_st):
+            hx, hy, hz = anc[per_leg * n_i]
+            for c in range(per_leg - 1):
+                ax, ay, az = axs[(per_leg - 1) * n_i + c]
+                qx, qy, qz = anc[per_leg * n_i + 1 + c]
                 lx, ly, lz = hx - qx, hy - qy, hz - qz
                 cx, cy_ = -(ay * lz - az * ly), -(az * lx - ax * lz)
                 if c == 0:
@@ -312,36 +335,46 @@ class FeedbackBalance:
             solved = ((a0 * b0 + a1 * b1) / nn, 0.0) if nn > 0.0 else None
         if solved is None:  # the legs are folded flat: no sway possible
             return None
-        off_p = min(max(solved[0], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
-        off_r = min(max(solved[1], -MAX_OFFSET_RAD), MAX_OFFSET_RAD)
+        # (conditional expressions: what min(max(x, lo), hi) returns, at a fifth the cost)
+        off_p, off_r = solved
+        off_p = -MAX_OFFSET_RAD if off_p < -MAX_OFFSET_RAD else off_p
+        off_p = MAX_OFFSET_RAD if off_p > MAX_OFFSET_RAD else off_p
+        off_r = -MAX_OFFSET_RAD if off_r < -MAX_OFFSET_RAD else off_r
+        off_r = MAX_OFFSET_RAD if off_r > MAX_OFFSET_RAD else off_r
         planned = state.planned_ctrl
         if planned is None:  # the kinematic simulator: the plan's poses are balanced (5.3)
             return None
         # both stance legs' (ankle pitch, ankle roll, hip pitch, hip roll), in plain floats
         # (what numpy's elementwise operations and minimum/maximum gave, a third the cost)
         dofs, sign, cols, lo_a, hi_a, span_a = self._stance_dofs[n_st == 2][stance[0]]
+        dofs_l = self._dofs_lists[n_st == 2][stance[0]]
         u0s, ks, kds = planned[cols].tolist()  # (u0, -K, -kd) of these DOFs
-        q_plan = self._q[row, dofs].tolist()
-        rows: list[tuple[float, float, float, float, float]] = []
+        q_row = self._q_rows[row]
+        flat: list[float] = []   # the (kL, kH, kd, thL, thH) rows, one after another
         values: list[float] = []
         ok = True
+        roll = self.sway_roll
         for i, (sgn, lo, hi, span) in enumerate(zip(sign, lo_a, hi_a, span_a, strict=True)):
-            off = sgn * (off_p if i % 2 == 0 or not self.sway_roll else off_r)
+            off = sgn * (off_r if roll and i % 2 else off_p)
             big_k, kd = -ks[i], -kds[i]
             u_new = u0s[i] + big_k * off
-            k_high = min(max((u_new - big_k * lo) / span, 0.0), big_k)
+            k_high = (u_new - big_k * lo) / span
+            k_high = 0.0 if k_high < 0.0 else k_high
+            k_high = big_k if big_k < k_high else k_high
             # strictly inside (thL, thH), which a ControlParam requires (7.2): an offset
             # that reaches a set-point limit stops a nanoradian short of it
-            q_set = min(max(q_plan[i] + off, lo + 1e-9), hi - 1e-9)
+            q_set = q_row[dofs_l[i]] + off
+            q_set = lo + 1e-9 if lo + 1e-9 > q_set else q_set
+            q_set = hi - 1e-9 if hi - 1e-9 < q_set else q_set
             k_low = big_k - k_high
             ok = ok and k_low >= 0 and k_high >= 0 and kd >= 0 and lo < q_set < hi
-            rows.append((k_low, k_high, kd, lo, hi))
+            flat += (k_low, k_high, kd, lo, hi)
             values.append(q_set)
+        params = np.array(flat).reshape(-1, 5)
         if not ok:
-            for v, prm in zip(values, rows, strict=True):
+            for v, prm in zip(values, params.tolist(), strict=True):
                 ControlParam(v, *prm)  # raises the ControlParam's own error (7.2)
-        q_set_a, params = np.array(values), np.array(rows)
-        return dofs, q_set_a, params
+        return dofs, np.array(values), params
 
 
 def _solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float
