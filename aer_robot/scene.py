@@ -13,12 +13,14 @@ a sketch's ``SetCharShapeParam ... load FILE`` finds FILE beside the sketch or i
 from __future__ import annotations
 
 import itertools
+import threading
+from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 from aer_robot.actions import ActionDesc, CycleDesc, DofEntryDesc, PoseDesc, Script, ScriptEntry
 from aer_robot.errors import InputError, SourceLocation, did_you_mean
@@ -133,8 +135,72 @@ def load_action_library(paths: Sequence[Path], skeleton: Skeleton,
     for f in files:
         for node in read_actions(f):
             if node.name not in lib.actions:
-                lib.actions[node.name] = bind_action(node, skeleton, registry)
+                lib.actions[node.name] = _bound_action(node, skeleton, registry)
     return lib
+
+
+#: bound actions by (parsed node, skeleton): the parse is reused while its file is unchanged
+#: (``read_actions``), so a scene loaded again binds only what changed; at most
+#: ``_BOUND_MAX`` kept. A hit is taken only if every property class is the one ``registry``
+#: names (no composite, whose class is made per registry) and its parameters parse from
+#: the tokens alone (no shape-set files looked up), see :func:`_rebindable`.
+_BOUND: OrderedDict[tuple[int, int], tuple[ActionNode, Skeleton, ActionDesc]] = OrderedDict()
+_BOUND_MAX: Final = 2048
+_BOUND_LOCK = threading.Lock()
+
+
+def _bound_action(node: ActionNode, skeleton: Skeleton, registry: Registry) -> ActionDesc:
+    """:func:`bind_action`, reusing an earlier binding of the same parsed node."""
+    key = (id(node), id(skeleton))
+    with _BOUND_LOCK:
+        hit = _BOUND.get(key)
+        if hit is not None:
+            _BOUND.move_to_end(key)
+    if hit is not None and hit[0] is node and hit[1] is skeleton and _rebindable(hit[2],
+                                                                               registry):
+        return hit[2]
+    desc = bind_action(node, skeleton, registry)
+    with _BOUND_LOCK:
+        _BOUND[key] = (node, skeleton, desc)
+        while len(_BOUND) > _BOUND_MAX:
+            _BOUND.popitem(last=False)
+    return desc
+
+
+def _rebindable(desc: ActionDesc, registry: Registry) -> bool:
+    """Whether binding ``desc``'s node again with ``registry`` gives ``desc``: each
+    property's class is the one the registry names, with a pure ``parse_args``."""
+    for props in _all_properties(desc):
+        for p in props:
+            cls = type(p)
+            if cls not in _PURE_PARSE or registry.get(cls.name) is not cls:
+                return False
+    return True
+
+
+def _all_properties(desc: ActionDesc) -> Iterator[tuple[Property, ...]]:
+    yield desc.properties
+    for c in desc.cycles:
+        yield c.properties
+        for pose in c.poses:
+            yield pose.properties
+            yield pose.calc
+            for d in pose.dofs:
+                yield d.properties
+
+
+def _pure_parse_classes() -> frozenset[type[Property]]:
+    """The shipped property classes whose parameters are a function of their tokens."""
+    base_parse = Property.parse_args.__func__  # type: ignore[attr-defined]
+    pure = {c for c in REGISTRY.classes()
+            if getattr(c.parse_args, "__func__", None) is base_parse}
+    transition = REGISTRY.get("SetTransitionFunction")
+    if transition is not None:
+        pure.add(transition)  # tangents or a preset name, checked against the curve rules
+    return frozenset(pure)
+
+
+_PURE_PARSE: Final = _pure_parse_classes()
 
 
 # ---------------------------------------------------------------------------------------
