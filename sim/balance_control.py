@@ -221,17 +221,22 @@ class FeedbackBalance:
         # feet and the rows of site and joint arrays control_arrays reads
         self._stance_of = [0 if v >= 0.5 else 1 if v <= -0.5 else 2 for v in self._dominant]
         self._stance_rows: list[tuple[list[int], NDArray[np.intp], NDArray[np.intp],
-                                      NDArray[np.intp]]] = []
+                                      NDArray[np.intp], list[tuple[int, int, int, int]]]] = []
         for feet in ([0], [1], [0, 1]):
             anchors: list[int] = []
             axes: list[int] = []
+            terms: list[tuple[int, int, int, int]] = []
             for i in feet:
                 (ap, ar), (hp, _) = self.jid["lr"[i]]
-                anchors += [hp, ap, ar] if self.sway_roll else [hp, ap]
-                axes += [ap, ar] if self.sway_roll else [ap]
+                ankle = [ap, ar] if self.sway_roll else [ap]
+                h = len(anchors)
+                for c in range(len(ankle)):
+                    terms.append((h, h + 3 + 3 * c, len(axes) + 3 * c, c))
+                anchors += [3 * j + e for j in (hp, *ankle) for e in range(3)]
+                axes += [3 * j + e for j in ankle for e in range(3)]
             self._stance_rows.append((feet, self.foot_sites[feet],
                                       np.array(anchors, dtype=np.intp),
-                                      np.array(axes, dtype=np.intp)))
+                                      np.array(axes, dtype=np.intp), terms))
         self.reset()
 
     def reset(self) -> None:
@@ -263,7 +268,7 @@ class FeedbackBalance:
         # the plan's stance (dominant_foot: +1 left, -1 right, 0 both), not the contacts of
         # the moment: a foot a shove lifts is still meant to stand, so X_D stays put
         st = self._stance_of[row]
-        stance, sites, anchors, axes = self._stance_rows[st]
+        stance, sites, anchors, axes, terms = self._stance_rows[st]
         # plain floats (the same operations as numpy's sum and mean over the stance feet);
         # each MjData array read once, its rows gathered in one indexing
         site_xpos, site_xmat = d.site_xpos, d.site_xmat
@@ -311,21 +316,19 @@ class FeedbackBalance:
         # cross products in plain floats (the same operations as np.cross, a tenth the cost);
         # per stance leg the rows (hip pitch, ankle pitch[, ankle roll]) of xanchor and
         # (ankle pitch[, ankle roll]) of xaxis
-        anc = d.xanchor[anchors].tolist()
-        axs = d.xaxis[axes].tolist()
-        per_leg = 3 if self.sway_roll else 2
+        # (flat: taken from the raveled arrays; ``terms`` the offsets of the hip's anchor,
+        # the ankle joint's anchor and axis, and the column, leg by leg)
+        anc = d.xanchor.ravel().take(anchors).tolist()
+        axs = d.xaxis.ravel().take(axes).tolist()
         j00 = j01 = j10 = j11 = 0.0
-        for n_i in range(n_st):
-            hx, hy, hz = anc[per_leg * n_i]
-            for c in range(per_leg - 1):
-                ax, ay, az = axs[(per_leg - 1) * n_i + c]
-                qx, qy, qz = anc[per_leg * n_i + 1 + c]
-                lx, ly, lz = hx - qx, hy - qy, hz - qz
-                cx, cy_ = -(ay * lz - az * ly), -(az * lx - ax * lz)
-                if c == 0:
-                    j00, j10 = j00 + cx, j10 + cy_
-                else:
-                    j01, j11 = j01 + cx, j11 + cy_
+        for h, q, x, c in terms:
+            ax, ay, az = axs[x:x + 3]
+            lx, ly, lz = anc[h] - anc[q], anc[h + 1] - anc[q + 1], anc[h + 2] - anc[q + 2]
+            cx, cy_ = -(ay * lz - az * ly), -(az * lx - ax * lz)
+            if c == 0:
+                j00, j10 = j00 + cx, j10 + cy_
+            else:
+                j01, j11 = j01 + cx, j11 + cy_
         b0, b1 = (rot.T @ shift).tolist()
         if self.sway_roll:
             solved = _solve2(j00 / n_st, j01 / n_st, j10 / n_st, j11 / n_st, b0, b1)
@@ -353,9 +356,10 @@ class FeedbackBalance:
         flat: list[float] = []   # the (kL, kH, kd, thL, thH) rows, one after another
         values: list[float] = []
         ok = True
-        roll = self.sway_roll
-        for i, (sgn, lo, hi, span) in enumerate(zip(sign, lo_a, hi_a, span_a, strict=True)):
-            off = sgn * (off_r if roll and i % 2 else off_p)
+        offs = (sign[0] * off_p, sign[1] * off_r, sign[2] * off_p, sign[3] * off_r) \
+            if self.sway_roll else (sign[0] * off_p, sign[1] * off_p)
+        for i, (lo, hi, span) in enumerate(zip(lo_a, hi_a, span_a, strict=True)):
+            off = offs[i % len(offs)]
             big_k, kd = -ks[i], -kds[i]
             u_new = u0s[i] + big_k * off
             k_high = (u_new - big_k * lo) / span
@@ -364,8 +368,9 @@ class FeedbackBalance:
             # strictly inside (thL, thH), which a ControlParam requires (7.2): an offset
             # that reaches a set-point limit stops a nanoradian short of it
             q_set = q_row[dofs_l[i]] + off
-            q_set = lo + 1e-9 if lo + 1e-9 > q_set else q_set
-            q_set = hi - 1e-9 if hi - 1e-9 < q_set else q_set
+            lo_in, hi_in = lo + 1e-9, hi - 1e-9
+            q_set = lo_in if lo_in > q_set else q_set
+            q_set = hi_in if hi_in < q_set else q_set
             k_low = big_k - k_high
             ok = ok and k_low >= 0 and k_high >= 0 and kd >= 0 and lo < q_set < hi
             flat += (k_low, k_high, kd, lo, hi)
