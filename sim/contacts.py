@@ -78,21 +78,27 @@ class ContactLog:
 RawContacts = tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]
 
 
-def raw_contacts(m: Any, d: Any, frame: int, *, forces: bool) -> RawContacts | None:
-    """(frame, geom pairs, dist, pos, normal force) of the contacts in ``d``, copied."""
+def raw_contacts(m: Any, d: Any, frame: int, *, forces: bool,
+                 elliptic: bool | None = None) -> RawContacts | None:
+    """(frame, geom pairs, dist, pos, normal force) of the contacts in ``d``, copied;
+    ``elliptic``: whether ``m``'s friction cones are elliptic (None: read from ``m``)."""
     ncon = int(d.ncon)
     if ncon == 0:
         return None
     c = d.contact
-    geom = np.array(c.geom[:ncon])
-    dist = np.array(c.dist[:ncon])
-    pos = np.array(c.pos[:ncon])
+    # (the contact list's arrays have ncon rows; np.array copies them)
+    geom = np.array(c.geom)
+    dist = np.array(c.dist)
+    pos = np.array(c.pos)
+    if elliptic is None:
+        elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
     if not forces:
         normal = np.full(ncon, np.nan)
-    elif int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC):
+    elif elliptic:
         # elliptic cones: a contact's first constraint row is its normal force
-        adr = np.array(c.efc_address[:ncon])
-        normal = np.where(adr >= 0, np.asarray(d.efc_force)[np.maximum(adr, 0)], 0.0)
+        adr = c.efc_address
+        normal = d.efc_force.take(adr) if adr.min() >= 0 else np.where(
+            adr >= 0, d.efc_force.take(np.maximum(adr, 0)), 0.0)
     else:
         normal = np.zeros(ncon)
         f6 = np.zeros(6)

@@ -314,7 +314,9 @@ class DynamicRehearsal:
         root = max(sim.root_body, 0)
         logs: list[RawContacts] = []
         bar = _progress_bar(n, self.progress)
-        qadr, vadr = np.asarray(rm.qpos_adr), np.asarray(rm.dof_adr)
+        q_sel, v_sel = _selector(rm.qpos_adr), _selector(rm.dof_adr)
+        self._t_list: list[float] = self.t.tolist()
+        elliptic = int(m.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
         f = 0
         # the hot loop: views bound once (MjData arrays are views of its C buffers)
         step, qpos_v, qvel_v, ctrl_v = mujoco.mj_step, d.qpos, d.qvel, d.ctrl
@@ -331,7 +333,7 @@ class DynamicRehearsal:
                     d.xfrc_applied[s.body] = 0.0
                 active.extend(shove_start.get(k, ()))
                 if self.controllers:
-                    changed = self._react(k, d, cmd, ctrl, qadr, vadr, ctl_every, held,
+                    changed = self._react(k, d, cmd, ctrl, q_sel, v_sel, ctl_every, held,
                                           held_from, spans)
                     if changed:
                         held_cols, held_vals = _held_arrays(held, n_d)
@@ -350,7 +352,7 @@ class DynamicRehearsal:
                 foot_pos[f] = site_xpos[feet]
                 base_pos[f] = xpos[root]
                 base_up[f] = xmat[root, [2, 5, 8]]
-                raw = raw_contacts(m, d, f, forces=True)
+                raw = raw_contacts(m, d, f, forces=True, elliptic=elliptic)
                 if raw is not None:
                     logs.append(raw)
                 f += 1
@@ -387,16 +389,18 @@ class DynamicRehearsal:
             lever = np.asarray(d.site_xpos[s.site]) - np.asarray(d.xipos[s.body])
             d.xfrc_applied[s.body, 3:] = np.cross(lever, s.force_n)
 
-    def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray, qadr: IndexArray,
-               vadr: IndexArray, every: list[int], held: list[_Held], held_from: list[int],
+    def _react(self, k: int, d: Any, cmd: Commands, ctrl: FloatArray,
+               qadr: IndexArray | slice, vadr: IndexArray | slice, every: list[int],
+               held: list[_Held], held_from: list[int],
                spans: list[tuple[int, int, _Held]]) -> bool:
         """Call the controllers due at step ``k``: an every-step controller's overrides go
         into this step's row; a rated one's replace its held overrides (the previous ones'
         span up to here is queued for the record). Returns whether the held set changed."""
         n_d = self.sim.n_dofs
-        # (fancy indexing and copy() make the copies the state must own)
-        state = SimState(t_s=float(self.t[k]), step=k, q_rad=d.qpos[qadr],
-                         qdot_rad_s=d.qvel[vadr], qpos=d.qpos.copy(), qvel=d.qvel.copy(),
+        # (copies the state must own; a contiguous selection is sliced, then copied)
+        qpos, qvel = d.qpos, d.qvel
+        state = SimState(t_s=self._t_list[k], step=k, q_rad=qpos[qadr].copy(),
+                         qdot_rad_s=qvel[vadr].copy(), qpos=qpos.copy(), qvel=qvel.copy(),
                          data=d, planned_ctrl=ctrl[k].copy())
         index = self.brep.skeleton.dof_index_map
         changed = False
@@ -513,7 +517,15 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IndexArray, FloatArray]:
     if not live:
         return np.zeros(0, dtype=np.intp), np.zeros(0)
     if len(live) == 1:
-        dofs, p = live[0].dofs, live[0].params
+        dofs = live[0].dofs
+        n = dofs.size
+        # u0 = kL thL + kH thH, -K, -kd in plain floats (the same operations as the
+        # elementwise ones below, a third the cost for the few DOFs a controller holds)
+        rows = live[0].params.tolist()
+        vals = np.array([kl * tl + kh * th for kl, kh, _, tl, th in rows]
+                        + [-(kl + kh) for kl, kh, _, _, _ in rows]
+                        + [-kd for _, _, kd, _, _ in rows])
+        return _held_cols(n_d, dofs), vals
     else:
         merged: dict[int, FloatArray] = {}
         for h in live:
@@ -531,6 +543,11 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IndexArray, FloatArray]:
     np.add(p[:, 0], p[:, 1], out=big_k)
     np.negative(big_k, out=big_k)
     np.negative(p[:, 2], out=vals[2 * n:])
+    return _held_cols(n_d, dofs), vals
+
+
+def _held_cols(n_d: int, dofs: IndexArray) -> IndexArray:
+    """The (u0, -K, -kd) control columns of a DOF set, built once per set."""
     key = (n_d, dofs.tobytes())
     cols = _HELD_COLS.get(key)
     if cols is None:
@@ -538,7 +555,7 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IndexArray, FloatArray]:
         cols.setflags(write=False)
         if len(_HELD_COLS) < 256:
             _HELD_COLS[key] = cols
-    return cols, vals
+    return cols
 
 
 #: the control columns of held DOF sets, by (n_dofs, the DOF indices' bytes)
@@ -577,6 +594,14 @@ def _write_held(cmd: Commands, spans: list[tuple[int, int, _Held]], *,
         cmd.theta_low_rad[a:z, j] = p[:, 3]
         cmd.theta_high_rad[a:z, j] = p[:, 4]
         cmd.overridden[a:z, j] = True
+
+
+def _selector(adr: IndexArray) -> IndexArray | slice:
+    """A slice for contiguous addresses (a view, copied by the caller), else the indices."""
+    a = np.asarray(adr, dtype=np.intp)
+    if a.size and np.array_equal(a, np.arange(a[0], a[0] + a.size)):
+        return slice(int(a[0]), int(a[0]) + a.size)
+    return a
 
 
 def _interp_rows(xp: FloatArray, fp: FloatArray, x: FloatArray) -> FloatArray:
