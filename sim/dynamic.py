@@ -26,7 +26,6 @@ from aer_robot.sim.actuators import (
     GainSpace,
     LowGainWarning,
     external_torque_inverse,
-    external_torque_rne,
     gravity_lever_from,
 )
 from aer_robot.sim.contacts import ContactLog, HullCache, RawContacts, contact_log, raw_contacts
@@ -117,12 +116,29 @@ class DynamicRehearsal:
         axes = np.empty((n_g, n_d, 3))
         r = np.empty((n_g, n_d, 3))
         body = np.asarray(m.jnt_bodyid[rm.joint_ids])
-        dof_adr = np.asarray(rm.dof_adr)
+        dof_sel, jnt_sel = _selector(rm.dof_adr), _selector(rm.joint_ids)
+        body_sel = _selector(body)
+        # a grid pose equal to the one before has its figures (a hold): copied, not redone
+        repeat = np.zeros(n_g, dtype=bool)
+        repeat[1:] = np.all(qpos_grid[1:] == qpos_grid[:-1], axis=1)
+        xaxis, subtree_com, xanchor = scratch.xaxis, scratch.subtree_com, scratch.xanchor
+        # the predictive estimate (6.2.7): external_torque_rne's steps, inlined (qdot = 0
+        # set once; the bias force negated for the whole grid at the end)
+        qpos_s, bias = scratch.qpos, np.empty(m.nv)
+        scratch.qvel[:] = 0.0
+        kinematics, com_pos, rne = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_rne
         for g in range(n_g):
-            # the predictive estimate (6.2.7); it leaves scratch's kinematics at this pose
-            tau_grid[g] = external_torque_rne(m, scratch, qpos_grid[g])[dof_adr]
-            axes[g] = scratch.xaxis[rm.joint_ids]
-            r[g] = scratch.subtree_com[body] - scratch.xanchor[rm.joint_ids]
+            if repeat[g]:
+                tau_grid[g], axes[g], r[g] = tau_grid[g - 1], axes[g - 1], r[g - 1]
+                continue
+            qpos_s[:] = qpos_grid[g]
+            kinematics(m, scratch)
+            com_pos(m, scratch)
+            rne(m, scratch, 0, bias)
+            tau_grid[g] = bias[dof_sel]
+            axes[g] = xaxis[jnt_sel]
+            r[g] = subtree_com[body_sel] - xanchor[jnt_sel]
+        np.negative(tau_grid, out=tau_grid)
         grid_t = self.t[grid_idx]
 
         def torque_at(times: FloatArray) -> FloatArray:
