@@ -113,6 +113,12 @@ class BusCore:
                 return_delay_units=rd, eeprom=eeproms.get(cfg.servo_id)))
         self._by_id: dict[tuple[int, int], tuple[int, ...]] | None = None
         self._bauds: list[int] = []
+        # (protocol, host baud) -> who hears by protocol and baud, the boot ends, the last one
+        self._masks: dict[tuple[int, int | None], tuple[np.ndarray, np.ndarray, float]] = {}
+        self._group_plans: dict[tuple[object, ...], object] = {}  # groups.py's cached plans
+        #: Sync Write and Fast Sync Read group-wise (:mod:`.groups`); False: servo by servo,
+        #: the reference the tests compare it with
+        self.group_wise = True
         self._last_tx_s = 0.0
         for s in self.servos:
             s.on_identity_change = self._identity_changed
@@ -283,6 +289,28 @@ class BusCore:
 
     def _identity_changed(self) -> None:
         self._by_id = None
+        self._masks.clear()
+
+    def _hear_mask(self, protocol: int, now_s: float) -> np.ndarray:
+        """:meth:`_hears` of every servo at once, as a bool array."""
+        key = (protocol, self.host_baud)
+        got = self._masks.get(key)
+        if got is None:
+            if self._by_id is None:
+                self._servo_table()
+            hb = self.host_baud
+            static = np.array([s.protocol == protocol and (hb is None or bauds_match(
+                self._bauds[k], hb)) for k, s in enumerate(self.servos)], dtype=bool)
+            # a reboot goes through power_on, which clears this cache before the servo's
+            # busy_until_s is set: the next packet rebuilds it with the boot's end
+            busy = np.array([s.busy_until_s for s in self.servos])
+            got = self._masks[key] = (static, busy, float(busy.max()))
+        mask, busy, busy_max = got
+        if now_s < busy_max:
+            mask = mask & (busy <= now_s)
+        if self.deaf.any():
+            mask = mask & ~self.deaf
+        return mask
 
     def _servo_table(self) -> dict[tuple[int, int], tuple[int, ...]]:
         """(ID, protocol) -> every servo index with that ID, and each servo's baud rate;
@@ -295,6 +323,7 @@ class BusCore:
             table[key] = (*table.get(key, ()), k)
         self._bauds = [s.baud_bps for s in self.servos]
         self._by_id = table
+        self._masks.clear()
         return table
 
     def _servos_with(self, servo_id: int, protocol: int, now_s: float) -> list[int]:
@@ -325,9 +354,7 @@ class BusCore:
         hears it (protocol, baud, not deaf) for a broadcast, else those with its ID."""
         heard_s = self.watchdog_now(now)
         if frame.packet_id == P.BROADCAST_ID:
-            for i in range(len(self.servos)):
-                if self._hears(i, proto, now):
-                    self.last_heard_s[i] = heard_s
+            self.last_heard_s[self._hear_mask(proto, now)] = heard_s
             return
         for i in self._servos_with(frame.packet_id, proto, now):
             self.last_heard_s[i] = heard_s

@@ -7,8 +7,11 @@ from __future__ import annotations
 import time
 from typing import Final
 
+import numpy as np
+
 from aer_robot.hardware.dynamixel import protocol as P
 from aer_robot.hardware.dynamixel.control_table import Family
+from aer_robot.hardware.emulator import groups
 from aer_robot.hardware.emulator.core import BusCore
 from aer_robot.hardware.emulator.servo import Fault
 
@@ -105,7 +108,7 @@ class PacketBus(BusCore):
         """The servos an instruction to ``pid`` reaches: every one that hears it for a
         broadcast, else every one with that ID that hears it."""
         if pid == P.BROADCAST_ID:
-            return [i for i in range(len(self.servos)) if self._hears(i, protocol, now)]
+            return np.flatnonzero(self._hear_mask(protocol, now)).tolist()
         return self._servos_with(pid, protocol, now)
 
     def _dispatch2(self, f: P.Frame, now: float) -> list[tuple[int, bytes]]:
@@ -193,10 +196,16 @@ class PacketBus(BusCore):
             if inst == P.SYNC_WRITE:
                 if n == 0 or len(body) % (n + 1):
                     return out
+                if self.group_wise and groups.sync_write(self, addr, n, bytes(body), now):
+                    return out
                 for k in range(0, len(body), n + 1):
                     for i in self._servos_with(body[k], 2, now):
                         self.servos[i].write(addr, bytes(body[k + 1:k + 1 + n]))
                 return out
+            if inst == P.FAST_SYNC_READ and self.group_wise:
+                got = groups.fast_sync_read(self, addr, n, bytes(body), now)
+                if got is not None:
+                    return got
             requests = [(sid, addr, n) for sid in body]
         elif inst == P.BULK_WRITE:
             k = 0

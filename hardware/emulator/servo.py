@@ -143,6 +143,7 @@ class EmulatedServo:
         self.on_identity_change: Callable[[], None] | None = None
         self.registered: tuple[int, bytes] | None = None
         self.busy_until_s = 0.0  # rebooting: deaf until then (bus time)
+        self.gen = 0  # bumped when the plans cached on this servo may be stale (groups.py)
         self.power_on()
 
     # ----- identity and bus settings -------------------------------------------------
@@ -160,6 +161,7 @@ class EmulatedServo:
         self.mem[r.address:r.end] = r.encode(value)
         self._bounds.pop(r.name, None)
         self._limit_cache.clear()
+        self.gen += 1
         if r.area is Area.EEPROM:
             self.eeprom[r.address:r.end] = self.mem[r.address:r.end]
 
@@ -197,6 +199,7 @@ class EmulatedServo:
         self._stream_cache.clear()
         self._bounds.clear()
         self._limit_cache.clear()
+        self.gen += 1
         if self.on_identity_change is not None:
             self.on_identity_change()
         b, i = self.bank, self.index
@@ -455,6 +458,7 @@ class EmulatedServo:
             return
         self._bounds.clear()
         self._limit_cache.clear()
+        self.gen += 1
         te = m[Reg.TORQUE_ENABLE].address
         was_on = self.mem[te] == 1
         old_mode = self.get(Reg.OPERATING_MODE) if m.has(Reg.OPERATING_MODE) else None
