@@ -89,6 +89,7 @@ class DynamicRehearsal:
         self.progress = progress
         self.wall0 = wall0
         self.warnings: list[str] = []
+        self.n_d = sim.n_dofs
 
     # ----- precompute ------------------------------------------------------------------
     def _plan(self) -> tuple[PlanSchedule, Commands, FloatArray, NDArray[np.bool_],
@@ -337,7 +338,10 @@ class DynamicRehearsal:
         # the hot loop: views bound once (MjData arrays are views of its C buffers)
         step, qpos_v, qvel_v, ctrl_v = mujoco.mj_step, d.qpos, d.qvel, d.ctrl
         subtree_com, site_xpos, xpos, xmat = d.subtree_com, d.site_xpos, d.xpos, d.xmat
-        feet, n_sub, sample_every = sim.foot_sites, self.n_sub, self.sample_every
+        feet, n_sub, sample_every = _selector(sim.foot_sites), self.n_sub, self.sample_every
+        # the rows as views, made once (a row view per step costs as much as its copy);
+        # ctrl's rows see the held overrides written into ctrl at events
+        qpos_rows, qvel_rows, ctrl_rows = list(qpos_rec), list(qvel_rec), list(ctrl)
         for k in range(n):
             if event[k]:
                 if k in weld_events:
@@ -357,9 +361,9 @@ class DynamicRehearsal:
                     # the held overrides over the rows up to the next event, at once (they
                     # change only at events; this row was read as planned_ctrl above)
                     ctrl[k:next_event[k], held_cols] = held_vals
-            qpos_rec[k] = qpos_v
-            qvel_rec[k] = qvel_v
-            ctrl_v[:] = ctrl[k]
+            qpos_rows[k][:] = qpos_v
+            qvel_rows[k][:] = qvel_v
+            ctrl_v[:] = ctrl_rows[k]
             for s in active:
                 self._push(d, s)
             step(m, d, n_sub)
@@ -367,7 +371,7 @@ class DynamicRehearsal:
                 com[f] = subtree_com[0]
                 foot_pos[f] = site_xpos[feet]
                 base_pos[f] = xpos[root]
-                base_up[f] = xmat[root, [2, 5, 8]]
+                base_up[f] = xmat[root, 2::3]
                 raw = raw_contacts(m, d, f, forces=True, elliptic=elliptic)
                 if raw is not None:
                     logs.append(raw)
@@ -412,7 +416,7 @@ class DynamicRehearsal:
         """Call the controllers due at step ``k``: an every-step controller's overrides go
         into this step's row; a rated one's replace its held overrides (the previous ones'
         span up to here is queued for the record). Returns whether the held set changed."""
-        n_d = self.sim.n_dofs
+        n_d = self.n_d
         # (copies the state must own; a contiguous selection is sliced, then copied)
         qpos, qvel = d.qpos, d.qvel
         state = SimState(t_s=self._t_list[k], step=k, q_rad=qpos[qadr].copy(),
