@@ -8,7 +8,7 @@ the curve bank (6.1). :meth:`aer_robot.brep.BRep.sample` is its public face.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Final
 
 import numpy as np
@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from aer_robot.brep import BRep
 
 
-#: DOF rows per block of the gain computation (2 x 60 000 samples: 1 MB, in cache)
-_GAIN_ROWS: Final = 2
+#: samples per piece of a DOF row in the gain computation (four arrays of 128 kB: in cache)
+_GAIN_COLUMNS: Final = 16384
 
 
 @dataclass
@@ -51,6 +51,8 @@ class _Compiled:
     rest: FloatArray
     bank: CurveBank
     damping_is_ratio: bool  # no element sets damping: kd = ratio x T everywhere
+    _run_cache: dict[int, tuple[NDArray[np.int64], NDArray[np.int64]]] = field(
+        default_factory=dict)
 
     @staticmethod
     def build(b: BRep) -> _Compiled:
@@ -93,22 +95,30 @@ class _Compiled:
                                      for tr in b.tracks.values() for e in tr),
         )
 
+    def _runs(self, n_tracks: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The step fill's runs over the first ``n_tracks`` tracks (track-major): per run its
+        track and the element whose start opens it (-1: the track's start), built once."""
+        key = n_tracks
+        got = self._run_cache.get(key)
+        if got is None:
+            n_el = int(self.bounds[n_tracks])
+            track = np.concatenate((np.arange(n_tracks), self.track_of[:n_el]))
+            el = np.concatenate((np.full(n_tracks, -1), np.arange(n_el)))
+            order = np.argsort(track, kind="stable")  # each track's start, then its elements
+            got = (track[order], el[order])
+            self._run_cache[key] = got
+        return got
+
     def _step_fill(self, i_start: NDArray[np.int64], n_t: int, n_tracks: int,
                    first: FloatArray, after: FloatArray) -> FloatArray:
         """(n_tracks, n_t): per track, ``first[k]`` until its first element starts, then each
         element's ``after`` value from its start until the next element of the track starts."""
-        lengths = np.empty(i_start.size + n_tracks, dtype=np.int64)
-        values = np.empty(i_start.size + n_tracks)
-        pos = 0
-        for k in range(n_tracks):
-            lo, hi = int(self.bounds[k]), int(self.bounds[k + 1])
-            m = hi - lo
-            edges = np.concatenate(([0], i_start[lo:hi], [n_t]))
-            lengths[pos : pos + m + 1] = np.diff(edges)
-            values[pos] = first[k]
-            values[pos + 1 : pos + m + 1] = after[lo:hi]
-            pos += m + 1
-        return np.repeat(values[:pos], lengths[:pos]).reshape(n_tracks, n_t)
+        track, el = self._runs(n_tracks)
+        opens = np.concatenate(([0], i_start))[el + 1]
+        opens += track * n_t
+        lengths = np.diff(opens, append=n_tracks * n_t)
+        values = np.where(el < 0, first[track], np.concatenate(([0.0], after))[el + 1])
+        return np.repeat(values, lengths).reshape(n_tracks, n_t)
 
     def evaluate(self, t: FloatArray) -> Samples:
         n_t, n_tr, n_d = t.size, len(self.names), self.n_dofs
@@ -120,9 +130,10 @@ class _Compiled:
         dof_el = int(self.bounds[n_d])
         tdef = np.full(n_d, sk.default_tension_nm_per_rad)
         tension = self._step_fill(i_start[:dof_el], n_t, n_d, tdef, self.t1[:dof_el])
-        # where no damping is set anywhere it is the default ratio of the tension (6.3.6)
+        # where no damping is set anywhere it is the default ratio of the tension (6.3.6),
+        # computed with the gains below
         ratio_only = self.damping_is_ratio
-        damping = (tension * sk.default_damping_ratio if ratio_only else
+        damping = (np.empty((n_d, n_t)) if ratio_only else
                    self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
                                    self.d1[:dof_el]))
         # Moving samples, grouped by curve so each group is one contiguous slice. Per-element
@@ -163,9 +174,7 @@ class _Compiled:
                 flat = flat[ramp]
                 pc = np.clip(p[ramp], 0.0, 1.0)
                 tension.ravel()[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
-                if ratio_only:
-                    damping.ravel()[flat] = tension.ravel()[flat] * sk.default_damping_ratio
-                else:
+                if not ratio_only:
                     damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
         # Offset curves over each element's transition and hold.
         for j, curves in self.offsets:
@@ -178,20 +187,26 @@ class _Compiled:
                 for c in curves:
                     value[k, a:z] += c.evaluate(elapsed, span)
         # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
-        # computed in place two DOF rows at a time (the rows stay in cache between the
-        # operations): the same formula as aer_robot.actuator.isoangle_gains.
-        lo = sk.theta_low_rad[:, None]
-        set_span = (sk.theta_high_rad - sk.theta_low_rad)[:, None]
+        # computed in place on pieces of a DOF row that stay in cache between the operations:
+        # the same formula as aer_robot.actuator.isoangle_gains.
+        lo = sk.theta_low_rad.tolist()
+        set_span = (sk.theta_high_rad - sk.theta_low_rad).tolist()
+        ratio = float(sk.default_damping_ratio)
         k_high = np.empty((n_d, n_t))
         k_low = np.empty((n_d, n_t))
-        for a in range(0, n_d, _GAIN_ROWS):
-            z = min(a + _GAIN_ROWS, n_d)
-            kh, tr = k_high[a:z], tension[a:z]
-            np.subtract(value[a:z], lo[a:z], out=kh)
-            kh *= tr
-            kh /= set_span[a:z]
-            np.maximum(kh, 0.0, out=kh)
-            np.minimum(kh, tr, out=kh)
-            np.subtract(tr, kh, out=k_low[a:z])
+        step = _GAIN_COLUMNS
+        for k in range(n_d):
+            lo_k, span_k = lo[k], set_span[k]
+            for a in range(0, n_t, step):
+                z = a + step
+                kh, tr = k_high[k, a:z], tension[k, a:z]
+                if ratio_only:
+                    np.multiply(tr, ratio, out=damping[k, a:z])
+                np.subtract(value[k, a:z], lo_k, out=kh)
+                kh *= tr
+                kh /= span_k
+                np.maximum(kh, 0.0, out=kh)
+                np.minimum(kh, tr, out=kh)
+                np.subtract(tr, kh, out=k_low[k, a:z])
         return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value.T,
                        tension=tension.T, damping=damping.T, k_low=k_low.T, k_high=k_high.T)

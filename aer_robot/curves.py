@@ -442,9 +442,10 @@ class _Inverse:
         self.slope.setflags(write=False)
 
     def interp(self, x: FloatArray, table: FloatArray, u: FloatArray) -> FloatArray:
-        """np.interp(x, table, u) for the table this was built on (x finite)."""
+        """np.interp(x, table, u) for the table this was built on."""
         b = x * float(self.BUCKETS)
-        np.clip(b, 0.0, float(self.BUCKETS), out=b)
+        np.fmax(b, 0.0, out=b)  # NaN and x < 0 to bucket 0, x >= 1 (inf) to the last
+        np.fmin(b, float(self.BUCKETS), out=b)
         j = self.code[b.astype(np.intp)].astype(np.intp)
         odd = np.flatnonzero(j < 0)
         fallback = odd
