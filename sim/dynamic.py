@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Any, Final, NamedTuple
 
 import mujoco
 import numpy as np
@@ -44,7 +44,7 @@ from aer_robot.sim.feet import (
     scan_low_gains,
     stance_tension_floor,
 )
-from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
+from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, n_samples, sim_state
 from aer_robot.sim.sim_model import SimModel
 
 
@@ -417,11 +417,10 @@ class DynamicRehearsal:
         into this step's row; a rated one's replace its held overrides (the previous ones'
         span up to here is queued for the record). Returns whether the held set changed."""
         n_d = self.n_d
-        # (copies the state must own; a contiguous selection is sliced, then copied)
-        qpos, qvel = d.qpos, d.qvel
-        state = SimState(t_s=self._t_list[k], step=k, q_rad=qpos[qadr].copy(),
-                         qdot_rad_s=qvel[vadr].copy(), qpos=qpos.copy(), qvel=qvel.copy(),
-                         data=d, planned_ctrl=ctrl[k].copy())
+        # (copies the state owns: the DOF rows are taken from its copies of qpos and qvel)
+        qpos, qvel = d.qpos.copy(), d.qvel.copy()
+        state = sim_state(self._t_list[k], k, qpos[qadr], qvel[vadr], qpos, qvel, d,
+                          ctrl[k].copy())
         index = self.brep.skeleton.dof_index_map
         changed = False
         for i, c in enumerate(self.controllers):
@@ -511,10 +510,10 @@ class DynamicRehearsal:
         )
 
 
-@dataclass(frozen=True)
-class _Held:
+class _Held(NamedTuple):
     """A rated controller's overrides held until its next call: DOF indices ``dofs`` and
-    per DOF (kL, kH, kd, thL, thH) in ``params`` (n, 5)."""
+    per DOF (kL, kH, kd, thL, thH) in ``params`` (n, 5). (A named tuple: made at every
+    call of a rated controller, a fifth the cost of a frozen dataclass.)"""
 
     dofs: IndexArray
     params: FloatArray

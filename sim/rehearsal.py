@@ -44,6 +44,17 @@ class SimState:
     planned_ctrl: FloatArray | None = None
 
 
+def sim_state(t_s: float, step: int, q_rad: FloatArray, qdot_rad_s: FloatArray,
+              qpos: FloatArray, qvel: FloatArray, data: Any,
+              planned_ctrl: FloatArray | None) -> SimState:
+    """``SimState(t_s, step, ...)`` built without the frozen dataclass's per-field
+    ``object.__setattr__`` (the dynamic rehearsal makes one at every controller call)."""
+    state = object.__new__(SimState)
+    state.__dict__.update(t_s=t_s, step=step, q_rad=q_rad, qdot_rad_s=qdot_rad_s, qpos=qpos,
+                          qvel=qvel, data=data, planned_ctrl=planned_ctrl)
+    return state
+
+
 class ReactiveController(Protocol):
     """Adjusts the plan for one control step from the state (7.5): returns ControlParam
     overrides keyed by DOF name, or None. The balance controller of 7.5.1 is one."""
@@ -159,4 +170,5 @@ __all__ = [
     "SimState",
     "moving_dofs",
     "n_samples",
+    "sim_state",
 ]
