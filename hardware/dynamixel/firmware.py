@@ -44,6 +44,21 @@ OVERLOAD_TIME_S: Final = 2.0
 FIRMWARE_TICK_S: Final = 1e-3
 
 _FAMILY_CODE: Final = {Family.X: 0, Family.MX1: 1, Family.AX: 2}
+#: np.clip's own ufunc (what np.clip calls with both bounds), without its Python layers
+_clip: Final[Any] = getattr(np, "_core").umath.clip  # noqa: B009 (not in numpy's stubs)
+
+
+def _any(a: NDArray[Any]) -> bool:
+    """``a.any()`` (NaN counts as true in both), a fraction of its cost on short arrays."""
+    return bool(np.count_nonzero(a))
+
+
+def _nan_to_num(x: FloatArray) -> FloatArray:
+    """``np.nan_to_num(x)`` of a float64 array, the same values, without its Python layers."""
+    out: FloatArray = np.where(np.isnan(x), 0.0, x)
+    if np.count_nonzero(np.isinf(out)):
+        out = np.nan_to_num(out)
+    return out
 
 
 def ax_slope_step(value: int) -> int:
@@ -299,7 +314,7 @@ class FirmwareBank:
             position=np.rint(pos).astype(np.int64), velocity=np.rint(vel).astype(np.int64),
             current_a=sign * self.current_a, pwm=np.rint(self.pwm).astype(np.int64),
             voltage=np.rint(self.input_voltage * 10).astype(np.int64),
-            temperature=np.clip(np.rint(self.present_temperature()), 0, 255).astype(np.int64),
+            temperature=_clip(np.rint(self.present_temperature()), 0, 255).astype(np.int64),
             hw_error=self.hw_error.copy(),
             moving=(np.abs(vel) > np.maximum(self.moving_threshold, 1.0)).astype(np.int64),
             in_position=(np.abs(self.goal_position - pos) < 20).astype(np.int64),
@@ -429,8 +444,8 @@ class FirmwareBank:
 
         # --- trajectory (profile) for position modes of X and speed-limited P1 goals ----
         goal = self.goal_position
-        if (self.profile_velocity.any() or self.profile_acceleration.any()
-                or self.moving_speed.any()):
+        if (_any(self.profile_velocity) or _any(self.profile_acceleration)
+                or _any(self.moving_speed)):
             pv = np.where(self.is_x, self.profile_velocity, self.moving_speed) * \
                 self.vel_unit / self.rad_per_pulse  # pulses/s
             pa = np.where(self.is_x, self.profile_acceleration
@@ -441,7 +456,7 @@ class FirmwareBank:
                 v_brake = np.where(pa > 0, np.sqrt(2.0 * pa * np.abs(dist)), np.inf)
                 v_des = np.where(dist == 0, 0.0, np.sign(dist) * np.minimum(v_lim, v_brake))
             dv_max = np.where(pa > 0, pa * dt_s, np.inf)
-            v_new = self.traj_vel + np.clip(v_des - self.traj_vel, -dv_max, dv_max)
+            v_new = self.traj_vel + _clip(v_des - self.traj_vel, -dv_max, dv_max)
             stepped = np.isinf(v_lim) & np.isinf(v_brake)
             step = np.where(stepped, dist, v_new * dt_s)
             overshoot = np.abs(step) >= np.abs(dist)
@@ -462,48 +477,48 @@ class FirmwareBank:
 
         # --- X series -------------------------------------------------------------------
         x = self.is_x & on
-        if x.any():
+        if _any(x):
             posmode = x & ((mode == MODE_POSITION) | (mode == MODE_EXTENDED_POSITION)
                            | (mode == MODE_CURRENT_BASED_POSITION))
             cb = posmode & (mode == MODE_CURRENT_BASED_POSITION)
             self.integrator = np.where(posmode, self.integrator + e * dt_ms, 0.0)
             u = self.kpp * (e / 128.0) + self.kpd * (de / 16.0)
-            if self.kpi.any():
+            if _any(self.kpi):
                 u = u + self.kpi / 65536.0 * self.integrator
-            if self.ff1.any() or self.ff2.any():
+            if _any(self.ff1) or _any(self.ff2):
                 u = u + self.ff1 / 4.0 * traj_vel_ms + self.ff2 / 4.0 * (self.traj_acc * 1e-6)
             lim = np.minimum(self.pwm_limit, np.abs(self.goal_pwm))
-            pwm_cmd = np.where(posmode & ~cb, np.clip(u, -lim, lim), pwm_cmd)
-            if cb.any():
+            pwm_cmd = np.where(posmode & ~cb, _clip(u, -lim, lim), pwm_cmd)
+            if _any(cb):
                 i_lim = np.minimum(np.abs(self.goal_current_a), self.current_limit_a)
-                cur_cmd = np.where(cb, np.clip(u / PWM_FULL * self.stall_current, -i_lim,
+                cur_cmd = np.where(cb, _clip(u / PWM_FULL * self.stall_current, -i_lim,
                                                i_lim), cur_cmd)
             other = x & ~posmode
-            if other.any():
+            if _any(other):
                 velmode = x & (mode == MODE_VELOCITY)
                 ev = self.goal_velocity - vel_units
                 self.vel_integrator = np.where(velmode, self.vel_integrator + ev * dt_ms, 0.0)
                 uv = self.kvp / 128.0 * ev + self.kvi / 65536.0 * self.vel_integrator
-                pwm_cmd = np.where(velmode, np.clip(uv, -lim, lim), pwm_cmd)
+                pwm_cmd = np.where(velmode, _clip(uv, -lim, lim), pwm_cmd)
                 pwm_cmd = np.where(x & (mode == MODE_PWM),
-                                   np.clip(self.goal_pwm, -self.pwm_limit, self.pwm_limit),
+                                   _clip(self.goal_pwm, -self.pwm_limit, self.pwm_limit),
                                    pwm_cmd)
                 cur_cmd = np.where(x & (mode == MODE_CURRENT),
-                                   np.clip(self.goal_current_a, -self.current_limit_a,
+                                   _clip(self.goal_current_a, -self.current_limit_a,
                                            self.current_limit_a), cur_cmd)
 
         # --- MX on Protocol 1 -------------------------------------------------------------
         mx = self.is_mx1 & on
-        if mx.any():
+        if _any(mx):
             self.integrator = np.where(mx, self.integrator + e * dt_s, self.integrator)
             u = ((self.kpp / 8.0) * e + self.kpi * 1000.0 / 2048.0 * self.integrator
                  + self.kpd * 4.0 / 1000.0 * de) / MX1_FULL_SCALE
-            pwm_cmd = np.where(mx, np.clip(u, -self.torque_limit, self.torque_limit)
+            pwm_cmd = np.where(mx, _clip(u, -self.torque_limit, self.torque_limit)
                                * PWM_FULL, pwm_cmd)
 
         # --- AX compliance ----------------------------------------------------------------
         ax = self.is_ax & on
-        if ax.any():
+        if _any(ax):
             ccw = e > 0
             margin = np.where(ccw, self.margin_ccw, self.margin_cw)
             slope_raw = np.where(ccw, self.slope_ccw, self.slope_cw)
@@ -520,9 +535,9 @@ class FirmwareBank:
         current_driven = ~np.isnan(cur_cmd)
         current = np.where(on, (sign * pwm_cmd / PWM_FULL * v_in - emf) / self.resistance, 0.0)
         pwm = np.where(on, sign * pwm_cmd, 0.0)
-        if current_driven.any():
+        if _any(current_driven):
             top = np.minimum(self.pwm_limit / PWM_FULL, 1.0) * v_in
-            i_cur = np.clip(sign * np.nan_to_num(cur_cmd), (-top - emf) / self.resistance,
+            i_cur = _clip(sign * _nan_to_num(cur_cmd), (-top - emf) / self.resistance,
                             (top - emf) / self.resistance)
             current = np.where(current_driven, i_cur, current)
             pwm = np.where(current_driven, sign * (current * self.resistance + emf)
@@ -553,9 +568,9 @@ class FirmwareBank:
         err |= self.forced_error
         # latched: once raised an error stays until reboot (X: "only a reboot clears it")
         self.hw_error |= err
-        if self.shutdown_mask.any():
+        if _any(self.shutdown_mask):
             trip = (self.hw_error & self.shutdown_mask) != 0
-            if (trip & ~self.shutdown).any():
+            if _any(trip & ~self.shutdown):
                 self.shutdown |= trip
                 self.torque_on &= ~self.shutdown
         return np.where(on, torque, 0.0)

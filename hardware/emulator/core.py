@@ -95,6 +95,7 @@ class BusCore:
         if np.any(self.joint_of >= n_j):
             raise HardwareError(f"servo bound to joint {int(self.joint_of.max())}, the plant "
                                 f"has {n_j}")
+        self._joints_unique = len(set(self.joint_of.tolist())) == len(self.joint_of)
         self.direction = np.array([float(s.direction) for s in servos])
         self.zero = np.array([s.zero_offset_rad for s in servos])
         eeproms = self._load_state()
@@ -212,7 +213,10 @@ class BusCore:
         shaft_v = self.direction * v[self.joint_of]
         tau_shaft = self.bank.step(dt, shaft, shaft_v)
         tau = np.zeros(self.plant.n_joints)
-        np.add.at(tau, self.joint_of, self.direction * tau_shaft)
+        if self._joints_unique:  # one servo per joint: add.at's sums are 0.0 + x
+            tau[self.joint_of] += self.direction * tau_shaft
+        else:
+            np.add.at(tau, self.joint_of, self.direction * tau_shaft)
         self.plant.step(tau)
         self.stats.plant_steps += 1
         self._apply_faults()

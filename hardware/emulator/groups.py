@@ -56,7 +56,10 @@ class _WritePlan:
     fields: tuple[_WriteField, ...]
     goal: bool
     dtype: np.dtype[Any]
-    copies: tuple[tuple[tuple[int, int, int], ...], ...]  # per servo (mem at, row at, size)
+    lo: int  # the span of memory the block's registers lie in
+    hi: int
+    scatter: NDArray[np.intp]  # (k, bytes): each data byte's place in the spans end to end
+    columns: NDArray[np.intp]  # the data bytes (after the ID) in that order
 
 
 @dataclass
@@ -128,16 +131,21 @@ def sync_write(bus: BusCore, addr: int, n: int, body: bytes, now_s: float) -> bo
     b = bus.bank
     if plan.goal:
         ok &= ~b.watchdog_tripped[plan.idx]
-    view = memoryview(body)
     okl = ok.tolist()
-    step = n + 1
-    for s, r, good, copies in zip(plan.servos, plan.rows.tolist(), okl, plan.copies,
-                                  strict=True):
-        if good:
-            mem, at = s.mem, r * step + 1
-            for a, k0, size in copies:
-                mem[a:a + size] = view[at + k0:at + k0 + size]
     all_ok = all(okl)
+    # the accepted rows' bytes into each servo's memory lo..hi, scattered with numpy
+    lo, hi = plan.lo, plan.hi
+    span = np.frombuffer(bytearray(b"".join([s.mem[lo:hi] for s in plan.servos])),
+                         dtype=np.uint8)
+    data = np.frombuffer(body, dtype=np.uint8).reshape(-1, n + 1)[plan.rows, 1:]
+    if all_ok:
+        span[plan.scatter] = data[:, plan.columns]
+    else:
+        span[plan.scatter[ok]] = data[ok][:, plan.columns]
+    view, width = span.data, hi - lo
+    for j, (s, good) in enumerate(zip(plan.servos, okl, strict=True)):
+        if good:
+            s.mem[lo:hi] = view[j * width:(j + 1) * width]
     for f, v in zip(plan.fields, values, strict=True):
         scaled = v * f.factor
         for attr, sub in f.attrs:
@@ -206,10 +214,19 @@ def _write_plan(bus: BusCore, addr: int, n: int, ids: bytes) -> _WritePlan | Non
     dtype = np.dtype({"names": [f"f{f.offset}" for f in fields],
                       "formats": [f.dtype for f in fields],
                       "offsets": [1 + f.offset for f in fields], "itemsize": n + 1})
-    copies = tuple(tuple((e.reg.address, e.k0, e.size) for e in p) for p in plans)
+    # per servo, each data byte's place in its memory lo..hi (all servos' spans end to end)
+    places = [[(e.k0 + j, e.reg.address + j) for e in p for j in range(e.size)] for p in plans]
+    columns = [c for c, _a in places[0]]
+    if any([c for c, _a in pl] != columns for pl in places):
+        return None
+    first = min(a for pl in places for _c, a in pl)
+    end = max(a for pl in places for _c, a in pl) + 1
+    scatter = np.array([[j * (end - first) + a - first for _c, a in pl]
+                        for j, pl in enumerate(places)], dtype=np.intp)
     return _WritePlan(bus._by_id, _gen(servos), np.array(rows, dtype=np.intp),
                       np.array(idx, dtype=np.intp), servos, tuple(fields),
-                      any(e.goal for e in plans[0]), dtype, copies)
+                      any(e.goal for e in plans[0]), dtype, first, end, scatter,
+                      np.array(columns, dtype=np.intp))
 
 
 # ----- Fast Sync Read ----------------------------------------------------------------------

@@ -199,11 +199,12 @@ class MujocoPlant:
         else:
             d.qfrc_applied[self.dof_adr] = torque_nm + self.external
         held = ~np.isnan(self.held)
-        if np.any(held):
+        any_held = bool(np.count_nonzero(held))  # np.any's answer without its Python layers
+        if any_held:
             d.qpos[self.qpos_adr[held]] = self.held[held]
             d.qvel[self.dof_adr[held]] = 0.0
         self._mj.mj_step(self.model, d)
-        if np.any(held):
+        if any_held:
             d.qpos[self.qpos_adr[held]] = self.held[held]
             d.qvel[self.dof_adr[held]] = 0.0
 
