@@ -148,8 +148,12 @@ class DynamicRehearsal:
         tau_steps = torque_at(self.t)
         floor_t: FloatArray | None = None
         self.stance_floor = 0.0
-        if self.lower_body == "hold" and sim.floating_base and sim.has_feet:
-            level = (stance_tension_floor(sim, qpos_grid[0]) if self.stance_tension is None
+        standing = sim.floating_base and sim.has_feet
+        # M g h_com at the first pose: the stance hold's default level and the stance check's
+        needed = self.analyse or (self.lower_body == "hold" and self.stance_tension is None)
+        gravity_level = stance_tension_floor(sim, qpos_grid[0]) if standing and needed else 0.0
+        if self.lower_body == "hold" and standing:
+            level = (gravity_level if self.stance_tension is None
                      else float(self.stance_tension))
             self.stance_floor = level
             floor_t = np.zeros(n_d)
@@ -163,9 +167,8 @@ class DynamicRehearsal:
             lever = gravity_lever_from(axes, r, np.broadcast_to(force, r.shape))
             low = scan_low_gains(sim, grid_t, sched.value_rad[grid_idx], cmd.k_low[grid_idx],
                         cmd.k_high[grid_idx], tau_grid, lever, self.brep)
-            if sim.floating_base and sim.has_feet:
-                level = stance_tension_floor(sim, qpos_grid[0])
-                low += self._stance_check(grid_t, cmd, grid_idx, axes, level)
+            if standing:
+                low += self._stance_check(grid_t, cmd, grid_idx, axes, gravity_level)
         # weld schedule (per foot, per step) from the planted stance
         stance_steps = stance_grid[np.searchsorted(grid_idx, np.arange(self.n), side="right") - 1]
         return sched, cmd, qpos_grid[0], stance_steps, low
@@ -310,6 +313,9 @@ class DynamicRehearsal:
         for a, z in zip(event_steps, [*event_steps[1:], n], strict=True):
             next_event[a] = z
         held: list[_Held] = [_NO_HELD for _ in self.controllers]
+        #: a rated controller's control_arrays (it gives its overrides as arrays), else None
+        self._arrays = [getattr(c, "control_arrays", None) if e > 1 else None
+                        for c, e in zip(self.controllers, ctl_every, strict=True)]
         held_from = [0] * len(self.controllers)
         #: the held overrides' spans, written into the record after the loop (in call order,
         #: so later writes win as they did when each span was written at its end)
@@ -426,7 +432,7 @@ class DynamicRehearsal:
         for i, c in enumerate(self.controllers):
             if k % every[i]:
                 continue
-            arrays = getattr(c, "control_arrays", None) if every[i] > 1 else None
+            arrays = self._arrays[i]
             if arrays is not None:
                 # a rated controller that gives its overrides as arrays (FeedbackBalance):
                 # (DOF indices, set points, (kL, kH, kd, thL, thH) rows), held as they are
