@@ -26,6 +26,8 @@ if TYPE_CHECKING:
 
 #: samples per piece of a DOF row in the gain computation (four arrays of 128 kB: in cache)
 _GAIN_COLUMNS: Final = 16384
+#: moving samples per piece of the curve evaluation (a few 256 kB temporaries)
+_MOVING_CHUNK: Final = 32768
 
 
 @dataclass
@@ -120,6 +122,48 @@ class _Compiled:
         values = np.where(el < 0, first[track], np.concatenate(([0.0], after))[el + 1])
         return np.repeat(values, lengths).reshape(n_tracks, n_t)
 
+    def _moving(self, moving: NDArray[np.int64], counts: NDArray[np.int64], t: FloatArray,
+                i_start: NDArray[np.int64], value: FloatArray, tension: FloatArray,
+                damping: FloatArray | None) -> None:
+        """Moving samples of the elements ``moving`` (grouped by curve): the value through
+        the element's curve (6.1) and, where its gains change, tension and damping."""
+        n_t, n_d = t.size, self.n_dofs
+        cnt = counts[moving]
+        cids = self.curve_id[moving]
+        csum = np.cumsum(cnt)
+        cuts = np.union1d(np.flatnonzero(np.diff(cids)) + 1,
+                          np.flatnonzero(np.diff(csum // _MOVING_CHUNK)) + 1).tolist()
+        ramps = (self.t0 != self.t1) | (self.d0 != self.d1)
+        value_flat, tension_flat = value.ravel(), tension.ravel()
+        for lo, hi in zip([0, *cuts], [*cuts, moving.size], strict=True):
+            els, c = moving[lo:hi], cnt[lo:hi]
+            total = int(csum[hi - 1] - (csum[lo - 1] if lo else 0))
+            first = np.cumsum(c) - c  # where each element's run starts in the piece
+            si = np.arange(total)  # sample index: the run's start plus the index within it
+            si += np.repeat(i_start[els] - first, c)
+            tn = t[si]
+            tn -= np.repeat(self.start[els], c)
+            tn *= np.repeat(1.0 / self.dur[els], c)  # moving elements have dur > 0
+            p = self.bank.progress(int(cids[lo]), tn)
+            trk = self.track_of[els]
+            flat = si
+            flat += np.repeat(trk * n_t, c)
+            v0 = self.v0[els]
+            moved = p * np.repeat(self.v1[els] - v0, c)
+            moved += np.repeat(v0, c)
+            value_flat[flat] = moved
+            # Gains change only where an element's start and end gains differ; elsewhere the
+            # step fill already holds them.
+            ramp_el = (trk < n_d) & ramps[els]
+            if np.any(ramp_el):
+                ramp = np.repeat(ramp_el, c)
+                el = np.repeat(els, c)[ramp]
+                flat = flat[ramp]
+                pc = np.clip(p[ramp], 0.0, 1.0)
+                tension_flat[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
+                if damping is not None:
+                    damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
+
     def evaluate(self, t: FloatArray) -> Samples:
         n_t, n_tr, n_d = t.size, len(self.names), self.n_dofs
         sk = self.skeleton
@@ -136,46 +180,13 @@ class _Compiled:
         damping = (np.empty((n_d, n_t)) if ratio_only else
                    self._step_fill(i_start[:dof_el], n_t, n_d, sk.default_damping_ratio * tdef,
                                    self.d1[:dof_el]))
-        # Moving samples, grouped by curve so each group is one contiguous slice. Per-element
-        # quantities are expanded with np.repeat (sequential) rather than gathered per sample.
+        # Moving samples, grouped by curve (stable: a track's elements in time order), in
+        # pieces of about _MOVING_CHUNK samples so the temporaries stay in cache.
         counts = i_move_end - i_start
         moving = np.nonzero(counts > 0)[0]
         if moving.size:
-            moving = moving[np.argsort(self.curve_id[moving], kind="stable")]
-            cnt = counts[moving]
-            total = int(cnt.sum())
-            csum = np.cumsum(cnt)
-            first = csum - cnt  # where each element's run starts in the flat arrays
-            si = np.arange(total)  # sample index: the run's start plus the index within it
-            si += np.repeat(i_start[moving] - first, cnt)
-            tn = t[si]
-            tn -= np.repeat(self.start[moving], cnt)
-            tn *= np.repeat(1.0 / self.dur[moving], cnt)  # moving elements have dur > 0
-            p = np.empty_like(tn)
-            cids = self.curve_id[moving]
-            edges = np.flatnonzero(np.diff(cids)) + 1
-            bounds = [0, *first[edges].tolist(), total]
-            gids = [int(cids[0]), *cids[edges].tolist()]
-            for g, lo_i, hi_i in zip(gids, bounds[:-1], bounds[1:], strict=True):
-                p[lo_i:hi_i] = self.bank.progress(g, tn[lo_i:hi_i])
-            trk_m = self.track_of[moving]
-            flat = si
-            flat += np.repeat(trk_m * n_t, cnt)
-            v0 = self.v0[moving]
-            moved = p * np.repeat(self.v1[moving] - v0, cnt)
-            moved += np.repeat(v0, cnt)
-            value.ravel()[flat] = moved
-            # Gains change only where an element's start and end gains differ; elsewhere the
-            # step fill already holds them.
-            ramp_el = (trk_m < n_d) & ((self.t0 != self.t1) | (self.d0 != self.d1))[moving]
-            if np.any(ramp_el):
-                ramp = np.repeat(ramp_el, cnt)
-                el = np.repeat(moving, cnt)[ramp]
-                flat = flat[ramp]
-                pc = np.clip(p[ramp], 0.0, 1.0)
-                tension.ravel()[flat] = self.t0[el] + (self.t1[el] - self.t0[el]) * pc
-                if not ratio_only:
-                    damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
+            self._moving(moving[np.argsort(self.curve_id[moving], kind="stable")], counts, t,
+                         i_start, value, tension, None if ratio_only else damping)
         # Offset curves over each element's transition and hold.
         for j, curves in self.offsets:
             a = int(i_start[j])

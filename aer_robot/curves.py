@@ -412,54 +412,62 @@ class CurveBank:
 class _Inverse:
     """``np.interp(x, table, u)`` on one increasing time table, bit for bit, without the
     binary search per query: x's bucket of a uniform grid of ``BUCKETS`` over [0, 1] names
-    the table cell (no table point inside the bucket) or the two cells either side of its
-    one point (one comparison); the other buckets (two or more points, and the first and
-    last, which also take x outside [0, 1)) go to np.interp itself. The cell's value is
+    the table cell, or the two cells either side of the bucket's one table point (one
+    comparison with ``split``); the other buckets (two or more points, the first, and the
+    last, which also takes x >= 1, NaN and x < 0) go to np.interp itself. The cell's value is
     numpy's formula, ``slope[j] * (x - table[j]) + u[j]`` with numpy's slopes."""
 
-    BUCKETS: Final = 1 << 16
+    BUCKETS: Final = 1 << 17
 
-    def __init__(self, code: NDArray[np.int32], slope: FloatArray) -> None:
-        self.code = code  # >= 0: the cell; -1: np.interp; <= -2: -2 - the cell below a point
+    def __init__(self, cell: NDArray[np.intp], split: FloatArray, slope: FloatArray,
+                 u_step: float | None) -> None:
+        self.cell = cell  # per bucket: the cell below its start; -1: np.interp
+        self.split = split  # per bucket: its one table point, else NaN (never >=)
         self.slope = slope  # numpy's (u[j+1] - u[j]) / (table[j+1] - table[j]); 0 at the end
+        self.u_step = u_step  # u[j] = j * u_step exactly (None: read u)
 
     @classmethod
     def build(cls, table: FloatArray, u: FloatArray) -> _Inverse | None:
         if not bool(np.all(np.diff(table) > 0.0)) or table[0] != 0.0:
             return None  # numpy's ties and its left value: np.interp throughout
         m = cls.BUCKETS
-        edges = np.arange(m + 1) / m
-        below = np.searchsorted(table, edges[:-1], side="right") - 1  # cell of a bucket's start
-        inside = np.searchsorted(table, edges[1:], side="left") - 1 - below  # points inside
-        code = np.where(inside == 0, below, np.where(inside == 1, -2 - below, -1))
-        code = np.append(code, -1)  # bucket m: x >= 1
-        code[0] = -1
+        scaled = table * float(m)  # exact: m is a power of two
+        top = m + 2
+        # points <= b / m and points < (b + 1) / m, per bucket b (both sorted: counting)
+        at_most = np.cumsum(np.bincount(np.minimum(np.ceil(scaled), top).astype(np.intp),
+                                        minlength=top + 1))[:m]
+        below_next = np.cumsum(np.bincount(np.minimum(np.floor(scaled), top).astype(np.intp),
+                                           minlength=top + 1))[:m]
+        cell = at_most - 1
+        inside = below_next - at_most
+        split = np.full(m + 1, np.nan)
+        one = np.flatnonzero(inside == 1)
+        split[one] = table[cell[one] + 1]
+        cell = np.append(np.where(inside <= 1, cell, -1), -1)  # bucket m: x >= 1
+        cell[0] = -1
+        split[0] = np.nan
         slope = np.append((u[1:] - u[:-1]) / (table[1:] - table[:-1]), 0.0)
-        return cls(code.astype(np.int32), slope)
+        step = 1.0 / (u.size - 1)
+        exact = bool(np.array_equal(np.arange(u.size) * step, u))
+        return cls(cell.astype(np.intp), split, slope, step if exact else None)
 
     def freeze(self) -> None:
-        self.code.setflags(write=False)
-        self.slope.setflags(write=False)
+        for a in (self.cell, self.split, self.slope):
+            a.setflags(write=False)
 
     def interp(self, x: FloatArray, table: FloatArray, u: FloatArray) -> FloatArray:
         """np.interp(x, table, u) for the table this was built on."""
-        b = x * float(self.BUCKETS)
-        np.fmax(b, 0.0, out=b)  # NaN and x < 0 to bucket 0, x >= 1 (inf) to the last
-        np.fmin(b, float(self.BUCKETS), out=b)
-        j = self.code[b.astype(np.intp)].astype(np.intp)
-        odd = np.flatnonzero(j < 0)
-        fallback = odd
-        if odd.size:
-            below = j[odd]
-            one = below <= -2
-            at = odd[one]
-            cell = -2 - below[one]
-            j[at] = cell + (x[at] >= table[cell + 1])
-            fallback = odd[~one]
-            j[fallback] = 0
-        out = x - table[j]
-        out *= self.slope[j]
-        out += u[j]
+        # NaN and inf: a bucket out of range, clipped to np.interp's; their cell arithmetic
+        # (replaced) may overflow
+        with np.errstate(invalid="ignore", over="ignore"):
+            b = (x * float(self.BUCKETS)).astype(np.intp)
+            j = np.take(self.cell, b, mode="clip")
+            j += x >= np.take(self.split, b, mode="clip")
+            fallback = np.flatnonzero(j < 0)
+            out = np.take(table, j, mode="clip")
+            np.subtract(x, out, out=out)
+            out *= np.take(self.slope, j, mode="clip")
+            out += np.take(u, j, mode="clip") if self.u_step is None else j * self.u_step
         if fallback.size:
             out[fallback] = np.interp(x[fallback], table, u)
         return out
