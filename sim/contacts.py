@@ -154,7 +154,14 @@ class HullCache:
     def __call__(self, points_xy: FloatArray) -> FloatArray:
         if len(points_xy) == 0:
             return np.zeros((0, 2))
-        rounded = np.round(points_xy / self.res).astype(np.int64)
+        return self.of_rounded(self.rounded(points_xy))
+
+    def rounded(self, points_xy: FloatArray) -> NDArray[np.int64]:
+        """Points in units of the resolution, rounded (elementwise: a run's at once)."""
+        return np.round(points_xy / self.res).astype(np.int64)
+
+    def of_rounded(self, rounded: NDArray[np.int64]) -> FloatArray:
+        """The hull of points given by :meth:`rounded` (non-empty, C-contiguous)."""
         key = rounded.tobytes()
         if key != self.key:
             self.key = key

@@ -486,10 +486,12 @@ class DynamicRehearsal:
         if sup.size:
             hulls = HullCache()
             frames_sup = contacts.frame[sup]
-            edges = np.flatnonzero(np.diff(frames_sup)) + 1
-            for rows in np.split(sup, edges):
-                f = int(contacts.frame[rows[0]])
-                polys[f] = hulls(contacts.pos_m[rows, :2])
+            # the support points of all frames rounded at once, then hulled frame by frame
+            rounded = hulls.rounded(contacts.pos_m[sup, :2])
+            starts = np.flatnonzero(np.diff(frames_sup)) + 1
+            bounds = zip([0, *starts.tolist()], [*starts.tolist(), sup.size], strict=True)
+            for (a, z), f in zip(bounds, frames_sup[np.append(0, starts)].tolist(), strict=True):
+                polys[f] = hulls.of_rounded(rounded[a:z])
             for i, b in enumerate(sim.foot_bodies):
                 hit = sup[(contacts.body[sup] == b).any(axis=1)]
                 in_contact[contacts.frame[hit], i] = True
