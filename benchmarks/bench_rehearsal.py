@@ -41,10 +41,12 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from aer_robot.arrays import FloatArray  # noqa: E402
 from aer_robot.brep import BRep  # noqa: E402
 from aer_robot.mpi import Planner  # noqa: E402
 from aer_robot.scene import load_scene  # noqa: E402
@@ -120,7 +122,63 @@ def side_by_side(plan: BRep, robot: str, pairs: int) -> tuple[float, float, list
         + " ".join(f"{b[0] / a[0]:.2f}" for b, a in zip(bare_t, default_t, strict=True)),
     ]
     lines += breakdown(plan, robot, statistics.median(b[0] for b in bare_t))
+    lines += replay_floor(plan, robot, pairs)
     return r_cpu, r_wall, lines
+
+
+def replay_floor(plan: BRep, robot: str, pairs: int) -> list[str]:
+    """The floor of any rehearsal that changes its controls every step: the default's own
+    controls (every step's ``d.ctrl``, captured from one run) replayed open loop from its
+    first state, one ``mj_step`` per control step and nothing else, against bare MuJoCo's
+    one ``mj_step(m, d, n)`` call, interleaved ``pairs`` times (CPU time)."""
+    rows: list[FloatArray] = []
+    start: dict[str, Any] = {}
+    bare_step = mujoco.mj_step
+
+    def capture(m: mujoco.MjModel, d: mujoco.MjData, nstep: int = 1) -> None:
+        if not rows:
+            start.update(m=m, qpos=d.qpos.copy(), qvel=d.qvel.copy())
+        rows.append(d.ctrl.copy())
+        bare_step(m, d, nstep)
+
+    mujoco.mj_step = capture
+    try:
+        _cli_default(plan, robot)
+    finally:
+        mujoco.mj_step = bare_step
+    m = start["m"]
+    d = mujoco.MjData(m)
+
+    def reset() -> None:
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = start["qpos"]
+        d.qvel[:] = start["qvel"]
+
+    def replay() -> None:
+        reset()
+        ctrl = d.ctrl
+        for row in rows:
+            ctrl[:] = row
+            bare_step(m, d, 1)
+
+    def bare() -> None:
+        reset()
+        d.ctrl[:] = rows[0]
+        bare_step(m, d, len(rows))
+
+    ratios, replay_cpu = [], []
+    for i in range(pairs):
+        t: dict[str, float] = {}
+        for name, fn in ((("bare", bare), ("replay", replay)) if i % 2 == 0
+                         else (("replay", replay), ("bare", bare))):
+            c0 = time.process_time()
+            fn()
+            t[name] = time.process_time() - c0
+        ratios.append(t["bare"] / t["replay"])
+        replay_cpu.append(t["replay"])
+    return [f"  the default's controls replayed open loop, one mj_step per control step (the "
+            f"floor of a per-step rehearsal): CPU median {statistics.median(replay_cpu) * 1e3:.1f}"
+            f" ms, bare/replay {statistics.median(ratios):.2f}"]
 
 
 def breakdown(plan: BRep, robot: str, bare_cpu_s: float) -> list[str]:
