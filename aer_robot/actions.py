@@ -154,20 +154,22 @@ class Node:
 def instantiate(entry: ScriptEntry, action_id: int) -> Node:
     """The planning tree of one script entry, with the action description's properties."""
     a = entry.action
-    root = Node(Level.ACTION, Label(entry.name), action_id, attached=list(a.properties),
+    # the levels read once (an Enum class's attribute costs a __getattr__ call in 3.11)
+    action_l, cycle_l, pose_l, dof_l = Level.ACTION, Level.CYCLE, Level.POSE, Level.DOF
+    root = Node(action_l, Label(entry.name), action_id, attached=list(a.properties),
                 loc=a.loc)
     for ci, cyc in enumerate(a.cycles):
         for rep in range(cyc.repetitions):
-            cn = Node(Level.CYCLE, Label(entry.name, ci, -1, "", rep), action_id, root,
+            cn = Node(cycle_l, Label(entry.name, ci, -1, "", rep), action_id, root,
                       attached=list(cyc.properties), loc=cyc.loc)
             root.children.append(cn)
             for pi, pose in enumerate(cyc.poses):
-                pn = Node(Level.POSE, Label(entry.name, ci, pi, "", rep), action_id, cn,
+                pn = Node(pose_l, Label(entry.name, ci, pi, "", rep), action_id, cn,
                           attached=list(pose.properties), calc=list(pose.calc), loc=pose.loc)
                 cn.children.append(pn)
                 for d in pose.dofs:
                     pn.children.append(
-                        Node(Level.DOF, Label(entry.name, ci, pi, d.track, rep), action_id, pn,
+                        Node(dof_l, Label(entry.name, ci, pi, d.track, rep), action_id, pn,
                              attached=list(d.properties), track=d.track, loc=d.loc)
                     )
     return root

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import gc
 from collections import defaultdict
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -29,6 +29,15 @@ from aer_robot.brep import (
 )
 from aer_robot.errors import InputError, PlanError, SourceLocation
 from aer_robot.labels import Label, LabelPattern
+from aer_robot.merge import (
+    DEFAULT_DURATION_S,
+    DEFAULT_HOLD_S,
+    base_timing,
+    base_value,
+    merge_by_type,
+    merged_dof_values,
+    merged_signal_values,
+)
 from aer_robot.properties.base import (
     Category,
     Channel,
@@ -49,8 +58,9 @@ from aer_robot.timeplanner import (
     spacers_for_gaps,
 )
 
-DEFAULT_DURATION_S = 1.0
-DEFAULT_HOLD_S = 0.0
+# members as constants for the per-node loops: Python 3.11 reads an Enum class's attribute
+# through EnumType.__getattr__, some ten times a plain attribute read
+_L_DOF, _L_POSE, _L_CYCLE, _SOLVING = Level.DOF, Level.POSE, Level.CYCLE, Category.SHAPE_SOLVER
 _POSE = "SetCharShapeParam"  # the sketch property whose posture is the plan's rest
 
 
@@ -252,7 +262,7 @@ class Planner:
         phases = self._bucket(ctx)
         for phase in (1, 3, 4, 5, 6):
             for node, props in phases[phase]:
-                for merged in _merge_by_type(props, ctx.merge_cache):
+                for merged in merge_by_type(props, ctx.merge_cache):
                     merged.apply(ctx, node)
             ctx.brep.touched()
 
@@ -325,25 +335,23 @@ class Planner:
             for pose in root.at_level(Level.POSE):
                 ancestors = [a for a in (pose.parent, pose.parent.parent if pose.parent else None)
                              if a is not None]
-                props = [p for a in ancestors for p in a.attached
-                         if p.category is Category.SHAPE_SOLVER]
-                props += [p for p in (*pose.attached, *pose.calc)
-                          if p.category is Category.SHAPE_SOLVER]
+                props = [p for a in ancestors for p in a.attached if p.category is _SOLVING]
+                props += [p for p in (*pose.attached, *pose.calc) if p.category is _SOLVING]
                 for n in pose.children:
-                    props.extend(p for p in n.attached if p.category is Category.SHAPE_SOLVER)
+                    props.extend(p for p in n.attached if p.category is _SOLVING)
                 if not props:
                     continue
-                merged = tuple(_merge_by_type(props))
+                merged = tuple(merge_by_type(props))
                 if ctx.solver is None:
                     for p in merged:
                         for src in p.sources or [p]:
                             key = f"{src.name} ({src.origin.channel_name})"
                             unsolved[key] = unsolved.get(key, 0) + 1
                     continue
-                signals = _merged_signal_values(pose, ctx.skeleton)
+                signals = merged_signal_values(pose, ctx.skeleton)
                 root = pose.ancestor(Level.ACTION)
                 tracks = tuple(dict.fromkeys(n.track for n in root.at_level(Level.DOF)))
-                own = _merged_dof_values(pose, ctx.skeleton)
+                own = merged_dof_values(pose, ctx.skeleton)
                 req = ShapeRequest(ctx.skeleton, pose.label, merged, signals, dict(previous),
                                    ctx.world, action_tracks=tracks, dof_values=own)
                 solved = ctx.solver.solve_pose(req)
@@ -374,7 +382,7 @@ class Planner:
         if not props or ctx.solver is None or not ctx.roots:
             return
         solved = ctx.solver.solve_pose(ShapeRequest(
-            ctx.skeleton, Label("__posture__"), tuple(_merge_by_type(props)), {}, {},
+            ctx.skeleton, Label("__posture__"), tuple(merge_by_type(props)), {}, {},
             ctx.world, action_tracks=tuple(ctx.skeleton.track_names)))
         for w in ctx.solver.take_warnings():
             ctx.warn(w.replace(str(Label("__posture__")), "the character's posture"))
@@ -396,10 +404,7 @@ class Planner:
                     laid_out = Provenance("layout", "planner", str(pose.label),
                                           f"pose starts at {cursor:.3f} s in the base layout")
                     for node in pose.children:
-                        d = _base_value(node.attached, dur_cls, DEFAULT_DURATION_S,
-                                        ctx.merge_cache)
-                        h = _base_value(node.attached, hold_cls, DEFAULT_HOLD_S,
-                                        ctx.merge_cache)
+                        d, h = base_timing(node.attached, dur_cls, hold_cls, ctx.merge_cache)
                         e = TransitionElement(
                             track=node.track, label=node.label, action_id=root.action_id,
                             start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
@@ -410,8 +415,8 @@ class Planner:
                         ctx.elements[node] = e
                         pose_end = max(pose_end, e.end_s)
                     if not pose.children:
-                        d = _base_value(pose.attached, dur_cls, DEFAULT_DURATION_S)
-                        h = _base_value(pose.attached, hold_cls, DEFAULT_HOLD_S)
+                        d = base_value(pose.attached, dur_cls, DEFAULT_DURATION_S)
+                        h = base_value(pose.attached, hold_cls, DEFAULT_HOLD_S)
                         sp = TransitionElement(
                             track=SPACER_TRACK, label=pose.label, action_id=root.action_id,
                             start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
@@ -430,20 +435,22 @@ class Planner:
         and values written to signal tracks; M3: other shape properties; M4-M6 by category).
         """
         by_cat = {Category.TIMING: 4, Category.TRANSITION: 5, Category.POST_BURN_IN: 6,
-                  Category.SIGNAL: 1}
+                  Category.SIGNAL: 1, Category.SHAPE: -1}
         phases: dict[int, list[tuple[Node, list[Property]]]] = {k: [] for k in (1, 3, 4, 5, 6)}
         is_sig = ctx.skeleton.is_signal
-        shape = Category.SHAPE
+        of_type: dict[type[Property], int] = {}  # by class: a category is class data
         for root in ctx.roots:
             for node in root.walk():
                 attached = node.attached
                 if not attached:
                     continue
-                shape_k = 1 if node.level == Level.DOF and is_sig(node.track) else 3
+                shape_k = 1 if node.level == _L_DOF and is_sig(node.track) else 3
                 local: dict[int, list[Property]] = {}
                 for p in attached:
-                    cat = p.category
-                    k = shape_k if cat is shape else by_cat.get(cat, 0)
+                    k = of_type.get(type(p), 0) or of_type.setdefault(
+                        type(p), by_cat.get(p.category, 0))
+                    if k < 0:
+                        k = shape_k
                     if k:
                         local.setdefault(k, []).append(p)
                 for k, props in local.items():
@@ -514,11 +521,11 @@ def _nodes_at(root: Node, pattern: LabelPattern,
     nodes = root.at_level(level) if by_level is None else by_level.get(level, ())
     for n in nodes:
         lb = n.label
-        if level >= Level.CYCLE and (lb.cycle not in pattern.cycle or lb.rep not in pattern.rep):
+        if level >= _L_CYCLE and (lb.cycle not in pattern.cycle or lb.rep not in pattern.rep):
             continue
-        if level >= Level.POSE and lb.pose not in pattern.pose:
+        if level >= _L_POSE and lb.pose not in pattern.pose:
             continue
-        if level == Level.DOF and not pattern.matches_dof(n.track):
+        if level == _L_DOF and not pattern.matches_dof(n.track):
             continue
         yield n
 
@@ -551,7 +558,7 @@ def _expand_composites(node: Node) -> None:
                 out.append(p)
                 continue
             for q in p.expand():
-                if attr == "calc" and q.category is not Category.SHAPE_SOLVER:
+                if attr == "calc" and q.category is not _SOLVING:
                     node.attached.append(q)
                 else:
                     out.append(q)
@@ -560,82 +567,6 @@ def _expand_composites(node: Node) -> None:
 
 def _has_category(node: Node, cat: Category) -> bool:
     return any(p.category is cat for n in node.walk() for p in (*n.attached, *n.calc))
-
-
-def _merge_by_type(props: Sequence[Property],
-                   cache: dict[tuple[int, ...], Any] | None = None) -> list[Property]:
-    """One merged property per type (7.4.2), in first-appearance order; non-combinable
-    properties come back one by one, sorted by priority.
-
-    With a cache, a list of the same instances (pushed-down properties are shared by every
-    DOF entry of a pose) is merged once per plan."""
-    if cache is not None:
-        whole = (-1, *map(id, props))
-        hit = cache.get(whole)
-        if hit is None:
-            hit = cache[whole] = _merge_groups(props, cache)
-        return list(hit)
-    return _merge_groups(props, None)
-
-
-def _merge_groups(props: Sequence[Property], cache: dict[tuple[int, ...], Any] | None
-                  ) -> list[Property]:
-    groups: dict[type[Property], list[Property]] = defaultdict(list)
-    for p in props:
-        groups[type(p)].append(p)
-    out: list[Property] = []
-    for cls, group in groups.items():
-        group.sort(key=lambda p: p.origin.sort_key())
-        if not cls.combinable:
-            out.extend(group)
-            continue
-        if cache is None:
-            out.append(cls.combine_all(group))
-            continue
-        key = tuple(id(p) for p in group)
-        merged = cache.get(key)
-        if merged is None:
-            merged = cache[key] = cls.combine_all(group)
-        out.append(merged)
-    return out
-
-
-def _base_value(props: Sequence[Property], cls: type[Property] | None, default: float,
-                cache: dict[tuple[int, ...], Any] | None = None) -> float:
-    """Value from properties of the action description only (the base layout)."""
-    if cls is None:
-        return default
-    mine = [p for p in props if isinstance(p, cls) and p.origin.channel <= Channel.ACTION]
-    if not mine:
-        return default
-    (merged,) = _merge_by_type(mine, cache)
-    return max(0.0, merged.effect("value", default))
-
-
-def _merged_dof_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:
-    """The pose's own absolute joint values (what its DOF entries say before solving)."""
-    out: dict[str, float] = {}
-    for n in pose.children:
-        if skeleton.is_signal(n.track):
-            continue
-        vals = [p for p in n.attached if p.name == "SetDOFValue"]
-        if vals:
-            merged = type(vals[0]).combine_all(sorted(vals, key=lambda p: p.origin.sort_key()))
-            m = merged.merged.get("value")
-            if m is not None and m.absolute:
-                out[n.track] = m.offset
-    return out
-
-
-def _merged_signal_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for n in pose.children:
-        if skeleton.is_signal(n.track):
-            vals = [p for p in n.attached if p.name == "SetDOFValue"]
-            if vals:
-                merged = type(vals[0]).combine_all(sorted(vals, key=lambda p: p.origin.sort_key()))
-                out[n.track] = merged.effect("value", skeleton.rest_value(n.track))
-    return out
 
 
 def _count_missing(ctx: PlanContext, root: Node, missing: defaultdict[str, int]) -> int:

@@ -12,6 +12,7 @@ a sketch's ``SetCharShapeParam ... load FILE`` finds FILE beside the sketch or i
 
 from __future__ import annotations
 
+import gc
 import itertools
 import threading
 from collections import OrderedDict
@@ -269,6 +270,20 @@ def load_scene(
 
     Composites come from ``configs/properties/*.props`` and the scene's ``set properties
     FILE`` settings."""
+    # Parsing and binding allocate many small linked objects (tokens, calls, properties);
+    # the cyclic collector would rescan them (and all else alive) for no gain: paused, as
+    # while planning (Planner.plan)
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _load_scene(scene, sketches, edits, robot, registry)
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _load_scene(scene: str | Path, sketches: Sequence[str], edits: Sequence[str],
+                robot: RobotConfig | str | None, registry: Registry | None) -> PlanInputs:
     path = find_scene(str(scene))
     node: SceneNode = read_scene(path)
     base = path.parent

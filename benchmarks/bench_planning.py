@@ -1,14 +1,14 @@
 """Planning and sampling speed (issue: the AER planning core).
 
-Parses and binds a 60-second scene of 5 script tracks and 40 actions on the default robot
-with a character sketch and an edit file, plans it, then samples the whole BRep at 1 kHz.
-Prints CPU times (process time: the machine is shared) per 60 s of performance against the
-floors (issue 16.3): parse and bind plus plan under 50 ms together; 1 kHz sampling under
-25 ms. Each figure is the median of ``--repeat`` runs (an unchanged action file is parsed
-once per process, so the first load, printed beside, is slower). Shape solving is excluded
-(no solver is plugged in). Exit status 1 when a floor is missed, unless ``--no-check``.
+Parses and binds a 60 s scene (5 tracks, 40 actions, a sketch, an edit file), plans it with
+the core alone, samples it at 1 kHz, then does what ``aer plan`` does (the body shape solver
+plugged in: M2 and its plan filter, MuJoCo). CPU times per 60 s of performance against the
+floors (issue 16.3): parse and bind plus plan under 50 ms; 1 kHz sampling under 25 ms. The
+core figures are medians of ``--repeat`` runs (the first load, beside, parses what the
+process had not read), ``aer plan``'s of ``--aer-plan-repeat``. Exit status 1 when a floor
+is missed (``aer plan``'s included), unless ``--no-check``.
 
-    python benchmarks/bench_planning.py [--repeat N] [--no-check]
+    python benchmarks/bench_planning.py [--repeat N] [--aer-plan-repeat N] [--no-check]
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from aer_robot.mpi import Planner
+from aer_robot.planning import body_shape_solver
+from aer_robot.robot_config import load_robot_config
 from aer_robot.scene import load_scene
 
 # Five script tracks over disjoint joints (so the elastic timeline does not serialise them),
@@ -167,14 +169,106 @@ def measure(repeat: int = 5) -> PlanningFigures:
         sample_shape=(int(s.value.shape[0]), int(s.value.shape[1])))
 
 
+@dataclass(frozen=True)
+class AerPlanFigures:
+    """What ``aer plan`` does with the benchmark scene: medians of ``repeat`` runs, CPU s."""
+
+    repeat: int
+    performance_s: float
+    solver_build_cpu_s: float  # the first run's body shape solver (MuJoCo model, balance lever)
+    total_cpu_s: float  # parse+bind, the solver (cached after the first run), plan
+    solve_pose_cpu_s: float  # M2: the solver's pose solves
+    filter_cpu_s: float  # the solver's plan filter (clearance, servo torque and speed)
+    filter_parts_cpu_s: dict[str, float]
+
+    @property
+    def ok(self) -> bool:
+        return self.total_cpu_s / self.performance_s * 60.0 < LOAD_PLAN_FLOOR_S
+
+    def lines(self) -> list[str]:
+        per60 = self.total_cpu_s / self.performance_s * 60.0
+        parts = ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in self.filter_parts_cpu_s.items())
+        return [
+            f"aer plan (body shape solver plugged in, median of {self.repeat}): "
+            f"{self.total_cpu_s * 1e3:.0f} ms CPU = {per60 * 1e3:.0f} ms per 60 s (floor "
+            f"{LOAD_PLAN_FLOOR_S * 1e3:.0f} ms: {per60 / LOAD_PLAN_FLOOR_S:.1f} x) "
+            f"{'ok' if self.ok else 'ABOVE FLOOR'}; of it M2 pose solves "
+            f"{self.solve_pose_cpu_s * 1e3:.0f} ms, the plan filter {self.filter_cpu_s * 1e3:.0f}"
+            f" ms ({parts or 'parts not timed'}); the solver's first build "
+            f"{self.solver_build_cpu_s * 1e3:.0f} ms",
+        ]
+
+
+def _timed(obj: object, name: str, into: dict[str, float]) -> None:
+    """Wrap ``obj.name`` (a callable) so its CPU time adds up in ``into[name]``."""
+    inner = getattr(obj, name)
+
+    def timed(*args: object, **kwargs: object) -> object:
+        c0 = time.process_time()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            into[name] = into.get(name, 0.0) + time.process_time() - c0
+
+    setattr(obj, name, timed)
+
+
+def measure_aer_plan(repeat: int = 1) -> AerPlanFigures:
+    """``aer plan``'s work (aer_robot.planning.plan_scene: load_scene, the body shape solver
+    for the scene's script, Planner(solver=...).plan) on the benchmark scene, ``repeat``
+    times; the solver's pose solves and plan filter (and the filter's two parts, where the
+    sim module still has them) timed by wrapping them."""
+    from aer_robot.sim.shape import plan_filter
+
+    parts: dict[str, float] = {}
+    for name in ("clear_plan_poses", "limit_to_servos"):
+        if hasattr(plan_filter, name):
+            _timed(plan_filter, name, parts)
+    totals, solves, filters, part_runs = [], [], [], []
+    build_s = 0.0
+    performance_s = 0.0
+    with tempfile.TemporaryDirectory() as d:
+        scene = write_scene(Path(d))
+        for i in range(repeat):
+            spent: dict[str, float] = {}
+            parts.clear()
+            c0 = time.process_time()
+            inputs = load_scene(scene)
+            b0 = time.process_time()
+            solver = body_shape_solver(load_robot_config(inputs.skeleton.robot),
+                                       script=inputs.script)
+            if i == 0:
+                build_s = time.process_time() - b0
+            _timed(solver, "solve_pose", spent)
+            _timed(solver, "filter_plan", spent)
+            brep = Planner(solver=solver).plan(inputs)
+            totals.append(time.process_time() - c0)
+            solves.append(spent.get("solve_pose", 0.0))
+            filters.append(spent.get("filter_plan", 0.0))
+            part_runs.append(dict(parts))
+            performance_s = brep.duration_s
+    return AerPlanFigures(
+        repeat=repeat, performance_s=performance_s, solver_build_cpu_s=build_s,
+        total_cpu_s=statistics.median(totals), solve_pose_cpu_s=statistics.median(solves),
+        filter_cpu_s=statistics.median(filters),
+        filter_parts_cpu_s={k: statistics.median(r.get(k, 0.0) for r in part_runs)
+                            for k in parts})
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--aer-plan-repeat", type=int, default=1,
+                    help="runs of aer plan's work (0: not measured, and not checked)")
     ap.add_argument("--no-check", action="store_true", help="do not fail above the floors")
     args = ap.parse_args(argv)
     fig = measure(args.repeat)
     print("\n".join(fig.lines()))
     ok = fig.load_plan_ok and fig.sample_ok
+    if args.aer_plan_repeat > 0:
+        aer = measure_aer_plan(args.aer_plan_repeat)
+        print("\n".join(aer.lines()))
+        ok = ok and aer.ok
     return 0 if ok or args.no_check else 1
 
 

@@ -72,6 +72,9 @@ class Combine(Enum):
 
 
 COMBINE_WORDS: Final = frozenset(c.value for c in Combine)
+# members as constants where every merge reads them: Python 3.11 reads an Enum class's
+# attribute through EnumType.__getattr__, some ten times a plain attribute read
+_ABS, _REL, _ADD = Combine.ABS, Combine.REL, Combine.ADD
 
 
 @dataclass(frozen=True)
@@ -156,11 +159,11 @@ class Affine:
     offset: float = 0.0
 
     def then(self, combine: Combine, v: float) -> Affine:
-        if combine is Combine.ABS:
+        if combine is _ABS:
             return Affine(0.0, v)
-        if combine is Combine.REL:
+        if combine is _REL:
             return Affine(self.scale * v, self.offset * v)
-        if combine is Combine.ADD:
+        if combine is _ADD:
             return Affine(self.scale, self.offset + v)
         return Affine(self.scale / 2.0, (self.offset + v) / 2.0)  # AVG
 

@@ -45,13 +45,17 @@ def tension_unit(p: Property, ctx: PlanContext) -> float:
 def refuse_negative(prop: Property, key: str, what: str) -> None:
     """A line asking for a negative absolute value or a negative factor of a quantity that
     cannot be negative (a duration, a hold, a tension, a damping) is an error at its line
-    (issue 17, point 5), never clamped to zero."""
+    (issue 17, point 5), never clamped to zero. Checked once per (merged) instance."""
+    checked: set[str] = prop.memo.setdefault("nonnegative", set())
+    if key in checked:
+        return
     for src in prop.sources or [prop]:
         v = src.values.get(key)
         if isinstance(v, (int, float)) and v < 0 and src.combine in (Combine.ABS, Combine.REL):
             kind = "factor" if src.combine is Combine.REL else what
             raise InputError(src.origin.loc, f"{src.name} {src.combine.value} {v:g}",
                              f"a {kind} >= 0")
+    checked.add(key)
 
 
 def refuse_result(prop: Property, value: float, what: str, high: float, unit: str,
@@ -73,8 +77,9 @@ UNIT_PARAM = Param("unit", "choice", choices=("thesis", "nm"), default="thesis",
 def dof_sequences(ctx: PlanContext, root: Node) -> dict[str, list[TransitionElement]]:
     """The action's elements per joint in time order (its successive poses)."""
     seq: dict[str, list[TransitionElement]] = {}
+    dof = Level.DOF  # read once (an Enum class's attribute costs a __getattr__ call in 3.11)
     for node in root.walk():
-        if node.level == Level.DOF and node in ctx.elements:
+        if node.level == dof and node in ctx.elements:
             seq.setdefault(node.track, []).append(ctx.elements[node])
     for v in seq.values():
         v.sort(key=lambda e: e.start_s)

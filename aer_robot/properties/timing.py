@@ -91,10 +91,13 @@ class _TimeLength(Property):
         e = ctx.element(node)
         if e is None:
             return
-        what = "duration" if self.attr == "duration_s" else "hold"
-        refuse_negative(self, "value", f"{what} in seconds")
-        new = self.effect("value", self.default_s)
-        refuse_result(self, new, what, MAX_PLAN_DURATION_S, "s", e.label)
+        new = self.memo.get("length_s")  # checked once per (merged) instance
+        if new is None:
+            what = "duration" if self.attr == "duration_s" else "hold"
+            refuse_negative(self, "value", f"{what} in seconds")
+            new = self.effect("value", self.default_s)
+            refuse_result(self, new, what, MAX_PLAN_DURATION_S, "s", e.label)
+            self.memo["length_s"] = new
         setattr(e, self.attr, new)
         note_provenance(e, self.attr, self)
         if self.values.get("mode") == "local":
