@@ -4,7 +4,8 @@
    (31 X430 + 8 X330 servos, 10-byte command blocks) and two Fast Sync Reads (15- and
    10-byte telemetry), fed to ``Emulator.handle_bytes``; with the plant held still
    (``--realtime`` semantics, no stepping) and in lockstep (one 10 ms plant period per
-   cycle: 5 MuJoCo steps of the firmware and the robot). Prints CPU time per cycle (and
+   cycle: 5 MuJoCo steps of the firmware and the robot; and at the 4 Mbps budget's period,
+   as bench_stream.py's paced emulator, against a floor of 0.6). Prints CPU per cycle (and
    wall time), cycles/s, instruction packets/s, and the CPU time's ratio to the cycle's
    wire time at 1, 2 and 4 Mbps: below 1 the emulator keeps up with the wire it paces.
 2. Through the pseudo-terminal: ``python -m aer_robot.hardware.emulator`` in its own process,
@@ -19,6 +20,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from typing import Any
 
@@ -32,6 +34,8 @@ from aer_robot.hardware.robot import load_robot_hardware
 from aer_robot.hardware.stream_bus import StreamBus
 
 ROBOT = "aer_humanoid"
+#: the emulator's CPU per cycle at most this share of the cycle's wire time (issue 16.3)
+CPU_FLOOR = 0.6
 
 
 def _setup_direct(emu: Any, groups: Any) -> None:
@@ -50,8 +54,12 @@ def _setup_direct(emu: Any, groups: Any) -> None:
 def emulator_alone(plant: str, cycles: int) -> None:
     hw = load_robot_hardware(ROBOT)
     groups = plan_groups([j.model for j in hw.joints], hw.ids)
-    for lockstep in (False, True):
-        emu = build_emulator(ROBOT, plant=plant, realtime=not lockstep)
+    top = budget(groups, 4_000_000, 0.0).max_rate_hz
+    # plant held; lockstep at 10 ms a cycle; lockstep at the 4 Mbps budget's period (the
+    # paced benchmark's emulator: bench_stream.py)
+    for lockstep, step_s in ((False, 0.01), (True, 0.01), (True, 1.0 / top)):
+        emu = build_emulator(ROBOT, plant=plant, realtime=not lockstep, lockstep_step_s=step_s)
+        emu.host_baud = 4_000_000  # who hears: each servo's baud against the host's
         _setup_direct(emu, groups)
         packets = []
         for g in groups:
@@ -79,13 +87,19 @@ def emulator_alone(plant: str, cycles: int) -> None:
             emu.outbox.clear()
         dt = (time.perf_counter() - t0) / cycles
         cpu = (time.process_time() - c0) / cycles
-        mode = f"lockstep ({plant} plant, 10 ms per cycle)" if lockstep else "plant held"
+        mode = f"lockstep ({plant} plant, {step_s * 1e3:.2f} ms per cycle)" if lockstep \
+            else "plant held"
         wire = {b: budget(groups, b, 0.0).wire_time_s for b in (1_000_000, 2_000_000,
                                                                  4_000_000)}
         print(f"emulator alone, {mode}: {cpu * 1e3:.2f} ms CPU per cycle ({dt * 1e3:.2f} ms "
               f"wall), {1 / cpu:.0f} cycles/s, {len(packets) / cpu:.0f} instruction "
               f"packets/s; CPU / wire time: " + ", ".join(
                   f"{cpu / w:.2f} at {b // 1_000_000} Mbps" for b, w in wire.items()))
+        if lockstep and step_s != 0.01:
+            ratio = cpu / wire[4_000_000]
+            print(f"  at 4 Mbps (the paced loop's cycle): CPU / wire {ratio:.2f} (floor <= "
+                  f"{CPU_FLOOR:.2f}: {'ok' if ratio <= CPU_FLOOR else 'ABOVE'}); load average "
+                  f"{os.getloadavg()[0]:.1f}")
 
 
 def through_pty(plant: str, cycles: int) -> None:
