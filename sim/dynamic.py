@@ -366,7 +366,8 @@ class DynamicRehearsal:
                 if held_cols.size:
                     # the held overrides over the rows up to the next event, at once (they
                     # change only at events; this row was read as planned_ctrl above)
-                    ctrl[k:next_event[k], held_cols] = held_vals
+                    for row in ctrl_rows[k:next_event[k]]:   # (row views: a third the cost)
+                        row[held_cols] = held_vals
             qpos_rows[k][:] = qpos_v
             qvel_rows[k][:] = qvel_v
             ctrl_v[:] = ctrl_rows[k]
@@ -545,14 +546,16 @@ def _held_arrays(held: list[_Held], n_d: int) -> tuple[IndexArray, FloatArray]:
         return np.zeros(0, dtype=np.intp), np.zeros(0)
     if len(live) == 1:
         dofs = live[0].dofs
-        n = dofs.size
         # u0 = kL thL + kH thH, -K, -kd in plain floats (the same operations as the
         # elementwise ones below, a third the cost for the few DOFs a controller holds)
-        rows = live[0].params.tolist()
-        vals = np.array([kl * tl + kh * th for kl, kh, _, tl, th in rows]
-                        + [-(kl + kh) for kl, kh, _, _, _ in rows]
-                        + [-kd for _, _, kd, _, _ in rows])
-        return _held_cols(n_d, dofs), vals
+        u0_l: list[float] = []
+        k_l: list[float] = []
+        kd_l: list[float] = []
+        for kl, kh, kd, tl, th in live[0].params.tolist():
+            u0_l.append(kl * tl + kh * th)
+            k_l.append(-(kl + kh))
+            kd_l.append(-kd)
+        return _held_cols(n_d, dofs), np.array(u0_l + k_l + kd_l)
     else:
         merged: dict[int, FloatArray] = {}
         for h in live:
