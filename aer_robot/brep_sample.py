@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from aer_robot.brep import BRep
 
 
-#: samples per piece of a DOF row in the gain computation (four arrays of 128 kB: in cache)
+#: samples per piece of a DOF row in the gain computation (a few arrays of 128 kB: in cache)
 _GAIN_COLUMNS: Final = 16384
 #: moving samples per piece of the curve evaluation (a few 256 kB temporaries)
 _MOVING_CHUNK: Final = 32768
@@ -164,6 +164,63 @@ class _Compiled:
                 if damping is not None:
                     damping.ravel()[flat] = self.d0[el] + (self.d1[el] - self.d0[el]) * pc
 
+    def _gains(self, value: FloatArray, tension: FloatArray, damping: FloatArray | None,
+               i_start: NDArray[np.int64], reach: NDArray[np.int64]
+               ) -> tuple[FloatArray, FloatArray]:
+        """kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
+        the formula of aer_robot.actuator.isoangle_gains, and ``damping`` = ratio x T when
+        given. Computed in place on pieces of a DOF row that stay in cache; a piece that no
+        element changes (a DOF at rest, a long hold) holds one value and one tension, so its
+        gains are computed once and filled."""
+        sk = self.skeleton
+        n_d, n_t = tension.shape
+        step = _GAIN_COLUMNS
+        n_ch = -(-n_t // step)
+        # the pieces an element's start, move or offsets touch
+        rows = self.track_of[: i_start.size]
+        touch = i_start < reach
+        marks = np.zeros((n_d, n_ch + 1), dtype=np.int64)
+        if n_t:
+            np.add.at(marks, (rows[touch], i_start[touch] // step), 1)
+            np.add.at(marks, (rows[touch], (np.minimum(reach, n_t)[touch] - 1) // step + 1), -1)
+        still = np.cumsum(marks, axis=1)[:, :n_ch] == 0
+        lo_all = sk.theta_low_rad
+        span_all = sk.theta_high_rad - sk.theta_low_rad
+        ratio = float(sk.default_damping_ratio)
+        k_high = np.empty((n_d, n_t))
+        k_low = np.empty((n_d, n_t))
+        rk, ck = np.nonzero(still)
+        if rk.size:  # the same operations on one sample per still piece
+            tr0 = tension[rk, ck * step]
+            kh0 = value[rk, ck * step] - lo_all[rk]
+            kh0 *= tr0
+            kh0 /= span_all[rk]
+            np.maximum(kh0, 0.0, out=kh0)
+            np.minimum(kh0, tr0, out=kh0)
+            kl0 = tr0 - kh0
+            d0 = tr0 * ratio
+            for i, (k, c) in enumerate(zip(rk.tolist(), ck.tolist(), strict=True)):
+                a, z = c * step, c * step + step
+                k_high[k, a:z] = kh0[i]
+                k_low[k, a:z] = kl0[i]
+                if damping is not None:
+                    damping[k, a:z] = d0[i]
+        lo, set_span = lo_all.tolist(), span_all.tolist()
+        rk, ck = np.nonzero(~still)
+        for k, c in zip(rk.tolist(), ck.tolist(), strict=True):
+            lo_k, span_k = lo[k], set_span[k]
+            a, z = c * step, c * step + step
+            kh, tr = k_high[k, a:z], tension[k, a:z]
+            if damping is not None:
+                np.multiply(tr, ratio, out=damping[k, a:z])
+            np.subtract(value[k, a:z], lo_k, out=kh)
+            kh *= tr
+            kh /= span_k
+            np.maximum(kh, 0.0, out=kh)
+            np.minimum(kh, tr, out=kh)
+            np.subtract(tr, kh, out=k_low[k, a:z])
+        return k_low, k_high
+
     def evaluate(self, t: FloatArray) -> Samples:
         n_t, n_tr, n_d = t.size, len(self.names), self.n_dofs
         sk = self.skeleton
@@ -188,6 +245,7 @@ class _Compiled:
             self._moving(moving[np.argsort(self.curve_id[moving], kind="stable")], counts, t,
                          i_start, value, tension, None if ratio_only else damping)
         # Offset curves over each element's transition and hold.
+        reach = np.maximum(i_move_end, i_start + 1)  # samples an element changes
         for j, curves in self.offsets:
             a = int(i_start[j])
             z = int(np.searchsorted(t, self.end[j], side="right"))
@@ -197,27 +255,8 @@ class _Compiled:
                 span = float(self.end[j] - self.start[j])
                 for c in curves:
                     value[k, a:z] += c.evaluate(elapsed, span)
-        # kH = T (v - thL) / (thH - thL), kL = T - kH (eqs 6.10-6.11, no external torque),
-        # computed in place on pieces of a DOF row that stay in cache between the operations:
-        # the same formula as aer_robot.actuator.isoangle_gains.
-        lo = sk.theta_low_rad.tolist()
-        set_span = (sk.theta_high_rad - sk.theta_low_rad).tolist()
-        ratio = float(sk.default_damping_ratio)
-        k_high = np.empty((n_d, n_t))
-        k_low = np.empty((n_d, n_t))
-        step = _GAIN_COLUMNS
-        for k in range(n_d):
-            lo_k, span_k = lo[k], set_span[k]
-            for a in range(0, n_t, step):
-                z = a + step
-                kh, tr = k_high[k, a:z], tension[k, a:z]
-                if ratio_only:
-                    np.multiply(tr, ratio, out=damping[k, a:z])
-                np.subtract(value[k, a:z], lo_k, out=kh)
-                kh *= tr
-                kh /= span_k
-                np.maximum(kh, 0.0, out=kh)
-                np.minimum(kh, tr, out=kh)
-                np.subtract(tr, kh, out=k_low[k, a:z])
+                reach[j] = max(int(reach[j]), z)
+        k_low, k_high = self._gains(value, tension, damping if ratio_only else None,
+                                    i_start[:dof_el], reach[:dof_el])
         return Samples(times_s=t, tracks=self.names, n_dofs=n_d, value=value.T,
                        tension=tension.T, damping=damping.T, k_low=k_low.T, k_high=k_high.T)

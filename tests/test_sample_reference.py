@@ -139,17 +139,20 @@ def test_sampler_equals_the_element_by_element_reference(b: BRep, seed: int) -> 
     _assert_equal(b.sample(t), reference(b, t))
 
 
-@pytest.mark.parametrize("scene", ["wave_tension", "greeting"])
-def test_reference_on_a_planned_scene_at_1khz(scene: str) -> None:
+@pytest.mark.parametrize(("scene", "rate_hz"),
+                         [("wave_tension", 1000.0), ("greeting", 1000.0), ("greeting", 5000.0)])
+def test_reference_on_a_planned_scene(scene: str, rate_hz: float) -> None:
     """A shipped scene under the old man's sketch (tension ramps, shake offsets), planned by
-    the core alone (no shape solver), at the streamer's and the rehearsal's 1 kHz."""
+    the core alone (no shape solver), at the streamer's and the rehearsal's 1 kHz, and at
+    5 kHz: more samples per DOF row than one piece of the gain computation, so pieces that
+    no element changes (filled) lie beside pieces computed sample by sample."""
     from aer_robot.mpi import Planner
     from aer_robot.scene import load_scene
 
     b = Planner().plan(load_scene(scene, sketches=["old_man"]))
-    t = np.arange(int(np.floor(b.duration_s * 1000.0 + 1e-9)) + 1) / 1000.0  # sample_rate's
+    t = np.arange(int(np.floor(b.duration_s * rate_hz + 1e-9)) + 1) / rate_hz  # sample_rate's
     want = reference(b, t)
     _assert_equal(b.sample(t), want)
     b.touched()
-    _assert_equal(b.sample_rate(1000.0), want)
+    _assert_equal(b.sample_rate(rate_hz), want)
     assert any(e.offsets for tr in b.tracks.values() for e in tr)  # the shake is sampled
