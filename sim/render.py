@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
@@ -70,32 +71,147 @@ def check_camera(rehearsal: Rehearsal, camera: str) -> None:
     _camera(rehearsal, camera)
 
 
+#: the renderers kept open in this process once :func:`keep_renderers` was called, by
+#: (the model's visual assets, width, height): a rehearsal's model is a copy of its robot's
+_KEPT: dict[tuple[bytes, int, int], Any] = {}
+_KEEP = False
+_KEEP_MAX = 4
+
+
+def keep_renderers() -> None:
+    """Keep each offscreen renderer open for the rest of this process (one per robot's
+    look and size, at most four): a worker rendering variant after variant of one robot
+    opens one GL context, not one per video or sheet (``aer explore``). Closed at exit."""
+    global _KEEP
+    if not _KEEP:
+        import atexit
+
+        atexit.register(_close_kept)
+    _KEEP = True
+
+
+def _close_kept() -> None:
+    for renderer in _KEPT.values():
+        renderer.close()
+    _KEPT.clear()
+
+
+def _assets_key(m: Any) -> bytes:
+    """What a GL context takes from a model when it is made (textures, meshes, height
+    fields, skins, the planes' grids, buffer and quality settings): models alike in these
+    (copies of one robot's) can share a renderer."""
+    import hashlib
+
+    digest = hashlib.blake2b(digest_size=16)
+    planes = np.asarray(m.geom_type) == mujoco.mjtGeom.mjGEOM_PLANE
+    for part in (m.tex_data, m.tex_width, m.tex_height, m.tex_nchannel, m.mesh_vert,
+                 m.mesh_face, m.mesh_normal, m.mesh_texcoord, m.hfield_data, m.skin_vert,
+                 m.skin_face, m.geom_size[planes], m.geom_matid[planes], m.mat_texrepeat,
+                 m.mat_texid, m.flex_vert if hasattr(m, "flex_vert") else np.zeros(0)):
+        arr = np.ascontiguousarray(part)
+        digest.update(str(arr.shape).encode())
+        digest.update(arr.tobytes())
+    q, g = m.vis.quality, m.vis.global_
+    digest.update(repr((q.shadowsize, q.offsamples, q.numslices, q.numstacks, q.numquads,
+                        g.offwidth, g.offheight, m.vis.map.zfar, m.vis.map.znear,
+                        m.stat.extent)).encode())
+    return digest.digest()
+
+
+def _open_renderer(m: Any, width: int, height: int) -> tuple[Any, bool]:
+    """A renderer for the model at that size, and whether it is kept (not to be closed)."""
+    key = (_assets_key(m), width, height) if _KEEP else (b"", width, height)
+    if key in _KEPT:  # each frame is drawn whole between yields: iterators may share it
+        return _KEPT[key], True
+    try:
+        renderer = mujoco.Renderer(m, height=height, width=width)
+    except (ImportError, RuntimeError, AttributeError, mujoco.FatalError) as exc:
+        # what mujoco's EGL / OSMesa / GLFW backends raise when no context can be made
+        raise SimError(f"cannot open an offscreen GL context ({exc}); set MUJOCO_GL=egl") from None
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    if _KEEP:
+        while len(_KEPT) >= _KEEP_MAX:  # the oldest goes
+            _KEPT.pop(next(iter(_KEPT))).close()
+        _KEPT[key] = renderer
+    return renderer, _KEEP
+
+
 def render_frames(rehearsal: Rehearsal, *, width: int = 640, height: int = 480,
                   camera: str = AUTO_CAMERA, frames: Sequence[int] | None = None
                   ) -> Iterator[Image]:
     """RGB images (height, width, 3) of the rehearsal's frames (all, or the given indices)."""
     m = rehearsal.model
     cam = _camera(rehearsal, camera)
+    if isinstance(cam, str):  # a camera of the model
+        name = cam
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        cam.fixedcamid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
+        follow = False
+    else:
+        follow = True
     d = mujoco.MjData(m)
+    option = mujoco.MjvOption()
+    renderer, kept = _open_renderer(m, width, height)
     try:
-        renderer = mujoco.Renderer(m, height=height, width=width)
-    except (ImportError, RuntimeError, AttributeError, mujoco.FatalError) as exc:
-        # what mujoco's EGL / OSMesa / GLFW backends raise when no context can be made
-        raise SimError(f"cannot open an offscreen GL context ({exc}); set MUJOCO_GL=egl") from None
-    try:
-        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         idx = range(rehearsal.frame_t_s.size) if frames is None else frames
         for f in idx:
             d.qpos[:] = rehearsal.frame_qpos[f]
             mujoco.mj_forward(m, d)
-            if not isinstance(cam, str):
+            if follow:
                 com = rehearsal.com_m[f]
                 cam.lookat[:] = (com[0], com[1], max(float(com[2]), 0.05))
-            renderer.update_scene(d, camera=cam)
+            # this rehearsal's model, whichever model the (kept) renderer was made for
+            mujoco.mjv_updateScene(m, d, option, None, cam, mujoco.mjtCatBit.mjCAT_ALL.value,
+                                   renderer.scene)
             yield np.array(renderer.render())
     finally:
-        renderer.close()
+        if not kept:
+            renderer.close()
+
+
+def video_frames(rehearsal: Rehearsal, fps: float = 25.0) -> range:
+    """The indices of the frames :func:`write_video` shows at ``fps``."""
+    return range(0, rehearsal.frame_t_s.size, _frame_stride(rehearsal, fps))
+
+
+def nearest_frames(picks: Sequence[int], among: range) -> list[int]:
+    """Each of ``picks`` moved to the nearest index in ``among`` (a video's frames: at most
+    half a video frame away), so a sheet can show frames the video already rendered."""
+    last = len(among) - 1
+    return [among[min(last, max(0, round((p - among.start) / among.step)))] for p in picks]
+
+
+@dataclass
+class FrameTap:
+    """Keeps the frames ``wanted`` as a video renders them (before its captions): the
+    contact sheet and the explore strip take their pictures from the video's frames."""
+
+    wanted: set[int]
+    images: dict[int, Image] = field(default_factory=dict)
+
+    def __call__(self, frame: int, img: Image) -> None:
+        if frame in self.wanted:
+            self.images[frame] = img
+
+
+def fit_image(img: Image, width: int, height: int) -> Image:
+    """``img`` at ``width`` x ``height``: the centre cropped to that aspect (the same camera,
+    a narrower or shorter field of view), then resampled (Lanczos)."""
+    from PIL import Image as PILImage
+
+    h, w = img.shape[:2]
+    if (w, h) == (width, height):
+        return img
+    if w * height > width * h:  # too wide: keep the middle columns
+        cw = round(h * width / height)
+        img = img[:, (w - cw) // 2:(w - cw) // 2 + cw]
+    elif w * height < width * h:  # too tall: keep the middle rows
+        ch = round(w * height / width)
+        img = img[(h - ch) // 2:(h - ch) // 2 + ch]
+    pic = PILImage.fromarray(np.ascontiguousarray(img))
+    return np.asarray(pic.resize((width, height), PILImage.Resampling.LANCZOS), dtype=np.uint8)
 
 
 def _overlay_font(size_px: int) -> Any:
@@ -139,12 +255,16 @@ def frame_caption(t_s: float, spans: Sequence[ActionSpan]) -> list[str]:
 
 def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: int = 640,
                 height: int = 480, camera: str = AUTO_CAMERA,
-                brep: BRep | None = None, caption: bool = True, audio: bool = True) -> Path:
+                brep: BRep | None = None, caption: bool = True, audio: bool = True,
+                on_frame: Callable[[int, Image], None] | None = None,
+                preset: str | None = None, threads: int | None = None) -> Path:
     """Render the rehearsal to an MP4 at about ``fps`` frames per second (real time): video
     time t shows plan time ``frame_t_s[0] + t``. With ``caption`` each frame carries its
     timecode (mm:ss.ss, plan time) and the names of the actions of ``brep`` playing. With
     ``audio`` and a plan whose scene names audio (``meta.audio``), the video carries that
-    sound on the same time (:func:`mux_audio`)."""
+    sound on the same time (:func:`mux_audio`). ``on_frame(index, image)`` sees each frame
+    as rendered, before its caption (a :class:`FrameTap`); ``preset`` and ``threads`` are
+    x264's (default: its own, ``medium`` and as many threads as it likes)."""
     try:
         import imageio.v2 as imageio
     except ImportError:
@@ -156,12 +276,16 @@ def write_video(rehearsal: Rehearsal, path: Path, *, fps: float = 25.0, width: i
     path.parent.mkdir(parents=True, exist_ok=True)
     spans = action_spans(brep) if brep is not None else []
     font = caption_font(height) if caption else None
+    x264 = ([] if preset is None else ["-preset", preset]) + (
+        [] if threads is None else ["-threads", str(threads)])
     writer = imageio.get_writer(str(path), fps=actual, codec="libx264", quality=7,
-                                macro_block_size=2)
+                                macro_block_size=2, output_params=x264 or None)
     try:
-        frames = range(0, rehearsal.frame_t_s.size, stride)
+        frames = video_frames(rehearsal, fps)
         for f, img in zip(frames, render_frames(rehearsal, width=width, height=height,
                                                 camera=camera, frames=frames), strict=True):
+            if on_frame is not None:
+                on_frame(f, img)
             if font is not None:
                 img = overlay_text(img, frame_caption(float(rehearsal.frame_t_s[f]), spans),
                                    font)
@@ -207,22 +331,40 @@ def mux_audio(video: Path, clip: AudioClip, start_s: float, end_s: float) -> Pat
     return video
 
 
+def contact_sheet_frames(rehearsal: Rehearsal, n_frames: int = 12,
+                         among: range | None = None) -> list[int]:
+    """The frames of :func:`write_contact_sheet`: ``n_frames`` evenly spaced, each moved
+    to the nearest of ``among`` (a video's frames) if given."""
+    n_all = rehearsal.frame_t_s.size
+    picks = [int(i) for i in np.linspace(0, n_all - 1, min(n_frames, n_all)).round()]
+    if among is not None:
+        picks = nearest_frames(picks, among)
+    return sorted(set(picks))
+
+
 def write_contact_sheet(rehearsal: Rehearsal, path: Path, *, n_frames: int = 12,
                         columns: int = 4, width: int = 320, height: int = 240,
-                        camera: str = AUTO_CAMERA, title: str | None = None) -> Path:
+                        camera: str = AUTO_CAMERA, title: str | None = None,
+                        images: dict[int, Image] | None = None) -> Path:
     """A grid of ``n_frames`` evenly spaced frames, each labelled with its time; ``title``
-    (default: robot and mode) heads it, e.g. :func:`aer_robot.sim.report_html.variant_title`."""
-    n_all = rehearsal.frame_t_s.size
-    picks = np.unique(np.linspace(0, n_all - 1, min(n_frames, n_all)).round().astype(int))
-    images = list(render_frames(rehearsal, width=width, height=height, camera=camera,
-                                frames=[int(i) for i in picks]))
+    (default: robot and mode) heads it, e.g. :func:`aer_robot.sim.report_html.variant_title`.
+    With ``images`` (frames already rendered, e.g. a video's by a :class:`FrameTap`) the
+    sheet shows those, scaled to ``width`` x ``height``, rendering none."""
+    if images:
+        picks = sorted(images)
+        images_ = [fit_image(images[f], width, height) for f in picks]
+    else:
+        picks = contact_sheet_frames(rehearsal, n_frames)
+        images_ = list(render_frames(rehearsal, width=width, height=height, camera=camera,
+                                     frames=picks))
+    images = dict(zip(picks, images_, strict=True))
     rows = math.ceil(len(images) / columns)
     fig, axes = plt.subplots(rows, columns, figsize=(columns * width / 100, rows * height / 100),
                              dpi=100, squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, img, f in zip(axes.ravel(), images, picks, strict=False):
-        ax.imshow(img)
+    for ax, f in zip(axes.ravel(), picks, strict=False):
+        ax.imshow(images[f])
         ax.set_title(f"t = {rehearsal.frame_t_s[f]:.2f} s", fontsize=8)
     fig.suptitle(title or f"{rehearsal.robot} - {rehearsal.mode} rehearsal", fontsize=10)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.97))
@@ -411,11 +553,18 @@ def export_trajectory(rehearsal: Rehearsal, path: Path | str, *,
 
 def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Path, *,
                      video: bool = True, camera: str = AUTO_CAMERA, brep: BRep | None = None,
-                     width: int = 640, height: int = 480) -> dict[str, Path]:
+                     width: int = 640, height: int = 480, tap: FrameTap | None = None,
+                     preset: str | None = None, threads: int | None = None,
+                     mark: Callable[[str], None] | None = None) -> dict[str, Path]:
     """Write report.json, summary.txt, trajectory.csv, plots/*.png, contact_sheet.png and
     (with ``video``) rehearsal.mp4 (``width`` x ``height``, captioned with ``brep``'s
-    actions) into ``out_dir``; returns the paths by name. With ``brep`` the contact sheet's
-    title names the scene, sketches and edits."""
+    actions; ``preset``, ``threads``: x264's) into ``out_dir``; returns the paths by name.
+    With ``brep`` the contact sheet's title names the scene, sketches and edits. With a
+    video, each frame is rendered once: the sheet shows the video's frames nearest its
+    picks (and ``tap`` keeps the frames it wants too). ``mark(phase)`` is called as each
+    phase starts (``plots``, ``video``, ``sheet``: a caller's CPU clock)."""
+    mark = mark or (lambda phase: None)
+    mark("plots")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
@@ -431,16 +580,29 @@ def write_report_dir(rehearsal: Rehearsal, report: ValidationReport, out_dir: Pa
         paths["balance"] = plot_balance(rehearsal, plots / "balance.png")
     title = (f"{variant_title(brep, rehearsal.mode)} on {rehearsal.robot}" if brep is not None
              else None)
-    paths["contact_sheet"] = write_contact_sheet(rehearsal, out / "contact_sheet.png",
-                                                 camera=camera, title=title)
+    sheet: dict[int, Image] | None = None
     if video:
+        picks = contact_sheet_frames(rehearsal, among=video_frames(rehearsal))
+        mine = FrameTap(set(picks))
+
+        def both(f: int, img: Image) -> None:
+            mine(f, img)
+            if tap is not None:
+                tap(f, img)
+
+        mark("video")
         paths["video"] = write_video(rehearsal, out / "rehearsal.mp4", camera=camera,
-                                     brep=brep, width=width, height=height)
+                                     brep=brep, width=width, height=height, on_frame=both,
+                                     preset=preset, threads=threads)
+        sheet = mine.images
+    mark("sheet")
+    paths["contact_sheet"] = write_contact_sheet(rehearsal, out / "contact_sheet.png",
+                                                 camera=camera, title=title, images=sheet)
     return paths
 
 
-__all__ = ["caption_font", "check_camera", "export_trajectory", "frame_caption", "moving_dofs",
-           "mux_audio", "overlay_text",
-           "plot_balance", "plot_gains", "plot_tracking", "render_frames",
-           "trajectory_channels", "write_contact_sheet", "write_report_dir",
-           "write_trajectory_csv", "write_video"]
+__all__ = ["FrameTap", "caption_font", "check_camera", "contact_sheet_frames",
+           "export_trajectory", "fit_image", "frame_caption", "keep_renderers", "moving_dofs",
+           "mux_audio", "nearest_frames", "overlay_text", "plot_balance", "plot_gains",
+           "plot_tracking", "render_frames", "trajectory_channels", "video_frames",
+           "write_contact_sheet", "write_report_dir", "write_trajectory_csv", "write_video"]

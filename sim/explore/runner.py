@@ -1,11 +1,11 @@
 """Running the variants in parallel: on this machine's cores or on a Ray cluster (9.3).
 
-Workers are processes (the GIL): each imports the rehearsal once (:func:`warm_up`) and
-runs many variants. :func:`run_local` uses a process pool (``spawn``: no GL context or
-thread is inherited); :func:`run_ray` one Ray actor per worker on the cluster at an
-address (the optional extra ``aer-robot[cluster]``). Both call ``on_result`` in this
-process as each variant finishes, in the order they finish, so the results table grows as
-they do. A variant whose worker fails (it died, Ray lost it) is a failed row, never the
+Workers are processes (the GIL): each imports the rehearsal once (:func:`warm_up`), keeps
+its renderer and runs many variants, its threads within its share of the cores
+(:func:`thread_share`). :func:`run_local` uses a process pool (``spawn``: no GL context
+or thread is inherited); :func:`run_ray` one Ray actor per worker (``aer-robot[cluster]``).
+Both call ``on_result`` in this process as each variant finishes, in the order they
+finish. A variant whose worker fails (it died, Ray lost it) is a failed row, never the
 end of the run. On Ctrl-C the workers are stopped and the interrupt goes on to the caller.
 """
 
@@ -16,13 +16,23 @@ import multiprocessing
 import os
 import signal
 import socket
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any
 
 from aer_robot.errors import AerError, InputError, SourceLocation
 from aer_robot.sim.explore.variants import Variant
-from aer_robot.sim.explore.worker import Settings, VariantResult, failed, run_variant, warm_up
+from aer_robot.sim.explore.worker import (
+    Settings,
+    VariantResult,
+    failed,
+    run_variant,
+    thread_env,
+    thread_share,
+    warm_up,
+)
 
 OnResult = Callable[[Variant, VariantResult], None]
 #: what a worker's failure can raise in the caller besides our own errors: a worker that
@@ -41,21 +51,39 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _init_worker() -> None:
+def _init_worker(threads: int) -> None:
     # Ctrl-C in a terminal reaches the whole process group: the parent decides, the
     # workers are stopped by it (and would print a traceback each otherwise)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    warm_up()
+    warm_up(threads)
+
+
+@contextmanager
+def _worker_env(threads: int) -> Iterator[None]:
+    """The thread variables in this process's environment while it starts its workers
+    (they take it at spawn, before they import numpy), as they were afterwards."""
+    env = thread_env(threads)
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for name in env:
+            os.environ.pop(name, None)
 
 
 def run_local(variants: Sequence[Variant], settings: Settings, workers: int,
               on_result: OnResult) -> None:
-    """Run the variants on ``workers`` processes of this machine."""
-    pool = ProcessPoolExecutor(max_workers=max(1, min(workers, len(variants))),
-                               mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_worker)
-    pending: dict[Future[VariantResult], Variant] = {
-        pool.submit(run_variant, v, settings): v for v in variants}
+    """Run the variants on ``workers`` processes of this machine, each with
+    ``cores // workers`` cores' worth of threads (:func:`thread_share`)."""
+    n = max(1, min(workers, len(variants)))
+    threads = thread_share(default_workers(), n)
+    settings = replace(settings, threads=threads)
+    with _worker_env(threads):
+        pool = ProcessPoolExecutor(max_workers=n, initializer=_init_worker,
+                                   initargs=(threads,),
+                                   mp_context=multiprocessing.get_context("spawn"))
+        pending: dict[Future[VariantResult], Variant] = {
+            pool.submit(run_variant, v, settings): v for v in variants}
     try:
         while pending:
             done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -104,7 +132,8 @@ def run_ray(variants: Sequence[Variant], settings: Settings, address: str,
     try:
         resources: dict[str, float] = ray.cluster_resources()  # type: ignore[no-untyped-call]
         n = workers or max(1, int(resources.get("CPU", 1)))
-        actor_cls = ray.remote(num_cpus=1)(_RayWorker)
+        actor_cls = ray.remote(num_cpus=1)(_RayWorker)  # a share of one core each
+        settings = replace(settings, threads=1)
         actors = [actor_cls.remote() for _ in range(max(1, min(n, len(variants))))]
         queue = list(variants)
         running: dict[Any, tuple[Any, Variant]] = {}
@@ -151,7 +180,7 @@ class _RayWorker:
     """A Ray actor: imports the rehearsal once, then runs variant after variant."""
 
     def __init__(self) -> None:
-        warm_up()
+        warm_up(threads=1)
 
     def run(self, variant: Variant, settings: Settings) -> VariantResult:
         return run_variant(variant, settings)

@@ -2,16 +2,20 @@
 
 :func:`run_variant` (called by the local pool and by a Ray actor) writes ``ID.edits``, plans
 the scene, rehearses and validates (``report.json``; with ``report`` the report directory,
-with ``video`` the video) and renders the contact grid's row (``strip.png``), all in a
-scratch folder returned as bytes with the results row: a Ray worker needs no shared folder.
-A variant that cannot be planned or rehearsed comes back as a row with its error.
+with ``video`` the video) and the contact grid's row (``strip.png``, from the video's
+frames: each frame is rendered once), and ``timing.json`` (CPU seconds per phase), all in
+a scratch folder returned as bytes with the results row: a Ray worker needs no shared
+folder. A variant that cannot be planned or rehearsed comes back as a row with its error.
 """
 
 from __future__ import annotations
 
+import json
+import os
+import resource
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +50,58 @@ class Settings:
     grid_columns: int = 6
     thumb_width: int = 160
     thumb_height: int = 200
+    threads: int = 1  # the cores of this worker's share: x264's and llvmpipe's threads
+
+
+#: x264's preset for the variants' videos: at their CRF 15, ``veryfast`` costs about 0.4 of
+#: the default ``medium``'s CPU for a file no larger and 0.5 dB less PSNR (42.2 dB)
+VIDEO_PRESET = "veryfast"
+#: the environment variables that size the thread pools a worker's libraries start
+THREAD_VARIABLES = ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                    "MKL_NUM_THREADS")
+
+
+def thread_share(cores: int, workers: int) -> int:
+    """The cores each of ``workers`` workers may keep busy: ``cores // workers``, at least 1
+    (a worker's own thread plus its renderer's and encoder's threads stay within it)."""
+    return max(1, cores // max(1, workers))
+
+
+def thread_env(threads: int) -> dict[str, str]:
+    """The variables that size a worker's thread pools to ``threads`` cores (a variable
+    the user set keeps its value): Mesa's llvmpipe rasterises on
+    ``LP_NUM_THREADS`` threads (0: in the calling thread, for a share of one core), OpenMP
+    and the BLAS libraries on ``threads``."""
+    env = {name: str(threads) for name in THREAD_VARIABLES}
+    env["LP_NUM_THREADS"] = str(threads if threads > 1 else 0)
+    return {k: v for k, v in env.items() if k not in os.environ}
+
+
+@dataclass
+class PhaseClock:
+    """CPU seconds per phase of one variant: the worker's own (its threads included: the
+    renderer's) and its children's (ffmpeg, once it has exited), and wall seconds."""
+
+    phases: dict[str, dict[str, float]] = field(default_factory=dict)
+    _name: str | None = None
+    _start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _now() -> tuple[float, float, float]:
+        me = resource.getrusage(resource.RUSAGE_SELF)
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return (me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime, time.perf_counter())
+
+    def __call__(self, name: str | None) -> None:
+        """End the running phase and start ``name`` (None: just end)."""
+        now = self._now()
+        if self._name is not None:
+            done = self.phases.setdefault(self._name, {"cpu_s": 0.0, "child_cpu_s": 0.0,
+                                                       "wall_s": 0.0})
+            for key, a, b in zip(("cpu_s", "child_cpu_s", "wall_s"), self._start, now,
+                                 strict=True):
+                done[key] += b - a
+        self._name, self._start = name, now
 
 
 @dataclass(frozen=True)
@@ -74,13 +130,19 @@ def failed(variant: Variant, error: str) -> VariantResult:
     return VariantResult(row, {variant.edits_name: variant.edits_text.encode("utf-8")})
 
 
-def warm_up() -> None:
-    """Import what every variant needs, once per worker process."""
+def warm_up(threads: int | None = None) -> None:
+    """Import what every variant needs, once per worker process, and keep its renderers
+    open across variants; with ``threads``, size its thread pools (:func:`thread_env`;
+    before any GL context is made, so llvmpipe reads it)."""
+    if threads is not None:
+        os.environ.update(thread_env(threads))
     import aer_robot.sim.balance_control
     import aer_robot.sim.render
     import aer_robot.sim.report_html
     import aer_robot.sim.simulate
-    import aer_robot.sim.validate  # noqa: F401
+    import aer_robot.sim.validate
+
+    aer_robot.sim.render.keep_renderers()
 
 
 def run_variant(variant: Variant, settings: Settings) -> VariantResult:
@@ -103,12 +165,15 @@ def _run(variant: Variant, s: Settings, folder: Path) -> dict[str, Any]:
     from aer_robot.sim.simulate import rehearse
     from aer_robot.sim.validate import validate
 
+    clock = PhaseClock()
+    clock("plan")
     edits = folder / variant.edits_name
     edits.write_text(variant.edits_text, encoding="utf-8")
     t0 = time.perf_counter()
     brep = plan_scene(s.scene, [variant.sketch] if variant.sketch else [], [str(edits)],
                       s.robot)
     (folder / "plan.json").write_text(brep.dumps(), encoding="utf-8")
+    clock("rehearse")
     robot = brep.meta.get("robot_config") or brep.skeleton.robot
     controllers = balance_controllers(brep, robot, s.mode, s.ground) if s.balance else []
     end_s = None if s.end_s is None else min(s.end_s, brep.duration_s)
@@ -116,20 +181,34 @@ def _run(variant: Variant, s: Settings, folder: Path) -> dict[str, Any]:
                          controllers=controllers, end_s=end_s)
     report = validate(rehearsal)
     (folder / "report.json").write_text(report.dumps(), encoding="utf-8")
+    from aer_robot.sim.render import FrameTap, video_frames
+
+    # the strip's frames come from the video's (the nearest of them) as it renders them
+    tap = (FrameTap(set(strip_times(rehearsal, s.grid_columns, video_frames(rehearsal))))
+           if s.grid and s.video else None)
     if s.report:
         from aer_robot.sim.render import write_report_dir
         from aer_robot.sim.report_html import write_report_html
 
         # with the plan: the video's action captions and the sheet's title; with the
         # rehearsal: the page's joint plots on the video's time (as aer rehearse -o)
-        paths = write_report_dir(rehearsal, report, folder, video=s.video, brep=brep)
+        paths = write_report_dir(rehearsal, report, folder, video=s.video, brep=brep, tap=tap,
+                                 preset=VIDEO_PRESET, threads=s.threads, mark=clock)
+        clock("report_html")
         write_report_html(folder, report.to_json(), brep, paths, rehearsal)
     elif s.video:
         from aer_robot.sim.render import write_video
 
-        write_video(rehearsal, folder / "rehearsal.mp4")
+        clock("video")
+        write_video(rehearsal, folder / "rehearsal.mp4", on_frame=tap, preset=VIDEO_PRESET,
+                    threads=s.threads)
     if s.grid:
-        _write_strip(rehearsal, s, folder / "strip.png")
+        clock("strip")
+        _write_strip(rehearsal, s, folder / "strip.png", tap)
+    clock(None)
+    (folder / "timing.json").write_text(json.dumps(
+        {"threads": s.threads, "env": {k: os.environ.get(k, "") for k in THREAD_VARIABLES},
+         "phases": clock.phases}, indent=1), encoding="utf-8")
     worst, detail = _worst(report)
     return {**base_row(variant), "status": "ok", "validated": report.validated,
             "worst_check": worst, "worst_detail": detail, "plan_hash": report.plan_hash,
@@ -167,22 +246,31 @@ def metrics(r: Any, report: Any, plan_duration_s: float, wall_s: float) -> dict[
     }
 
 
-def strip_times(r: Any, columns: int) -> list[int]:
+def strip_times(r: Any, columns: int, among: range | None = None) -> list[int]:
     """The frames of the contact grid: the same fractions of each variant's length, so the
-    same action lines up when a sketch stretches the timing (as ``aer compare``)."""
+    same action lines up when a sketch stretches the timing (as ``aer compare``); each
+    moved to the nearest of ``among`` (the video's frames) if given."""
+    from aer_robot.sim.render import nearest_frames
+
     n = int(r.frame_t_s.size)
-    return [round(float(f) * (n - 1)) for f in np.linspace(0.0, 1.0, columns)]
+    picks = [round(float(f) * (n - 1)) for f in np.linspace(0.0, 1.0, columns)]
+    return picks if among is None else nearest_frames(picks, among)
 
 
-def _write_strip(r: Any, s: Settings, path: Path) -> None:
+def _write_strip(r: Any, s: Settings, path: Path, tap: Any | None) -> None:
     import imageio.v2 as imageio
 
-    from aer_robot.sim.render import render_frames
+    from aer_robot.sim.render import fit_image, render_frames, video_frames
 
-    frames = list(render_frames(r, width=s.thumb_width, height=s.thumb_height,
-                                frames=strip_times(r, s.grid_columns)))
+    if tap is not None:  # the video rendered them: scale them down
+        picks = strip_times(r, s.grid_columns, video_frames(r))
+        frames = [fit_image(tap.images[f], s.thumb_width, s.thumb_height) for f in picks]
+    else:
+        frames = list(render_frames(r, width=s.thumb_width, height=s.thumb_height,
+                                    frames=strip_times(r, s.grid_columns)))
     imageio.imwrite(path, np.hstack(frames))
 
 
-__all__ = ["METRICS", "Settings", "VariantResult", "base_row", "failed", "metrics",
-           "run_variant", "strip_times", "warm_up"]
+__all__ = ["METRICS", "THREAD_VARIABLES", "VIDEO_PRESET", "PhaseClock", "Settings",
+           "VariantResult", "base_row", "failed", "metrics", "run_variant", "strip_times",
+           "thread_env", "thread_share", "warm_up"]
