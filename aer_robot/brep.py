@@ -78,7 +78,11 @@ class BRep:
     def add_transition_element(self, element: TransitionElement) -> TransitionElement:
         """AddTransitionElement: add to its track, keeping the track time-ordered."""
         track = self._track(element.track)
-        if track and _order_key(track[-1]) > _order_key(element):
+        last = track[-1] if track else None
+        # _order_key(last) > _order_key(element), without the two tuples (the base layout
+        # appends every element of the plan, nearly all in order)
+        if last is not None and (last.start_s > element.start_s or (
+                last.start_s == element.start_s and last.end_s > element.end_s)):
             track.append(element)
             track.sort(key=_order_key)
         else:

@@ -20,7 +20,7 @@ _ACTION = Channel.ACTION
 
 
 def merge_by_type(props: Sequence[Property],
-                   cache: dict[tuple[int, ...], Any] | None = None) -> list[Property]:
+                  cache: dict[tuple[int, ...], Any] | None = None) -> list[Property]:
     """One merged property per type (7.4.2), in first-appearance order; non-combinable
     properties come back one by one, sorted by priority.
 
@@ -64,19 +64,16 @@ def _merge_groups(props: Sequence[Property], cache: dict[tuple[int, ...], Any] |
 
 
 def base_value(props: Sequence[Property], cls: type[Property] | None, default: float,
-                cache: dict[tuple[int, ...], Any] | None = None) -> float:
+               cache: dict[tuple[int, ...], Any] | None = None) -> float:
     """Value from properties of the action description only (the base layout)."""
     if cls is None:
         return default
     mine = [p for p in props if isinstance(p, cls) and p.origin.channel <= _ACTION]
-    if not mine:
-        return default
-    (merged,) = merge_by_type(mine, cache)
-    return max(0.0, merged.effect("value", default))
+    return _merged_value(mine, default, cache)
 
 
 def base_timing(props: Sequence[Property], dur_cls: type[Property] | None,
-                 hold_cls: type[Property] | None, cache: dict[tuple[int, ...], Any]
+                hold_cls: type[Property] | None, cache: dict[tuple[int, ...], Any]
                  ) -> tuple[float, float]:
     """(duration, hold) of the base layout: :func:`base_value` of both, once per plan for
     the same instances (the DOF entries of a pose share theirs)."""
@@ -90,9 +87,18 @@ def base_timing(props: Sequence[Property], dur_cls: type[Property] | None,
     key = (-2, *map(id, durs), -3, *map(id, holds))
     hit = cache.get(key)
     if hit is None:
-        hit = cache[key] = (base_value(durs, dur_cls, DEFAULT_DURATION_S, cache),
-                            base_value(holds, hold_cls, DEFAULT_HOLD_S, cache))
+        hit = cache[key] = (_merged_value(durs, DEFAULT_DURATION_S, cache),
+                            _merged_value(holds, DEFAULT_HOLD_S, cache))
     return hit
+
+
+def _merged_value(props: Sequence[Property], default: float,
+                  cache: dict[tuple[int, ...], Any] | None) -> float:
+    """:func:`base_value` of instances already filtered (one class, the action's own)."""
+    if not props:
+        return default
+    (merged,) = merge_by_type(props, cache)
+    return max(0.0, merged.effect("value", default))
 
 
 def merged_dof_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:

@@ -82,7 +82,9 @@ def bind_action(node: ActionNode, skeleton: Skeleton, registry: Registry = REGIS
     another robot has but this one lacks are kept and reported by the planner)."""
     src = f"action:{Path(node.loc.path).name}"
     order = iter(range(1_000_000))
-    known = known_track_names() | set(skeleton.track_names)
+    own = skeleton.track_index_map  # the other robots' names read only when needed
+    # read once (an Enum class's attribute costs an EnumType.__getattr__ call in 3.11)
+    action_ch, dof_l = Channel.ACTION, Level.DOF
 
     def props(calls: Iterable[PropertyCall], level: Level, where: str) -> tuple[Property, ...]:
         out = []
@@ -91,7 +93,7 @@ def bind_action(node: ActionNode, skeleton: Skeleton, registry: Registry = REGIS
                 raise InputError(c.pattern.loc, f"label pattern {c.pattern.text}",
                                  "no pattern inside an action description (the block it "
                                  "stands in says where it applies)")
-            out.append(bind(c, Origin(Channel.ACTION, src, level, next(order), where, c.loc),
+            out.append(bind(c, Origin(action_ch, src, level, next(order), where, c.loc),
                             registry))
         return tuple(out)
 
@@ -101,12 +103,12 @@ def bind_action(node: ActionNode, skeleton: Skeleton, registry: Registry = REGIS
         for pi, pose in enumerate(cyc.poses):
             dofs = []
             for d in pose.dofs:
-                if d.dof.text not in known:
+                if d.dof.text not in own and d.dof.text not in known_track_names():
                     raise InputError(d.dof.loc, f"DOF {d.dof.text!r}",
                                      f"a DOF or signal of robot {skeleton.robot}",
                                      suggestion=did_you_mean(d.dof.text, skeleton.track_names))
                 dofs.append(DofEntryDesc(d.dof.text, props(
-                    d.properties, Level.DOF, f"{{{node.name} {ci} {pi} {d.dof.text}}}"), d.loc))
+                    d.properties, dof_l, f"{{{node.name} {ci} {pi} {d.dof.text}}}"), d.loc))
             calc = props(pose.calc.properties, Level.POSE, f"{{{node.name} {ci} {pi}}}"
                          ) if pose.calc else ()
             poses.append(PoseDesc(props(pose.properties, Level.POSE,

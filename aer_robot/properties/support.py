@@ -27,10 +27,19 @@ if TYPE_CHECKING:
 def provenance(p: Property) -> list[Provenance]:
     cached: list[Provenance] | None = p.memo.get("provenance")
     if cached is None:
-        cached = [Provenance(s.name, s.origin.channel_name, s.origin.pattern, s.param_string())
-                  for s in (p.sources or [p])]
+        cached = [_record(s) for s in (p.sources or [p])]
         p.memo["provenance"] = cached
     return cached
+
+
+def _record(s: Property) -> Provenance:
+    """The provenance record of one line, made once (a sketch's line is a source of the
+    merged property of every pose it reaches)."""
+    rec: Provenance | None = s.memo.get("record")
+    if rec is None:
+        rec = s.memo["record"] = Provenance(s.name, s.origin.channel_name, s.origin.pattern,
+                                            s.param_string())
+    return rec
 
 
 def note_provenance(e: TransitionElement, attr: str, p: Property) -> None:
