@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 I64 = NDArray[np.int64]
 _REPLY_FAULTS: Final = frozenset({FaultKind.DROP_REPLY, FaultKind.CORRUPT_CRC,
                                   FaultKind.DELAY_REPLY})
+MAX_PLANS: Final = 256  # cached packet plans per bus
 _LOW: Final = -(1 << 62)
 _HIGH: Final = 1 << 62
 
@@ -99,6 +100,12 @@ def _members(bus: BusCore, ids: bytes | NDArray[np.uint8]) -> list[int] | None:
     return out
 
 
+def _keep(bus: BusCore, key: tuple[object, ...], plan: object) -> None:
+    if len(bus._group_plans) >= MAX_PLANS:  # a host trying many shapes: start again
+        bus._group_plans.clear()
+    bus._group_plans[key] = plan
+
+
 def _reply_faults(bus: BusCore) -> bool:
     return any(f.kind in _REPLY_FAULTS for f in bus.faults)
 
@@ -118,7 +125,7 @@ def sync_write(bus: BusCore, addr: int, n: int, body: bytes, now_s: float) -> bo
         plan = _write_plan(bus, addr, n, ids)
         if plan is None:
             return False
-        bus._group_plans[key] = plan
+        _keep(bus, key, plan)
     if not bus._hear_mask(2, now_s)[plan.idx].all():
         return False
     rows = np.frombuffer(body, dtype=plan.dtype)[plan.rows]
@@ -279,7 +286,7 @@ def fast_sync_read(bus: BusCore, addr: int, n: int, ids: bytes, now_s: float
         plan = _read_plan(bus, addr, n, ids)
         if plan is None:
             return None
-        bus._group_plans[key] = plan
+        _keep(bus, key, plan)
     if not bus._hear_mask(2, now_s)[plan.idx].all():
         return None
     lo, hi, k = plan.lo, plan.hi, len(plan.idx)
