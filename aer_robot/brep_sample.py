@@ -24,8 +24,8 @@ if TYPE_CHECKING:
     from aer_robot.brep import BRep
 
 
-#: samples per piece of a DOF row in the gain computation (a few arrays of 128 kB: in cache)
-_GAIN_COLUMNS: Final = 16384
+#: samples per piece of a DOF row in the gain computation (a row of a minute at 1 kHz)
+_GAIN_COLUMNS: Final = 65536
 #: moving samples per piece of the curve evaluation (a few 256 kB temporaries)
 _MOVING_CHUNK: Final = 32768
 
