@@ -85,19 +85,21 @@ def amplitude_about_averages(theta: np.ndarray, a: float) -> np.ndarray:
 
     The OCR'd eq 5.13 reads Delta_next = avg - theta^{i+1}, which with eq 5.16 would mirror the
     next pose even at a = 1 (the text says 1 means no change); we use theta^{i+1} - avg."""
-    n = theta.size
-    sums = np.zeros(n)
-    counts = np.zeros(n)
+    th = [float(x) for x in theta]  # Python floats: the same IEEE operations, no numpy scalars
+    n = len(th)
+    sums = [0.0] * n
+    counts = [0] * n
     for i in range(n - 1):
-        avg = 0.5 * (theta[i] + theta[i + 1])
+        avg = 0.5 * (th[i] + th[i + 1])
         if i > 0:
-            sums[i] += avg + a * (theta[i] - avg)
+            sums[i] += avg + a * (th[i] - avg)
             counts[i] += 1
-        sums[i + 1] += avg + a * (theta[i + 1] - avg)
+        sums[i + 1] += avg + a * (th[i + 1] - avg)
         counts[i + 1] += 1
     out = theta.astype(np.float64).copy()
-    mask = counts > 0
-    out[mask] = sums[mask] / counts[mask]
+    for i, c in enumerate(counts):
+        if c:
+            out[i] = sums[i] / c
     return out
 
 
