@@ -191,3 +191,39 @@ def test_fast_reply_crc_chain_is_the_codec_s(n_servos: int) -> None:
                 P.decode_fast_reply(pkt, [10] * n_servos)]
     assert pkt == P.encode_fast_reply(segments)
     assert [(0, s.servo_id) for s in emu.servos] == [(e, sid) for e, sid, _ in segments]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_packets_match_servo_by_servo(seed: int) -> None:
+    """Sync Writes and Fast Sync Reads of random addresses, lengths, ID lists (unknown and
+    repeated IDs among them) and data, between streaming cycles and torque switches."""
+    pair = _pair()
+    rng = random.Random(seed)
+    _set_up(pair, 0.0)
+    ids = [s.servo_id for s in SERVOS]
+    for k in range(150):
+        t = 0.001 * k
+        roll = rng.random()
+        if roll < 0.2:
+            _cycle(pair, rng, t)
+            continue
+        if roll < 0.25:
+            _feed(pair, _write(rng.choice(ids), "torque_enable", rng.randint(0, 1)), t)
+            continue
+        addr, n = rng.choice([(rng.randrange(0, 260), rng.randint(1, 12)),
+                              (GROUPS[0].layout.command_address, 10),
+                              (GROUPS[0].layout.telemetry_address, rng.randint(1, 15))])
+        chosen = rng.sample(ids, rng.randint(1, len(ids)))
+        if rng.random() < 0.1:
+            chosen.append(rng.choice([*chosen, 77]))
+        if roll < 0.6:
+            body = b"".join(bytes([sid]) + bytes(rng.randrange(256) for _ in range(n))
+                            for sid in chosen)
+            _feed(pair, P.encode_p2(0xFE, P.SYNC_WRITE,
+                                    bytes([addr & 0xFF, addr >> 8, n, 0]) + body), t)
+        else:
+            _feed(pair, P.encode_p2(0xFE, P.FAST_SYNC_READ,
+                                    bytes([addr & 0xFF, addr >> 8, n, 0, *chosen])), t)
+    plans = pair[0]._group_plans
+    assert {k[0] for k in plans} == {"w", "r"}  # the group-wise paths were taken
+    assert len(plans) > 2  # and not only for the streaming cycles' packets
