@@ -409,11 +409,13 @@ class Planner:
                             track=node.track, label=node.label, action_id=root.action_id,
                             start_s=cursor, duration_s=d, hold_s=h, base_duration_s=d,
                             base_hold_s=h, tags={"base_start_s": cursor},
+                            provenance={"start_s": [laid_out]},
                         )
-                        e.note("start_s", laid_out)
                         brep.add_transition_element(e)
                         ctx.elements[node] = e
-                        pose_end = max(pose_end, e.end_s)
+                        end = cursor + d + h  # e.end_s
+                        if end > pose_end:
+                            pose_end = end
                     if not pose.children:
                         d = base_value(pose.attached, dur_cls, DEFAULT_DURATION_S)
                         h = base_value(pose.attached, hold_cls, DEFAULT_HOLD_S)
@@ -571,9 +573,9 @@ def _has_category(node: Node, cat: Category) -> bool:
 
 def _count_missing(ctx: PlanContext, root: Node, missing: defaultdict[str, int]) -> int:
     """The DOF entries of an action instance; those the robot lacks counted into missing."""
-    names = set(ctx.skeleton.track_names)
+    names = ctx.skeleton.track_index_map
     total = 0
-    for pose in root.at_level(Level.POSE):
+    for pose in root.at_level(_L_POSE):
         for c in pose.children:
             total += 1
             if c.track not in names:
@@ -604,9 +606,10 @@ def _check_coverage(inputs: PlanInputs, total: int, missing: Mapping[str, int]) 
 
 
 def _drop_missing_dofs(ctx: PlanContext, root: Node) -> None:
-    names = set(ctx.skeleton.track_names)
-    for pose in root.at_level(Level.POSE):
-        pose.children = [c for c in pose.children if c.track in names]
+    names = ctx.skeleton.track_index_map
+    for pose in root.at_level(_L_POSE):
+        if any(c.track not in names for c in pose.children):  # rebuilt only then
+            pose.children = [c for c in pose.children if c.track in names]
 
 
 def _limit_filter(ctx: PlanContext) -> None:
