@@ -190,7 +190,8 @@ class AerPlanFigures:
         parts = ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in self.filter_parts_cpu_s.items())
         return [
             f"aer plan (body shape solver plugged in, median of {self.repeat}): "
-            f"{self.total_cpu_s * 1e3:.0f} ms CPU = {per60 * 1e3:.0f} ms per 60 s (floor "
+            f"{self.total_cpu_s * 1e3:.0f} ms CPU for a {self.performance_s:.1f} s performance "
+            f"(after the filter's stretches) = {per60 * 1e3:.0f} ms per 60 s (floor "
             f"{LOAD_PLAN_FLOOR_S * 1e3:.0f} ms: {per60 / LOAD_PLAN_FLOOR_S:.1f} x) "
             f"{'ok' if self.ok else 'ABOVE FLOOR'}; of it M2 pose solves "
             f"{self.solve_pose_cpu_s * 1e3:.0f} ms, the plan filter {self.filter_cpu_s * 1e3:.0f}"
