@@ -39,6 +39,7 @@ from aer_robot.properties.base import (
     Registry,
 )
 from aer_robot.properties.composite import CompositeProperty
+from aer_robot.properties.timing import BeatLayers
 from aer_robot.skeleton import Skeleton
 from aer_robot.timeplanner import (
     ActionInstance,
@@ -321,6 +322,7 @@ class Planner:
     def _shape_solver(self, ctx: PlanContext) -> None:
         previous: dict[str, float] = {}
         unsolved: dict[str, int] = {}
+        beat_layers = BeatLayers(ctx)  # actions on a beat keep to their own DOFs (8.3)
         for root in ctx.roots:
             for pose in root.at_level(Level.POSE):
                 ancestors = [a for a in (pose.parent, pose.parent.parent if pose.parent else None)
@@ -346,7 +348,7 @@ class Planner:
                 own = _merged_dof_values(pose, ctx.skeleton)
                 req = ShapeRequest(ctx.skeleton, pose.label, merged, signals, dict(previous),
                                    ctx.world, action_tracks=tracks, dof_values=own)
-                solved = ctx.solver.solve_pose(req)
+                solved = beat_layers.keep(root, merged, ctx.solver.solve_pose(req))
                 for w in ctx.solver.take_warnings():
                     ctx.warn(w)
                 set_value = ctx.registry.get("SetDOFValue")
@@ -354,19 +356,17 @@ class Planner:
                     raise PlanError("the registry has no SetDOFValue property")
                 for track, value in solved.items():
                     node = add_dof_node(pose, track)
-                    origin = merged[0].origin
                     node.attached.append(set_value(
                         combine=Combine.ABS, values={"value": float(value)},
                         origin=Origin(Channel.SOLVER, "solver", Level.POSE, 0,
-                                      str(pose.label), origin.loc)))
+                                      str(pose.label), merged[0].origin.loc)))
                     # pose-level timing and transition properties reach the new entry too
                     for p in pose.parent.attached if pose.parent else []:
                         if p.min_level == Level.DOF and p not in node.attached:
                             node.attached.append(p)
                 previous.update(solved)
         for key, count in unsolved.items():
-            ctx.warn(f"no body shape solver is plugged in: {key} not applied to {count} "
-                     "pose(s)")
+            ctx.warn(f"no body shape solver is plugged in: {key} not applied to {count} pose(s)")
 
     def _rest_posture(self, ctx: PlanContext, inputs: PlanInputs) -> None:
         """A sketch's posture (SetCharShapeParam), solved for the whole body: the rest, 9.2."""

@@ -2,11 +2,12 @@
 
 Values (5.1): SetDOFValue / SetDOFAngle. Timing (8.1-8.2): SetDuration, SetHoldTime,
 VarySuccession, Synchronize, SetRhythm, SyncToBeats (8.3 on the beats of a scene's audio).
+A rhythm follows the sketch's tempo, and actions on a beat layer on their own DOFs (M2, 8.3).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
@@ -19,6 +20,7 @@ from aer_robot.errors import InputError, SourceLocation
 from aer_robot.formats.ast import Token
 from aer_robot.properties.base import (
     Category,
+    Channel,
     Combine,
     Level,
     Param,
@@ -26,12 +28,13 @@ from aer_robot.properties.base import (
     parse_number,
     register,
 )
+from aer_robot.properties.composite import CompositeProperty
 from aer_robot.properties.support import (
     note_provenance,
     refuse_negative,
     refuse_result,
 )
-from aer_robot.timeplanner import SyncLink, TimeSync
+from aer_robot.timeplanner import BeatSync, SyncLink, TimeSync
 
 if TYPE_CHECKING:
     from aer_robot.mpi import PlanContext
@@ -237,15 +240,71 @@ class SetRhythm(Property):
         for root in roots:
             inst = ctx.instances[root.action_id]
             beat = round(inst.script_start_s / beat_s) if start_beat < 0 else start_beat
+            tempo = sketch_tempo(root)
+            grid_s = beat_s if tempo is None else beat_s * tempo
+            o = Origin(self.origin.channel, self.origin.channel_name, Level.POSE,
+                       self.origin.order, f"{self.origin.pattern} (rhythm" + (
+                           ")" if tempo is None else f" at the sketch's tempo x{tempo:g})"),
+                       self.origin.loc)
+            spans: list[tuple[int, int, float]] = []
             for k, pose in enumerate(root.at_level(Level.POSE)):
-                span = pattern[k % len(pattern)] * beat_s
-                o = Origin(self.origin.channel, self.origin.channel_name, Level.POSE,
-                           self.origin.order, f"{self.origin.pattern} (rhythm)", self.origin.loc)
+                span = pattern[k % len(pattern)] * grid_s
                 pose.attached.append(SetDuration(Combine.ABS, {"value": span * (1 - hold_frac),
                                                                "mode": "cascade"}, o))
                 pose.attached.append(SetHoldTime(Combine.ABS, {"value": span * hold_frac,
                                                                "mode": "cascade"}, o))
-            ctx.syncs.append(TimeSync(root.action_id, beat * beat_s, 2))
+                spans.append((pose.label.cycle, pose.label.pose, span))
+            ctx.syncs.append(BeatSync(root.action_id, beat * grid_s, 2, "start", tuple(spans)))
+
+
+def sketch_tempo(root: Node) -> float | None:
+    """The character's tempo on a rhythm: the factor by which the sketch's action-wide
+    SetDuration (``{*}``, composites expanded) scales a move, or None if it scales none (no
+    such line, or one that sets lengths, ABS/ADD, rather than a tempo). The beat grid is
+    scaled by it, so the rhythm's pattern (moving and holding parts) is kept at the
+    character's tempo (8 intro; docs/thesis-deviations.md)."""
+    props: list[Property] = []
+    for p in root.attached:
+        if p.origin.channel is Channel.SKETCH:
+            props.extend(p.expand() if isinstance(p, CompositeProperty) else [p])
+    mine = sorted((p for p in props if isinstance(p, SetDuration)),
+                  key=lambda p: p.origin.sort_key())
+    if not mine:
+        return None
+    f = SetDuration.combine_all(mine).merged["value"]
+    if f.offset != 0.0:
+        return None
+    if f.scale <= 0:
+        raise InputError(mine[-1].origin.loc, f"a tempo of x{f.scale:g} for the rhythm's beat",
+                         "a sketch SetDuration REL factor above 0 (a beat of some length)")
+    return f.scale
+
+
+class BeatLayers:
+    """Actions laid on a beat layer, each on its own DOFs (8.3: "actions can use a subset of
+    the character's DOFs and then be overlapped in time"). Under a sketch's posture the
+    shape solver writes a pose over the whole zones its action moves (torso, legs), so two
+    actions on one beat would claim the same joints and the elastic timeline would push one
+    off the beat. So in M2, a pose of an action on a beat keeps to its action's own tracks,
+    and no other action's posture fill claims those tracks; the posture elsewhere is the
+    plan's rest (9.2). A pose with shape data of its own (a reach) keeps its whole solve."""
+
+    def __init__(self, ctx: PlanContext) -> None:
+        self.on_beat = frozenset(s.action_id for s in ctx.syncs if isinstance(s, BeatSync))
+        self.own = {r.action_id: frozenset(n.track for n in r.at_level(Level.DOF))
+                    for r in ctx.roots} if self.on_beat else {}
+        self.beat_tracks = frozenset(t for a in self.on_beat for t in self.own[a])
+
+    def keep(self, root: Node, props: Sequence[Property], solved: Mapping[str, float]
+             ) -> dict[str, float]:
+        """The solved tracks pose ``root``'s solution writes (``props``: its shape data)."""
+        if not self.on_beat or any(s.origin.level >= Level.POSE and s.name != "SetCharShapeParam"
+                                   for p in props for s in p.sources or [p]):
+            return dict(solved)
+        own = self.own[root.action_id]
+        if root.action_id in self.on_beat:
+            return {k: v for k, v in solved.items() if k in own}
+        return {k: v for k, v in solved.items() if k in own or k not in self.beat_tracks}
 
 
 def beat_time(beats_s: Sequence[float], position: float) -> float:
@@ -318,4 +377,4 @@ class SyncToBeats(Property):
                                                                "mode": "cascade"}, o))
                 pose.attached.append(SetHoldTime(Combine.ABS, {"value": span * hold_frac,
                                                                "mode": "cascade"}, o))
-            ctx.syncs.append(TimeSync(root.action_id, start_s, 2))
+            ctx.syncs.append(BeatSync(root.action_id, start_s, 2))

@@ -11,6 +11,7 @@ from aer_robot.timeplanner.model import (
     EPS,
     PROPERTY,
     ActionInstance,
+    BeatSync,
     SyncEdge,
     SyncKind,
     SyncLink,
@@ -26,7 +27,7 @@ from aer_robot.timeplanner.stretch import StretchTimeline
 from aer_robot.timeplanner.synch import SynchWithTimeline
 
 __all__ = [
-    "CHANNEL", "EPS", "PROPERTY", "ActionInstance", "ContractTimeline", "ScaleLocal",
+    "CHANNEL", "EPS", "PROPERTY", "ActionInstance", "BeatSync", "ContractTimeline", "ScaleLocal",
     "StretchTimeline", "SyncEdge", "SyncKind", "SyncLink", "SyncOption", "SynchWithTimeline",
     "TimePlanner", "TimeReport", "TimeSync", "TimelineState", "plan_time", "spacers_for_gaps",
 ]

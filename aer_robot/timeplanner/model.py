@@ -61,6 +61,15 @@ class TimeSync:
 
 
 @dataclass(frozen=True)
+class BeatSync(TimeSync):
+    """The TimeSync of an action laid on a beat grid (SetRhythm, SyncToBeats). ``pose_spans_s``:
+    (cycle, pose, seconds) for each of its poses, the beats it lasts, which the planner keeps
+    packed on the grid (:meth:`SynchWithTimeline.pack_beats`); empty: only the start is kept."""
+
+    pose_spans_s: tuple[tuple[int, int, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class TimeReport:
     """What the planner did: human-readable steps in order, the total time the stretch
     inserted and the total time the contraction removed (seconds)."""

@@ -38,7 +38,8 @@ def plan_time(
     """Run the time planner of Table 8.1 on ``brep`` in place.
 
     ScaleLocal for each action in script order (recursing on link targets), then
-    StretchTimeline, ContractTimeline (each can be switched off) and SynchWithTimeline.
+    StretchTimeline, ContractTimeline (each can be switched off), the poses of actions on a
+    beat grid packed on their beats, and SynchWithTimeline.
     ``spacers_push``: a spacer conflicts with elements of every track, so a lengthened
     spacer pushes what follows and a lengthened action pushes past a kept gap (see
     docs/timing.md); False restricts overlaps to elements of the same track.
@@ -51,13 +52,16 @@ def plan_time(
         planner = TimePlanner(brep, list(instances), spacers_push)
         planner.check_syncs(syncs)
         planner.scale_local_all(links)
+        planner.note_beats(syncs)
         if stretch:
             planner.keep_script_order(list(instances))
             planner.stretch()
         if contract:
             planner.contract()
         if syncs:
+            planner.pack_beats(syncs)
             planner.synch_all(syncs)
+            planner.pack_beats(syncs)
     except PlanError:
         snap.restore(brep)
         raise

@@ -6,9 +6,17 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from aer_robot.brep import TransitionElement
+from aer_robot.brep import SPACER_TRACK, TransitionElement
 from aer_robot.errors import PlanError
-from aer_robot.timeplanner.model import EPS, SYNC_TOL, TINY, TimeSync, sort_tracks
+from aer_robot.timeplanner.model import (
+    EPS,
+    SYNC_TOL,
+    TINY,
+    BeatSync,
+    TimeSync,
+    base_start_of,
+    sort_tracks,
+)
 from aer_robot.timeplanner.state import TimelineState
 
 
@@ -116,6 +124,77 @@ class SynchWithTimeline(TimelineState):
                     )
             done.append(sy)
             anchor = sy.time_s
+
+    def beat_poses(self, sy: TimeSync) -> list[tuple[float, list[TransitionElement]]]:
+        """The pose occurrences of an action on a beat grid in base order, each with the
+        beats it lasts; empty for another sync, or if the poses are not the rhythm's."""
+        if not isinstance(sy, BeatSync) or not sy.pose_spans_s:
+            return []
+        span = {(c, p): s for c, p, s in sy.pose_spans_s}
+        occ: dict[tuple[int, int, int], list[TransitionElement]] = {}
+        for e in self.elements(sy.action_id):
+            occ.setdefault((e.label.cycle, e.label.rep, e.label.pose), []).append(e)
+        if any((c, p) not in span for c, _, p in occ):
+            return []
+        rows = sorted(occ.items(), key=lambda kv: (min(map(base_start_of, kv[1])), kv[0]))
+        return [(span[(c, p)], els) for (c, _, p), els in rows]
+
+    def note_beats(self, syncs: Sequence[TimeSync]) -> None:
+        """Remember, after ScaleLocal, where each element of an action on a beat grid sits
+        in its pose (its offset from the pose's first start: a succession) and its length."""
+        self.beat_shape: dict[int, tuple[float, float, float]] = {}
+        for sy in syncs:
+            for _, els in self.beat_poses(sy):
+                t0 = min(e.start_s for e in els)
+                for e in els:
+                    self.beat_shape[id(e)] = (e.start_s - t0, e.duration_s, e.hold_s)
+
+    def pack_beats(self, syncs: Sequence[TimeSync]) -> None:
+        """Each pose of an action on a beat grid on its beats (SetRhythm: each pose lasts its
+        pattern's beats, 8.3): from the action's first start, each pose occurrence its beats
+        after the one before, its elements as ScaleLocal left them (:meth:`note_beats`).
+        The elastic timeline can push poses apart (a hold a sketch lengthened past a kept
+        gap pushes everything after the gap) and a scaling sync can squeeze them. An
+        overlap this makes on a track is refused (PlanError)."""
+        shape = getattr(self, "beat_shape", {})
+        for sy in syncs:
+            poses = self.beat_poses(sy)
+            if not poses:
+                continue
+            name = self.aname(sy.action_id)
+            t = min(e.start_s for e in poses[0][1])  # the action's start, on its beat
+            moved: list[TransitionElement] = []
+            for span_s, els in poses:
+                for e in els:
+                    off, d, h = shape.get(id(e), (e.start_s - t, e.duration_s, e.hold_s))
+                    if max(abs(t + off - e.start_s), abs(d - e.duration_s), abs(h - e.hold_s)
+                           ) > EPS:
+                        if abs(t + off - e.start_s) > TINY:
+                            self.note(e, "start_s", "SetRhythm", f"{t + off - e.start_s:+.3f}"
+                                      f" s: {name}'s pose on its beat at {t:.3f} s")
+                        e.start_s, e.duration_s, e.hold_s = t + off, d, h
+                        moved.append(e)
+                t += span_s
+            if moved:
+                self.steps.append(f"SetRhythm: {name}: {len(moved)} element(s) put back on "
+                                  "their beats")
+                sort_tracks(self.brep)
+                self.refuse_beat_overlap(name, moved)
+
+    def refuse_beat_overlap(self, name: str, moved: list[TransitionElement]) -> None:
+        ids = {id(e) for e in moved}
+        for track in sorted({e.track for e in moved} - {SPACER_TRACK}):
+            tr = self.brep.tracks[track]
+            for i, b in enumerate(tr[1:]):
+                a = max(tr[: i + 1], key=lambda e: e.end_s)  # what is still running at b
+                if b.start_s < a.end_s - EPS and (id(a) in ids or id(b) in ids):
+                    mine, other = (a, b) if id(a) in ids else (b, a)
+                    raise PlanError(
+                        f"rhythm: on its beat, {mine.label} of {name} [{mine.start_s:.3f}, "
+                        f"{mine.end_s:.3f}] s overlaps {other.label} of "
+                        f"{self.aname(other.action_id)} [{other.start_s:.3f}, "
+                        f"{other.end_s:.3f}] s on {track}; actions on a beat must move "
+                        "different joints at one time (another beat: SetRhythm's start_beat)")
 
     def shift(self, moved: list[TransitionElement], cs: float, delta: float, what: str
               ) -> None:
