@@ -254,7 +254,8 @@ class SetRhythm(Property):
                 pose.attached.append(SetHoldTime(Combine.ABS, {"value": span * hold_frac,
                                                                "mode": "cascade"}, o))
                 spans.append((pose.label.cycle, pose.label.pose, span))
-            ctx.syncs.append(BeatSync(root.action_id, beat * grid_s, 2, "start", tuple(spans)))
+            ctx.syncs.append(BeatSync(root.action_id, beat * grid_s, 2, "start", tuple(spans),
+                                      str(self.origin.loc)))
 
 
 def sketch_tempo(root: Node) -> float | None:

@@ -64,9 +64,11 @@ class TimeSync:
 class BeatSync(TimeSync):
     """The TimeSync of an action laid on a beat grid (SetRhythm, SyncToBeats). ``pose_spans_s``:
     (cycle, pose, seconds) for each of its poses, the beats it lasts, which the planner keeps
-    packed on the grid (:meth:`SynchWithTimeline.pack_beats`); empty: only the start is kept."""
+    packed on the grid (:meth:`SynchWithTimeline.pack_beats`); empty: only the start is kept.
+    ``source``: the line that laid it (file:line), for the planner's errors."""
 
     pose_spans_s: tuple[tuple[int, int, float], ...] = ()
+    source: str = ""
 
 
 @dataclass(frozen=True)

@@ -158,8 +158,8 @@ class SynchWithTimeline(TimelineState):
         overlap this makes on a track is refused (PlanError)."""
         shape = getattr(self, "beat_shape", {})
         for sy in syncs:
-            poses = self.beat_poses(sy)
-            if not poses:
+            poses = self.beat_poses(sy) if isinstance(sy, BeatSync) else []
+            if not poses or not isinstance(sy, BeatSync):
                 continue
             name = self.aname(sy.action_id)
             t = min(e.start_s for e in poses[0][1])  # the action's start, on its beat
@@ -179,9 +179,10 @@ class SynchWithTimeline(TimelineState):
                 self.steps.append(f"SetRhythm: {name}: {len(moved)} element(s) put back on "
                                   "their beats")
                 sort_tracks(self.brep)
-                self.refuse_beat_overlap(name, moved)
+                self.refuse_beat_overlap(name, moved, sy)
 
-    def refuse_beat_overlap(self, name: str, moved: list[TransitionElement]) -> None:
+    def refuse_beat_overlap(self, name: str, moved: list[TransitionElement], sy: BeatSync
+                            ) -> None:
         ids = {id(e) for e in moved}
         for track in sorted({e.track for e in moved} - {SPACER_TRACK}):
             tr = self.brep.tracks[track]
@@ -189,8 +190,9 @@ class SynchWithTimeline(TimelineState):
                 a = max(tr[: i + 1], key=lambda e: e.end_s)  # what is still running at b
                 if b.start_s < a.end_s - EPS and (id(a) in ids or id(b) in ids):
                     mine, other = (a, b) if id(a) in ids else (b, a)
+                    where = f"{sy.source}: " if sy.source else ""
                     raise PlanError(
-                        f"rhythm: on its beat, {mine.label} of {name} [{mine.start_s:.3f}, "
+                        f"{where}rhythm: on its beat, {mine.label} of {name} [{mine.start_s:.3f}, "
                         f"{mine.end_s:.3f}] s overlaps {other.label} of "
                         f"{self.aname(other.action_id)} [{other.start_s:.3f}, "
                         f"{other.end_s:.3f}] s on {track}; actions on a beat must move "
