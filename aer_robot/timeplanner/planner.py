@@ -38,8 +38,8 @@ def plan_time(
     """Run the time planner of Table 8.1 on ``brep`` in place.
 
     ScaleLocal for each action in script order (recursing on link targets), then
-    StretchTimeline, ContractTimeline (each can be switched off), the poses of actions on a
-    beat grid packed on their beats, and SynchWithTimeline.
+    StretchTimeline, ContractTimeline (each can be switched off) and SynchWithTimeline, the
+    poses of actions on a SetRhythm grid put back on their beats before and after it.
     ``spacers_push``: a spacer conflicts with elements of every track, so a lengthened
     spacer pushes what follows and a lengthened action pushes past a kept gap (see
     docs/timing.md); False restricts overlaps to elements of the same track.

@@ -158,21 +158,26 @@ class SynchWithTimeline(TimelineState):
         overlap this makes on a track is refused (PlanError)."""
         shape = getattr(self, "beat_shape", {})
         for sy in syncs:
-            poses = self.beat_poses(sy) if isinstance(sy, BeatSync) else []
-            if not poses or not isinstance(sy, BeatSync):
+            if not isinstance(sy, BeatSync):
+                continue
+            poses = self.beat_poses(sy)
+            if not poses:
                 continue
             name = self.aname(sy.action_id)
             t = min(e.start_s for e in poses[0][1])  # the action's start, on its beat
             moved: list[TransitionElement] = []
             for span_s, els in poses:
+                why = f"{name}'s pose on its beat at {t:.3f} s"
                 for e in els:
                     off, d, h = shape.get(id(e), (e.start_s - t, e.duration_s, e.hold_s))
-                    if max(abs(t + off - e.start_s), abs(d - e.duration_s), abs(h - e.hold_s)
-                           ) > EPS:
-                        if abs(t + off - e.start_s) > TINY:
-                            self.note(e, "start_s", "SetRhythm", f"{t + off - e.start_s:+.3f}"
-                                      f" s: {name}'s pose on its beat at {t:.3f} s")
-                        e.start_s, e.duration_s, e.hold_s = t + off, d, h
+                    changed = False
+                    for attr, new in (("start_s", t + off), ("duration_s", d), ("hold_s", h)):
+                        old = getattr(e, attr)
+                        if abs(new - old) > EPS:
+                            self.note(e, attr, "SetRhythm", f"{old:.3f} -> {new:.3f} s: {why}")
+                            setattr(e, attr, new)
+                            changed = True
+                    if changed:
                         moved.append(e)
                 t += span_s
             if moved:
@@ -183,20 +188,23 @@ class SynchWithTimeline(TimelineState):
 
     def refuse_beat_overlap(self, name: str, moved: list[TransitionElement], sy: BeatSync
                             ) -> None:
+        """PlanError if an element ``moved`` onto its beat overlaps another on its track."""
         ids = {id(e) for e in moved}
+        where = f"{sy.source}: " if sy.source else ""
         for track in sorted({e.track for e in moved} - {SPACER_TRACK}):
-            tr = self.brep.tracks[track]
-            for i, b in enumerate(tr[1:]):
-                a = max(tr[: i + 1], key=lambda e: e.end_s)  # what is still running at b
-                if b.start_s < a.end_s - EPS and (id(a) in ids or id(b) in ids):
+            run: TransitionElement | None = None  # the element running longest so far
+            for b in self.brep.tracks[track]:
+                a = run
+                if a is not None and b.start_s < a.end_s - EPS and (id(a) in ids or id(b) in ids):
                     mine, other = (a, b) if id(a) in ids else (b, a)
-                    where = f"{sy.source}: " if sy.source else ""
                     raise PlanError(
-                        f"{where}rhythm: on its beat, {mine.label} of {name} [{mine.start_s:.3f}, "
-                        f"{mine.end_s:.3f}] s overlaps {other.label} of "
+                        f"{where}rhythm: on its beat, {mine.label} of {name} [{mine.start_s:.3f}"
+                        f", {mine.end_s:.3f}] s overlaps {other.label} of "
                         f"{self.aname(other.action_id)} [{other.start_s:.3f}, "
                         f"{other.end_s:.3f}] s on {track}; actions on a beat must move "
                         "different joints at one time (another beat: SetRhythm's start_beat)")
+                if run is None or b.end_s > run.end_s:
+                    run = b
 
     def shift(self, moved: list[TransitionElement], cs: float, delta: float, what: str
               ) -> None:
