@@ -220,7 +220,8 @@ class SetRhythm(Property):
               Param("start_beat", default=-1.0, optional=True,
                     doc="beat on which the first matched action starts (-1: nearest)"))
     doc = ("Lays the matched actions on a beat grid: each pose lasts its pattern's beats at "
-           "the tempo and each action starts on a beat (8.3).")
+           "the tempo and each action starts on a beat (8.3); a sketch's SetDuration {*} "
+           "REL factor scales the beat (the character's tempo).")
 
     def beats(self) -> list[float]:
         return beat_pattern(str(self.values["pattern"]), self.origin.loc)
