@@ -1,10 +1,11 @@
 """Moves within the servos' torque: a plan filter on predicted joint torque (issue 13.3;
-the F filters of 7.4.3 with the torque limits of 6.2.2). Each joint's actuator (stiffness the
-planned tension, damping as planned, gravity compensated) drives its own inertia toward the
-plan; the torque of that motion is its inverse dynamics (``mj_inverse``, base held: gravity,
-inertia, coupling). Only an element whose predicted torque exceeds :data:`TORQUE_MARGIN` of
-its servo's stall torque, or whose speed exceeds :data:`SPEED_MARGIN` of the no-load speed
-(the speed-torque line's zero), is stretched; later moves shift back. docs/shape.md.
+the F filters of 7.4.3 with the torque limits of 6.2.2). Each joint follows the rehearsal's
+own commands (the gain-space set point and stiffness of 6.2.5, gravity compensated as in
+6.2.7) against its inertia, its planned damping and the servo's passive damping and friction;
+the torque is the actuator's (within a few % of the dynamic rehearsal's peaks:
+benchmarks/bench_torque_prediction.py). Only an element whose predicted torque exceeds
+:data:`TORQUE_MARGIN` of its servo's stall torque, or whose speed exceeds :data:`SPEED_MARGIN`
+of the no-load speed, is stretched; later moves shift back. docs/shape.md.
 """
 
 from __future__ import annotations
@@ -18,9 +19,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from aer_robot.actuator import pd_equivalent
 from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import BRep, Provenance, TransitionElement
 from aer_robot.hardware.dynamixel.control_table import MotorSpec
+from aer_robot.sim.actuators import Compensation, GainSpace
+from aer_robot.sim.control import generate_commands, plan_schedule
 
 #: the largest predicted torque, as a fraction of the servo's stall torque
 TORQUE_MARGIN: Final = 0.9
@@ -62,51 +66,55 @@ def _free_of_constraints(model: Any) -> Any:
 
 def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
                     step_s: float = STEP_S) -> Prediction:
-    """The predicted motion and torque of ``brep`` (module doc)."""
+    """The predicted motion and actuator torque of ``brep`` (module doc).
+
+    Each joint follows the set point and stiffness the rehearsal commands (the gain-space
+    path of 6.2.5, :func:`~aer_robot.sim.control.generate_commands`; gravity compensated)
+    against its own inertia at the planned pose, its planned damping and the joint's own
+    passive damping and dry friction (the servo's, in the model), by backward Euler. The
+    torque is the actuator's, as the rehearsal reports it: K (set point - q) - kd qdot plus
+    the gravity at the planned pose."""
     m = _free_of_constraints(model)
     data = mujoco.MjData(m)
     n = int(np.floor(brep.duration_s / step_s)) + 2
     t = np.arange(n, dtype=np.float64) * step_s
-    s = brep.sample(t)
-    nd = len(brep.skeleton.dof_names)
-    q_plan = s.value[:, :nd]
-    stiff = np.maximum(s.tension[:, :nd], 0.0)
-    damp = np.maximum(s.damping[:, :nd], 0.0)
+    sk = brep.skeleton
+    nd = len(sk.dof_names)
+    sched = plan_schedule(brep, t)
+    q_plan = sched.value_rad
+    no_torque = np.zeros((n, nd))
+    cmd = generate_commands(sched, sk, (Compensation.PASSIVE,) * nd, no_torque,
+                            lambda times: np.zeros((np.asarray(times).size, nd)),
+                            space=GainSpace.ANTAGONISTIC, control_params=brep.control_params)
+    stiff, target = pd_equivalent(cmd.k_low, cmd.k_high, sk.theta_low_rad, sk.theta_high_rad)
+    damp = np.maximum(cmd.k_damping, 0.0)
+    passive = np.asarray(m.dof_damping[dof_adr], dtype=np.float64)
+    friction = np.asarray(m.dof_frictionloss[dof_adr], dtype=np.float64)
     dense = np.zeros((m.nv, m.nv))
     q = q_plan[0].copy()
     v = np.zeros(nd)
-    qs = np.empty((n, nd))
-    vs = np.empty((n, nd))
-    acc = np.empty((n, nd))
+    speed = np.empty((n, nd))
+    torque = np.empty((n, nd))
+    grav = np.empty((n, nd))
     for i in range(n):
         data.qpos[:] = m.qpos0
         data.qpos[qpos_adr] = q_plan[i]
-        mujoco.mj_kinematics(m, data)
-        mujoco.mj_comPos(m, data)
-        mujoco.mj_crb(m, data)
-        mujoco.mj_fullM(m, data, dense)
-        inertia = np.maximum(dense[dof_adr, dof_adr], 1e-9)
-        # backward Euler of I a = K (q_plan - q) - D v: stable at any stiffness
-        v_new = (v + step_s / inertia * stiff[i] * (q_plan[i] - q)) / (
-            1.0 + step_s * (damp[i] + stiff[i] * step_s) / inertia)
-        acc[i] = (v_new - v) / step_s
-        v = v_new
-        q = q + v * step_s
-        qs[i], vs[i] = q, v
-    grav = np.empty((n, nd))
-    total = np.empty((n, nd))
-    for i in range(n):
-        data.qpos[:] = m.qpos0
-        data.qpos[qpos_adr] = qs[i]
         data.qvel[:] = 0.0
         data.qacc[:] = 0.0
         mujoco.mj_inverse(m, data)
         grav[i] = data.qfrc_inverse[dof_adr]
-        data.qvel[dof_adr] = vs[i]
-        data.qacc[dof_adr] = acc[i]
-        mujoco.mj_inverse(m, data)
-        total[i] = data.qfrc_inverse[dof_adr]
-    return Prediction(t, grav, total, vs)
+        mujoco.mj_fullM(m, data, dense)
+        inertia = np.maximum(dense[dof_adr, dof_adr], 1e-9)
+        # backward Euler of I a = K (sp - q) - (kd + b) v - f sign(v): stable at any
+        # stiffness; the dry friction is exact (it stops the joint rather than reversing it)
+        den = 1.0 + step_s * (damp[i] + passive + stiff[i] * step_s) / inertia
+        v_free = (v + step_s / inertia * stiff[i] * (target[i] - q)) / den
+        v = np.sign(v_free) * np.maximum(np.abs(v_free) - step_s * friction / (inertia * den),
+                                         0.0)
+        q = q + v * step_s
+        speed[i] = v
+        torque[i] = stiff[i] * (target[i] - q) - damp[i] * v + grav[i]
+    return Prediction(t, grav, torque, speed)
 
 
 def _stretch_needed(p: Prediction, j: int, win: NDArray[np.bool_], spec: MotorSpec,
