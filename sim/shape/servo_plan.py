@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from aer_robot.actuator import pd_equivalent
 from aer_robot.arrays import FloatArray, IndexArray
 from aer_robot.brep import BRep, Provenance, TransitionElement
+from aer_robot.brep_elements import Gains, track_gains
 from aer_robot.hardware.dynamixel.control_table import MotorSpec
 from aer_robot.sim.actuators import Compensation, GainSpace
 from aer_robot.sim.control import generate_commands, plan_schedule
@@ -31,13 +32,17 @@ TORQUE_MARGIN: Final = 0.9
 #: the largest predicted speed, as a fraction of the no-load speed (the speed-torque line's
 #: zero-torque end)
 SPEED_MARGIN: Final = 0.9
-#: the prediction's time step, s
-STEP_S: Final = 0.005
+#: the prediction's time step, s: the dynamic rehearsal's control period (500 Hz), so
+#: that a tension step meets the same lag there as in the rehearsal
+STEP_S: Final = 0.002
 #: passes of predict-then-stretch at most (the compliant response is not a pure 1/s^2 law)
 PASSES: Final = 8
 #: a stretch is at least this factor (so that the passes converge) and at most the other
 _MIN_STRETCH: Final = 1.03
 _MAX_STRETCH: Final = 2.0
+#: a move "opens" in its first quarter or 50 ms, whichever is longer
+_OPENING: Final = 0.25
+_OPENING_S: Final = 0.05
 
 
 @dataclass(frozen=True)
@@ -107,24 +112,38 @@ def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
         inertia = np.maximum(dense[dof_adr, dof_adr], 1e-9)
         # backward Euler of I a = K (sp - q) - (kd + b) v - f sign(v): stable at any
         # stiffness; the dry friction is exact (it stops the joint rather than reversing it)
+        # the torque commanded at the step's start, as the rehearsal reports it
+        torque[i] = stiff[i] * (target[i] - q) - damp[i] * v + grav[i]
         den = 1.0 + step_s * (damp[i] + passive + stiff[i] * step_s) / inertia
         v_free = (v + step_s / inertia * stiff[i] * (target[i] - q)) / den
         v = np.sign(v_free) * np.maximum(np.abs(v_free) - step_s * friction / (inertia * den),
                                          0.0)
         q = q + v * step_s
         speed[i] = v
-        torque[i] = stiff[i] * (target[i] - q) - damp[i] * v + grav[i]
     return Prediction(t, grav, torque, speed)
 
 
+@dataclass(frozen=True)
+class _Need:
+    """What one element's window needs: a stretch ``factor`` (1: none), the torque's
+    excess over the margin (``torque_excess``, motion torque / room; 0 when within) and
+    when (``peak_s``) the predicted torque ``peak_nm`` peaks."""
+
+    factor: float
+    torque_excess: float
+    peak_nm: float
+    peak_s: float
+
+
 def _stretch_needed(p: Prediction, j: int, win: NDArray[np.bool_], spec: MotorSpec,
-                    torque_margin: float, speed_margin: float) -> tuple[float, float] | None:
-    """(factor, peak torque) for one element's window; None when it is within both margins
-    or only its gravity load is over (no stretch helps that)."""
+                    torque_margin: float, speed_margin: float) -> _Need | None:
+    """What one element's window needs; None when it is within both margins or only its
+    gravity load is over (no stretch helps that)."""
     g = np.abs(p.gravity_nm[win, j])
     tau = np.abs(p.torque_nm[win, j])
     cap = torque_margin * spec.stall_torque_nm
     factor = 1.0
+    excess = 0.0
     over = tau > cap
     if over.any():
         room = cap - g[over]
@@ -132,40 +151,76 @@ def _stretch_needed(p: Prediction, j: int, win: NDArray[np.bool_], spec: MotorSp
         if np.all(room <= 0.0):
             return None
         ok = room > 0.0
-        factor = max(factor, float(np.sqrt(np.max(motion[ok] / room[ok]))))
+        excess = float(np.max(motion[ok] / room[ok]))
+        factor = max(factor, float(np.sqrt(excess)))
     speed = float(np.max(np.abs(p.speed_rad_s[win, j])))
     limit = speed_margin * spec.no_load_speed_rad_s
     if speed > limit:
         factor = max(factor, speed / limit)
     if factor <= 1.0:
         return None
-    return min(max(factor, _MIN_STRETCH), _MAX_STRETCH), float(tau.max())
+    peak_s = float(p.t_s[np.flatnonzero(win)[int(np.argmax(tau))]])
+    return _Need(min(max(factor, _MIN_STRETCH), _MAX_STRETCH), excess, float(tau.max()),
+                 peak_s)
+
+
+def _lagging_jump(e: TransitionElement, need: _Need, prev: TransitionElement | None,
+                  prev_gains: Gains | None, gains: Gains) -> float | None:
+    """The end tension (N.m/rad) to give ``prev`` when ``e``'s torque peaks in its opening
+    because its tension jumps up while the joint still lags behind ``prev``'s low-tension
+    move (the torque there is about e's start tension x a lag that falls as 1 / prev's end
+    tension), or None when that is not the cause."""
+    if prev is None or prev_gains is None or need.torque_excess <= 1.0:
+        return None
+    start = gains.tension_start_nm_per_rad
+    low = prev_gains.tension_end_nm_per_rad
+    if not start > low * _MIN_STRETCH:
+        return None
+    if need.peak_s - e.start_s > max(_OPENING * e.duration_s, _OPENING_S):
+        return None
+    return min(start, low * max(need.torque_excess, _MIN_STRETCH))
 
 
 def limit_to_servos(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
                     specs: Mapping[str, MotorSpec], torque_margin: float = TORQUE_MARGIN,
                     speed_margin: float = SPEED_MARGIN) -> list[str]:
-    """Stretch the moves whose predicted torque or speed is over their servo's margins
-    (module doc); returns one warning per stretched element (its total stretch)."""
+    """Keep the moves within their servo's margins (module doc): where a move's torque
+    peaks as it opens because its tension jumps up while the joint lags behind a
+    low-tension move, that move's end tension is raised (6.2.2: the lag is the tension's);
+    other moves over the margins are stretched. Returns one warning per changed element."""
     names = list(brep.skeleton.dof_names)
     first: dict[int, tuple[TransitionElement, float, float]] = {}
+    raised: dict[int, tuple[TransitionElement, float, float, str]] = {}
     for _ in range(PASSES):
         pred = predict_torques(brep, model, qpos_adr, dof_adr)
         todo: list[tuple[TransitionElement, float, float]] = []
+        tense: list[tuple[TransitionElement, float, float, float, str]] = []
         for j, name in enumerate(names):
             spec = specs.get(name)
             if spec is None:
                 continue
-            for e in brep.tracks[name]:
+            track = brep.tracks[name]
+            gains = track_gains(brep, name)
+            for k, e in enumerate(track):
                 if e.value is None or e.duration_s <= 0.0:
                     continue
                 win = (pred.t_s >= e.start_s) & (pred.t_s <= e.start_s + e.duration_s)
-                hit = _stretch_needed(pred, j, win, spec, torque_margin, speed_margin) \
+                need = _stretch_needed(pred, j, win, spec, torque_margin, speed_margin) \
                     if win.any() else None
-                if hit is not None:
-                    todo.append((e, hit[0], hit[1]))
-        if not todo:
+                if need is None:
+                    continue
+                prev = track[k - 1] if k > 0 else None
+                end = _lagging_jump(e, need, prev, gains[k - 1] if k > 0 else None, gains[k])
+                if prev is not None and end is not None:
+                    tense.append((prev, gains[k - 1].tension_end_nm_per_rad, end,
+                                  need.peak_nm, str(e.label)))
+                else:
+                    todo.append((e, need.factor, need.peak_nm))
+        if not todo and not tense:
             break
+        for prev, old_t, new_t, peak, by in tense:
+            raised.setdefault(id(prev), (prev, old_t, peak, by))
+            prev.end_tension = max(new_t, prev.end_tension or 0.0)
         # latest first, so that an earlier stretch moves the later ones back with the rest
         for e, factor, peak in sorted(todo, key=lambda x: -x[0].start_s):
             old = e.duration_s
@@ -174,6 +229,17 @@ def limit_to_servos(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
             e.duration_s = old * factor
         brep.touched()
     warnings: list[str] = []
+    for prev, old_t, peak, by in sorted(raised.values(), key=lambda x: (x[0].start_s,
+                                                                        x[0].track)):
+        spec = specs[prev.track]
+        new_t = float(prev.end_tension or 0.0)
+        prev.note("end_tension", Provenance(
+            "ServoTorque", "planner", str(prev.label),
+            f"{by} predicted at {peak:.2f} N.m against {spec.stall_torque_nm:g} N.m stall as "
+            f"it opens: end tension {old_t:.2f} -> {new_t:.2f} N.m/rad"))
+        warnings.append(f"{prev.label}: {prev.track} end tension {old_t:.2f} -> {new_t:.2f} "
+                        f"N.m/rad, so that the next move ({by}, predicted at {peak:.2f} N.m "
+                        f"against {spec.stall_torque_nm:g} N.m stall) does not open on a lag")
     for e, old, peak in sorted(first.values(), key=lambda x: (x[0].start_s, x[0].track)):
         spec = specs[e.track]
         e.note("duration_s", Provenance(
