@@ -40,6 +40,8 @@ PASSES: Final = 8
 #: a stretch is at least this factor (so that the passes converge) and at most the other
 _MIN_STRETCH: Final = 1.03
 _MAX_STRETCH: Final = 2.0
+#: no element is stretched past this factor of its duration before the filter in all
+_MAX_TOTAL_STRETCH: Final = 4.0
 #: a move "opens" in its first quarter or 50 ms, whichever is longer
 _OPENING: Final = 0.25
 _OPENING_S: Final = 0.05
@@ -224,7 +226,10 @@ def limit_to_servos(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
         # latest first, so that an earlier stretch moves the later ones back with the rest
         for e, factor, peak in sorted(todo, key=lambda x: -x[0].start_s):
             old = e.duration_s
-            first.setdefault(id(e), (e, old, peak))
+            base = first.setdefault(id(e), (e, old, peak))[1]
+            factor = min(factor, _MAX_TOTAL_STRETCH * base / old)
+            if factor <= 1.0:
+                continue
             brep.shift_from(e.start_s + old, old * factor - old)
             e.duration_s = old * factor
         brep.touched()

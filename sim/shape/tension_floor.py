@@ -4,8 +4,9 @@ The gravity on each joint along the plan is known at plan time (base held, ``mj_
 A tension that is below :data:`GRAVITY_MARGIN` times the joint's gravity stiffness (the rate
 at which gravity's torque grows as the joint sags, 6.2.6) lets the joint fold; one too low for
 the isoangle gains to hold the gravity torque between the set points (eq 6.11) lets it sag
-at the gains' clamp. An element whose tension is under either floor anywhere in its span is
-raised to it (start and end), with a provenance note and a warning; others keep theirs.
+at the gains' clamp. An element whose tension is under either floor (at most the joint's
+``very_tense`` level) anywhere in its span is raised to it (start and end), with a
+provenance note and a warning; others keep theirs.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from aer_robot.brep_elements import track_gains
 GRAVITY_MARGIN: Final = 2.0
 #: the sampling step of the plan's gravity, s
 FLOOR_STEP_S: Final = 0.05
+#: the least room between the planned angle and the set point gravity pulls away from, rad
+_MIN_ROOM_RAD: Final = 0.05
 #: the finite-difference step of the gravity stiffness, rad
 _DQ_RAD: Final = 0.01
 
@@ -31,7 +34,8 @@ def gravity_tension_floor(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr:
                           margin: float = GRAVITY_MARGIN, step_s: float = FLOOR_STEP_S
                           ) -> tuple[FloatArray, FloatArray]:
     """(times, floor): per sample (rows) and DOF (skeleton order) the least tension
-    (N.m/rad) that holds the planned pose against gravity with ``margin`` (module doc)."""
+    (N.m/rad) that holds the planned pose against gravity with ``margin``, at most the
+    joint's ``very_tense`` level (module doc)."""
     m = model
     data = mujoco.MjData(m)
     sk = brep.skeleton
@@ -41,6 +45,7 @@ def gravity_tension_floor(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr:
     q_plan = brep.sample(t).value[:, :nd]
     lo = sk.theta_low_rad
     hi = sk.theta_high_rad
+    top = np.array([sk.tension_level(name, "very_tense") for name in sk.dof_names])
 
     def gravity(qpos: FloatArray) -> FloatArray:
         data.qpos[:] = m.qpos0
@@ -59,12 +64,13 @@ def gravity_tension_floor(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr:
             q = q_plan[i].copy()
             q[j] += _DQ_RAD
             stiffness[j] = (gravity(q)[j] - tau[j]) / _DQ_RAD
-        v = q_plan[i]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            hold = np.where(tau > 0.0, tau / np.maximum(v - lo, 1e-6),
-                            -tau / np.maximum(hi - v, 1e-6))
+        room = np.where(tau > 0.0, q_plan[i] - lo, hi - q_plan[i])
+        # within _MIN_ROOM_RAD of a set point (or past it: an overshooting curve) no tension
+        # holds the pose; the gains saturate whatever the floor
+        hold = np.where(room > _MIN_ROOM_RAD, np.abs(tau) / np.maximum(room, _MIN_ROOM_RAD),
+                        0.0)
         floor[i] = margin * np.maximum(np.maximum(stiffness, 0.0), hold)
-    return t, floor
+    return t, np.minimum(floor, top[None, :])
 
 
 def raise_tension_floors(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
