@@ -5,7 +5,8 @@ own commands (the gain-space set point and stiffness of 6.2.5, gravity compensat
 the torque is the actuator's (within a few % of the dynamic rehearsal's peaks:
 benchmarks/bench_torque_prediction.py). Only an element whose predicted torque exceeds
 :data:`TORQUE_MARGIN` of its servo's stall torque, or whose speed exceeds :data:`SPEED_MARGIN`
-of the no-load speed, is stretched; later moves shift back. docs/shape.md.
+of the no-load speed, is stretched (later moves shift back), or, where it opens on the lag of
+a looser move, that move's end tension is raised. docs/shape.md.
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ _OPENING_S: Final = 0.05
 
 @dataclass(frozen=True)
 class Prediction:
-    """Per sample (rows) and DOF (columns, skeleton order): the predicted motion's gravity
-    torque and total torque (N.m) and speed (rad/s)."""
+    """Per sample (rows) and DOF (columns, skeleton order): the torque holding the planned
+    pose against gravity, the actuator torque commanded (N.m) and the speed (rad/s)."""
 
     t_s: FloatArray
     gravity_nm: FloatArray
@@ -112,10 +113,10 @@ def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
         grav[i] = data.qfrc_inverse[dof_adr]
         mujoco.mj_fullM(m, data, dense)
         inertia = np.maximum(dense[dof_adr, dof_adr], 1e-9)
-        # backward Euler of I a = K (sp - q) - (kd + b) v - f sign(v): stable at any
-        # stiffness; the dry friction is exact (it stops the joint rather than reversing it)
         # the torque commanded at the step's start, as the rehearsal reports it
         torque[i] = stiff[i] * (target[i] - q) - damp[i] * v + grav[i]
+        # backward Euler of I a = K (sp - q) - (kd + b) v - f sign(v): stable at any
+        # stiffness; the dry friction is exact (it stops the joint rather than reversing it)
         den = 1.0 + step_s * (damp[i] + passive + stiff[i] * step_s) / inertia
         v_free = (v + step_s / inertia * stiff[i] * (target[i] - q)) / den
         v = np.sign(v_free) * np.maximum(np.abs(v_free) - step_s * friction / (inertia * den),
