@@ -118,8 +118,8 @@ def test_streaming_replies_and_state_match_servo_by_servo() -> None:
             got = P.decode_fast_reply(pkt, [g.layout.telemetry.size] * len(g.ids))
             assert [sid for _, sid, _ in got] == list(g.ids)
     grouped = pair[0]
-    assert any(k[0] == "w" for k in grouped._group_plans)
-    assert any(k[0] == "r" for k in grouped._group_plans)
+    kinds = {type(p).__name__ for p in grouped._group_plans.values()}
+    assert {"_WritePlan", "_ReadPlan"} <= kinds
     # goals outside the limits were refused: the goal is inside them or still the pose
     goals = grouped.bank.goal_position[[1, 7]]
     assert np.all(((goals >= 1900) & (goals <= 2200)) | (goals == held))
@@ -224,6 +224,6 @@ def test_random_packets_match_servo_by_servo(seed: int) -> None:
         else:
             _feed(pair, P.encode_p2(0xFE, P.FAST_SYNC_READ,
                                     bytes([addr & 0xFF, addr >> 8, n, 0, *chosen])), t)
-    plans = pair[0]._group_plans
-    assert {k[0] for k in plans} == {"w", "r"}  # the group-wise paths were taken
-    assert len(plans) > 2  # and not only for the streaming cycles' packets
+    # the group-wise paths were taken, and not only for the streaming cycles' packets
+    kinds = [type(p).__name__ for p in pair[0]._group_plans.values()]
+    assert kinds.count("_WritePlan") >= 2 and kinds.count("_ReadPlan") >= 2

@@ -44,7 +44,6 @@ class _WriteField:
     factor: NDArray[np.float64]
     lo: I64
     hi: I64
-    addresses: tuple[int, ...]
 
 
 @dataclass
@@ -100,10 +99,35 @@ def _members(bus: BusCore, ids: bytes | NDArray[np.uint8]) -> list[int] | None:
     return out
 
 
-def _keep(bus: BusCore, key: tuple[object, ...], plan: object) -> None:
+@dataclass
+class _Refused:
+    """A packet shape that goes servo by servo while nothing changes (not planned again)."""
+
+    table: object
+    gen: int
+    servos: tuple[EmulatedServo, ...]
+
+
+def _cached(bus: BusCore, key: tuple[object, ...]) -> _WritePlan | _ReadPlan | _Refused | None:
+    """The plan cached for ``key`` while still valid (the ID table and the servos' gen as
+    when it was made), else None."""
+    plan = bus._group_plans.get(key)
+    if not isinstance(plan, (_WritePlan, _ReadPlan, _Refused)) \
+            or plan.table is not bus._by_id or plan.gen != _gen(plan.servos):
+        return None
+    return plan
+
+
+def _keep(bus: BusCore, key: tuple[object, ...], plan: _WritePlan | _ReadPlan | None) -> None:
     if len(bus._group_plans) >= MAX_PLANS:  # a host trying many shapes: start again
         bus._group_plans.clear()
-    bus._group_plans[key] = plan
+    if plan is None:
+        if bus._by_id is None:
+            bus._servo_table()
+        servos = tuple(bus.servos)
+        bus._group_plans[key] = _Refused(bus._by_id, _gen(servos), servos)
+    else:
+        bus._group_plans[key] = plan
 
 
 def _reply_faults(bus: BusCore) -> bool:
@@ -119,13 +143,12 @@ def sync_write(bus: BusCore, addr: int, n: int, body: bytes, now_s: float) -> bo
         return False
     ids = body[::n + 1]
     key = ("w", addr, n, ids, bus.host_baud)
-    plan = bus._group_plans.get(key)
-    if plan is None or not isinstance(plan, _WritePlan) or plan.table is not bus._by_id \
-            or plan.gen != _gen(plan.servos):
+    plan = _cached(bus, key)
+    if plan is None:
         plan = _write_plan(bus, addr, n, ids)
-        if plan is None:
-            return False
         _keep(bus, key, plan)
+    if not isinstance(plan, _WritePlan):
+        return False
     if not bus._hear_mask(2, now_s)[plan.idx].all():
         return False
     rows = np.frombuffer(body, dtype=plan.dtype)[plan.rows]
@@ -217,7 +240,7 @@ def _write_plan(bus: BusCore, addr: int, n: int, ids: bytes) -> _WritePlan | Non
         fields.append(_WriteField(
             k0, size, f"<{'i' if signed else 'u'}{size}", attrs,
             np.array([p[j].factor for p in plans]), np.array(lo, dtype=np.int64),
-            np.array(hi, dtype=np.int64), tuple(p[j].reg.address for p in plans)))
+            np.array(hi, dtype=np.int64)))
     dtype = np.dtype({"names": [f"f{f.offset}" for f in fields],
                       "formats": [f.dtype for f in fields],
                       "offsets": [1 + f.offset for f in fields], "itemsize": n + 1})
@@ -280,13 +303,12 @@ def fast_sync_read(bus: BusCore, addr: int, n: int, ids: bytes, now_s: float
     if not ids or _reply_faults(bus):
         return None
     key = ("r", addr, n, ids, bus.host_baud)
-    plan = bus._group_plans.get(key)
-    if plan is None or not isinstance(plan, _ReadPlan) or plan.table is not bus._by_id \
-            or plan.gen != _gen(plan.servos):
+    plan = _cached(bus, key)
+    if plan is None:
         plan = _read_plan(bus, addr, n, ids)
-        if plan is None:
-            return None
         _keep(bus, key, plan)
+    if not isinstance(plan, _ReadPlan):
+        return None
     if not bus._hear_mask(2, now_s)[plan.idx].all():
         return None
     lo, hi, k = plan.lo, plan.hi, len(plan.idx)
