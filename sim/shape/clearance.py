@@ -22,6 +22,7 @@ from aer_robot.brep import Provenance
 from aer_robot.sim.shape.arms import solve_arm
 from aer_robot.sim.shape.body import ArmSpec, ShapeBody
 from aer_robot.sim.shape.penalty import Penalty, Side
+from aer_robot.sim.shape.track_column import track_values
 
 #: the gap, m, a limb keeps from the rest of the body in a solved pose (room for the
 #: dynamic rehearsal's lag and sway around the plan)
@@ -226,13 +227,11 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
         times = np.array(sorted(ends | {float(x) for x in grid})) + 1e-6
         rows = brep.sample(times)
         cols = [rows.tracks.index(n) for n in names]
-        changed = False
+        values = rows.value[:, cols]  # the plan's poses, a row per checked time
         stuck: list[float] = []
         moved: dict[int, tuple[Any, int, float]] = {}
         for i, t in enumerate(times):
-            if changed:  # an element was moved: sample the plan again
-                rows, changed = brep.sample(times), False
-            q = np.array(rows.value[i, cols])
+            q = np.array(values[i])
             body.set_pose(q)
             if clear.penalty(body.data, pairs) <= 0.0:
                 continue
@@ -271,8 +270,13 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
             old = e.value
             e.value = found
             brep.touched()
-            changed = True
             moved.setdefault(id(e), (e, joint, old))
+            # only the element's track changed: its column again (else the plan sampled)
+            column = track_values(brep, names[joint], times)
+            if column is None:
+                values = brep.sample(times).value[:, cols]
+            else:
+                values[:, joint] = column
         for e, joint, old in moved.values():
             e.note("value", Provenance("Clearance", "planner", str(e.label),
                                        f"{old:.4f} -> {e.value:.4f}: the arm clear of the body"))
