@@ -320,7 +320,8 @@ class CurveBank:
     """Fast evaluation of many samples on a few distinct curves: the sampling hot path.
 
     For each distinct tangent set, ``t = H_t(u)`` is tabulated on a uniform grid of u
-    (``GRID`` + 1 points) and a query's u is the linearly interpolated inverse. Where the
+    (``GRID`` + 1 points) and a query's u is the linearly interpolated inverse (np.interp's
+    values, its cell found through a bucket grid: :class:`_Inverse`). Where the
     time curve is nearly flat (``dH_t/du < FLAT_SLOPE``, typically at an end whose time
     tangent is 0) interpolation is poor, so those samples take the analytic root of
     :func:`solve_u`; a curve that flattens in its interior takes one Newton step everywhere.
@@ -334,7 +335,7 @@ class CurveBank:
 
     GRID: Final = 16384
     FLAT_SLOPE: Final = 0.05
-    #: how many time-curve tables are kept between banks (a table is 128 kB)
+    #: how many time-curve tables are kept between banks (a table and its inverse: 1 MB)
     CACHE_SIZE: Final = 96
 
     def __init__(self, curves: list[tuple[float, float, float, float]], *,
@@ -417,9 +418,9 @@ class _Inverse:
     last, which also takes x >= 1, NaN and x < 0) go to np.interp itself. The cell's value is
     numpy's formula, ``slope[j] * (x - table[j]) + u[j]`` with numpy's slopes."""
 
-    BUCKETS: Final = 1 << 17
+    BUCKETS: Final = 1 << 16
 
-    def __init__(self, cell: NDArray[np.intp], split: FloatArray, slope: FloatArray,
+    def __init__(self, cell: NDArray[np.int32], split: FloatArray, slope: FloatArray,
                  u_step: float | None) -> None:
         self.cell = cell  # per bucket: the cell below its start; -1: np.interp
         self.split = split  # per bucket: its one table point, else NaN (never >=)
@@ -449,7 +450,7 @@ class _Inverse:
         slope = np.append((u[1:] - u[:-1]) / (table[1:] - table[:-1]), 0.0)
         step = 1.0 / (u.size - 1)
         exact = bool(np.array_equal(np.arange(u.size) * step, u))
-        return cls(cell.astype(np.intp), split, slope, step if exact else None)
+        return cls(cell.astype(np.int32), split, slope, step if exact else None)
 
     def freeze(self) -> None:
         for a in (self.cell, self.split, self.slope):

@@ -156,3 +156,29 @@ def test_reference_on_a_planned_scene(scene: str, rate_hz: float) -> None:
     b.touched()
     _assert_equal(b.sample_rate(rate_hz), want)
     assert any(e.offsets for tr in b.tracks.values() for e in tr)  # the shake is sampled
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.0, 3.0), st.floats(0.0, 3.0), st.integers(0, 2**31 - 1))
+def test_bucketed_inverse_is_np_interp_bit_for_bit(t_r0: float, t_r1: float, seed: int) -> None:
+    """CurveBank's time-table inverse (the reference above shares it) against np.interp
+    itself: random times, every table point and bucket edge and their neighbours, and
+    values outside [0, 1], NaN and infinities."""
+    from aer_robot.curves import _grid_u
+
+    try:
+        Hermite2D(t_r0, 0.0, t_r1, 0.0)
+    except CurveError:
+        return
+    entry = CurveBank._build_table(t_r0, t_r1)
+    if entry is None or entry[4] is None:
+        return  # H_t(u) = u or a table with ties: np.interp itself is used
+    table, inverse = entry[0], entry[4]
+    u = _grid_u(CurveBank.GRID)
+    edges = np.arange(inverse.BUCKETS + 1) / inverse.BUCKETS
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([rng.uniform(0.0, 1.0, 20000), rng.uniform(-0.1, 1.1, 2000), table,
+                        np.nextafter(table, 2.0), np.nextafter(table, -1.0), edges,
+                        np.nextafter(edges, -1.0),
+                        [0.0, -0.0, 1.0, 1.0 + 1e-16, 5.0, -3.0, np.nan, np.inf, -np.inf]])
+    assert inverse.interp(x, table, u).tobytes() == np.interp(x, table, u).tobytes()
