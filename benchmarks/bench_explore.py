@@ -6,7 +6,7 @@ least 1.5 x faster) and each phase's CPU seconds per variant (the workers' timin
 own = the worker's threads, renderer's included; child = ffmpeg). ``--cheap`` drops the
 video, report and grid. On a busy machine the ratio says as much about it as about explore.
 
-    python benchmarks/bench_explore.py [--mode dynamic|kinematic] [--end S] [--cheap]
+    python benchmarks/bench_explore.py [--mode dynamic|kinematic] [--end S] [--cheap] [--only N]
 """
 
 from __future__ import annotations
@@ -73,8 +73,18 @@ def main() -> int:
     ap.add_argument("--mode", choices=("dynamic", "kinematic"), default="dynamic")
     ap.add_argument("--end", type=float, default=None, metavar="S")
     ap.add_argument("--cheap", action="store_true", help="no video, report or grid")
+    ap.add_argument("--only", type=int, default=None, metavar="N",
+                    help="one run on N workers: its time, CPU and phases (no ratio)")
     args = ap.parse_args()
     cores = len(os.sched_getaffinity(0))
+    if args.only is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            load = os.getloadavg()[0]
+            wall, cpu = run(args.only, Path(tmp) / "run", args.mode, args.end, args.cheap)
+            print(f"aer explore, 4 variants on {args.only} worker(s), {cores} cores: {wall:.1f} s, "
+                  f"CPU {cpu:.1f} s (load average {load:.1f} before the run)")
+            print_phases(f"{args.only} worker(s)", Path(tmp) / "run")
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         load1 = os.getloadavg()[0]
         one, one_cpu = run(1, Path(tmp) / "one", args.mode, args.end, args.cheap)
