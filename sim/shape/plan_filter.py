@@ -1,7 +1,8 @@
 """The body shape solver's plan filter (thesis 7.4.3's F filters, issue 13.3): after the
 time planner, the arms of the poses the solver did not shape are kept clear of the body
-(:func:`~aer_robot.sim.shape.clearance.clear_plan_poses`), then the moves whose predicted
-torque the robot's servos cannot deliver are slowed
+(:func:`~aer_robot.sim.shape.clearance.clear_plan_poses`), the legs' poses balanced over the
+rest of the plan (:func:`~aer_robot.sim.shape.plan_balance.balance_plan_poses`), then the
+moves whose predicted torque the robot's servos cannot deliver are slowed
 (:func:`~aer_robot.sim.shape.servo_plan.limit_to_servos`). The MPI runs it on every plan it
 makes, a scene's and each action of a live take's alike."""
 
@@ -13,12 +14,13 @@ from aer_robot.brep import BRep
 from aer_robot.sim.servos import servo_spec
 from aer_robot.sim.shape.body import ShapeBody
 from aer_robot.sim.shape.clearance import Clearance, clear_plan_poses
+from aer_robot.sim.shape.plan_balance import balance_plan_poses
 from aer_robot.sim.shape.servo_plan import limit_to_servos
 
 
 def filter_plan(brep: BRep, body: ShapeBody, clear: Clearance) -> list[str]:
     """Run the filter on ``brep`` in place; returns its warnings."""
-    warnings = clear_plan_poses(brep, body, clear)
+    warnings = clear_plan_poses(brep, body, clear) + balance_plan_poses(brep, body)
     robot = body.robot
     cfg = robot.config
     if cfg is None:
