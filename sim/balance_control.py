@@ -104,6 +104,8 @@ class BalanceReactive:
 SWAY_JOINTS: Final = (("ankle_pitch", "ankle_roll"), ("hip_pitch", "hip_roll"))
 #: the largest ankle offset the feedback controller commands, rad
 MAX_OFFSET_RAD: Final = 0.3
+#: one stance foot this much higher than the other is off the floor: the offset is held, m
+LIFT_M: Final = 2e-3
 
 
 class FeedbackBalance:
@@ -133,8 +135,9 @@ class FeedbackBalance:
 
     def __init__(self, brep: BRep, robot: str | Path | RobotModel | SimModel, *,
                  kp_per_s: float = 4.0, kd: float = 1.0, rate_hz: float = 100.0,
-                 max_shift_m: float = 0.04) -> None:
-        for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m)):
+                 max_shift_m: float = 0.04, lift_m: float = LIFT_M) -> None:
+        for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m),
+                        ("lift_m", lift_m)):
             if not (math.isfinite(v) and v >= 0):
                 raise bad_argument(name, v, "a finite number >= 0")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -152,6 +155,8 @@ class FeedbackBalance:
                     if lacking else "its base is fixed") + ")")
         self.brep = brep
         self.kp, self.kd, self.max_shift_m = float(kp_per_s), float(kd), float(max_shift_m)
+        #: a planned stance foot this much higher than the other is off the floor, m
+        self.lift_m = float(lift_m)
         #: the rehearsal calls :meth:`before_step` at this rate and holds the result
         self.rate_hz = float(rate_hz)
         self.root_body = int(sim.root_body)
@@ -248,14 +253,20 @@ class FeedbackBalance:
         # plain floats (the same operations as numpy's sum and mean over the stance feet)
         site_xpos, site_xmat = d.site_xpos, d.site_xmat
         fx = fy = px = py = 0.0
+        heights: list[float] = []
         for n_i, i in enumerate(stance):
             site = self._foot_site[i]
             m0, _, _, m3 = site_xmat[site, :4].tolist()
-            p0, p1 = site_xpos[site, :2].tolist()
+            p0, p1, p2 = site_xpos[site].tolist()
+            heights.append(p2)
             if n_i == 0:
                 fx, fy, px, py = m0, m3, p0, p1
             else:
                 fx, fy, px, py = fx + m0, fy + m3, px + p0, py + p1
+        # a stance foot off the floor (the robot rocks on the other foot's edge): the ankles
+        # cannot move the centre of pressure there, so the offset is held, not accumulated
+        # (anti-windup; what it accumulated would throw the robot onto the other foot)
+        rocking = len(heights) == 2 and abs(heights[0] - heights[1]) > self.lift_m
         yaw = math.atan2(fy, fx)
         cy, sy = math.cos(yaw), math.sin(yaw)
         n_st = len(stance)
@@ -277,8 +288,11 @@ class FeedbackBalance:
         (e0, e1), (v0, v1) = err.tolist(), vel.tolist()
         ls0, ls1 = self._last_shift
         kp, kd_s, dt = self.kp, self.kd, self.dt_s
-        s0 = ls0 + dt * (kp * e0 - kd_s * v0)
-        s1 = ls1 + dt * (kp * e1 - kd_s * v1)
+        if rocking:
+            s0, s1 = ls0, ls1
+        else:
+            s0 = ls0 + dt * (kp * e0 - kd_s * v0)
+            s1 = ls1 + dt * (kp * e1 - kd_s * v1)
         norm = math.sqrt(s0 * s0 + s1 * s1)
         if norm > self.max_shift_m:
             scale = self.max_shift_m / norm
