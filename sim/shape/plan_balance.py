@@ -37,7 +37,7 @@ MIN_MARGIN_M: Final = 0.02
 CHECK_STEP_S: Final = 0.05
 
 
-def _margin(body: ShapeBody, q: FloatArray, dominant: float) -> float:
+def planned_margin_m(body: ShapeBody, q: FloatArray, dominant: float) -> float:
     """The planned pose's COM margin inside the support polygon (m), feet where it stands."""
     root, stance = stance_of(dominant)
     goal = implied_goal(body, q, body.stand_feet, root, free_lifted=False)
@@ -101,7 +101,7 @@ def balance_plan_poses(brep: BRep, body: ShapeBody) -> list[str]:
                                           [reached, until - 1e-6]]))
         rows = brep.sample(times)
         cols = [rows.tracks.index(n) for n in names]
-        margins = [_margin(body, np.array(rows.value[i, cols]),
+        margins = [planned_margin_m(body, np.array(rows.value[i, cols]),
                            _signal(rows, i, "dominant_foot", 0.0)) for i in range(times.size)]
         i = int(np.argmin(margins))
         before = margins[i]
@@ -125,7 +125,7 @@ def balance_plan_poses(brep: BRep, body: ShapeBody) -> list[str]:
         if not changed:
             continue
         brep.touched()
-        after = _margin(body, np.array(brep.sample(times[i:i + 1]).value[0, cols]),
+        after = planned_margin_m(body, np.array(brep.sample(times[i:i + 1]).value[0, cols]),
                         _signal(rows, i, "dominant_foot", 0.0))
         label = elements[0].label
         pose = f"{{{label.action} {label.cycle} {label.pose}}}"
@@ -135,4 +135,4 @@ def balance_plan_poses(brep: BRep, body: ShapeBody) -> list[str]:
     return warnings
 
 
-__all__ = ["CHECK_STEP_S", "MIN_MARGIN_M", "balance_plan_poses"]
+__all__ = ["CHECK_STEP_S", "MIN_MARGIN_M", "balance_plan_poses", "planned_margin_m"]
