@@ -120,14 +120,16 @@ class FeedbackBalance:
 
         shift = kp (X_D - X) - kd Xdot      (m; kp dimensionless, kd in s)
 
-    clipped to ``max_shift_m``. The ankle offsets (pitch, roll) that sway the stance legs'
-    parallelogram by that shift (from the joints' world axes and the hip-ankle vector at
-    this instant) are added to both stance ankles' set points, and their negatives to the
-    stance hips' pitch and roll, so the pelvis keeps its orientation (exact for level
-    pelvis and flat feet, hip yaw 0). A robot whose ankles only pitch (Poppy) sways
-    forward and back only: the roll pair is left to the plan. Each override keeps the
-    plan's stiffness K and its gravity compensation u0 and moves the equilibrium:
-    u0' = u0 + K offset (eqs 6.8-6.11).
+    clipped to ``max_shift_m``, and held (not accumulated) while a planned stance foot is
+    more than ``lift_m`` above the other (anti-windup: rocking on one foot's edge, the
+    ankles cannot move the centre of pressure; docs/thesis-deviations.md). The ankle offsets
+    (pitch, roll) that sway the stance legs' parallelogram by that shift (from the joints'
+    world axes and the hip-ankle vector at this instant) are added to both stance ankles'
+    set points, and their negatives to the stance hips' pitch and roll, so the pelvis keeps
+    its orientation (exact for level pelvis and flat feet, hip yaw 0). A robot whose ankles
+    only pitch (Poppy) sways forward and back only: the roll pair is left to the plan. Each
+    override keeps the plan's stiffness K and its gravity compensation u0 and moves the
+    equilibrium: u0' = u0 + K offset (eqs 6.8-6.11).
 
     The thesis gives no gains; ours are measured on aer_humanoid (docs/rehearsal.md): kp
     0.4, kd 0.1 s at 100 Hz.
