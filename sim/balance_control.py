@@ -132,7 +132,7 @@ class FeedbackBalance:
     equilibrium: u0' = u0 + K offset (eqs 6.8-6.11).
 
     The thesis gives no gains; ours are measured on aer_humanoid (docs/rehearsal.md): kp
-    0.4, kd 0.1 s at 100 Hz.
+    4 /s, kd 1 (the accumulated form), at 100 Hz.
     """
 
     def __init__(self, brep: BRep, robot: str | Path | RobotModel | SimModel, *,
