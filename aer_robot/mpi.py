@@ -639,13 +639,13 @@ def _merged_signal_values(pose: Node, skeleton: Skeleton) -> dict[str, float]:
 
 
 def _count_missing(ctx: PlanContext, root: Node, missing: defaultdict[str, int]) -> int:
-    """The DOF entries of an action instance; those the robot lacks counted into missing."""
-    names = set(ctx.skeleton.track_names)
-    total = 0
+    """The DOF entries of an action instance; those the robot lacks counted into missing,
+    but for one at 0 rad in a pose the robot performs (its body holds the joint there)."""
+    names, total = set(ctx.skeleton.track_names), 0
     for pose in root.at_level(Level.POSE):
+        held, total = _merged_dof_values(pose, ctx.skeleton), total + len(pose.children)
         for c in pose.children:
-            total += 1
-            if c.track not in names:
+            if c.track not in names and not (names & held.keys() and held.get(c.track) == 0.0):
                 missing[c.track] += 1
     return total
 
