@@ -21,9 +21,10 @@ from aer_robot.sim.validate import validate
 ROBOT = "aer_humanoid"
 
 
-def _floor(brep: BRep, controller: FeedbackBalance | None = None) -> Rehearsal:
-    ctl = [controller] if controller else balance_controllers(brep, ROBOT, "dynamic", "floor")
-    return rehearse(brep, ROBOT, "dynamic", ground="floor", controllers=ctl)
+def _floor(brep: BRep, controller: FeedbackBalance | None = None,
+           robot: str = ROBOT) -> Rehearsal:
+    ctl = [controller] if controller else balance_controllers(brep, robot, "dynamic", "floor")
+    return rehearse(brep, robot, "dynamic", ground="floor", controllers=ctl)
 
 
 def _balanced_poses(brep: BRep) -> list[str]:
@@ -31,18 +32,19 @@ def _balanced_poses(brep: BRep) -> list[str]:
                    if any(p.property == "PlanBalance" for p in e.provenance.get("value", []))})
 
 
+@pytest.mark.parametrize("robot", [ROBOT, "aer_small20"])
 @pytest.mark.parametrize("scene", ["bow_stiff", "bow_succession"])
-def test_the_old_mans_bow_validates_on_the_plain_floor(scene: str) -> None:
+def test_the_old_mans_bow_validates_on_the_plain_floor(scene: str, robot: str) -> None:
     """The bow's hips-back leg values were written for straight knees; over the old man's
     0.5 rad knee bend they put the planned COM 37 mm past the support (the robot fell at
     1.8 s). The plan filter re-balances the bowed pose's legs; the rehearsal `aer perform`
     accepts validates, the COM well inside."""
-    brep = plan_scene(scene, ["old_man"], [], ROBOT)
+    brep = plan_scene(scene, ["old_man"], [], robot)
     assert any("{bow_hips 0 0}: the legs balanced" in w for w in brep.warnings), brep.warnings
-    report = validate(_floor(brep))
+    report = validate(_floor(brep, robot=robot))
     assert report.validated and report.for_streamer, report.summary()
     assert report.check("balance").figures["min_margin_m"] > 0.03
-    kinematic = validate(rehearse(brep, ROBOT, "kinematic", ground="floor"))
+    kinematic = validate(rehearse(brep, robot, "kinematic", ground="floor"))
     assert kinematic.check("balance").ok, kinematic.summary()
 
 
