@@ -6,8 +6,8 @@ knees): only the whole plan shows where the centre of mass goes. For every pose 
 lower body, the planned whole-body pose is checked while it is held (feet planted where the
 robot stands); where the COM comes within :data:`MIN_MARGIN_M` of the support polygon's edge,
 the root ankle offsets that put it on the balance point (5.3, :func:`balance_search`), the
-knees as planned and the pelvis as the plan's signals give it, set the pose's leg values.
-docs/shape.md, "Plan balance".
+knees as planned and the pelvis as the plan's signals give it, set the pose's leg values
+(both feet standing; a one-foot pose is left to the plan). docs/shape.md, "Plan balance".
 """
 
 from __future__ import annotations
@@ -101,6 +101,8 @@ def balance_plan_poses(brep: BRep, body: ShapeBody) -> list[str]:
                                           [reached, until - 1e-6]]))
         rows = brep.sample(times)
         cols = [rows.tracks.index(n) for n in names]
+        if "dominant_foot" in rows.tracks and np.any(np.abs(rows.column("dominant_foot")) >= 0.5):
+            continue  # one foot stands: its free leg is the plan's to place, not the filter's
         margins = [planned_margin_m(body, np.array(rows.value[i, cols]),
                            _signal(rows, i, "dominant_foot", 0.0)) for i in range(times.size)]
         i = int(np.argmin(margins))
