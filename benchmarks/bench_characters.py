@@ -9,7 +9,7 @@ row: the plan's duration and moves the servo filter slowed, the verdict, the fai
 and the wall time; ``--markdown`` prints the table for docs/demos.md.
 
     python benchmarks/bench_characters.py [--scenes greeting,wave] [--robots aer_small20]
-        [--sketches old_man] [--markdown]
+        [--sketches old_man,none] [--markdown]   (none: the scene without a sketch)
 
 About 5-20 s per row on one core. Exit status 1 when a row does not validate.
 """
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             for sketch in args.sketches.split(","):
                 t0 = time.perf_counter()
                 try:
-                    b = plan_scene(scene, [sketch], [], robot)
+                    b = plan_scene(scene, [] if sketch == "none" else [sketch], [], robot)
                 except AerError as exc:  # a sketch the scene cannot be planned with
                     failed.append(f"{scene}/{sketch}/{robot}")
                     msg = str(exc).splitlines()[0]

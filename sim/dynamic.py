@@ -46,6 +46,7 @@ from aer_robot.sim.feet import (
     stance_tension_floor,
 )
 from aer_robot.sim.rehearsal import ReactiveController, Rehearsal, SimState, n_samples
+from aer_robot.sim.shove_response import SHOVE_RECOVERY_S
 from aer_robot.sim.sim_model import SimModel
 
 
@@ -483,7 +484,9 @@ class DynamicRehearsal:
                   "settle_s": self.settle_steps / self.rate,
                   "sampling_rate_hz": self.rate / self.sample_every,
                   "compensation_rate_hz": self.rate / self.grid_every,
-                  "shoves": list(self.brep.meta.get("shoves", []) or [])},
+                  "shoves": list(self.brep.meta.get("shoves", []) or []),
+                  "plan_duration_s": float(self.brep.duration_s),
+                  "shove_recovery_s": SHOVE_RECOVERY_S},
         )
 
 

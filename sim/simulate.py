@@ -26,6 +26,7 @@ from aer_robot.sim.errors import SimError, bad_argument
 from aer_robot.sim.kinematic import rehearse_kinematic
 from aer_robot.sim.models import RobotModel
 from aer_robot.sim.rehearsal import ReactiveController, Rehearsal
+from aer_robot.sim.shove_response import rehearsal_end_s
 from aer_robot.sim.sim_model import SimModel, build_sim_model
 
 MODES: Final = ("dynamic", "kinematic")
@@ -80,7 +81,8 @@ def rehearse(
         stance_tension_nm_per_rad: the stance hold's tension floor; None: M g h_com.
         controllers: reactive controllers called before every control step (7.5).
         settle_s: dynamic mode: time the robot settles at the initial pose before t = 0.
-        end_s: rehearse up to this time (default: the plan's duration).
+        end_s: rehearse up to this time (default: the plan's duration; dynamic mode: until
+            every shove has ended plus SHOVE_RECOVERY_S, holding the plan's last pose).
         analyse_gains: run the low-gain scan (6.2.6); default on in dynamic mode, off in
             kinematic mode (it costs about as much as the kinematic rehearsal itself).
         progress: show a progress bar (tqdm).
@@ -107,7 +109,9 @@ def rehearse(
         raise SimError(f"plan is for robot {brep.skeleton.robot!r} "
                        f"({len(brep.skeleton.dof_names)} DOFs), the model is "
                        f"{sim.robot.name!r} ({sim.n_dofs} joints)")
-    duration = brep.duration_s if end_s is None else float(end_s)
+    duration = float(end_s) if end_s is not None else (
+        brep.duration_s if mode == "kinematic"
+        else rehearsal_end_s(brep.duration_s, brep.meta.get("shoves")))
     if duration <= 0:
         raise bad_argument("end_s", end_s, "a positive end time (or a plan with a duration)")
     if mode == "kinematic":

@@ -20,10 +20,12 @@ from typing import Any, Final
 
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
 from aer_robot.arrays import FloatArray
 from aer_robot.sim.rehearsal import Rehearsal
 from aer_robot.sim.servos import servo_spec
+from aer_robot.sim.shove_response import SHOVE_RECOVERY_S, push_responses, shove_windows
 
 FORMAT: Final = "aer-validation/1"
 #: a plan excursion past a joint limit up to this (rad) is reported, not failed: the
@@ -131,6 +133,11 @@ class ValidationReport:
             f"  {m.get('sim_duration_s', 0):.2f} s simulated in {m.get('wall_time_s', 0):.3f} s "
             f"({m.get('realtime_factor', 0):.0f}x real time)",
         ]
+        plan_s = m.get("plan_duration_s")
+        if isinstance(plan_s, float) and m.get("sim_duration_s", 0) > plan_s + 1e-6:
+            lines.append(f"  rehearsed past the plan's end ({plan_s:.2f} s), holding its last "
+                         f"pose: every shove's end plus {m.get('shove_recovery_s', 0):g} s "
+                         "recovery")
         for c in self.checks:
             mark = "ok  " if c.ok else ("FAIL" if c.severity == "error" else "warn")
             if not c.applicable:
@@ -365,19 +372,47 @@ def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:
                      "not applicable: the base is fixed", False), np.full(n_f, np.nan)
     margin = np.array([support_margin(r.com_m[f, :2], r.support_polygons[f])
                        for f in range(n_f)])
-    worst = int(np.argmin(margin))
     outside = margin < th.balance_margin_m
-    ok = not bool(outside.any())
-    first = float(r.frame_t_s[np.flatnonzero(outside)[0]]) if outside.any() else None
+    # a shove's response window (6.3.4): frames outside are a push response, not the plan's;
+    # they pass when the robot recovers within the window (aer_robot.sim.shove_response)
+    windows = (shove_windows(r.meta.get("shoves"), float(r.meta.get("shove_recovery_s",
+                                                                    SHOVE_RECOVERY_S)))
+               if r.mode == "dynamic" else [])
+    responses, excused = push_responses(
+        r.frame_t_s, margin, outside, _fell_mask(r, th), r.foot_in_contact, r.foot_pos_m,
+        windows, balance_margin_m=th.balance_margin_m, slip_m=th.slip_m)
+    failing = outside & ~excused
+    ok = not bool(failing.any())
+    # the headline's worst margin: over the frames that count (all of them when failing)
+    counted = margin if not ok or excused.all() else np.where(excused, np.inf, margin)
+    worst = int(np.argmin(counted))
+    first = float(r.frame_t_s[np.flatnonzero(failing)[0]]) if failing.any() else None
     msg = (f"COM projection at least {margin[worst] * 1000:.1f} mm inside the support polygon"
            if ok else f"COM projection outside the support polygon from {first:.2f} s "
-           f"({100 * outside.mean():.0f} % of the frames, worst {margin[worst] * 1000:.1f} mm)")
+           f"({100 * failing.mean():.0f} % of the frames, worst {margin[worst] * 1000:.1f} mm)")
+    if excused.any():
+        msg += (" outside the push responses" if ok else "") + "; " + "; ".join(
+            p.message() for p in responses if p.frames_outside)
+    elif any(p.frames_outside for p in responses):
+        msg += "; " + "; ".join(p.message() for p in responses if p.frames_outside)
     if ok and r.ground == "sticky":
         msg += " (sticky ground)"
     return Check("balance", ok, "error", threshold,
                  {"min_margin_m": float(margin[worst]), "min_margin_t_s": float(r.frame_t_s[worst]),
-                  "fraction_outside": float(outside.mean()), "first_outside_s": first,
-                  "ground": r.ground}, msg), margin
+                  "fraction_outside": float(failing.mean()), "first_outside_s": first,
+                  "ground": r.ground,
+                  "push_response_frames": int(excused.sum()),
+                  "push_responses": [p.to_json() for p in responses]}, msg), margin
+
+
+def _fell_mask(r: Rehearsal, th: Thresholds) -> NDArray[np.bool_]:
+    """Per frame: has the robot fallen (base dropped or tilted past the fall thresholds)?"""
+    if r.mode != "dynamic" or not r.sim.floating_base:
+        return np.zeros(r.frame_t_s.size, dtype=bool)
+    h0 = float(r.base_pos_m[0, 2])
+    drop = (h0 - r.base_pos_m[:, 2]) / max(h0, 1e-9)
+    tilt = np.degrees(np.arccos(np.clip(r.base_up[:, 2], -1.0, 1.0)))
+    return np.asarray((drop > th.fall_drop_fraction) | (tilt > th.fall_tilt_deg))
 
 
 def _fall(r: Rehearsal, th: Thresholds) -> Check:
