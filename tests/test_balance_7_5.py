@@ -78,12 +78,17 @@ def test_a_3_newton_push_from_behind_is_survived_on_the_floor(scene: str) -> Non
     flat (the balance check), no slip."""
     report = validate(_floor(_pushed(scene, (3.0, 0.0, 0.0))))  # type: ignore[arg-type]
     assert report.validated and report.for_streamer, report.summary()
+    (push,) = report.check("balance").figures["push_responses"]
+    assert push["frames_outside"] == 0, report.summary()
 
 
 def test_without_the_controller_the_braced_robot_lifts_its_heels() -> None:
+    """The COM leaves the support (heels up) during the push; the robot settles back, so the
+    balance check reads it as a recovered push response (sim/shove_response.py)."""
     report = validate(_floor(_pushed("shove_braced", (3.0, 0.0, 0.0)),  # type: ignore[arg-type]
                              controlled=False))
-    assert not report.check("balance").ok, report.summary()
+    (push,) = report.check("balance").figures["push_responses"]
+    assert push["frames_outside"] > 0 and push["worst_margin_m"] < 0.0, report.summary()
 
 
 def test_a_6_newton_push_from_behind_topples_it_even_with_the_controller() -> None:

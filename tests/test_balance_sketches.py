@@ -90,16 +90,24 @@ def test_the_braced_shove_stands_under_the_old_man_thanks_to_the_anti_windup() -
     assert not wound.check("fall").ok, wound.summary()
 
 
-@pytest.mark.parametrize(("scene", "sketch"), [("shove_loose", "old_man"),
-                                               ("shove_loose", "dejected"),
-                                               ("shove_braced", "dejected")])
-def test_the_sideways_shove_lifts_a_foot_but_the_robot_stands(scene: str, sketch: str) -> None:
+@pytest.mark.parametrize(("scene", "sketch", "recovered"), [("shove_loose", "old_man", False),
+                                                            ("shove_loose", "dejected", False),
+                                                            ("shove_braced", "dejected", True)])
+def test_the_sideways_shove_lifts_a_foot_but_the_robot_stands(scene: str, sketch: str,
+                                                              recovered: bool) -> None:
     """What stays (docs/demos.md): the push's moment about the right foot's outer edge is
-    above the weight's, a foot lifts whatever the ankles do, and the balance check (as
-    strict as ever) fails on the one-foot support; the robot does not fall."""
+    above the weight's, a foot lifts whatever the ankles do; the robot does not fall. The
+    balance check reads the lift as a push response (sim/shove_response.py): recovered
+    when the lifted foot lands within foot_slip's 5 mm of where it stood (braced,
+    dejected: 4.3 mm), not when it lands further (loose: 9-11 mm, a small step)."""
     brep = plan_scene(scene, [sketch], [], ROBOT)
     report = validate(_floor(brep))
     assert report.check("fall").ok, report.summary()
-    assert not report.check("balance").ok and not report.validated
-    failing = [c.name for c in report.checks if c.severity == "error" and not c.ok]
-    assert failing == ["balance"], report.summary()
+    (push,) = report.check("balance").figures["push_responses"]
+    assert push["frames_outside"] > 0 and push["worst_margin_m"] < -0.05, report.summary()
+    assert push["recovered"] == recovered, report.summary()
+    assert report.validated == recovered, report.summary()
+    if not recovered:
+        assert "moved" in push["reason"]
+        failing = [c.name for c in report.checks if c.severity == "error" and not c.ok]
+        assert failing == ["balance"], report.summary()
