@@ -572,13 +572,15 @@ def _has_category(node: Node, cat: Category) -> bool:
 
 
 def _count_missing(ctx: PlanContext, root: Node, missing: defaultdict[str, int]) -> int:
-    """The DOF entries of an action instance; those the robot lacks counted into missing."""
+    """The DOF entries of an action instance; those the robot lacks counted into missing,
+    but for one at 0 rad in a pose the robot performs (its body holds the joint there)."""
     names = ctx.skeleton.track_index_map
     total = 0
     for pose in root.at_level(_L_POSE):
+        held, total = merged_dof_values(pose, ctx.skeleton), total + len(pose.children)
         for c in pose.children:
-            total += 1
-            if c.track not in names:
+            if c.track not in names and not (names.keys() & held.keys()
+                                                and held.get(c.track) == 0.0):
                 missing[c.track] += 1
     return total
 

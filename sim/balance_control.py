@@ -104,6 +104,8 @@ class BalanceReactive:
 SWAY_JOINTS: Final = (("ankle_pitch", "ankle_roll"), ("hip_pitch", "hip_roll"))
 #: the largest ankle offset the feedback controller commands, rad
 MAX_OFFSET_RAD: Final = 0.3
+#: one stance foot this much higher than the other is off the floor: the offset is held, m
+LIFT_M: Final = 2e-3
 
 
 class FeedbackBalance:
@@ -118,23 +120,26 @@ class FeedbackBalance:
 
         shift = kp (X_D - X) - kd Xdot      (m; kp dimensionless, kd in s)
 
-    clipped to ``max_shift_m``. The ankle offsets (pitch, roll) that sway the stance legs'
-    parallelogram by that shift (from the joints' world axes and the hip-ankle vector at
-    this instant) are added to both stance ankles' set points, and their negatives to the
-    stance hips' pitch and roll, so the pelvis keeps its orientation (exact for level
-    pelvis and flat feet, hip yaw 0). A robot whose ankles only pitch (Poppy) sways
-    forward and back only: the roll pair is left to the plan. Each override keeps the
-    plan's stiffness K and its gravity compensation u0 and moves the equilibrium:
-    u0' = u0 + K offset (eqs 6.8-6.11).
+    clipped to ``max_shift_m``, and held (not accumulated) while a planned stance foot is
+    more than ``lift_m`` above the other (anti-windup: rocking on one foot's edge, the
+    ankles cannot move the centre of pressure; docs/thesis-deviations.md). The ankle offsets
+    (pitch, roll) that sway the stance legs' parallelogram by that shift (from the joints'
+    world axes and the hip-ankle vector at this instant) are added to both stance ankles'
+    set points, and their negatives to the stance hips' pitch and roll, so the pelvis keeps
+    its orientation (exact for level pelvis and flat feet, hip yaw 0). A robot whose ankles
+    only pitch (Poppy) sways forward and back only: the roll pair is left to the plan. Each
+    override keeps the plan's stiffness K and its gravity compensation u0 and moves the
+    equilibrium: u0' = u0 + K offset (eqs 6.8-6.11).
 
     The thesis gives no gains; ours are measured on aer_humanoid (docs/rehearsal.md): kp
-    0.4, kd 0.1 s at 100 Hz.
+    4 /s, kd 1 (the accumulated form), at 100 Hz.
     """
 
     def __init__(self, brep: BRep, robot: str | Path | RobotModel | SimModel, *,
                  kp_per_s: float = 4.0, kd: float = 1.0, rate_hz: float = 100.0,
-                 max_shift_m: float = 0.04) -> None:
-        for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m)):
+                 max_shift_m: float = 0.04, lift_m: float = LIFT_M) -> None:
+        for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m),
+                        ("lift_m", lift_m)):
             if not (math.isfinite(v) and v >= 0):
                 raise bad_argument(name, v, "a finite number >= 0")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -152,6 +157,8 @@ class FeedbackBalance:
                     if lacking else "its base is fixed") + ")")
         self.brep = brep
         self.kp, self.kd, self.max_shift_m = float(kp_per_s), float(kd), float(max_shift_m)
+        #: a planned stance foot this much higher than the other is off the floor, m
+        self.lift_m = float(lift_m)
         #: the rehearsal calls :meth:`before_step` at this rate and holds the result
         self.rate_hz = float(rate_hz)
         self.root_body = int(sim.root_body)
@@ -273,11 +280,16 @@ class FeedbackBalance:
         # each MjData array read once, its rows gathered in one indexing
         site_xpos, site_xmat = d.site_xpos, d.site_xmat
         fx, _, _, fy = site_xmat[sites[0], :4].tolist()
-        px, py = site_xpos[sites[0], :2].tolist()
+        px, py, h0 = site_xpos[sites[0]].tolist()
+        # a stance foot off the floor (the robot rocks on the other foot's edge): the ankles
+        # cannot move the centre of pressure there, so the offset is held, not accumulated
+        # (anti-windup; what it accumulated would throw the robot onto the other foot)
+        rocking = False
         if len(stance) == 2:
             m0, _, _, m3 = site_xmat[sites[1], :4].tolist()
-            p0, p1 = site_xpos[sites[1], :2].tolist()
+            p0, p1, h1 = site_xpos[sites[1]].tolist()
             fx, fy, px, py = fx + m0, fy + m3, px + p0, py + p1
+            rocking = abs(h0 - h1) > self.lift_m
         yaw = math.atan2(fy, fx)
         cy, sy = math.cos(yaw), math.sin(yaw)
         n_st = len(stance)
@@ -302,8 +314,11 @@ class FeedbackBalance:
         (e0, e1), (v0, v1) = err.tolist(), vel.tolist()
         ls0, ls1 = self._last_shift
         kp, kd_s, dt = self.kp, self.kd, self.dt_s
-        s0 = ls0 + dt * (kp * e0 - kd_s * v0)
-        s1 = ls1 + dt * (kp * e1 - kd_s * v1)
+        if rocking:
+            s0, s1 = ls0, ls1
+        else:
+            s0 = ls0 + dt * (kp * e0 - kd_s * v0)
+            s1 = ls1 + dt * (kp * e1 - kd_s * v1)
         norm = math.sqrt(s0 * s0 + s1 * s1)
         if norm > self.max_shift_m:
             scale = self.max_shift_m / norm
