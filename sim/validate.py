@@ -383,8 +383,15 @@ def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:
         windows, balance_margin_m=th.balance_margin_m, slip_m=th.slip_m)
     failing = outside & ~excused
     ok = not bool(failing.any())
-    # the headline's worst margin: over the frames that count (all of them when failing)
-    counted = margin if not ok or excused.all() else np.where(excused, np.inf, margin)
+    # the headline's worst margin: over the frames that count (all of them when failing),
+    # passing: outside the recovered responses' windows
+    t = r.frame_t_s
+    in_recovered = np.zeros(n_f, dtype=bool)
+    for p in responses:
+        if p.recovered:
+            in_recovered |= (t >= p.window.start_s - 1e-9) & (t <= p.window.end_s + 1e-9)
+    counted = margin if not ok or in_recovered.all() else np.where(in_recovered, np.inf,
+                                                                    margin)
     worst = int(np.argmin(counted))
     first = float(r.frame_t_s[np.flatnonzero(failing)[0]]) if failing.any() else None
     msg = (f"COM projection at least {margin[worst] * 1000:.1f} mm inside the support polygon"
