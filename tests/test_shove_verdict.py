@@ -106,3 +106,10 @@ def test_the_energetic_shove_is_applied_and_judged() -> None:
     assert not bal.ok and not rep.validated
     assert rep.check("fall").ok
     assert "rehearsed past the plan's end" in rep.summary()
+
+
+def test_a_kinematic_rehearsal_applies_no_shove_and_keeps_the_plans_length() -> None:
+    b = plan_scene("shove_braced", ["energetic"], [], "aer_humanoid")
+    r = rehearse(b, "aer_humanoid", "kinematic")
+    assert r.t_s[-1] == pytest.approx(b.duration_s, abs=1.0 / r.frame_rate_hz)
+    assert r.t_s[-1] < 1.5
