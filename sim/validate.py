@@ -404,12 +404,17 @@ def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:
         msg += "; " + "; ".join(p.message() for p in responses if p.frames_outside)
     if ok and r.ground == "sticky":
         msg += " (sticky ground)"
+    lost = [p for p in responses if p.frames_outside and not p.recovered]
+    fix = "" if ok or not lost else (
+        f"the push at {lost[0].window.start_s:.2f} s is not recovered ({lost[0].reason}): a "
+        "smaller, shorter or higher-up push on the scene's `shove` line, or a stance that "
+        "keeps both feet down (wider, lower)")
     return Check("balance", ok, "error", threshold,
                  {"min_margin_m": float(margin[worst]), "min_margin_t_s": float(r.frame_t_s[worst]),
                   "fraction_outside": float(failing.mean()), "first_outside_s": first,
                   "ground": r.ground,
                   "push_response_frames": int(excused.sum()),
-                  "push_responses": [p.to_json() for p in responses]}, msg), margin
+                  "push_responses": [p.to_json() for p in responses]}, msg, fix=fix), margin
 
 
 def _fell_mask(r: Rehearsal, th: Thresholds) -> NDArray[np.bool_]:

@@ -104,6 +104,7 @@ def test_the_energetic_shove_is_applied_and_judged() -> None:
     # more than foot_slip's 5 mm), so the push response is not excused and the row fails
     assert not p["recovered"] and "moved" in p["reason"]
     assert not bal.ok and not rep.validated
+    assert "not recovered" in bal.fix and "`shove`" in bal.fix
     assert rep.check("fall").ok
     assert "rehearsed past the plan's end" in rep.summary()
 
