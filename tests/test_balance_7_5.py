@@ -103,10 +103,13 @@ def test_the_shipped_sideways_shove_lifts_a_foot_on_the_floor() -> None:
     """The shipped scenes' 7.3 N push (2 N forward, 7 N to the right, at the chest ~0.45 m
     up) tips the body over the right foot's outer edge: its moment exceeds M g times half
     the stance width, whatever the ankles do (docs/demos.md). It stays up (no fall) but
-    the balance check fails, so these scenes validate only on sticky ground."""
+    the lifted foot lands 8 mm from where it stood (more than foot_slip's 5 mm), so the
+    push response is not a recovery and the scene validates only on sticky ground."""
     brep = plan_scene("shove_braced", [], [], None)
     report = validate(_floor(brep))  # type: ignore[arg-type]
     assert not report.check("balance").ok, report.summary()
+    (push,) = report.check("balance").figures["push_responses"]
+    assert not push["recovered"] and "moved" in push["reason"], report.summary()
     assert not report.validated
 
 
