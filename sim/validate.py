@@ -383,8 +383,15 @@ def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:
         windows, balance_margin_m=th.balance_margin_m, slip_m=th.slip_m)
     failing = outside & ~excused
     ok = not bool(failing.any())
-    # the headline's worst margin: over the frames that count (all of them when failing)
-    counted = margin if not ok or excused.all() else np.where(excused, np.inf, margin)
+    # the headline's worst margin: over the frames that count (all of them when failing),
+    # passing: outside the recovered responses' windows
+    t = r.frame_t_s
+    in_recovered = np.zeros(n_f, dtype=bool)
+    for p in responses:
+        if p.recovered:
+            in_recovered |= (t >= p.window.start_s - 1e-9) & (t <= p.window.end_s + 1e-9)
+    counted = margin if not ok or in_recovered.all() else np.where(in_recovered, np.inf,
+                                                                    margin)
     worst = int(np.argmin(counted))
     first = float(r.frame_t_s[np.flatnonzero(failing)[0]]) if failing.any() else None
     msg = (f"COM projection at least {margin[worst] * 1000:.1f} mm inside the support polygon"
@@ -397,12 +404,17 @@ def _balance(r: Rehearsal, th: Thresholds) -> tuple[Check, FloatArray]:
         msg += "; " + "; ".join(p.message() for p in responses if p.frames_outside)
     if ok and r.ground == "sticky":
         msg += " (sticky ground)"
+    lost = [p for p in responses if p.frames_outside and not p.recovered]
+    fix = "" if ok or not lost else (
+        f"the push at {lost[0].window.start_s:.2f} s is not recovered ({lost[0].reason}): a "
+        "smaller, shorter or higher-up push on the scene's `shove` line, or a stance that "
+        "keeps both feet down (wider, lower)")
     return Check("balance", ok, "error", threshold,
                  {"min_margin_m": float(margin[worst]), "min_margin_t_s": float(r.frame_t_s[worst]),
                   "fraction_outside": float(failing.mean()), "first_outside_s": first,
                   "ground": r.ground,
                   "push_response_frames": int(excused.sum()),
-                  "push_responses": [p.to_json() for p in responses]}, msg), margin
+                  "push_responses": [p.to_json() for p in responses]}, msg, fix=fix), margin
 
 
 def _fell_mask(r: Rehearsal, th: Thresholds) -> NDArray[np.bool_]:
