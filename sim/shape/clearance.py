@@ -22,7 +22,7 @@ from aer_robot.brep import Provenance
 from aer_robot.sim.shape.arms import solve_arm
 from aer_robot.sim.shape.body import ArmSpec, ShapeBody
 from aer_robot.sim.shape.penalty import Penalty, Side
-from aer_robot.sim.shape.track_column import track_values
+from aer_robot.sim.shape.track_column import TrackColumns
 
 #: the gap, m, a limb keeps from the rest of the body in a solved pose (room for the
 #: dynamic rehearsal's lag and sway around the plan)
@@ -34,6 +34,9 @@ CLEARANCE_SIDE: Final = Side(basin=0.005, basin_height=0.05, side=0.02, side_hei
 NEIGHBOUR_FRACTION: Final = 0.6
 #: the plan filter checks the plan's poses this often, s (and at every arm move's end)
 CHECK_STEP_S: Final = 0.05
+#: bounding spheres farther apart than the clearance by this, m, are clear without a
+#: distance query (far above the queries' error)
+_SPHERE_MARGIN_M: Final = 0.01
 #: the clearance penalty's weight against the arm-angle penalty
 _CLEARANCE_WEIGHT: Final = 4.0
 #: the arm-angle penalty: flat within 3 degrees of the wanted angle, rising over 40
@@ -108,6 +111,10 @@ class Gap:
     body2: int
 
 
+#: per pair (its geoms, its neighbour adjustment, m), the geoms' arrays and bounding radii summed
+_PairArrays = tuple[list[tuple[int, int, float | None]], Any, Any, Any]
+
+
 class Clearance:
     """The collision pairs of one model that involve a limb (a body subtree), and the
     closest of them in the pose held by a ``MjData`` (after ``mj_kinematics``)."""
@@ -132,6 +139,7 @@ class Clearance:
                 self.neighbours.add((a, b))
                 self.neighbour_gap_m[(a, b)] = NEIGHBOUR_FRACTION * max(gap0, 0.0)
         self._limb: dict[int, list[tuple[int, int]]] = {}
+        self._adjust: dict[int, tuple[list[tuple[int, int]], _PairArrays]] = {}
 
     def limb_pairs(self, root_body: int) -> list[tuple[int, int]]:
         """Pairs of which exactly one geom lies in ``root_body``'s subtree."""
@@ -171,6 +179,45 @@ class Clearance:
         return total
 
 
+    def clears(self, data: Any, pairs: list[tuple[int, int]]) -> bool:
+        """``penalty(data, pairs) <= 0``: no pair within its clearance (each term is zero
+        or positive), stopping at the first pair that is."""
+        fromto = np.zeros(6)
+        model = self.model
+        distance = mujoco.mj_geomDistance
+        adjusted, ga, gb, rsum_m = self._adjusted(pairs)
+        # a pair whose bounding spheres are apart by more than the clearance (and a margin
+        # far above the distance queries' error) is clear without a query
+        xpos = data.geom_xpos
+        gap_m = np.sqrt(np.square(xpos[ga] - xpos[gb]).sum(axis=1)) - rsum_m
+        for k in np.flatnonzero(gap_m < CLEARANCE_M + _SPHERE_MARGIN_M).tolist():
+            a, b, adjust_m = adjusted[k]
+            d = float(distance(model, data, a, b, _DISTMAX_M, fromto))
+            if adjust_m is not None:
+                d += adjust_m
+            if d < CLEARANCE_M and clearance_penalty(d) > 0.0:
+                return False
+        return True
+
+    def _adjusted(self, pairs: list[tuple[int, int]]) -> _PairArrays:
+        """The pairs with their neighbour's adjustment (``CLEARANCE_M`` less its gap), their
+        geoms and bounding radii summed (infinite for a geom without a bounding sphere)."""
+        key = id(pairs)
+        hit = self._adjust.get(key)
+        if hit is None or hit[0] is not pairs:
+            out = []
+            for a, b in pairs:
+                nb = self.neighbour_gap_m.get((a, b))
+                out.append((a, b, None if nb is None else CLEARANCE_M - nb))
+            rb = np.asarray(self.model.geom_rbound, dtype=np.float64)
+            ga = np.array([a for a, _ in pairs], dtype=np.intp)
+            gb = np.array([b for _, b in pairs], dtype=np.intp)
+            rsum = rb[ga] + rb[gb]
+            rsum[(rb[ga] <= 0.0) | (rb[gb] <= 0.0)] = np.inf  # a plane, a height field
+            hit = self._adjust[key] = (pairs, (out, ga, gb, rsum))
+        return hit[1]
+
+
 def clear_arm(body: ShapeBody, clear: Clearance, q: FloatArray, pelvis_pos: FloatArray,
               pelvis_rot: FloatArray, arm: ArmSpec, *, target: FloatArray | None,
               length_frac: float, angle_rad: float, vertical: bool) -> float:
@@ -205,6 +252,33 @@ def clear_arm(body: ShapeBody, clear: Clearance, q: FloatArray, pelvis_pos: Floa
     return best
 
 
+class _Verdicts:
+    """Whether an arm is clear in a pose (``Clearance.clears`` after ``set_pose``), each
+    distinct pose queried once: a hold repeats its pose at every checked time."""
+
+    def __init__(self, body: Any, clear: Clearance, pairs: list[tuple[int, int]]) -> None:
+        self.body, self.clear, self.pairs = body, clear, pairs
+        self._seen: dict[bytes, bool] = {}
+        self._last: FloatArray | None = None  # the pose last asked for, when not set
+
+    def clears(self, q: FloatArray) -> bool:
+        key = q.tobytes()
+        hit = self._seen.get(key)
+        if hit is not None:
+            self._last = q.copy()
+            return hit
+        self._last = None
+        self.body.set_pose(q)
+        hit = self._seen[key] = self.clear.clears(self.body.data, self.pairs)
+        return hit
+
+    def finish(self) -> None:
+        """Leave the body in the pose last asked for, as if every query had set it."""
+        if self._last is not None:
+            self.body.set_pose(self._last)
+            self._last = None
+
+
 def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
                      step_rad: float = math.radians(2.0), steps: int = 30) -> list[str]:
     """The plan filter for the poses the solver does not shape (an action's own joint
@@ -228,12 +302,13 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
         rows = brep.sample(times)
         cols = [rows.tracks.index(n) for n in names]
         values = rows.value[:, cols]  # the plan's poses, a row per checked time
+        columns = TrackColumns(brep, times)
+        verdicts = _Verdicts(body, clear, pairs)
         stuck: list[float] = []
         moved: dict[int, tuple[Any, int, float]] = {}
         for i, t in enumerate(times):
             q = np.array(values[i])
-            body.set_pose(q)
-            if clear.penalty(body.data, pairs) <= 0.0:
+            if verdicts.clears(q):
                 continue
             best: tuple[float, int, Any, float] | None = None
             for joint in (*arm.shoulder[1:2], arm.shoulder[0]):
@@ -256,8 +331,7 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
                     for v in (e.value + k * step_rad, e.value - k * step_rad):
                         if lo <= v <= hi:
                             trial[int(joint)] = q[int(joint)] + frac * (v - e.value)
-                            body.set_pose(trial)
-                            if clear.penalty(body.data, pairs) <= 0.0:
+                            if verdicts.clears(trial):
                                 hit = v
                                 break
                     if hit is not None:
@@ -272,11 +346,12 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
             brep.touched()
             moved.setdefault(id(e), (e, joint, old))
             # only the element's track changed: its column again (else the plan sampled)
-            column = track_values(brep, names[joint], times)
+            column = columns.values(names[joint])
             if column is None:
                 values = brep.sample(times).value[:, cols]
             else:
                 values[:, joint] = column
+        verdicts.finish()
         for e, joint, old in moved.values():
             e.note("value", Provenance("Clearance", "planner", str(e.label),
                                        f"{old:.4f} -> {e.value:.4f}: the arm clear of the body"))
