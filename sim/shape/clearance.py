@@ -317,6 +317,8 @@ def clear_plan_poses(brep: Any, body: Any, clear: Clearance, *,
                 if not held or held[-1].value is None:
                     continue
                 e = held[-1]
+                if best is not None and step_rad >= best[0]:
+                    continue  # its search would stop at its first step: nothing nearer
                 lo, hi = sk.limits(track)
                 trial = q.copy()
                 # how much of a change of the element's value shows at t (1 after its move)
