@@ -178,7 +178,6 @@ class Clearance:
             total += clearance_penalty(d)
         return total
 
-
     def clears(self, data: Any, pairs: list[tuple[int, int]]) -> bool:
         """``penalty(data, pairs) <= 0``: no pair within its clearance (each term is zero
         or positive), stopping at the first pair that is."""
