@@ -106,6 +106,15 @@ SWAY_JOINTS: Final = (("ankle_pitch", "ankle_roll"), ("hip_pitch", "hip_roll"))
 MAX_OFFSET_RAD: Final = 0.3
 #: one stance foot this much higher than the other is off the floor: the offset is held, m
 LIFT_M: Final = 2e-3
+#: foot placement (FeedbackBalance._place): the rate its hip offsets accumulate at, /s
+PLACE_PER_S: Final = 30.0
+#: foot placement's proportional gain (1: the hip offsets that would move a rigid leg's
+#: foot by the whole error)
+PLACE_P: Final = 2.0
+#: the largest foot-placement offset of a hip, rad
+MAX_PLACE_RAD: Final = 0.1
+#: one stance foot this much higher than the other is placed, not stood on, m
+PLACE_LIFT_M: Final = 1e-3
 
 
 class FeedbackBalance:
@@ -137,9 +146,12 @@ class FeedbackBalance:
 
     def __init__(self, brep: BRep, robot: str | Path | RobotModel | SimModel, *,
                  kp_per_s: float = 4.0, kd: float = 1.0, rate_hz: float = 100.0,
-                 max_shift_m: float = 0.04, lift_m: float = LIFT_M) -> None:
+                 max_shift_m: float = 0.04, lift_m: float = LIFT_M,
+                 place_per_s: float = PLACE_PER_S, place_lift_m: float = PLACE_LIFT_M,
+                 place_p: float = PLACE_P) -> None:
         for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m),
-                        ("lift_m", lift_m)):
+                        ("lift_m", lift_m), ("place_per_s", place_per_s),
+                        ("place_lift_m", place_lift_m), ("place_p", place_p)):
             if not (math.isfinite(v) and v >= 0):
                 raise bad_argument(name, v, "a finite number >= 0")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -159,6 +171,9 @@ class FeedbackBalance:
         self.kp, self.kd, self.max_shift_m = float(kp_per_s), float(kd), float(max_shift_m)
         #: a planned stance foot this much higher than the other is off the floor, m
         self.lift_m = float(lift_m)
+        #: foot placement (:meth:`_place`): its rate (/s) and the lift that starts it (m)
+        self.place_per_s, self.place_lift_m = float(place_per_s), float(place_lift_m)
+        self.place_p = float(place_p)
         #: the rehearsal calls :meth:`before_step` at this rate and holds the result
         self.rate_hz = float(rate_hz)
         self.root_body = int(sim.root_body)
@@ -244,6 +259,14 @@ class FeedbackBalance:
             self._stance_rows.append((feet, self.foot_sites[feet],
                                       np.array(anchors, dtype=np.intp),
                                       np.array(axes, dtype=np.intp), terms))
+        # foot placement (docs/thesis-deviations.md): per leg the flat rows of xanchor (hip
+        # pitch, hip roll, ankle pitch) and of xaxis (hip pitch, hip roll)
+        self._swing_rows: list[tuple[NDArray[np.intp], NDArray[np.intp]]] = []
+        for s in sides:
+            (ap, _), (hp, hr) = self.jid[s]
+            self._swing_rows.append((
+                np.array([3 * j + e for j in (hp, hr, ap) for e in range(3)], dtype=np.intp),
+                np.array([3 * j + e for j in (hp, hr) for e in range(3)], dtype=np.intp)))
         self.reset()
 
     def reset(self) -> None:
@@ -254,6 +277,12 @@ class FeedbackBalance:
         self.last_velocity_m_s = np.zeros(2)
         self.last_shift_m = np.zeros(2)
         self._last_shift = (0.0, 0.0)
+        #: each foot's sole position (x, y) on the last update with both feet down, m
+        self._foot_ref: list[tuple[float, float] | None] = [None, None]
+        #: each leg's foot-placement offsets (hip pitch, hip roll), rad
+        self._swing = [(0.0, 0.0), (0.0, 0.0)]
+        self._swing_int = [(0.0, 0.0), (0.0, 0.0)]
+        self._last_dh = 0.0
 
     def before_step(self, t_s: float, state: SimState) -> Mapping[str, ControlParam] | None:
         upd = self.control_arrays(t_s, state)
@@ -288,6 +317,7 @@ class FeedbackBalance:
         if len(stance) == 2:
             m0, _, _, m3 = site_xmat[sites[1], :4].tolist()
             p0, p1, h1 = site_xpos[sites[1]].tolist()
+            feet_xy = ((px, py), (p0, p1))
             fx, fy, px, py = fx + m0, fy + m3, px + p0, py + p1
             rocking = abs(h0 - h1) > self.lift_m
         yaw = math.atan2(fy, fx)
@@ -364,6 +394,10 @@ class FeedbackBalance:
             return None
         # both stance legs' (ankle pitch, ankle roll, hip pitch, hip roll), in plain floats
         # (what numpy's elementwise operations and minimum/maximum gave, a third the cost)
+        extra = None
+        if n_st == 2 and self.sway_roll and self.place_per_s > 0.0:
+            (dp0, dr0), (dp1, dr1) = self._place(d, feet_xy, h0 - h1)
+            extra = (-dp0, -dr0, dp0, dr0, -dp1, -dr1, dp1, dr1)
         dofs, sign, cols, lo_a, hi_a, span_a = self._stance_dofs[n_st == 2][stance[0]]
         dofs_l = self._dofs_lists[n_st == 2][stance[0]]
         u0s, ks, kds = planned[cols].tolist()  # (u0, -K, -kd) of these DOFs
@@ -374,7 +408,7 @@ class FeedbackBalance:
         offs = (sign[0] * off_p, sign[1] * off_r, sign[2] * off_p, sign[3] * off_r) \
             if self.sway_roll else (sign[0] * off_p, sign[1] * off_p)
         for i, (lo, hi, span) in enumerate(zip(lo_a, hi_a, span_a, strict=True)):
-            off = offs[i % len(offs)]
+            off = offs[i % len(offs)] if extra is None else offs[i % 4] + extra[i]
             big_k, kd = -ks[i], -kds[i]
             u_new = u0s[i] + big_k * off
             k_high = (u_new - big_k * lo) / span
@@ -395,6 +429,53 @@ class FeedbackBalance:
             for v, prm in zip(values, params.tolist(), strict=True):
                 ControlParam(v, *prm)  # raises the ControlParam's own error (7.2)
         return dofs, np.array(values), params
+
+    def _place(self, d: Any, feet_xy: tuple[tuple[float, float], tuple[float, float]],
+               dh_m: float) -> list[tuple[float, float]]:
+        """Foot placement: while one planned stance foot is more than ``place_lift_m``
+        above the other, its leg's hip pitch and roll (the ankle the opposite, so the sole
+        stays parallel to the pelvis) are servoed so the foot comes back above where it
+        stood (the sole site's x, y on the last update with both feet down); the offsets
+        accumulate at ``place_per_s`` and are held once the foot is down."""
+        swing = self._swing
+        if abs(dh_m) <= self.place_lift_m:
+            self._foot_ref = [feet_xy[0], feet_xy[1]]
+            self._last_dh = dh_m
+            return swing
+        leg = 0 if dh_m > 0.0 else 1
+        ref = self._foot_ref[leg]
+        rising = abs(dh_m) >= abs(self._last_dh)
+        self._last_dh = dh_m
+        if ref is None or not rising:
+            return swing
+        ex, ey = ref[0] - feet_xy[leg][0], ref[1] - feet_xy[leg][1]
+        anc_rows, axis_rows = self._swing_rows[leg]
+        anc = d.xanchor.ravel().take(anc_rows).tolist()
+        axs = d.xaxis.ravel().take(axis_rows).tolist()
+        # the ankle's horizontal motion per radian of hip pitch and of hip roll: axis x r
+        cols = []
+        for c in range(2):
+            ax, ay, az = axs[3 * c:3 * c + 3]
+            rx, ry, rz = (anc[6] - anc[3 * c], anc[7] - anc[3 * c + 1],
+                          anc[8] - anc[3 * c + 2])
+            cols.append((ay * rz - az * ry, az * rx - ax * rz))
+        solved = _solve2(cols[0][0], cols[1][0], cols[0][1], cols[1][1], ex, ey)
+        if solved is None:
+            return swing
+        g = self.place_per_s * self.dt_s
+        lim = MAX_PLACE_RAD
+        ip, ir = self._swing_int[leg]
+        ip = min(max(ip + g * solved[0], -lim), lim)
+        ir = min(max(ir + g * solved[1], -lim), lim)
+        integ = list(self._swing_int)
+        integ[leg] = (ip, ir)
+        self._swing_int = integ
+        kp = self.place_p
+        out = list(swing)
+        out[leg] = (min(max(ip + kp * solved[0], -lim), lim),
+                    min(max(ir + kp * solved[1], -lim), lim))
+        self._swing = out
+        return out
 
 
 def _solve2(a00: float, a01: float, a10: float, a11: float, b0: float, b1: float
