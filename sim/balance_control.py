@@ -111,6 +111,8 @@ PLACE_PER_S: Final = 30.0
 #: foot placement's proportional gain (1: the hip offsets that would move a rigid leg's
 #: foot by the whole error)
 PLACE_P: Final = 2.0
+#: rocking damping (FeedbackBalance): the shift per COM velocity while rocking, s
+ROCK_KD_S: Final = 0.06
 #: the largest foot-placement offset of a hip, rad
 MAX_PLACE_RAD: Final = 0.1
 #: one stance foot this much higher than the other is placed, not stood on, m
@@ -148,10 +150,11 @@ class FeedbackBalance:
                  kp_per_s: float = 4.0, kd: float = 1.0, rate_hz: float = 100.0,
                  max_shift_m: float = 0.04, lift_m: float = LIFT_M,
                  place_per_s: float = PLACE_PER_S, place_lift_m: float = PLACE_LIFT_M,
-                 place_p: float = PLACE_P) -> None:
+                 place_p: float = PLACE_P, rock_kd_s: float = ROCK_KD_S) -> None:
         for name, v in (("kp_per_s", kp_per_s), ("kd", kd), ("max_shift_m", max_shift_m),
                         ("lift_m", lift_m), ("place_per_s", place_per_s),
-                        ("place_lift_m", place_lift_m), ("place_p", place_p)):
+                        ("place_lift_m", place_lift_m), ("place_p", place_p),
+                        ("rock_kd_s", rock_kd_s)):
             if not (math.isfinite(v) and v >= 0):
                 raise bad_argument(name, v, "a finite number >= 0")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
@@ -174,6 +177,8 @@ class FeedbackBalance:
         #: foot placement (:meth:`_place`): its rate (/s) and the lift that starts it (m)
         self.place_per_s, self.place_lift_m = float(place_per_s), float(place_lift_m)
         self.place_p = float(place_p)
+        #: rocking damping: while rocking, the shift is the held one less rock_kd_s Xdot
+        self.rock_kd_s = float(rock_kd_s)
         #: the rehearsal calls :meth:`before_step` at this rate and holds the result
         self.rate_hz = float(rate_hz)
         self.root_body = int(sim.root_body)
@@ -354,6 +359,9 @@ class FeedbackBalance:
             scale = self.max_shift_m / norm
             s0, s1 = s0 * scale, s1 * scale
         self._last_shift = (s0, s1)
+        if rocking:   # rocking damping: the held shift, less rock_kd_s times Xdot
+            kr = self.rock_kd_s
+            s0, s1 = s0 - kr * v0, s1 - kr * v1
         shift = np.array((s0, s1))
         self.last_error_m, self.last_velocity_m_s, self.last_shift_m = err, vel, shift
         # the pelvis moves by J @ offsets when both ankles turn by +offset and the hips by
