@@ -102,15 +102,16 @@ def test_a_6_newton_push_from_behind_topples_it_even_with_the_controller() -> No
 def test_the_shipped_sideways_shove_lifts_a_foot_on_the_floor() -> None:
     """The shipped scenes' 7.3 N push (2 N forward, 7 N to the right, at the chest ~0.45 m
     up) tips the body over the right foot's outer edge: its moment exceeds M g times half
-    the stance width, whatever the ankles do (docs/demos.md). It stays up (no fall) but
-    the lifted foot lands 8 mm from where it stood (more than foot_slip's 5 mm), so the
-    push response is not a recovery and the scene validates only on sticky ground."""
+    the stance width, whatever the ankles do (docs/demos.md). It stays up (no fall); the
+    foot placement (an extension of 7.5.1) brings the lifted foot down within foot_slip's
+    5 mm of where it stood (1.7 mm), so the push response is a recovery."""
     brep = plan_scene("shove_braced", [], [], None)
-    report = validate(_floor(brep))  # type: ignore[arg-type]
-    assert not report.check("balance").ok, report.summary()
+    r = _floor(brep)
+    report = validate(r)  # type: ignore[arg-type]
+    assert not np.all(r.foot_in_contact), "no foot lifted"  # type: ignore[attr-defined]
     (push,) = report.check("balance").figures["push_responses"]
-    assert not push["recovered"] and "moved" in push["reason"], report.summary()
-    assert not report.validated
+    assert push["recovered"] and push["feet_moved_m"] < 0.005, report.summary()
+    assert report.validated, report.summary()
 
 
 def test_friction_comes_from_the_robot_config(tmp_path: Path) -> None:

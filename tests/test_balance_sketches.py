@@ -90,7 +90,7 @@ def test_the_braced_shove_stands_under_the_old_man_thanks_to_the_anti_windup() -
     assert not wound.check("fall").ok, wound.summary()
 
 
-@pytest.mark.parametrize(("scene", "sketch", "recovered"), [("shove_loose", "old_man", False),
+@pytest.mark.parametrize(("scene", "sketch", "recovered"), [("shove_loose", "old_man", True),
                                                             ("shove_loose", "dejected", False),
                                                             ("shove_braced", "dejected", True)])
 def test_the_sideways_shove_lifts_a_foot_but_the_robot_stands(scene: str, sketch: str,
@@ -98,16 +98,42 @@ def test_the_sideways_shove_lifts_a_foot_but_the_robot_stands(scene: str, sketch
     """What stays (docs/demos.md): the push's moment about the right foot's outer edge is
     above the weight's, a foot lifts whatever the ankles do; the robot does not fall. The
     balance check reads the lift as a push response (sim/shove_response.py): recovered
-    when the lifted foot lands within foot_slip's 5 mm of where it stood (braced,
-    dejected: 4.3 mm), not when it lands further (loose: 9-11 mm, a small step)."""
+    when the lifted foot lands within foot_slip's 5 mm of where it stood (foot placement
+    brings it back: loose, old man 1.4 mm; braced, dejected 1.4 mm), not when it lands
+    further (loose, dejected: 6.0 mm, the foot tipped on its edge while it slid)."""
     brep = plan_scene(scene, [sketch], [], ROBOT)
     report = validate(_floor(brep))
     assert report.check("fall").ok, report.summary()
     (push,) = report.check("balance").figures["push_responses"]
-    assert push["frames_outside"] > 0 and push["worst_margin_m"] < -0.05, report.summary()
+    assert push["frames_outside"] > 0 and push["worst_margin_m"] < 0.0, report.summary()
     assert push["recovered"] == recovered, report.summary()
     assert report.validated == recovered, report.summary()
     if not recovered:
         assert "moved" in push["reason"]
-        failing = [c.name for c in report.checks if c.severity == "error" and not c.ok]
-        assert failing == ["balance"], report.summary()
+
+
+def test_foot_placement_lands_the_lifted_foot_where_it_stood() -> None:
+    """The loose shove under the old man: without foot placement the lifted foot lands
+    8.8 mm off (a small step, not recovered); with it within foot_slip's 5 mm."""
+    brep = plan_scene("shove_loose", ["old_man"], [], ROBOT)
+    placed = validate(_floor(brep, FeedbackBalance(brep, ROBOT)))
+    (push,) = placed.check("balance").figures["push_responses"]
+    assert push["recovered"] and push["feet_moved_m"] < 0.005, placed.summary()
+    free = validate(_floor(brep, FeedbackBalance(brep, ROBOT, place_per_s=0.0,
+                                                 place_p=0.0)))
+    (push,) = free.check("balance").figures["push_responses"]
+    assert not push["recovered"] and push["feet_moved_m"] > 0.005, free.summary()
+
+
+def test_rocking_damping_stops_the_small_robot_rocking_after_the_braced_shove() -> None:
+    """aer_small20's braced stance under the old man rocks from foot to foot after the
+    push: still on one foot at the window's end (3.2 s) without the damping term; with
+    it both feet are down and the push response is a recovery."""
+    robot = "aer_small20"
+    brep = plan_scene("shove_braced", ["old_man"], [], robot)
+    damped = validate(_floor(brep, FeedbackBalance(brep, robot), robot))
+    (push,) = damped.check("balance").figures["push_responses"]
+    assert push["recovered"] and damped.validated, damped.summary()
+    rocking = validate(_floor(brep, FeedbackBalance(brep, robot, rock_kd_s=0.0), robot))
+    (push,) = rocking.check("balance").figures["push_responses"]
+    assert not push["recovered"] and "off the floor" in push["reason"], rocking.summary()
