@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from aer_robot.planning import plan_scene
-from aer_robot.sim.balance_control import balance_controllers
+from aer_robot.sim.balance_control import FeedbackBalance, balance_controllers
 from aer_robot.sim.shove_response import (
     SHOVE_RECOVERY_S,
     ShoveWindow,
@@ -100,9 +100,19 @@ def test_the_energetic_shove_is_applied_and_judged() -> None:
     bal = rep.check("balance")
     (p,) = bal.figures["push_responses"]
     assert p["frames_outside"] > 0 and p["worst_margin_m"] < -0.03
-    # measured: the lifted left foot lands about 10 mm from where it stood (a small step,
-    # more than foot_slip's 5 mm), so the push response is not excused and the row fails
-    assert not p["recovered"] and "moved" in p["reason"]
+    # measured: the foot placement lands the lifted left foot 3.7 mm from where it stood
+    # (within foot_slip's 5 mm): the push response is a recovery and the row validates
+    assert p["recovered"] and p["feet_moved_m"] < 0.005, rep.summary()
+    assert bal.ok and rep.validated and rep.check("fall").ok, rep.summary()
+    # without it the foot lands about 10 mm off (a small step): not excused, the row fails
+    (free,) = balance_controllers(b, "aer_humanoid", "dynamic", "floor")
+    assert isinstance(free, FeedbackBalance)
+    free.place_per_s = free.place_p = 0.0
+    rep = validate(rehearse(b, "aer_humanoid", "dynamic", ground="floor",
+                            controllers=[free]))
+    bal = rep.check("balance")
+    (p,) = bal.figures["push_responses"]
+    assert not p["recovered"] and "moved" in p["reason"], rep.summary()
     assert not bal.ok and not rep.validated
     assert "not recovered" in bal.fix and "`shove`" in bal.fix
     assert rep.check("fall").ok
