@@ -142,6 +142,11 @@ class FeedbackBalance:
     override keeps the plan's stiffness K and its gravity compensation u0 and moves the
     equilibrium: u0' = u0 + K offset (eqs 6.8-6.11).
 
+    Two terms beyond 7.5.1 act only while a stance foot is lifted (a shove that tips the
+    robot onto one foot's edge): foot placement (:meth:`_place`: the lifted leg's hips
+    servoed so the foot lands where it stood) and rocking damping (the held shift less
+    ``rock_kd_s`` times the COM velocity); docs/thesis-deviations.md.
+
     The thesis gives no gains; ours are measured on aer_humanoid (docs/rehearsal.md): kp
     4 /s, kd 1 (the accumulated form), at 100 Hz.
     """
