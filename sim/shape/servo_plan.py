@@ -18,7 +18,6 @@ from typing import Any, Final
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
 from aer_robot.actuator import pd_equivalent
 from aer_robot.arrays import FloatArray, IndexArray
@@ -72,6 +71,70 @@ def _free_of_constraints(model: Any) -> Any:
     return hit[1]
 
 
+def _diagonal_index(m: Any) -> IndexArray:
+    """Per DOF, the index of its diagonal entry in ``MjData.M`` (the mass matrix's sparse
+    rows), as :func:`mujoco.mj_fullM` reads it."""
+    rowadr = np.asarray(m.M_rowadr, dtype=np.int64)
+    rownnz = np.asarray(m.M_rownnz, dtype=np.int64)
+    colind = np.asarray(m.M_colind, dtype=np.int64)
+    out = np.empty(m.nv, dtype=np.int64)
+    for i in range(m.nv):
+        row = np.arange(rowadr[i], rowadr[i] + rownnz[i])
+        out[i] = int(row[np.flatnonzero(colind[row] == i)[0]])
+    return out
+
+
+#: per distinct pose (its bytes): the gravity torque and the joints' inertia
+_Loads = dict[bytes, tuple[FloatArray, FloatArray]]
+
+
+def _pose_loads(m: Any, q_plan: FloatArray, qpos_adr: IndexArray, dof_adr: IndexArray,
+                cache: _Loads) -> tuple[FloatArray, FloatArray]:
+    """Per row of ``q_plan``: the gravity torque holding the pose (mj_inverse at rest) and
+    the joints' own inertia (the mass matrix's diagonal), each distinct pose computed once
+    (a hold repeats its pose; ``cache`` keeps the poses of earlier passes)."""
+    n, nd = q_plan.shape
+    if n == 0:
+        return np.empty((0, nd)), np.empty((0, nd))
+    rows = np.ascontiguousarray(q_plan, dtype=np.float64)
+    keys = rows.view(np.dtype((np.void, rows.dtype.itemsize * nd))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    diag = _diagonal_index(m)[np.asarray(dof_adr, dtype=np.int64)]
+    grav_u = np.empty((first.size, nd))
+    inertia_u = np.empty((first.size, nd))
+    data: Any = None
+    for u, i in enumerate(first.tolist()):
+        key = keys[i].tobytes()
+        loads = cache.get(key)
+        if loads is None:
+            if data is None:
+                data = mujoco.MjData(m)
+            data.qpos[:] = m.qpos0
+            data.qpos[qpos_adr] = rows[i]
+            data.qvel[:] = 0.0
+            data.qacc[:] = 0.0
+            mujoco.mj_inverse(m, data)
+            loads = cache[key] = (data.qfrc_inverse[dof_adr].copy(),
+                                  np.maximum(data.M[diag], 1e-9))
+        grav_u[u] = loads[0]
+        inertia_u[u] = loads[1]
+    inverse = inverse.ravel()
+    return grav_u[inverse], inertia_u[inverse]
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One prediction with its per-step inputs (planned pose, stiffness, set point,
+    damping) and the state at each step's start, so that the next pass re-predicts only
+    from the first step whose inputs changed (the steps before it are the same)."""
+
+    pred: Prediction
+    inputs: tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+    inertia: FloatArray
+    q_start: FloatArray
+    v_start: FloatArray
+
+
 def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
                     step_s: float = STEP_S) -> Prediction:
     """The predicted motion and actuator torque of ``brep`` (module doc).
@@ -82,8 +145,25 @@ def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
     passive damping and dry friction (the servo's, in the model), by backward Euler. The
     torque is the actuator's, as the rehearsal reports it: K (set point - q) - kd qdot plus
     the gravity at the planned pose."""
+    return _predict(brep, model, qpos_adr, dof_adr, step_s, None, {}).pred
+
+
+def _first_change(now: tuple[FloatArray, ...], before: tuple[FloatArray, ...]) -> int:
+    """The first row where any of ``now``'s arrays differs from ``before``'s (NaN differs);
+    the shorter length when none does."""
+    k = min(now[0].shape[0], before[0].shape[0])
+    same = np.ones(k, dtype=bool)
+    for x, y in zip(now, before, strict=True):
+        same &= np.all(x[:k] == y[:k], axis=1)
+    bad = np.flatnonzero(~same)
+    return int(bad[0]) if bad.size else k
+
+
+def _predict(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: IndexArray,
+             step_s: float, before: _Run | None, cache: _Loads) -> _Run:
+    """:func:`predict_torques`, reusing ``before``'s steps ahead of the first step whose
+    inputs differ from its (each step depends only on its own and the earlier inputs)."""
     m = _free_of_constraints(model)
-    data = mujoco.MjData(m)
     n = int(np.floor(brep.duration_s / step_s)) + 2
     t = np.arange(n, dtype=np.float64) * step_s
     sk = brep.skeleton
@@ -96,34 +176,49 @@ def predict_torques(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
                             space=GainSpace.ANTAGONISTIC, control_params=brep.control_params)
     stiff, target = pd_equivalent(cmd.k_low, cmd.k_high, sk.theta_low_rad, sk.theta_high_rad)
     damp = np.maximum(cmd.k_damping, 0.0)
+    shape = (n, nd)
+    stiff = np.broadcast_to(stiff, shape)
+    target = np.broadcast_to(target, shape)
+    damp = np.broadcast_to(damp, shape)
+    inputs = (q_plan, stiff, target, damp)
     passive = np.asarray(m.dof_damping[dof_adr], dtype=np.float64)
     friction = np.asarray(m.dof_frictionloss[dof_adr], dtype=np.float64)
-    dense = np.zeros((m.nv, m.nv))
+    grav = np.empty(shape)
+    inertia = np.empty(shape)
+    q_start = np.empty(shape)
+    v_start = np.empty(shape)
+    speed = np.empty(shape)
+    i0 = 0
     q = q_plan[0].copy()
     v = np.zeros(nd)
-    speed = np.empty((n, nd))
-    torque = np.empty((n, nd))
-    grav = np.empty((n, nd))
-    for i in range(n):
-        data.qpos[:] = m.qpos0
-        data.qpos[qpos_adr] = q_plan[i]
-        data.qvel[:] = 0.0
-        data.qacc[:] = 0.0
-        mujoco.mj_inverse(m, data)
-        grav[i] = data.qfrc_inverse[dof_adr]
-        mujoco.mj_fullM(m, data, dense)
-        inertia = np.maximum(dense[dof_adr, dof_adr], 1e-9)
-        # the torque commanded at the step's start, as the rehearsal reports it
-        torque[i] = stiff[i] * (target[i] - q) - damp[i] * v + grav[i]
+    if before is not None and before.q_start.shape[1] == nd and before.pred.t_s.size > 0:
+        i0 = min(_first_change(inputs, before.inputs), before.q_start.shape[0] - 1)
+        if i0 > 0:
+            grav[:i0] = before.pred.gravity_nm[:i0]
+            inertia[:i0] = before.inertia[:i0]
+            q_start[:i0] = before.q_start[:i0]
+            v_start[:i0] = before.v_start[:i0]
+            speed[:i0] = before.pred.speed_rad_s[:i0]
+            q = before.q_start[i0].copy()
+            v = before.v_start[i0].copy()
+    grav[i0:], inertia[i0:] = _pose_loads(m, q_plan[i0:], qpos_adr, dof_adr, cache)
+    # the state-free factors of each step, elementwise as the step would compute them
+    den = 1.0 + step_s * (damp[i0:] + passive + stiff[i0:] * step_s) / inertia[i0:]
+    gain = step_s / inertia[i0:] * stiff[i0:]
+    stop = step_s * friction / (inertia[i0:] * den)
+    tgt = target[i0:]
+    for k in range(n - i0):
+        q_start[i0 + k] = q
+        v_start[i0 + k] = v
         # backward Euler of I a = K (sp - q) - (kd + b) v - f sign(v): stable at any
         # stiffness; the dry friction is exact (it stops the joint rather than reversing it)
-        den = 1.0 + step_s * (damp[i] + passive + stiff[i] * step_s) / inertia
-        v_free = (v + step_s / inertia * stiff[i] * (target[i] - q)) / den
-        v = np.sign(v_free) * np.maximum(np.abs(v_free) - step_s * friction / (inertia * den),
-                                         0.0)
+        v_free = (v + gain[k] * (tgt[k] - q)) / den[k]
+        v = np.sign(v_free) * np.maximum(np.abs(v_free) - stop[k], 0.0)
         q = q + v * step_s
-        speed[i] = v
-    return Prediction(t, grav, torque, speed)
+        speed[i0 + k] = v
+    # the torque commanded at each step's start, as the rehearsal reports it
+    torque = stiff * (target - q_start) - damp * v_start + grav
+    return _Run(Prediction(t, grav, torque, speed), inputs, inertia, q_start, v_start)
 
 
 @dataclass(frozen=True)
@@ -138,10 +233,10 @@ class _Need:
     peak_s: float
 
 
-def _stretch_needed(p: Prediction, j: int, win: NDArray[np.bool_], spec: MotorSpec,
+def _stretch_needed(p: Prediction, j: int, win: slice, spec: MotorSpec,
                     torque_margin: float, speed_margin: float) -> _Need | None:
-    """What one element's window needs; None when it is within both margins or only its
-    gravity load is over (no stretch helps that)."""
+    """What one element's window (the samples ``win``) needs; None when it is within both
+    margins or only its gravity load is over (no stretch helps that)."""
     g = np.abs(p.gravity_nm[win, j])
     tau = np.abs(p.torque_nm[win, j])
     cap = torque_margin * spec.stall_torque_nm
@@ -162,7 +257,7 @@ def _stretch_needed(p: Prediction, j: int, win: NDArray[np.bool_], spec: MotorSp
         factor = max(factor, speed / limit)
     if factor <= 1.0:
         return None
-    peak_s = float(p.t_s[np.flatnonzero(win)[int(np.argmax(tau))]])
+    peak_s = float(p.t_s[int(win.start) + int(np.argmax(tau))])
     return _Need(min(max(factor, _MIN_STRETCH), _MAX_STRETCH), excess, float(tau.max()),
                  peak_s)
 
@@ -194,8 +289,11 @@ def limit_to_servos(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
     names = list(brep.skeleton.dof_names)
     first: dict[int, tuple[TransitionElement, float, float]] = {}
     raised: dict[int, tuple[TransitionElement, float, float, str]] = {}
+    run: _Run | None = None
+    loads: _Loads = {}
     for _ in range(PASSES):
-        pred = predict_torques(brep, model, qpos_adr, dof_adr)
+        run = _predict(brep, model, qpos_adr, dof_adr, STEP_S, run, loads)
+        pred = run.pred
         todo: list[tuple[TransitionElement, float, float]] = []
         tense: list[tuple[TransitionElement, float, float, float, str]] = []
         for j, name in enumerate(names):
@@ -207,9 +305,11 @@ def limit_to_servos(brep: BRep, model: Any, qpos_adr: IndexArray, dof_adr: Index
             for k, e in enumerate(track):
                 if e.value is None or e.duration_s <= 0.0:
                     continue
-                win = (pred.t_s >= e.start_s) & (pred.t_s <= e.start_s + e.duration_s)
-                need = _stretch_needed(pred, j, win, spec, torque_margin, speed_margin) \
-                    if win.any() else None
+                # the samples in [start, start + duration] (the times ascend)
+                lo = int(np.searchsorted(pred.t_s, e.start_s, side="left"))
+                hi = int(np.searchsorted(pred.t_s, e.start_s + e.duration_s, side="right"))
+                need = _stretch_needed(pred, j, slice(lo, hi), spec, torque_margin,
+                                       speed_margin) if hi > lo else None
                 if need is None:
                     continue
                 prev = track[k - 1] if k > 0 else None
