@@ -1,0 +1,65 @@
+"""The servo filter's work in ``aer plan`` (issue 16.3; thesis 6.2.2, 7.4.3): on the 60 s
+benchmark scene of bench_planning.py, per pass of
+:func:`~aer_robot.sim.shape.servo_plan.limit_to_servos` the 2 ms steps predicted again (a
+pass re-predicts from the first step whose inputs changed), the distinct poses given to
+mj_inverse, and the filter's CPU time. Prints figures; checks nothing.
+
+    python benchmarks/bench_servo_filter.py
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_planning
+
+from aer_robot.sim.shape import plan_filter, servo_plan
+
+
+def main() -> int:
+    rows: list[int] = []
+    caches: list[dict[bytes, Any]] = []
+    inner = servo_plan._pose_loads
+
+    def counted(m: Any, q: Any, qpos_adr: Any, dof_adr: Any, cache: Any) -> Any:
+        rows.append(int(q.shape[0]))
+        if not caches or caches[-1] is not cache:
+            caches.append(cache)
+        return inner(m, q, qpos_adr, dof_adr, cache)
+
+    servo_plan._pose_loads = counted  # type: ignore[assignment]
+    spent = [0.0]
+    limit = plan_filter.limit_to_servos
+
+    def timed(*args: Any, **kwargs: Any) -> list[str]:
+        c0 = time.process_time()
+        try:
+            return limit(*args, **kwargs)
+        finally:
+            spent[0] += time.process_time() - c0
+
+    plan_filter.limit_to_servos = timed  # type: ignore[assignment]
+    from aer_robot.mpi import Planner
+    from aer_robot.planning import body_shape_solver
+    from aer_robot.robot_config import load_robot_config
+    from aer_robot.scene import load_scene
+
+    with tempfile.TemporaryDirectory() as d:
+        inputs = load_scene(bench_planning.write_scene(Path(d)))
+        solver = body_shape_solver(load_robot_config(inputs.skeleton.robot),
+                                   script=inputs.script)
+        brep = Planner(solver=solver).plan(inputs)
+    print(f"servo filter on the benchmark scene ({brep.duration_s:.1f} s after stretches): "
+          f"{len(rows)} passes, steps predicted per pass {rows}, distinct poses to "
+          f"mj_inverse {sum(len(c) for c in caches)}, CPU {spent[0] * 1000:.0f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
