@@ -1,8 +1,8 @@
 """The servo filter's work in ``aer plan`` (issue 16.3; thesis 6.2.2, 7.4.3): on the 60 s
 benchmark scene of bench_planning.py, per pass of
 :func:`~aer_robot.sim.shape.servo_plan.limit_to_servos` the 2 ms steps predicted again (a
-pass re-predicts from the first step whose inputs changed), the distinct poses given to
-mj_inverse, and the filter's CPU time. Prints figures; checks nothing.
+pass re-predicts from the first step whose inputs changed), the mj_inverse calls and the
+filter's CPU time. Prints figures; checks nothing.
 
     python benchmarks/bench_servo_filter.py
 """
@@ -18,22 +18,32 @@ from typing import Any
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_planning
+import mujoco
 
 from aer_robot.sim.shape import plan_filter, servo_plan
 
 
 def main() -> int:
     rows: list[int] = []
-    caches: list[dict[bytes, Any]] = []
+    calls = [0]
     inner = servo_plan._pose_loads
 
     def counted(m: Any, q: Any, qpos_adr: Any, dof_adr: Any, cache: Any) -> Any:
         rows.append(int(q.shape[0]))
-        if not caches or caches[-1] is not cache:
-            caches.append(cache)
         return inner(m, q, qpos_adr, dof_adr, cache)
 
+    class _Counting:
+        """The mujoco module as servo_plan sees it, counting its mj_inverse calls."""
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(mujoco, name)
+
+        def mj_inverse(self, m: Any, d: Any) -> None:
+            calls[0] += 1
+            mujoco.mj_inverse(m, d)
+
     servo_plan._pose_loads = counted  # type: ignore[assignment]
+    servo_plan.mujoco = _Counting()  # type: ignore[assignment]
     spent = [0.0]
     limit = plan_filter.limit_to_servos
 
@@ -56,8 +66,8 @@ def main() -> int:
                                    script=inputs.script)
         brep = Planner(solver=solver).plan(inputs)
     print(f"servo filter on the benchmark scene ({brep.duration_s:.1f} s after stretches): "
-          f"{len(rows)} passes, steps predicted per pass {rows}, distinct poses to "
-          f"mj_inverse {sum(len(c) for c in caches)}, CPU {spent[0] * 1000:.0f} ms")
+          f"{len(rows)} passes, steps predicted per pass {rows}, mj_inverse calls "
+          f"{calls[0]}, CPU {spent[0] * 1000:.0f} ms")
     return 0
 
 
