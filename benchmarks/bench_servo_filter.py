@@ -42,19 +42,19 @@ def main() -> int:
             calls[0] += 1
             mujoco.mj_inverse(m, d)
 
-    servo_plan._pose_loads = counted  # type: ignore[assignment]
-    servo_plan.mujoco = _Counting()  # type: ignore[assignment]
+    setattr(servo_plan, "_pose_loads", counted)  # noqa: B010 (a module's name, replaced)
+    setattr(servo_plan, "mujoco", _Counting())  # noqa: B010
     spent = [0.0]
-    limit = plan_filter.limit_to_servos
+    limit = getattr(plan_filter, "limit_to_servos")  # noqa: B009
 
-    def timed(*args: Any, **kwargs: Any) -> list[str]:
+    def timed(*args: Any, **kwargs: Any) -> Any:
         c0 = time.process_time()
         try:
             return limit(*args, **kwargs)
         finally:
             spent[0] += time.process_time() - c0
 
-    plan_filter.limit_to_servos = timed  # type: ignore[assignment]
+    setattr(plan_filter, "limit_to_servos", timed)  # noqa: B010
     from aer_robot.mpi import Planner
     from aer_robot.planning import body_shape_solver
     from aer_robot.robot_config import load_robot_config
