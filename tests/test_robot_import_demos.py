@@ -173,3 +173,18 @@ def test_load_time_edits_give_the_servo_physics(configs: dict[str, Path]) -> Non
     for sim in (op3, camel):
         assert sim.model.opt.cone == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
         assert sim.model.opt.impratio >= 10.0
+
+
+def test_plan_balance_keeps_the_legs_a_solve_would_make_worse(configs: dict[str, Path]) -> None:
+    """Poppy's ankles only pitch: the plan filter's balance solve of the bow's legs would take
+    the planned COM from 7 mm inside the support polygon's edge to 40 mm outside it (the robot
+    fell at 0.86 s), so the plan keeps its own legs and says so."""
+    from aer_robot.planning import plan_scene
+
+    brep = plan_scene("bow_stiff", [], [], str(configs["poppy"]))
+    kept = [w for w in brep.warnings if "so the plan's legs are kept" in w]
+    assert kept, brep.warnings
+    balanced = [e for track in brep.tracks.values() for e in track
+                for p in e.provenance.get("value", []) if p.property == "PlanBalance"]
+    assert balanced == []
+    assert rehearse_scene("bow_stiff", configs["poppy"])[0]

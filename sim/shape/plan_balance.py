@@ -112,7 +112,7 @@ def balance_plan_poses(brep: BRep, body: ShapeBody) -> list[str]:
         angles = _balanced_legs(body, rows, i, np.array(rows.value[i, cols]))
         was = (f"{-before * 1000:.0f} mm outside the support polygon" if before < 0 else
                f"{before * 1000:.0f} mm inside its edge")
-        changed = False
+        moved: list[tuple[TransitionElement, float, float]] = []
         for e in elements:
             j = sk.dof_index_map[e.track]
             if j not in angles or e.value is None:
@@ -120,17 +120,30 @@ def balance_plan_poses(brep: BRep, body: ShapeBody) -> list[str]:
             lo, hi = sk.limits(e.track)
             v = min(max(float(angles[j]), lo), hi)
             if abs(v - e.value) > 1e-9:
-                e.note("value", Provenance("PlanBalance", "planner", str(e.label),
-                                           f"{e.value:.4f} -> {v:.4f}: the COM over the "
-                                           f"support (planned {was})"))
-                e.value, changed = v, True
-        if not changed:
+                moved.append((e, e.value, v))
+        if not moved:
             continue
+        for e, _, v in moved:
+            e.value = v
         brep.touched()
         after = planned_margin_m(body, np.array(brep.sample(times[i:i + 1]).value[0, cols]),
                         _signal(rows, i, "dominant_foot", 0.0))
         label = elements[0].label
         pose = f"{{{label.action} {label.cycle} {label.pose}}}"
+        if after <= before:
+            # the solve did not help (a body the direct search cannot balance, e.g. ankles
+            # that only pitch): the plan's own legs are kept
+            for e, v_old, _ in moved:
+                e.value = v_old
+            brep.touched()
+            warnings.append(f"{pose}: the planned COM is {was} at {times[i]:.2f} s; balancing "
+                            f"the legs over the rest of the plan would leave it "
+                            f"{after * 1000:.0f} mm from the edge, so the plan's legs are kept")
+            continue
+        for e, v_old, v in moved:
+            e.note("value", Provenance("PlanBalance", "planner", str(e.label),
+                                       f"{v_old:.4f} -> {v:.4f}: the COM over the "
+                                       f"support (planned {was})"))
         warnings.append(f"{pose}: the legs balanced over the rest of the plan: the planned "
                         f"COM was {was} at {times[i]:.2f} s, now {after * 1000:.0f} mm "
                         + ("inside" if after >= 0 else "outside: the robot would fall"))
