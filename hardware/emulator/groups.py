@@ -118,16 +118,25 @@ def _cached(bus: BusCore, key: tuple[object, ...]) -> _WritePlan | _ReadPlan | _
     return plan
 
 
-def _keep(bus: BusCore, key: tuple[object, ...], plan: _WritePlan | _ReadPlan | None) -> None:
+def _plan(bus: BusCore, key: tuple[object, ...],
+          build: Callable[[], _WritePlan | _ReadPlan | None]
+          ) -> _WritePlan | _ReadPlan | _Refused:
+    """The valid plan cached for ``key``, else ``build()``'s, kept (a shape that must go
+    servo by servo is kept as refused, so it is not planned again on every packet)."""
+    plan = _cached(bus, key)
+    if plan is not None:
+        return plan
     if len(bus._group_plans) >= MAX_PLANS:  # a host trying many shapes: start again
         bus._group_plans.clear()
-    if plan is None:
+    made = build()
+    if made is None:
         if bus._by_id is None:
             bus._servo_table()
         servos = tuple(bus.servos)
-        bus._group_plans[key] = _Refused(bus._by_id, _gen(servos), servos)
-    else:
-        bus._group_plans[key] = plan
+        bus._group_plans[key] = refused = _Refused(bus._by_id, _gen(servos), servos)
+        return refused
+    bus._group_plans[key] = made
+    return made
 
 
 def _reply_faults(bus: BusCore) -> bool:
@@ -143,10 +152,7 @@ def sync_write(bus: BusCore, addr: int, n: int, body: bytes, now_s: float) -> bo
         return False
     ids = body[::n + 1]
     key = ("w", addr, n, ids, bus.host_baud)
-    plan = _cached(bus, key)
-    if plan is None:
-        plan = _write_plan(bus, addr, n, ids)
-        _keep(bus, key, plan)
+    plan = _plan(bus, key, lambda: _write_plan(bus, addr, n, ids))
     if not isinstance(plan, _WritePlan):
         return False
     if not bus._hear_mask(2, now_s)[plan.idx].all():
@@ -303,10 +309,7 @@ def fast_sync_read(bus: BusCore, addr: int, n: int, ids: bytes, now_s: float
     if not ids or _reply_faults(bus):
         return None
     key = ("r", addr, n, ids, bus.host_baud)
-    plan = _cached(bus, key)
-    if plan is None:
-        plan = _read_plan(bus, addr, n, ids)
-        _keep(bus, key, plan)
+    plan = _plan(bus, key, lambda: _read_plan(bus, addr, n, ids))
     if not isinstance(plan, _ReadPlan):
         return None
     if not bus._hear_mask(2, now_s)[plan.idx].all():
